@@ -1,0 +1,159 @@
+// The recording folder (DESIGN.md "Recording"; schema in docs/formats.md):
+//
+//   rec/recording.yaml          cameras, pixel format, bit depth, frame rate, trigger, start time
+//   rec/<camera>/index.csv      frame_index,timestamp_ns,flags,file   (one line per frame)
+//   rec/<camera>/<file>         one image per frame: TIFF (8/16-bit integer or 32-bit float) or PNG
+//
+// The writer appends a frame's index line only after its image file is completely written and
+// flushed, so after a crash every line of index.csv points to a complete frame; a truncated
+// last line is ignored by the reader.
+//
+// recording.yaml (format_version 1), written exactly in this shape; the reader rejects unknown
+// and missing keys (only `notes` may be absent) with "rec/recording.yaml: cameras[1].width: ...":
+//
+//   format_version: 1
+//   frame_rate_hz: 100.0
+//   trigger_mode: synthetic        # free_run | software | hardware | synthetic
+//   start_time_ns: 0
+//   quantity: optical_depth        # intensity | optical_depth
+//   cameras:
+//     - name: cam0                 # folder rec/cam0/
+//       width: 100
+//       height: 150
+//       pixel_format: Mono32f      # Mono8 | Mono16 | Mono32f
+//       bit_depth: 32              # 1..8 for Mono8, 1..16 for Mono16, 32 for Mono32f
+//       notes: ""
+//
+// index.csv: the header line `frame_index,timestamp_ns,flags,file`, then one line per frame with
+// strictly increasing frame indices; `file` is a plain file name in the camera folder
+// (default frame_000012.tiff: the frame index, 6 digits or more).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace tomofluid::capture {
+
+// Bits of FrameRecord::flags.
+enum FrameFlags : uint32_t {
+  kFrameOk = 0,
+  kFrameIncomplete = 1u << 0,  // missing packets / partial buffer
+  kFrameDropBefore = 1u << 1,  // one or more frames were lost before this one
+  kFrameDuplicate = 1u << 2,
+};
+
+// The recording.yaml format_version this code writes and reads.
+inline constexpr int kRecordingFormatVersion = 1;
+
+struct RecordingCamera {
+  std::string name;           // also the folder name
+  int width = 0;
+  int height = 0;
+  std::string pixel_format;   // "Mono8", "Mono16", "Mono32f"
+  int bit_depth = 0;          // significant bits (e.g. 12 in Mono16)
+  std::string notes;
+};
+
+struct RecordingInfo {
+  std::vector<RecordingCamera> cameras;
+  double frame_rate_hz = 0.0;
+  std::string trigger_mode = "software";  // "free_run", "software", "hardware", "synthetic"
+  int64_t start_time_ns = 0;              // CLOCK_REALTIME of the first frame group
+  // What a pixel holds: "intensity" (linear camera counts) or "optical_depth" (-log(I/I0)).
+  std::string quantity = "intensity";
+  // Empty if valid, else the first problem with its key, e.g.
+  // "cameras[1].pixel_format: 'Mono9' (expected Mono8, Mono16 or Mono32f)".
+  std::string Check() const;
+};
+
+// The OpenCV type of a pixel format: CV_8UC1 (Mono8), CV_16UC1 (Mono16), CV_32FC1 (Mono32f);
+// -1 for an unknown format.
+int PixelFormatCvType(const std::string& pixel_format);
+// The default frame file name: "frame_000012.tiff".
+std::string FrameFileName(int64_t frame_index);
+
+// Reads / writes recording.yaml alone. Errors name the file and the key.
+RecordingInfo LoadRecordingInfo(const std::string& path);
+void SaveRecordingInfo(const RecordingInfo& info, const std::string& path);
+
+struct FrameRecord {
+  int64_t frame_index = 0;
+  int64_t timestamp_ns = 0;
+  uint32_t flags = kFrameOk;
+  std::string file;  // relative to the camera folder
+};
+
+// Writes a recording folder. Not thread-safe; one writer per folder.
+//
+// Durability: each frame is encoded in memory, written to a hidden temporary file, fsync'd,
+// renamed to its final name, the camera folder is fsync'd, and only then is the index line
+// appended (one write) and the index fsync'd. That is three fsyncs per frame: correct after a
+// power cut, but on a slow disk it bounds the frame rate; a faster raw container would be a
+// separate recorder with an export to this form.
+class RecordingWriter {
+ public:
+  // Creates dir and one folder per camera with an index.csv holding only the header, then
+  // writes recording.yaml. Throws std::invalid_argument if info.Check() fails and
+  // std::runtime_error naming the file if dir already holds a recording.yaml (or a camera folder
+  // already holds an index.csv) or on any I/O failure.
+  RecordingWriter(const std::string& dir, const RecordingInfo& info);
+  ~RecordingWriter();
+  RecordingWriter(const RecordingWriter&) = delete;
+  RecordingWriter& operator=(const RecordingWriter&) = delete;
+
+  // Writes one frame of camera `camera` (index into info.cameras). The image type must match the
+  // camera's pixel format (CV_8U Mono8, CV_16U Mono16, CV_32F Mono32f) and size, a float image
+  // must be finite, and record.frame_index must be >= 0 and greater than the camera's previous
+  // one: otherwise std::invalid_argument naming the camera. record.file empty means
+  // FrameFileName(record.frame_index); a given name must be a plain file name ending in .tiff,
+  // .tif or .png (PNG only for Mono8/Mono16). Throws std::runtime_error
+  // "rec/cam0/frame_000012.tiff: write failed (<strerror>)" on any I/O failure (e.g. a full
+  // disk); frames written before stay readable and the failed frame is not in the index. If even
+  // the index could not be restored after a failed append, later calls for that camera throw.
+  void WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image);
+  const RecordingInfo& info() const { return info_; }
+  const std::string& dir() const { return dir_; }
+
+ private:
+  struct CameraState;
+  std::string dir_;
+  RecordingInfo info_;
+  std::vector<std::unique_ptr<CameraState>> cameras_;
+};
+
+// Reads a recording folder. Every error names the file and the problem. Thread-safe once
+// constructed (ReadFrame only reads).
+class RecordingReader {
+ public:
+  // Reads recording.yaml and every camera's index.csv; throws std::runtime_error naming the
+  // file for a missing or malformed recording.yaml, a missing index.csv, a malformed line or
+  // non-increasing frame indices. A truncated last index line (no trailing newline, or one that
+  // does not parse) is what a crash leaves: it is dropped with a warning.
+  explicit RecordingReader(const std::string& dir);
+  const RecordingInfo& info() const { return info_; }
+  const std::string& dir() const { return dir_; }
+  int num_cameras() const { return int(info_.cameras.size()); }
+  int CameraIndex(const std::string& name) const;  // -1 if absent
+  const std::vector<FrameRecord>& frames(int camera) const { return frames_[camera]; }
+  // Frame indices present for every camera (the complete frame groups), ascending.
+  std::vector<int64_t> CompleteFrameIndices() const;
+  // Reads the image of `camera` with frame index `frame_index`; throws std::runtime_error naming
+  // the file if it is missing, unreadable, of the wrong size or type, or (float) holds a NaN or
+  // Inf: "rec/cam0/frame_000003.tiff: pixel (12, 40) is NaN" with the pixel as (x, y).
+  // Returned as stored (CV_8U/16U/32F). std::out_of_range for a camera or a frame index that is
+  // not in the index.
+  cv::Mat ReadFrame(int camera, int64_t frame_index) const;
+  // The path of a camera's frame file (whether or not it exists).
+  std::string FramePath(int camera, const FrameRecord& record) const;
+
+ private:
+  std::string dir_;
+  RecordingInfo info_;
+  std::vector<std::vector<FrameRecord>> frames_;
+};
+
+}  // namespace tomofluid::capture

@@ -1,0 +1,29 @@
+# Balanced reconstruction preset: SART with the visual hull, one sample per voxel along rays.
+# Every key is optional; a missing key keeps the default shown here.
+preset: balanced
+solver:
+  method: sart               # sart (ordered by view) | sirt (simultaneous, the plain baseline)
+  iterations: 40             # sweeps over all views at most
+  relaxation: 0.5            # in (0, 2); lower is more stable on noisy, sparse views
+  min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
+  nonnegative: true          # clamp density >= 0 after each view update
+  warm_start: false          # start each frame from the previous frame's volume
+projector:
+  step_voxels: 1.0           # ray sampling step, voxels
+  supersample: 1             # sub-rays per pixel side
+visual_hull:
+  enabled: true              # carve voxels that some view sees as background
+  threshold_fraction: 0.02   # silhouette: pixel > this fraction of the view's maximum
+  dilate_px: 1               # grow silhouettes by this many pixels before carving
+input:                       # only for recordings of quantity `intensity` (transmitted light)
+  dark_level: 0.0            # counts with no light
+  flat_level: 0.0            # counts with light and no fluid (required for intensity)
+  min_transmission: 1.0e-4   # floor of I/I0, keeps -ln finite
+output:
+  npy: true                  # density/frame_XXXXXX.npy, float32 (nz, ny, nx)
+  vdb: true                  # density/frame_XXXXXX.vdb, grid "density"
+  png: true                  # png/ slices and measured-vs-reprojected views
+# volume:                    # overrides the rig file's volume
+#   min_m: [-0.05, -0.075, -0.05]
+#   max_m: [0.05, 0.075, 0.05]
+#   voxel_size_m: 0.001

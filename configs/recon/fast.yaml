@@ -1,0 +1,13 @@
+# Fast preset: fewer SART sweeps, a coarser ray step and an early stop. For previews.
+preset: fast
+solver:
+  method: sart
+  iterations: 10
+  relaxation: 0.8
+  min_relative_change: 1.0e-3
+projector:
+  step_voxels: 1.5
+visual_hull:
+  enabled: true
+  threshold_fraction: 0.02
+  dilate_px: 1

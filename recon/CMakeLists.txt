@@ -1,0 +1,14 @@
+file(GLOB_RECURSE recon_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp")
+add_library(tomofluid_recon ${recon_sources})
+add_library(tomofluid::recon ALIAS tomofluid_recon)
+target_include_directories(tomofluid_recon
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(tomofluid_recon
+  PUBLIC tomofluid::calib tomofluid::capture Eigen3::Eigen yaml-cpp ${OpenCV_LIBS}
+  OpenMP::OpenMP_CXX
+  PRIVATE spdlog::spdlog fmt::fmt)
+if(TOMOFLUID_WITH_OPENVDB)
+  target_link_libraries(tomofluid_recon PRIVATE OpenVDB::openvdb)
+  target_compile_definitions(tomofluid_recon PUBLIC TOMOFLUID_WITH_OPENVDB=1)
+endif()

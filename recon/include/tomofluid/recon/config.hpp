@@ -1,0 +1,53 @@
+// The reconstruction config (configs/recon/*.yaml): solver, projector, visual hull, volume,
+// input conversion and outputs. Every key is documented in configs/recon/balanced.yaml.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <yaml-cpp/yaml.h>
+
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
+
+namespace tomofluid::recon {
+
+// How camera pixels become line integrals. Recordings of quantity `optical_depth` are used as
+// they are. For `intensity` (transmitted light, absorption imaging) the optical depth is
+// tau = -ln((I - dark) / (flat - dark)), with (I - dark) clamped to >= min_transmission *
+// (flat - dark) so saturated-dark pixels stay finite.
+struct InputOptions {
+  double dark_level = 0.0;          // camera counts with no light (sensor offset)
+  double flat_level = 0.0;          // counts with light and no fluid; required for intensity
+  double min_transmission = 1e-4;   // floor of I/I0; tau <= -ln(1e-4) = 9.2
+  std::string Check() const;
+};
+
+struct OutputOptions {
+  bool npy = true;   // density/frame_XXXXXX.npy
+  bool vdb = true;   // density/frame_XXXXXX.vdb (grid "density")
+  bool png = true;   // png/ slices and measured-vs-reprojected views
+};
+
+struct ReconConfig {
+  std::string preset = "custom";  // a label only, copied into report.yaml
+  SartOptions sart;
+  ProjectorOptions projector;
+  bool use_visual_hull = true;
+  VisualHullOptions visual_hull;
+  // Start each frame from the previous frame's result (fewer sweeps to converge on videos).
+  bool warm_start = false;
+  InputOptions input;
+  OutputOptions output;
+  // Overrides the rig file's volume when set.
+  std::optional<calib::VolumeBox> volume;
+
+  std::string Check() const;
+  static ReconConfig FromYaml(const YAML::Node& node, const std::string& source);
+  static ReconConfig Load(const std::string& path);
+  YAML::Node ToYaml() const;
+};
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,87 @@
+// The forward projector (line integrals of density along pixel rays) and its exact adjoint.
+//
+// The density is the trilinear interpolant of the voxel-centre values, taken as zero outside
+// the grid, so it is defined on the whole box [origin, origin + h * (nx, ny, nz)]. Each ray is
+// clipped to that box and sampled at the midpoints of n equal steps of length <= step_voxels * h;
+// a pixel's value is the mean, over its supersample^2 sub-rays, of sum_k f(p_k) * dt_m. Units:
+// density in 1/m (optical depth per metre) gives pixels in optical depth.
+//
+// Forward and Backward use the same samples and weights, so Backward is the exact transpose of
+// Forward (the adjoint identity <A x, y> = <x, A^T y> holds to float rounding). Both run in
+// parallel with OpenMP over rays; Backward accumulates into one buffer per thread and sums them,
+// so results are deterministic for a fixed thread count.
+//
+// Thread safety: a Projector is immutable after construction; concurrent calls are fine if each
+// writes its own output.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/recon/volume.hpp"
+
+namespace tomofluid::recon {
+
+struct ProjectorOptions {
+  // Sampling step along a ray, in voxels. 1 is the usual reconstruction setting; the
+  // ground-truth renderer uses a smaller step (e.g. 0.25) so tests avoid the inverse crime.
+  double step_voxels = 1.0;
+  // Sub-rays per pixel side (1: one ray through the pixel centre). The renderer uses > 1.
+  int supersample = 1;
+  std::string Check() const;
+};
+
+class Projector {
+ public:
+  // Precomputes and clips every ray of every camera against grid (memory: 32 bytes per ray).
+  Projector(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+            const ProjectorOptions& options = {});
+
+  const Grid& grid() const { return grid_; }
+  int num_views() const { return int(views_.size()); }
+  int width(int view) const { return views_[view].width; }
+  int height(int view) const { return views_[view].height; }
+  const ProjectorOptions& options() const { return options_; }
+
+  // image (height x width, CV_32F) = A_view * volume.
+  cv::Mat Forward(const Volume& volume, int view) const;
+  // Raw form on a padded volume (see PaddedVolume), image row-major width*height floats.
+  void ForwardPadded(const std::vector<float>& padded, int view, float* image) const;
+  // volume (+)= A_view^T * image. If accumulate is false the volume is overwritten.
+  void Backward(const cv::Mat& image, int view, Volume* volume, bool accumulate = false) const;
+  // Raw form: adds A_view^T image into padded (which must have PaddedSize() entries).
+  void BackwardPadded(const float* image, int view, std::vector<float>* padded) const;
+
+  // Geometry of the padded layout used internally: one layer of zeros around the grid, so the
+  // trilinear stencil never needs a bounds check.
+  std::size_t PaddedSize() const { return std::size_t(nx_p_) * ny_p_ * nz_p_; }
+  void Pad(const Volume& volume, std::vector<float>* padded) const;
+  void Unpad(const std::vector<float>& padded, Volume* volume) const;
+
+  // Number of ray samples per Forward/Backward call of view (for throughput figures).
+  int64_t SamplesPerView(int view) const { return views_[view].total_samples; }
+
+ private:
+  struct RayRecord {
+    float start[3];  // first sample, padded grid coordinates (voxel-centre units)
+    float step[3];   // increment between samples, padded grid coordinates
+    float dt_m;      // sample weight: step length in metres, divided by the sub-ray count
+    int32_t n;       // number of samples (0: the ray misses the box)
+  };
+  struct View {
+    int width = 0, height = 0, supersample = 1;
+    std::vector<RayRecord> rays;  // (v * width + u) * supersample^2 + sub-ray
+    int64_t total_samples = 0;
+  };
+
+  Grid grid_;
+  ProjectorOptions options_;
+  int nx_p_ = 0, ny_p_ = 0, nz_p_ = 0;
+  std::vector<View> views_;
+};
+
+}  // namespace tomofluid::recon

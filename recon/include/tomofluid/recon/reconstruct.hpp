@@ -1,0 +1,66 @@
+// `tomofluid recon`: a rig, a recording and a config in; per-frame volumes, report and
+// pictures out. Output folder layout (docs/formats.md):
+//   volumes.yaml, density/frame_XXXXXX.{npy,vdb}, png/frame_XXXXXX_{slices,views}.png,
+//   report.yaml (config, inputs, per-frame residual per iteration, timings).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/capture/recording.hpp"
+#include "tomofluid/recon/config.hpp"
+#include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/volume.hpp"
+
+namespace tomofluid::recon {
+
+struct ReconInputs {
+  calib::Rig rig;
+  std::string rig_path;
+  std::string recording_dir;
+  ReconConfig config;
+  std::string config_path;  // "" = built-in defaults
+  // Frames to reconstruct: [first_frame, first_frame + max_frames) of the complete groups.
+  int64_t first_frame = 0;
+  int64_t max_frames = -1;  // -1: all
+};
+
+struct FrameReport {
+  int64_t frame_index = 0;
+  SolveReport solve;
+  double hull_fraction = 1.0;  // fraction of voxels inside the visual hull
+  double seconds = 0.0;
+};
+
+struct ReconSummary {
+  Grid grid;
+  std::vector<FrameReport> frames;
+  double total_seconds = 0.0;
+};
+
+// Called after every frame (done, total) and after every sweep inside a frame.
+struct ReconProgress {
+  std::function<void(int done, int total)> on_frame;
+  SweepCallback on_sweep;
+};
+
+// The recording's images of one frame group, in rig camera order, as optical depth (CV_32F).
+// Errors (missing camera, wrong size, NaN) name the file.
+std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
+                                      const std::vector<calib::CameraModel>& cameras,
+                                      const InputOptions& input, int64_t frame_index);
+
+ReconSummary Reconstruct(const ReconInputs& inputs, const std::string& out_dir,
+                         const ReconProgress& progress = {});
+
+// PNG pictures: mid slices (xy, zy, xz), each scaled to the volume's max, side by side.
+cv::Mat SlicesImage(const Volume& volume, float max_value);
+// Colour-mapped 8-bit image of a float image scaled to max_value.
+cv::Mat ToColour(const cv::Mat& image, float max_value);
+
+}  // namespace tomofluid::recon

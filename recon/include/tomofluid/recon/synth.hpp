@@ -1,0 +1,62 @@
+// Simulated ground truth: a smoke simulation rendered into a recording for any rig.
+//
+// Writes into out_dir:
+//   rig.yaml        the cameras (orthographic ring or distorted perspective ring) and the volume
+//   recording/      one Mono32f TIFF per camera and frame: optical depth (line integrals)
+//   truth/          volumes.yaml, density/ and velocity/ per frame (volume_sequence.hpp)
+//
+// The images are rendered more finely than the reconstruction projector (supersampled rays and
+// a quarter-voxel step by default), so reconstructions are not rewarded for the inverse crime.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/smoke_sim.hpp"
+
+namespace tomofluid::recon {
+
+struct SynthOptions {
+  SmokeSimOptions sim;
+  // Frames written, after skip_frames simulated but not written (the plume needs time to rise).
+  int frames = 100;
+  int skip_frames = 20;
+  // "orthographic" (telecentric ring) or "perspective" (pinhole or distorted lens).
+  std::string rig = "orthographic";
+  std::vector<double> angles_deg = {0.0, 45.0, 90.0};
+  std::string lensmodel = "LENSMODEL_OPENCV8";  // perspective rigs only
+  // Orthographic rigs: pixels per voxel edge (1: one pixel per voxel, as in the paper).
+  double pixels_per_voxel = 1.0;
+  // Fine renderer: sub-rays per pixel side and step in voxels.
+  ProjectorOptions render{0.25, 3};
+  // Density scale: the simulated density times this is the optical depth per metre in the
+  // images; chosen so the default plume's peak line integral is of order 1.
+  double density_to_extinction_per_m = 20.0;
+  // Noise: Gaussian with sigma = noise_sigma * (frame's peak optical depth), and photon noise
+  // for a beam of `photons` photons per pixel (tau -> -ln(Poisson(photons e^-tau) / photons));
+  // 0 turns each off.
+  double noise_sigma = 0.0;
+  double photons = 0.0;
+  uint32_t noise_seed = 1;
+  std::string Check() const;
+};
+
+struct SynthSummary {
+  Grid grid;
+  std::vector<calib::CameraModel> cameras;
+  int frames = 0;
+  double simulate_seconds = 0.0;
+  double render_seconds = 0.0;
+  double max_divergence_per_s = 0.0;  // worst over written frames
+};
+
+using ProgressCallback = std::function<void(int done, int total)>;
+
+SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
+                        const ProgressCallback& progress = {});
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,34 @@
+// Visual hull from the silhouettes of the captured views.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/recon/volume.hpp"
+
+namespace tomofluid::recon {
+
+struct VisualHullOptions {
+  // A pixel belongs to the silhouette when its value exceeds this fraction of its image's
+  // maximum. Low enough to keep faint plume edges, above the noise floor of real cameras.
+  double threshold_fraction = 0.02;
+  // Silhouettes are dilated by this many pixels before carving, so voxels whose footprint
+  // straddles the silhouette edge (a voxel covers ~1 px) are kept.
+  int dilate_px = 1;
+  std::string Check() const;
+};
+
+// Silhouette (CV_8U, 0 or 255) of one image: thresholded, then dilated.
+cv::Mat Silhouette(const cv::Mat& image, const VisualHullOptions& options);
+
+// Per-voxel mask (grid memory order), 1 inside the hull. A voxel is carved when its centre
+// projects into some view's imager onto a background pixel of that view's silhouette; a voxel
+// outside a view's field of view is not constrained by it.
+std::vector<uint8_t> VisualHull(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                                const std::vector<cv::Mat>& silhouettes);
+
+}  // namespace tomofluid::recon

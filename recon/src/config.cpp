@@ -1,0 +1,118 @@
+#include "tomofluid/recon/config.hpp"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "yaml_reader.hpp"
+
+namespace tomofluid::recon {
+
+std::string InputOptions::Check() const {
+  if (!(min_transmission > 0.0 && min_transmission < 1.0))
+    return fmt::format("input.min_transmission = {}, expected in (0, 1)", min_transmission);
+  if (flat_level != 0.0 && !(flat_level > dark_level))
+    return fmt::format("input.flat_level = {} must exceed input.dark_level = {}", flat_level,
+                       dark_level);
+  return {};
+}
+
+std::string ReconConfig::Check() const {
+  for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(), input.Check(),
+                               volume ? volume->Check() : std::string()})
+    if (!e.empty()) return e;
+  return {};
+}
+
+ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& source) {
+  ReconConfig c;
+  detail::YamlMap root(node, source, "");
+  root.Read("preset", &c.preset);
+  {
+    auto m = root.Sub("solver");
+    m.Read("method", &c.sart.method);
+    m.Read("iterations", &c.sart.iterations);
+    m.Read("relaxation", &c.sart.relaxation);
+    m.Read("min_relative_change", &c.sart.min_relative_change);
+    m.Read("nonnegative", &c.sart.nonnegative);
+    m.Read("warm_start", &c.warm_start);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("projector");
+    m.Read("step_voxels", &c.projector.step_voxels);
+    m.Read("supersample", &c.projector.supersample);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("visual_hull");
+    m.Read("enabled", &c.use_visual_hull);
+    m.Read("threshold_fraction", &c.visual_hull.threshold_fraction);
+    m.Read("dilate_px", &c.visual_hull.dilate_px);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("input");
+    m.Read("dark_level", &c.input.dark_level);
+    m.Read("flat_level", &c.input.flat_level);
+    m.Read("min_transmission", &c.input.min_transmission);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("output");
+    m.Read("npy", &c.output.npy);
+    m.Read("vdb", &c.output.vdb);
+    m.Read("png", &c.output.png);
+    m.RejectUnknown();
+  }
+  if (root.Has("volume")) {
+    auto m = root.Sub("volume");
+    calib::VolumeBox box;
+    if (!m.Has("min_m") || !m.Has("max_m") || !m.Has("voxel_size_m"))
+      m.Fail(m.Key("min_m/max_m/voxel_size_m"), "missing (a volume needs all three)");
+    m.ReadVector3("min_m", box.min_m.data());
+    m.ReadVector3("max_m", box.max_m.data());
+    m.Read("voxel_size_m", &box.voxel_size_m);
+    m.RejectUnknown();
+    c.volume = box;
+  }
+  root.RejectUnknown();
+  if (const std::string e = c.Check(); !e.empty()) root.Fail("config", e);
+  return c;
+}
+
+ReconConfig ReconConfig::Load(const std::string& path) {
+  return FromYaml(detail::LoadYamlFile(path), path);
+}
+
+YAML::Node ReconConfig::ToYaml() const {
+  YAML::Node n;
+  n["preset"] = preset;
+  n["solver"]["method"] = sart.method;
+  n["solver"]["iterations"] = sart.iterations;
+  n["solver"]["relaxation"] = sart.relaxation;
+  n["solver"]["min_relative_change"] = sart.min_relative_change;
+  n["solver"]["nonnegative"] = sart.nonnegative;
+  n["solver"]["warm_start"] = warm_start;
+  n["projector"]["step_voxels"] = projector.step_voxels;
+  n["projector"]["supersample"] = projector.supersample;
+  n["visual_hull"]["enabled"] = use_visual_hull;
+  n["visual_hull"]["threshold_fraction"] = visual_hull.threshold_fraction;
+  n["visual_hull"]["dilate_px"] = visual_hull.dilate_px;
+  n["input"]["dark_level"] = input.dark_level;
+  n["input"]["flat_level"] = input.flat_level;
+  n["input"]["min_transmission"] = input.min_transmission;
+  n["output"]["npy"] = output.npy;
+  n["output"]["vdb"] = output.vdb;
+  n["output"]["png"] = output.png;
+  if (volume) {
+    for (int i = 0; i < 3; ++i) {
+      n["volume"]["min_m"].push_back(volume->min_m[i]);
+      n["volume"]["max_m"].push_back(volume->max_m[i]);
+    }
+    n["volume"]["voxel_size_m"] = volume->voxel_size_m;
+  }
+  return n;
+}
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,297 @@
+#include "tomofluid/recon/projector.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <omp.h>
+
+namespace tomofluid::recon {
+
+std::string ProjectorOptions::Check() const {
+  if (!(step_voxels > 0.0 && step_voxels <= 4.0))
+    return fmt::format("ProjectorOptions::step_voxels = {}, expected in (0, 4]", step_voxels);
+  if (supersample < 1 || supersample > 16)
+    return fmt::format("ProjectorOptions::supersample = {}, expected in [1, 16]", supersample);
+  return {};
+}
+
+namespace {
+
+// Clips origin + t * dir against the box [lo, hi] (per axis). Returns false if it misses.
+bool ClipRay(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& lo,
+             const Eigen::Vector3d& hi, double t_lower, double* t0, double* t1) {
+  double tmin = t_lower, tmax = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d[a]) < 1e-15) {
+      if (o[a] <= lo[a] || o[a] >= hi[a]) return false;
+      continue;
+    }
+    double ta = (lo[a] - o[a]) / d[a], tb = (hi[a] - o[a]) / d[a];
+    if (ta > tb) std::swap(ta, tb);
+    tmin = std::max(tmin, ta);
+    tmax = std::min(tmax, tb);
+  }
+  if (!(tmax > tmin)) return false;
+  *t0 = tmin;
+  *t1 = tmax;
+  return true;
+}
+
+// The trilinear stencil of one ray, shared by Forward (gather) and Backward (scatter) so that
+// the two use bit-identical sample positions and weights. sz, sy: padded strides of z and y.
+template <typename Record>
+inline float IntegrateRay(const Record& r, const float* x, std::ptrdiff_t sz, std::ptrdiff_t sy) {
+  float gx = r.start[0], gy = r.start[1], gz = r.start[2];
+  float acc = 0.0f;
+  for (int i = 0; i < r.n; ++i) {
+    // Coordinates stay >= 0.5 inside the padded box, so truncation is floor.
+    const int ix = int(gx), iy = int(gy), iz = int(gz);
+    const float fx = gx - ix, fy = gy - iy, fz = gz - iz;
+    const float* c = x + ix + sz * iz + sy * iy;
+    const float c00 = c[0] + fx * (c[1] - c[0]);
+    const float c01 = c[sz] + fx * (c[sz + 1] - c[sz]);
+    const float c10 = c[sy] + fx * (c[sy + 1] - c[sy]);
+    const float c11 = c[sy + sz] + fx * (c[sy + sz + 1] - c[sy + sz]);
+    const float c0 = c00 + fz * (c01 - c00);  // y = iy
+    const float c1 = c10 + fz * (c11 - c10);  // y = iy + 1
+    acc += c0 + fy * (c1 - c0);
+    gx += r.step[0];
+    gy += r.step[1];
+    gz += r.step[2];
+  }
+  return acc;
+}
+
+// Adds w times the stencil weights of every sample of ray r into out (the adjoint of
+// IntegrateRay: the same positions, the same weights).
+template <typename Record>
+inline void ScatterRay(const Record& r, float w, float* out, std::ptrdiff_t sz, std::ptrdiff_t sy) {
+  float gx = r.start[0], gy = r.start[1], gz = r.start[2];
+  for (int i = 0; i < r.n; ++i) {
+    const int ix = int(gx), iy = int(gy), iz = int(gz);
+    const float fx = gx - ix, fy = gy - iy, fz = gz - iz;
+    float* c = out + ix + sz * iz + sy * iy;
+    const float w1 = w * fy, w0 = w - w1;
+    const float w01 = w0 * fz, w00 = w0 - w01, w11 = w1 * fz, w10 = w1 - w11;
+    c[0] += w00 - w00 * fx;
+    c[1] += w00 * fx;
+    c[sz] += w01 - w01 * fx;
+    c[sz + 1] += w01 * fx;
+    c[sy] += w10 - w10 * fx;
+    c[sy + 1] += w10 * fx;
+    c[sy + sz] += w11 - w11 * fx;
+    c[sy + sz + 1] += w11 * fx;
+    gx += r.step[0];
+    gy += r.step[1];
+    gz += r.step[2];
+  }
+}
+
+}  // namespace
+
+// Internal padded layout: one zero layer on every side, and y slowest:
+//   padded index(px, py, pz) = px + nx_p * (pz + nz_p * py),  p = grid index + 1.
+// y slowest makes the rays of a block of image rows (which run across a band of heights on a
+// tomography rig rotating about y) touch one contiguous stretch of memory, which keeps the
+// per-thread back-projection buffers small.
+Projector::Projector(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                     const ProjectorOptions& options)
+    : grid_(grid), options_(options) {
+  if (const std::string e = grid.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  nx_p_ = grid.nx + 2;
+  ny_p_ = grid.ny + 2;
+  nz_p_ = grid.nz + 2;
+  const double h = grid.voxel_size_m;
+  // Box in padded grid coordinates (voxel centre of grid index i sits at i + 1).
+  const Eigen::Vector3d lo(0.5, 0.5, 0.5);
+  const Eigen::Vector3d hi(grid.nx + 0.5, grid.ny + 0.5, grid.nz + 0.5);
+  const int s = options.supersample;
+  const double max_step_m = options.step_voxels * h;
+
+  views_.reserve(cameras.size());
+  for (const calib::CameraModel& camera : cameras) {
+    const calib::RayBundle bundle = calib::ComputeRays(camera, s);
+    View view;
+    view.width = camera.width;
+    view.height = camera.height;
+    view.supersample = s;
+    const int sub = s * s;
+    view.rays.resize(std::size_t(view.width) * view.height * sub);
+    const float inv_sub = 1.0f / float(sub);
+    int64_t total = 0;
+#pragma omp parallel for reduction(+ : total) schedule(static)
+    for (int v = 0; v < view.height; ++v) {
+      for (int u = 0; u < view.width; ++u) {
+        for (int b = 0; b < s; ++b) {
+          for (int a = 0; a < s; ++a) {
+            const std::size_t src = std::size_t(v * s + b) * (view.width * s) + (u * s + a);
+            RayRecord& r = view.rays[(std::size_t(v) * view.width + u) * sub + b * s + a];
+            r = RayRecord{{0, 0, 0}, {0, 0, 0}, 0.0f, 0};
+            const Eigen::Vector3d o_world(bundle.origin[3 * src], bundle.origin[3 * src + 1],
+                                          bundle.origin[3 * src + 2]);
+            const Eigen::Vector3d d_world(bundle.direction[3 * src],
+                                          bundle.direction[3 * src + 1],
+                                          bundle.direction[3 * src + 2]);
+            if (!o_world.allFinite() || !d_world.allFinite()) continue;
+            // Padded grid coordinates: g = (p - origin) / h + 0.5; t stays in metres.
+            const Eigen::Vector3d o = (o_world - grid.origin_m) / h + Eigen::Vector3d::Constant(0.5);
+            const Eigen::Vector3d d = d_world / h;
+            const double t_lower = bundle.orthographic ? -std::numeric_limits<double>::infinity() : 0.0;
+            double t0, t1;
+            if (!ClipRay(o, d, lo, hi, t_lower, &t0, &t1)) continue;
+            const double length_m = t1 - t0;
+            const int n = std::max(1, int(std::ceil(length_m / max_step_m - 1e-9)));
+            const double dt = length_m / n;
+            const Eigen::Vector3d start = o + (t0 + 0.5 * dt) * d;
+            const Eigen::Vector3d step = dt * d;
+            for (int c = 0; c < 3; ++c) {
+              r.start[c] = float(start[c]);
+              r.step[c] = float(step[c]);
+            }
+            r.dt_m = float(dt) * inv_sub;
+            r.n = n;
+            total += n;
+          }
+        }
+      }
+    }
+    view.total_samples = total;
+    views_.push_back(std::move(view));
+  }
+}
+
+void Projector::Pad(const Volume& volume, std::vector<float>* padded) const {
+  if (!(volume.grid == grid_)) throw std::invalid_argument("Projector::Pad: grid mismatch");
+  padded->assign(PaddedSize(), 0.0f);
+  for (int iz = 0; iz < grid_.nz; ++iz)
+    for (int iy = 0; iy < grid_.ny; ++iy) {
+      const float* src = &volume.data[grid_.Index(0, iy, iz)];
+      float* dst = padded->data() + 1 + std::size_t(nx_p_) * ((iz + 1) + std::size_t(nz_p_) * (iy + 1));
+      std::copy(src, src + grid_.nx, dst);
+    }
+}
+
+void Projector::Unpad(const std::vector<float>& padded, Volume* volume) const {
+  if (!(volume->grid == grid_) || volume->data.size() != grid_.size()) *volume = Volume(grid_);
+  for (int iz = 0; iz < grid_.nz; ++iz)
+    for (int iy = 0; iy < grid_.ny; ++iy) {
+      const float* src = padded.data() + 1 + std::size_t(nx_p_) * ((iz + 1) + std::size_t(nz_p_) * (iy + 1));
+      std::copy(src, src + grid_.nx, &volume->data[grid_.Index(0, iy, iz)]);
+    }
+}
+
+void Projector::ForwardPadded(const std::vector<float>& padded, int view, float* image) const {
+  const View& vw = views_.at(view);
+  const int sub = vw.supersample * vw.supersample;
+  const std::ptrdiff_t sz = nx_p_, sy = std::ptrdiff_t(nx_p_) * nz_p_;
+  const float* x = padded.data();
+  const int num_pixels = vw.width * vw.height;
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int p = 0; p < num_pixels; ++p) {
+    float pixel = 0.0f;
+    for (int k = 0; k < sub; ++k) {
+      const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
+      pixel += IntegrateRay(r, x, sz, sy) * r.dt_m;
+    }
+    image[p] = pixel;
+  }
+}
+
+void Projector::BackwardPadded(const float* image, int view, std::vector<float>* padded) const {
+  const View& vw = views_.at(view);
+  if (padded->size() != PaddedSize()) throw std::invalid_argument("BackwardPadded: size");
+  const int sub = vw.supersample * vw.supersample;
+  const std::ptrdiff_t sz = nx_p_, sy = std::ptrdiff_t(nx_p_) * nz_p_;
+  const int num_pixels = vw.width * vw.height;
+  const int num_threads = std::max(1, std::min(omp_get_max_threads(), num_pixels));
+  // Each thread scatters a contiguous block of pixels into its own buffer that covers only the
+  // stretch of padded memory its rays can touch; the buffers are then summed into the output.
+  // (Atomic float adds cost several times the scatter itself.)
+  std::vector<std::size_t> lo(num_threads), hi(num_threads);
+  std::vector<std::vector<float>> buffers(num_threads);
+#pragma omp parallel num_threads(num_threads)
+  {
+    // The runtime may grant fewer threads than asked; partition by the team actually running.
+    const int t = omp_get_thread_num();
+    const int nt = omp_get_num_threads();
+    const int p0 = int(int64_t(num_pixels) * t / nt);
+    const int p1 = int(int64_t(num_pixels) * (t + 1) / nt);
+    // Bounds of the touched memory from the rays' bounding boxes (the padded index grows with
+    // each coordinate, so the box corners bound it).
+    std::size_t b_lo = PaddedSize(), b_hi = 0;
+    for (int p = p0; p < p1; ++p) {
+      for (int k = 0; k < sub; ++k) {
+        const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
+        if (r.n == 0 || image[p] == 0.0f) continue;
+        int mn[3], mx[3];
+        for (int c = 0; c < 3; ++c) {
+          const float a = r.start[c], b = r.start[c] + r.step[c] * float(r.n - 1);
+          mn[c] = std::max(0, int(std::floor(std::min(a, b))) - 1);
+          mx[c] = std::min(c == 0 ? nx_p_ - 1 : c == 1 ? ny_p_ - 1 : nz_p_ - 1,
+                           int(std::floor(std::max(a, b))) + 2);
+        }
+        b_lo = std::min(b_lo, std::size_t(mn[0] + sz * mn[2] + sy * mn[1]));
+        b_hi = std::max(b_hi, std::size_t(mx[0] + sz * mx[2] + sy * mx[1]) + 1);
+      }
+    }
+    if (b_hi <= b_lo) b_lo = b_hi = 0;
+    lo[t] = b_lo;
+    hi[t] = b_hi;
+    std::vector<float>& buf = buffers[t];
+    buf.assign(b_hi - b_lo, 0.0f);
+    float* out = buf.data() - b_lo;  // indexable by padded index within [b_lo, b_hi)
+    for (int p = p0; p < p1; ++p) {
+      for (int k = 0; k < sub; ++k) {
+        const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
+        const float w = image[p] * r.dt_m;
+        if (w == 0.0f) continue;
+        ScatterRay(r, w, out, sz, sy);
+      }
+    }
+#pragma omp barrier
+    // Reduction: thread t sums every buffer into its share of the output range.
+    std::size_t all_lo = PaddedSize(), all_hi = 0;
+    for (int j = 0; j < nt; ++j)
+      if (hi[j] > lo[j]) {
+        all_lo = std::min(all_lo, lo[j]);
+        all_hi = std::max(all_hi, hi[j]);
+      }
+    if (all_hi > all_lo) {
+      const std::size_t span = all_hi - all_lo;
+      const std::size_t r0 = all_lo + span * t / nt;
+      const std::size_t r1 = all_lo + span * (t + 1) / nt;
+      float* dst = padded->data();
+      for (int j = 0; j < nt; ++j) {
+        const std::size_t a = std::max(r0, lo[j]), b = std::min(r1, hi[j]);
+        const float* src = buffers[j].data() - lo[j];
+        for (std::size_t i = a; i < b; ++i) dst[i] += src[i];
+      }
+    }
+  }
+}
+
+cv::Mat Projector::Forward(const Volume& volume, int view) const {
+  std::vector<float> padded;
+  Pad(volume, &padded);
+  cv::Mat image(height(view), width(view), CV_32F);
+  ForwardPadded(padded, view, image.ptr<float>());
+  return image;
+}
+
+void Projector::Backward(const cv::Mat& image, int view, Volume* volume, bool accumulate) const {
+  if (image.type() != CV_32F || image.rows != height(view) || image.cols != width(view))
+    throw std::invalid_argument(fmt::format(
+        "Projector::Backward: image {}x{} type {}, expected {}x{} CV_32F", image.cols,
+        image.rows, image.type(), width(view), height(view)));
+  std::vector<float> padded(PaddedSize(), 0.0f);
+  if (accumulate) Pad(*volume, &padded);
+  const cv::Mat contiguous = image.isContinuous() ? image : image.clone();
+  BackwardPadded(contiguous.ptr<float>(), view, &padded);
+  Unpad(padded, volume);
+}
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,228 @@
+#include "tomofluid/recon/reconstruct.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+#include <yaml-cpp/yaml.h>
+
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+
+namespace tomofluid::recon {
+
+std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
+                                      const std::vector<calib::CameraModel>& cameras,
+                                      const InputOptions& input, int64_t frame_index) {
+  const capture::RecordingInfo& info = recording.info();
+  const bool intensity = info.quantity == "intensity";
+  if (intensity && input.flat_level <= input.dark_level)
+    throw std::runtime_error(fmt::format(
+        "{}/recording.yaml: quantity: intensity needs input.flat_level > input.dark_level in the "
+        "recon config (the light level with no fluid)",
+        recording.dir()));
+  std::vector<cv::Mat> images;
+  for (const calib::CameraModel& cam : cameras) {
+    const int c = recording.CameraIndex(cam.name);
+    if (c < 0)
+      throw std::runtime_error(fmt::format("{}/recording.yaml: no camera '{}' (the rig has it)",
+                                           recording.dir(), cam.name));
+    const capture::RecordingCamera& rc = info.cameras[c];
+    if (rc.width != cam.width || rc.height != cam.height)
+      throw std::runtime_error(fmt::format(
+          "{}/recording.yaml: camera '{}' is {}x{}, but the rig's imagersize is {}x{}",
+          recording.dir(), cam.name, rc.width, rc.height, cam.width, cam.height));
+    cv::Mat raw = recording.ReadFrame(c, frame_index);
+    cv::Mat value;
+    raw.convertTo(value, CV_32F);
+    if (intensity) {
+      const float dark = float(input.dark_level), span = float(input.flat_level - input.dark_level);
+      const float floor_t = float(input.min_transmission);
+      value.forEach<float>([&](float& p, const int*) {
+        const float t = std::max((p - dark) / span, floor_t);
+        p = -std::log(std::min(t, 1.0f));
+      });
+    }
+    images.push_back(value);
+  }
+  return images;
+}
+
+cv::Mat ToColour(const cv::Mat& image, float max_value) {
+  cv::Mat scaled;
+  image.convertTo(scaled, CV_8U, max_value > 0 ? 255.0 / max_value : 0.0);
+  cv::Mat colour;
+  cv::applyColorMap(scaled, colour, cv::COLORMAP_INFERNO);
+  return colour;
+}
+
+cv::Mat SlicesImage(const Volume& volume, float max_value) {
+  const Grid& g = volume.grid;
+  // Row 0 of each picture is the top (largest y), as a camera would show it.
+  cv::Mat xy(g.ny, g.nx, CV_32F), zy(g.ny, g.nz, CV_32F), xz(g.nz, g.nx, CV_32F);
+  for (int iy = 0; iy < g.ny; ++iy)
+    for (int ix = 0; ix < g.nx; ++ix) xy.at<float>(g.ny - 1 - iy, ix) = volume.at(ix, iy, g.nz / 2);
+  for (int iy = 0; iy < g.ny; ++iy)
+    for (int iz = 0; iz < g.nz; ++iz) zy.at<float>(g.ny - 1 - iy, iz) = volume.at(g.nx / 2, iy, iz);
+  for (int iz = 0; iz < g.nz; ++iz)
+    for (int ix = 0; ix < g.nx; ++ix) xz.at<float>(iz, ix) = volume.at(ix, g.ny / 2, iz);
+  cv::Mat pad = cv::Mat::zeros(g.ny, g.nx + g.nz + g.nx + 8, CV_32F);
+  xy.copyTo(pad(cv::Rect(0, 0, g.nx, g.ny)));
+  zy.copyTo(pad(cv::Rect(g.nx + 4, 0, g.nz, g.ny)));
+  xz.copyTo(pad(cv::Rect(g.nx + g.nz + 8, 0, g.nx, std::min(g.nz, g.ny))));
+  return ToColour(pad, max_value);
+}
+
+namespace {
+
+// Measured views on top, reprojections of the reconstruction below, one colour scale.
+cv::Mat ViewsImage(const std::vector<cv::Mat>& measured, const std::vector<cv::Mat>& reprojected) {
+  double max_value = 0.0;
+  for (const cv::Mat& m : measured) {
+    double mx;
+    cv::minMaxLoc(m, nullptr, &mx);
+    max_value = std::max(max_value, mx);
+  }
+  std::vector<cv::Mat> top, bottom;
+  for (std::size_t i = 0; i < measured.size(); ++i) {
+    top.push_back(ToColour(measured[i], float(max_value)));
+    bottom.push_back(ToColour(reprojected[i], float(max_value)));
+  }
+  // Views may differ in size: pad every tile to the largest.
+  int w = 0, h = 0;
+  for (const cv::Mat& m : top) w = std::max(w, m.cols), h = std::max(h, m.rows);
+  auto row = [&](std::vector<cv::Mat>& tiles) {
+    for (cv::Mat& t : tiles)
+      cv::copyMakeBorder(t, t, 0, h - t.rows, 0, w - t.cols + 4, cv::BORDER_CONSTANT, 0);
+    cv::Mat out;
+    cv::hconcat(tiles, out);
+    return out;
+  };
+  cv::Mat out;
+  cv::vconcat(std::vector<cv::Mat>{row(top), row(bottom)}, out);
+  return out;
+}
+
+void WritePng(const std::string& path, const cv::Mat& image) {
+  if (!cv::imwrite(path, image)) throw std::runtime_error(path + ": write failed");
+}
+
+}  // namespace
+
+ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
+                         const ReconProgress& progress) {
+  namespace fs = std::filesystem;
+  const auto t_start = std::chrono::steady_clock::now();
+  const ReconConfig& cfg = in.config;
+  if (const std::string e = cfg.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (in.rig.cameras.empty()) throw std::runtime_error(in.rig_path + ": cameras: empty list");
+  if (!cfg.volume && !in.rig.volume)
+    throw std::runtime_error(fmt::format(
+        "{}: volume: missing, and the recon config sets none (expected min_m, max_m, voxel_size_m)",
+        in.rig_path));
+  const Grid grid = Grid::FromBox(cfg.volume ? *cfg.volume : *in.rig.volume);
+  if (const std::string e = grid.Check(); !e.empty()) throw std::runtime_error(in.rig_path + ": volume: " + e);
+
+  const capture::RecordingReader recording(in.recording_dir);
+  std::vector<int64_t> frames = recording.CompleteFrameIndices();
+  std::vector<int64_t> selected;
+  for (int64_t f : frames)
+    if (f >= in.first_frame && (in.max_frames < 0 || int64_t(selected.size()) < in.max_frames))
+      selected.push_back(f);
+  if (selected.empty())
+    throw std::runtime_error(fmt::format("{}: no complete frame group from frame {}",
+                                         in.recording_dir, in.first_frame));
+  // Input checks before any work: every selected frame loads (names the file otherwise).
+  spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", selected.size(),
+               in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
+
+  fs::create_directories(out_dir + "/density");
+  if (cfg.output.png) fs::create_directories(out_dir + "/png");
+  const Projector projector(grid, in.rig.cameras, cfg.projector);
+
+  ReconSummary summary;
+  summary.grid = grid;
+  VolumeSequence sequence;
+  sequence.grid = grid;
+  Volume previous;
+  for (std::size_t k = 0; k < selected.size(); ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const int64_t frame = selected[k];
+    const std::vector<cv::Mat> images = LoadOpticalDepth(recording, in.rig.cameras, cfg.input, frame);
+    FrameReport fr;
+    fr.frame_index = frame;
+    std::vector<uint8_t> hull;
+    if (cfg.use_visual_hull) {
+      std::vector<cv::Mat> silhouettes;
+      for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+      hull = VisualHull(grid, in.rig.cameras, silhouettes);
+      std::size_t inside = 0;
+      for (uint8_t h : hull) inside += h;
+      fr.hull_fraction = double(inside) / double(hull.size());
+    }
+    const Volume* init = cfg.warm_start && !previous.data.empty() ? &previous : nullptr;
+    Volume density = SolveSart(projector, images, cfg.sart, cfg.use_visual_hull ? &hull : nullptr,
+                               &fr.solve, init, progress.on_sweep);
+    if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
+    if (cfg.output.vdb) WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
+    if (cfg.output.png) {
+      WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", out_dir, frame),
+               SlicesImage(density, density.Max()));
+      std::vector<cv::Mat> reprojected;
+      for (int v = 0; v < projector.num_views(); ++v) reprojected.push_back(projector.Forward(density, v));
+      WritePng(fmt::format("{}/png/frame_{:06d}_views.png", out_dir, frame), ViewsImage(images, reprojected));
+    }
+    sequence.frames.push_back(frame);
+    fr.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary.frames.push_back(fr);
+    if (cfg.warm_start) previous = std::move(density);
+    if (progress.on_frame) progress.on_frame(int(k + 1), int(selected.size()));
+  }
+  if (cfg.output.npy) sequence.Save(out_dir);
+  summary.total_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+
+  // report.yaml: what ran, on what, how it converged, how long it took.
+  YAML::Emitter out;
+  out.SetDoublePrecision(8);
+  out << YAML::BeginMap;
+  out << YAML::Key << "inputs" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "rig" << YAML::Value << in.rig_path;
+  out << YAML::Key << "recording" << YAML::Value << in.recording_dir;
+  out << YAML::Key << "config" << YAML::Value << (in.config_path.empty() ? "<defaults>" : in.config_path);
+  out << YAML::EndMap;
+  out << YAML::Key << "config" << YAML::Value << cfg.ToYaml();
+  out << YAML::Key << "grid" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "nx"
+      << YAML::Value << grid.nx << YAML::Key << "ny" << YAML::Value << grid.ny << YAML::Key << "nz"
+      << YAML::Value << grid.nz << YAML::Key << "voxel_size_m" << YAML::Value << grid.voxel_size_m
+      << YAML::EndMap;
+  out << YAML::Key << "total_seconds" << YAML::Value << summary.total_seconds;
+  out << YAML::Key << "seconds_per_frame" << YAML::Value << summary.total_seconds / summary.frames.size();
+  out << YAML::Key << "frames" << YAML::Value << YAML::BeginSeq;
+  for (const FrameReport& fr : summary.frames) {
+    out << YAML::BeginMap;
+    out << YAML::Key << "frame" << YAML::Value << fr.frame_index;
+    out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
+    out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
+    out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
+    out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
+    out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
+    out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;
+    out << YAML::EndMap;
+  }
+  out << YAML::EndSeq << YAML::EndMap;
+  std::ofstream report(out_dir + "/report.yaml");
+  report << out.c_str() << "\n";
+  if (!report) throw std::runtime_error(out_dir + "/report.yaml: write failed");
+  return summary;
+}
+
+}  // namespace tomofluid::recon

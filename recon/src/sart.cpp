@@ -1,0 +1,181 @@
+#include "tomofluid/recon/sart.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace tomofluid::recon {
+
+std::string SartOptions::Check() const {
+  if (iterations < 1 || iterations > 100000)
+    return fmt::format("SartOptions::iterations = {}, expected in [1, 100000]", iterations);
+  if (!(relaxation > 0.0 && relaxation < 2.0))
+    return fmt::format("SartOptions::relaxation = {}, expected in (0, 2)", relaxation);
+  if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
+    return fmt::format("SartOptions::min_relative_change = {}, expected in [0, 1)",
+                       min_relative_change);
+  if (method != "sart" && method != "sirt")
+    return fmt::format("SartOptions::method = '{}', expected sart or sirt", method);
+  return {};
+}
+
+namespace {
+
+// Rows whose sum is below this fraction of the largest row sum are ignored: they graze the
+// box corner, and dividing by their tiny length amplifies noise.
+constexpr float kMinRowSumFraction = 1e-3f;
+
+// 1 / x where x is above the floor, else 0.
+void SafeReciprocal(std::vector<float>* values, float floor) {
+  for (float& v : *values) v = v > floor ? 1.0f / v : 0.0f;
+}
+
+}  // namespace
+
+Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  const auto t_start = std::chrono::steady_clock::now();
+  const Grid& grid = projector.grid();
+  const int num_views = projector.num_views();
+  if (int(images.size()) != num_views)
+    throw std::invalid_argument(fmt::format("SolveSart: {} images for {} views", images.size(),
+                                            num_views));
+  for (int v = 0; v < num_views; ++v) {
+    const cv::Mat& im = images[v];
+    if (im.type() != CV_32F || im.cols != projector.width(v) || im.rows != projector.height(v))
+      throw std::invalid_argument(fmt::format("SolveSart: image {} is {}x{}, expected {}x{} CV_32F",
+                                              v, im.cols, im.rows, projector.width(v),
+                                              projector.height(v)));
+  }
+  if (free_mask && free_mask->size() != grid.size())
+    throw std::invalid_argument("SolveSart: free_mask size does not match the grid");
+
+  const std::size_t np = projector.PaddedSize();
+  // Free voxels in padded layout (the padding itself is never free).
+  std::vector<float> free_padded;
+  {
+    Volume free(grid, 1.0f);
+    if (free_mask)
+      for (std::size_t i = 0; i < grid.size(); ++i) free.data[i] = (*free_mask)[i] ? 1.0f : 0.0f;
+    projector.Pad(free, &free_padded);
+  }
+
+  // Row sums W_v^-1 = A_v 1_free and column sums A_v^T 1 restricted to free voxels.
+  std::vector<std::vector<float>> inv_row(num_views), step_scale(num_views);
+  std::vector<cv::Mat> data(num_views);
+  double data_norm2 = 0.0;
+  for (int v = 0; v < num_views; ++v) {
+    data[v] = images[v].isContinuous() ? images[v] : images[v].clone();
+    const std::size_t n = std::size_t(projector.width(v)) * projector.height(v);
+    inv_row[v].resize(n);
+    projector.ForwardPadded(free_padded, v, inv_row[v].data());
+    const float max_row = *std::max_element(inv_row[v].begin(), inv_row[v].end());
+    SafeReciprocal(&inv_row[v], kMinRowSumFraction * max_row);
+    std::vector<float> ones(n, 1.0f);
+    for (std::size_t i = 0; i < n; ++i) ones[i] = inv_row[v][i] > 0.0f ? 1.0f : 0.0f;
+    step_scale[v].assign(np, 0.0f);
+    projector.BackwardPadded(ones.data(), v, &step_scale[v]);
+    const float* b = data[v].ptr<float>();
+    for (std::size_t i = 0; i < n; ++i) data_norm2 += double(b[i]) * b[i];
+  }
+  const bool simultaneous = options.method == "sirt";
+  if (simultaneous) {
+    // SIRT normalises by the column sums of all views together.
+    for (int v = 1; v < num_views; ++v)
+      for (std::size_t i = 0; i < np; ++i) step_scale[0][i] += step_scale[v][i];
+    step_scale.resize(1);
+  }
+  for (auto& s : step_scale) {
+    const float max_col = *std::max_element(s.begin(), s.end());
+    // Column floor: voxels seen by a sliver of one ray only would take huge steps.
+    SafeReciprocal(&s, kMinRowSumFraction * max_col);
+    for (std::size_t i = 0; i < np; ++i) s[i] *= float(options.relaxation) * free_padded[i];
+  }
+
+  std::vector<float> x(np, 0.0f);
+  if (initial) {
+    projector.Pad(*initial, &x);
+    for (std::size_t i = 0; i < np; ++i) x[i] *= free_padded[i];
+  }
+  SolveReport local;
+  SolveReport& rep = report ? *report : local;
+  rep = SolveReport{};
+  if (data_norm2 == 0.0) {
+    rep.stop_reason = "zero_data";
+    Volume out(grid);
+    return out;  // every view is empty: the non-negative least-squares solution is zero
+  }
+
+  std::vector<float> x_prev(np), update(np);
+  std::vector<std::vector<float>> residual(num_views);
+  rep.stop_reason = "iterations";
+  for (int it = 0; it < options.iterations; ++it) {
+    x_prev = x;
+    double res2 = 0.0;
+    if (simultaneous) std::fill(update.begin(), update.end(), 0.0f);
+    for (int v = 0; v < num_views; ++v) {
+      const std::size_t n = inv_row[v].size();
+      residual[v].resize(n);
+      float* r = residual[v].data();
+      projector.ForwardPadded(x, v, r);
+      const float* b = data[v].ptr<float>();
+      double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+      for (std::size_t i = 0; i < n; ++i) {
+        const float diff = b[i] - r[i];
+        view_res2 += double(diff) * diff;
+        r[i] = diff * inv_row[v][i];
+      }
+      res2 += view_res2;
+      if (simultaneous) {
+        projector.BackwardPadded(r, v, &update);
+        continue;
+      }
+      std::fill(update.begin(), update.end(), 0.0f);
+      projector.BackwardPadded(r, v, &update);
+      const float* s = step_scale[v].data();
+      const bool clamp = options.nonnegative;
+#pragma omp parallel for schedule(static)
+      for (std::size_t i = 0; i < np; ++i) {
+        const float value = x[i] + s[i] * update[i];
+        x[i] = clamp ? std::max(value, 0.0f) : value;
+      }
+    }
+    if (simultaneous) {
+      const float* s = step_scale[0].data();
+      const bool clamp = options.nonnegative;
+#pragma omp parallel for schedule(static)
+      for (std::size_t i = 0; i < np; ++i) {
+        const float value = x[i] + s[i] * update[i];
+        x[i] = clamp ? std::max(value, 0.0f) : value;
+      }
+    }
+    double change2 = 0.0, norm2 = 0.0;
+#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
+    for (std::size_t i = 0; i < np; ++i) {
+      const double d = double(x[i]) - x_prev[i];
+      change2 += d * d;
+      norm2 += double(x[i]) * x[i];
+    }
+    rep.residual.push_back(std::sqrt(res2 / data_norm2));
+    const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
+    rep.relative_change.push_back(change);
+    rep.iterations = it + 1;
+    if (on_sweep) on_sweep(it, options.iterations);
+    if (options.min_relative_change > 0.0 && change < options.min_relative_change) {
+      rep.stop_reason = "relative_change";
+      break;
+    }
+  }
+  Volume out(grid);
+  projector.Unpad(x, &out);
+  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
+}  // namespace tomofluid::recon

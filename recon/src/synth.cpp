@@ -1,0 +1,142 @@
+#include "tomofluid/recon/synth.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/capture/recording.hpp"
+#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+
+namespace tomofluid::recon {
+
+std::string SynthOptions::Check() const {
+  if (const std::string e = sim.Check(); !e.empty()) return e;
+  if (frames < 1) return fmt::format("SynthOptions::frames = {}, expected >= 1", frames);
+  if (skip_frames < 0) return fmt::format("SynthOptions::skip_frames = {}, expected >= 0", skip_frames);
+  if (rig != "orthographic" && rig != "perspective")
+    return fmt::format("SynthOptions::rig = '{}', expected orthographic or perspective", rig);
+  if (angles_deg.empty()) return "SynthOptions::angles_deg is empty, expected at least one view";
+  for (double a : angles_deg)
+    if (!std::isfinite(a)) return "SynthOptions::angles_deg has a non-finite angle";
+  if (!(pixels_per_voxel > 0.0 && pixels_per_voxel <= 8.0))
+    return fmt::format("SynthOptions::pixels_per_voxel = {}, expected in (0, 8]", pixels_per_voxel);
+  if (!(density_to_extinction_per_m > 0.0))
+    return "SynthOptions::density_to_extinction_per_m must be > 0";
+  if (!(noise_sigma >= 0.0) || !(photons >= 0.0)) return "SynthOptions: noise levels must be >= 0";
+  return render.Check();
+}
+
+namespace {
+
+void AddNoise(const SynthOptions& options, std::mt19937* rng, cv::Mat* image) {
+  if (options.noise_sigma == 0.0 && options.photons == 0.0) return;
+  double peak = 0.0;
+  cv::minMaxLoc(*image, nullptr, &peak);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (int r = 0; r < image->rows; ++r)
+    for (int c = 0; c < image->cols; ++c) {
+      double tau = image->at<float>(r, c);
+      if (options.photons > 0.0) {
+        std::poisson_distribution<long> counts(options.photons * std::exp(-tau));
+        // A pixel with no photon has unbounded optical depth; clamp at half a photon.
+        tau = -std::log(std::max(double(counts(*rng)), 0.5) / options.photons);
+      }
+      if (options.noise_sigma > 0.0) tau += options.noise_sigma * peak * gauss(*rng);
+      image->at<float>(r, c) = float(tau);
+    }
+}
+
+}  // namespace
+
+SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
+                        const ProgressCallback& progress) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  namespace fs = std::filesystem;
+  fs::create_directories(out_dir);
+  SmokeSimulator sim(options.sim);
+  SynthSummary summary;
+  summary.grid = sim.grid();
+  const Grid& grid = summary.grid;
+
+  if (options.rig == "orthographic") {
+    summary.cameras = OrthographicRing(grid, options.angles_deg, options.pixels_per_voxel, true);
+  } else {
+    PerspectiveRingOptions p;
+    p.lensmodel = options.lensmodel;
+    summary.cameras = PerspectiveRing(grid, options.angles_deg, p);
+  }
+  calib::Rig rig;
+  rig.cameras = summary.cameras;
+  rig.volume = grid.ToBox();
+  calib::SaveRig(rig, out_dir + "/rig.yaml");
+
+  capture::RecordingInfo info;
+  info.frame_rate_hz = 1.0 / options.sim.frame_dt_s;
+  info.trigger_mode = "synthetic";
+  info.quantity = "optical_depth";
+  for (const calib::CameraModel& cam : summary.cameras) {
+    capture::RecordingCamera rc;
+    rc.name = cam.name;
+    rc.width = cam.width;
+    rc.height = cam.height;
+    rc.pixel_format = "Mono32f";
+    rc.bit_depth = 32;
+    rc.notes = fmt::format("synthetic {} view, rendered with {}x{} sub-rays, step {} voxels",
+                           cam.lensmodel, options.render.supersample, options.render.supersample,
+                           options.render.step_voxels);
+    info.cameras.push_back(rc);
+  }
+  capture::RecordingWriter writer(out_dir + "/recording", info);
+
+  const std::string truth_dir = out_dir + "/truth";
+  fs::create_directories(truth_dir + "/density");
+  fs::create_directories(truth_dir + "/velocity");
+  VolumeSequence truth;
+  truth.grid = grid;
+  truth.has_velocity = true;
+
+  const Projector renderer(grid, summary.cameras, options.render);
+  std::mt19937 rng(options.noise_seed);
+  const int total = options.skip_frames + options.frames;
+  const double frame_period_ns = 1e9 * options.sim.frame_dt_s;
+  for (int f = 0; f < total; ++f) {
+    auto t0 = std::chrono::steady_clock::now();
+    const SmokeStepStats stats = sim.StepFrame();
+    auto t1 = std::chrono::steady_clock::now();
+    summary.simulate_seconds += std::chrono::duration<double>(t1 - t0).count();
+    if (f >= options.skip_frames) {
+      const int64_t index = f - options.skip_frames;
+      Volume extinction = sim.density();
+      for (float& v : extinction.data) v *= float(options.density_to_extinction_per_m);
+      // Velocity scaled likewise is not needed: it is in m/s already.
+      WriteNpy(VolumeSequence::DensityPath(truth_dir, index), extinction);
+      WriteNpy(VolumeSequence::VelocityPath(truth_dir, index), sim.Velocity());
+      truth.frames.push_back(index);
+      summary.max_divergence_per_s = std::max(summary.max_divergence_per_s, stats.max_divergence_per_s);
+      for (int v = 0; v < renderer.num_views(); ++v) {
+        cv::Mat image = renderer.Forward(extinction, v);
+        AddNoise(options, &rng, &image);
+        capture::FrameRecord record;
+        record.frame_index = index;
+        record.timestamp_ns = int64_t(std::llround(index * frame_period_ns));
+        writer.WriteFrame(v, record, image);
+      }
+      summary.render_seconds +=
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+      ++summary.frames;
+    }
+    if (progress) progress(f + 1, total);
+  }
+  truth.Save(truth_dir);
+  return summary;
+}
+
+}  // namespace tomofluid::recon

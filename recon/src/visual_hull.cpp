@@ -1,0 +1,70 @@
+#include "tomofluid/recon/visual_hull.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+
+namespace tomofluid::recon {
+
+std::string VisualHullOptions::Check() const {
+  if (!(threshold_fraction >= 0.0 && threshold_fraction < 1.0))
+    return fmt::format("VisualHullOptions::threshold_fraction = {}, expected in [0, 1)",
+                       threshold_fraction);
+  if (dilate_px < 0 || dilate_px > 50)
+    return fmt::format("VisualHullOptions::dilate_px = {}, expected in [0, 50]", dilate_px);
+  return {};
+}
+
+cv::Mat Silhouette(const cv::Mat& image, const VisualHullOptions& options) {
+  CV_Assert(image.type() == CV_32F);
+  double max_value = 0.0;
+  cv::minMaxLoc(image, nullptr, &max_value);
+  cv::Mat mask = image > float(options.threshold_fraction * std::max(max_value, 0.0));
+  if (max_value <= 0.0) mask.setTo(0);  // an empty (all-zero) view: no silhouette at all
+  if (options.dilate_px > 0) {
+    const int k = 2 * options.dilate_px + 1;
+    cv::dilate(mask, mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  }
+  return mask;
+}
+
+std::vector<uint8_t> VisualHull(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                                const std::vector<cv::Mat>& silhouettes) {
+  if (cameras.size() != silhouettes.size())
+    throw std::invalid_argument(fmt::format("VisualHull: {} cameras but {} silhouettes",
+                                            cameras.size(), silhouettes.size()));
+  std::vector<uint8_t> hull(grid.size(), 1);
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    const calib::CameraModel& cam = cameras[c];
+    const cv::Mat& sil = silhouettes[c];
+    if (sil.type() != CV_8U || sil.cols != cam.width || sil.rows != cam.height)
+      throw std::invalid_argument(fmt::format("VisualHull: silhouette {} is {}x{}, expected {}x{}",
+                                              c, sil.cols, sil.rows, cam.width, cam.height));
+    // Project one x-row of voxel centres at a time (mrcal projects in batches).
+#pragma omp parallel for collapse(2) schedule(static)
+    for (int iz = 0; iz < grid.nz; ++iz) {
+      for (int iy = 0; iy < grid.ny; ++iy) {
+        std::vector<double> points(3 * grid.nx), pixels(2 * grid.nx);
+        for (int ix = 0; ix < grid.nx; ++ix) {
+          const Eigen::Vector3d p = grid.VoxelCentre(ix, iy, iz);
+          points[3 * ix] = p.x();
+          points[3 * ix + 1] = p.y();
+          points[3 * ix + 2] = p.z();
+        }
+        cam.ProjectMany(points.data(), grid.nx, pixels.data());
+        for (int ix = 0; ix < grid.nx; ++ix) {
+          const double u = pixels[2 * ix], v = pixels[2 * ix + 1];
+          if (!std::isfinite(u) || !std::isfinite(v)) continue;
+          const int iu = int(std::lround(u)), iv = int(std::lround(v));
+          if (iu < 0 || iv < 0 || iu >= cam.width || iv >= cam.height) continue;
+          if (sil.at<uint8_t>(iv, iu) == 0) hull[grid.Index(ix, iy, iz)] = 0;
+        }
+      }
+    }
+  }
+  return hull;
+}
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,32 @@
+include(GoogleTest)
+
+# Shared test helpers (synthetic phantoms, temp dirs).
+file(GLOB common_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/common/*.cpp")
+add_library(tomofluid_testing STATIC ${common_sources})
+target_include_directories(tomofluid_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
+target_link_libraries(tomofluid_testing PUBLIC tomofluid::recon GTest::gtest)
+
+# One GoogleTest executable per folder; each test is registered with CTest by discovery.
+foreach(module calib capture recon e2e)
+  file(GLOB ${module}_tests CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${module}/*.cpp")
+  if(${module}_tests)
+    add_executable(test_${module} ${${module}_tests})
+    target_link_libraries(test_${module} PRIVATE tomofluid_testing GTest::gtest_main
+      spdlog::spdlog fmt::fmt)
+    target_compile_definitions(test_${module} PRIVATE
+      TOMOFLUID_CLI="$<TARGET_FILE:tomofluid>"
+      TOMOFLUID_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    add_dependencies(test_${module} tomofluid)
+    gtest_discover_tests(test_${module}
+      WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+      DISCOVERY_TIMEOUT 60
+      # ctest -j runs several OpenMP programs on few cores; spinning threads then starve each
+      # other (measured: a 2 s test took 25 s). Passive waiting keeps parallel tests fast.
+      PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+  endif()
+endforeach()
+
+# The volume I/O tests read .vdb files back through OpenVDB directly.
+if(TOMOFLUID_WITH_OPENVDB AND TARGET test_recon)
+  target_link_libraries(test_recon PRIVATE OpenVDB::openvdb)
+endif()

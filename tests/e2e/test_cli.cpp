@@ -1,0 +1,157 @@
+// The CLI end to end: synth -> recon -> eval on a small plume, and bad input giving one-line
+// errors that name the file and a non-zero exit.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "test_helpers.hpp"
+
+namespace tomofluid {
+namespace {
+
+using testing::RunCommand;
+using testing::TempDir;
+
+const std::string kCli = TOMOFLUID_CLI;
+
+// One synthetic data set shared by the tests of this file (the simulation takes seconds).
+class CliTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    data_ = new TempDir("cli");
+    const auto r = RunCommand(kCli + " -q synth --small --frames 3 --skip 12 --out " + data_->path() + "/synth");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  static void TearDownTestSuite() {
+    delete data_;
+    data_ = nullptr;
+  }
+  static std::string Synth() { return data_->path() + "/synth"; }
+  // A private copy of the synthetic data set, to damage.
+  static std::string CopyOfSynth(const TempDir& dir) {
+    std::filesystem::copy(Synth(), dir.path() + "/synth", std::filesystem::copy_options::recursive);
+    return dir.path() + "/synth";
+  }
+  static TempDir* data_;
+};
+TempDir* CliTest::data_ = nullptr;
+
+// Bad input must be reported as one line "tomofluid: error: ..." that names the file.
+void ExpectOneLineError(const testing::CommandResult& r, const std::string& must_mention) {
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  std::istringstream lines(r.output);
+  std::string line, error_line;
+  int error_lines = 0;
+  while (std::getline(lines, line))
+    if (line.rfind("tomofluid: error:", 0) == 0) {
+      ++error_lines;
+      error_line = line;
+    }
+  EXPECT_EQ(error_lines, 1) << r.output;
+  EXPECT_NE(error_line.find(must_mention), std::string::npos)
+      << "error line should mention '" << must_mention << "': " << error_line;
+}
+
+TEST_F(CliTest, EveryCommandHasHelp) {
+  for (const char* sub : {"synth", "recon", "eval", "render", "demo"}) {
+    const auto r = RunCommand(kCli + " " + sub + " --help");
+    EXPECT_EQ(r.exit_code, 0) << sub;
+    EXPECT_NE(r.output.find("Usage"), std::string::npos) << r.output;
+  }
+}
+
+TEST_F(CliTest, SynthReconEvalPipeline) {
+  TempDir out("cli-recon");
+  const std::string recon = out.path() + "/recon";
+  auto r = RunCommand(kCli + " -q recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                      "/recording --config " + TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml --out " + recon);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* f : {"report.yaml", "volumes.yaml", "density/frame_000000.npy",
+                        "density/frame_000000.vdb", "png/frame_000000_slices.png",
+                        "png/frame_000002_views.png"})
+    EXPECT_TRUE(std::filesystem::exists(recon + "/" + f)) << f;
+  r = RunCommand(kCli + " eval --truth " + Synth() + "/truth --recon " + recon + " --name fast");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("Avg. Proj."), std::string::npos) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(recon + "/eval.csv"));
+  r = RunCommand(kCli + " -q render --volumes " + recon + " --frame 1 --angles 0,30 --out " + out.path() + "/render");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(out.path() + "/render/frame_000001_angle_030.0.png"));
+}
+
+TEST_F(CliTest, MalformedRigYaml) {
+  TempDir dir("cli-bad");
+  const std::string rig = dir.path() + "/rig.yaml";
+  std::ofstream(rig) << "cameras:\n  - name: cam0\n    imagersize: [10, 20\n";
+  ExpectOneLineError(RunCommand(kCli + " recon --rig " + rig + " --recording " + Synth() + "/recording"),
+                     "rig.yaml");
+}
+
+TEST_F(CliTest, MalformedAndInvalidConfig) {
+  TempDir dir("cli-bad");
+  const std::string cfg = dir.path() + "/cfg.yaml";
+  std::ofstream(cfg) << "solver: {iterations: 10, relaxation: 3.5}\n";
+  const std::string base = kCli + " recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                           "/recording --out " + dir.path() + "/out --config " + cfg;
+  ExpectOneLineError(RunCommand(base), "relaxation");
+  std::ofstream(cfg) << "solver: {iterations: 10, relaxatoin: 0.5}\n";
+  ExpectOneLineError(RunCommand(base), "solver.relaxatoin");
+  std::ofstream(cfg) << "solver: [iterations\n";
+  ExpectOneLineError(RunCommand(base), "cfg.yaml");
+}
+
+TEST_F(CliTest, MissingFrame) {
+  TempDir dir("cli-bad");
+  const std::string synth = CopyOfSynth(dir);
+  std::filesystem::remove(synth + "/recording/cam1/frame_000001.tiff");
+  ExpectOneLineError(RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
+                                "/recording --out " + dir.path() + "/out"),
+                     "frame_000001.tiff");
+}
+
+TEST_F(CliTest, NanPixel) {
+  TempDir dir("cli-bad");
+  const std::string synth = CopyOfSynth(dir);
+  const std::string frame = synth + "/recording/cam2/frame_000002.tiff";
+  cv::Mat image = cv::imread(frame, cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(image.empty());
+  image.at<float>(7, 5) = std::numeric_limits<float>::quiet_NaN();
+  ASSERT_TRUE(cv::imwrite(frame, image));
+  ExpectOneLineError(RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
+                                "/recording --out " + dir.path() + "/out"),
+                     "frame_000002.tiff");
+}
+
+TEST_F(CliTest, MismatchedImageSize) {
+  TempDir dir("cli-bad");
+  const std::string synth = CopyOfSynth(dir);
+  // Make the rig's cam0 one pixel wider than its recorded images.
+  std::ifstream in(synth + "/rig.yaml");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string rig = text.str();
+  const std::size_t at = rig.find("imagersize:");
+  ASSERT_NE(at, std::string::npos);
+  const std::size_t open = rig.find('[', at), comma = rig.find(',', at);
+  const int width = std::stoi(rig.substr(open + 1, comma - open - 1));
+  rig.replace(open + 1, comma - open - 1, std::to_string(width + 1));
+  std::ofstream(synth + "/rig.yaml") << rig;
+  ExpectOneLineError(RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
+                                "/recording --out " + dir.path() + "/out"),
+                     "cam0");
+}
+
+TEST_F(CliTest, MissingRecording) {
+  TempDir dir("cli-bad");
+  ExpectOneLineError(RunCommand(kCli + " recon --rig " + Synth() + "/rig.yaml --recording " +
+                                dir.path() + "/nothing --out " + dir.path() + "/out"),
+                     "nothing");
+}
+
+}  // namespace
+}  // namespace tomofluid

@@ -1,0 +1,266 @@
+// Projector: adjoint identity, analytic line integrals; SART on well-posed and sparse cases.
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
+
+namespace tomofluid::recon {
+namespace {
+
+Grid TestGrid(int nx, int ny, int nz, double h = 0.002) {
+  Grid g;
+  g.nx = nx;
+  g.ny = ny;
+  g.nz = nz;
+  g.voxel_size_m = h;
+  g.origin_m = -0.5 * h * Eigen::Vector3d(nx, ny, nz);
+  return g;
+}
+
+std::vector<calib::CameraModel> DistortedRing(const Grid& grid, const std::vector<double>& angles) {
+  PerspectiveRingOptions o;
+  o.lensmodel = "LENSMODEL_OPENCV8";
+  o.distance_in_box_sizes = 2.5;
+  return PerspectiveRing(grid, angles, o);
+}
+
+double Dot(const float* a, const float* b, std::size_t n) {
+  double s = 0.0;
+  for (std::size_t i = 0; i < n; ++i) s += double(a[i]) * b[i];
+  return s;
+}
+
+// <A x, y> = <x, A^T y> for random x and y. Both sides are sums of ~1e6 float products
+// accumulated per ray in float, so agreement is limited by float rounding (~1e-6 relative);
+// 1e-4 is the bound.
+constexpr double kAdjointTolerance = 1e-4;
+
+void ExpectAdjoint(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                   const ProjectorOptions& options) {
+  const Projector projector(grid, cameras, options);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  Volume x(grid);
+  for (float& v : x.data) v = unit(rng);
+  for (int view = 0; view < projector.num_views(); ++view) {
+    cv::Mat y(projector.height(view), projector.width(view), CV_32F);
+    for (int r = 0; r < y.rows; ++r)
+      for (int c = 0; c < y.cols; ++c) y.at<float>(r, c) = unit(rng);
+    const cv::Mat ax = projector.Forward(x, view);
+    Volume aty(grid);
+    projector.Backward(y, view, &aty);
+    const double lhs = Dot(ax.ptr<float>(), y.ptr<float>(), y.total());
+    const double rhs = Dot(x.data.data(), aty.data.data(), x.data.size());
+    ASSERT_GT(std::abs(lhs), 0.0);
+    EXPECT_LT(std::abs(lhs - rhs) / std::abs(lhs), kAdjointTolerance) << "view " << view;
+  }
+}
+
+TEST(Projector, AdjointIdentityOrthographic) {
+  const Grid grid = TestGrid(24, 30, 20);
+  ExpectAdjoint(grid, OrthographicRing(grid, {0, 33, 90, 137}, 1.3, true), {});
+  ExpectAdjoint(grid, OrthographicRing(grid, {12}, 0.7), {0.37, 2});
+}
+
+TEST(Projector, AdjointIdentityDistortedPerspective) {
+  const Grid grid = TestGrid(24, 30, 20);
+  ExpectAdjoint(grid, DistortedRing(grid, {0, 51, 100}), {});
+  ExpectAdjoint(grid, DistortedRing(grid, {200}), {0.5, 3});
+}
+
+// Chord lengths of a partial-volume ball. Two discretization errors remain: the smoothing of
+// voxelization plus trilinear interpolation (variance ~h^2/4 per axis) shortens a chord c(r) by
+// about h^2/8 * |laplacian c|, which grows without bound towards the rim, and the staircase of
+// the voxelized surface seen by oblique rays, measured at up to 0.21 h per ray at 45° (the
+// mean over rays is 0.02 h at R = 14 h). So the test keeps rays within 0.5 R of the centre of
+// a ball of R = 36 h, whose chords there are >= 62 h: both errors stay below the 0.5 %.
+constexpr double kChordTolerance = 0.005;
+constexpr double kChordRadiusFraction = 0.5;
+
+void ExpectBallChords(const std::vector<calib::CameraModel>& cameras, const Grid& grid) {
+  const double h = grid.voxel_size_m;
+  const Eigen::Vector3d centre(0.6 * h, -1.3 * h, 0.4 * h);
+  const double radius = 36 * h;
+  const Volume ball = BallPhantom(grid, centre, radius, 1.0, 8);
+  const Projector projector(grid, cameras);
+  for (int view = 0; view < projector.num_views(); ++view) {
+    const calib::CameraModel& cam = cameras[view];
+    const cv::Mat image = projector.Forward(ball, view);
+    int checked = 0;
+    for (int v = 0; v < cam.height; ++v)
+      for (int u = 0; u < cam.width; ++u) {
+        const calib::Ray ray = cam.Unproject(Eigen::Vector2d(u, v));
+        const Eigen::Vector3d oc = centre - ray.origin;
+        const double miss = (oc - oc.dot(ray.direction) * ray.direction).norm();
+        if (miss > kChordRadiusFraction * radius) continue;
+        const double t_min = cam.IsOrthographic() ? -1e9 : 0.0;
+        const double chord = BallChord(ray.origin, ray.direction, centre, radius, t_min);
+        EXPECT_NEAR(image.at<float>(v, u), chord, kChordTolerance * chord)
+            << cam.lensmodel << " view " << view << " pixel " << u << "," << v;
+        ++checked;
+      }
+    EXPECT_GT(checked, 100);
+  }
+}
+
+TEST(Projector, BallChordsOrthographic) {
+  const Grid grid = TestGrid(80, 80, 80);
+  ExpectBallChords(OrthographicRing(grid, {0, 30, 45, 77}, 1.0), grid);
+}
+
+TEST(Projector, BallChordsDistortedPerspective) {
+  const Grid grid = TestGrid(80, 80, 80);
+  ExpectBallChords(DistortedRing(grid, {0, 45, 110}), grid);
+}
+
+// A uniform box seen along an axis has the same chord, its depth, for every interior pixel;
+// at an oblique angle the chord is depth / cos(angle) where the ray crosses both faces.
+TEST(Projector, BoxChordsOrthographic) {
+  const Grid grid = TestGrid(40, 40, 40);
+  const double h = grid.voxel_size_m;
+  const Eigen::Vector3d lo(-12.3 * h, -10 * h, -9.6 * h), hi(11.7 * h, 10 * h, 8.4 * h);
+  const Volume box = BoxPhantom(grid, lo, hi, 1.0);
+  const auto cameras = OrthographicRing(grid, {0, 20});
+  const Projector projector(grid, cameras);
+  for (int view = 0; view < 2; ++view) {
+    const cv::Mat image = projector.Forward(box, view);
+    const double angle = view == 0 ? 0.0 : 20.0 * M_PI / 180.0;
+    const double chord = (hi.z() - lo.z()) / std::cos(angle);
+    int checked = 0;
+    for (int v = 0; v < cameras[view].height; ++v)
+      for (int u = 0; u < cameras[view].width; ++u) {
+        const calib::Ray ray = cameras[view].Unproject(Eigen::Vector2d(u, v));
+        // Keep rays that enter through the front face and leave through the back face, two
+        // voxels away from every edge.
+        const double tf = (lo.z() - ray.origin.z()) / ray.direction.z();
+        const double tb = (hi.z() - ray.origin.z()) / ray.direction.z();
+        const Eigen::Vector3d pf = ray.origin + tf * ray.direction, pb = ray.origin + tb * ray.direction;
+        bool inside = true;
+        for (const Eigen::Vector3d& p : {pf, pb})
+          for (int a = 0; a < 2; ++a)
+            inside = inside && p[a] > lo[a] + 2 * h && p[a] < hi[a] - 2 * h;
+        if (!inside) continue;
+        EXPECT_NEAR(image.at<float>(v, u), chord, kChordTolerance * chord) << view << " " << u << "," << v;
+        ++checked;
+      }
+    EXPECT_GT(checked, 50);
+  }
+}
+
+TEST(Projector, RaysMissingTheBoxGiveZero) {
+  const Grid grid = TestGrid(10, 10, 10);
+  auto cameras = OrthographicRing(grid, {0});
+  cameras[0].width = 40;  // imager wider than the box: outer columns miss it
+  cameras[0].intrinsics[2] = 19.5;
+  const Projector projector(grid, cameras);
+  const cv::Mat image = projector.Forward(Volume(grid, 1.0f), 0);
+  EXPECT_EQ(image.at<float>(5, 0), 0.0f);
+  EXPECT_GT(image.at<float>(5, 20), 0.0f);
+}
+
+// Renders the truth more finely than the solver's projector (supersampled rays, quarter step)
+// so the solver cannot profit from the inverse crime.
+std::vector<cv::Mat> RenderFine(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                                const Volume& truth) {
+  const Projector fine(grid, cameras, {0.25, 3});
+  std::vector<cv::Mat> images;
+  for (int v = 0; v < fine.num_views(); ++v) images.push_back(fine.Forward(truth, v));
+  return images;
+}
+
+double VolumePsnr(const Volume& estimate, const Volume& truth) {
+  const double range = truth.Max();
+  double mse = 0.0;
+  for (std::size_t i = 0; i < truth.data.size(); ++i) {
+    const double d = (double(estimate.data[i]) - truth.data[i]) / range;
+    mse += d * d;
+  }
+  return 10.0 * std::log10(truth.data.size() / mse);
+}
+
+// The bar for a well-posed case: 60 views of a smooth phantom reach 35 dB.
+constexpr double kWellPosedPsnrDb = 35.0;
+
+TEST(Sart, WellPosedSixtyViewsReaches35dB) {
+  const Grid grid = TestGrid(32, 32, 32);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 6, 3));
+  std::vector<double> angles;
+  for (int i = 0; i < 60; ++i) angles.push_back(3.0 * i);
+  const auto cameras = OrthographicRing(grid, angles, 1.0, true);
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  SartOptions options;
+  options.iterations = 30;
+  options.relaxation = 0.8;
+  SolveReport report;
+  const Volume estimate = SolveSart(projector, images, options, nullptr, &report);
+  const double psnr = VolumePsnr(estimate, truth);
+  RecordProperty("psnr_db", std::to_string(psnr));
+  EXPECT_GE(psnr, kWellPosedPsnrDb);
+  ASSERT_GE(report.residual.size(), 2u);
+  EXPECT_LT(report.residual.back(), report.residual.front());
+}
+
+TEST(Sart, SirtBaselineConverges) {
+  const Grid grid = TestGrid(24, 24, 24);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 4, 5));
+  std::vector<double> angles;
+  for (int i = 0; i < 30; ++i) angles.push_back(6.0 * i);
+  const auto cameras = OrthographicRing(grid, angles, 1.0, true);
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  SartOptions options;
+  options.method = "sirt";
+  options.iterations = 200;
+  options.relaxation = 1.5;
+  options.min_relative_change = 0.0;
+  SolveReport report;
+  const Volume estimate = SolveSart(projector, images, options, nullptr, &report);
+  EXPECT_GE(VolumePsnr(estimate, truth), 30.0);
+  EXPECT_LT(report.residual.back(), 0.1 * report.residual.front());
+}
+
+// With 3 views the hull only removes voxels that no silhouette supports; on plume-like phantoms
+// it must not increase the volume error (the requirement), for orthographic and
+// distorted perspective rigs.
+TEST(Sart, VisualHullNeverIncreasesErrorWithThreeViews) {
+  const Grid grid = TestGrid(32, 40, 32);
+  for (int rig = 0; rig < 2; ++rig) {
+    const auto cameras = rig == 0 ? OrthographicRing(grid, {0, 45, 90}, 1.0, true)
+                                  : DistortedRing(grid, {0, 45, 90});
+    for (unsigned seed : {11u, 12u, 13u}) {
+      const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 5, seed));
+      const auto images = RenderFine(grid, cameras, truth);
+      const Projector projector(grid, cameras);
+      SartOptions options;
+      options.iterations = 20;
+      std::vector<cv::Mat> silhouettes;
+      for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+      const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
+      const Volume plain = SolveSart(projector, images, options, nullptr, nullptr);
+      const Volume hulled = SolveSart(projector, images, options, &hull, nullptr);
+      EXPECT_GE(VolumePsnr(hulled, truth), VolumePsnr(plain, truth))
+          << "rig " << rig << " seed " << seed;
+    }
+  }
+}
+
+TEST(Sart, ZeroImagesGiveZeroVolume) {
+  const Grid grid = TestGrid(16, 16, 16);
+  const auto cameras = OrthographicRing(grid, {0, 90});
+  const Projector projector(grid, cameras);
+  std::vector<cv::Mat> images(2, cv::Mat::zeros(cameras[0].height, cameras[0].width, CV_32F));
+  SolveReport report;
+  const Volume estimate = SolveSart(projector, images, {}, nullptr, &report);
+  EXPECT_EQ(estimate.Max(), 0.0f);
+  EXPECT_EQ(report.stop_reason, "zero_data");
+}
+
+}  // namespace
+}  // namespace tomofluid::recon

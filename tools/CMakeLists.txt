@@ -1,0 +1,20 @@
+# The one executable: `tomofluid <subcommand>`; one source file per subcommand.
+file(GLOB cli_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp")
+add_executable(tomofluid ${cli_sources})
+target_include_directories(tomofluid PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli)
+target_link_libraries(tomofluid PRIVATE tomofluid::recon CLI11::CLI11 spdlog::spdlog fmt::fmt)
+
+if(TOMOFLUID_BUILD_BENCH)
+  file(GLOB bench_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp")
+  foreach(src ${bench_sources})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE tomofluid::recon spdlog::spdlog fmt::fmt)
+  endforeach()
+endif()
+
+# The balanced preset is compiled in, so `tomofluid demo` and `tomofluid recon` without
+# --config need no file next to the binary.
+file(READ "${PROJECT_SOURCE_DIR}/configs/recon/balanced.yaml" TOMOFLUID_BALANCED_YAML)
+configure_file(cli/builtin_configs.hpp.in "${CMAKE_CURRENT_BINARY_DIR}/generated/builtin_configs.hpp" @ONLY)
+target_include_directories(tomofluid PRIVATE "${CMAKE_CURRENT_BINARY_DIR}/generated")

@@ -1,0 +1,38 @@
+// tomofluid recon: reconstruct per-frame density volumes from a recording and a rig.
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+#include "steps.hpp"
+#include "tomofluid/calib/rig.hpp"
+
+namespace tomofluid::cli {
+
+void RegisterRecon(CLI::App& app) {
+  auto* cmd = app.add_subcommand("recon", "Reconstruct density volumes from a recording");
+  struct Args {
+    std::string rig, recording, config, out = "recon-out";
+    int64_t first = 0, count = -1;
+  };
+  auto args = std::make_shared<Args>();
+  cmd->add_option("--rig", args->rig, "rig file (rig.yaml)")->required();
+  cmd->add_option("--recording", args->recording, "recording folder")->required();
+  cmd->add_option("--config", args->config,
+                  "recon config (configs/recon/{fast,balanced,best}.yaml); default: built-in balanced");
+  cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
+  cmd->add_option("--first", args->first, "first frame index")->capture_default_str();
+  cmd->add_option("--frames", args->count, "number of frames (-1: all)")->capture_default_str();
+  cmd->callback([args] {
+    recon::ReconInputs in;
+    in.rig = calib::LoadRig(args->rig);
+    in.rig_path = args->rig;
+    in.recording_dir = args->recording;
+    in.config = args->config.empty() ? BuiltinBalancedConfig() : recon::ReconConfig::Load(args->config);
+    in.config_path = args->config;
+    in.first_frame = args->first;
+    in.max_frames = args->count;
+    RunRecon(in, args->out);
+    spdlog::info("recon: wrote {0}/report.yaml, {0}/density/, {0}/png/", args->out);
+  });
+}
+
+}  // namespace tomofluid::cli

@@ -1,0 +1,48 @@
+// tomofluid synth: simulate a smoke plume and render it into a recording for a rig.
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+#include "steps.hpp"
+
+namespace tomofluid::cli {
+
+void RegisterSynth(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "synth", "Simulate buoyant smoke and render a recording, rig file and ground truth");
+  struct Args {
+    std::string out = "synth";
+    bool small = false;
+    std::vector<int> size;
+    recon::SynthOptions options;
+  };
+  auto args = std::make_shared<Args>();
+  cmd->add_option("-o,--out", args->out, "output folder (rig.yaml, recording/, truth/)")->capture_default_str();
+  cmd->add_flag("--small", args->small, "small preset (32x48x32 voxels, for tests and the demo)");
+  cmd->add_option("--size", args->size, "grid size nx,ny,nz (voxels)")->delimiter(',')->expected(3);
+  cmd->add_option("--frames", args->options.frames, "frames written")->capture_default_str();
+  cmd->add_option("--skip", args->options.skip_frames, "frames simulated before the first written")->capture_default_str();
+  cmd->add_option("--rig", args->options.rig, "orthographic | perspective")->capture_default_str();
+  cmd->add_option("--angles", args->options.angles_deg, "view angles about y, degrees")->delimiter(',');
+  cmd->add_option("--lensmodel", args->options.lensmodel, "perspective rigs: LENSMODEL_PINHOLE | LENSMODEL_OPENCV8")->capture_default_str();
+  cmd->add_option("--seed", args->options.sim.seed, "inflow noise seed")->capture_default_str();
+  cmd->add_option("--noise-sigma", args->options.noise_sigma, "Gaussian noise, fraction of the peak optical depth")->capture_default_str();
+  cmd->add_option("--photons", args->options.photons, "photon noise: photons per pixel of the bright field (0: off)")->capture_default_str();
+  cmd->callback([args] {
+    recon::SynthOptions o = args->options;
+    if (args->small) {
+      const uint32_t seed = o.sim.seed;
+      o.sim = recon::SmokeSimOptions::Small();
+      o.sim.seed = seed;
+    }
+    if (!args->size.empty()) {
+      // Keep the box's physical size: voxel size follows the x resolution.
+      const double box_x = o.sim.nx * o.sim.voxel_size_m;
+      o.sim.nx = args->size[0], o.sim.ny = args->size[1], o.sim.nz = args->size[2];
+      o.sim.voxel_size_m = box_x / o.sim.nx;
+    }
+    RunSynth(o, args->out);
+    spdlog::info("synth: wrote {0}/rig.yaml, {0}/recording/, {0}/truth/", args->out);
+  });
+}
+
+}  // namespace tomofluid::cli

@@ -1,0 +1,36 @@
+// tomofluid: one executable, one subcommand per job. Errors are printed as one line and give
+// a non-zero exit status.
+#include <cstdio>
+#include <exception>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"TomoFluid: 4D tomography of fluids from a few synchronized cameras"};
+  app.require_subcommand(1);
+  bool verbose = false, quiet = false;
+  app.add_flag("-v,--verbose", verbose, "debug logging");
+  app.add_flag("-q,--quiet", quiet, "warnings and errors only");
+  app.set_version_flag("--version", "tomofluid 0.1.0");
+  tomofluid::cli::RegisterSynth(app);
+  tomofluid::cli::RegisterRecon(app);
+  tomofluid::cli::RegisterEval(app);
+  tomofluid::cli::RegisterRender(app);
+  tomofluid::cli::RegisterDemo(app);
+  app.parse_complete_callback([&] {
+    spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
+    spdlog::set_level(verbose ? spdlog::level::debug : quiet ? spdlog::level::warn : spdlog::level::info);
+  });
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "tomofluid: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,47 @@
+#include "steps.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include "builtin_configs.hpp"
+#include "progress.hpp"
+#include "tomofluid/recon/config.hpp"
+
+namespace tomofluid::cli {
+
+recon::SynthSummary RunSynth(const recon::SynthOptions& options, const std::string& out_dir) {
+  spdlog::info("synth: {}x{}x{} smoke, {} frames (+{} warm-up), {} rig, {} views -> {}",
+               options.sim.nx, options.sim.ny, options.sim.nz, options.frames, options.skip_frames,
+               options.rig, options.angles_deg.size(), out_dir);
+  ProgressLine progress("synth", "frames");
+  const recon::SynthSummary s = recon::Synthesize(
+      options, out_dir, [&](int done, int total) { progress.Update(done, total); });
+  spdlog::info("synth: simulated in {:.1f} s, rendered in {:.1f} s; max |div u| {:.3g} 1/s",
+               s.simulate_seconds, s.render_seconds, s.max_divergence_per_s);
+  return s;
+}
+
+recon::ReconSummary RunRecon(const recon::ReconInputs& inputs, const std::string& out_dir) {
+  ProgressLine progress("recon", "frames");
+  recon::ReconProgress callbacks;
+  callbacks.on_frame = [&](int done, int total) { progress.Update(done, total); };
+  const recon::ReconSummary s = recon::Reconstruct(inputs, out_dir, callbacks);
+  spdlog::info("recon: {} frame(s) in {:.2f} s ({:.3f} s/frame) -> {}", s.frames.size(),
+               s.total_seconds, s.total_seconds / s.frames.size(), out_dir);
+  return s;
+}
+
+recon::EvalResult RunEval(const std::string& truth_dir, const std::string& recon_dir,
+                          const recon::EvalOptions& options, const std::string& name,
+                          const std::string& out_dir) {
+  ProgressLine progress("eval", "steps");
+  recon::EvalResult r = recon::Evaluate(truth_dir, recon_dir, options, name,
+                                        [&](int done, int total) { progress.Update(done, total); });
+  recon::WriteEval(r, out_dir);
+  return r;
+}
+
+recon::ReconConfig BuiltinBalancedConfig() {
+  return recon::ReconConfig::FromYaml(YAML::Load(kBalancedYaml), "<built-in balanced.yaml>");
+}
+
+}  // namespace tomofluid::cli
