@@ -371,8 +371,8 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
   // the overshoots that make unclamped MacCormack unstable).
   // Both traces start from the node, so its velocity is sampled once and kept.
   float* ph = hat.data();
-  float* plo = lo.data();
-  float* phi = hi.data();
+  float* ph_min = lo.data();
+  float* ph_max = hi.data();
   float* nv = node_velocity.data();
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int k = 0; k < sz; ++k)
@@ -383,7 +383,7 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
         float* v0 = nv + 3 * n;
         vel(x, y, z, v0[0], v0[1], v0[2]);
         vel.Trace(x, y, z, dt, v0[0], v0[1], v0[2]);
-        ph[n] = SampleMinMax(s, MakeStencil(src, x, y, z), plo[n], phi[n]);
+        ph[n] = SampleMinMax(s, MakeStencil(src, x, y, z), ph_min[n], ph_max[n]);
       }
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int k = 0; k < sz; ++k)
@@ -395,7 +395,7 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
         vel.Trace(x, y, z, -dt, v0[0], v0[1], v0[2]);
         const float back = Sample(ph, MakeStencil(src, x, y, z));
         const float corrected = ph[n] + 0.5f * (s[n] - back);
-        out[n] = std::min(std::max(corrected, plo[n]), phi[n]);
+        out[n] = std::min(std::max(corrected, ph_min[n]), ph_max[n]);
       }
 }
 

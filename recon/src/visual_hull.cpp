@@ -42,6 +42,9 @@ std::vector<uint8_t> VisualHull(const Grid& grid, const std::vector<calib::Camer
     if (sil.type() != CV_8U || sil.cols != cam.width || sil.rows != cam.height)
       throw std::invalid_argument(fmt::format("VisualHull: silhouette {} is {}x{}, expected {}x{}",
                                               c, sil.cols, sil.rows, cam.width, cam.height));
+    // ProjectMany throws for an invalid model; check here so nothing is thrown inside the
+    // OpenMP region below.
+    if (const std::string e = cam.Check(); !e.empty()) throw std::invalid_argument(e);
     // Project one x-row of voxel centres at a time (mrcal projects in batches).
 #pragma omp parallel for collapse(2) schedule(static)
     for (int iz = 0; iz < grid.nz; ++iz) {
