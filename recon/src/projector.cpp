@@ -65,6 +65,53 @@ inline float IntegrateRay(const Record& r, const float* x, std::ptrdiff_t sz, st
   return acc;
 }
 
+// Rays that stay on one plane of voxel centres (y fixed at an integer padded coordinate: every
+// horizontal ray of a rig whose image rows line up with the voxel rows, as on an orthographic
+// ring about y) need only the bilinear stencil in x and z: half the loads. With fy = 0 the
+// trilinear formula reduces to exactly this, so results do not depend on which kernel ran.
+template <typename Record>
+inline bool IsPlanar(const Record& r) {
+  return r.step[1] == 0.0f && r.start[1] == float(int(r.start[1]));
+}
+
+template <typename Record>
+inline float IntegrateRayPlanar(const Record& r, const float* x, std::ptrdiff_t sz,
+                                std::ptrdiff_t sy) {
+  const float* plane = x + sy * int(r.start[1]);
+  float gx = r.start[0], gz = r.start[2];
+  float acc = 0.0f;
+  for (int i = 0; i < r.n; ++i) {
+    const int ix = int(gx), iz = int(gz);
+    const float fx = gx - ix, fz = gz - iz;
+    const float* c = plane + ix + sz * iz;
+    const float c0 = c[0] + fx * (c[1] - c[0]);
+    const float c1 = c[sz] + fx * (c[sz + 1] - c[sz]);
+    acc += c0 + fz * (c1 - c0);
+    gx += r.step[0];
+    gz += r.step[2];
+  }
+  return acc;
+}
+
+template <typename Record>
+inline void ScatterRayPlanar(const Record& r, float w, float* out, std::ptrdiff_t sz,
+                             std::ptrdiff_t sy) {
+  float* plane = out + sy * int(r.start[1]);
+  float gx = r.start[0], gz = r.start[2];
+  for (int i = 0; i < r.n; ++i) {
+    const int ix = int(gx), iz = int(gz);
+    const float fx = gx - ix, fz = gz - iz;
+    float* c = plane + ix + sz * iz;
+    const float w1 = w * fz, w0 = w - w1;
+    c[0] += w0 - w0 * fx;
+    c[1] += w0 * fx;
+    c[sz] += w1 - w1 * fx;
+    c[sz + 1] += w1 * fx;
+    gx += r.step[0];
+    gz += r.step[2];
+  }
+}
+
 // Adds w times the stencil weights of every sample of ray r into out (the adjoint of
 // IntegrateRay: the same positions, the same weights).
 template <typename Record>
@@ -152,6 +199,13 @@ Projector::Projector(const Grid& grid, const std::vector<calib::CameraModel>& ca
               r.start[c] = float(start[c]);
               r.step[c] = float(step[c]);
             }
+            // A ray that drifts less than 1e-4 voxel in y over its length, within 1e-4 voxel of
+            // a plane of voxel centres, is put exactly on that plane (the planar kernel).
+            const double y_round = std::round(start[1]);
+            if (std::abs(step[1]) * n < 1e-4 && std::abs(start[1] - y_round) < 1e-4) {
+              r.start[1] = float(y_round);
+              r.step[1] = 0.0f;
+            }
             r.dt_m = float(dt) * inv_sub;
             r.n = n;
             total += n;
@@ -195,7 +249,7 @@ void Projector::ForwardPadded(const std::vector<float>& padded, int view, float*
     float pixel = 0.0f;
     for (int k = 0; k < sub; ++k) {
       const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
-      pixel += IntegrateRay(r, x, sz, sy) * r.dt_m;
+      pixel += (IsPlanar(r) ? IntegrateRayPlanar(r, x, sz, sy) : IntegrateRay(r, x, sz, sy)) * r.dt_m;
     }
     image[p] = pixel;
   }
@@ -212,7 +266,7 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
   // stretch of padded memory its rays can touch; the buffers are then summed into the output.
   // (Atomic float adds cost several times the scatter itself.)
   std::vector<std::size_t> lo(num_threads), hi(num_threads);
-  std::vector<std::vector<float>> buffers(num_threads);
+  std::vector<const float*> buffers(num_threads, nullptr);
 #pragma omp parallel num_threads(num_threads)
   {
     // The runtime may grant fewer threads than asked; partition by the team actually running.
@@ -241,15 +295,24 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
     if (b_hi <= b_lo) b_lo = b_hi = 0;
     lo[t] = b_lo;
     hi[t] = b_hi;
-    std::vector<float>& buf = buffers[t];
-    buf.assign(b_hi - b_lo, 0.0f);
-    float* out = buf.data() - b_lo;  // indexable by padded index within [b_lo, b_hi)
+    // One thread scatters straight into the output. Several use scratch buffers that live as
+    // long as the OpenMP thread does, so repeated calls (SART sweeps) do not fault in fresh
+    // pages every time.
+    static thread_local std::vector<float> scratch;
+    if (nt > 1) {
+      scratch.assign(b_hi - b_lo, 0.0f);
+      buffers[t] = scratch.data();
+    }
+    float* out = nt > 1 ? scratch.data() - b_lo : padded->data();
     for (int p = p0; p < p1; ++p) {
       for (int k = 0; k < sub; ++k) {
         const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
         const float w = image[p] * r.dt_m;
         if (w == 0.0f) continue;
-        ScatterRay(r, w, out, sz, sy);
+        if (IsPlanar(r))
+          ScatterRayPlanar(r, w, out, sz, sy);
+        else
+          ScatterRay(r, w, out, sz, sy);
       }
     }
 #pragma omp barrier
@@ -260,14 +323,14 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
         all_lo = std::min(all_lo, lo[j]);
         all_hi = std::max(all_hi, hi[j]);
       }
-    if (all_hi > all_lo) {
+    if (nt > 1 && all_hi > all_lo) {
       const std::size_t span = all_hi - all_lo;
       const std::size_t r0 = all_lo + span * t / nt;
       const std::size_t r1 = all_lo + span * (t + 1) / nt;
       float* dst = padded->data();
       for (int j = 0; j < nt; ++j) {
         const std::size_t a = std::max(r0, lo[j]), b = std::min(r1, hi[j]);
-        const float* src = buffers[j].data() - lo[j];
+        const float* src = buffers[j] - lo[j];
         for (std::size_t i = a; i < b; ++i) dst[i] += src[i];
       }
     }
