@@ -1,4 +1,5 @@
 // Projector: adjoint identity, analytic line integrals; SART on well-posed and sparse cases.
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -119,38 +120,68 @@ TEST(Projector, BallChordsDistortedPerspective) {
   ExpectBallChords(DistortedRing(grid, {0, 45, 110}), grid);
 }
 
-// A uniform box seen along an axis has the same chord, its depth, for every interior pixel;
-// at an oblique angle the chord is depth / cos(angle) where the ray crosses both faces.
-TEST(Projector, BoxChordsOrthographic) {
-  const Grid grid = TestGrid(40, 40, 40);
+// A uniform box: the chord of a ray is its exact slab-clipped length. Rays whose entry and exit
+// points lie at least 2 voxels from every edge of the box are compared (near an edge the
+// partial-volume staircase dominates, as for the ball).
+void ExpectBoxChords(const std::vector<calib::CameraModel>& cameras, const Grid& grid) {
   const double h = grid.voxel_size_m;
   const Eigen::Vector3d lo(-12.3 * h, -10 * h, -9.6 * h), hi(11.7 * h, 10 * h, 8.4 * h);
   const Volume box = BoxPhantom(grid, lo, hi, 1.0);
-  const auto cameras = OrthographicRing(grid, {0, 20});
   const Projector projector(grid, cameras);
-  for (int view = 0; view < 2; ++view) {
+  for (int view = 0; view < projector.num_views(); ++view) {
+    const calib::CameraModel& cam = cameras[view];
     const cv::Mat image = projector.Forward(box, view);
-    const double angle = view == 0 ? 0.0 : 20.0 * M_PI / 180.0;
-    const double chord = (hi.z() - lo.z()) / std::cos(angle);
     int checked = 0;
-    for (int v = 0; v < cameras[view].height; ++v)
-      for (int u = 0; u < cameras[view].width; ++u) {
-        const calib::Ray ray = cameras[view].Unproject(Eigen::Vector2d(u, v));
-        // Keep rays that enter through the front face and leave through the back face, two
-        // voxels away from every edge.
-        const double tf = (lo.z() - ray.origin.z()) / ray.direction.z();
-        const double tb = (hi.z() - ray.origin.z()) / ray.direction.z();
-        const Eigen::Vector3d pf = ray.origin + tf * ray.direction, pb = ray.origin + tb * ray.direction;
-        bool inside = true;
-        for (const Eigen::Vector3d& p : {pf, pb})
-          for (int a = 0; a < 2; ++a)
-            inside = inside && p[a] > lo[a] + 2 * h && p[a] < hi[a] - 2 * h;
-        if (!inside) continue;
-        EXPECT_NEAR(image.at<float>(v, u), chord, kChordTolerance * chord) << view << " " << u << "," << v;
+    for (int v = 0; v < cam.height; ++v)
+      for (int u = 0; u < cam.width; ++u) {
+        const calib::Ray ray = cam.Unproject(Eigen::Vector2d(u, v));
+        double t0 = -1e9, t1 = 1e9;
+        for (int a = 0; a < 3; ++a) {
+          if (std::abs(ray.direction[a]) < 1e-12) {
+            if (ray.origin[a] <= lo[a] || ray.origin[a] >= hi[a]) t1 = t0;  // parallel, outside
+            continue;
+          }
+          double ta = (lo[a] - ray.origin[a]) / ray.direction[a];
+          double tb = (hi[a] - ray.origin[a]) / ray.direction[a];
+          if (ta > tb) std::swap(ta, tb);
+          t0 = std::max(t0, ta);
+          t1 = std::min(t1, tb);
+        }
+        if (t1 <= t0) continue;
+        // Distance of a point on the box surface to the nearest edge: the second smallest of
+        // its distances to the six faces.
+        auto edge_distance = [&](const Eigen::Vector3d& p) {
+          std::vector<double> d;
+          for (int a = 0; a < 3; ++a) {
+            d.push_back(std::abs(p[a] - lo[a]));
+            d.push_back(std::abs(p[a] - hi[a]));
+          }
+          std::sort(d.begin(), d.end());
+          return d[1];
+        };
+        if (edge_distance(ray.origin + t0 * ray.direction) < 2 * h ||
+            edge_distance(ray.origin + t1 * ray.direction) < 2 * h)
+          continue;
+        const double chord = t1 - t0;
+        // Rays that clip a corner have chords of a few voxels, where the ~0.03 h error of the
+        // faces' partial voxels alone exceeds 0.5 %.
+        if (chord < 10 * h) continue;
+        EXPECT_NEAR(image.at<float>(v, u), chord, kChordTolerance * chord)
+            << cam.lensmodel << " view " << view << " pixel " << u << "," << v;
         ++checked;
       }
     EXPECT_GT(checked, 50);
   }
+}
+
+TEST(Projector, BoxChordsOrthographic) {
+  const Grid grid = TestGrid(40, 40, 40);
+  ExpectBoxChords(OrthographicRing(grid, {0, 20, 45}), grid);
+}
+
+TEST(Projector, BoxChordsDistortedPerspective) {
+  const Grid grid = TestGrid(40, 40, 40);
+  ExpectBoxChords(DistortedRing(grid, {0, 20, 45}), grid);
 }
 
 TEST(Projector, RaysMissingTheBoxGiveZero) {
