@@ -111,8 +111,13 @@ cv::Mat ViewsImage(const std::vector<cv::Mat>& measured, const std::vector<cv::M
   return out;
 }
 
+// Small volumes give pictures of a few dozen pixels: enlarge by an integer factor (nearest
+// neighbour, so voxels stay visible as blocks) to at least 300 pixels high.
 void WritePng(const std::string& path, const cv::Mat& image) {
-  if (!cv::imwrite(path, image)) throw std::runtime_error(path + ": write failed");
+  cv::Mat out = image;
+  const int factor = (300 + image.rows - 1) / std::max(image.rows, 1);
+  if (factor > 1) cv::resize(image, out, cv::Size(), factor, factor, cv::INTER_NEAREST);
+  if (!cv::imwrite(path, out)) throw std::runtime_error(path + ": write failed");
 }
 
 }  // namespace
