@@ -288,6 +288,7 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
           mx[c] = std::min(c == 0 ? nx_p_ - 1 : c == 1 ? ny_p_ - 1 : nz_p_ - 1,
                            int(std::floor(std::max(a, b))) + 2);
         }
+        if (IsPlanar(r)) mn[1] = mx[1] = int(r.start[1]);  // touches its own plane only
         b_lo = std::min(b_lo, std::size_t(mn[0] + sz * mn[2] + sy * mn[1]));
         b_hi = std::max(b_hi, std::size_t(mx[0] + sz * mx[2] + sy * mx[1]) + 1);
       }
@@ -295,15 +296,21 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
     if (b_hi <= b_lo) b_lo = b_hi = 0;
     lo[t] = b_lo;
     hi[t] = b_hi;
-    // One thread scatters straight into the output. Several use scratch buffers that live as
-    // long as the OpenMP thread does, so repeated calls (SART sweeps) do not fault in fresh
-    // pages every time.
+#pragma omp barrier
+    // When the threads' stretches do not overlap (planar rays, one plane per image row, rows
+    // split between threads) they scatter straight into the output. Otherwise each uses a
+    // scratch buffer that lives as long as the OpenMP thread does, so repeated calls (SART
+    // sweeps) do not fault in fresh pages every time, and the buffers are summed below.
+    bool disjoint = true;
+    for (int i = 0; i < nt && disjoint; ++i)
+      for (int j = i + 1; j < nt && disjoint; ++j)
+        if (lo[i] < hi[j] && lo[j] < hi[i]) disjoint = false;
     static thread_local std::vector<float> scratch;
-    if (nt > 1) {
+    if (!disjoint) {
       scratch.assign(b_hi - b_lo, 0.0f);
       buffers[t] = scratch.data();
     }
-    float* out = nt > 1 ? scratch.data() - b_lo : padded->data();
+    float* out = disjoint ? padded->data() : scratch.data() - b_lo;
     for (int p = p0; p < p1; ++p) {
       for (int k = 0; k < sub; ++k) {
         const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
@@ -323,7 +330,7 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
         all_lo = std::min(all_lo, lo[j]);
         all_hi = std::max(all_hi, hi[j]);
       }
-    if (nt > 1 && all_hi > all_lo) {
+    if (!disjoint && all_hi > all_lo) {
       const std::size_t span = all_hi - all_lo;
       const std::size_t r0 = all_lo + span * t / nt;
       const std::size_t r1 = all_lo + span * (t + 1) / nt;

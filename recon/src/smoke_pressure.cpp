@@ -24,12 +24,47 @@ constexpr std::size_t kParallelCells = 16384;
 // Weighted sum of the six face neighbours of padded cell c. On a level with unit weights (the
 // fine level) the weights need not be read: a Neumann wall's coupling is 0, but so is the ghost
 // value behind it, and the Dirichlet ghost above the top is 0 too.
-template <bool kUnit>
-inline double NeighbourSum(const float* wx, const float* wy, const float* wz, const double* x,
-                           std::size_t c, std::size_t sy, std::size_t sz) {
+template <bool kUnit, typename T>
+inline T NeighbourSum(const float* wx, const float* wy, const float* wz, const T* x,
+                      std::size_t c, std::size_t sy, std::size_t sz) {
   if (kUnit) return x[c + 1] + x[c - 1] + x[c + sy] + x[c - sy] + x[c + sz] + x[c - sz];
   return wx[c] * x[c + 1] + wx[c - 1] * x[c - 1] + wy[c] * x[c + sy] + wy[c - sy] * x[c - sy] +
          wz[c] * x[c + sz] + wz[c - sz] * x[c - sz];
+}
+
+// y = A x, or y = b - A x when b is given. T = double for CG, float inside the V-cycle.
+template <bool kUnit, typename T>
+void ApplyKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size_t sz,
+                 const float* wx, const float* wy, const float* wz, const float* diag,
+                 const T* b, const T* x, T* y) {
+  const std::size_t cells = std::size_t(nx) * ny * nz;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j) {
+      const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
+      for (int i = 0; i < nx; ++i) {
+        const std::size_t c = row + std::size_t(i);
+        const T ax = diag[c] * x[c] - NeighbourSum<kUnit>(wx, wy, wz, x, c, sy, sz);
+        y[c] = b ? b[c] - ax : ax;
+      }
+    }
+}
+
+// One red (color 0) or black (1) Gauss-Seidel half-sweep; a cell's color is (i + j + k) & 1.
+template <bool kUnit>
+void SmoothKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size_t sz,
+                  const float* wx, const float* wy, const float* wz, const float* inv_diag,
+                  const float* b, float* x, int color) {
+  const std::size_t cells = std::size_t(nx) * ny * nz;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j) {
+      const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
+      for (int i = (j + k + color) & 1; i < nx; i += 2) {
+        const std::size_t c = row + std::size_t(i);
+        x[c] = (b[c] + NeighbourSum<kUnit>(wx, wy, wz, x, c, sy, sz)) * inv_diag[c];
+      }
+    }
 }
 
 }  // namespace
@@ -59,11 +94,9 @@ PoissonMultigrid::PoissonMultigrid(int nx, int ny, int nz, int threads)
     levels_.push_back(std::move(L));
   }
   // Coarse levels by 2x2x2 aggregation, Galerkin weights.
-  while (levels_.back().padded_size() > 0) {
+  for (;;) {
     const Level& F = levels_.back();
-    if (std::size_t(F.nx) * F.ny * F.nz <= kCoarsestCells ||
-        (F.nx == 1 && F.ny == 1 && F.nz == 1))
-      break;
+    if (std::size_t(F.nx) * F.ny * F.nz <= kCoarsestCells) break;
     Level C;
     C.nx = (F.nx + 1) / 2, C.ny = (F.ny + 1) / 2, C.nz = (F.nz + 1) / 2;
     C.sy = std::size_t(C.nx + 2);
@@ -74,36 +107,36 @@ PoissonMultigrid::PoissonMultigrid(int nx, int ny, int nz, int threads)
     for (int K = 0; K < C.nz; ++K)
       for (int J = 0; J < C.ny; ++J)
         for (int I = 0; I < C.nx; ++I) {
-          const std::size_t c = C.Index(I, J, K);
           float wx = 0, wy = 0, wz = 0, dir = 0;
           for (int k = 2 * K; k < std::min(2 * K + 2, F.nz); ++k)
             for (int j = 2 * J; j < std::min(2 * J + 2, F.ny); ++j)
               for (int i = 2 * I; i < std::min(2 * I + 2, F.nx); ++i) {
                 const std::size_t f = F.Index(i, j, k);
                 dir += F.dirichlet[f];
-                // Faces that leave the aggregate on its + side (the others are inside it and
-                // cancel in P^T A P).
+                // Only faces that leave the aggregate on its + side couple it to a neighbour;
+                // the faces inside it cancel in P^T A P.
                 if (i == 2 * I + 1 || i + 1 == F.nx) wx += F.wx[f];
                 if (j == 2 * J + 1 || j + 1 == F.ny) wy += F.wy[f];
                 if (k == 2 * K + 1 || k + 1 == F.nz) wz += F.wz[f];
               }
+          const std::size_t c = C.Index(I, J, K);
           C.wx[c] = wx, C.wy[c] = wy, C.wz[c] = wz, C.dirichlet[c] = dir;
         }
-    C.x.assign(n, 0.0), C.b.assign(n, 0.0), C.r.assign(n, 0.0);
     levels_.push_back(std::move(C));
   }
-  // Diagonals.
   for (Level& L : levels_) {
-    L.diag.assign(L.padded_size(), 0.0f);
-    L.inv_diag.assign(L.padded_size(), 0.0f);
+    const std::size_t n = L.padded_size();
+    L.diag.assign(n, 0.0f), L.inv_diag.assign(n, 0.0f);
+    L.x.assign(n, 0.0f), L.b.assign(n, 0.0f), L.r.assign(n, 0.0f);
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j)
         for (int i = 0; i < L.nx; ++i) {
           const std::size_t c = L.Index(i, j, k);
+          // Sums of small integers: exact in float. d > 0: every cell has a face neighbour
+          // (each fine dimension is >= 2) or a Dirichlet face.
           const double d = double(L.wx[c]) + L.wx[c - 1] + L.wy[c] + L.wy[c - L.sy] + L.wz[c] +
                            L.wz[c - L.sz] + L.dirichlet[c];
-          // d > 0: every cell has a neighbour (all dims >= 2 on the fine level) or is Dirichlet.
-          L.diag[c] = float(d);  // a small integer: exact in float
+          L.diag[c] = float(d);
           L.inv_diag[c] = d > 0.0 ? float(1.0 / d) : 0.0f;
         }
   }
@@ -128,137 +161,96 @@ PoissonMultigrid::PoissonMultigrid(int nx, int ny, int nz, int threads)
   }
   const std::size_t n0 = levels_.front().padded_size();
   r_.assign(n0, 0.0), z_.assign(n0, 0.0), p_.assign(n0, 0.0), ap_.assign(n0, 0.0);
-  scratch_.assign(n0, 0.0);
   partial_.assign(std::size_t(nz), 0.0), partial2_.assign(std::size_t(nz), 0.0);
 }
 
-template <bool kUnit>
-static void ApplyKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size_t sz, const float* wx,
-                        const float* wy, const float* wz, const float* diag, const double* b,
-                        const double* x, double* y) {
-  const std::size_t cells = std::size_t(nx) * ny * nz;
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j) {
-      const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
-      for (int i = 0; i < nx; ++i) {
-        const std::size_t c = row + std::size_t(i);
-        const double ax = diag[c] * x[c] - NeighbourSum<kUnit>(wx, wy, wz, x, c, sy, sz);
-        // b == nullptr: y = A x; else the residual y = b - A x.
-        y[c] = b ? b[c] - ax : ax;
-      }
-    }
-}
-
-void PoissonMultigrid::ApplyLevel(int threads, const Level& L, const double* x, double* y) {
-  (L.unit_weights ? ApplyKernel<true> : ApplyKernel<false>)(
-      threads, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(), L.diag.data(), nullptr,
-      x, y);
+void PoissonMultigrid::ApplyLevel(const Level& L, const double* b, const double* x,
+                                  double* y) const {
+  (L.unit_weights ? ApplyKernel<true, double> : ApplyKernel<false, double>)(
+      threads_, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(),
+      L.diag.data(), b, x, y);
 }
 
 void PoissonMultigrid::Apply(const std::vector<double>& x, std::vector<double>& y) const {
   y.assign(levels_.front().padded_size(), 0.0);
-  ApplyLevel(threads_, levels_.front(), x.data(), y.data());
+  ApplyLevel(levels_.front(), nullptr, x.data(), y.data());
 }
 
-void PoissonMultigrid::Residual(const Level& L, const double* b, const double* x,
-                                double* r) const {
-  (L.unit_weights ? ApplyKernel<true> : ApplyKernel<false>)(
-      threads_, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(), L.diag.data(), b, x,
-      r);
-}
-
-template <bool kUnit>
-static void SmoothKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size_t sz, const float* wx,
-                         const float* wy, const float* wz, const float* inv_diag,
-                         const double* b, double* x, int color) {
-  const std::size_t cells = std::size_t(nx) * ny * nz;
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j) {
-      const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
-      for (int i = (j + k + color) & 1; i < nx; i += 2) {
-        const std::size_t c = row + std::size_t(i);
-        x[c] = (b[c] + NeighbourSum<kUnit>(wx, wy, wz, x, c, sy, sz)) * inv_diag[c];
-      }
-    }
-}
-
-void PoissonMultigrid::Smooth(const Level& L, const double* b, double* x, int color) const {
-  (L.unit_weights ? SmoothKernel<true> : SmoothKernel<false>)(
-      threads_, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(), L.inv_diag.data(), b,
-      x, color);
-}
-
-void PoissonMultigrid::Vcycle(int level, const double* b, double* x) {
+void PoissonMultigrid::Vcycle(int level) {
   Level& L = levels_[std::size_t(level)];
-  const std::size_t n = L.padded_size();
   if (level + 1 == int(levels_.size())) {
     for (int k = 0, a = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j)
-        for (int i = 0; i < L.nx; ++i) coarse_rhs_[a++] = b[L.Index(i, j, k)];
+        for (int i = 0; i < L.nx; ++i) coarse_rhs_[a++] = L.b[L.Index(i, j, k)];
     coarse_llt_.solveInPlace(coarse_rhs_);
-    std::fill(x, x + n, 0.0);
     for (int k = 0, a = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j)
-        for (int i = 0; i < L.nx; ++i) x[L.Index(i, j, k)] = coarse_rhs_[a++];
+        for (int i = 0; i < L.nx; ++i) L.x[L.Index(i, j, k)] = float(coarse_rhs_[a++]);
     return;
   }
-  std::fill(x, x + n, 0.0);
-  for (int s = 0; s < kSweeps; ++s) {
-    Smooth(L, b, x, 0);
-    Smooth(L, b, x, 1);
-  }
-  // Level 0 has no work vectors of its own (its b and x are the CG's r and z).
-  double* r = level == 0 ? scratch_.data() : L.r.data();
-  Residual(L, b, x, r);
+  auto smooth = [&](int color) {
+    (L.unit_weights ? SmoothKernel<true> : SmoothKernel<false>)(
+        threads_, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(),
+        L.inv_diag.data(), L.b.data(), L.x.data(), color);
+  };
+  std::fill(L.x.begin(), L.x.end(), 0.0f);
+  for (int s = 0; s < kSweeps; ++s) smooth(0), smooth(1);
+  (L.unit_weights ? ApplyKernel<true, float> : ApplyKernel<false, float>)(
+      threads_, L.nx, L.ny, L.nz, L.sy, L.sz, L.wx.data(), L.wy.data(), L.wz.data(),
+      L.diag.data(), L.b.data(), L.x.data(), L.r.data());
   Level& C = levels_[std::size_t(level) + 1];
   {
+    // Restriction R = P^T: a coarse cell gets the sum of its children's residuals.
     const std::size_t cells = std::size_t(C.nx) * C.ny * C.nz;
-    double* cb = C.b.data();
+    const float* r = L.r.data();
+    float* cb = C.b.data();
 #pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1 && cells > kParallelCells / 8)
     for (int K = 0; K < C.nz; ++K)
       for (int J = 0; J < C.ny; ++J)
         for (int I = 0; I < C.nx; ++I) {
-          double sum = 0.0;
+          float sum = 0.0f;
           for (int k = 2 * K; k < std::min(2 * K + 2, L.nz); ++k)
             for (int j = 2 * J; j < std::min(2 * J + 2, L.ny); ++j)
               for (int i = 2 * I; i < std::min(2 * I + 2, L.nx); ++i) sum += r[L.Index(i, j, k)];
           cb[C.Index(I, J, K)] = sum;
         }
   }
-  Vcycle(level + 1, C.b.data(), C.x.data());
+  Vcycle(level + 1);
   {
+    // Piecewise-constant prolongation P, over-weighted.
     const std::size_t cells = std::size_t(L.nx) * L.ny * L.nz;
-    const double* cx = C.x.data();
+    const float* cx = C.x.data();
+    float* x = L.x.data();
+    const float weight = float(kCoarseWeight);
 #pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1 && cells > kParallelCells)
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const std::size_t row = L.Index(0, j, k);
         const std::size_t crow = C.Index(0, j / 2, k / 2);
-        for (int i = 0; i < L.nx; ++i) x[row + std::size_t(i)] += kCoarseWeight * cx[crow + std::size_t(i / 2)];
+        for (int i = 0; i < L.nx; ++i) x[row + std::size_t(i)] += weight * cx[crow + std::size_t(i / 2)];
       }
   }
-  for (int s = 0; s < kSweeps; ++s) {
-    Smooth(L, b, x, 1);
-    Smooth(L, b, x, 0);
-  }
+  for (int s = 0; s < kSweeps; ++s) smooth(1), smooth(0);
 }
 
 void PoissonMultigrid::Precondition(const std::vector<double>& r, std::vector<double>& z) {
-  z.assign(levels_.front().padded_size(), 0.0);
-  Vcycle(0, r.data(), z.data());
+  Level& L = levels_.front();
+  for (std::size_t c = 0; c < r.size(); ++c) L.b[c] = float(r[c]);
+  Vcycle(0);
+  z.resize(L.padded_size());
+  for (std::size_t c = 0; c < z.size(); ++c) z[c] = L.x[c];
 }
 
 PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
                                                  std::vector<double>& q, double tolerance,
                                                  int max_iterations) {
-  const Level& L = levels_.front();
+  Level& L = levels_.front();
   const int nz = L.nz;
   const std::size_t sz = L.sz;
   double* partial = partial_.data();
   double* partial2 = partial2_.data();
-  // Sums per z slice (interior rows only), then serially: thread-count independent.
+  // Sums per z slice (whole padded slices: ghosts are 0), then serially, in a fixed order:
+  // the result does not depend on the number of threads.
   auto serial_sum = [nz](const double* p) {
     double s = 0.0;
     for (int k = 0; k < nz; ++k) s += p[k];
@@ -270,23 +262,11 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
   double* z = z_.data();
   double* p = p_.data();
   double* ap = ap_.data();
-
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
-  for (int k = 0; k < nz; ++k) {
-    double s = 0.0;
-    const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
-    for (std::size_t c = begin; c < end; ++c) s += bp[c] * bp[c];
-    partial[k] = s;
-  }
-  const double b_norm = std::sqrt(serial_sum(partial));
-  Result result;
-  if (!(b_norm > 0.0)) {
-    std::fill(q.begin(), q.end(), 0.0);
-    return result;
-  }
-  Residual(L, bp, qp, r);
+  float* b0 = L.b.data();  // the V-cycle's right-hand side (float copy of r)
+  const float* x0 = L.x.data();  // the V-cycle's result
+  const int threads = threads_;
   auto norm2 = [&](const double* v) {
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int k = 0; k < nz; ++k) {
       double s = 0.0;
       const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
@@ -295,23 +275,35 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
     }
     return serial_sum(partial);
   };
+
+  Result result;
+  const double b_norm = std::sqrt(norm2(bp));
+  if (!(b_norm > 0.0)) {
+    std::fill(q.begin(), q.end(), 0.0);
+    return result;
+  }
+  ApplyLevel(L, bp, qp, r);
   double rel = std::sqrt(norm2(r)) / b_norm;
   int it = 0;
   if (rel > tolerance) {
-    Vcycle(0, r, z);
-    std::copy(z_.begin(), z_.end(), p_.begin());
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+    for (std::size_t c = 0; c < r_.size(); ++c) b0[c] = float(r[c]);
+    Vcycle(0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int k = 0; k < nz; ++k) {
       double s = 0.0;
       const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
-      for (std::size_t c = begin; c < end; ++c) s += r[c] * z[c];
+      for (std::size_t c = begin; c < end; ++c) {
+        z[c] = x0[c];
+        p[c] = z[c];
+        s += r[c] * z[c];
+      }
       partial[k] = s;
     }
     double rz = serial_sum(partial);
     while (it < max_iterations) {
       ++it;
-      ApplyLevel(threads_, L, p, ap);
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+      ApplyLevel(L, nullptr, p, ap);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
       for (int k = 0; k < nz; ++k) {
         double s = 0.0;
         const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
@@ -321,25 +313,27 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
       const double pap = serial_sum(partial);
       if (!(pap > 0.0)) break;  // breakdown (only at round-off level): stop, report residual
       const double alpha = rz / pap;
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
       for (int k = 0; k < nz; ++k) {
         double s = 0.0;
         const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
         for (std::size_t c = begin; c < end; ++c) {
           qp[c] += alpha * p[c];
           r[c] -= alpha * ap[c];
+          b0[c] = float(r[c]);
           s += r[c] * r[c];
         }
         partial[k] = s;
       }
       rel = std::sqrt(serial_sum(partial)) / b_norm;
       if (rel <= tolerance) break;
-      Vcycle(0, r, z);
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+      Vcycle(0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
       for (int k = 0; k < nz; ++k) {
         double s = 0.0, s2 = 0.0;
         const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
         for (std::size_t c = begin; c < end; ++c) {
+          z[c] = x0[c];
           s += r[c] * z[c];
           s2 += z[c] * ap[c];
         }
@@ -348,10 +342,11 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
       }
       const double rz_new = serial_sum(partial);
       const double zap = serial_sum(partial2);
-      // Flexible (Polak-Ribiere) beta = z_new . (r_new - r_old) / rz_old, r_new - r_old = -alpha A p.
+      // Flexible (Polak-Ribiere) beta = z_new . (r_new - r_old) / rz_old, with
+      // r_new - r_old = -alpha A p.
       const double beta = (rz_new - alpha * zap) / rz;
       rz = rz_new;
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1)
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
       for (int k = 0; k < nz; ++k) {
         const std::size_t begin = sz * std::size_t(k + 1), end = begin + sz;
         for (std::size_t c = begin; c < end; ++c) p[c] = z[c] + beta * p[c];
@@ -359,7 +354,7 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
     }
   }
   // Report the true residual, not the recurrence.
-  Residual(L, bp, qp, r);
+  ApplyLevel(L, bp, qp, r);
   result.iterations = it;
   result.relative_residual = std::sqrt(norm2(r)) / b_norm;
   result.converged = result.relative_residual <= tolerance;

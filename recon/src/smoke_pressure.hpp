@@ -24,8 +24,9 @@ namespace tomofluid::recon::smoke_detail {
 // Gauss-Seidel, red->black before and black->red after the coarse correction, and R = P^T, so
 // the V-cycle is a symmetric operator; the coarse correction is over-weighted (the classic fix
 // for piecewise-constant prolongation); the coarsest level (<= 512 cells) is solved by dense
-// Cholesky. CG uses the flexible (Polak-Ribiere) beta, which tolerates the small nonlinearity
-// of rounding in the preconditioner.
+// Cholesky. The V-cycle runs in float (CG itself in double); CG uses the flexible
+// (Polak-Ribiere) beta, which tolerates the small nonlinearity that float rounding gives the
+// preconditioner.
 //
 // Reductions are summed per z slice and then serially, so results do not depend on the number
 // of OpenMP threads. Nothing here throws inside an OpenMP region (no allocation there).
@@ -63,25 +64,27 @@ class PoissonMultigrid {
     std::size_t Index(int i, int j, int k) const {
       return std::size_t(i + 1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
     }
+    bool unit_weights = false;     // all interior weights 1 (the fine level): kernels skip them
     // Weight of the face to the +x / +y / +z neighbour (0 at that boundary and on ghosts).
     std::vector<float> wx, wy, wz;
-    bool unit_weights = false;     // all interior weights 1 (the fine level): kernels skip them
+    std::vector<float> dirichlet;  // Dirichlet part of the diagonal (for coarsening)
     std::vector<float> diag;       // diagonal of A (small integers, exact; 0 on ghosts)
     std::vector<float> inv_diag;   // 1 / diag (0 on ghosts), for the smoother
-    std::vector<float> dirichlet;  // Dirichlet part of the diagonal (for coarsening)
-    std::vector<double> x, b, r;   // work vectors (unused on level 0)
+    // V-cycle vectors, in float: the preconditioner needs ~3 digits, and float halves the
+    // memory traffic of the smoother, the solver's hot loop.
+    std::vector<float> x, b, r;
   };
 
-  void Vcycle(int level, const double* b, double* x);
-  void Smooth(const Level& L, const double* b, double* x, int color) const;
-  void Residual(const Level& L, const double* b, const double* x, double* r) const;
-  static void ApplyLevel(int threads, const Level& L, const double* x, double* y);
+  // One V-cycle from this level down: levels_[level].x = M^-1 levels_[level].b.
+  void Vcycle(int level);
+  // y = A x on the fine level, or y = b - A x when b is not null (double, for CG).
+  void ApplyLevel(const Level& L, const double* b, const double* x, double* y) const;
 
   int threads_ = 1;
   std::vector<Level> levels_;
   Eigen::LLT<Eigen::MatrixXd> coarse_llt_;
   Eigen::VectorXd coarse_rhs_;
-  std::vector<double> r_, z_, p_, ap_, scratch_;
+  std::vector<double> r_, z_, p_, ap_;
   std::vector<double> partial_, partial2_;  // per-slice partial sums
 };
 

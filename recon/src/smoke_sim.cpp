@@ -97,32 +97,57 @@ inline float SampleMinMax(const float* d, const Stencil& s, float& lo, float& hi
   return Lerp(Lerp(c00, c10, s.ty), Lerp(c01, c11, s.ty), s.tz);
 }
 
-// MAC velocity in voxels per second at a local position in voxels.
-struct MacVelocity {
-  const Field* u;
-  const Field* v;
-  const Field* w;
-  float inv_h;
+// The velocity that moves particles in the advection: the MAC faces averaged to the cell
+// centres (in voxels per second, 3 floats per cell interleaved), sampled trilinearly. Like
+// Mantaflow's getCentered(); one stencil over 8 contiguous triples is cheaper than three
+// staggered stencils, and the averaging changes the paths by O(h^2) only.
+struct CentreVelocity {
+  const float* data;
+  int nx, ny, nz;
 
   void operator()(float x, float y, float z, float& vx, float& vy, float& vz) const {
-    vx = Sample(u->data.data(), MakeStencil(*u, x, y, z)) * inv_h;
-    vy = Sample(v->data.data(), MakeStencil(*v, x, y, z)) * inv_h;
-    vz = Sample(w->data.data(), MakeStencil(*w, x, y, z)) * inv_h;
-  }
-  // Midpoint (RK2) trace: moves (x, y, z) to where a particle that arrives there after dt
-  // seconds started (dt > 0: back-trace, semi-Lagrangian), or, for dt < 0, to where a particle
-  // starting there is after |dt|. (vx0, vy0, vz0) is the velocity at the start point.
-  void Trace(float& x, float& y, float& z, float dt, float vx0, float vy0, float vz0) const {
-    float vx, vy, vz;
-    (*this)(x - 0.5f * dt * vx0, y - 0.5f * dt * vy0, z - 0.5f * dt * vz0, vx, vy, vz);
-    x -= dt * vx, y -= dt * vy, z -= dt * vz;
-  }
-  void Trace(float& x, float& y, float& z, float dt) const {
-    float vx, vy, vz;
-    (*this)(x, y, z, vx, vy, vz);
-    Trace(x, y, z, dt, vx, vy, vz);
+    auto axis = [](float p, int n, int& i0, float& t) {
+      float g = p - 0.5f;
+      if (!(g > 0.0f)) g = 0.0f;  // also maps NaN into the lattice
+      if (g > float(n - 1)) g = float(n - 1);
+      i0 = std::min(int(g), n - 2);
+      t = g - float(i0);
+    };
+    int i, j, k;
+    float tx, ty, tz;
+    axis(x, nx, i, tx);
+    axis(y, ny, j, ty);
+    axis(z, nz, k, tz);
+    const std::size_t dy = 3 * std::size_t(nx), dz = dy * std::size_t(ny);
+    const float* p =
+        data + 3 * (std::size_t(i) + std::size_t(nx) * (std::size_t(j) + std::size_t(ny) * k));
+    float out[3];
+    for (int c = 0; c < 3; ++c) {
+      const float c00 = Lerp(p[c], p[3 + c], tx);
+      const float c10 = Lerp(p[dy + c], p[dy + 3 + c], tx);
+      const float c01 = Lerp(p[dz + c], p[dz + 3 + c], tx);
+      const float c11 = Lerp(p[dy + dz + c], p[dy + dz + 3 + c], tx);
+      out[c] = Lerp(Lerp(c00, c10, ty), Lerp(c01, c11, ty), tz);
+    }
+    vx = out[0], vy = out[1], vz = out[2];
   }
 };
+
+// Moves (x, y, z) (voxels) to where a particle that arrives there after dt seconds started
+// (dt > 0: the semi-Lagrangian back-trace), or for dt < 0 to where a particle starting there is
+// after |dt|. (vx0, vy0, vz0) is the velocity at the start point. kRk2: midpoint rule, else
+// Euler.
+template <bool kRk2>
+inline void Trace(const CentreVelocity& vel, float& x, float& y, float& z, float dt, float vx0,
+                  float vy0, float vz0) {
+  if (!kRk2) {
+    x -= dt * vx0, y -= dt * vy0, z -= dt * vz0;
+    return;
+  }
+  float vx, vy, vz;
+  vel(x - 0.5f * dt * vx0, y - 0.5f * dt * vy0, z - 0.5f * dt * vz0, vx, vy, vz);
+  x -= dt * vx, y -= dt * vy, z -= dt * vz;
+}
 
 // Smooth value noise over the source plane (x, z) and time, 4 independent channels in [-1, 1].
 // Lattice values come from one std::mt19937 stream (raw 32-bit outputs, so the sequence is the
@@ -280,7 +305,7 @@ struct SmokeSimulator::Impl {
   Field u, v, w;  // MAC face velocities, m/s
   // Advection buffers.
   Field density_new, u_new, v_new, w_new;
-  std::vector<float> hat, lo, hi, node_velocity;
+  std::vector<float> hat, lo, hi, node_velocity, trace_velocity;
   // Vorticity-confinement buffers (3 floats per cell, interleaved xyz; 1 for |omega|).
   std::vector<float> centre_velocity, omega, omega_norm, force;
   // Pressure.
@@ -294,7 +319,8 @@ struct SmokeSimulator::Impl {
   explicit Impl(const SmokeSimOptions& o);
   void Substep(double dt, SmokeStepStats& stats);
   void Advect(double dt);
-  void AdvectField(const Field& src, Field& dst, const MacVelocity& vel, float dt);
+  template <bool kRk2>
+  void AdvectField(const Field& src, Field& dst, const CentreVelocity& vel, float dt);
   void ApplyWalls();
   void AddBuoyancy(double dt);
   void AddVorticityConfinement(double dt);
@@ -329,6 +355,7 @@ SmokeSimulator::Impl::Impl(const SmokeSimOptions& o) : opt(o) {
   const std::size_t largest = std::max({u.data.size(), v.data.size(), w.data.size()});
   hat.assign(largest, 0.0f), lo.assign(largest, 0.0f), hi.assign(largest, 0.0f);
   if (o.maccormack) node_velocity.assign(3 * largest, 0.0f);
+  trace_velocity.assign(3 * grid.size(), 0.0f);
   const std::size_t cells = grid.size();
   centre_velocity.assign(3 * cells, 0.0f), omega.assign(3 * cells, 0.0f);
   omega_norm.assign(cells, 0.0f), force.assign(3 * cells, 0.0f);
@@ -350,7 +377,8 @@ double SmokeSimulator::Impl::SourceCoverage(const Eigen::Vector3d& p) const {
   return cr * cy;
 }
 
-void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVelocity& vel,
+template <bool kRk2>
+void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const CentreVelocity& vel,
                                        float dt) {
   const int sx = src.sx, sy = src.sy, sz = src.sz;
   const float* s = src.data.data();
@@ -361,7 +389,9 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
       for (int j = 0; j < sy; ++j)
         for (int i = 0; i < sx; ++i) {
           float x = float(i) + src.ox, y = float(j) + src.oy, z = float(k) + src.oz;
-          vel.Trace(x, y, z, dt);
+          float vx, vy, vz;
+          vel(x, y, z, vx, vy, vz);
+          Trace<kRk2>(vel, x, y, z, dt, vx, vy, vz);
           out[src.Index(i, j, k)] = Sample(s, MakeStencil(src, x, y, z));
         }
     return;
@@ -382,7 +412,7 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
         const std::size_t n = src.Index(i, j, k);
         float* v0 = nv + 3 * n;
         vel(x, y, z, v0[0], v0[1], v0[2]);
-        vel.Trace(x, y, z, dt, v0[0], v0[1], v0[2]);
+        Trace<kRk2>(vel, x, y, z, dt, v0[0], v0[1], v0[2]);
         ph[n] = SampleMinMax(s, MakeStencil(src, x, y, z), ph_min[n], ph_max[n]);
       }
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
@@ -392,7 +422,7 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
         float x = float(i) + src.ox, y = float(j) + src.oy, z = float(k) + src.oz;
         const std::size_t n = src.Index(i, j, k);
         const float* v0 = nv + 3 * n;
-        vel.Trace(x, y, z, -dt, v0[0], v0[1], v0[2]);
+        Trace<kRk2>(vel, x, y, z, -dt, v0[0], v0[1], v0[2]);
         const float back = Sample(ph, MakeStencil(src, x, y, z));
         const float corrected = ph[n] + 0.5f * (s[n] - back);
         out[n] = std::min(std::max(corrected, ph_min[n]), ph_max[n]);
@@ -400,18 +430,35 @@ void SmokeSimulator::Impl::AdvectField(const Field& src, Field& dst, const MacVe
 }
 
 void SmokeSimulator::Impl::Advect(double dt) {
-  const MacVelocity vel{&u, &v, &w, float(1.0 / h)};
+  float* tv = trace_velocity.data();
+  const float inv_h = float(1.0 / h);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const std::size_t c = grid.Index(i, j, k);
+        tv[3 * c + 0] = 0.5f * inv_h * (u.at(i, j, k) + u.at(i + 1, j, k));
+        tv[3 * c + 1] = 0.5f * inv_h * (v.at(i, j, k) + v.at(i, j + 1, k));
+        tv[3 * c + 2] = 0.5f * inv_h * (w.at(i, j, k) + w.at(i, j, k + 1));
+      }
+  const CentreVelocity vel{tv, nx, ny, nz};
+  auto advect = [&](const Field& src, Field& dst) {
+    if (opt.rk2_trace)
+      AdvectField<true>(src, dst, vel, float(dt));
+    else
+      AdvectField<false>(src, dst, vel, float(dt));
+  };
   // Density: the Volume's storage is the same lattice as a centred Field (borrowed, no copy).
   Field d;
   d.sx = nx, d.sy = ny, d.sz = nz;
   d.data.swap(density.data);
-  AdvectField(d, density_new, vel, float(dt));
+  advect(d, density_new);
   d.data.swap(density.data);
   density.data.swap(density_new.data);
-  // Velocity advects itself: read the old faces, write new ones, then swap.
-  AdvectField(u, u_new, vel, float(dt));
-  AdvectField(v, v_new, vel, float(dt));
-  AdvectField(w, w_new, vel, float(dt));
+  // Velocity advects itself: read the old faces (through tv), write new ones, then swap.
+  advect(u, u_new);
+  advect(v, v_new);
+  advect(w, w_new);
   u.data.swap(u_new.data);
   v.data.swap(v_new.data);
   w.data.swap(w_new.data);

@@ -4,9 +4,10 @@
 //
 // Method (per substep, in this order):
 //   1. inflow density: inside the source cylinder, density = max(density, noisy target);
-//   2. advection of density and of the face velocities by the (old) face velocities:
-//      semi-Lagrangian with a midpoint (RK2) back-trace and trilinear sampling, optionally
-//      MacCormack (second order) clamped to the sampled stencil's min/max (Selle et al. 2008);
+//   2. advection of density and of the face velocities by the (old) velocities averaged to the
+//      cell centres: semi-Lagrangian with an Euler (optionally midpoint) back-trace and
+//      trilinear sampling, by default MacCormack (second order) clamped to the sampled
+//      stencil's min/max (Selle et al. 2008), as Mantaflow's advectSemiLagrange(order=2);
 //   3. buoyancy: a_y = buoyancy * density on the y faces;
 //   4. vorticity confinement (Fedkiw et al. 2001): f = epsilon * h * (N x omega);
 //   5. inflow velocity: inside the source, the faces are set to the noisy inflow velocity;
@@ -57,7 +58,7 @@ struct SmokeSimOptions {
   // Voxel edge, metres. 1 mm makes the default box 0.10 x 0.15 x 0.10 m, a bench-top plume.
   double voxel_size_m = 1.0e-3;
   // Time between output frames, seconds. 10 ms (100 fps, a modest high-speed camera); over 100
-  // frames (1 s) the default plume rises to the top of the box.
+  // frames (1 s) the default plume rises through most of the box and stays inside.
   double frame_dt_s = 0.01;
   // Minimum substeps per frame. More substeps are taken when needed to keep the CFL number
   // (voxels travelled per substep) at or below max_cfl.
@@ -70,14 +71,20 @@ struct SmokeSimOptions {
   uint32_t seed = 1;
 
   // Upward acceleration per unit density, m/s^2 (a_y = buoyancy * density). With density ~1 in
-  // the source this is a warm-air plume (Boussinesq: g dT / T ~ 1.5 m/s^2 for dT ~ 45 K).
-  double buoyancy = 1.5;
+  // the source this is a warm-air plume (Boussinesq: g dT / T ~ 1 m/s^2 for dT ~ 30 K); its
+  // front reaches ~85 % of the box height after 1 s (100 default frames, 40 Small() frames)
+  // at 0.3-0.5 m/s.
+  double buoyancy = 1.0;
   // Vorticity confinement strength epsilon (dimensionless, Fedkiw et al. 2001): restores the
   // small swirls that numerical diffusion of semi-Lagrangian advection removes; 0 turns it off.
   double vorticity_confinement = 0.3;
   // Second-order (MacCormack, clamped) advection of density and velocity; false: first-order
   // semi-Lagrangian, which diffuses more but costs half.
   bool maccormack = true;
+  // Midpoint (RK2) back-traces instead of Euler ones. Euler traces under MacCormack are what
+  // Mantaflow (the paper's simulator) does; RK2 follows curved paths better at about 1.5x the
+  // advection cost.
+  bool rk2_trace = false;
 
   // Inflow: a vertical cylinder near the bottom centre that injects density and upward
   // velocity every substep, modulated by smooth seeded noise in space (x, z) and time.
