@@ -38,7 +38,8 @@ void ApplyKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size_
                  const float* wx, const float* wy, const float* wz, const float* diag,
                  const T* b, const T* x, T* y) {
   const std::size_t cells = std::size_t(nx) * ny * nz;
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
+#pragma omp parallel for schedule(static) num_threads(threads) \
+    if (threads > 1 && cells > kParallelCells)
   for (int k = 0; k < nz; ++k)
     for (int j = 0; j < ny; ++j) {
       const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
@@ -56,7 +57,8 @@ void SmoothKernel(int threads, int nx, int ny, int nz, std::size_t sy, std::size
                   const float* wx, const float* wy, const float* wz, const float* inv_diag,
                   const float* b, float* x, int color) {
   const std::size_t cells = std::size_t(nx) * ny * nz;
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && cells > kParallelCells)
+#pragma omp parallel for schedule(static) num_threads(threads) \
+    if (threads > 1 && cells > kParallelCells)
   for (int k = 0; k < nz; ++k)
     for (int j = 0; j < ny; ++j) {
       const std::size_t row = std::size_t(1) + sy * std::size_t(j + 1) + sz * std::size_t(k + 1);
@@ -204,7 +206,8 @@ void PoissonMultigrid::Vcycle(int level) {
     const std::size_t cells = std::size_t(C.nx) * C.ny * C.nz;
     const float* r = L.r.data();
     float* cb = C.b.data();
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1 && cells > kParallelCells / 8)
+#pragma omp parallel for schedule(static) num_threads(threads_) \
+    if (threads_ > 1 && cells > kParallelCells / 8)
     for (int K = 0; K < C.nz; ++K)
       for (int J = 0; J < C.ny; ++J)
         for (int I = 0; I < C.nx; ++I) {
@@ -222,12 +225,14 @@ void PoissonMultigrid::Vcycle(int level) {
     const float* cx = C.x.data();
     float* x = L.x.data();
     const float weight = float(kCoarseWeight);
-#pragma omp parallel for schedule(static) num_threads(threads_) if (threads_ > 1 && cells > kParallelCells)
+#pragma omp parallel for schedule(static) num_threads(threads_) \
+    if (threads_ > 1 && cells > kParallelCells)
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const std::size_t row = L.Index(0, j, k);
         const std::size_t crow = C.Index(0, j / 2, k / 2);
-        for (int i = 0; i < L.nx; ++i) x[row + std::size_t(i)] += weight * cx[crow + std::size_t(i / 2)];
+        for (int i = 0; i < L.nx; ++i)
+          x[row + std::size_t(i)] += weight * cx[crow + std::size_t(i / 2)];
       }
   }
   for (int s = 0; s < kSweeps; ++s) smooth(1), smooth(0);

@@ -230,7 +230,8 @@ std::string SmokeSimOptions::Check() const {
   if (ny < 8) return bad("ny", ny, ">= 8");
   if (nz < 8) return bad("nz", nz, ">= 8");
   if (double(nx) * ny * nz > double(1 << 30))
-    return fmt::format("SmokeSimOptions::nx * ny * nz = {}, expected <= 2^30", double(nx) * ny * nz);
+    return fmt::format("SmokeSimOptions::nx * ny * nz = {}, expected <= 2^30",
+                       double(nx) * ny * nz);
   if (!(voxel_size_m > 0.0) || !Finite(voxel_size_m))
     return bad("voxel_size_m", voxel_size_m, "a finite value > 0");
   if (!(frame_dt_s > 0.0) || !Finite(frame_dt_s))
@@ -247,9 +248,10 @@ std::string SmokeSimOptions::Check() const {
   if (pressure_max_iterations < 1)
     return bad("pressure_max_iterations", pressure_max_iterations, ">= 1");
   if (!inflow) return {};
-  if (!inflow_centre_m.allFinite())
-    return fmt::format("SmokeSimOptions::inflow_centre_m = [{}, {}, {}], expected finite values",
-                       inflow_centre_m.x(), inflow_centre_m.y(), inflow_centre_m.z());
+  if (!Finite(inflow_x_m)) return bad("inflow_x_m", inflow_x_m, "a finite value");
+  if (!Finite(inflow_z_m)) return bad("inflow_z_m", inflow_z_m, "a finite value");
+  if (!Finite(inflow_elevation_m))
+    return bad("inflow_elevation_m", inflow_elevation_m, "a finite value");
   if (!(inflow_radius_m > 0.0) || !Finite(inflow_radius_m))
     return bad("inflow_radius_m", inflow_radius_m, "a finite value > 0");
   if (!(inflow_height_m > 0.0) || !Finite(inflow_height_m))
@@ -269,17 +271,24 @@ std::string SmokeSimOptions::Check() const {
   // walls would cut its velocity.
   const double h = voxel_size_m;
   const Eigen::Vector3d half = 0.5 * h * Eigen::Vector3d(nx, ny, nz);
-  const Eigen::Vector3d& c = inflow_centre_m;
+  const Eigen::Vector3d c = InflowCentre();
   if (std::abs(c.x()) + inflow_radius_m > half.x() - h ||
       std::abs(c.z()) + inflow_radius_m > half.z() - h ||
       std::abs(c.y()) + 0.5 * inflow_height_m > half.y() - h)
     return fmt::format(
-        "SmokeSimOptions::inflow_centre_m = [{}, {}, {}] with inflow_radius_m = {} and "
-        "inflow_height_m = {}: the source leaves the box [{}, {}] x [{}, {}] x [{}, {}] m "
-        "(expected at least one voxel inside every wall)",
-        c.x(), c.y(), c.z(), inflow_radius_m, inflow_height_m, -half.x(), half.x(), -half.y(),
-        half.y(), -half.z(), half.z());
+        "SmokeSimOptions::inflow_x_m = {}, inflow_z_m = {}, inflow_elevation_m = {}, "
+        "inflow_radius_m = {}, inflow_height_m = {}: the source [{}, {}] x [{}, {}] x [{}, {}] m "
+        "leaves the box [{}, {}] x [{}, {}] x [{}, {}] m (expected at least one voxel, {} m, "
+        "inside every wall)",
+        inflow_x_m, inflow_z_m, inflow_elevation_m, inflow_radius_m, inflow_height_m,
+        c.x() - inflow_radius_m, c.x() + inflow_radius_m, c.y() - 0.5 * inflow_height_m,
+        c.y() + 0.5 * inflow_height_m, c.z() - inflow_radius_m, c.z() + inflow_radius_m,
+        -half.x(), half.x(), -half.y(), half.y(), -half.z(), half.z(), h);
   return {};
+}
+
+Eigen::Vector3d SmokeSimOptions::InflowCentre() const {
+  return Eigen::Vector3d(inflow_x_m, -0.5 * ny * voxel_size_m + inflow_elevation_m, inflow_z_m);
 }
 
 SmokeSimOptions SmokeSimOptions::Small() {
@@ -287,8 +296,6 @@ SmokeSimOptions SmokeSimOptions::Small() {
   o.nx = 32, o.ny = 48, o.nz = 32;
   o.voxel_size_m = 0.10 / 32;
   o.frame_dt_s = 0.025;
-  // The noise lattice must stay a few voxels coarse at h = 3.125 mm.
-  o.inflow_noise_scale_m = 0.008;
   return o;
 }
 
@@ -312,6 +319,7 @@ struct SmokeSimulator::Impl {
   smoke_detail::PoissonMultigrid poisson;
   std::vector<double> rhs, q;
   double q_dt = 0.0;  // substep dt that the warm-start q belongs to
+  Eigen::Vector3d source_centre = Eigen::Vector3d::Zero();  // world m
   InflowNoise noise;
   int frame = 0;
   double time = 0.0;
@@ -362,15 +370,17 @@ SmokeSimulator::Impl::Impl(const SmokeSimOptions& o) : opt(o) {
   poisson = smoke_detail::PoissonMultigrid(nx, ny, nz, threads);
   rhs.assign(poisson.padded_size(), 0.0);
   q.assign(poisson.padded_size(), 0.0);
+  source_centre = o.InflowCentre();
+  // A lattice finer than 2 voxels would only alias.
   if (o.inflow)
-    noise = InflowNoise(o.seed, o.inflow_centre_m.x(), o.inflow_centre_m.z(), o.inflow_radius_m,
-                        o.inflow_noise_scale_m, o.inflow_noise_period_s);
+    noise = InflowNoise(o.seed, source_centre.x(), source_centre.z(), o.inflow_radius_m,
+                        std::max(o.inflow_noise_scale_m, 2.0 * h), o.inflow_noise_period_s);
 }
 
 // Fraction of a voxel-sized neighbourhood of p inside the source cylinder, in [0, 1]: a one-voxel
 // linear ramp across the rim, so the source does not show the voxel staircase.
 double SmokeSimulator::Impl::SourceCoverage(const Eigen::Vector3d& p) const {
-  const Eigen::Vector3d d = p - opt.inflow_centre_m;
+  const Eigen::Vector3d d = p - source_centre;
   const double r = std::hypot(d.x(), d.z());
   const double cr = std::clamp((opt.inflow_radius_m - r) / h + 0.5, 0.0, 1.0);
   const double cy = std::clamp((0.5 * opt.inflow_height_m - std::abs(d.y())) / h + 0.5, 0.0, 1.0);
@@ -518,7 +528,9 @@ void SmokeSimulator::Impl::AddVorticityConfinement(double dt) {
         lim(i, nx, i0, i1), lim(j, ny, j0, j1), lim(k, nz, k0, k1);
         const float sx = inv_h / float(i1 - i0), sy = inv_h / float(j1 - j0),
                     sz = inv_h / float(k1 - k0);
-        auto at = [&](int a, int b, int cc, int comp) { return cv[3 * grid.Index(a, b, cc) + comp]; };
+        auto at = [&](int a, int b, int cc, int comp) {
+          return cv[3 * grid.Index(a, b, cc) + comp];
+        };
         const float dwdy = (at(i, j1, k, 2) - at(i, j0, k, 2)) * sy;
         const float dvdz = (at(i, j, k1, 1) - at(i, j, k0, 1)) * sz;
         const float dudz = (at(i, j, k1, 0) - at(i, j, k0, 0)) * sz;
@@ -585,8 +597,8 @@ void SmokeSimulator::Impl::ApplyInflowDensity() {
   // the source is a few thousand cells.
   const Eigen::Vector3d ext(opt.inflow_radius_m + h, 0.5 * opt.inflow_height_m + h,
                             opt.inflow_radius_m + h);
-  const Eigen::Vector3d lo_v = (opt.inflow_centre_m - ext - grid.origin_m) / h;
-  const Eigen::Vector3d hi_v = (opt.inflow_centre_m + ext - grid.origin_m) / h;
+  const Eigen::Vector3d lo_v = (source_centre - ext - grid.origin_m) / h;
+  const Eigen::Vector3d hi_v = (source_centre + ext - grid.origin_m) / h;
   for (int k = std::max(0, int(lo_v.z())); k <= std::min(nz - 1, int(hi_v.z())); ++k)
     for (int j = std::max(0, int(lo_v.y())); j <= std::min(ny - 1, int(hi_v.y())); ++j)
       for (int i = std::max(0, int(lo_v.x())); i <= std::min(nx - 1, int(hi_v.x())); ++i) {
@@ -605,8 +617,8 @@ void SmokeSimulator::Impl::ApplyInflowVelocity() {
   const double vel = opt.inflow_velocity_m_per_s;
   const Eigen::Vector3d ext(opt.inflow_radius_m + h, 0.5 * opt.inflow_height_m + h,
                             opt.inflow_radius_m + h);
-  const Eigen::Vector3d lo_v = (opt.inflow_centre_m - ext - grid.origin_m) / h;
-  const Eigen::Vector3d hi_v = (opt.inflow_centre_m + ext - grid.origin_m) / h;
+  const Eigen::Vector3d lo_v = (source_centre - ext - grid.origin_m) / h;
+  const Eigen::Vector3d hi_v = (source_centre + ext - grid.origin_m) / h;
   // Face (i, j, k) of field f has its centre at origin + h * (i + ox, j + oy, k + oz).
   auto visit = [&](Field& f, int comp) {
     for (int k = std::max(0, int(lo_v.z())); k <= std::min(f.sz - 1, int(hi_v.z()) + 1); ++k)
@@ -770,7 +782,8 @@ SmokeStepStats SmokeSimulator::StepFrame() {
   if (o.max_cfl > 0.0) {
     double speed = s.MaxSpeed();
     if (o.inflow && s.time < o.inflow_duration_s)
-      speed = std::max(speed, std::abs(o.inflow_velocity_m_per_s) * (1.0 + o.inflow_noise_amplitude));
+      speed = std::max(speed,
+                       std::abs(o.inflow_velocity_m_per_s) * (1.0 + o.inflow_noise_amplitude));
     const double cfl = speed * o.frame_dt_s / s.h;
     if (std::isfinite(cfl))
       n = std::max(n, int(std::min(std::ceil(cfl / o.max_cfl), double(kMaxSubsteps))));

@@ -83,10 +83,25 @@ TEST(SmokeSimOptions, CheckNamesTheViolatedField) {
 
   // A source outside the box is an error only while the inflow is on.
   o = SmokeSimOptions();
-  o.inflow_centre_m = Eigen::Vector3d(0.0, -0.074, 0.0);
-  EXPECT_NE(o.Check().find("SmokeSimOptions::inflow_centre_m"), std::string::npos) << o.Check();
+  o.inflow_elevation_m = 0.002;  // the 6 mm tall source would poke through the floor
+  EXPECT_NE(o.Check().find("SmokeSimOptions::inflow_x_m = 0, inflow_z_m = 0, "
+                           "inflow_elevation_m = 0.002"),
+            std::string::npos)
+      << o.Check();
+  EXPECT_NE(o.Check().find("leaves the box"), std::string::npos) << o.Check();
   o.inflow = false;
   EXPECT_EQ(o.Check(), "");
+}
+
+// The source is placed relative to the floor, so a box of another height stays valid (the CLI's
+// synth --size keeps the box width and changes ny freely).
+TEST(SmokeSimOptions, SourceFollowsTheFloor) {
+  SmokeSimOptions o = SmokeSimOptions::Small();
+  o.ny = 32;  // a 0.10 m cube
+  EXPECT_EQ(o.Check(), "");
+  EXPECT_NEAR(o.InflowCentre().y(), -0.05 + o.inflow_elevation_m, 1e-12);
+  EXPECT_EQ(o.InflowCentre().x(), o.inflow_x_m);
+  EXPECT_EQ(o.InflowCentre().z(), o.inflow_z_m);
 }
 
 TEST(SmokeSimulator, GridIsCentredOnTheWorldOrigin) {
@@ -225,14 +240,14 @@ TEST(SmokeSimulator, AtRestNothingMoves) {
 }
 
 // No inflow, a buoyant blob away from the walls: it rises, and its mass is conserved up to the
-// non-conservation of MacCormack advection (no global rescale is applied: the simulator is
-// honest about it). The loss comes from the min/max clamp, which trims the peaks of the thin
-// sheets the rising blob rolls up into; it grows as they form.
+// non-conservation of the advection (no global rescale is applied: the drift is reported, not
+// hidden). Neither trilinear semi-Lagrangian sampling nor the MacCormack clamp conserves mass;
+// the drift grows as the rising blob rolls up into sheets a few voxels thin.
 TEST(SmokeSimulator, BuoyantBlobRisesAndKeepsItsMass) {
-  // Measured on this scene: -0.1 % after 8 frames, -0.3 % after 10, -2.6 % after 15 (plain
-  // semi-Lagrangian: +0.9 %). 5 % is about twice the measured drift, and still catches a lost
-  // or doubled blob or a leak through a wall.
-  constexpr double kMassTolerance = 0.05;
+  // Measured on this scene: -0.1 % after 10 frames, -0.8 % after 15 (first-order
+  // semi-Lagrangian: -2.0 %; the same blob at 2 voxels per sigma: -6.4 %). 3 % is about four
+  // times the measured drift and still catches a lost or doubled blob or a leak through a wall.
+  constexpr double kMassTolerance = 0.03;
   SmokeSimOptions o = QuietOptions(32, 48, 32);
   o.voxel_size_m = 1.5e-3;  // box 48 x 72 x 48 mm
   SmokeSimulator sim(o);
@@ -258,7 +273,7 @@ TEST(SmokeSimulator, BuoyantBlobRisesAndKeepsItsMass) {
   }
   // The blob stayed inside: its centroid is well below the open top of the box.
   EXPECT_LT(y_prev, 0.5 * o.ny * o.voxel_size_m - 0.015);
-  EXPECT_GT(y_prev, start.y() + 0.005);  // it rose by more than 3 voxels
+  EXPECT_GT(y_prev, start.y() + 0.004);  // it rose by more than 2.5 voxels (measured: 4.5)
 }
 
 // The default scene: a noisy source near the bottom feeds a plume that rises.
@@ -274,7 +289,8 @@ TEST(SmokeSimulator, PlumeRises) {
       mass.push_back(s.total_mass);
     }
   }
-  const double source_y = SmokeSimOptions::Small().inflow_centre_m.y();
+  const double source_y = SmokeSimOptions::Small().InflowCentre().y();
+  EXPECT_NEAR(source_y, -0.075 + 0.015, 1e-12);
   EXPECT_GT(centroid_y[0], source_y);
   EXPECT_GT(centroid_y[1], centroid_y[0]);
   EXPECT_GT(centroid_y[2], centroid_y[1]);
@@ -287,6 +303,24 @@ TEST(SmokeSimulator, PlumeRises) {
   EXPECT_LE(max_density, o.inflow_density * (1.0 + o.inflow_noise_amplitude) * 1.0001);
 }
 
+// The non-default advection variants (midpoint traces; first-order semi-Lagrangian) run clean.
+TEST(SmokeSimulator, AdvectionVariantsRunClean) {
+  for (const bool rk2 : {true, false}) {
+    SmokeSimOptions o = SmokeSimOptions::Small();
+    o.rk2_trace = rk2;
+    o.maccormack = !rk2;
+    SmokeSimulator sim(o);
+    SCOPED_TRACE(::testing::Message() << (rk2 ? "rk2 + MacCormack" : "Euler, first order"));
+    for (int f = 0; f < 8; ++f) {
+      const SmokeStepStats s = sim.StepFrame();
+      EXPECT_TRUE(s.pressure_converged);
+    }
+    EXPECT_TRUE(AllFiniteNonNegative(sim.density().data));
+    EXPECT_TRUE(AllFinite(sim.Velocity().data));
+    EXPECT_GT(sim.DensityCentroid().y(), o.InflowCentre().y());
+  }
+}
+
 double RelativeL1(const std::vector<float>& a, const std::vector<float>& b) {
   double diff = 0.0, norm = 0.0;
   for (std::size_t n = 0; n < a.size(); ++n) diff += std::abs(a[n] - b[n]), norm += std::abs(a[n]);
@@ -295,7 +329,8 @@ double RelativeL1(const std::vector<float>& a, const std::vector<float>& b) {
 
 TEST(SmokeSimulator, SameSeedSameRunOtherSeedOtherRun) {
   // Different seeds give different inflow noise from the first substep, and the flow amplifies
-  // it; after 8 frames the densities differ by tens of percent, so 5 % is a safe floor.
+  // it; after 8 frames the densities differ by ~21 % (L1) and the velocities by ~13 %
+  // (measured, seeds 7 and 8), so 5 % is a safe floor.
   constexpr double kMinSeedDifference = 0.05;
   SmokeSimOptions o = SmokeSimOptions::Small();
   o.nx = 24, o.ny = 36, o.nz = 24;  // the same box, coarser: keeps the five runs quick

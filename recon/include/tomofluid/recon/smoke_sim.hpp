@@ -19,9 +19,9 @@
 // edge voxel_size_m (h), centred on the world origin (x, z in [-n h / 2, n h / 2], y in
 // [-ny h / 2, ny h / 2]); y is up and buoyant smoke rises along +y. Density lives at voxel
 // centres in the Volume memory order (x fastest). Velocities live on a MAC (staggered) grid:
-//   u (x component) at the x faces, (nx + 1) x ny x nz, face (i, j, k) at local (i, j + .5, k + .5) h
-//   v (y component) at the y faces, nx x (ny + 1) x nz, face (i, j, k) at local (i + .5, j, k + .5) h
-//   w (z component) at the z faces, nx x ny x (nz + 1), face (i, j, k) at local (i + .5, j + .5, k) h
+//   u (x component): (nx + 1) x ny x nz x faces, face (i, j, k) at local (i, j + .5, k + .5) h
+//   v (y component): nx x (ny + 1) x nz y faces, face (i, j, k) at local (i + .5, j, k + .5) h
+//   w (z component): nx x ny x (nz + 1) z faces, face (i, j, k) at local (i + .5, j + .5, k) h
 // with local = world - grid().origin_m. Boundaries: the four sides and the bottom are solid walls
 // (zero normal velocity, free slip); the top is open (pressure 0 outside), so smoke leaves there.
 //
@@ -35,6 +35,15 @@
 // order (per z slice, then serially), so results are bitwise identical for any OpenMP thread
 // count. Random numbers come from std::mt19937(seed) through its raw 32-bit output (not the
 // implementation-defined std distributions).
+//
+// Mass: semi-Lagrangian/MacCormack advection does not conserve mass exactly, and no correction
+// is applied. A resolved blob (4 voxels per standard deviation) drifts by under 1 % over 15
+// frames; features a voxel or two thin drift more (a 2-voxel blob: -6 %).
+//
+// Cost (measured, Release, 2 cores): Small() runs 40 frames in 1.3-1.6 s (serially, see
+// threads); the default 100x150x100 runs 100 frames in ~110 s on 2 threads (0.4-0.5 s per frame
+// while one substep suffices, 2-3.5 s per frame late on with 3 substeps), with 6-12 CG
+// iterations per projection.
 //
 // Thread safety: a SmokeSimulator is not thread-safe; concurrent const calls are fine. It
 // parallelizes internally with OpenMP; no exception leaves an OpenMP region.
@@ -71,10 +80,11 @@ struct SmokeSimOptions {
   uint32_t seed = 1;
 
   // Upward acceleration per unit density, m/s^2 (a_y = buoyancy * density). With density ~1 in
-  // the source this is a warm-air plume (Boussinesq: g dT / T ~ 1 m/s^2 for dT ~ 30 K); its
-  // front reaches ~85 % of the box height after 1 s (100 default frames, 40 Small() frames)
-  // at 0.3-0.5 m/s.
-  double buoyancy = 1.0;
+  // the source this is a warm-air plume (Boussinesq: g dT / T ~ 0.8 m/s^2 for dT ~ 25 K). Its
+  // front rises at up to ~0.5 m/s; after 1 s (100 default frames, 40 Small() frames) it is at
+  // 89 % of the box height on the default grid and 77 % on Small(), whose coarser voxels
+  // diffuse the plume more (measured, seed 1; with 1.0 the default plume reaches the top).
+  double buoyancy = 0.8;
   // Vorticity confinement strength epsilon (dimensionless, Fedkiw et al. 2001): restores the
   // small swirls that numerical diffusion of semi-Lagrangian advection removes; 0 turns it off.
   double vorticity_confinement = 0.3;
@@ -82,19 +92,22 @@ struct SmokeSimOptions {
   // semi-Lagrangian, which diffuses more but costs half.
   bool maccormack = true;
   // Midpoint (RK2) back-traces instead of Euler ones. Euler traces under MacCormack are what
-  // Mantaflow (the paper's simulator) does; RK2 follows curved paths better at about 1.5x the
-  // advection cost.
+  // Mantaflow (the paper's simulator) does; RK2 follows curved paths better but makes a substep
+  // about 1.5x dearer (measured on the default grid).
   bool rk2_trace = false;
 
   // Inflow: a vertical cylinder near the bottom centre that injects density and upward
   // velocity every substep, modulated by smooth seeded noise in space (x, z) and time.
   bool inflow = true;
-  // Centre of the source cylinder, world metres (the box is centred on the origin). Default:
-  // 1.5 cm above the bottom of the default box (y = -0.075 m).
-  Eigen::Vector3d inflow_centre_m = Eigen::Vector3d(0.0, -0.06, 0.0);
+  // Centre of the source cylinder: x and z in world metres (the box is centred on x = z = 0),
+  // and its height above the floor of the box, m, so that the source stays near the floor
+  // whatever the box height (e.g. when a caller changes ny). Default: 15 mm above the floor.
+  double inflow_x_m = 0.0;
+  double inflow_z_m = 0.0;
+  double inflow_elevation_m = 0.015;
   // Radius of the cylinder, m. 14 mm = 0.14 of the box width, as in Mantaflow's plume example.
   double inflow_radius_m = 0.014;
-  // Height of the cylinder along y, m (centred on inflow_centre_m).
+  // Height of the cylinder along y, m (centred on its centre).
   double inflow_height_m = 0.006;
   // Density the source holds (units of the density field, e.g. optical depth per metre once a
   // renderer scales it): inside the source, density = max(density, inflow_density * (1 + a n)).
@@ -105,11 +118,12 @@ struct SmokeSimOptions {
   // the upward velocity by (1 + a n1), and a lateral velocity a (n2, n3) * inflow velocity is
   // added, where n0..n3 are independent smooth noises in [-1, 1].
   double inflow_noise_amplitude = 0.5;
-  // Correlation length of the noise across the source, m (lattice spacing of the value noise).
+  // Correlation length of the noise across the source, m (lattice spacing of the value noise;
+  // the simulator uses at least 2 voxels, as a finer lattice would only alias).
   double inflow_noise_scale_m = 0.004;
   // Correlation time of the noise, s (a new random lattice every period, blended smoothly).
   double inflow_noise_period_s = 0.05;
-  // Time after which the source stops, s; infinity: never.
+  // Time after which the source stops, s; the default 1e30 means never.
   double inflow_duration_s = 1.0e30;
 
   // Relative residual ||b - A q||_2 / ||b||_2 at which the pressure solve stops. 1e-6 makes the
@@ -127,12 +141,17 @@ struct SmokeSimOptions {
   // threads for 40 frames). Results are bitwise the same for any thread count.
   int threads = 0;
 
+  // Centre of the source cylinder in world metres (from inflow_x_m, inflow_z_m and
+  // inflow_elevation_m above the floor at y = -ny * voxel_size_m / 2).
+  Eigen::Vector3d InflowCentre() const;
+
   // Empty if valid, else the first violated constraint, e.g.
   // "SmokeSimOptions::nx = 0, expected >= 8".
   std::string Check() const;
 
   // Test and demo preset: 32 x 48 x 32 voxels over the same 0.10 x 0.15 x 0.10 m box
-  // (h = 3.125 mm), 25 ms frames, so 40 frames show the same 1 s as 100 default frames.
+  // (h = 3.125 mm), 25 ms frames, so 40 frames show the same 1 s as 100 default frames; all
+  // other fields as the defaults.
   static SmokeSimOptions Small();
 };
 
@@ -158,9 +177,9 @@ class SmokeSimulator {
   // (zero density and velocity), frame 0, time 0.
   explicit SmokeSimulator(const SmokeSimOptions& options);
   ~SmokeSimulator();
+  // Movable, not copyable. A moved-from simulator may only be destroyed or assigned to.
   SmokeSimulator(SmokeSimulator&&) noexcept;
   SmokeSimulator& operator=(SmokeSimulator&&) noexcept;
-  // A moved-from simulator may only be destroyed or assigned to.
   SmokeSimulator(const SmokeSimulator&) = delete;
   SmokeSimulator& operator=(const SmokeSimulator&) = delete;
 
