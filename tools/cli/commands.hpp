@@ -12,6 +12,7 @@ void RegisterRecon(CLI::App& app);
 void RegisterEval(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 void RegisterRender(CLI::App& app);
+void RegisterCapture(CLI::App& app);
 
 // Shared by synth and demo.
 struct SynthArgs;

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   tomofluid::cli::RegisterEval(app);
   tomofluid::cli::RegisterRender(app);
   tomofluid::cli::RegisterDemo(app);
+  tomofluid::cli::RegisterCapture(app);
   app.parse_complete_callback([&] {
     spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
     spdlog::set_level(verbose ? spdlog::level::debug : quiet ? spdlog::level::warn : spdlog::level::info);

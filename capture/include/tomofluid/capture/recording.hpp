@@ -88,6 +88,9 @@ struct FrameRecord {
 };
 
 // Writes a recording folder. Not thread-safe; one writer per folder.
+// Exception (relied on by the Recorder's writer thread per camera): WriteFrame calls for
+// *different* cameras may run concurrently, since each camera has its own folder, index file and
+// state and info() is only read; calls for one camera must not overlap.
 //
 // Durability: each frame is encoded in memory, written to a hidden temporary file, fsync'd,
 // renamed to its final name, the camera folder is fsync'd, and only then is the index line

@@ -1,0 +1,98 @@
+#include "tomofluid/capture/camera.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "aravis/aravis_camera.hpp"
+
+namespace tomofluid::capture {
+
+const char* TriggerModeName(TriggerMode mode) {
+  switch (mode) {
+    case TriggerMode::kFreeRun: return "free_run";
+    case TriggerMode::kSoftware: return "software";
+  }
+  return "?";
+}
+
+std::optional<TriggerMode> ParseTriggerMode(const std::string& name) {
+  if (name == "free_run") return TriggerMode::kFreeRun;
+  if (name == "software") return TriggerMode::kSoftware;
+  return std::nullopt;
+}
+
+std::string CameraSettings::Check() const {
+  if (pixel_format.empty()) return "CameraSettings::pixel_format: empty (expected e.g. Mono8)";
+  if (offset_x < 0 || offset_y < 0)
+    return fmt::format("CameraSettings::offset = ({}, {}), expected >= 0", offset_x, offset_y);
+  if (width < 0 || height < 0)
+    return fmt::format("CameraSettings::width/height = {}x{}, expected >= 0 (0 = sensor)", width,
+                       height);
+  if (exposure_us && !(*exposure_us > 0.0))
+    return fmt::format("CameraSettings::exposure_us = {}, expected > 0", *exposure_us);
+  if (frame_rate_hz && !(*frame_rate_hz > 0.0))
+    return fmt::format("CameraSettings::frame_rate_hz = {}, expected > 0", *frame_rate_hz);
+  if (gain && !std::isfinite(*gain)) return "CameraSettings::gain: not finite";
+  if (packet_size < 0)
+    return fmt::format("CameraSettings::packet_size = {}, expected >= 0 (0 = keep)", packet_size);
+  if (num_buffers < 2)
+    return fmt::format("CameraSettings::num_buffers = {}, expected >= 2", num_buffers);
+  return {};
+}
+
+const char* SettingStatusName(SettingStatus status) {
+  switch (status) {
+    case SettingStatus::kValid: return "valid";
+    case SettingStatus::kAdjusted: return "adjusted";
+    case SettingStatus::kInvalid: return "invalid";
+  }
+  return "?";
+}
+
+std::string ConfigureResult::Summary() const {
+  std::string out;
+  for (const SettingResult& s : settings) {
+    if (s.status == SettingStatus::kValid) continue;
+    if (!out.empty()) out += "\n";
+    if (s.status == SettingStatus::kAdjusted)
+      out += fmt::format("{}: asked {}, got {}", s.name, s.requested, s.actual);
+    else
+      out += fmt::format("{}: asked {}, refused", s.name, s.requested);
+    if (!s.message.empty()) out += fmt::format(" ({})", s.message);
+  }
+  return out;
+}
+
+const char* BufferStatusName(BufferStatus status) {
+  switch (status) {
+    case BufferStatus::kOk: return "ok";
+    case BufferStatus::kMissingPackets: return "missing_packets";
+    case BufferStatus::kTimeout: return "timeout";
+    case BufferStatus::kWrongPacketId: return "wrong_packet_id";
+    case BufferStatus::kSizeMismatch: return "size_mismatch";
+    case BufferStatus::kAborted: return "aborted";
+    case BufferStatus::kUnknown: return "unknown";
+  }
+  return "?";
+}
+
+#ifdef TOMOFLUID_WITH_ARAVIS
+bool HaveCameraBackend() { return true; }
+std::vector<CameraDescription> ListCameras(bool include_fake) {
+  return aravis::ListAravisCameras(include_fake);
+}
+std::unique_ptr<Camera> OpenCamera(const std::string& id) { return aravis::OpenAravisCamera(id); }
+#else
+bool HaveCameraBackend() { return false; }
+std::vector<CameraDescription> ListCameras(bool) {
+  throw std::runtime_error("no camera backend: built without TOMOFLUID_WITH_ARAVIS");
+}
+std::unique_ptr<Camera> OpenCamera(const std::string& id) {
+  throw std::runtime_error(
+      fmt::format("camera '{}': no camera backend (built without TOMOFLUID_WITH_ARAVIS)", id));
+}
+#endif
+
+}  // namespace tomofluid::capture

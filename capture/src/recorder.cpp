@@ -1,0 +1,484 @@
+#include "tomofluid/capture/recorder.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstring>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/capture/frame_id.hpp"
+#include "tomofluid/capture/recording.hpp"
+
+namespace tomofluid::capture {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int64_t RealtimeNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return int64_t(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+// How a camera pixel format is stored: Mono8 as Mono8; unpacked 10..16-bit as Mono16 with its
+// significant bits. Packed formats would need unpacking first and are refused.
+bool StorageFormat(const std::string& pixel_format, std::string* stored, int* bit_depth,
+                   int* bytes_per_pixel) {
+  if (pixel_format == "Mono8") {
+    *stored = "Mono8";
+    *bit_depth = 8;
+    *bytes_per_pixel = 1;
+    return true;
+  }
+  for (int bits : {10, 12, 14, 16})
+    if (pixel_format == fmt::format("Mono{}", bits)) {
+      *stored = "Mono16";
+      *bit_depth = bits;
+      *bytes_per_pixel = 2;
+      return true;
+    }
+  return false;
+}
+
+}  // namespace
+
+std::string RecorderOptions::Check() const {
+  if (out_dir.empty()) return "RecorderOptions::out_dir: empty";
+  if (frames < 1) return fmt::format("RecorderOptions::frames = {}, expected >= 1", frames);
+  if (!(trigger_rate_hz >= 0.0) || !std::isfinite(trigger_rate_hz))
+    return fmt::format("RecorderOptions::trigger_rate_hz = {}, expected >= 0", trigger_rate_hz);
+  if (group_timeout_ms < 1)
+    return fmt::format("RecorderOptions::group_timeout_ms = {}, expected >= 1", group_timeout_ms);
+  if (stall_timeout_ms < 1)
+    return fmt::format("RecorderOptions::stall_timeout_ms = {}, expected >= 1", stall_timeout_ms);
+  if (ring_slots < 0 || (ring_slots > 0 && ring_slots < 2))
+    return fmt::format("RecorderOptions::ring_slots = {}, expected 0 (auto) or >= 2", ring_slots);
+  if (!(ring_seconds > 0.0))
+    return fmt::format("RecorderOptions::ring_seconds = {}, expected > 0", ring_seconds);
+  if (timestamp_source != "host" && timestamp_source != "device")
+    return fmt::format("RecorderOptions::timestamp_source = '{}', expected host or device",
+                       timestamp_source);
+  if (!(stats_interval_s > 0.0))
+    return fmt::format("RecorderOptions::stats_interval_s = {}, expected > 0", stats_interval_s);
+  return {};
+}
+
+std::string RecorderStats::StatusLine() const {
+  std::string out;
+  for (const CameraRecordStats& c : cameras) {
+    if (!out.empty()) out += " | ";
+    out += fmt::format("{} {:.1f} fps {:.1f} MB/s ring {}/{} written {} drops {} incomplete {}",
+                       c.name, c.fps, c.mb_per_s, c.ring_fill, c.ring_capacity, c.frames_written,
+                       c.dropped, c.frames_incomplete);
+  }
+  return out;
+}
+
+struct Recorder::CameraState {
+  int index = 0;
+  Camera* camera = nullptr;
+  CameraSettings settings;
+  std::string name;
+  int cv_type = CV_8UC1;
+  int bytes_per_pixel = 1;
+  size_t frame_bytes = 0;
+
+  struct Slot {
+    std::vector<uint8_t> data;
+    FrameRecord record;
+  };
+  // The ring: slots_[head_ .. head_+count_) hold frames waiting for the writer.
+  std::vector<Slot> slots;
+  std::mutex mutex;
+  std::condition_variable not_empty;
+  int head = 0;
+  int count = 0;
+  bool grab_done = false;  // no more frames will enter the ring
+
+  FrameIdTracker tracker;
+  std::atomic<int64_t> last_index{-1};  // highest frame index placed (written or not)
+  std::atomic<bool> writer_done{false};
+  std::atomic<bool> grab_finished{false};
+
+  // Stats, under `mutex`.
+  CameraRecordStats stats;
+  int64_t last_written_index = -1;
+  int64_t prev_written = 0;
+  int64_t prev_bytes = 0;
+};
+
+Recorder::Recorder(std::vector<Camera*> cameras, std::vector<CameraSettings> settings,
+                   RecorderOptions options)
+    : options_(std::move(options)) {
+  const std::string problem = options_.Check();
+  if (!problem.empty()) throw std::invalid_argument(problem);
+  if (cameras.empty()) throw std::invalid_argument("Recorder: no cameras");
+  if (settings.size() != cameras.size())
+    throw std::invalid_argument(fmt::format("Recorder: {} cameras but {} settings",
+                                            cameras.size(), settings.size()));
+  if (!options_.camera_names.empty() && options_.camera_names.size() != cameras.size())
+    throw std::invalid_argument(fmt::format("Recorder: {} cameras but {} camera_names",
+                                            cameras.size(), options_.camera_names.size()));
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    auto cam = std::make_unique<CameraState>();
+    cam->index = int(i);
+    cam->camera = cameras[i];
+    cam->settings = settings[i];
+    cam->name = options_.camera_names.empty() ? fmt::format("cam{}", i) : options_.camera_names[i];
+    cam->tracker = FrameIdTracker(cameras[i]->frame_id_period());
+    std::string stored;
+    int bit_depth = 0;
+    if (!StorageFormat(cam->settings.pixel_format, &stored, &bit_depth, &cam->bytes_per_pixel))
+      throw std::runtime_error(fmt::format(
+          "camera '{}': pixel format '{}' cannot be recorded (expected Mono8, Mono10, Mono12, "
+          "Mono14 or Mono16)",
+          cameras[i]->description().id, cam->settings.pixel_format));
+    cam->cv_type = cam->bytes_per_pixel == 1 ? CV_8UC1 : CV_16UC1;
+    if (cam->settings.width <= 0 || cam->settings.height <= 0)
+      throw std::invalid_argument(fmt::format("camera '{}': size {}x{} (configure it first)",
+                                              cameras[i]->description().id, cam->settings.width,
+                                              cam->settings.height));
+    cam->frame_bytes =
+        size_t(cam->settings.width) * size_t(cam->settings.height) * size_t(cam->bytes_per_pixel);
+    cam->stats.name = cam->name;
+    cam->stats.id = cameras[i]->description().id;
+    cams_.push_back(std::move(cam));
+  }
+}
+
+Recorder::~Recorder() = default;
+
+void Recorder::SetError(CameraState* cam, const std::string& message) {
+  {
+    std::lock_guard<std::mutex> lock(error_mutex_);
+    if (first_error_.empty()) first_error_ = message;
+  }
+  if (cam) {
+    std::lock_guard<std::mutex> lock(cam->mutex);
+    if (cam->stats.error.empty()) cam->stats.error = message;
+  }
+  abort_ = true;
+  for (auto& c : cams_) c->not_empty.notify_all();
+}
+
+void Recorder::GrabLoop(CameraState& cam) {
+  const int64_t frames = options_.frames;
+  const bool software = options_.trigger == TriggerMode::kSoftware;
+  auto last_frame_time = Clock::now();
+  try {
+    while (!abort_ && !stop_requested_) {
+      Frame f;
+      if (!cam.camera->PopFrame(&f, 100000)) {
+        const auto idle = Clock::now() - last_frame_time;
+        // Software trigger: the trigger thread decides when a group is late; we only give up
+        // once it has fired everything and a full group timeout has passed.
+        if (software) {
+          if (groups_triggered_ >= frames &&
+              idle > std::chrono::milliseconds(options_.group_timeout_ms))
+            break;
+        } else if (idle > std::chrono::milliseconds(options_.stall_timeout_ms)) {
+          throw std::runtime_error(fmt::format("camera '{}': no frame for {} ms",
+                                               cam.camera->description().id,
+                                               options_.stall_timeout_ms));
+        }
+        continue;
+      }
+      last_frame_time = Clock::now();
+      // The backend's buffer goes back to its pool on every path out of this iteration.
+      struct Requeuer {
+        Camera* camera;
+        Frame* frame;
+        ~Requeuer() { camera->Requeue(frame); }
+      } requeuer{cam.camera, &f};
+
+      const FrameIdTracker::Result r = cam.tracker.Next(f.frame_id);
+      std::unique_lock<std::mutex> lock(cam.mutex);
+      cam.stats.frames_received++;
+      if (r.kind != FrameIdTracker::Result::kNext) {
+        cam.stats.duplicates++;
+        continue;
+      }
+      cam.stats.dropped += r.dropped_before;
+      if (r.index == 0) cam.stats.first_frame_id = f.frame_id;
+      cam.stats.last_frame_id = f.frame_id;
+      if (r.index >= frames) {  // free run: the camera is past the last frame we want
+        cam.last_index = r.index;
+        break;
+      }
+      const bool bad = f.status != BufferStatus::kOk;
+      if (bad) cam.stats.frames_incomplete++;
+      const bool size_ok = f.data && f.width == cam.settings.width &&
+                           f.height == cam.settings.height &&
+                           f.bytes_per_pixel == cam.bytes_per_pixel && f.size >= cam.frame_bytes;
+      if (!size_ok || (bad && !options_.write_incomplete)) {
+        if (!bad) cam.stats.frames_incomplete++;  // a "good" buffer of the wrong shape
+        cam.stats.incomplete_skipped++;
+      } else if (cam.count == int(cam.slots.size())) {
+        cam.stats.ring_overflows++;
+        cam.stats.dropped++;
+      } else {
+        CameraState::Slot& slot = cam.slots[(cam.head + cam.count) % int(cam.slots.size())];
+        lock.unlock();  // the copy needs no lock: the writer never touches slots past count
+        std::memcpy(slot.data.data(), f.data, cam.frame_bytes);
+        slot.record = FrameRecord();
+        slot.record.frame_index = r.index;
+        slot.record.timestamp_ns = int64_t(options_.timestamp_source == "device"
+                                               ? f.device_timestamp_ns
+                                               : f.host_timestamp_ns);
+        slot.record.flags = bad ? kFrameIncomplete : kFrameOk;
+        lock.lock();
+        cam.count++;
+        cam.stats.ring_high_water = std::max(cam.stats.ring_high_water, cam.count);
+        cam.not_empty.notify_one();
+      }
+      lock.unlock();
+      cam.last_index = r.index;
+      {
+        std::lock_guard<std::mutex> plock(progress_mutex_);
+      }
+      progress_.notify_all();
+      if (r.index == frames - 1) break;
+    }
+  } catch (const std::exception& e) {
+    SetError(&cam, e.what());
+  }
+  // Free run: stop this camera now rather than when every camera is done, or its stream keeps
+  // filling buffers nobody pops and counts underruns that are not losses. (Software trigger:
+  // the trigger thread may still address it; Run() stops it after joining that thread.)
+  if (!software) {
+    try {
+      cam.camera->Stop();
+    } catch (const std::exception& e) {
+      SetError(&cam, e.what());
+    }
+  }
+  {
+    std::lock_guard<std::mutex> lock(cam.mutex);
+    cam.grab_done = true;
+  }
+  cam.not_empty.notify_all();
+  cam.grab_finished = true;
+  progress_.notify_all();
+}
+
+void Recorder::WriteLoop(CameraState& cam) {
+  try {
+    while (true) {
+      std::unique_lock<std::mutex> lock(cam.mutex);
+      cam.not_empty.wait(lock, [&] { return cam.count > 0 || cam.grab_done || abort_; });
+      if (abort_ || cam.count == 0) break;
+      CameraState::Slot& slot = cam.slots[cam.head];
+      // A gap in the written indices is a frame lost anywhere upstream (transport, no backend
+      // buffer, full ring, skipped incomplete buffer).
+      if (slot.record.frame_index != cam.last_written_index + 1)
+        slot.record.flags |= kFrameDropBefore;
+      lock.unlock();
+      const cv::Mat image(cam.settings.height, cam.settings.width, cam.cv_type, slot.data.data());
+      writer_->WriteFrame(cam.index, slot.record, image);
+      lock.lock();
+      cam.last_written_index = slot.record.frame_index;
+      cam.stats.frames_written++;
+      cam.stats.bytes_written += int64_t(cam.frame_bytes);
+      cam.head = (cam.head + 1) % int(cam.slots.size());
+      cam.count--;
+    }
+  } catch (const std::exception& e) {
+    SetError(&cam, fmt::format("camera '{}': {}", cam.name, e.what()));
+  }
+  cam.writer_done = true;
+}
+
+void Recorder::TriggerLoop() {
+  const auto period = options_.trigger_rate_hz > 0
+                          ? std::chrono::nanoseconds(int64_t(1e9 / options_.trigger_rate_hz))
+                          : std::chrono::nanoseconds(0);
+  auto next_fire = Clock::now();
+  for (int64_t g = 0; g < options_.frames && !abort_ && !stop_requested_; ++g) {
+    if (period.count() > 0) {
+      std::this_thread::sleep_until(next_fire);
+      next_fire += period;
+    }
+    for (auto& cam : cams_) {
+      if (cam->grab_finished) continue;
+      try {
+        cam->camera->SoftwareTrigger();
+      } catch (const std::exception& e) {
+        SetError(cam.get(), e.what());
+        return;
+      }
+    }
+    groups_triggered_ = g + 1;
+    // Wait (bounded) until every camera has placed a frame of this group.
+    const auto deadline = Clock::now() + std::chrono::milliseconds(options_.group_timeout_ms);
+    std::unique_lock<std::mutex> lock(progress_mutex_);
+    const bool all = progress_.wait_until(lock, deadline, [&] {
+      if (abort_ || stop_requested_) return true;
+      for (auto& cam : cams_)
+        if (cam->last_index < g && !cam->grab_finished) return false;
+      return true;
+    });
+    lock.unlock();
+    if (!all) {
+      for (auto& cam : cams_)
+        if (cam->last_index < g && !cam->grab_finished) {
+          std::lock_guard<std::mutex> clock(cam->mutex);
+          cam->stats.trigger_timeouts++;
+        }
+    }
+  }
+  groups_triggered_ = options_.frames;  // let grab threads time out even after an early stop
+}
+
+RecorderStats Recorder::Snapshot(double interval_s) {
+  RecorderStats s;
+  s.elapsed_s = double(RealtimeNs() - start_ns_) * 1e-9;
+  s.groups_triggered = groups_triggered_;
+  for (auto& cam : cams_) {
+    CameraRecordStats c;
+    {
+      std::lock_guard<std::mutex> lock(cam->mutex);
+      cam->stats.ring_fill = cam->count;
+      cam->stats.ring_capacity = int(cam->slots.size());
+      if (interval_s > 0) {
+        cam->stats.fps = double(cam->stats.frames_written - cam->prev_written) / interval_s;
+        cam->stats.mb_per_s = double(cam->stats.bytes_written - cam->prev_bytes) / interval_s * 1e-6;
+        cam->prev_written = cam->stats.frames_written;
+        cam->prev_bytes = cam->stats.bytes_written;
+      }
+      c = cam->stats;
+    }
+    c.stream = cam->camera->counters();
+    s.cameras.push_back(c);
+  }
+  {
+    std::lock_guard<std::mutex> lock(error_mutex_);
+    s.error = first_error_;
+  }
+  return s;
+}
+
+RecorderStats Recorder::Run() {
+  // The recording first: refusing an existing one must happen before a camera starts.
+  RecordingInfo info;
+  info.trigger_mode = TriggerModeName(options_.trigger);
+  double rate = 0.0;
+  if (options_.trigger == TriggerMode::kSoftware && options_.trigger_rate_hz > 0)
+    rate = options_.trigger_rate_hz;
+  else if (options_.trigger == TriggerMode::kFreeRun && cams_[0]->settings.frame_rate_hz)
+    rate = *cams_[0]->settings.frame_rate_hz;
+  if (!(rate > 0)) rate = options_.nominal_frame_rate_hz;
+  if (!(rate > 0) && cams_[0]->settings.frame_rate_hz) rate = *cams_[0]->settings.frame_rate_hz;
+  if (!(rate > 0)) rate = 1.0;  // unknown: recording.yaml needs a positive value
+  info.frame_rate_hz = rate;
+  info.quantity = "intensity";
+  start_ns_ = RealtimeNs();
+  info.start_time_ns = start_ns_;
+  for (auto& cam : cams_) {
+    RecordingCamera rc;
+    rc.name = cam->name;
+    rc.width = cam->settings.width;
+    rc.height = cam->settings.height;
+    int bytes = 0;
+    StorageFormat(cam->settings.pixel_format, &rc.pixel_format, &rc.bit_depth, &bytes);
+    const CameraDescription& d = cam->camera->description();
+    rc.notes = fmt::format("id {}; {} {} {} serial {}; camera pixel format {}; timestamp_ns: {}",
+                           d.id, d.protocol, d.vendor, d.model, d.serial,
+                           cam->settings.pixel_format,
+                           options_.timestamp_source == "host"
+                               ? "host CLOCK_REALTIME at buffer completion"
+                               : "device clock");
+    info.cameras.push_back(rc);
+  }
+  writer_ = std::make_unique<RecordingWriter>(options_.out_dir, info);
+
+  // Preallocate every ring before any camera starts.
+  for (auto& cam : cams_) {
+    double fps = 100.0;
+    // Software trigger: the camera's free-run rate says nothing about the group rate.
+    if (options_.trigger == TriggerMode::kSoftware) {
+      if (options_.trigger_rate_hz > 0)
+        fps = options_.trigger_rate_hz;
+      else if (options_.nominal_frame_rate_hz > 0)
+        fps = options_.nominal_frame_rate_hz;
+    } else if (cam->settings.frame_rate_hz && *cam->settings.frame_rate_hz > 0) {
+      fps = *cam->settings.frame_rate_hz;
+    }
+    int slots = options_.ring_slots > 0
+                    ? options_.ring_slots
+                    : std::max(16, int(std::ceil(options_.ring_seconds * fps)));
+    if (options_.ring_slots == 0) {
+      const size_t fit = std::max<size_t>(4, options_.ring_max_bytes / cam->frame_bytes);
+      slots = int(std::min<size_t>(size_t(slots), fit));
+    }
+    cam->slots.resize(size_t(slots));
+    for (auto& slot : cam->slots) slot.data.assign(cam->frame_bytes, 0);  // touch: no page faults later
+    cam->stats.ring_capacity = slots;
+  }
+
+  size_t started = 0;
+  try {
+    for (; started < cams_.size(); ++started) cams_[started]->camera->Start();
+  } catch (...) {
+    for (size_t i = 0; i < started; ++i) {
+      try {
+        cams_[i]->camera->Stop();
+      } catch (const std::exception& e) {
+        spdlog::warn("{}", e.what());
+      }
+    }
+    throw;
+  }
+
+  std::vector<std::thread> threads;
+  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { WriteLoop(*c); });
+  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { GrabLoop(*c); });
+  std::thread trigger;
+  if (options_.trigger == TriggerMode::kSoftware) trigger = std::thread([this] { TriggerLoop(); });
+
+  auto last_stats = Clock::now();
+  while (true) {
+    bool all_done = true;
+    for (auto& cam : cams_) all_done = all_done && cam->writer_done && cam->grab_finished;
+    if (all_done) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const double since = std::chrono::duration<double>(Clock::now() - last_stats).count();
+    if (since >= options_.stats_interval_s) {
+      last_stats = Clock::now();
+      const RecorderStats s = Snapshot(since);
+      if (options_.on_stats) options_.on_stats(s);
+    }
+  }
+  if (trigger.joinable()) {
+    groups_triggered_ = options_.frames;
+    stop_requested_ = true;  // every camera is done: stop firing
+    progress_.notify_all();
+    trigger.join();
+  }
+  for (auto& t : threads) t.join();
+  for (auto& cam : cams_) {
+    try {
+      cam->camera->Stop();
+    } catch (const std::exception& e) {
+      SetError(cam.get(), e.what());
+    }
+  }
+  RecorderStats s = Snapshot(0.0);
+  // Over the whole run for the final report.
+  for (CameraRecordStats& c : s.cameras) {
+    c.fps = s.elapsed_s > 0 ? double(c.frames_written) / s.elapsed_s : 0.0;
+    c.mb_per_s = s.elapsed_s > 0 ? double(c.bytes_written) / s.elapsed_s * 1e-6 : 0.0;
+  }
+  s.finished = true;
+  if (options_.on_stats) options_.on_stats(s);
+  return s;
+}
+
+}  // namespace tomofluid::capture

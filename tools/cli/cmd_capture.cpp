@@ -1,0 +1,197 @@
+// tomofluid capture: list cameras, record a recording folder, summarize one.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "commands.hpp"
+#include "tomofluid/capture/camera.hpp"
+#include "tomofluid/capture/recorder.hpp"
+#include "tomofluid/capture/recording.hpp"
+#include "tomofluid/capture/recording_summary.hpp"
+
+namespace tomofluid::cli {
+namespace {
+
+using namespace tomofluid::capture;
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void OnInterrupt(int) { g_interrupted = true; }
+
+struct RecordArgs {
+  std::vector<std::string> cameras;
+  std::vector<std::string> names;
+  std::string out;
+  int64_t frames = 100;
+  std::string trigger = "software";
+  double trigger_rate_hz = 0.0;
+  CameraSettings settings;
+  double exposure_us = 0, gain = -1e300, frame_rate_hz = 0;
+  int ring_slots = 0;
+  std::string timestamps = "host";
+  bool skip_incomplete = false;
+};
+
+void RunRecord(const RecordArgs& a) {
+  CameraSettings settings = a.settings;
+  const auto trigger = ParseTriggerMode(a.trigger);
+  if (!trigger)
+    throw std::runtime_error(
+        fmt::format("--trigger '{}': expected software or free_run", a.trigger));
+  settings.trigger = *trigger;
+  if (a.exposure_us > 0) settings.exposure_us = a.exposure_us;
+  if (a.gain > -1e299) settings.gain = a.gain;
+  if (a.frame_rate_hz > 0) settings.frame_rate_hz = a.frame_rate_hz;
+  const std::string problem = settings.Check();
+  if (!problem.empty()) throw std::runtime_error(problem);
+
+  std::vector<std::unique_ptr<Camera>> cameras;
+  std::vector<Camera*> borrowed;
+  std::vector<CameraSettings> actual;
+  for (const std::string& id : a.cameras) {
+    cameras.push_back(OpenCamera(id));
+    const ConfigureResult r = cameras.back()->Configure(settings);
+    const std::string summary = r.Summary();
+    if (r.status == SettingStatus::kInvalid)
+      throw std::runtime_error(fmt::format("camera '{}': {}", id, summary));
+    if (r.status == SettingStatus::kAdjusted)
+      for (size_t p = 0, q; p < summary.size(); p = q + 1) {
+        q = summary.find('\n', p);
+        if (q == std::string::npos) q = summary.size();
+        spdlog::warn("camera '{}': {}", id, summary.substr(p, q - p));
+      }
+    spdlog::info("camera '{}': {} {} serial {} ({}), {}x{} {}", id,
+                 cameras.back()->description().vendor, cameras.back()->description().model,
+                 cameras.back()->description().serial, cameras.back()->description().protocol,
+                 r.actual.width, r.actual.height, r.actual.pixel_format);
+    borrowed.push_back(cameras.back().get());
+    actual.push_back(r.actual);
+  }
+
+  RecorderOptions options;
+  options.out_dir = a.out;
+  options.camera_names = a.names;
+  options.frames = a.frames;
+  options.trigger = *trigger;
+  options.trigger_rate_hz = a.trigger_rate_hz;
+  if (a.frame_rate_hz > 0) options.nominal_frame_rate_hz = a.frame_rate_hz;
+  options.ring_slots = a.ring_slots;
+  options.timestamp_source = a.timestamps;
+  options.write_incomplete = !a.skip_incomplete;
+  // The status line goes to stderr every second; Ctrl-C finishes the frames in the rings.
+  options.on_stats = [](const RecorderStats& s) {
+    if (!s.finished) std::fprintf(stderr, "\r%s ", s.StatusLine().c_str());
+  };
+  Recorder live(borrowed, actual, options);
+  std::signal(SIGINT, OnInterrupt);
+  std::signal(SIGTERM, OnInterrupt);
+  std::atomic<bool> done{false};
+  std::thread watch([&] {
+    while (!done) {
+      if (g_interrupted) live.RequestStop();
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  });
+  RecorderStats s;
+  try {
+    s = live.Run();
+  } catch (...) {
+    done = true;
+    watch.join();
+    throw;
+  }
+  done = true;
+  watch.join();
+  std::fprintf(stderr, "\n");
+  for (const CameraRecordStats& c : s.cameras) {
+    std::printf(
+        "%s (%s): %lld written, %lld dropped (%lld ring overflows), %lld incomplete (%lld "
+        "skipped), %lld duplicate ids, %lld trigger timeouts; %.1f fps, %.1f MB/s, ring high "
+        "water %d/%d; stream: %llu completed, %llu failed, %llu underruns, %llu missing "
+        "packets, %llu resent\n",
+        c.name.c_str(), c.id.c_str(), (long long)c.frames_written, (long long)c.dropped,
+        (long long)c.ring_overflows, (long long)c.frames_incomplete,
+        (long long)c.incomplete_skipped, (long long)c.duplicates, (long long)c.trigger_timeouts,
+        c.fps, c.mb_per_s, c.ring_high_water, c.ring_capacity,
+        (unsigned long long)c.stream.completed, (unsigned long long)c.stream.failed,
+        (unsigned long long)c.stream.underruns, (unsigned long long)c.stream.missing_packets,
+        (unsigned long long)c.stream.resent_packets);
+  }
+  std::printf("wrote %s in %.2f s\n", a.out.c_str(), s.elapsed_s);
+  if (!s.error.empty()) throw std::runtime_error(s.error);
+}
+
+}  // namespace
+
+void RegisterCapture(CLI::App& app) {
+  auto* cmd = app.add_subcommand("capture", "Record from cameras (Aravis) and inspect recordings");
+  cmd->require_subcommand(1);
+
+  auto* list = cmd->add_subcommand("list", "List the cameras found, with their interfaces");
+  auto include_fake = std::make_shared<bool>(false);
+  list->add_flag("--fake", *include_fake, "also list Aravis's in-process fake camera");
+  list->callback([include_fake] {
+    const std::vector<CameraDescription> found = ListCameras(*include_fake);
+    if (found.empty()) std::printf("no cameras found\n");
+    for (const CameraDescription& d : found)
+      std::printf("%s\t%s\tinterface %s\taddress %s\t%s %s serial %s\n", d.id.c_str(),
+                  d.protocol.c_str(), d.interface.empty() ? "?" : d.interface.c_str(),
+                  d.address.c_str(), d.vendor.c_str(), d.model.c_str(), d.serial.c_str());
+  });
+
+  auto* record = cmd->add_subcommand(
+      "record", "Record frame groups from one or more cameras into a recording folder");
+  auto a = std::make_shared<RecordArgs>();
+  record->add_option("--camera", a->cameras,
+                     "camera id (repeatable): an IPv4 address, an Aravis device id, or "
+                     "Fake_1")
+      ->required();
+  record->add_option("--name", a->names, "folder name per camera (repeatable; default cam0, cam1...)");
+  record->add_option("-o,--out", a->out, "output recording folder (must not hold a recording)")
+      ->required();
+  record->add_option("--frames", a->frames, "frame groups to record")->capture_default_str();
+  record->add_option("--trigger", a->trigger, "software | free_run")->capture_default_str();
+  record->add_option("--trigger-rate", a->trigger_rate_hz,
+                     "software trigger: groups per second at most (0 = as fast as delivered)")
+      ->capture_default_str();
+  record->add_option("--pixel-format", a->settings.pixel_format, "GenICam pixel format")
+      ->capture_default_str();
+  record->add_option("--width", a->settings.width, "ROI width (0 = sensor)")->capture_default_str();
+  record->add_option("--height", a->settings.height, "ROI height (0 = sensor)")->capture_default_str();
+  record->add_option("--offset-x", a->settings.offset_x, "ROI offset x")->capture_default_str();
+  record->add_option("--offset-y", a->settings.offset_y, "ROI offset y")->capture_default_str();
+  record->add_option("--exposure-us", a->exposure_us, "exposure time, microseconds (default: keep)");
+  record->add_option("--gain", a->gain, "gain in the camera's unit (default: keep)");
+  record->add_option("--frame-rate", a->frame_rate_hz, "free-run frame rate, Hz (default: keep)");
+  record->add_option("--packet-size", a->settings.packet_size,
+                     "GigE Vision packet size, bytes (0 = keep)")
+      ->capture_default_str();
+  record->add_option("--buffers", a->settings.num_buffers, "backend buffers per camera")
+      ->capture_default_str();
+  record->add_option("--ring-slots", a->ring_slots,
+                     "recorder ring slots per camera (0 = 0.5 s of frames, at least 16)")
+      ->capture_default_str();
+  record->add_option("--timestamps", a->timestamps, "index timestamps: host | device")
+      ->capture_default_str();
+  record->add_flag("--skip-incomplete", a->skip_incomplete,
+                   "skip buffers with missing packets instead of writing them flagged");
+  record->callback([a] { RunRecord(*a); });
+
+  auto* info = cmd->add_subcommand("info", "Summarize a recording: frames, drops, flags, sync");
+  auto dir = std::make_shared<std::string>();
+  info->add_option("dir", *dir, "recording folder")->required();
+  info->callback([dir] {
+    const RecordingReader reader(*dir);
+    std::printf("%s", SummarizeRecording(reader).Format().c_str());
+  });
+}
+
+}  // namespace tomofluid::cli
