@@ -70,18 +70,30 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   double range_vol = 0.0, range_proj = 0.0;
   const int total_steps = 2 * int(frames.size());
   int step = 0;
-  for (int64_t f : frames) {
-    const Volume t = truth.ReadDensity(truth_dir, f);
-    range_vol = std::max(range_vol, double(t.Max()));
+  double bytes_per_frame = 0.0;
+  for (int v = 0; v < n_views; ++v) bytes_per_frame += 4.0 * renderer.width(v) * renderer.height(v);
+  const bool cache = bytes_per_frame * frames.size() <= options.cache_budget_bytes;
+  std::vector<std::vector<cv::Mat>> truth_images(frames.size());
+  auto render_all = [&](const Volume& vol) {
     std::vector<float> padded;
-    renderer.Pad(t, &padded);
+    renderer.Pad(vol, &padded);
+    std::vector<cv::Mat> images(n_views);
     for (int v = 0; v < n_views; ++v) {
-      cv::Mat im(renderer.height(v), renderer.width(v), CV_32F);
-      renderer.ForwardPadded(padded, v, im.ptr<float>());
+      images[v].create(renderer.height(v), renderer.width(v), CV_32F);
+      renderer.ForwardPadded(padded, v, images[v].ptr<float>());
+    }
+    return images;
+  };
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const Volume t = truth.ReadDensity(truth_dir, frames[k]);
+    range_vol = std::max(range_vol, double(t.Max()));
+    std::vector<cv::Mat> images = render_all(t);
+    for (const cv::Mat& im : images) {
       double mx;
       cv::minMaxLoc(im, nullptr, &mx);
       range_proj = std::max(range_proj, mx);
     }
+    if (cache) truth_images[k] = std::move(images);
     if (progress) progress(++step, total_steps);
   }
   if (!(range_vol > 0.0))
@@ -93,7 +105,8 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   avg.table.assign(table_view.size(), {});
   result.psnr_per_angle.assign(n_views, 0.0);
   double epe_sum = 0.0;
-  for (int64_t f : frames) {
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const int64_t f = frames[k];
     const Volume t = truth.ReadDensity(truth_dir, f);
     const Volume r = recon.ReadDensity(recon_dir, f);
     EvalRow row;
@@ -101,18 +114,12 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
     row.frames = 1;
     row.avg_vol = {PsnrVolume(r, t, range_vol), SsimVolume(r, t, range_vol)};
     row.vol_psnr_support = PsnrVolumeInSupport(r, t, range_vol);
-    std::vector<float> pt, pr;
-    renderer.Pad(t, &pt);
-    renderer.Pad(r, &pr);
+    const std::vector<cv::Mat> ti = cache ? std::move(truth_images[k]) : render_all(t);
+    const std::vector<cv::Mat> ri = render_all(r);
     std::vector<MetricPair> per_view(n_views);
 #pragma omp parallel for schedule(dynamic)
-    for (int v = 0; v < n_views; ++v) {
-      cv::Mat it(renderer.height(v), renderer.width(v), CV_32F), ir(it.size(), CV_32F);
-      // The projector parallelizes internally; nested regions run serially here.
-      renderer.ForwardPadded(pt, v, it.ptr<float>());
-      renderer.ForwardPadded(pr, v, ir.ptr<float>());
-      per_view[v] = {PsnrImage(ir, it, range_proj), SsimImage(ir, it, range_proj)};
-    }
+    for (int v = 0; v < n_views; ++v)
+      per_view[v] = {PsnrImage(ri[v], ti[v], range_proj), SsimImage(ri[v], ti[v], range_proj)};
     for (int v = 0; v < n_views; ++v) {
       Accumulate(&row.avg_proj, per_view[v]);
       result.psnr_per_angle[v] += per_view[v].psnr;

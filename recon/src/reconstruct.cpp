@@ -1,5 +1,6 @@
 #include "tomofluid/recon/reconstruct.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -145,7 +146,21 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   if (selected.empty())
     throw std::runtime_error(fmt::format("{}: no complete frame group from frame {}",
                                          in.recording_dir, in.first_frame));
-  // Input checks before any work: every selected frame loads (names the file otherwise).
+  // Cheap input checks before any work, so a missing frame is reported in seconds rather than
+  // after hours of reconstruction: every camera of the rig is recorded, and every selected
+  // frame's file exists. (Decoding errors and NaN pixels are caught when each frame loads.)
+  for (const calib::CameraModel& cam : in.rig.cameras) {
+    const int c = recording.CameraIndex(cam.name);
+    if (c < 0)
+      throw std::runtime_error(fmt::format("{}/recording.yaml: no camera '{}' (the rig has it)",
+                                           recording.dir(), cam.name));
+    for (const capture::FrameRecord& record : recording.frames(c)) {
+      if (!std::binary_search(selected.begin(), selected.end(), record.frame_index)) continue;  // sorted
+      const std::string path = recording.FramePath(c, record);
+      if (!fs::exists(path))
+        throw std::runtime_error(fmt::format("{}: missing (listed in the index of camera '{}')", path, cam.name));
+    }
+  }
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", selected.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
 
@@ -164,6 +179,11 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     const std::vector<cv::Mat> images = LoadOpticalDepth(recording, in.rig.cameras, cfg.input, frame);
     FrameReport fr;
     fr.frame_index = frame;
+    auto since = [](std::chrono::steady_clock::time_point t) {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    };
+    fr.load_seconds = since(t0);
+    const auto t_hull = std::chrono::steady_clock::now();
     std::vector<uint8_t> hull;
     if (cfg.use_visual_hull) {
       std::vector<cv::Mat> silhouettes;
@@ -173,9 +193,11 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       for (uint8_t h : hull) inside += h;
       fr.hull_fraction = double(inside) / double(hull.size());
     }
+    fr.hull_seconds = since(t_hull);
     const Volume* init = cfg.warm_start && !previous.data.empty() ? &previous : nullptr;
     Volume density = SolveSart(projector, images, cfg.sart, cfg.use_visual_hull ? &hull : nullptr,
                                &fr.solve, init, progress.on_sweep);
+    const auto t_write = std::chrono::steady_clock::now();
     if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
     if (cfg.output.vdb) WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
     if (cfg.output.png) {
@@ -186,7 +208,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       WritePng(fmt::format("{}/png/frame_{:06d}_views.png", out_dir, frame), ViewsImage(images, reprojected));
     }
     sequence.frames.push_back(frame);
-    fr.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    fr.write_seconds = since(t_write);
+    fr.seconds = since(t0);
     summary.frames.push_back(fr);
     if (cfg.warm_start) previous = std::move(density);
     if (progress.on_frame) progress.on_frame(int(k + 1), int(selected.size()));
@@ -216,6 +239,10 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::BeginMap;
     out << YAML::Key << "frame" << YAML::Value << fr.frame_index;
     out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
+    out << YAML::Key << "seconds_load" << YAML::Value << fr.load_seconds;
+    out << YAML::Key << "seconds_hull" << YAML::Value << fr.hull_seconds;
+    out << YAML::Key << "seconds_solve" << YAML::Value << fr.solve.seconds;
+    out << YAML::Key << "seconds_write" << YAML::Value << fr.write_seconds;
     out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
     out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
     out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;

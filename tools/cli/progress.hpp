@@ -1,11 +1,12 @@
 // A progress line for long steps: percent, rate and ETA. On a terminal it redraws one line;
-// otherwise (logs, CI) it prints a line at every 10 % so logs stay short.
+// otherwise (logs, CI) it prints a line at every 10 % so logs stay short. Silent with -q.
 #pragma once
 
 #include <chrono>
 #include <cstdio>
 #include <string>
 
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 namespace tomofluid::cli {
@@ -19,8 +20,9 @@ class ProgressLine {
     if (tty_ && drawn_) std::fputc('\n', stderr);
   }
 
+  // Silent when logging is quieter than info (-q).
   void Update(int done, int total) {
-    if (total <= 0) return;
+    if (total <= 0 || spdlog::get_level() > spdlog::level::info) return;
     const double elapsed = std::chrono::duration<double>(Clock::now() - start_).count();
     const int percent = int(100.0 * done / total);
     if (!tty_ && percent / 10 == last_decile_ && done != total) return;

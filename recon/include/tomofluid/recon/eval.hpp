@@ -22,8 +22,11 @@ struct EvalOptions {
   std::vector<double> table_angles_deg = {5.0, 15.0, 25.0, 35.0};
   // Evaluation angles 0, 180/n, ..., (n-1) * 180/n degrees; the paper uses 180 (0°…179°).
   int num_angles = 180;
-  // Renderer of the evaluation projections (both sides).
-  ProjectorOptions render{0.5, 1};
+  // Renderer of the evaluation projections (both sides, so it compares volumes, not renderers).
+  ProjectorOptions render{1.0, 1};
+  // The truth's projections are kept from the data-range pass when they fit in this budget
+  // (otherwise rendered again): 20 frames of 100x150x100 at 180 angles take ~0.3 GB.
+  double cache_budget_bytes = 2e9;
   std::string Check() const;
 };
 

@@ -34,7 +34,10 @@ struct FrameReport {
   int64_t frame_index = 0;
   SolveReport solve;
   double hull_fraction = 1.0;  // fraction of voxels inside the visual hull
-  double seconds = 0.0;
+  double seconds = 0.0;        // the whole frame: load, hull, solve, write
+  double load_seconds = 0.0;
+  double hull_seconds = 0.0;
+  double write_seconds = 0.0;  // volumes and pictures (solve time: solve.seconds)
 };
 
 struct ReconSummary {
