@@ -111,13 +111,13 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
     return out;  // every view is empty: the non-negative least-squares solution is zero
   }
 
-  std::vector<float> x_prev(np), update(np);
+  std::vector<float> x_prev(np), update(np, 0.0f);
   std::vector<std::vector<float>> residual(num_views);
   rep.stop_reason = "iterations";
+  const bool clamp = options.nonnegative;
   for (int it = 0; it < options.iterations; ++it) {
-    x_prev = x;
-    double res2 = 0.0;
-    if (simultaneous) std::fill(update.begin(), update.end(), 0.0f);
+    double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
+    if (simultaneous) x_prev = x;
     for (int v = 0; v < num_views; ++v) {
       const std::size_t n = inv_row[v].size();
       residual[v].resize(n);
@@ -132,35 +132,40 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
         r[i] = diff * inv_row[v][i];
       }
       res2 += view_res2;
-      if (simultaneous) {
-        projector.BackwardPadded(r, v, &update);
-        continue;
-      }
-      std::fill(update.begin(), update.end(), 0.0f);
-      projector.BackwardPadded(r, v, &update);
-      const float* s = step_scale[v].data();
-      const bool clamp = options.nonnegative;
-#pragma omp parallel for schedule(static)
+      projector.BackwardPadded(r, v, &update);  // update is all zero here
+      if (simultaneous) continue;
+      // One pass over the volume per view: apply the update, clear it for the next view, and
+      // (first view) keep the sweep's starting point or (last view) measure the sweep's change.
+      // Separate passes for these were a third of a sweep on the paper's grid.
+      const float* scale = step_scale[v].data();
+      const bool first = v == 0, last = v == num_views - 1;
+#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
       for (std::size_t i = 0; i < np; ++i) {
-        const float value = x[i] + s[i] * update[i];
-        x[i] = clamp ? std::max(value, 0.0f) : value;
+        const float old_value = x[i];
+        if (first) x_prev[i] = old_value;
+        float value = old_value + scale[i] * update[i];
+        update[i] = 0.0f;
+        if (clamp) value = std::max(value, 0.0f);
+        x[i] = value;
+        if (last) {
+          const double d = double(value) - x_prev[i];
+          change2 += d * d;
+          norm2 += double(value) * value;
+        }
       }
     }
     if (simultaneous) {
-      const float* s = step_scale[0].data();
-      const bool clamp = options.nonnegative;
-#pragma omp parallel for schedule(static)
-      for (std::size_t i = 0; i < np; ++i) {
-        const float value = x[i] + s[i] * update[i];
-        x[i] = clamp ? std::max(value, 0.0f) : value;
-      }
-    }
-    double change2 = 0.0, norm2 = 0.0;
+      const float* scale = step_scale[0].data();
 #pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-    for (std::size_t i = 0; i < np; ++i) {
-      const double d = double(x[i]) - x_prev[i];
-      change2 += d * d;
-      norm2 += double(x[i]) * x[i];
+      for (std::size_t i = 0; i < np; ++i) {
+        float value = x[i] + scale[i] * update[i];
+        update[i] = 0.0f;
+        if (clamp) value = std::max(value, 0.0f);
+        x[i] = value;
+        const double d = double(value) - x_prev[i];
+        change2 += d * d;
+        norm2 += double(value) * value;
+      }
     }
     rep.residual.push_back(std::sqrt(res2 / data_norm2));
     const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
