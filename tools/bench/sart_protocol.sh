@@ -4,6 +4,8 @@
 # preset (fast, balanced, best), plus balanced without the visual hull and the SIRT baseline.
 #
 # Usage: tools/bench/sart_protocol.sh [frames=20] [out=bench-out/sart] [angles=0,45,90]
+#   PRESETS="fast balanced"  runs only those presets (default: all five)
+#   RECON_FRAMES=5           reconstructs and evaluates only the first 5 frames
 # Needs a Release build in ./build (BUILD=... to override) and GNU time (/usr/bin/time).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -27,14 +29,16 @@ visual_hull: {enabled: false}
 YAML
 
 printf '%-16s %12s %12s %12s %12s %12s %12s %10s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp s/frame peak_MB
-for preset in fast balanced best balanced-nohull sirt; do
+limit=()
+[ -n "${RECON_FRAMES:-}" ] && limit=(--frames "$RECON_FRAMES")
+for preset in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
   case "$preset" in
     fast|balanced|best) cfg="$root/configs/recon/$preset.yaml" ;;
     *) cfg="$out/$preset.yaml" ;;
   esac
   dir="$out/recon-$preset"
   /usr/bin/time -v "$tf" -q recon --rig "$out/synth/rig.yaml" --recording "$out/synth/recording" \
-    --config "$cfg" --out "$dir" 2> "$dir.time" || { cat "$dir.time"; exit 1; }
+    --config "$cfg" --out "$dir" "${limit[@]}" 2> "$dir.time" || { cat "$dir.time"; exit 1; }
   "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$preset" > "$dir.eval"
   peak_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$dir.time")
   spf=$(awk '/^seconds_per_frame:/ {print $2}' "$dir/report.yaml")
