@@ -7,6 +7,7 @@ solver:
   relaxation: 0.5            # in (0, 2); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
+  plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
   warm_start: false          # start each frame from the previous frame's volume
 projector:
   step_voxels: 1.0           # ray sampling step, voxels

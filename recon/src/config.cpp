@@ -35,6 +35,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("relaxation", &c.sart.relaxation);
     m.Read("min_relative_change", &c.sart.min_relative_change);
     m.Read("nonnegative", &c.sart.nonnegative);
+    m.Read("plane_by_plane", &c.sart.plane_by_plane);
     m.Read("warm_start", &c.warm_start);
     m.RejectUnknown();
   }
@@ -93,6 +94,7 @@ YAML::Node ReconConfig::ToYaml() const {
   n["solver"]["relaxation"] = sart.relaxation;
   n["solver"]["min_relative_change"] = sart.min_relative_change;
   n["solver"]["nonnegative"] = sart.nonnegative;
+  n["solver"]["plane_by_plane"] = sart.plane_by_plane;
   n["solver"]["warm_start"] = warm_start;
   n["projector"]["step_voxels"] = projector.step_voxels;
   n["projector"]["supersample"] = projector.supersample;

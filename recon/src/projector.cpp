@@ -137,6 +137,32 @@ inline void ScatterRay(const Record& r, float w, float* out, std::ptrdiff_t sz, 
   }
 }
 
+// One pixel: the mean over its sub-rays (their dt_m carries the 1/sub factor), and its adjoint.
+template <typename Record>
+inline float IntegratePixel(const Record* rays, int sub, const float* x, std::ptrdiff_t sz,
+                            std::ptrdiff_t sy) {
+  float pixel = 0.0f;
+  for (int k = 0; k < sub; ++k) {
+    const Record& r = rays[k];
+    pixel += (IsPlanar(r) ? IntegrateRayPlanar(r, x, sz, sy) : IntegrateRay(r, x, sz, sy)) * r.dt_m;
+  }
+  return pixel;
+}
+
+template <typename Record>
+inline void ScatterPixel(const Record* rays, int sub, float value, float* out, std::ptrdiff_t sz,
+                         std::ptrdiff_t sy) {
+  for (int k = 0; k < sub; ++k) {
+    const Record& r = rays[k];
+    const float w = value * r.dt_m;
+    if (w == 0.0f) continue;
+    if (IsPlanar(r))
+      ScatterRayPlanar(r, w, out, sz, sy);
+    else
+      ScatterRay(r, w, out, sz, sy);
+  }
+}
+
 }  // namespace
 
 // Internal padded layout: one zero layer on every side, and y slowest:
@@ -216,6 +242,63 @@ Projector::Projector(const Grid& grid, const std::vector<calib::CameraModel>& ca
     view.total_samples = total;
     views_.push_back(std::move(view));
   }
+  plane_separable_ = BuildPlaneLists();
+}
+
+bool Projector::BuildPlaneLists() {
+  std::vector<std::vector<int32_t>> plane_of(views_.size());
+  for (std::size_t v = 0; v < views_.size(); ++v) {
+    const View& vw = views_[v];
+    const int sub = vw.supersample * vw.supersample;
+    const int num_pixels = vw.width * vw.height;
+    plane_of[v].assign(num_pixels, -1);
+    for (int p = 0; p < num_pixels; ++p) {
+      for (int k = 0; k < sub; ++k) {
+        const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
+        if (r.n == 0) continue;
+        if (!IsPlanar(r)) return false;
+        const int py = int(r.start[1]);
+        if (py < 1 || py > grid_.ny) return false;
+        if (plane_of[v][p] >= 0 && plane_of[v][p] != py) return false;
+        plane_of[v][p] = py;
+      }
+    }
+  }
+  for (std::size_t v = 0; v < views_.size(); ++v) {
+    View& vw = views_[v];
+    vw.plane_offsets.assign(ny_p_ + 1, 0);
+    for (const int32_t py : plane_of[v])
+      if (py >= 0) ++vw.plane_offsets[py + 1];
+    for (int py = 0; py < ny_p_; ++py) vw.plane_offsets[py + 1] += vw.plane_offsets[py];
+    vw.plane_pixels.resize(vw.plane_offsets[ny_p_]);
+    std::vector<int32_t> fill(vw.plane_offsets.begin(), vw.plane_offsets.end() - 1);
+    for (int32_t p = 0; p < int32_t(plane_of[v].size()); ++p)
+      if (plane_of[v][p] >= 0) vw.plane_pixels[fill[plane_of[v][p]]++] = p;
+  }
+  return true;
+}
+
+Projector::PixelList Projector::PlanePixels(int view, int py) const {
+  const View& vw = views_.at(view);
+  if (!plane_separable_ || py < 0 || py >= ny_p_)
+    throw std::invalid_argument(fmt::format("Projector::PlanePixels: plane {} of view {} "
+                                            "(separable: {})", py, view, plane_separable_));
+  const int32_t* base = vw.plane_pixels.data();
+  return {base + vw.plane_offsets[py], base + vw.plane_offsets[py + 1]};
+}
+
+float Projector::ForwardPixel(const float* padded, int view, int pixel) const {
+  const View& vw = views_[view];
+  const int sub = vw.supersample * vw.supersample;
+  return IntegratePixel(&vw.rays[std::size_t(pixel) * sub], sub, padded, nx_p_,
+                        std::ptrdiff_t(nx_p_) * nz_p_);
+}
+
+void Projector::BackwardPixel(float value, int view, int pixel, float* padded) const {
+  const View& vw = views_[view];
+  const int sub = vw.supersample * vw.supersample;
+  ScatterPixel(&vw.rays[std::size_t(pixel) * sub], sub, value, padded, nx_p_,
+               std::ptrdiff_t(nx_p_) * nz_p_);
 }
 
 void Projector::Pad(const Volume& volume, std::vector<float>* padded) const {
@@ -245,14 +328,8 @@ void Projector::ForwardPadded(const std::vector<float>& padded, int view, float*
   const float* x = padded.data();
   const int num_pixels = vw.width * vw.height;
 #pragma omp parallel for schedule(dynamic, 64)
-  for (int p = 0; p < num_pixels; ++p) {
-    float pixel = 0.0f;
-    for (int k = 0; k < sub; ++k) {
-      const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
-      pixel += (IsPlanar(r) ? IntegrateRayPlanar(r, x, sz, sy) : IntegrateRay(r, x, sz, sy)) * r.dt_m;
-    }
-    image[p] = pixel;
-  }
+  for (int p = 0; p < num_pixels; ++p)
+    image[p] = IntegratePixel(&vw.rays[std::size_t(p) * sub], sub, x, sz, sy);
 }
 
 void Projector::BackwardPadded(const float* image, int view, std::vector<float>* padded) const {
@@ -311,17 +388,8 @@ void Projector::BackwardPadded(const float* image, int view, std::vector<float>*
       buffers[t] = scratch.data();
     }
     float* out = disjoint ? padded->data() : scratch.data() - b_lo;
-    for (int p = p0; p < p1; ++p) {
-      for (int k = 0; k < sub; ++k) {
-        const RayRecord& r = vw.rays[std::size_t(p) * sub + k];
-        const float w = image[p] * r.dt_m;
-        if (w == 0.0f) continue;
-        if (IsPlanar(r))
-          ScatterRayPlanar(r, w, out, sz, sy);
-        else
-          ScatterRay(r, w, out, sz, sy);
-      }
-    }
+    for (int p = p0; p < p1; ++p)
+      if (image[p] != 0.0f) ScatterPixel(&vw.rays[std::size_t(p) * sub], sub, image[p], out, sz, sy);
 #pragma omp barrier
     // Reduction: thread t sums every buffer into its share of the output range.
     std::size_t all_lo = PaddedSize(), all_hi = 0;

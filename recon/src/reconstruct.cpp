@@ -245,6 +245,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::Key << "seconds_write" << YAML::Value << fr.write_seconds;
     out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
     out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
+    out << YAML::Key << "plane_by_plane" << YAML::Value << fr.solve.plane_by_plane;
     out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
     out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
     out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;

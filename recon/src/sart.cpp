@@ -112,59 +112,109 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
   }
 
   std::vector<float> x_prev(np), update(np, 0.0f);
-  std::vector<std::vector<float>> residual(num_views);
   rep.stop_reason = "iterations";
   const bool clamp = options.nonnegative;
+  // x <- max(x + scale * update, 0) over [begin, end), clearing update for the next view.
+  auto apply = [clamp](const float* scale, float* xs, float* upd, std::size_t count) {
+    for (std::size_t i = 0; i < count; ++i) {
+      float value = xs[i] + scale[i] * upd[i];
+      upd[i] = 0.0f;
+      if (clamp) value = std::max(value, 0.0f);
+      xs[i] = value;
+    }
+  };
+  const bool by_plane = options.plane_by_plane && projector.plane_separable();
+  rep.plane_by_plane = by_plane;
+  // Plane by plane, pixels whose rays miss the box are in no plane; their residual is b.
+  double unseen_res2 = 0.0;
+  if (by_plane) {
+    for (int v = 0; v < num_views; ++v) {
+      const float* b = data[v].ptr<float>();
+      std::vector<uint8_t> seen(inv_row[v].size(), 0);
+      for (int py = 1; py <= grid.ny; ++py) {
+        const Projector::PixelList list = projector.PlanePixels(v, py);
+        for (const int32_t* p = list.begin; p != list.end; ++p) seen[*p] = 1;
+      }
+      for (std::size_t i = 0; i < seen.size(); ++i)
+        if (!seen[i]) unseen_res2 += double(b[i]) * b[i];
+    }
+  }
+  const std::size_t plane_size = projector.PlaneSize();
+  std::vector<std::vector<float>> residual(num_views);
   for (int it = 0; it < options.iterations; ++it) {
     double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
-    if (simultaneous) x_prev = x;
-    for (int v = 0; v < num_views; ++v) {
-      const std::size_t n = inv_row[v].size();
-      residual[v].resize(n);
-      float* r = residual[v].data();
-      projector.ForwardPadded(x, v, r);
-      const float* b = data[v].ptr<float>();
-      double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-      for (std::size_t i = 0; i < n; ++i) {
-        const float diff = b[i] - r[i];
-        view_res2 += double(diff) * diff;
-        r[i] = diff * inv_row[v][i];
-      }
-      res2 += view_res2;
-      projector.BackwardPadded(r, v, &update);  // update is all zero here
-      if (simultaneous) continue;
-      // One pass over the volume per view: apply the update, clear it for the next view, and
-      // (first view) keep the sweep's starting point or (last view) measure the sweep's change.
-      // Separate passes for these were a third of a sweep on the paper's grid.
-      const float* scale = step_scale[v].data();
-      const bool first = v == 0, last = v == num_views - 1;
-#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-      for (std::size_t i = 0; i < np; ++i) {
-        const float old_value = x[i];
-        if (first) x_prev[i] = old_value;
-        float value = old_value + scale[i] * update[i];
-        update[i] = 0.0f;
-        if (clamp) value = std::max(value, 0.0f);
-        x[i] = value;
-        if (last) {
-          const double d = double(value) - x_prev[i];
+    if (by_plane) {
+      // Each plane is an independent 2-D problem: take it through every view of the sweep
+      // while its unknowns, update and scales stay in cache.
+      res2 = unseen_res2;
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : res2, change2, norm2)
+      for (int py = 1; py <= grid.ny; ++py) {
+        const std::size_t base = std::size_t(py) * plane_size;
+        float* xs = x.data() + base;
+        float* upd = update.data() + base;
+        float* prev = x_prev.data() + base;
+        std::copy(xs, xs + plane_size, prev);
+        for (int v = 0; v < num_views; ++v) {
+          const float* b = data[v].ptr<float>();
+          const float* w = inv_row[v].data();
+          const Projector::PixelList list = projector.PlanePixels(v, py);
+          for (const int32_t* p = list.begin; p != list.end; ++p) {
+            const float diff = b[*p] - projector.ForwardPixel(x.data(), v, *p);
+            res2 += double(diff) * diff;
+            const float c = diff * w[*p];
+            if (c != 0.0f) projector.BackwardPixel(c, v, *p, update.data());
+          }
+          if (!simultaneous) apply(step_scale[v].data() + base, xs, upd, plane_size);
+        }
+        if (simultaneous) apply(step_scale[0].data() + base, xs, upd, plane_size);
+        for (std::size_t i = 0; i < plane_size; ++i) {
+          const double d = double(xs[i]) - prev[i];
           change2 += d * d;
-          norm2 += double(value) * value;
+          norm2 += double(xs[i]) * xs[i];
         }
       }
-    }
-    if (simultaneous) {
-      const float* scale = step_scale[0].data();
+    } else {
+      if (simultaneous) x_prev = x;
+      for (int v = 0; v < num_views; ++v) {
+        const std::size_t n = inv_row[v].size();
+        residual[v].resize(n);
+        float* r = residual[v].data();
+        projector.ForwardPadded(x, v, r);
+        const float* b = data[v].ptr<float>();
+        double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+        for (std::size_t i = 0; i < n; ++i) {
+          const float diff = b[i] - r[i];
+          view_res2 += double(diff) * diff;
+          r[i] = diff * inv_row[v][i];
+        }
+        res2 += view_res2;
+        projector.BackwardPadded(r, v, &update);  // update is all zero here
+        if (simultaneous) continue;
+        // One pass over the volume per view: apply the update, clear it for the next view,
+        // and (first view) keep the sweep's starting point or (last view) measure the change.
+        const float* scale = step_scale[v].data();
+        const bool first = v == 0, last = v == num_views - 1;
 #pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-      for (std::size_t i = 0; i < np; ++i) {
-        float value = x[i] + scale[i] * update[i];
-        update[i] = 0.0f;
-        if (clamp) value = std::max(value, 0.0f);
-        x[i] = value;
-        const double d = double(value) - x_prev[i];
-        change2 += d * d;
-        norm2 += double(value) * value;
+        for (std::size_t i = 0; i < np; ++i) {
+          if (first) x_prev[i] = x[i];
+          apply(scale + i, &x[i], &update[i], 1);
+          if (last) {
+            const double d = double(x[i]) - x_prev[i];
+            change2 += d * d;
+            norm2 += double(x[i]) * x[i];
+          }
+        }
+      }
+      if (simultaneous) {
+        const float* scale = step_scale[0].data();
+#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
+        for (std::size_t i = 0; i < np; ++i) {
+          apply(scale + i, &x[i], &update[i], 1);
+          const double d = double(x[i]) - x_prev[i];
+          change2 += d * d;
+          norm2 += double(x[i]) * x[i];
+        }
       }
     }
     rep.residual.push_back(std::sqrt(res2 / data_norm2));

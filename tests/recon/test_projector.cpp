@@ -282,6 +282,67 @@ TEST(Sart, VisualHullNeverIncreasesErrorWithThreeViews) {
   }
 }
 
+// An orthographic ring about y with one pixel per voxel puts every ray on a plane of voxel
+// centres; sub-rays, half-pixel rows or perspective rays do not.
+TEST(Projector, PlaneSeparabilityIsDetected) {
+  const Grid grid = TestGrid(20, 24, 20);
+  const auto ring = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  EXPECT_TRUE(Projector(grid, ring).plane_separable());
+  EXPECT_FALSE(Projector(grid, ring, {1.0, 2}).plane_separable());
+  EXPECT_FALSE(Projector(grid, OrthographicRing(grid, {0, 45, 90}, 1.5, true)).plane_separable());
+  EXPECT_FALSE(Projector(grid, DistortedRing(grid, {0, 90})).plane_separable());
+  // Every pixel of a separable view is in exactly one plane, or misses the box.
+  const Projector projector(grid, ring);
+  for (int v = 0; v < projector.num_views(); ++v) {
+    std::vector<int> count(std::size_t(projector.width(v)) * projector.height(v), 0);
+    for (int py = 0; py < grid.ny + 2; ++py) {
+      const Projector::PixelList list = projector.PlanePixels(v, py);
+      if (py == 0 || py == grid.ny + 1) {
+        EXPECT_EQ(list.begin, list.end);
+      }
+      for (const int32_t* p = list.begin; p != list.end; ++p) ++count[*p];
+    }
+    EXPECT_LE(*std::max_element(count.begin(), count.end()), 1);
+    EXPECT_GT(std::count(count.begin(), count.end(), 1), 0);
+  }
+}
+
+// Plane by plane and whole-volume passes run the same arithmetic: SART and SIRT, with and
+// without the hull, agree to float rounding and stop at the same sweep.
+TEST(Sart, PlaneByPlaneMatchesWholeVolumePasses) {
+  const Grid grid = TestGrid(28, 36, 28);
+  const auto cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 5, 21));
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  ASSERT_TRUE(projector.plane_separable());
+  std::vector<cv::Mat> silhouettes;
+  for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+  const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
+  for (const std::string method : {"sart", "sirt"}) {
+    for (const bool use_hull : {false, true}) {
+      SartOptions options;
+      options.method = method;
+      options.iterations = 25;
+      options.min_relative_change = 1e-3;
+      SolveReport by_plane, whole;
+      const Volume a = SolveSart(projector, images, options, use_hull ? &hull : nullptr, &by_plane);
+      options.plane_by_plane = false;
+      const Volume b = SolveSart(projector, images, options, use_hull ? &hull : nullptr, &whole);
+      EXPECT_TRUE(by_plane.plane_by_plane);
+      EXPECT_FALSE(whole.plane_by_plane);
+      EXPECT_EQ(by_plane.iterations, whole.iterations) << method << " hull " << use_hull;
+      double max_diff = 0.0;
+      for (std::size_t i = 0; i < a.data.size(); ++i)
+        max_diff = std::max(max_diff, double(std::abs(a.data[i] - b.data[i])));
+      EXPECT_LE(max_diff, 1e-4 * truth.Max()) << method << " hull " << use_hull;
+      ASSERT_EQ(by_plane.residual.size(), whole.residual.size());
+      for (std::size_t k = 0; k < whole.residual.size(); ++k)
+        EXPECT_NEAR(by_plane.residual[k], whole.residual[k], 1e-5 * whole.residual[0] + 1e-9);
+    }
+  }
+}
+
 TEST(Sart, ZeroImagesGiveZeroVolume) {
   const Grid grid = TestGrid(16, 16, 16);
   const auto cameras = OrthographicRing(grid, {0, 90});

@@ -128,12 +128,16 @@ def main():
 
     results = [("ASTRA 2-D CPU SART (1 core)", astra_seconds, psnr(rec))]
     with tempfile.TemporaryDirectory() as tmp:
-        for label, relax, hull in (("tomofluid SART relax 1.0", 1.0, False),
-                                   ("tomofluid SART relax 0.5", 0.5, False),
-                                   ("tomofluid SART 0.5 + hull", 0.5, True)):
+        # plane: the default plane-by-plane sweeps; False forces one pass over the volume per
+        # view (the same arithmetic, for the ratio between the two schedules).
+        for label, relax, hull, plane in (("tomofluid SART relax 1.0", 1.0, False, True),
+                                          ("tomofluid SART relax 1.0 whole-volume", 1.0, False, False),
+                                          ("tomofluid SART relax 0.5", 0.5, False, True),
+                                          ("tomofluid SART 0.5 + hull", 0.5, True, True)):
             cfg = os.path.join(tmp, "cfg.yaml")
             with open(cfg, "w") as f:
-                f.write(f"solver: {{iterations: {args.sweeps}, relaxation: {relax}, min_relative_change: 0.0}}\n"
+                f.write(f"solver: {{iterations: {args.sweeps}, relaxation: {relax}, min_relative_change: 0.0, "
+                        f"plane_by_plane: {str(plane).lower()}}}\n"
                         f"visual_hull: {{enabled: {str(hull).lower()}}}\noutput: {{vdb: false, png: false}}\n")
             out = os.path.join(tmp, "out")
             subprocess.run([args.tomofluid, "-q", "recon", "--rig", os.path.join(args.synth, "rig.yaml"),
@@ -146,9 +150,9 @@ def main():
             results.append((label + f" ({os.environ.get('OMP_NUM_THREADS', 'all')} threads)", seconds, psnr(est)))
 
     print(f"{nx}x{ny}x{nz} voxels, {len(angles)} views, {args.sweeps} sweeps, frame {args.frame}")
-    print(f"{'solver':<40} {'seconds':>8} {'vol PSNR dB':>12} {'time / ASTRA':>13}")
+    print(f"{'solver':<52} {'seconds':>8} {'vol PSNR dB':>12} {'time / ASTRA':>13}")
     for label, seconds, p in results:
-        print(f"{label:<40} {seconds:8.3f} {p:12.2f} {seconds / astra_seconds:13.3f}")
+        print(f"{label:<52} {seconds:8.3f} {p:12.2f} {seconds / astra_seconds:13.3f}")
 
 
 if __name__ == "__main__":

@@ -65,6 +65,25 @@ class Projector {
   // Number of ray samples per Forward/Backward call of view (for throughput figures).
   int64_t SamplesPerView(int view) const { return views_[view].total_samples; }
 
+  // Plane-separable geometry: every ray of every pixel of every view lies on one plane of
+  // voxel centres y = const (an orthographic ring about y whose image rows fall on voxel rows,
+  // one ray per pixel). Then A splits exactly into independent 2-D systems, one per plane,
+  // and a solver may run them plane by plane, each plane's unknowns staying in cache.
+  bool plane_separable() const { return plane_separable_; }
+  // The padded plane py (1..ny) is the contiguous range [py * PlaneSize(), (py+1) * PlaneSize())
+  // of the padded layout.
+  std::size_t PlaneSize() const { return std::size_t(nx_p_) * nz_p_; }
+  // Pixels (v * width + u) of view whose rays lie on padded plane py, ascending; only when
+  // plane_separable(). Pixels whose rays all miss the box belong to no plane.
+  struct PixelList {
+    const int32_t* begin;
+    const int32_t* end;
+  };
+  PixelList PlanePixels(int view, int py) const;
+  // One pixel of ForwardPadded, and its adjoint: padded += value * (row pixel of A_view)^T.
+  float ForwardPixel(const float* padded, int view, int pixel) const;
+  void BackwardPixel(float value, int view, int pixel, float* padded) const;
+
  private:
   struct RayRecord {
     float start[3];  // first sample, padded grid coordinates (voxel-centre units)
@@ -76,12 +95,19 @@ class Projector {
     int width = 0, height = 0, supersample = 1;
     std::vector<RayRecord> rays;  // (v * width + u) * supersample^2 + sub-ray
     int64_t total_samples = 0;
+    // Pixels by padded plane (CSR: plane_pixels[plane_offsets[py] .. plane_offsets[py + 1]]),
+    // filled when the projector is plane-separable.
+    std::vector<int32_t> plane_offsets, plane_pixels;
   };
+  // Sorts the pixels of every view by plane; returns false (and sorts nothing) unless every
+  // pixel's rays lie on one plane.
+  bool BuildPlaneLists();
 
   Grid grid_;
   ProjectorOptions options_;
   int nx_p_ = 0, ny_p_ = 0, nz_p_ = 0;
   std::vector<View> views_;
+  bool plane_separable_ = false;
 };
 
 }  // namespace tomofluid::recon

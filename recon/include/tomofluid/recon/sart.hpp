@@ -32,6 +32,11 @@ struct SartOptions {
   bool nonnegative = true;
   // "sart" (ordered by view) or "sirt" (simultaneous; slower to converge, the plain baseline).
   std::string method = "sart";
+  // When the projector is plane-separable (Projector::plane_separable), run each sweep plane
+  // by plane, every plane through all views while it sits in cache, instead of one pass over
+  // the whole volume per view. The same arithmetic in the same order per voxel: results agree
+  // to float rounding. false forces the whole-volume passes (for comparisons).
+  bool plane_by_plane = true;
   std::string Check() const;
 };
 
@@ -41,6 +46,7 @@ struct SolveReport {
   int iterations = 0;
   std::string stop_reason;  // "iterations", "relative_change" or "zero_data"
   double seconds = 0.0;
+  bool plane_by_plane = false;  // whether the sweeps ran plane by plane
 };
 
 // Called after each sweep with (sweep index from 0, sweeps at most); for progress lines.
