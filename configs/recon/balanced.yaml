@@ -3,11 +3,14 @@
 preset: balanced
 solver:
   method: sart               # sart (ordered by view) | sirt (simultaneous, the plain baseline)
+                             # | psart_tv (SART + total variation, Chambolle-Pock; slower)
   iterations: 40             # sweeps over all views at most
   relaxation: 0.5            # in (0, 2); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
+  tv_weight: 0.005           # psart_tv: TV weight, fraction of the data's density scale
+  tv_softness: 0.0           # psart_tv: > 0 fits the data softly (per-ray accumulator); 0 exact
   warm_start: false          # start each frame from the previous frame's volume
 projector:
   step_voxels: 1.0           # ray sampling step, voxels

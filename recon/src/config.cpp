@@ -36,6 +36,8 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("min_relative_change", &c.sart.min_relative_change);
     m.Read("nonnegative", &c.sart.nonnegative);
     m.Read("plane_by_plane", &c.sart.plane_by_plane);
+    m.Read("tv_weight", &c.sart.tv_weight);
+    m.Read("tv_softness", &c.sart.tv_softness);
     m.Read("warm_start", &c.warm_start);
     m.RejectUnknown();
   }
@@ -95,6 +97,8 @@ YAML::Node ReconConfig::ToYaml() const {
   n["solver"]["min_relative_change"] = sart.min_relative_change;
   n["solver"]["nonnegative"] = sart.nonnegative;
   n["solver"]["plane_by_plane"] = sart.plane_by_plane;
+  n["solver"]["tv_weight"] = sart.tv_weight;
+  n["solver"]["tv_softness"] = sart.tv_softness;
   n["solver"]["warm_start"] = warm_start;
   n["projector"]["step_voxels"] = projector.step_voxels;
   n["projector"]["supersample"] = projector.supersample;

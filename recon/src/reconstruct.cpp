@@ -249,6 +249,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
     out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
     out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;
+    if (!fr.solve.total_variation.empty())
+      out << YAML::Key << "total_variation" << YAML::Value << YAML::Flow << fr.solve.total_variation;
     out << YAML::EndMap;
   }
   out << YAML::EndSeq << YAML::EndMap;

@@ -7,6 +7,8 @@
 
 #include <fmt/format.h>
 
+#include "sart_system.hpp"
+
 namespace tomofluid::recon {
 
 std::string SartOptions::Check() const {
@@ -17,8 +19,12 @@ std::string SartOptions::Check() const {
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
     return fmt::format("SartOptions::min_relative_change = {}, expected in [0, 1)",
                        min_relative_change);
-  if (method != "sart" && method != "sirt")
-    return fmt::format("SartOptions::method = '{}', expected sart or sirt", method);
+  if (method != "sart" && method != "sirt" && method != "psart_tv")
+    return fmt::format("SartOptions::method = '{}', expected sart, sirt or psart_tv", method);
+  if (!(tv_weight >= 0.0 && tv_weight <= 100.0))
+    return fmt::format("SartOptions::tv_weight = {}, expected in [0, 100]", tv_weight);
+  if (!(tv_softness >= 0.0 && tv_softness <= 1e6))
+    return fmt::format("SartOptions::tv_softness = {}, expected in [0, 1e6]", tv_softness);
   return {};
 }
 
@@ -35,73 +41,102 @@ void SafeReciprocal(std::vector<float>* values, float floor) {
 
 }  // namespace
 
-Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
-                 const SartOptions& options, const std::vector<uint8_t>* free_mask,
-                 SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
-  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
-  const auto t_start = std::chrono::steady_clock::now();
+namespace detail {
+
+SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat>& images,
+                           const std::vector<uint8_t>* free_mask, double relaxation,
+                           bool simultaneous, const char* caller) {
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
   if (int(images.size()) != num_views)
-    throw std::invalid_argument(fmt::format("SolveSart: {} images for {} views", images.size(),
+    throw std::invalid_argument(fmt::format("{}: {} images for {} views", caller, images.size(),
                                             num_views));
   for (int v = 0; v < num_views; ++v) {
     const cv::Mat& im = images[v];
     if (im.type() != CV_32F || im.cols != projector.width(v) || im.rows != projector.height(v))
-      throw std::invalid_argument(fmt::format("SolveSart: image {} is {}x{}, expected {}x{} CV_32F",
-                                              v, im.cols, im.rows, projector.width(v),
+      throw std::invalid_argument(fmt::format("{}: image {} is {}x{}, expected {}x{} CV_32F",
+                                              caller, v, im.cols, im.rows, projector.width(v),
                                               projector.height(v)));
   }
   if (free_mask && free_mask->size() != grid.size())
-    throw std::invalid_argument("SolveSart: free_mask size does not match the grid");
+    throw std::invalid_argument(fmt::format("{}: free_mask size does not match the grid", caller));
 
+  SartSystem sys;
   const std::size_t np = projector.PaddedSize();
+  sys.np = np;
   // Free voxels in padded layout (the padding itself is never free).
-  std::vector<float> free_padded;
   {
     Volume free(grid, 1.0f);
     if (free_mask)
       for (std::size_t i = 0; i < grid.size(); ++i) free.data[i] = (*free_mask)[i] ? 1.0f : 0.0f;
-    projector.Pad(free, &free_padded);
+    projector.Pad(free, &sys.free_padded);
   }
 
   // Row sums W_v^-1 = A_v 1_free and column sums A_v^T 1 restricted to free voxels.
-  std::vector<std::vector<float>> inv_row(num_views), step_scale(num_views);
-  std::vector<cv::Mat> data(num_views);
-  double data_norm2 = 0.0;
+  sys.row_sum.resize(num_views);
+  sys.inv_row.resize(num_views);
+  sys.step_scale.resize(num_views);
+  sys.data.resize(num_views);
   for (int v = 0; v < num_views; ++v) {
-    data[v] = images[v].isContinuous() ? images[v] : images[v].clone();
+    sys.data[v] = images[v].isContinuous() ? images[v] : images[v].clone();
     const std::size_t n = std::size_t(projector.width(v)) * projector.height(v);
-    inv_row[v].resize(n);
-    projector.ForwardPadded(free_padded, v, inv_row[v].data());
-    const float max_row = *std::max_element(inv_row[v].begin(), inv_row[v].end());
-    SafeReciprocal(&inv_row[v], kMinRowSumFraction * max_row);
+    sys.row_sum[v].resize(n);
+    projector.ForwardPadded(sys.free_padded, v, sys.row_sum[v].data());
+    sys.inv_row[v] = sys.row_sum[v];
+    const float max_row = *std::max_element(sys.inv_row[v].begin(), sys.inv_row[v].end());
+    SafeReciprocal(&sys.inv_row[v], kMinRowSumFraction * max_row);
     std::vector<float> ones(n, 1.0f);
-    for (std::size_t i = 0; i < n; ++i) ones[i] = inv_row[v][i] > 0.0f ? 1.0f : 0.0f;
-    step_scale[v].assign(np, 0.0f);
-    projector.BackwardPadded(ones.data(), v, &step_scale[v]);
-    const float* b = data[v].ptr<float>();
-    for (std::size_t i = 0; i < n; ++i) data_norm2 += double(b[i]) * b[i];
+    for (std::size_t i = 0; i < n; ++i) ones[i] = sys.inv_row[v][i] > 0.0f ? 1.0f : 0.0f;
+    sys.step_scale[v].assign(np, 0.0f);
+    projector.BackwardPadded(ones.data(), v, &sys.step_scale[v]);
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < n; ++i) sys.data_norm2 += double(b[i]) * b[i];
   }
-  const bool simultaneous = options.method == "sirt";
   if (simultaneous) {
     // SIRT normalises by the column sums of all views together.
     for (int v = 1; v < num_views; ++v)
-      for (std::size_t i = 0; i < np; ++i) step_scale[0][i] += step_scale[v][i];
-    step_scale.resize(1);
+      for (std::size_t i = 0; i < np; ++i) sys.step_scale[0][i] += sys.step_scale[v][i];
+    sys.step_scale.resize(1);
   }
-  for (auto& s : step_scale) {
+  for (auto& s : sys.step_scale) {
     const float max_col = *std::max_element(s.begin(), s.end());
     // Column floor: voxels seen by a sliver of one ray only would take huge steps.
     SafeReciprocal(&s, kMinRowSumFraction * max_col);
-    for (std::size_t i = 0; i < np; ++i) s[i] *= float(options.relaxation) * free_padded[i];
+    for (std::size_t i = 0; i < np; ++i) s[i] *= float(relaxation) * sys.free_padded[i];
   }
+  return sys;
+}
 
-  std::vector<float> x(np, 0.0f);
+std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
+                                 const Volume* initial) {
+  std::vector<float> x(sys.np, 0.0f);
   if (initial) {
     projector.Pad(*initial, &x);
-    for (std::size_t i = 0; i < np; ++i) x[i] *= free_padded[i];
+    for (std::size_t i = 0; i < sys.np; ++i) x[i] *= sys.free_padded[i];
   }
+  return x;
+}
+
+}  // namespace detail
+
+Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (options.method == "psart_tv")
+    return SolvePsartTv(projector, images, options, free_mask, report, initial, on_sweep);
+  const auto t_start = std::chrono::steady_clock::now();
+  const Grid& grid = projector.grid();
+  const int num_views = projector.num_views();
+  const bool simultaneous = options.method == "sirt";
+  detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask,
+                                                   options.relaxation, simultaneous, "SolveSart");
+  const std::size_t np = sys.np;
+  const std::vector<std::vector<float>>& inv_row = sys.inv_row;
+  const std::vector<std::vector<float>>& step_scale = sys.step_scale;
+  const std::vector<cv::Mat>& data = sys.data;
+  const double data_norm2 = sys.data_norm2;
+  std::vector<float> x = detail::InitialPadded(projector, sys, initial);
   SolveReport local;
   SolveReport& rep = report ? *report : local;
   rep = SolveReport{};

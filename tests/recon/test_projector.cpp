@@ -217,6 +217,9 @@ double VolumePsnr(const Volume& estimate, const Volume& truth) {
 
 // The bar for a well-posed case: 60 views of a smooth phantom reach 35 dB.
 constexpr double kWellPosedPsnrDb = 35.0;
+// PSART-TV over SART on the piecewise-constant test object: measured 26.58 -> 28.8-28.9 dB for
+// tv_weight 0.003-0.01 (softness 0); the bar leaves room for platform rounding.
+constexpr double kTvMarginDb = 1.0;
 
 TEST(Sart, WellPosedSixtyViewsReaches35dB) {
   const Grid grid = TestGrid(32, 32, 32);
@@ -341,6 +344,73 @@ TEST(Sart, PlaneByPlaneMatchesWholeVolumePasses) {
         EXPECT_NEAR(by_plane.residual[k], whole.residual[k], 1e-5 * whole.residual[0] + 1e-9);
     }
   }
+}
+
+// With no TV and an exact data fit (softness 0), PSART-TV's sweep is SART's: z = x, t = the
+// SART correction, the accumulator unused.
+TEST(PsartTv, WithoutRegularisationItIsSart) {
+  const Grid grid = TestGrid(24, 28, 24);
+  const auto cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 4, 31));
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  SartOptions options;
+  options.iterations = 15;
+  options.min_relative_change = 0.0;
+  options.plane_by_plane = false;
+  const Volume sart = SolveSart(projector, images, options, nullptr, nullptr);
+  options.method = "psart_tv";
+  options.tv_weight = 0.0;
+  options.tv_softness = 0.0;
+  SolveReport report;
+  const Volume tv = SolveSart(projector, images, options, nullptr, &report);
+  double max_diff = 0.0;
+  for (std::size_t i = 0; i < tv.data.size(); ++i)
+    max_diff = std::max(max_diff, double(std::abs(tv.data[i] - sart.data[i])));
+  EXPECT_LE(max_diff, 1e-5 * truth.Max());
+  EXPECT_EQ(report.total_variation.size(), 15u);
+}
+
+// On a piecewise-constant object from 3 noisy views, the TV prior lowers the total variation
+// and the volume error against plain SART (both with the visual hull), and the residual falls.
+TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
+  const Grid grid = TestGrid(32, 32, 32);
+  const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
+  const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
+                                Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
+  Volume truth(grid);
+  for (std::size_t i = 0; i < truth.data.size(); ++i) truth.data[i] = ball.data[i] + box.data[i];
+  const auto cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  auto images = RenderFine(grid, cameras, truth);
+  std::mt19937 rng(7);
+  for (cv::Mat& im : images) {
+    double max_value;
+    cv::minMaxLoc(im, nullptr, &max_value);
+    std::normal_distribution<float> noise(0.0f, float(0.02 * max_value));
+    for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += noise(rng);
+  }
+  std::vector<cv::Mat> silhouettes;
+  for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+  const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
+  const Projector projector(grid, cameras);
+  SartOptions options;
+  options.iterations = 40;
+  options.min_relative_change = 0.0;
+  SolveReport sart_report, tv_report;
+  const Volume sart = SolveSart(projector, images, options, &hull, &sart_report);
+  options.method = "psart_tv";
+  options.tv_weight = 0.005;
+  options.tv_softness = 0.0;
+  const Volume tv = SolveSart(projector, images, options, &hull, &tv_report);
+  const double sart_psnr = VolumePsnr(sart, truth), tv_psnr = VolumePsnr(tv, truth);
+  RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
+  RecordProperty("tv_psnr_db", std::to_string(tv_psnr));
+  EXPECT_GT(tv_psnr, sart_psnr + kTvMarginDb) << "SART " << sart_psnr << " TV " << tv_psnr;
+  EXPECT_LT(tv_report.residual.back(), 0.5 * tv_report.residual.front());
+  ASSERT_EQ(tv_report.total_variation.size(), 40u);
+  // The iterate's TV settles: the last sweeps change it by under 1 %.
+  EXPECT_NEAR(tv_report.total_variation[39], tv_report.total_variation[34],
+              0.01 * tv_report.total_variation[39]);
 }
 
 TEST(Sart, ZeroImagesGiveZeroVolume) {

@@ -28,7 +28,7 @@ solver: {method: sirt, iterations: 40, relaxation: 1.5, min_relative_change: 0.0
 visual_hull: {enabled: false}
 YAML
 
-printf '%-16s %12s %12s %12s %12s %12s %12s %10s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp s/frame peak_MB
+printf '%-13s %12s %12s %12s %12s %12s %12s %10s %12s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp epe s/frame peak_MB
 limit=()
 [ -n "${RECON_FRAMES:-}" ] && limit=(--frames "$RECON_FRAMES")
 for preset in ${PRESETS:-fast balanced best balanced-nohull sirt}; do

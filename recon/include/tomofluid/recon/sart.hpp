@@ -30,8 +30,19 @@ struct SartOptions {
   double min_relative_change = 1e-4;
   // Clamp densities to >= 0 after every view update (density cannot be negative).
   bool nonnegative = true;
-  // "sart" (ordered by view) or "sirt" (simultaneous; slower to converge, the plain baseline).
+  // "sart" (ordered by view), "sirt" (simultaneous; slower to converge, the plain baseline) or
+  // "psart_tv" (SART with total-variation regularisation, SolvePsartTv).
   std::string method = "sart";
+  // psart_tv only. tv_weight: alpha of alpha * TV(x), as a fraction of the data's density
+  // scale (the largest mean density along a ray, max b / (A 1)), so one value suits any units.
+  // Measured on a ball + box from 3 noisy views with the hull: 0.003-0.01 gave +2.2 dB over
+  // SART (tests/recon/test_projector.cpp, PsartTv); the smooth simulated plume gains less.
+  double tv_weight = 0.005;
+  // psart_tv only. How softly each sweep fits the data, as a fraction of the mean ray length
+  // through the free voxels (gamma below): 0 is plain SART's exact fit, larger trusts the
+  // regularised point more (noisy data). Measured: 0.05 and 0.5 lowered the volume PSNR by 0.7
+  // and 5 dB after 40 sweeps on the test above (the data fit lags), hence 0 by default.
+  double tv_softness = 0.0;
   // When the projector is plane-separable (Projector::plane_separable), run each sweep plane
   // by plane, every plane through all views while it sits in cache, instead of one pass over
   // the whole volume per view. The same arithmetic in the same order per voxel: results agree
@@ -43,6 +54,7 @@ struct SartOptions {
 struct SolveReport {
   std::vector<double> residual;         // per sweep: ||b - A x|| / ||b|| over all views
   std::vector<double> relative_change;  // per sweep
+  std::vector<double> total_variation;  // per sweep, psart_tv only: sum |grad x| (voxel units)
   int iterations = 0;
   std::string stop_reason;  // "iterations", "relative_change" or "zero_data"
   double seconds = 0.0;
@@ -59,5 +71,22 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial = nullptr,
                  const SweepCallback& on_sweep = {});
+
+// Total-variation regularised reconstruction: the x-problem's spatial part (paper 3.1.6),
+//   min_x  data(x) + alpha * TV(x)   subject to x >= 0 and x = 0 outside the free voxels,
+// TV(x) = sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary).
+// Chambolle-Pock on the TV term (dual p, |p| <= alpha per voxel, sigma * tau * 12 <= 1) whose
+// primal step, the prox of the data term, is one proximal SART (PSART) sweep started at
+// z = x + tau div p over the stacked system [A, gamma I] (x, r) = b with a per-ray accumulator
+// r kept across iterations: for each view, e = b - A x - gamma r, t = e / (A 1 + gamma),
+// x += relaxation D^-1 A^T t (D the column sums), r += relaxation t, then the clamp. A sweep to
+// convergence from (z, r = 0) is the prox  argmin_x |x - z|_D^2 + |A x - b|^2 / gamma.
+// gamma = tv_softness * (mean of A 1 over the rays that meet free voxels). Then
+// x_bar = 2 x_new - x. Per sweep the report logs the residual |b - A x| / |b|, the relative
+// change and TV(x). SolveSart dispatches here for method "psart_tv".
+Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
+                    const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                    SolveReport* report, const Volume* initial = nullptr,
+                    const SweepCallback& on_sweep = {});
 
 }  // namespace tomofluid::recon
