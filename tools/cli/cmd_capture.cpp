@@ -1,8 +1,10 @@
-// tomofluid capture: list cameras, record a recording folder, summarize one.
+// tomofluid capture: list cameras, record a recording folder, summarize, export and recover one.
 #include <atomic>
+#include <charconv>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -13,10 +15,13 @@
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
+#include "progress.hpp"
 #include "tomofluid/capture/camera.hpp"
 #include "tomofluid/capture/recorder.hpp"
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/capture/recording_summary.hpp"
+#include "tomofluid/capture/recover.hpp"
+#include "tomofluid/capture/replay.hpp"
 
 namespace tomofluid::cli {
 namespace {
@@ -129,10 +134,94 @@ void RunRecord(const RecordArgs& a) {
   if (!s.error.empty()) throw std::runtime_error(s.error);
 }
 
+struct ExportArgs {
+  std::string source;
+  std::string out;
+  std::string frames;  // "a:b"
+  std::vector<std::string> cameras;  // recording cameras to export (default: all)
+  std::string name = "cam0";
+  double fps = 0.0;
+  int bit_depth = 0;
+  std::string quantity = "intensity";
+  std::string trigger_mode = "free_run";
+};
+
+// "a:b", "a:", ":b" -> [first, last) with last -1 for "to the end".
+void ParseFrameRange(const std::string& text, int64_t* first, int64_t* last) {
+  *first = 0;
+  *last = -1;
+  if (text.empty()) return;
+  const auto bad = [&] {
+    return std::runtime_error(fmt::format(
+        "--frames '{}': expected first:last (frame indices, last excluded; either may be left "
+        "out, e.g. 100:200 or 100:)",
+        text));
+  };
+  const size_t colon = text.find(':');
+  if (colon == std::string::npos || text.find(':', colon + 1) != std::string::npos) throw bad();
+  const auto parse = [&](const std::string& s, int64_t* v) {
+    if (s.empty()) return;
+    const auto r = std::from_chars(s.data(), s.data() + s.size(), *v);
+    if (r.ec != std::errc() || r.ptr != s.data() + s.size() || *v < 0) throw bad();
+  };
+  parse(text.substr(0, colon), first);
+  parse(text.substr(colon + 1), last);
+  if (*last >= 0 && *last <= *first) throw bad();
+}
+
+void RunExport(const ExportArgs& a) {
+  SourceOptions so;
+  so.camera_name = a.name;
+  so.frame_rate_hz = a.fps;
+  so.bit_depth = a.bit_depth;
+  if (const std::string p = so.Check(); !p.empty()) throw std::runtime_error(p);
+  ExportOptions eo;
+  eo.out_dir = a.out;
+  ParseFrameRange(a.frames, &eo.first, &eo.last);
+  eo.quantity = a.quantity;
+  eo.trigger_mode = a.trigger_mode;
+
+  std::vector<std::unique_ptr<FrameSource>> sources;
+  std::error_code ec;
+  const bool is_recording = std::filesystem::exists(
+      std::filesystem::path(a.source) / "recording.yaml", ec);
+  if (is_recording) {
+    std::vector<std::string> names = a.cameras;
+    if (names.empty())
+      for (const RecordingCamera& c : LoadRecordingInfo(
+               (std::filesystem::path(a.source) / "recording.yaml").string()).cameras)
+        names.push_back(c.name);
+    for (const std::string& n : names) {
+      SourceOptions o = so;
+      o.recording_camera = n;
+      sources.push_back(OpenRecordingSource(a.source, o));
+    }
+  } else {
+    if (!a.cameras.empty())
+      throw std::runtime_error(fmt::format(
+          "--camera: {} is not a recording folder (use --name for the exported camera's name)",
+          a.source));
+    sources.push_back(OpenFrameSource(a.source, so));
+  }
+  for (const auto& s : sources)
+    spdlog::info("export: {}: {} frame(s), {}x{} {} ({} bit), {} fps", s->description(),
+                 s->num_frames(), s->camera().width, s->camera().height, s->camera().pixel_format,
+                 s->camera().bit_depth, s->frame_rate_hz());
+  ProgressLine progress("export", "frames");
+  eo.on_progress = [&](int64_t done, int64_t total) { progress.Update(int(done), int(total)); };
+  const ExportResult r = ExportToRecording(std::move(sources), eo);
+  const RecordingReader check(a.out);  // what recon reads it with
+  std::string per_camera;
+  for (int c = 0; c < check.num_cameras(); ++c)
+    per_camera += fmt::format("{}{} {} frames", c ? ", " : "", check.info().cameras[c].name,
+                              r.frames_per_camera[size_t(c)]);
+  std::printf("wrote %s: %s\n", a.out.c_str(), per_camera.c_str());
+}
+
 }  // namespace
 
 void RegisterCapture(CLI::App& app) {
-  auto* cmd = app.add_subcommand("capture", "Record from cameras (Aravis) and inspect recordings");
+  auto* cmd = app.add_subcommand("capture", "Record from cameras (Aravis), inspect, export and recover recordings");
   cmd->require_subcommand(1);
 
   auto* list = cmd->add_subcommand("list", "List the cameras found, with their interfaces");
@@ -191,6 +280,48 @@ void RegisterCapture(CLI::App& app) {
   info->callback([dir] {
     const RecordingReader reader(*dir);
     std::printf("%s", SummarizeRecording(reader).Format().c_str());
+  });
+
+  auto* exp = cmd->add_subcommand(
+      "export",
+      "Write a recording folder (TIFF per frame + index) from a recording, a Photron MRAW "
+      "(.mraw/.cihx/.cih), a TIFF/PNG sequence (folder or glob) or a video file");
+  auto e = std::make_shared<ExportArgs>();
+  exp->add_option("source", e->source,
+                  "recording folder, .mraw/.cihx/.cih, image folder or quoted glob, or video")
+      ->required();
+  exp->add_option("-o,--out", e->out, "output recording folder (must not hold a recording)")
+      ->required();
+  exp->add_option("--frames", e->frames,
+                  "frame indices first:last, last excluded (e.g. 100:200, 100:, :50)");
+  exp->add_option("--camera", e->cameras,
+                  "recording source: camera to export (repeatable; default all)");
+  exp->add_option("--name", e->name, "other sources: the camera's folder name")
+      ->capture_default_str();
+  exp->add_option("--fps", e->fps,
+                  "frame rate, Hz: required for image sequences, overrides a video's");
+  exp->add_option("--bit-depth", e->bit_depth,
+                  "significant bits of 16-bit sequences/videos (default 16)");
+  exp->add_option("--quantity", e->quantity,
+                  "what pixels hold, for recording.yaml: intensity | optical_depth")
+      ->capture_default_str();
+  exp->add_option("--trigger-mode", e->trigger_mode,
+                  "for recording.yaml: free_run | software | hardware | synthetic")
+      ->capture_default_str();
+  exp->callback([e] { RunExport(*e); });
+
+  auto* rec = cmd->add_subcommand(
+      "recover",
+      "Make a cut-off recording readable: drop frames whose image is missing or corrupt, trim a "
+      "damaged index line, remove leftover temporary files; report what was dropped");
+  auto rdir = std::make_shared<std::string>();
+  auto dry_run = std::make_shared<bool>(false);
+  rec->add_option("dir", *rdir, "recording folder")->required();
+  rec->add_flag("--dry-run", *dry_run, "report only, change nothing");
+  rec->callback([rdir, dry_run] {
+    RecoverOptions o;
+    o.dry_run = *dry_run;
+    std::printf("%s", RecoverRecording(*rdir, o).Format().c_str());
   });
 }
 
