@@ -16,7 +16,8 @@ if(TOMOFLUID_WITH_V4L2)
   target_compile_definitions(tomofluid_capture PUBLIC TOMOFLUID_WITH_V4L2=1)
 endif()
 # Replay of video files (cv::VideoCapture). Asked for here rather than in
-# cmake/Dependencies.cmake so that only the capture library links videoio; this find_package
-# resets OpenCV_LIBS in this folder's scope, which is why it comes after the PUBLIC link above.
+# cmake/Dependencies.cmake to keep the change inside the capture module; this find_package
+# resets OpenCV_LIBS in this folder's scope, which is why it comes after the link above.
+# PUBLIC because the capture tests write their test videos with cv::VideoWriter.
 find_package(OpenCV REQUIRED COMPONENTS videoio)
-target_link_libraries(tomofluid_capture PRIVATE opencv_videoio)
+target_link_libraries(tomofluid_capture PUBLIC opencv_videoio)

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <opencv2/videoio/registry.hpp>
 
 #include "tomofluid/capture/mraw.hpp"
 #include "tomofluid/capture/replay.hpp"
@@ -293,8 +294,11 @@ class VideoSource : public FrameSource {
   void Open() {
     cap_.release();
     bool ok = false;
+    // FFmpeg when OpenCV has it: the other backends (GStreamer, image patterns) print noise
+    // on files they do not take and read "img_%04d.png" names as sequences.
+    const int api = cv::videoio_registry::hasBackend(cv::CAP_FFMPEG) ? cv::CAP_FFMPEG : cv::CAP_ANY;
     try {
-      ok = cap_.open(path_);
+      ok = cap_.open(path_, api);
     } catch (const cv::Exception& e) {
       throw std::runtime_error(fmt::format("{}: cannot be opened as a video ({})", path_, e.err));
     }
