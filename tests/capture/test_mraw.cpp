@@ -179,7 +179,13 @@ INSTANTIATE_TEST_SUITE_P(Depths, MrawRoundTrip,
                                            RoundTripCase{16, 16, false, true},
                                            RoundTripCase{16, 12, false, false},
                                            RoundTripCase{16, 12, true, true},
-                                           RoundTripCase{16, 10, true, false}));
+                                           RoundTripCase{16, 10, true, false}),
+                         [](const ::testing::TestParamInfo<RoundTripCase>& info) {
+                           const RoundTripCase& c = info.param;
+                           return "bit" + std::to_string(c.color_bit) + "_effective" +
+                                  std::to_string(c.effective_bits) + (c.high ? "_higher" : "") +
+                                  (c.cihx ? "_cihx" : "_cih");
+                         });
 
 // A header laid out as PFV writes it (sections after the first empty line repeat keys of other
 // devices; "Partition Number: 1" has no space before the colon), with data packed by hand.

@@ -135,11 +135,11 @@ void RunRecord(const RecordArgs& a) {
 }
 
 struct ExportArgs {
-  std::string source;
+  std::vector<std::string> sources;
   std::string out;
-  std::string frames;  // "a:b"
+  std::string frames;                // "a:b"
   std::vector<std::string> cameras;  // recording cameras to export (default: all)
-  std::string name = "cam0";
+  std::vector<std::string> names;    // other sources: one folder name each (default cam0...)
   double fps = 0.0;
   int bit_depth = 0;
   std::string quantity = "intensity";
@@ -171,10 +171,8 @@ void ParseFrameRange(const std::string& text, int64_t* first, int64_t* last) {
 
 void RunExport(const ExportArgs& a) {
   SourceOptions so;
-  so.camera_name = a.name;
   so.frame_rate_hz = a.fps;
   so.bit_depth = a.bit_depth;
-  if (const std::string p = so.Check(); !p.empty()) throw std::runtime_error(p);
   ExportOptions eo;
   eo.out_dir = a.out;
   ParseFrameRange(a.frames, &eo.first, &eo.last);
@@ -183,25 +181,39 @@ void RunExport(const ExportArgs& a) {
 
   std::vector<std::unique_ptr<FrameSource>> sources;
   std::error_code ec;
-  const bool is_recording = std::filesystem::exists(
-      std::filesystem::path(a.source) / "recording.yaml", ec);
-  if (is_recording) {
+  const std::filesystem::path first(a.sources[0]);
+  if (std::filesystem::exists(first / "recording.yaml", ec)) {
+    if (a.sources.size() != 1)
+      throw std::runtime_error(fmt::format(
+          "{}: a recording is exported on its own (give one recording folder)", a.sources[0]));
+    if (!a.names.empty())
+      throw std::runtime_error("--name: a recording keeps its camera names (select with --camera)");
     std::vector<std::string> names = a.cameras;
     if (names.empty())
-      for (const RecordingCamera& c : LoadRecordingInfo(
-               (std::filesystem::path(a.source) / "recording.yaml").string()).cameras)
+      for (const RecordingCamera& c : LoadRecordingInfo((first / "recording.yaml").string()).cameras)
         names.push_back(c.name);
     for (const std::string& n : names) {
       SourceOptions o = so;
       o.recording_camera = n;
-      sources.push_back(OpenRecordingSource(a.source, o));
+      sources.push_back(OpenRecordingSource(a.sources[0], o));
     }
   } else {
     if (!a.cameras.empty())
       throw std::runtime_error(fmt::format(
-          "--camera: {} is not a recording folder (use --name for the exported camera's name)",
-          a.source));
-    sources.push_back(OpenFrameSource(a.source, so));
+          "--camera: {} is not a recording folder (use --name for the exported camera names)",
+          a.sources[0]));
+    if (!a.names.empty() && a.names.size() != a.sources.size())
+      throw std::runtime_error(fmt::format("--name given {} time(s) for {} source(s)",
+                                           a.names.size(), a.sources.size()));
+    for (size_t i = 0; i < a.sources.size(); ++i) {
+      SourceOptions o = so;
+      o.camera_name = a.names.empty() ? fmt::format("cam{}", i) : a.names[i];
+      if (const std::string p = o.Check(); !p.empty()) throw std::runtime_error(p);
+      if (std::filesystem::exists(std::filesystem::path(a.sources[i]) / "recording.yaml", ec))
+        throw std::runtime_error(fmt::format(
+            "{}: a recording is exported on its own, not with other sources", a.sources[i]));
+      sources.push_back(OpenFrameSource(a.sources[i], o));
+    }
   }
   for (const auto& s : sources)
     spdlog::info("export: {}: {} frame(s), {}x{} {} ({} bit), {} fps", s->description(),
@@ -287,8 +299,9 @@ void RegisterCapture(CLI::App& app) {
       "Write a recording folder (TIFF per frame + index) from a recording, a Photron MRAW "
       "(.mraw/.cihx/.cih), a TIFF/PNG sequence (folder or glob) or a video file");
   auto e = std::make_shared<ExportArgs>();
-  exp->add_option("source", e->source,
-                  "recording folder, .mraw/.cihx/.cih, image folder or quoted glob, or video")
+  exp->add_option("source", e->sources,
+                  "a recording folder; or one or more of: .mraw/.cihx/.cih, an image folder or "
+                  "quoted glob, a video (one camera each, e.g. one MRAW per Photron camera)")
       ->required();
   exp->add_option("-o,--out", e->out, "output recording folder (must not hold a recording)")
       ->required();
@@ -296,8 +309,9 @@ void RegisterCapture(CLI::App& app) {
                   "frame indices first:last, last excluded (e.g. 100:200, 100:, :50)");
   exp->add_option("--camera", e->cameras,
                   "recording source: camera to export (repeatable; default all)");
-  exp->add_option("--name", e->name, "other sources: the camera's folder name")
-      ->capture_default_str();
+  exp->add_option("--name", e->names,
+                  "other sources: camera folder name, one per source in order (default cam0, "
+                  "cam1, ...)");
   exp->add_option("--fps", e->fps,
                   "frame rate, Hz: required for image sequences, overrides a video's");
   exp->add_option("--bit-depth", e->bit_depth,
