@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <ostream>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -125,6 +126,13 @@ struct RoundTripCase {
   bool high;
   bool cihx;
 };
+
+// Printed in test names and failures (gtest's default dumps the struct's bytes, padding
+// included, which makes CTest's discovered names change between builds).
+void PrintTo(const RoundTripCase& c, std::ostream* os) {
+  *os << c.color_bit << "-bit, " << c.effective_bits << " effective"
+      << (c.high ? " (higher)" : "") << (c.cihx ? ", .cihx" : ", .cih");
+}
 
 class MrawRoundTrip : public ::testing::TestWithParam<RoundTripCase> {};
 
