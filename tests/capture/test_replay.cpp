@@ -182,6 +182,19 @@ TEST(ReplayVideo, DecodesEveryFrameExactlyForwardAndBack) {
                           tmp / "none.avi: missing");
 }
 
+TEST(ReplayVideo, CutOffFileDecodesUpToTheCutExactly) {
+  TempDir tmp("replay");
+  const std::string path = tmp / "cut.avi";
+  const std::vector<cv::Mat> frames = WriteVideo(path, 12, 25.0);
+  const auto size = fs::file_size(path);
+  fs::resize_file(path, size * 6 / 10);
+  auto s = OpenVideoSource(path, SourceOptions{});
+  ASSERT_GT(s->num_frames(), 0);
+  ASSERT_LT(s->num_frames(), 12);
+  for (int64_t i = 0; i < s->num_frames(); ++i)
+    EXPECT_TRUE(Equal(s->Read(i).image, frames[size_t(i)])) << "frame " << i;
+}
+
 RecordingInfo TwoCameraInfo() {
   RecordingInfo info;
   info.frame_rate_hz = 200.0;

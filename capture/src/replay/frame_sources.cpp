@@ -9,6 +9,7 @@
 #include <glob.h>
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -250,9 +251,19 @@ class VideoSource : public FrameSource {
     if (!cap_.read(first) || first.empty())
       throw std::runtime_error(fmt::format("{}: no frame could be decoded", path));
     const cv::Mat grey = ToGrey(first);
+    const double stated = cap_.get(cv::CAP_PROP_FRAME_COUNT);  // the container's estimate
     int64_t n = 1;
     while (cap_.grab()) ++n;
     frames_ = n;
+    // A copy cut short still decodes up to the cut, and FFmpeg conceals the damage of the frame
+    // the cut went through (measured with FFV1: the last decoded frame differs), so leave that
+    // one out and say so rather than pass the file off as whole.
+    if (stated > double(n) && n > 1) {
+      frames_ = n - 1;
+      spdlog::warn("{}: {} frame(s) decode but the container states {:.0f}: cut short? the last "
+                   "decoded frame, possibly partial, is left out",
+                   path, n, stated);
+    }
     next_ = frames_;  // at the end: the first Read reopens
     camera_.name = o.camera_name;
     camera_.width = grey.cols;

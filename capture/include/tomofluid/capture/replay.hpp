@@ -79,6 +79,8 @@ std::unique_ptr<FrameSource> OpenImageSequence(const std::string& pattern,
                                                const SourceOptions& options);
 // Decodes the whole file once at open to count its frames (containers' frame counts are
 // estimates) and to find a cut-off end early; Read then decodes forward, reopening to go back.
+// If fewer frames decode than the container states (a copy cut short), the last decoded one,
+// which FFmpeg may have patched up, is left out, with a warning.
 std::unique_ptr<FrameSource> OpenVideoSource(const std::string& path,
                                              const SourceOptions& options);
 std::unique_ptr<FrameSource> OpenMrawSource(const std::string& path,
