@@ -228,6 +228,16 @@ TEST(ExportCli, MrawWithRangeThenTheReaderOpensIt) {
   EXPECT_EQ(RecordingReader(tmp / "tail").info().cameras[0].name, "hs");
 }
 
+TEST(ExportCli, HelpNamesTheOptions) {
+  const CommandResult e = RunCommand(kCli + " capture export --help");
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  for (const char* option : {"--out", "--frames", "--fps", "--name", "--camera", "--bit-depth"})
+    EXPECT_NE(e.output.find(option), std::string::npos) << option << " not in:\n" << e.output;
+  const CommandResult r = RunCommand(kCli + " capture recover --help");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("--dry-run"), std::string::npos) << r.output;
+}
+
 TEST(ExportCli, BadInputGivesOneLineNamingTheFile) {
   TempDir tmp("export");
   std::vector<cv::Mat> frames;

@@ -157,6 +157,25 @@ std::vector<cv::Mat> WriteVideo(const std::string& path, int n, double fps) {
   return frames;
 }
 
+// A file cut short (a copy that stopped) must fail, not decode to a partial image.
+TEST(ReplaySequence, TruncatedTiffOrPngIsAnErrorNamingIt) {
+  TempDir tmp("replay");
+  for (const char* ext : {".tif", ".png"}) {
+    const std::string dir = tmp / (std::string("seq") + (ext + 1));
+    fs::create_directories(dir);
+    for (int i = 0; i < 3; ++i)
+      ASSERT_TRUE(cv::imwrite(dir + "/f" + std::to_string(i) + ext,
+                              Pattern(64, 48, CV_16UC1, uint32_t(i), 65535)));
+    const std::string victim = dir + "/f1" + ext;
+    fs::resize_file(victim, fs::file_size(victim) * 2 / 3);
+    SourceOptions o;
+    o.frame_rate_hz = 10.0;
+    auto s = OpenImageSequence(dir, o);
+    EXPECT_NO_THROW(s->Read(2));
+    ExpectOneLineContaining(ErrorOf([&] { s->Read(1); }), victim + ": unreadable or corrupt");
+  }
+}
+
 TEST(ReplayVideo, DecodesEveryFrameExactlyForwardAndBack) {
   TempDir tmp("replay");
   const std::string path = tmp / "run.avi";
