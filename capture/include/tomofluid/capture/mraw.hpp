@@ -1,7 +1,8 @@
 // Photron MRAW: the raw frame file of Photron FASTCAM cameras (PFV software), with its
 // camera information header beside it: `name.cihx` (XML, current PFV versions) or `name.cih`
-// (older: `Key : Value` text lines). Format rules as Photron's PFV writes them (checked against
-// the readers pyMRAW and Ivo Peters' mraw reader, which decode PFV files):
+// (older: `Key : Value` text lines). The rules below are those of the public readers that decode
+// PFV's files (pyMRAW; Ivo Peters' mraw reader) and of PFV-written headers published with
+// them; no PFV-written .mraw was at hand to test against, so the tests build files by these rules:
 //
 //   name.mraw   frames back to back, no header, no padding; one frame is width*height pixels,
 //               rows top to bottom, packed by "Color Bit" (cih) / colorInfo/bit (cihx):
@@ -19,12 +20,14 @@
 //               side}, imageFileInfo/fileFormat.
 //
 // Decoded frames keep their counts in the low bits: 8-bit files give CV_8U, 12- and 16-bit files
-// CV_16U. "EffectiveBit Side: Higher" (the significant bits at the top of each 16-bit word) is
-// shifted down by 16 - depth so that a pixel is always < 2^depth, as Mono16 with bit_depth
+// CV_16U. "EffectiveBit Side: Higher" (the significant bits at the top of each word) is
+// shifted down by color bit - depth so that a pixel is always < 2^depth, as Mono16 with bit_depth
 // promises elsewhere in the suite (the bits shifted out are zero in such files).
 //
 // Errors are std::runtime_error with one line naming the file and the problem:
-//   "shot.mraw: 1843200 bytes, expected 12 frames x 153600 bytes = 1843200 ... (truncated?)".
+//   "shot.mraw: 868 bytes, but shot.cihx says 5 frames of 16x8 at 12 bit = 192 bytes each, 960
+//    in all (truncated? it holds 4 whole frame(s) and 100 bytes)",
+//   "shot.cih: Image Width: missing", "shot.cihx: malformed XML at byte 412: ...".
 #pragma once
 
 #include <cstdint>
