@@ -166,21 +166,10 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       norm2 += double(x[i]) * x[i];
       x_bar[i] = 2.0f * x[i] - x_old[i];
     }
-    rep.residual.push_back(std::sqrt(res2 / sys.data_norm2));
-    const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
-    rep.relative_change.push_back(change);
     rep.total_variation.push_back(TotalVariation(pg, x));
-    rep.iterations = it + 1;
-    if (on_sweep) on_sweep(it, options.iterations);
-    if (options.min_relative_change > 0.0 && change < options.min_relative_change) {
-      rep.stop_reason = "relative_change";
-      break;
-    }
+    if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
-  Volume out(grid);
-  projector.Unpad(x, &out);
-  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  return out;
+  return detail::FinishSolve(projector, x, t_start, &rep);
 }
 
 }  // namespace tomofluid::recon

@@ -117,6 +117,28 @@ std::vector<float> InitialPadded(const Projector& projector, const SartSystem& s
   return x;
 }
 
+bool RecordSweep(int it, double res2, double change2, double norm2, const SartSystem& sys,
+                 const SartOptions& options, const SweepCallback& on_sweep, SolveReport* rep) {
+  rep->residual.push_back(std::sqrt(res2 / sys.data_norm2));
+  const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
+  rep->relative_change.push_back(change);
+  rep->iterations = it + 1;
+  if (on_sweep) on_sweep(it, options.iterations);
+  if (options.min_relative_change > 0.0 && change < options.min_relative_change) {
+    rep->stop_reason = "relative_change";
+    return true;
+  }
+  return false;
+}
+
+Volume FinishSolve(const Projector& projector, const std::vector<float>& x,
+                   std::chrono::steady_clock::time_point t_start, SolveReport* rep) {
+  Volume out(projector.grid());
+  projector.Unpad(x, &out);
+  rep->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
 }  // namespace detail
 
 Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
@@ -252,20 +274,9 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
         }
       }
     }
-    rep.residual.push_back(std::sqrt(res2 / data_norm2));
-    const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
-    rep.relative_change.push_back(change);
-    rep.iterations = it + 1;
-    if (on_sweep) on_sweep(it, options.iterations);
-    if (options.min_relative_change > 0.0 && change < options.min_relative_change) {
-      rep.stop_reason = "relative_change";
-      break;
-    }
+    if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
-  Volume out(grid);
-  projector.Unpad(x, &out);
-  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  return out;
+  return detail::FinishSolve(projector, x, t_start, &rep);
 }
 
 }  // namespace tomofluid::recon

@@ -1,12 +1,14 @@
 // Internal: the normalised system that SART, SIRT and PSART-TV iterate on (sart.cpp).
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/sart.hpp"
 #include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon::detail {
@@ -31,5 +33,15 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
 // The starting point in padded layout: initial restricted to the free voxels, or zeros.
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
                                  const Volume* initial);
+
+// Logs sweep `it` (residual from the squared residual, relative change from the squared change
+// and norm), calls on_sweep, and returns true when the relative-change test says stop (then
+// stop_reason is set).
+bool RecordSweep(int it, double res2, double change2, double norm2, const SartSystem& sys,
+                 const SartOptions& options, const SweepCallback& on_sweep, SolveReport* rep);
+
+// The padded solution back on the grid, with the solve's wall time since t_start.
+Volume FinishSolve(const Projector& projector, const std::vector<float>& x,
+                   std::chrono::steady_clock::time_point t_start, SolveReport* rep);
 
 }  // namespace tomofluid::recon::detail

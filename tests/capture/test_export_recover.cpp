@@ -11,6 +11,8 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "test_checks.hpp"
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_helpers.hpp"
@@ -21,6 +23,11 @@
 
 namespace tomofluid::capture {
 namespace {
+
+using tomofluid::testing::BitExact;
+using tomofluid::testing::ErrorOf;
+using tomofluid::testing::ReadText;
+using tomofluid::testing::WriteText;
 
 using tomofluid::testing::CommandResult;
 using tomofluid::testing::RunCommand;
@@ -39,23 +46,6 @@ std::vector<cv::Mat> Frames12(int n, int width, int height, uint32_t seed) {
     out.push_back(m);
   }
   return out;
-}
-
-bool Equal(const cv::Mat& a, const cv::Mat& b) {
-  if (a.size() != b.size() || a.type() != b.type()) return false;
-  for (int y = 0; y < a.rows; ++y)
-    if (std::memcmp(a.ptr(y), b.ptr(y), a.cols * a.elemSize()) != 0) return false;
-  return true;
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
-void WriteText(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << text;
 }
 
 // Bad input: exactly one line "tomofluid: error: ..." that mentions `needle`, non-zero exit.
@@ -119,7 +109,7 @@ TEST(Export, MrawToRecordingBitExactWithTimestampsFromTheRate) {
   for (int i = 0; i < 6; ++i) {
     EXPECT_EQ(reader.frames(0)[size_t(i)].frame_index, i);
     EXPECT_EQ(reader.frames(0)[size_t(i)].timestamp_ns, int64_t(i) * 500000);
-    EXPECT_TRUE(Equal(reader.ReadFrame(0, i), frames[size_t(i)])) << "frame " << i;
+    EXPECT_TRUE(BitExact(reader.ReadFrame(0, i), frames[size_t(i)])) << "frame " << i;
   }
 }
 
@@ -137,7 +127,7 @@ TEST(Export, RangeIsHalfOpenAndAnEmptyRangeCreatesNothing) {
     EXPECT_EQ(ExportToRecording(std::move(s), eo).frames_written, 3);
     const RecordingReader reader(tmp / "part");
     EXPECT_EQ(reader.CompleteFrameIndices(), (std::vector<int64_t>{2, 3, 4}));
-    EXPECT_TRUE(Equal(reader.ReadFrame(0, 4), frames[4]));
+    EXPECT_TRUE(BitExact(reader.ReadFrame(0, 4), frames[4]));
   }
   std::vector<std::unique_ptr<FrameSource>> s;
   s.push_back(OpenMrawSource(cihx, SourceOptions{}));
@@ -201,7 +191,7 @@ TEST(Export, RecordingKeepsIndicesTimestampsFlagsAndInfo) {
       EXPECT_EQ(fc[i].frame_index, fo[i + 1].frame_index);
       EXPECT_EQ(fc[i].timestamp_ns, fo[i + 1].timestamp_ns);
       EXPECT_EQ(fc[i].flags, fo[i + 1].flags);
-      EXPECT_TRUE(Equal(copy.ReadFrame(c, fc[i].frame_index), images[size_t(c)][i + 1]));
+      EXPECT_TRUE(BitExact(copy.ReadFrame(c, fc[i].frame_index), images[size_t(c)][i + 1]));
     }
   }
   EXPECT_EQ(copy.CompleteFrameIndices(), (std::vector<int64_t>{6, 7}));
@@ -219,7 +209,7 @@ TEST(ExportCli, MrawWithRangeThenTheReaderOpensIt) {
   EXPECT_NE(r.output.find("wrote " + out + ": cam0 3 frames"), std::string::npos) << r.output;
   const RecordingReader reader(out);
   EXPECT_EQ(reader.CompleteFrameIndices(), (std::vector<int64_t>{4, 5, 6}));
-  EXPECT_TRUE(Equal(reader.ReadFrame(0, 6), frames[6]));
+  EXPECT_TRUE(BitExact(reader.ReadFrame(0, 6), frames[6]));
   // Open-ended range from the .mraw path.
   const CommandResult tail = RunCommand(kCli + " -q capture export " + tmp / "shot.mraw" +
                                         " --out " + tmp / "tail" + " --frames 8: --name hs");
@@ -403,7 +393,7 @@ TEST(Recover, CutOffRecordingReadsFullyAfterwards) {
   std::vector<int64_t> indices;
   for (const FrameRecord& f : after.frames(0)) {
     indices.push_back(f.frame_index);
-    EXPECT_TRUE(Equal(after.ReadFrame(0, f.frame_index), images[size_t(f.frame_index)]));
+    EXPECT_TRUE(BitExact(after.ReadFrame(0, f.frame_index), images[size_t(f.frame_index)]));
     EXPECT_EQ(f.flags, f.frame_index == 4 ? uint32_t(kFrameDropBefore) : uint32_t(kFrameOk));
   }
   EXPECT_EQ(indices, (std::vector<int64_t>{0, 1, 2, 4, 5}));

@@ -14,10 +14,17 @@
 
 #include <gtest/gtest.h>
 
+#include "test_checks.hpp"
+
 #include "test_helpers.hpp"
 
 namespace tomofluid::capture {
 namespace {
+
+using tomofluid::testing::BitExact;
+using tomofluid::testing::ErrorOf;
+using tomofluid::testing::ReadText;
+using tomofluid::testing::WriteText;
 
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
@@ -55,23 +62,6 @@ std::vector<cv::Mat> RandomFrames(int n, int width, int height, int bits, uint32
     frames.push_back(m);
   }
   return frames;
-}
-
-bool Equal(const cv::Mat& a, const cv::Mat& b) {
-  if (a.size() != b.size() || a.type() != b.type()) return false;
-  for (int y = 0; y < a.rows; ++y)
-    if (std::memcmp(a.ptr(y), b.ptr(y), a.cols * a.elemSize()) != 0) return false;
-  return true;
-}
-
-template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "(no exception)";
 }
 
 #define EXPECT_ONE_LINE_CONTAINING(msg, needle)                                         \
@@ -172,7 +162,7 @@ TEST_P(MrawRoundTrip, DecodesExactlyByIndex) {
     for (int i : {6, 0, 3, 5, 1, 4, 2}) {
       const cv::Mat got = reader.ReadFrame(i);
       EXPECT_EQ(got.type(), c.color_bit == 8 ? CV_8UC1 : CV_16UC1);
-      EXPECT_TRUE(Equal(got, frames[size_t(i)])) << path << " frame " << i;
+      EXPECT_TRUE(BitExact(got, frames[size_t(i)])) << path << " frame " << i;
     }
     EXPECT_THROW(reader.ReadFrame(n), std::out_of_range);
     EXPECT_THROW(reader.ReadFrame(-1), std::out_of_range);

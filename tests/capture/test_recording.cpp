@@ -14,12 +14,19 @@
 #include <sys/resource.h>
 
 #include <gtest/gtest.h>
+
+#include "test_checks.hpp"
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_helpers.hpp"
 
 namespace tomofluid::capture {
 namespace {
+
+using tomofluid::testing::BitExact;
+using tomofluid::testing::ErrorOf;
+using tomofluid::testing::ReadText;
+using tomofluid::testing::WriteText;
 
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
@@ -58,23 +65,6 @@ cv::Mat RandomImage(const RecordingCamera& c, uint32_t seed) {
                             ((rng() & 1) ? 1.0f : -1.0f);
     }
   return m;
-}
-
-bool BitExact(const cv::Mat& a, const cv::Mat& b) {
-  if (a.size() != b.size() || a.type() != b.type()) return false;
-  for (int y = 0; y < a.rows; ++y)
-    if (std::memcmp(a.ptr(y), b.ptr(y), a.cols * a.elemSize()) != 0) return false;
-  return true;
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
-void WriteText(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << text;
 }
 
 // Runs f, expects std::runtime_error (or a subclass) whose message contains every needle.

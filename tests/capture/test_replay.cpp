@@ -12,6 +12,8 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "test_checks.hpp"
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
@@ -21,6 +23,11 @@
 
 namespace tomofluid::capture {
 namespace {
+
+using tomofluid::testing::BitExact;
+using tomofluid::testing::ErrorOf;
+using tomofluid::testing::ReadText;
+using tomofluid::testing::WriteText;
 
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
@@ -36,23 +43,6 @@ cv::Mat Pattern(int width, int height, int type, uint32_t seed, int max_value) {
       else m.at<float>(y, x) = float(v) * 0.25f;
     }
   return m;
-}
-
-bool Equal(const cv::Mat& a, const cv::Mat& b) {
-  if (a.size() != b.size() || a.type() != b.type()) return false;
-  for (int y = 0; y < a.rows; ++y)
-    if (std::memcmp(a.ptr(y), b.ptr(y), a.cols * a.elemSize()) != 0) return false;
-  return true;
-}
-
-template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "(no exception)";
 }
 
 void ExpectOneLineContaining(const std::string& msg, const std::string& needle) {
@@ -91,7 +81,7 @@ TEST(ReplaySequence, FolderInNaturalOrderWithTimestampsFromTheRate) {
     const SourceFrame f = s->Read(i);
     EXPECT_EQ(f.frame_index, i);
     EXPECT_EQ(f.timestamp_ns, int64_t(i) * 2000000);
-    EXPECT_TRUE(Equal(f.image, images[size_t(i)])) << "position " << i;
+    EXPECT_TRUE(BitExact(f.image, images[size_t(i)])) << "position " << i;
   }
   EXPECT_THROW(s->Read(12), std::out_of_range);
 }
@@ -106,7 +96,7 @@ TEST(ReplaySequence, GlobPickupsOnlyMatchingFiles) {
   auto s = OpenFrameSource(dir + "/img_*.png", o);
   ASSERT_EQ(s->num_frames(), 5);
   EXPECT_EQ(s->camera().pixel_format, "Mono8");
-  EXPECT_TRUE(Equal(s->Read(4).image, images[4]));
+  EXPECT_TRUE(BitExact(s->Read(4).image, images[4]));
   ExpectOneLineContaining(ErrorOf([&] { OpenFrameSource(dir + "/nothing_*.tif", o); }),
                           dir + "/nothing_*.tif: no file matches");
 }
@@ -190,7 +180,7 @@ TEST(ReplayVideo, DecodesEveryFrameExactlyForwardAndBack) {
     const SourceFrame f = s->Read(i);
     EXPECT_EQ(f.frame_index, i);
     EXPECT_EQ(f.timestamp_ns, int64_t(i) * 20000000);
-    EXPECT_TRUE(Equal(f.image, frames[size_t(i)])) << "frame " << i;
+    EXPECT_TRUE(BitExact(f.image, frames[size_t(i)])) << "frame " << i;
   }
   o.frame_rate_hz = 1000.0;
   EXPECT_EQ(OpenVideoSource(path, o)->Read(3).timestamp_ns, 3000000);
@@ -211,7 +201,7 @@ TEST(ReplayVideo, CutOffFileDecodesUpToTheCutExactly) {
   ASSERT_GT(s->num_frames(), 0);
   ASSERT_LT(s->num_frames(), 12);
   for (int64_t i = 0; i < s->num_frames(); ++i)
-    EXPECT_TRUE(Equal(s->Read(i).image, frames[size_t(i)])) << "frame " << i;
+    EXPECT_TRUE(BitExact(s->Read(i).image, frames[size_t(i)])) << "frame " << i;
 }
 
 RecordingInfo TwoCameraInfo() {
@@ -258,7 +248,7 @@ TEST(ReplayRecording, OneCameraWithIndicesTimestampsAndFlags) {
   EXPECT_EQ(f.frame_index, 13);
   EXPECT_EQ(f.timestamp_ns, 1700000000000000000 + 13 * 5000000);
   EXPECT_EQ(f.flags, uint32_t(kFrameDropBefore));
-  EXPECT_TRUE(Equal(f.image, right[2]));
+  EXPECT_TRUE(BitExact(f.image, right[2]));
 }
 
 // An MRAW-backed ReplayCamera with n frames of 12 bit, at `rate_hz`.
@@ -399,7 +389,7 @@ TEST(ReplayCamera, RecorderRecordsAReplayBitExact) {
   ASSERT_EQ(reader.frames(0).size(), 8u);
   for (int i = 0; i < 8; ++i) {
     EXPECT_EQ(reader.frames(0)[size_t(i)].timestamp_ns, int64_t(i) * 2500000);
-    EXPECT_TRUE(Equal(reader.ReadFrame(0, i), frames[size_t(i)])) << "frame " << i;
+    EXPECT_TRUE(BitExact(reader.ReadFrame(0, i), frames[size_t(i)])) << "frame " << i;
   }
 }
 
