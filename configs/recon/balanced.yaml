@@ -19,6 +19,13 @@ visual_hull:
   enabled: true              # carve voxels that some view sees as background
   threshold_fraction: 0.02   # silhouette: pixel > this fraction of the view's maximum
   dilate_px: 1               # grow silhouettes by this many pixels before carving
+novel_views:                 # projections at angles no camera captured (orthographic rings only)
+  enabled: false             # off: on our simulated plume they lowered Avg. Vol. PSNR (docs/BENCHMARKS.md)
+  count: 12                  # targets k * 180 / count degrees, captured angles skipped
+  weight: 1.0                # times the confidence omega_j = exp(-(d / sigma)^2)
+  confidence_sigma_deg: 20   # d: angular distance to the nearest captured (or mirrored) view
+  carve_hull: true           # the novel views' silhouettes carve the visual hull too
+  flow_levels: 8             # optical-flow pyramid levels between neighbouring views
 input:                       # only for recordings of quantity `intensity` (transmitted light)
   dark_level: 0.0            # counts with no light
   flat_level: 0.0            # counts with light and no fluid (required for intensity)

@@ -18,7 +18,8 @@ std::string InputOptions::Check() const {
 }
 
 std::string ReconConfig::Check() const {
-  for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(), input.Check(),
+  for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
+                               novel_views.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return e;
   return {};
@@ -52,6 +53,18 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("enabled", &c.use_visual_hull);
     m.Read("threshold_fraction", &c.visual_hull.threshold_fraction);
     m.Read("dilate_px", &c.visual_hull.dilate_px);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("novel_views");
+    m.Read("enabled", &c.novel_views.enabled);
+    m.Read("count", &c.novel_views.count);
+    m.Read("weight", &c.novel_views.weight);
+    m.Read("carve_hull", &c.novel_views.carve_hull);
+    double sigma_deg = c.novel_views.synthesis.confidence_sigma_rad * 180.0 / M_PI;
+    m.Read("confidence_sigma_deg", &sigma_deg);
+    c.novel_views.synthesis.confidence_sigma_rad = sigma_deg * M_PI / 180.0;
+    m.Read("flow_levels", &c.novel_views.synthesis.flow.pyramid_levels);
     m.RejectUnknown();
   }
   {
@@ -105,6 +118,12 @@ YAML::Node ReconConfig::ToYaml() const {
   n["visual_hull"]["enabled"] = use_visual_hull;
   n["visual_hull"]["threshold_fraction"] = visual_hull.threshold_fraction;
   n["visual_hull"]["dilate_px"] = visual_hull.dilate_px;
+  n["novel_views"]["enabled"] = novel_views.enabled;
+  n["novel_views"]["count"] = novel_views.count;
+  n["novel_views"]["weight"] = novel_views.weight;
+  n["novel_views"]["carve_hull"] = novel_views.carve_hull;
+  n["novel_views"]["confidence_sigma_deg"] = novel_views.synthesis.confidence_sigma_rad * 180.0 / M_PI;
+  n["novel_views"]["flow_levels"] = novel_views.synthesis.flow.pyramid_levels;
   n["input"]["dark_level"] = input.dark_level;
   n["input"]["flat_level"] = input.flat_level;
   n["input"]["min_transmission"] = input.min_transmission;

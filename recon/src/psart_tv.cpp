@@ -68,8 +68,8 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
-  const detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask,
-                                                         options.relaxation, false, "SolvePsartTv");
+  const detail::SartSystem sys =
+      detail::BuildSartSystem(projector, images, free_mask, options, "SolvePsartTv");
   const std::size_t np = sys.np;
   std::vector<float> x = detail::InitialPadded(projector, sys, initial);
   SolveReport local;
@@ -89,7 +89,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       if (sys.inv_row[v][i] > 0.0f) {
         row_total += sys.row_sum[v][i];
         ++rows;
-        density_scale = std::max(density_scale, double(b[i]) * sys.inv_row[v][i]);
+        density_scale = std::max(density_scale, double(b[i]) / sys.row_sum[v][i]);
       }
   }
   const float gamma = rows > 0 ? float(options.tv_softness * row_total / double(rows)) : 0.0f;
@@ -101,7 +101,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   for (int v = 0; v < num_views; ++v) {
     inv_soft[v] = sys.row_sum[v];
     for (std::size_t i = 0; i < inv_soft[v].size(); ++i)
-      inv_soft[v][i] = sys.inv_row[v][i] > 0.0f ? 1.0f / (sys.row_sum[v][i] + gamma) : 0.0f;
+      inv_soft[v][i] = sys.inv_row[v][i] > 0.0f ? sys.weight[v] / (sys.row_sum[v][i] + gamma) : 0.0f;
     accumulator[v].assign(inv_soft[v].size(), 0.0f);
     ray[v].resize(inv_soft[v].size());
   }

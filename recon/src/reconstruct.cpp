@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -13,6 +14,7 @@
 #include <spdlog/spdlog.h>
 #include <yaml-cpp/yaml.h>
 
+#include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/volume_io.hpp"
@@ -167,6 +169,19 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   fs::create_directories(out_dir + "/density");
   if (cfg.output.png) fs::create_directories(out_dir + "/png");
   const Projector projector(grid, in.rig.cameras, cfg.projector);
+  // Novel views need an orthographic ring; other rigs run without them, and say so.
+  bool use_novel = cfg.novel_views.enabled;
+  OrthographicRingGeometry ring;
+  if (use_novel) {
+    ring = DetectOrthographicRing(in.rig.cameras);
+    if (!ring.valid) {
+      spdlog::warn("recon: novel views off: {}", ring.why_not);
+      use_novel = false;
+    }
+  }
+  // The projector over captured + novel views, made with the first frame's novel views (their
+  // angles do not change between frames).
+  std::optional<Projector> projector_all;
 
   ReconSummary summary;
   summary.grid = grid;
@@ -183,20 +198,48 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
     };
     fr.load_seconds = since(t0);
+    std::vector<cv::Mat> silhouettes;
+    if (cfg.use_visual_hull || use_novel)
+      for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+    // Views to solve on: the captured ones, then the novel ones with weights omega_j.
+    std::vector<calib::CameraModel> hull_cameras = in.rig.cameras;
+    std::vector<cv::Mat> solve_images = images, hull_silhouettes = silhouettes;
+    SartOptions sart = cfg.sart;
+    const Projector* solve_projector = &projector;
+    if (use_novel) {
+      const auto t_novel = std::chrono::steady_clock::now();
+      NovelViewSet novel = MakeNovelViews(in.rig.cameras, ring, images, silhouettes, cfg.novel_views);
+      if (!projector_all) {
+        std::vector<calib::CameraModel> all = in.rig.cameras;
+        all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
+        projector_all.emplace(grid, all, cfg.projector);
+        spdlog::info("recon: {} novel view(s) between the captured ones", novel.cameras.size());
+      }
+      sart.view_weights.assign(images.size(), 1.0);
+      sart.view_weights.insert(sart.view_weights.end(), novel.weights.begin(), novel.weights.end());
+      solve_images.insert(solve_images.end(), novel.images.begin(), novel.images.end());
+      if (cfg.novel_views.carve_hull) {
+        hull_cameras.insert(hull_cameras.end(), novel.cameras.begin(), novel.cameras.end());
+        hull_silhouettes.insert(hull_silhouettes.end(), novel.silhouettes.begin(),
+                                novel.silhouettes.end());
+      }
+      solve_projector = &*projector_all;
+      fr.novel_views = int(novel.cameras.size());
+      fr.novel_seconds = since(t_novel);
+    }
     const auto t_hull = std::chrono::steady_clock::now();
     std::vector<uint8_t> hull;
     if (cfg.use_visual_hull) {
-      std::vector<cv::Mat> silhouettes;
-      for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, cfg.visual_hull));
-      hull = VisualHull(grid, in.rig.cameras, silhouettes);
+      hull = VisualHull(grid, hull_cameras, hull_silhouettes);
       std::size_t inside = 0;
       for (uint8_t h : hull) inside += h;
       fr.hull_fraction = double(inside) / double(hull.size());
     }
     fr.hull_seconds = since(t_hull);
     const Volume* init = cfg.warm_start && !previous.data.empty() ? &previous : nullptr;
-    Volume density = SolveSart(projector, images, cfg.sart, cfg.use_visual_hull ? &hull : nullptr,
-                               &fr.solve, init, progress.on_sweep);
+    Volume density = SolveSart(*solve_projector, solve_images, sart,
+                               cfg.use_visual_hull ? &hull : nullptr, &fr.solve, init,
+                               progress.on_sweep);
     const auto t_write = std::chrono::steady_clock::now();
     if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
     if (cfg.output.vdb) WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
@@ -241,6 +284,10 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
     out << YAML::Key << "seconds_load" << YAML::Value << fr.load_seconds;
     out << YAML::Key << "seconds_hull" << YAML::Value << fr.hull_seconds;
+    if (fr.novel_views > 0) {
+      out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
+      out << YAML::Key << "seconds_novel_views" << YAML::Value << fr.novel_seconds;
+    }
     out << YAML::Key << "seconds_solve" << YAML::Value << fr.solve.seconds;
     out << YAML::Key << "seconds_write" << YAML::Value << fr.write_seconds;
     out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;

@@ -25,6 +25,10 @@ std::string SartOptions::Check() const {
     return fmt::format("SartOptions::tv_weight = {}, expected in [0, 100]", tv_weight);
   if (!(tv_softness >= 0.0 && tv_softness <= 1e6))
     return fmt::format("SartOptions::tv_softness = {}, expected in [0, 1e6]", tv_softness);
+  for (std::size_t v = 0; v < view_weights.size(); ++v)
+    if (!(view_weights[v] >= 0.0 && view_weights[v] <= 1e6))
+      return fmt::format("SartOptions::view_weights[{}] = {}, expected in [0, 1e6]", v,
+                         view_weights[v]);
   return {};
 }
 
@@ -44,8 +48,10 @@ void SafeReciprocal(std::vector<float>* values, float floor) {
 namespace detail {
 
 SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const std::vector<uint8_t>* free_mask, double relaxation,
-                           bool simultaneous, const char* caller) {
+                           const std::vector<uint8_t>* free_mask, const SartOptions& options,
+                           const char* caller) {
+  const double relaxation = options.relaxation;
+  const bool simultaneous = options.method == "sirt";
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
   if (int(images.size()) != num_views)
@@ -60,6 +66,9 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
   }
   if (free_mask && free_mask->size() != grid.size())
     throw std::invalid_argument(fmt::format("{}: free_mask size does not match the grid", caller));
+  if (!options.view_weights.empty() && int(options.view_weights.size()) != num_views)
+    throw std::invalid_argument(fmt::format("{}: {} view weights for {} views", caller,
+                                            options.view_weights.size(), num_views));
 
   SartSystem sys;
   const std::size_t np = projector.PaddedSize();
@@ -86,11 +95,17 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     const float max_row = *std::max_element(sys.inv_row[v].begin(), sys.inv_row[v].end());
     SafeReciprocal(&sys.inv_row[v], kMinRowSumFraction * max_row);
     std::vector<float> ones(n, 1.0f);
+    // Rays of a view with weight 0 still count as meeting the volume (for the column sums).
     for (std::size_t i = 0; i < n; ++i) ones[i] = sys.inv_row[v][i] > 0.0f ? 1.0f : 0.0f;
     sys.step_scale[v].assign(np, 0.0f);
     projector.BackwardPadded(ones.data(), v, &sys.step_scale[v]);
     const float* b = sys.data[v].ptr<float>();
     for (std::size_t i = 0; i < n; ++i) sys.data_norm2 += double(b[i]) * b[i];
+  }
+  sys.weight.assign(num_views, 1.0f);
+  for (int v = 0; v < num_views && !options.view_weights.empty(); ++v) {
+    sys.weight[v] = float(options.view_weights[v]);
+    for (float& w : sys.inv_row[v]) w *= sys.weight[v];
   }
   if (simultaneous) {
     // SIRT normalises by the column sums of all views together.
@@ -151,8 +166,8 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
   const bool simultaneous = options.method == "sirt";
-  detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask,
-                                                   options.relaxation, simultaneous, "SolveSart");
+  detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask, options,
+                                                   "SolveSart");
   const std::size_t np = sys.np;
   const std::vector<std::vector<float>>& inv_row = sys.inv_row;
   const std::vector<std::vector<float>>& step_scale = sys.step_scale;

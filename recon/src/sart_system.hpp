@@ -17,7 +17,8 @@ struct SartSystem {
   std::size_t np = 0;                        // padded volume size
   std::vector<float> free_padded;            // 1 on free voxels, 0 elsewhere (padding included)
   std::vector<std::vector<float>> row_sum;   // per view and pixel: A_v 1_free
-  std::vector<std::vector<float>> inv_row;   // 1 / row_sum, 0 below the floor (grazing rays)
+  std::vector<std::vector<float>> inv_row;   // weight / row_sum, 0 below the floor (grazing rays)
+  std::vector<float> weight;                 // per view (SartOptions::view_weights, or 1)
   // relaxation * free / (column sum): per view for SART, one for all views for SIRT.
   std::vector<std::vector<float>> step_scale;
   std::vector<cv::Mat> data;                 // the images, continuous CV_32F
@@ -27,8 +28,8 @@ struct SartSystem {
 // Checks images and mask against the projector (std::invalid_argument naming `caller`), then
 // computes the sums.
 SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const std::vector<uint8_t>* free_mask, double relaxation,
-                           bool simultaneous, const char* caller);
+                           const std::vector<uint8_t>* free_mask, const SartOptions& options,
+                           const char* caller);
 
 // The starting point in padded layout: initial restricted to the free voxels, or zeros.
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,

@@ -345,9 +345,7 @@ struct SmokeSimulator::Impl {
 SmokeSimulator::Impl::Impl(const SmokeSimOptions& o) : opt(o) {
   nx = o.nx, ny = o.ny, nz = o.nz;
   h = o.voxel_size_m;
-  grid.nx = nx, grid.ny = ny, grid.nz = nz;
-  grid.voxel_size_m = h;
-  grid.origin_m = -0.5 * h * Eigen::Vector3d(nx, ny, nz);
+  grid = Grid::Centred(nx, ny, nz, h);
 #ifdef _OPENMP
   threads = o.threads > 0 ? o.threads
                           : (grid.size() >= kAutoParallelCells ? omp_get_max_threads() : 1);

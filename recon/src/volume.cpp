@@ -16,6 +16,16 @@ std::string Grid::Check() const {
   return {};
 }
 
+Grid Grid::Centred(int nx, int ny, int nz, double voxel_size_m) {
+  Grid g;
+  g.nx = nx;
+  g.ny = ny;
+  g.nz = nz;
+  g.voxel_size_m = voxel_size_m;
+  g.origin_m = -0.5 * voxel_size_m * Eigen::Vector3d(nx, ny, nz);
+  return g;
+}
+
 Grid Grid::FromBox(const calib::VolumeBox& box) {
   Grid g;
   g.voxel_size_m = box.voxel_size_m;

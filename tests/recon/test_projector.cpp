@@ -14,15 +14,7 @@
 namespace tomofluid::recon {
 namespace {
 
-Grid TestGrid(int nx, int ny, int nz, double h = 0.002) {
-  Grid g;
-  g.nx = nx;
-  g.ny = ny;
-  g.nz = nz;
-  g.voxel_size_m = h;
-  g.origin_m = -0.5 * h * Eigen::Vector3d(nx, ny, nz);
-  return g;
-}
+Grid TestGrid(int nx, int ny, int nz, double h = 0.002) { return Grid::Centred(nx, ny, nz, h); }
 
 std::vector<calib::CameraModel> DistortedRing(const Grid& grid, const std::vector<double>& angles) {
   PerspectiveRingOptions o;

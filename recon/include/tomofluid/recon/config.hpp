@@ -8,6 +8,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "tomofluid/calib/rig.hpp"
+#include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
@@ -37,6 +38,8 @@ struct ReconConfig {
   ProjectorOptions projector;
   bool use_visual_hull = true;
   VisualHullOptions visual_hull;
+  // Novel views between the captured ones (orthographic rings only; see novel_views.hpp).
+  NovelViewOptions novel_views;
   // Start each frame from the previous frame's result (fewer sweeps to converge on videos).
   bool warm_start = false;
   InputOptions input;

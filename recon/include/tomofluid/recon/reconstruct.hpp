@@ -37,6 +37,8 @@ struct FrameReport {
   double seconds = 0.0;        // the whole frame: load, hull, solve, write
   double load_seconds = 0.0;
   double hull_seconds = 0.0;
+  int novel_views = 0;         // novel views solved on (0: none)
+  double novel_seconds = 0.0;  // their flow and synthesis
   double write_seconds = 0.0;  // volumes and pictures (solve time: solve.seconds)
 };
 

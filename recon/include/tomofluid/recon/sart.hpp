@@ -48,6 +48,9 @@ struct SartOptions {
   // the whole volume per view. The same arithmetic in the same order per voxel: results agree
   // to float rounding. false forces the whole-volume passes (for comparisons).
   bool plane_by_plane = true;
+  // Per projector view, the weight of its term in the fit (multiplies its update; a novel view's
+  // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view.
+  std::vector<double> view_weights;
   std::string Check() const;
 };
 

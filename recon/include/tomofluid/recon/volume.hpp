@@ -39,6 +39,8 @@ struct Grid {
   std::string Check() const;  // empty if valid
   // The grid that covers box with its voxel size (dimensions rounded to the nearest voxel).
   static Grid FromBox(const calib::VolumeBox& box);
+  // nx x ny x nz voxels of side voxel_size_m, centred on the world origin.
+  static Grid Centred(int nx, int ny, int nz, double voxel_size_m);
   calib::VolumeBox ToBox() const;
 };
 
