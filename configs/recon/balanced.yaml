@@ -26,6 +26,13 @@ novel_views:                 # projections at angles no camera captured (orthogr
   confidence_sigma_deg: 20   # d: angular distance to the nearest captured (or mirrored) view
   carve_hull: true           # the novel views' silhouettes carve the visual hull too
   flow_levels: 8             # optical-flow pyramid levels between neighbouring views
+velocity:                    # 3-D TV-L1 flow between consecutive reconstructed frames (the u-problem)
+  enabled: false             # writes velocity/frame_XXXXXX.npy in m/s (needs two frames or more)
+  lambda: 30.0               # density consistency against the flow's total variation
+  zeta: 0.0                  # divergence penalty; > 0 only for incompressible flows
+  levels: 4                  # pyramid levels (coarse to fine, for motions of several voxels)
+  warps: 3                   # re-linearisations per level
+  iterations: 30             # TV-L1 iterations per warp
 input:                       # only for recordings of quantity `intensity` (transmitted light)
   dark_level: 0.0            # counts with no light
   flat_level: 0.0            # counts with light and no fluid (required for intensity)

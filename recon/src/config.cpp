@@ -19,7 +19,7 @@ std::string InputOptions::Check() const {
 
 std::string ReconConfig::Check() const {
   for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
-                               novel_views.Check(), input.Check(),
+                               novel_views.Check(), flow.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return e;
   return {};
@@ -65,6 +65,16 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("confidence_sigma_deg", &sigma_deg);
     c.novel_views.synthesis.confidence_sigma_rad = sigma_deg * M_PI / 180.0;
     m.Read("flow_levels", &c.novel_views.synthesis.flow.pyramid_levels);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("velocity");
+    m.Read("enabled", &c.velocity);
+    m.Read("lambda", &c.flow.lambda);
+    m.Read("zeta", &c.flow.zeta);
+    m.Read("levels", &c.flow.levels);
+    m.Read("warps", &c.flow.warps);
+    m.Read("iterations", &c.flow.iterations);
     m.RejectUnknown();
   }
   {
@@ -124,6 +134,12 @@ YAML::Node ReconConfig::ToYaml() const {
   n["novel_views"]["carve_hull"] = novel_views.carve_hull;
   n["novel_views"]["confidence_sigma_deg"] = novel_views.synthesis.confidence_sigma_rad * 180.0 / M_PI;
   n["novel_views"]["flow_levels"] = novel_views.synthesis.flow.pyramid_levels;
+  n["velocity"]["enabled"] = velocity;
+  n["velocity"]["lambda"] = flow.lambda;
+  n["velocity"]["zeta"] = flow.zeta;
+  n["velocity"]["levels"] = flow.levels;
+  n["velocity"]["warps"] = flow.warps;
+  n["velocity"]["iterations"] = flow.iterations;
   n["input"]["dark_level"] = input.dark_level;
   n["input"]["flat_level"] = input.flat_level;
   n["input"]["min_transmission"] = input.min_transmission;

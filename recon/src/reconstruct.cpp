@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <stdexcept>
 
@@ -17,6 +18,7 @@
 #include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
+#include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
@@ -188,6 +190,35 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   VolumeSequence sequence;
   sequence.grid = grid;
   Volume previous;
+  bool use_velocity = cfg.velocity;
+  if (use_velocity && selected.size() < 2) {
+    spdlog::warn("recon: velocity off: it needs two frames or more, {} selected", selected.size());
+    use_velocity = false;
+  }
+  if (use_velocity && !cfg.output.npy) {
+    spdlog::warn("recon: velocity off: it is written as .npy and output.npy is false");
+    use_velocity = false;
+  }
+  if (use_velocity) fs::create_directories(out_dir + "/velocity");
+  // Frame times for the velocity's m/s: the first camera's timestamps, else the frame rate.
+  std::map<int64_t, int64_t> time_ns;
+  for (const capture::FrameRecord& r : recording.frames(0)) time_ns[r.frame_index] = r.timestamp_ns;
+  auto frame_interval_s = [&](int64_t a, int64_t b) {
+    const double dt = 1e-9 * double(time_ns[b] - time_ns[a]);
+    if (dt > 0.0) return dt;
+    if (recording.info().frame_rate_hz > 0.0) return double(b - a) / recording.info().frame_rate_hz;
+    throw std::runtime_error(fmt::format(
+        "{}: frames {} and {} share a timestamp and recording.yaml has no frame_rate_hz: the "
+        "velocity needs the time between frames", recording.dir(), a, b));
+  };
+  // Writes the flow from frame a to frame b (voxels) as frame `as`'s velocity in m/s.
+  auto write_velocity = [&](const VectorVolume& flow, int64_t a, int64_t b, int64_t as) {
+    VectorVolume v = flow;
+    const float scale = float(grid.voxel_size_m / frame_interval_s(a, b));
+    for (float& c : v.data) c *= scale;
+    WriteNpy(VolumeSequence::VelocityPath(out_dir, as), v);
+  };
+  VectorVolume last_flow;
   for (std::size_t k = 0; k < selected.size(); ++k) {
     const auto t0 = std::chrono::steady_clock::now();
     const int64_t frame = selected[k];
@@ -252,11 +283,20 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     }
     sequence.frames.push_back(frame);
     fr.write_seconds = since(t_write);
+    if (use_velocity && k > 0) {
+      // The flow from the previous frame to this one is the previous frame's velocity.
+      const auto t_flow = std::chrono::steady_clock::now();
+      last_flow = ComputeVolumeFlow(previous, density, cfg.flow, &summary.frames.back().flow);
+      write_velocity(last_flow, selected[k - 1], frame, selected[k - 1]);
+      if (k + 1 == selected.size()) write_velocity(last_flow, selected[k - 1], frame, frame);
+      fr.flow_seconds = since(t_flow);
+    }
     fr.seconds = since(t0);
     summary.frames.push_back(fr);
-    if (cfg.warm_start) previous = std::move(density);
+    if (cfg.warm_start || use_velocity) previous = std::move(density);
     if (progress.on_frame) progress.on_frame(int(k + 1), int(selected.size()));
   }
+  sequence.has_velocity = use_velocity;
   if (cfg.output.npy) sequence.Save(out_dir);
   summary.total_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
@@ -284,6 +324,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
     out << YAML::Key << "seconds_load" << YAML::Value << fr.load_seconds;
     out << YAML::Key << "seconds_hull" << YAML::Value << fr.hull_seconds;
+    if (fr.flow_seconds > 0.0) out << YAML::Key << "seconds_velocity" << YAML::Value << fr.flow_seconds;
     if (fr.novel_views > 0) {
       out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
       out << YAML::Key << "seconds_novel_views" << YAML::Value << fr.novel_seconds;
@@ -296,6 +337,13 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
     out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
     out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;
+    if (!fr.flow.data_term.empty()) {
+      out << YAML::Key << "velocity_energy" << YAML::Value << YAML::BeginMap;
+      out << YAML::Key << "data" << YAML::Value << YAML::Flow << fr.flow.data_term;
+      out << YAML::Key << "tv" << YAML::Value << YAML::Flow << fr.flow.tv_term;
+      out << YAML::Key << "divergence" << YAML::Value << YAML::Flow << fr.flow.divergence_term;
+      out << YAML::EndMap;
+    }
     if (!fr.solve.total_variation.empty())
       out << YAML::Key << "total_variation" << YAML::Value << YAML::Flow << fr.solve.total_variation;
     out << YAML::EndMap;

@@ -11,6 +11,7 @@
 #include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
 namespace tomofluid::recon {
@@ -40,6 +41,10 @@ struct ReconConfig {
   VisualHullOptions visual_hull;
   // Novel views between the captured ones (orthographic rings only; see novel_views.hpp).
   NovelViewOptions novel_views;
+  // The velocity between consecutive reconstructed frames (3-D TV-L1 flow, volume_flow.hpp),
+  // written per frame in m/s. Needs two frames or more.
+  bool velocity = false;
+  VolumeFlowOptions flow;
   // Start each frame from the previous frame's result (fewer sweeps to converge on videos).
   bool warm_start = false;
   InputOptions input;

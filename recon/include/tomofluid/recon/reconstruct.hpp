@@ -16,6 +16,7 @@
 #include "tomofluid/recon/config.hpp"
 #include "tomofluid/recon/sart.hpp"
 #include "tomofluid/recon/volume.hpp"
+#include "tomofluid/recon/volume_flow.hpp"
 
 namespace tomofluid::recon {
 
@@ -39,6 +40,9 @@ struct FrameReport {
   double hull_seconds = 0.0;
   int novel_views = 0;         // novel views solved on (0: none)
   double novel_seconds = 0.0;  // their flow and synthesis
+  // The flow from this frame to the next (velocity: enabled), energies per finest-level warp.
+  VolumeFlowReport flow;
+  double flow_seconds = 0.0;   // reported on the later frame of each pair
   double write_seconds = 0.0;  // volumes and pictures (solve time: solve.seconds)
 };
 

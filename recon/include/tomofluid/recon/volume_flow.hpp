@@ -1,0 +1,61 @@
+// Dense 3-D flow between two density volumes: the u-problem of the paper (section 3.1.6),
+//   min_u  sum_c TV(u_c)  +  lambda * sum_p |x1(p + u(p)) - x0(p)|  +  zeta * sum_p (div u)^2,
+// TV(u_c) = sum_p |grad u_c(p)| (isotropic, forward differences, Neumann boundary) for each of
+// the three components, so lambda plays the paper's delta / gamma (density consistency against
+// spatial smoothness of the flow) and zeta its divergence weight (incompressible flows only).
+//
+// Convention: u in voxels per frame, u(p) = (u_x, u_y, u_z) at voxel p of x0, and x1(p + u(p))
+// ~= x0(p): the content at p in frame 0 is at p + u(p) in frame 1. A VectorVolume stores it
+// interleaved (nz, ny, nx, 3). Densities are divided by their common maximum first, so lambda
+// does not depend on the volumes' units.
+//
+// Solver: Zach, Pock and Bischof's duality-based TV-L1 (2007), in 3-D, coarse to fine. Each
+// level (halved by 2x2x2 averaging; at most `levels`, none below min_level_size voxels per
+// side) is warped `warps` times: the data term is linearised about the current flow
+// (x1 sampled trilinearly at p + u0, its gradient by central differences), then `iterations`
+// times: (1) v = u + the closed-form thresholding step of lambda * theta |rho(v)|; (2) u = the
+// ROF denoising of v with weight theta, by one step of Chambolle's dual projection per
+// component (p_c <- (p_c + tau/theta grad u_c) / (1 + tau/theta |grad u_c|), u_c = v_c +
+// theta div p_c, tau = 1/12 satisfies the 3-D step condition tau <= 1/12); (3) with zeta > 0,
+// a gradient step on zeta |div u|^2 (u += 2 eta zeta grad div u with eta zeta <= 1/24 keeping
+// it stable, since |grad div| <= 12). The median filter of the 2-D literature is left out.
+//
+// Thread safety: pure function; OpenMP inside.
+#pragma once
+
+#include <string>
+
+#include "tomofluid/recon/volume.hpp"
+
+namespace tomofluid::recon {
+
+struct VolumeFlowOptions {
+  double lambda = 30.0;       // data weight against the flow's TV
+  double theta = 0.3;         // coupling of u and v (small: close to the true TV-L1 energy)
+  double zeta = 0.0;          // divergence penalty (0: off; for incompressible flows)
+  int levels = 4;             // pyramid levels including the finest
+  int min_level_size = 8;     // no level with a side below this many voxels
+  int warps = 3;              // re-linearisations per level
+  int iterations = 30;        // TV-L1 iterations per warp
+  std::string Check() const;  // empty if valid
+};
+
+struct VolumeFlowReport {
+  int levels_used = 0;
+  // Per finest-level warp: the energy terms at the end of the warp (on the normalised volumes):
+  // sum |rho| (linearised data term), sum of TV, sum (div u)^2.
+  std::vector<double> data_term, tv_term, divergence_term;
+};
+
+// Flow from x0 to x1 (same grid, finite values). Throws std::invalid_argument on mismatch.
+VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1,
+                               const VolumeFlowOptions& options = {},
+                               VolumeFlowReport* report = nullptr);
+
+// x1 sampled at p + u(p) (trilinear, clamped to the grid): x0 predicted from x1 by the flow.
+Volume WarpByFlow(const Volume& x1, const VectorVolume& flow_voxels);
+
+// Mean of (div u)^2 over the grid, u in voxels (forward-difference divergence, Neumann).
+double MeanSquaredDivergence(const VectorVolume& flow_voxels);
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,307 @@
+#include "tomofluid/recon/volume_flow.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace tomofluid::recon {
+
+std::string VolumeFlowOptions::Check() const {
+  if (!(lambda > 0.0 && lambda <= 1e6))
+    return fmt::format("VolumeFlowOptions::lambda = {}, expected in (0, 1e6]", lambda);
+  if (!(theta > 0.0 && theta <= 10.0))
+    return fmt::format("VolumeFlowOptions::theta = {}, expected in (0, 10]", theta);
+  if (!(zeta >= 0.0 && zeta <= 1e6))
+    return fmt::format("VolumeFlowOptions::zeta = {}, expected in [0, 1e6]", zeta);
+  if (levels < 1 || levels > 16)
+    return fmt::format("VolumeFlowOptions::levels = {}, expected in [1, 16]", levels);
+  if (min_level_size < 2)
+    return fmt::format("VolumeFlowOptions::min_level_size = {}, expected >= 2", min_level_size);
+  if (warps < 1 || iterations < 1)
+    return fmt::format("VolumeFlowOptions: warps = {} and iterations = {} must be >= 1", warps,
+                       iterations);
+  return {};
+}
+
+namespace {
+
+// One scalar field on an nx x ny x nz grid, x fastest (Grid::Index order).
+struct Dims {
+  int n[3];
+  std::size_t size() const { return std::size_t(n[0]) * n[1] * n[2]; }
+  std::ptrdiff_t stride(int a) const { return a == 0 ? 1 : a == 1 ? n[0] : std::ptrdiff_t(n[0]) * n[1]; }
+};
+
+using Field = std::vector<float>;
+
+// f at (x, y, z) in voxel coordinates, trilinear, coordinates clamped to the grid.
+float Sample(const Field& f, const Dims& d, float x, float y, float z) {
+  const float c[3] = {std::clamp(x, 0.0f, float(d.n[0] - 1)), std::clamp(y, 0.0f, float(d.n[1] - 1)),
+                      std::clamp(z, 0.0f, float(d.n[2] - 1))};
+  int i[3];
+  float w[3];
+  for (int a = 0; a < 3; ++a) {
+    i[a] = std::min(int(c[a]), std::max(d.n[a] - 2, 0));
+    w[a] = c[a] - float(i[a]);
+  }
+  const std::ptrdiff_t sx = d.n[0] > 1 ? 1 : 0, sy = d.n[1] > 1 ? d.stride(1) : 0,
+                       sz = d.n[2] > 1 ? d.stride(2) : 0;
+  const float* p = f.data() + i[0] + d.stride(1) * i[1] + d.stride(2) * i[2];
+  auto lerp = [](float a, float b, float t) { return a + t * (b - a); };
+  const float c00 = lerp(p[0], p[sx], w[0]), c10 = lerp(p[sy], p[sy + sx], w[0]);
+  const float c01 = lerp(p[sz], p[sz + sx], w[0]), c11 = lerp(p[sz + sy], p[sz + sy + sx], w[0]);
+  return lerp(lerp(c00, c10, w[1]), lerp(c01, c11, w[1]), w[2]);
+}
+
+// Runs f(ix, iy, iz, index) over the grid, z slices in parallel.
+template <typename F>
+void ForEach(const Dims& d, F&& f) {
+#pragma omp parallel for schedule(static)
+  for (int iz = 0; iz < d.n[2]; ++iz)
+    for (int iy = 0; iy < d.n[1]; ++iy)
+      for (int ix = 0; ix < d.n[0]; ++ix)
+        f(ix, iy, iz, std::size_t(ix) + std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz));
+}
+
+// Forward difference along axis a at (coords, i), 0 at the last voxel (Neumann).
+inline float ForwardDiff(const Field& f, const Dims& d, const int c[3], std::size_t i, int a) {
+  return c[a] + 1 < d.n[a] ? f[i + d.stride(a)] - f[i] : 0.0f;
+}
+// -(adjoint of ForwardDiff) along a: the backward difference with Neumann ends.
+inline float BackwardDiv(const Field& p, const Dims& d, const int c[3], std::size_t i, int a) {
+  float v = c[a] + 1 < d.n[a] ? p[i] : 0.0f;
+  if (c[a] > 0) v -= p[i - d.stride(a)];
+  return v;
+}
+
+using Vec3Field = std::array<Field, 3>;
+
+Field Divergence(const Vec3Field& u, const Dims& d) {
+  Field div(d.size());
+  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+    const int c[3] = {ix, iy, iz};
+    div[i] = BackwardDiv(u[0], d, c, i, 0) + BackwardDiv(u[1], d, c, i, 1) +
+             BackwardDiv(u[2], d, c, i, 2);
+  });
+  return div;
+}
+
+// Halves each side (rounding up) by averaging the voxels of each 2x2x2 block.
+Field Downsample(const Field& f, const Dims& d, Dims* out) {
+  for (int a = 0; a < 3; ++a) out->n[a] = (d.n[a] + 1) / 2;
+  Field g(out->size());
+  ForEach(*out, [&](int ix, int iy, int iz, std::size_t i) {
+    double sum = 0.0;
+    int count = 0;
+    for (int dz = 0; dz < 2; ++dz)
+      for (int dy = 0; dy < 2; ++dy)
+        for (int dx = 0; dx < 2; ++dx) {
+          const int x = 2 * ix + dx, y = 2 * iy + dy, z = 2 * iz + dz;
+          if (x >= d.n[0] || y >= d.n[1] || z >= d.n[2]) continue;
+          sum += f[std::size_t(x) + std::size_t(d.n[0]) * (y + std::size_t(d.n[1]) * z)];
+          ++count;
+        }
+    g[i] = float(sum / count);
+  });
+  return g;
+}
+
+// The coarse flow on the fine grid: sampled at the fine voxel centres, scaled by the size ratio.
+Vec3Field Upsample(const Vec3Field& u, const Dims& coarse, const Dims& fine) {
+  Vec3Field out;
+  float ratio[3];
+  for (int a = 0; a < 3; ++a) {
+    out[a].resize(fine.size());
+    ratio[a] = float(coarse.n[a]) / float(fine.n[a]);
+  }
+  ForEach(fine, [&](int ix, int iy, int iz, std::size_t i) {
+    const float x = (ix + 0.5f) * ratio[0] - 0.5f, y = (iy + 0.5f) * ratio[1] - 0.5f,
+                z = (iz + 0.5f) * ratio[2] - 0.5f;
+    for (int a = 0; a < 3; ++a) out[a][i] = Sample(u[a], coarse, x, y, z) / ratio[a];
+  });
+  return out;
+}
+
+struct WarpEnergy {
+  double data = 0.0, tv = 0.0, divergence = 0.0;
+};
+
+// TV-L1 on one level from the initial flow u (updated in place).
+WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlowOptions& o,
+                      Vec3Field* u_io, std::vector<WarpEnergy>* per_warp) {
+  Vec3Field& u = *u_io;
+  const std::size_t n = d.size();
+  const float lambda_theta = float(o.lambda * o.theta), theta = float(o.theta);
+  const float tau = 1.0f / 12.0f, tt = tau / theta;
+  // The penalty's explicit step 2 theta zeta, split into sub-steps of at most 1/12 (stable:
+  // the operator grad div has norm <= 12).
+  const int div_substeps = o.zeta > 0.0 ? int(std::ceil(2.0 * o.theta * o.zeta * 12.0)) : 0;
+  const float div_step = div_substeps > 0 ? float(2.0 * o.theta * o.zeta / div_substeps) : 0.0f;
+  std::array<Vec3Field, 3> p;  // p[c][a]: dual of component c, axis a
+  for (auto& pc : p)
+    for (auto& pa : pc) pa.assign(n, 0.0f);
+  Vec3Field v = u, g, u0;
+  for (auto& f : g) f.resize(n);
+  Field x1w(n);
+  WarpEnergy energy;
+  for (int w = 0; w < o.warps; ++w) {
+    u0 = u;
+    ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+      const float qx = ix + u0[0][i], qy = iy + u0[1][i], qz = iz + u0[2][i];
+      x1w[i] = Sample(x1, d, qx, qy, qz);
+      g[0][i] = 0.5f * (Sample(x1, d, qx + 1, qy, qz) - Sample(x1, d, qx - 1, qy, qz));
+      g[1][i] = 0.5f * (Sample(x1, d, qx, qy + 1, qz) - Sample(x1, d, qx, qy - 1, qz));
+      g[2][i] = 0.5f * (Sample(x1, d, qx, qy, qz + 1) - Sample(x1, d, qx, qy, qz - 1));
+    });
+    auto rho = [&](std::size_t i, const Vec3Field& f) {
+      return x1w[i] - x0[i] + g[0][i] * (f[0][i] - u0[0][i]) + g[1][i] * (f[1][i] - u0[1][i]) +
+             g[2][i] * (f[2][i] - u0[2][i]);
+    };
+    for (int it = 0; it < o.iterations; ++it) {
+      // (1) Thresholding: v = argmin 1/(2 theta) |v - u|^2 + lambda |rho(v)|.
+      ForEach(d, [&](int, int, int, std::size_t i) {
+        const float r = rho(i, u);
+        const float gg = g[0][i] * g[0][i] + g[1][i] * g[1][i] + g[2][i] * g[2][i];
+        float step[3] = {0, 0, 0};
+        if (r < -lambda_theta * gg) {
+          for (int a = 0; a < 3; ++a) step[a] = lambda_theta * g[a][i];
+        } else if (r > lambda_theta * gg) {
+          for (int a = 0; a < 3; ++a) step[a] = -lambda_theta * g[a][i];
+        } else if (gg > 1e-12f) {
+          for (int a = 0; a < 3; ++a) step[a] = -r * g[a][i] / gg;
+        }
+        for (int a = 0; a < 3; ++a) v[a][i] = u[a][i] + step[a];
+      });
+      // (2) ROF of each component: u_c = v_c + theta div p_c, then the dual projection.
+      for (int c = 0; c < 3; ++c) {
+        ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+          const int co[3] = {ix, iy, iz};
+          u[c][i] = v[c][i] + theta * (BackwardDiv(p[c][0], d, co, i, 0) +
+                                       BackwardDiv(p[c][1], d, co, i, 1) +
+                                       BackwardDiv(p[c][2], d, co, i, 2));
+        });
+        ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+          const int co[3] = {ix, iy, iz};
+          const float gx = ForwardDiff(u[c], d, co, i, 0), gy = ForwardDiff(u[c], d, co, i, 1),
+                      gz = ForwardDiff(u[c], d, co, i, 2);
+          const float denom = 1.0f + tt * std::sqrt(gx * gx + gy * gy + gz * gz);
+          p[c][0][i] = (p[c][0][i] + tt * gx) / denom;
+          p[c][1][i] = (p[c][1][i] + tt * gy) / denom;
+          p[c][2][i] = (p[c][2][i] + tt * gz) / denom;
+        });
+      }
+      // (3) Divergence penalty: u += 2 eta zeta grad(div u).
+      for (int k = 0; k < div_substeps; ++k) {
+        const Field div = Divergence(u, d);
+        ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+          const int co[3] = {ix, iy, iz};
+          for (int a = 0; a < 3; ++a) u[a][i] += div_step * ForwardDiff(div, d, co, i, a);
+        });
+      }
+    }
+    energy = WarpEnergy{};
+    const Field div = Divergence(u, d);
+    double data = 0.0, tv = 0.0, dv = 0.0;
+#pragma omp parallel for reduction(+ : data, tv, dv) schedule(static)
+    for (int iz = 0; iz < d.n[2]; ++iz)
+      for (int iy = 0; iy < d.n[1]; ++iy)
+        for (int ix = 0; ix < d.n[0]; ++ix) {
+          const std::size_t i = std::size_t(ix) + std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz);
+          const int co[3] = {ix, iy, iz};
+          data += std::abs(rho(i, u));
+          for (int c = 0; c < 3; ++c) {
+            const float gx = ForwardDiff(u[c], d, co, i, 0), gy = ForwardDiff(u[c], d, co, i, 1),
+                        gz = ForwardDiff(u[c], d, co, i, 2);
+            tv += std::sqrt(double(gx) * gx + double(gy) * gy + double(gz) * gz);
+          }
+          dv += double(div[i]) * div[i];
+        }
+    energy = {data, tv, dv};
+    if (per_warp) per_warp->push_back(energy);
+  }
+  return energy;
+}
+
+Dims DimsOf(const Grid& g) { return Dims{{g.nx, g.ny, g.nz}}; }
+
+}  // namespace
+
+VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeFlowOptions& options,
+                               VolumeFlowReport* report) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (!(x0.grid == x1.grid) || x0.data.size() != x0.grid.size() || x1.data.size() != x1.grid.size())
+    throw std::invalid_argument("ComputeVolumeFlow: the two volumes are on different grids");
+  float scale = 0.0f;
+  for (const Volume* v : {&x0, &x1})
+    for (float value : v->data) {
+      if (!std::isfinite(value)) throw std::invalid_argument("ComputeVolumeFlow: non-finite density");
+      scale = std::max(scale, std::abs(value));
+    }
+  // Pyramid, finest first.
+  std::vector<Dims> dims = {DimsOf(x0.grid)};
+  std::vector<Field> p0 = {x0.data}, p1 = {x1.data};
+  if (scale > 0.0f)
+    for (Field* f : {&p0[0], &p1[0]})
+      for (float& value : *f) value /= scale;
+  while (int(dims.size()) < options.levels) {
+    const Dims& d = dims.back();
+    if ((d.n[0] + 1) / 2 < options.min_level_size || (d.n[1] + 1) / 2 < options.min_level_size ||
+        (d.n[2] + 1) / 2 < options.min_level_size)
+      break;
+    Dims coarse;
+    Field c0 = Downsample(p0.back(), d, &coarse);
+    Field c1 = Downsample(p1.back(), d, &coarse);
+    dims.push_back(coarse);
+    p0.push_back(std::move(c0));
+    p1.push_back(std::move(c1));
+  }
+  VolumeFlowReport local;
+  VolumeFlowReport& rep = report ? *report : local;
+  rep = VolumeFlowReport{};
+  rep.levels_used = int(dims.size());
+  Vec3Field u;
+  for (auto& f : u) f.assign(dims.back().size(), 0.0f);
+  for (int level = int(dims.size()) - 1; level >= 0; --level) {
+    if (level + 1 < int(dims.size())) u = Upsample(u, dims[level + 1], dims[level]);
+    std::vector<WarpEnergy> per_warp;
+    SolveLevel(p0[level], p1[level], dims[level], options, &u, level == 0 ? &per_warp : nullptr);
+    for (const WarpEnergy& e : per_warp) {
+      rep.data_term.push_back(e.data);
+      rep.tv_term.push_back(e.tv);
+      rep.divergence_term.push_back(e.divergence);
+    }
+  }
+  VectorVolume out(x0.grid);
+  for (std::size_t i = 0; i < x0.grid.size(); ++i)
+    for (int a = 0; a < 3; ++a) out.data[3 * i + a] = u[a][i];
+  return out;
+}
+
+Volume WarpByFlow(const Volume& x1, const VectorVolume& flow) {
+  if (!(x1.grid == flow.grid)) throw std::invalid_argument("WarpByFlow: grids differ");
+  const Dims d = DimsOf(x1.grid);
+  Volume out(x1.grid);
+  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+    out.data[i] = Sample(x1.data, d, ix + flow.data[3 * i], iy + flow.data[3 * i + 1],
+                         iz + flow.data[3 * i + 2]);
+  });
+  return out;
+}
+
+double MeanSquaredDivergence(const VectorVolume& flow) {
+  const Dims d = DimsOf(flow.grid);
+  Vec3Field u;
+  for (int a = 0; a < 3; ++a) {
+    u[a].resize(d.size());
+    for (std::size_t i = 0; i < d.size(); ++i) u[a][i] = flow.data[3 * i + a];
+  }
+  const Field div = Divergence(u, d);
+  double sum = 0.0;
+  for (float v : div) sum += double(v) * v;
+  return d.size() > 0 ? sum / double(d.size()) : 0.0;
+}
+
+}  // namespace tomofluid::recon
