@@ -30,3 +30,8 @@ endforeach()
 if(TOMOFLUID_WITH_OPENVDB AND TARGET test_recon)
   target_link_libraries(test_recon PRIVATE OpenVDB::openvdb)
 endif()
+
+# The end-to-end tests compare what the CLI wrote with the library's readers and metrics.
+if(TARGET test_e2e)
+  target_link_libraries(test_e2e PRIVATE tomofluid_recon)
+endif()

@@ -116,6 +116,41 @@ cv::Mat ViewsImage(const std::vector<cv::Mat>& measured, const std::vector<cv::M
   return out;
 }
 
+// The velocity on the central z slice (x right, y up) as arrows over the density slice:
+// one arrow per `step` voxels, length scaled so the fastest arrow spans 2 steps.
+cv::Mat VelocityImage(const Volume& density, const VectorVolume& velocity) {
+  const Grid& g = density.grid;
+  const int scale = std::max(1, (600 + g.ny - 1) / std::max(g.ny, 1));
+  const int iz = g.nz / 2;
+  cv::Mat slice(g.ny, g.nx, CV_32F);
+  for (int iy = 0; iy < g.ny; ++iy)
+    for (int ix = 0; ix < g.nx; ++ix) slice.at<float>(g.ny - 1 - iy, ix) = density.at(ix, iy, iz);
+  double max_density = 0.0;
+  cv::minMaxLoc(slice, nullptr, &max_density);
+  cv::Mat grey;
+  slice.convertTo(grey, CV_8U, max_density > 0 ? 200.0 / max_density : 0.0);
+  cv::Mat out;
+  cv::resize(grey, out, cv::Size(), scale, scale, cv::INTER_NEAREST);
+  cv::cvtColor(out, out, cv::COLOR_GRAY2BGR);
+  const int step = std::max(1, std::max(g.nx, g.ny) / 25);
+  double max_speed = 0.0;
+  for (int iy = 0; iy < g.ny; iy += step)
+    for (int ix = 0; ix < g.nx; ix += step) {
+      const std::size_t i = 3 * g.Index(ix, iy, iz);
+      max_speed = std::max(max_speed, double(std::hypot(velocity.data[i], velocity.data[i + 1])));
+    }
+  if (max_speed <= 0.0) return out;
+  const double length = 2.0 * step * scale / max_speed;
+  for (int iy = step / 2; iy < g.ny; iy += step)
+    for (int ix = step / 2; ix < g.nx; ix += step) {
+      const std::size_t i = 3 * g.Index(ix, iy, iz);
+      const cv::Point2d from((ix + 0.5) * scale, (g.ny - 1 - iy + 0.5) * scale);
+      const cv::Point2d to = from + cv::Point2d(length * velocity.data[i], -length * velocity.data[i + 1]);
+      cv::arrowedLine(out, from, to, cv::Scalar(0, 160, 255), 1, cv::LINE_AA, 0, 0.3);
+    }
+  return out;
+}
+
 // Small volumes give pictures of a few dozen pixels: enlarge by an integer factor (nearest
 // neighbour, so voxels stay visible as blocks) to at least 300 pixels high.
 void WritePng(const std::string& path, const cv::Mat& image) {
@@ -212,11 +247,16 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
         "velocity needs the time between frames", recording.dir(), a, b));
   };
   // Writes the flow from frame a to frame b (voxels) as frame `as`'s velocity in m/s.
-  auto write_velocity = [&](const VectorVolume& flow, int64_t a, int64_t b, int64_t as) {
+  // With its density: the .vdb (grids density and velocity) and the arrow picture.
+  auto write_velocity = [&](const VectorVolume& flow, int64_t a, int64_t b, int64_t as,
+                            const Volume& density_as) {
     VectorVolume v = flow;
     const float scale = float(grid.voxel_size_m / frame_interval_s(a, b));
     for (float& c : v.data) c *= scale;
     WriteNpy(VolumeSequence::VelocityPath(out_dir, as), v);
+    if (cfg.output.vdb) WriteVdb(VolumeSequence::DensityPath(out_dir, as, "vdb"), density_as, &v);
+    if (cfg.output.png)
+      WritePng(fmt::format("{}/png/frame_{:06d}_velocity.png", out_dir, as), VelocityImage(density_as, v));
   };
   VectorVolume last_flow;
   for (std::size_t k = 0; k < selected.size(); ++k) {
@@ -273,7 +313,9 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
                                progress.on_sweep);
     const auto t_write = std::chrono::steady_clock::now();
     if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
-    if (cfg.output.vdb) WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
+    // With velocity, the .vdb waits for the flow to the next frame (write_velocity).
+    if (cfg.output.vdb && !use_velocity)
+      WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
     if (cfg.output.png) {
       WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", out_dir, frame),
                SlicesImage(density, density.Max()));
@@ -287,8 +329,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       // The flow from the previous frame to this one is the previous frame's velocity.
       const auto t_flow = std::chrono::steady_clock::now();
       last_flow = ComputeVolumeFlow(previous, density, cfg.flow, &summary.frames.back().flow);
-      write_velocity(last_flow, selected[k - 1], frame, selected[k - 1]);
-      if (k + 1 == selected.size()) write_velocity(last_flow, selected[k - 1], frame, frame);
+      write_velocity(last_flow, selected[k - 1], frame, selected[k - 1], previous);
+      if (k + 1 == selected.size()) write_velocity(last_flow, selected[k - 1], frame, frame, density);
       fr.flow_seconds = since(t_flow);
     }
     fr.seconds = since(t0);

@@ -10,6 +10,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_helpers.hpp"
+#include "tomofluid/recon/metrics.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
 
 namespace tomofluid {
 namespace {
@@ -82,6 +85,38 @@ TEST_F(CliTest, SynthReconEvalPipeline) {
   r = RunCommand(kCli + " -q render --volumes " + recon + " --frame 1 --angles 0,30 --out " + out.path() + "/render");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(std::filesystem::exists(out.path() + "/render/frame_000001_angle_030.0.png"));
+}
+
+// Velocity from the reconstructed volumes: written per frame (npy, the vdb's velocity grid,
+// arrows), and closer to the simulator's than no motion at all inside the plume.
+TEST_F(CliTest, ReconWithVelocity) {
+  TempDir out("cli-velocity");
+  const std::string recon = out.path() + "/recon", config = out.path() + "/velocity.yaml";
+  std::ofstream(config) << "solver: {iterations: 20}\nvelocity: {enabled: true, zeta: 1.0}\n";
+  auto r = RunCommand(kCli + " -q recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                      "/recording --config " + config + " --out " + recon);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* f : {"velocity/frame_000000.npy", "velocity/frame_000002.npy",
+                        "png/frame_000001_velocity.png"})
+    EXPECT_TRUE(std::filesystem::exists(recon + "/" + f)) << f;
+  const recon::VolumeSequence truth = recon::VolumeSequence::Load(Synth() + "/truth");
+  const recon::VolumeSequence est = recon::VolumeSequence::Load(recon);
+  ASSERT_TRUE(est.has_velocity);
+  const recon::Volume density = truth.ReadDensity(Synth() + "/truth", 0);
+  std::vector<uint8_t> plume(density.data.size());
+  for (std::size_t i = 0; i < plume.size(); ++i) plume[i] = density.data[i] > 0.1f * density.Max();
+  const recon::VectorVolume v_true = truth.ReadVelocity(Synth() + "/truth", 0);
+  const recon::VectorVolume v_est = est.ReadVelocity(recon, 0);
+  const double epe = recon::EndpointError(v_est, v_true, &plume);
+  const double still = recon::EndpointError(recon::VectorVolume(v_true.grid), v_true, &plume);
+  RecordProperty("epe_m_per_s", std::to_string(epe));
+  RecordProperty("zero_motion_epe_m_per_s", std::to_string(still));
+  EXPECT_LT(epe, 0.85 * still);  // measured 0.072 against 0.093 m/s (0.77x)
+  const recon::VectorVolume from_vdb = recon::ReadVdbVelocity(recon + "/density/frame_000000.vdb", v_est.grid);
+  double max_diff = 0.0;
+  for (std::size_t i = 0; i < v_est.data.size(); ++i)
+    max_diff = std::max(max_diff, double(std::abs(from_vdb.data[i] - v_est.data[i])));
+  EXPECT_LE(max_diff, 1e-6);
 }
 
 TEST_F(CliTest, MalformedRigYaml) {
