@@ -30,6 +30,7 @@ velocity:                    # 3-D TV-L1 flow between consecutive reconstructed 
   enabled: false             # writes velocity/frame_XXXXXX.npy in m/s (needs two frames or more)
   lambda: 30.0               # density consistency against the flow's total variation
   zeta: 0.0                  # divergence penalty; > 0 only for incompressible flows
+  project_divergence_free: false  # or: project the flow onto divergence-free fields (one Poisson solve)
   levels: 4                  # pyramid levels (coarse to fine, for motions of several voxels)
   warps: 3                   # re-linearisations per level
   iterations: 30             # TV-L1 iterations per warp

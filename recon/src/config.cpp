@@ -72,6 +72,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("enabled", &c.velocity);
     m.Read("lambda", &c.flow.lambda);
     m.Read("zeta", &c.flow.zeta);
+    m.Read("project_divergence_free", &c.flow.project_divergence_free);
     m.Read("levels", &c.flow.levels);
     m.Read("warps", &c.flow.warps);
     m.Read("iterations", &c.flow.iterations);
@@ -137,6 +138,7 @@ YAML::Node ReconConfig::ToYaml() const {
   n["velocity"]["enabled"] = velocity;
   n["velocity"]["lambda"] = flow.lambda;
   n["velocity"]["zeta"] = flow.zeta;
+  n["velocity"]["project_divergence_free"] = flow.project_divergence_free;
   n["velocity"]["levels"] = flow.levels;
   n["velocity"]["warps"] = flow.warps;
   n["velocity"]["iterations"] = flow.iterations;

@@ -6,6 +6,9 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <omp.h>
+
+#include "smoke_pressure.hpp"
 
 namespace tomofluid::recon {
 
@@ -227,6 +230,21 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
 
 Dims DimsOf(const Grid& g) { return Dims{{g.nx, g.ny, g.nz}}; }
 
+// u <- u - grad q, A q = grad^T u = -div u, A = grad^T grad (+ the Dirichlet top).
+void ProjectDivergenceFree(const Dims& d, Vec3Field* u) {
+  smoke_detail::PoissonMultigrid solver(d.n[0], d.n[1], d.n[2], omp_get_max_threads());
+  const Field div = Divergence(*u, d);
+  std::vector<double> b(solver.padded_size(), 0.0), q(solver.padded_size(), 0.0);
+  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) { b[solver.Index(ix, iy, iz)] = -div[i]; });
+  solver.Solve(b, q, 1e-6, 200);
+  Field qf(d.size());
+  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) { qf[i] = float(q[solver.Index(ix, iy, iz)]); });
+  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+    const int co[3] = {ix, iy, iz};
+    for (int a = 0; a < 3; ++a) (*u)[a][i] -= ForwardDiff(qf, d, co, i, a);
+  });
+}
+
 }  // namespace
 
 VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeFlowOptions& options,
@@ -274,6 +292,7 @@ VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeF
       rep.divergence_term.push_back(e.divergence);
     }
   }
+  if (options.project_divergence_free) ProjectDivergenceFree(dims[0], &u);
   VectorVolume out(x0.grid);
   for (std::size_t i = 0; i < x0.grid.size(); ++i)
     for (int a = 0; a < 3; ++a) out.data[3 * i + a] = u[a][i];
@@ -291,7 +310,7 @@ Volume WarpByFlow(const Volume& x1, const VectorVolume& flow) {
   return out;
 }
 
-double MeanSquaredDivergence(const VectorVolume& flow) {
+double MeanSquaredDivergence(const VectorVolume& flow, bool exclude_top_layer) {
   const Dims d = DimsOf(flow.grid);
   Vec3Field u;
   for (int a = 0; a < 3; ++a) {
@@ -300,8 +319,14 @@ double MeanSquaredDivergence(const VectorVolume& flow) {
   }
   const Field div = Divergence(u, d);
   double sum = 0.0;
-  for (float v : div) sum += double(v) * v;
-  return d.size() > 0 ? sum / double(d.size()) : 0.0;
+  std::size_t count = 0;
+  for (std::size_t i = 0; i < div.size(); ++i) {
+    const int iy = int((i / std::size_t(d.n[0])) % std::size_t(d.n[1]));
+    if (exclude_top_layer && iy == d.n[1] - 1) continue;
+    sum += double(div[i]) * div[i];
+    ++count;
+  }
+  return count > 0 ? sum / double(count) : 0.0;
 }
 
 }  // namespace tomofluid::recon

@@ -114,6 +114,24 @@ TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
   EXPECT_LT(SupportEpeVoxels(u, x0, m), 0.3);
 }
 
+// The projection removes the divergence up to the open top layer, at one Poisson solve.
+TEST(VolumeFlow, ProjectionMakesTheFlowDivergenceFree) {
+  const std::vector<Blob> blobs = Cloud(7);
+  Motion m;
+  m.rotation = Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const Volume x0 = BlobPhantom(kGrid, blobs), x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  VolumeFlowOptions options;
+  const double free_div = MeanSquaredDivergence(ComputeVolumeFlow(x0, x1, options));
+  options.project_divergence_free = true;
+  const VectorVolume u = ComputeVolumeFlow(x0, x1, options);
+  const double projected_div = MeanSquaredDivergence(u, true);  // the open top keeps its flux
+  RecordProperty("div2_projected", std::to_string(projected_div));
+  RecordProperty("div2_projected_with_top", std::to_string(MeanSquaredDivergence(u)));
+  RecordProperty("epe_voxels", std::to_string(SupportEpeVoxels(u, x0, m)));
+  EXPECT_LT(projected_div, 1e-3 * free_div);
+  EXPECT_LT(SupportEpeVoxels(u, x0, m), 0.3);
+}
+
 TEST(VolumeFlow, DegenerateInputsStayFinite) {
   const Volume zero(kGrid);
   const VectorVolume u = ComputeVolumeFlow(zero, zero);

@@ -37,6 +37,14 @@ struct VolumeFlowOptions {
   int min_level_size = 8;     // no level with a side below this many voxels
   int warps = 3;              // re-linearisations per level
   int iterations = 30;        // TV-L1 iterations per warp
+  // Make the final flow divergence-free by a projection: u <- u - grad q with
+  // grad^T grad q = grad^T u (the same forward-difference gradient), q solved by the smoke
+  // simulator's multigrid-preconditioned CG with q = 0 above the top face (flow may leave
+  // through the top, as a plume does) and no flux through the other five. For incompressible
+  // flows; an alternative to zeta that costs one Poisson solve. The top layer keeps the
+  // divergence of the flow through the top (tests: mean (div u)^2 below it < 1e-6, with it
+  // 6.8e-4, against 7.5e-3 unprojected).
+  bool project_divergence_free = false;
   std::string Check() const;  // empty if valid
 };
 
@@ -55,7 +63,8 @@ VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1,
 // x1 sampled at p + u(p) (trilinear, clamped to the grid): x0 predicted from x1 by the flow.
 Volume WarpByFlow(const Volume& x1, const VectorVolume& flow_voxels);
 
-// Mean of (div u)^2 over the grid, u in voxels (forward-difference divergence, Neumann).
-double MeanSquaredDivergence(const VectorVolume& flow_voxels);
+// Mean of (div u)^2 over the grid (or all but its top layer, iy = ny - 1), u in voxels; div is
+// the backward difference with Neumann ends, the negative adjoint of the gradient used above.
+double MeanSquaredDivergence(const VectorVolume& flow_voxels, bool exclude_top_layer = false);
 
 }  // namespace tomofluid::recon
