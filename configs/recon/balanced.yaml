@@ -34,6 +34,7 @@ velocity:                    # 3-D TV-L1 flow between consecutive reconstructed 
   levels: 4                  # pyramid levels (coarse to fine, for motions of several voxels)
   warps: 3                   # re-linearisations per level
   iterations: 30             # TV-L1 iterations per warp
+memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
 input:                       # only for recordings of quantity `intensity` (transmitted light)
   dark_level: 0.0            # counts with no light
   flat_level: 0.0            # counts with light and no fluid (required for intensity)

@@ -18,6 +18,9 @@ std::string InputOptions::Check() const {
 }
 
 std::string ReconConfig::Check() const {
+  if (!(memory_budget_mb >= 0.0))
+    return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
+                       memory_budget_mb);
   for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
                                novel_views.Check(), flow.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
@@ -29,6 +32,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
   ReconConfig c;
   detail::YamlMap root(node, source, "");
   root.Read("preset", &c.preset);
+  root.Read("memory_budget_mb", &c.memory_budget_mb);
   {
     auto m = root.Sub("solver");
     m.Read("method", &c.sart.method);
@@ -115,6 +119,7 @@ ReconConfig ReconConfig::Load(const std::string& path) {
 YAML::Node ReconConfig::ToYaml() const {
   YAML::Node n;
   n["preset"] = preset;
+  n["memory_budget_mb"] = memory_budget_mb;
   n["solver"]["method"] = sart.method;
   n["solver"]["iterations"] = sart.iterations;
   n["solver"]["relaxation"] = sart.relaxation;

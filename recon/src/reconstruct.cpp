@@ -162,6 +162,45 @@ void WritePng(const std::string& path, const cv::Mat& image) {
 
 }  // namespace
 
+std::string MemoryEstimate::Summary() const {
+  auto mb = [](double bytes) { return fmt::format("{:.0f} MB", bytes / 1e6); };
+  return fmt::format("{} (projector rays {}, solver {}, velocity {}, images {})", mb(total()),
+                     mb(projector_rays), mb(solver), mb(velocity), mb(images));
+}
+
+MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                                   const ReconConfig& config) {
+  MemoryEstimate m;
+  const double sub = double(config.projector.supersample) * config.projector.supersample;
+  double pixels = 0.0;
+  for (const calib::CameraModel& c : cameras) pixels += double(c.width) * c.height;
+  // Novel views share the captured imager size (an orthographic ring).
+  const int novel = config.novel_views.enabled ? config.novel_views.count : 0;
+  if (!cameras.empty()) pixels += novel * double(cameras[0].width) * cameras[0].height;
+  const double views = double(cameras.size() + novel);
+  m.projector_rays = 32.0 * pixels * sub * (novel > 0 ? 2.0 : 1.0);  // captured-only + all
+  m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
+  const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
+  const bool tv = config.sart.method == "psart_tv";
+  // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old.
+  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 5.0 : 0.0));
+  // The volumes kept for warm start / velocity and the output copy.
+  m.solver += 3.0 * double(grid.size()) * 4.0;
+  // The flow: u, v, u0, g (3 each), p (9), x0, x1, x1w, div: ~25 fields, and the pyramid (1/7).
+  if (config.velocity) m.velocity = 25.0 * double(grid.size()) * 4.0 * 8.0 / 7.0;
+  return m;
+}
+
+double AvailableMemoryBytes() {
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  double kb = 0.0;
+  std::string unit;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:") return kb * 1024.0;
+  return 0.0;
+}
+
 ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
                          const ReconProgress& progress) {
   namespace fs = std::filesystem;
@@ -176,6 +215,17 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const Grid grid = Grid::FromBox(cfg.volume ? *cfg.volume : *in.rig.volume);
   if (const std::string e = grid.Check(); !e.empty()) throw std::runtime_error(in.rig_path + ": volume: " + e);
 
+  {
+    const MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, cfg);
+    const double budget = cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
+    if (budget > 0.0 && memory.total() > budget)
+      throw std::runtime_error(fmt::format(
+          "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
+          "voxel_size_m, a smaller volume or fewer views would fit)",
+          in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
+          cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
+    spdlog::info("recon: estimated memory {}", memory.Summary());
+  }
   const capture::RecordingReader recording(in.recording_dir);
   std::vector<int64_t> frames = recording.CompleteFrameIndices();
   std::vector<int64_t> selected;

@@ -119,6 +119,18 @@ TEST_F(CliTest, ReconWithVelocity) {
   EXPECT_LE(max_diff, 1e-6);
 }
 
+// A reconstruction that cannot fit is refused before any work, with the estimate.
+TEST_F(CliTest, OverMemoryBudgetFailsUpFront) {
+  TempDir out("cli-memory");
+  const std::string config = out.path() + "/budget.yaml";
+  std::ofstream(config) << "memory_budget_mb: 0.5\n";
+  const auto r = RunCommand(kCli + " recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                            "/recording --config " + config + " --out " + out.path() + "/recon");
+  ExpectOneLineError(r, "budget.yaml");
+  EXPECT_NE(r.output.find("needs an estimated"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(out.path() + "/recon/density"));
+}
+
 TEST_F(CliTest, MalformedRigYaml) {
   TempDir dir("cli-bad");
   const std::string rig = dir.path() + "/rig.yaml";

@@ -49,6 +49,9 @@ struct ReconConfig {
   bool warm_start = false;
   InputOptions input;
   OutputOptions output;
+  // Refuse up front a reconstruction whose estimated memory exceeds this, MB (0: the memory the
+  // system has available, MemAvailable in /proc/meminfo).
+  double memory_budget_mb = 0.0;
   // Overrides the rig file's volume when set.
   std::optional<calib::VolumeBox> volume;
 

@@ -58,6 +58,21 @@ struct ReconProgress {
   SweepCallback on_sweep;
 };
 
+// What a reconstruction will hold in memory at its peak, estimated before any work from the
+// grid, the cameras (plus the novel views the config asks for) and the config, in bytes.
+struct MemoryEstimate {
+  double projector_rays = 0.0;  // 32 bytes per ray, all views
+  double solver = 0.0;          // padded volumes of the solver, per-view column sums included
+  double velocity = 0.0;        // the flow's fields at the finest level, plus two volumes
+  double images = 0.0;          // one frame group's images, captured and novel
+  double total() const { return projector_rays + solver + velocity + images; }
+  std::string Summary() const;  // "1234 MB (projector rays 12 MB, solver ..., ...)"
+};
+MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+                                   const ReconConfig& config);
+// MemAvailable of /proc/meminfo in bytes, or 0 if unknown.
+double AvailableMemoryBytes();
+
 // The recording's images of one frame group, in rig camera order, as optical depth (CV_32F).
 // Errors (missing camera, wrong size, NaN) name the file.
 std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
