@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "aravis/aravis_camera.hpp"
+#include "tomofluid/capture/v4l2.hpp"
 
 namespace tomofluid::capture {
 
@@ -73,26 +74,56 @@ const char* BufferStatusName(BufferStatus status) {
     case BufferStatus::kWrongPacketId: return "wrong_packet_id";
     case BufferStatus::kSizeMismatch: return "size_mismatch";
     case BufferStatus::kAborted: return "aborted";
+    case BufferStatus::kDeviceError: return "device_error";
     case BufferStatus::kUnknown: return "unknown";
   }
   return "?";
 }
 
-#ifdef TOMOFLUID_WITH_ARAVIS
-bool HaveCameraBackend() { return true; }
-std::vector<CameraDescription> ListCameras(bool include_fake) {
-  return aravis::ListAravisCameras(include_fake);
-}
-std::unique_ptr<Camera> OpenCamera(const std::string& id) { return aravis::OpenAravisCamera(id); }
+// A V4L2 device is named by its path; everything else goes to Aravis.
+static bool IsV4l2Id(const std::string& id) { return id.rfind("/dev/", 0) == 0; }
+
+bool HaveCameraBackend() {
+#if defined(TOMOFLUID_WITH_ARAVIS) || defined(TOMOFLUID_WITH_V4L2)
+  return true;
 #else
-bool HaveCameraBackend() { return false; }
-std::vector<CameraDescription> ListCameras(bool) {
-  throw std::runtime_error("no camera backend: built without TOMOFLUID_WITH_ARAVIS");
-}
-std::unique_ptr<Camera> OpenCamera(const std::string& id) {
-  throw std::runtime_error(
-      fmt::format("camera '{}': no camera backend (built without TOMOFLUID_WITH_ARAVIS)", id));
-}
+  return false;
 #endif
+}
+
+std::vector<CameraDescription> ListCameras(bool include_fake) {
+  if (!HaveCameraBackend())
+    throw std::runtime_error(
+        "no camera backend: built without TOMOFLUID_WITH_ARAVIS and TOMOFLUID_WITH_V4L2");
+  std::vector<CameraDescription> out;
+#ifdef TOMOFLUID_WITH_ARAVIS
+  out = aravis::ListAravisCameras(include_fake);
+#else
+  (void)include_fake;
+#endif
+#ifdef TOMOFLUID_WITH_V4L2
+  const std::unique_ptr<v4l2::V4l2Device> dev = v4l2::SystemV4l2Device();
+  for (CameraDescription& d : v4l2::ListV4l2Cameras(*dev, v4l2::FindVideoDevices()))
+    out.push_back(std::move(d));
+#endif
+  return out;
+}
+
+std::unique_ptr<Camera> OpenCamera(const std::string& id) {
+  if (IsV4l2Id(id)) {
+#ifdef TOMOFLUID_WITH_V4L2
+    return v4l2::OpenV4l2Camera(id, v4l2::SystemV4l2Device());
+#else
+    throw std::runtime_error(
+        fmt::format("camera '{}': built without TOMOFLUID_WITH_V4L2 (libv4l2)", id));
+#endif
+  }
+#ifdef TOMOFLUID_WITH_ARAVIS
+  return aravis::OpenAravisCamera(id);
+#else
+  throw std::runtime_error(
+      fmt::format("camera '{}': no Aravis backend (built without TOMOFLUID_WITH_ARAVIS)", id));
+#endif
+}
 
 }  // namespace tomofluid::capture

@@ -82,6 +82,7 @@ enum class BufferStatus {
   kWrongPacketId,
   kSizeMismatch,    // the payload did not fit the buffer
   kAborted,         // acquisition stopped while filling
+  kDeviceError,     // the driver flagged the data as damaged (V4L2_BUF_FLAG_ERROR)
   kUnknown,
 };
 const char* BufferStatusName(BufferStatus status);
@@ -114,7 +115,7 @@ struct StreamCounters {
 
 struct CameraDescription {
   std::string id;         // what OpenCamera accepts
-  std::string protocol;   // "GigEVision", "USB3Vision", "Fake"
+  std::string protocol;   // "GigEVision", "USB3Vision", "Fake", "V4L2"
   std::string vendor;
   std::string model;
   std::string serial;
@@ -145,7 +146,8 @@ class Camera {
   virtual uint64_t frame_id_period() const = 0;
 };
 
-// Cameras the compiled backends find. include_fake adds Aravis's in-process "Fake" interface.
+// Cameras the compiled backends find: Aravis's (GigE Vision, USB3 Vision) and the V4L2 video
+// capture devices under /dev/video*. include_fake adds Aravis's in-process "Fake" interface.
 // Throws std::runtime_error if no backend is compiled in.
 std::vector<CameraDescription> ListCameras(bool include_fake = false);
 
@@ -154,6 +156,7 @@ std::vector<CameraDescription> ListCameras(bool include_fake = false);
 //                        address that routes to it (discovery as root can tie a loopback camera
 //                        to another interface whose packet socket then receives nothing);
 //   "Fake_1"             Aravis's in-process fake camera (no network; each open is a new one);
+//   "/dev/video0"        a V4L2 capture device (tomofluid/capture/v4l2.hpp);
 //   anything else        an Aravis device id as ListCameras reports it.
 // Throws std::runtime_error "camera '<id>': <problem>" if it cannot be opened.
 std::unique_ptr<Camera> OpenCamera(const std::string& id);
