@@ -185,9 +185,10 @@ void Recorder::GrabLoop(CameraState& cam) {
               idle > std::chrono::milliseconds(options_.group_timeout_ms))
             break;
         } else if (idle > std::chrono::milliseconds(options_.stall_timeout_ms)) {
-          throw std::runtime_error(fmt::format("camera '{}': no frame for {} ms",
-                                               cam.camera->description().id,
-                                               options_.stall_timeout_ms));
+          throw std::runtime_error(fmt::format(
+              "camera '{}': no frame for {} ms (the stream stalled: camera disconnected, "
+              "powered off or no longer triggered?)",
+              cam.camera->description().id, options_.stall_timeout_ms));
         }
         continue;
       }
@@ -208,11 +209,11 @@ void Recorder::GrabLoop(CameraState& cam) {
       }
       cam.stats.dropped += r.dropped_before;
       if (r.index == 0) cam.stats.first_frame_id = f.frame_id;
-      cam.stats.last_frame_id = f.frame_id;
       if (r.index >= frames) {  // free run: the camera is past the last frame we want
         cam.last_index = r.index;
         break;
       }
+      cam.stats.last_frame_id = f.frame_id;
       const bool bad = f.status != BufferStatus::kOk;
       if (bad) cam.stats.frames_incomplete++;
       const bool size_ok = f.data && f.width == cam.settings.width &&
@@ -273,8 +274,11 @@ void Recorder::WriteLoop(CameraState& cam) {
   try {
     while (true) {
       std::unique_lock<std::mutex> lock(cam.mutex);
-      cam.not_empty.wait(lock, [&] { return cam.count > 0 || cam.grab_done || abort_; });
-      if (abort_ || cam.count == 0) break;
+      // On an error elsewhere (a camera gone, another camera's disk error) the grab thread stops
+      // and this writer still drains the ring: frames that reached the host are kept. Only this
+      // writer's own failure (it throws) ends it early.
+      cam.not_empty.wait(lock, [&] { return cam.count > 0 || cam.grab_done; });
+      if (cam.count == 0) break;
       CameraState::Slot& slot = cam.slots[cam.head];
       // A gap in the written indices is a frame lost anywhere upstream (transport, no backend
       // buffer, full ring, skipped incomplete buffer).

@@ -5,6 +5,7 @@
 #include "aravis/aravis_camera.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -93,6 +94,15 @@ const char* PixelFormatName(ArvPixelFormat f) {
   return "";
 }
 
+// Bytes per pixel of an unpacked GenICam mono format; 0 for anything else.
+int StoredBytesPerPixel(const std::string& pixel_format) {
+  if (pixel_format == "Mono8") return 1;
+  if (pixel_format == "Mono10" || pixel_format == "Mono12" || pixel_format == "Mono14" ||
+      pixel_format == "Mono16")
+    return 2;
+  return 0;
+}
+
 BufferStatus ToStatus(ArvBufferStatus s) {
   switch (s) {
     case ARV_BUFFER_STATUS_SUCCESS: return BufferStatus::kOk;
@@ -119,7 +129,13 @@ std::mutex& ListMutex() {
 class AravisCamera final : public Camera {
  public:
   AravisCamera(ArvCamera* camera, CameraDescription desc)
-      : camera_(camera), desc_(std::move(desc)), is_gv_(arv_camera_is_gv_device(camera)) {}
+      : camera_(camera), desc_(std::move(desc)), is_gv_(arv_camera_is_gv_device(camera)) {
+    // A camera that is unplugged or powered off stops answering its heartbeat; Aravis says so
+    // with "control-lost" (from its heartbeat thread). Without it a vanished camera would only
+    // show as a stream gone silent.
+    if (ArvDevice* device = arv_camera_get_device(camera_))
+      g_signal_connect(device, "control-lost", G_CALLBACK(&AravisCamera::OnControlLost), this);
+  }
 
   ~AravisCamera() override {
     try {
@@ -127,6 +143,8 @@ class AravisCamera final : public Camera {
     } catch (const std::exception& e) {
       spdlog::warn("{}", e.what());
     }
+    if (ArvDevice* device = arv_camera_get_device(camera_))
+      g_signal_handlers_disconnect_by_data(device, this);
     g_object_unref(camera_);
   }
 
@@ -146,14 +164,35 @@ class AravisCamera final : public Camera {
   bool PopFrame(Frame* frame, int64_t timeout_us) override {
     if (!stream_) throw std::runtime_error(Who() + ": PopFrame before Start");
     ArvBuffer* b = arv_stream_timeout_pop_buffer(stream_, guint64(std::max<int64_t>(0, timeout_us)));
-    if (!b) return false;
+    if (!b) {
+      if (control_lost_)
+        throw std::runtime_error(
+            Who() + ": connection lost (the camera stopped answering on its control channel)");
+      return false;
+    }
     *frame = Frame();
     frame->token = b;
     frame->status = ToStatus(arv_buffer_get_status(b));
     frame->frame_id = arv_buffer_get_frame_id(b);
     frame->device_timestamp_ns = arv_buffer_get_timestamp(b);
     frame->host_timestamp_ns = arv_buffer_get_system_timestamp(b);
-    if (arv_buffer_get_payload_type(b) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE) {
+    if (frame->status != BufferStatus::kOk) {
+      // Aravis hides the geometry of a failed buffer (its image accessors demand success). The
+      // pixel memory is ours (the pool) and holds what arrived; the holes hold an earlier
+      // frame's pixels. Delivered with the configured geometry and its bad status, so the
+      // recorder can write it flagged incomplete (or skip it) per frame, never as good.
+      size_t size = 0;
+      const void* data = arv_buffer_get_data(b, &size);
+      const int bpp = StoredBytesPerPixel(configured_.pixel_format);
+      if (data && bpp > 0 && configured_.width > 0 && configured_.height > 0) {
+        frame->width = configured_.width;
+        frame->height = configured_.height;
+        frame->pixel_format = configured_.pixel_format;
+        frame->bytes_per_pixel = bpp;
+        frame->data = static_cast<const uint8_t*>(data);
+        frame->size = size_t(configured_.width) * size_t(configured_.height) * size_t(bpp);
+      }
+    } else if (arv_buffer_get_payload_type(b) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE) {
       const ArvPixelFormat f = arv_buffer_get_image_pixel_format(b);
       frame->width = arv_buffer_get_image_width(b);
       frame->height = arv_buffer_get_image_height(b);
@@ -162,7 +201,7 @@ class AravisCamera final : public Camera {
       size_t size = 0;
       frame->data = static_cast<const uint8_t*>(arv_buffer_get_image_data(b, &size));
       frame->size = size;
-    } else if (frame->status == BufferStatus::kOk) {
+    } else {
       // A successful buffer that is not an image (chunk-only, JPEG...) is not ours to record.
       frame->status = BufferStatus::kUnknown;
     }
@@ -195,6 +234,9 @@ class AravisCamera final : public Camera {
 
  private:
   std::string Who() const { return fmt::format("camera '{}'", desc_.id); }
+  static void OnControlLost(ArvDevice*, gpointer self) {
+    static_cast<AravisCamera*>(self)->control_lost_ = true;
+  }
   [[noreturn]] void Fail(const std::string& what, GError*& error) const {
     throw std::runtime_error(fmt::format("{}: {}: {}", Who(), what, TakeError(error)));
   }
@@ -207,6 +249,8 @@ class AravisCamera final : public Camera {
   mutable std::mutex counters_mutex_;
   StreamCounters last_counters_;
   int num_buffers_ = 32;
+  CameraSettings configured_;  // the last Configure's actual settings (geometry of the pool)
+  std::atomic<bool> control_lost_{false};
 };
 
 ConfigureResult AravisCamera::Configure(const CameraSettings& s) {
@@ -406,6 +450,7 @@ ConfigureResult AravisCamera::Configure(const CameraSettings& s) {
   g_clear_error(&error);
   result.actual.num_buffers = s.num_buffers;
   num_buffers_ = s.num_buffers;
+  configured_ = result.actual;
   return result;
 }
 

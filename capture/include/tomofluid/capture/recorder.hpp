@@ -16,7 +16,10 @@
 // and counted otherwise.
 //
 // No exception escapes a recorder thread: each stores its first error in its camera's stats and
-// stops the recording; Run() then returns with `error` set.
+// stops the recording; Run() then returns with `error` set. Frames already in the rings are
+// still written after an error elsewhere (a camera that vanished, another camera's disk error);
+// only a writer's own failure (e.g. a full disk: RecordingWriter keeps every frame before it
+// readable) ends that camera's writing early.
 #pragma once
 
 #include <atomic>
