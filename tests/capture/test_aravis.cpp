@@ -1,11 +1,8 @@
 // The Aravis backend and the recorder through the real GigE Vision protocol: Aravis's
-// `arv-fake-gv-camera-0.8` serves a camera on a loopback address. Skipped with a message when the
-// build lacks Aravis or the program is not installed (package aravis-tools).
-//
-// The fake draws a diagonal ramp: pixel (x, y) of internal frame n is ((x + y + n) % 255) * s,
-// s = 1 + gain + log10(exposure_us / 10000), i.e. s = 1 at its default exposure and gain. So a
-// frame is fully known from its pixel (0, 0), and consecutive frames step that value by 1
-// (mod 255): order, completeness and bit-exactness of every frame are all checked below.
+// `arv-fake-gv-camera-0.8` serves a camera on a loopback address (arv_fake_fixture.hpp; the
+// fake's ramp pattern makes order, completeness and bit-exactness of every frame checkable).
+// Skipped with a message when the build lacks Aravis or the program is not installed (package
+// aravis-tools).
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/file.h>
@@ -23,6 +20,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include "arv_fake_fixture.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/capture/camera.hpp"
 #include "tomofluid/capture/recorder.hpp"
@@ -35,149 +33,14 @@ namespace {
 using tomofluid::testing::RunCommand;
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-constexpr const char* kFakeProgram = "arv-fake-gv-camera-0.8";
-// A loaded 2-core machine can take seconds to start a process and answer GVCP.
-constexpr auto kAnswerTimeout = std::chrono::seconds(20);
-
-std::string FindInPath(const std::string& name) {
-  const char* path = std::getenv("PATH");
-  std::string p = path ? path : "/usr/bin:/bin";
-  size_t start = 0;
-  while (start <= p.size()) {
-    const size_t end = p.find(':', start);
-    const std::string dir = p.substr(start, end == std::string::npos ? std::string::npos : end - start);
-    const std::string candidate = (dir.empty() ? "." : dir) + "/" + name;
-    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
-    if (end == std::string::npos) break;
-    start = end + 1;
-  }
-  return {};
-}
-
-// Every test here binds GigE Vision's port 3956 on a loopback address: serialize them across
-// processes (ctest -j) with a lock file.
-class CrossProcessLock {
- public:
-  bool Acquire(std::chrono::seconds timeout) {
-    fd_ = ::open("/tmp/tomofluid_test_arv_fake.lock", O_RDWR | O_CREAT | O_CLOEXEC, 0666);
-    if (fd_ < 0) return false;
-    const auto deadline = Clock::now() + timeout;
-    while (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-      if (Clock::now() > deadline) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return true;
-  }
-  ~CrossProcessLock() {
-    if (fd_ >= 0) ::close(fd_);  // closing releases the lock
-  }
-
- private:
-  int fd_ = -1;
-};
-
-// One arv-fake-gv-camera process, always killed by the destructor (we only kill our own pid).
-class FakeGvCamera {
- public:
-  FakeGvCamera() = default;
-  FakeGvCamera(const FakeGvCamera&) = delete;
-  ~FakeGvCamera() { Kill(); }
-
-  // Starts the program on `address`; "" on success, else why not.
-  std::string Start(const std::string& program, const std::string& address,
-                    const std::string& serial, const std::string& log_path) {
-    address_ = address;
-    log_path_ = log_path;
-    pid_ = ::fork();
-    if (pid_ < 0) return "fork failed";
-    if (pid_ == 0) {
-      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        ::dup2(fd, 1);
-        ::dup2(fd, 2);
-      }
-      ::execl(program.c_str(), program.c_str(), "-i", address.c_str(), "-s", serial.c_str(),
-              static_cast<char*>(nullptr));
-      ::_exit(127);
-    }
-    return {};
-  }
-
-  // Opens the camera, retrying until the fake answers (bounded). nullptr + *why on failure.
-  std::unique_ptr<Camera> WaitAndOpen(std::string* why) {
-    const auto deadline = Clock::now() + kAnswerTimeout;
-    std::string last;
-    while (Clock::now() < deadline) {
-      int status = 0;
-      if (pid_ > 0 && ::waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        *why = "the fake camera exited early; its log: " + ReadLog();
-        return nullptr;
-      }
-      try {
-        return OpenCamera(address_);
-      } catch (const std::exception& e) {
-        last = e.what();
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(200));
-    }
-    *why = "no answer within the timeout: " + last + "; log: " + ReadLog();
-    return nullptr;
-  }
-
-  void Kill() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGTERM);
-    const auto deadline = Clock::now() + std::chrono::seconds(3);
-    int status = 0;
-    while (::waitpid(pid_, &status, WNOHANG) == 0) {
-      if (Clock::now() > deadline) {
-        ::kill(pid_, SIGKILL);
-        ::waitpid(pid_, &status, 0);
-        break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    pid_ = -1;
-  }
-
- private:
-  std::string ReadLog() const {
-    const CommandResult r = RunCommand("tail -c 2000 '" + log_path_ + "'");
-    return r.output;
-  }
-  using CommandResult = tomofluid::testing::CommandResult;
-  pid_t pid_ = -1;
-  std::string address_;
-  std::string log_path_;
-};
-
-// Checks the fake's ramp on an 8-bit image; returns its phase (pixel (0,0)) or -1 (and a
-// message) if any pixel disagrees.
-int RampPhase(const cv::Mat& img, std::string* why) {
-  if (img.empty() || img.type() != CV_8UC1) {
-    *why = "not an 8-bit image";
-    return -1;
-  }
-  const int k = img.at<uint8_t>(0, 0);
-  for (int y = 0; y < img.rows; ++y)
-    for (int x = 0; x < img.cols; ++x) {
-      const int expected = (x + y + k) % 255;
-      if (img.at<uint8_t>(y, x) != expected) {
-        *why = "pixel (" + std::to_string(x) + ", " + std::to_string(y) + ") = " +
-               std::to_string(img.at<uint8_t>(y, x)) + ", expected " + std::to_string(expected);
-        return -1;
-      }
-    }
-  return k;
-}
+using namespace fake_gv;
 
 class CaptureAravis : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!HaveCameraBackend()) GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
+#ifndef TOMOFLUID_WITH_ARAVIS
+    GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
+#endif
     program_ = FindInPath(kFakeProgram);
     if (program_.empty())
       GTEST_SKIP() << kFakeProgram << " not in PATH (Debian package aravis-tools)";
