@@ -233,7 +233,7 @@ void RunExport(const ExportArgs& a) {
 }  // namespace
 
 void RegisterCapture(CLI::App& app) {
-  auto* cmd = app.add_subcommand("capture", "Record from cameras (Aravis), inspect, export and recover recordings");
+  auto* cmd = app.add_subcommand("capture", "Record from cameras (Aravis, V4L2), inspect, export and recover recordings");
   cmd->require_subcommand(1);
 
   auto* list = cmd->add_subcommand("list", "List the cameras found, with their interfaces");
@@ -252,8 +252,8 @@ void RegisterCapture(CLI::App& app) {
       "record", "Record frame groups from one or more cameras into a recording folder");
   auto a = std::make_shared<RecordArgs>();
   record->add_option("--camera", a->cameras,
-                     "camera id (repeatable): an IPv4 address, an Aravis device id, or "
-                     "Fake_1")
+                     "camera id (repeatable): an IPv4 address, an Aravis device id, Fake_1, "
+                     "or a V4L2 device path such as /dev/video0 (free_run only)")
       ->required();
   record->add_option("--name", a->names, "folder name per camera (repeatable; default cam0, cam1...)");
   record->add_option("-o,--out", a->out, "output recording folder (must not hold a recording)")
