@@ -121,7 +121,10 @@ class ScriptedV4l2Device : public V4l2Device {
       case Event::kEio: s_->pos++; s_->pending_errno = EIO; *revents = POLLIN; return 1;
       case Event::kVanish: s_->pos++; s_->gone = true; *revents = POLLERR | POLLHUP; return 1;
       case Event::kFrame:
-        if (s_->queue.empty()) return 0;  // nothing queued: a real driver drops the frame
+        if (s_->queue.empty()) {  // videobuf2: no buffer queued -> POLLERR
+          *revents = POLLERR;
+          return 1;
+        }
         *revents = POLLIN;
         return 1;
     }
@@ -416,10 +419,12 @@ TEST(CaptureV4l2, RequeueIsWhatKeepsTheStreamGoing) {
   std::unique_ptr<Camera> cam = Open(s);
   ASSERT_EQ(cam->Configure(Mono("Mono8", 32, 16, 2)).status, SettingStatus::kValid);
   cam->Start();
-  // Hold both buffers without requeueing: the third frame cannot be delivered.
+  // Hold both buffers without requeueing: the third frame cannot be delivered, and the
+  // driver's POLLERR for "nothing queued" is not taken for a device error.
   Frame a, b, c;
   ASSERT_TRUE(cam->PopFrame(&a, 1000));
   ASSERT_TRUE(cam->PopFrame(&b, 1000));
+  EXPECT_FALSE(cam->PopFrame(&c, 1000));
   EXPECT_FALSE(cam->PopFrame(&c, 1000));
   cam->Requeue(&a);
   cam->Requeue(&b);

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <ctime>
@@ -13,6 +14,7 @@
 #include <mutex>
 #include <optional>
 #include <stdexcept>
+#include <thread>
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -170,6 +172,7 @@ class V4l2Camera final : public Camera {
   int num_buffers_ = 32;
   // Streaming state (Start .. Stop), used by the popping thread only.
   std::vector<Buffer> buffers_;
+  size_t lent_ = 0;  // buffers popped and not yet re-queued
   bool streaming_ = false;
   bool have_sequence_ = false;
   uint32_t last_sequence_ = 0;
@@ -448,6 +451,7 @@ void V4l2Camera::Start() {
     pending_error_.clear();
   }
   have_sequence_ = false;
+  lent_ = 0;
   streaming_ = true;
 }
 
@@ -469,6 +473,12 @@ bool V4l2Camera::PopFrame(Frame* frame, int64_t timeout_us) {
   }
   short revents = 0;
   const int timeout_ms = int(std::clamp<int64_t>((timeout_us + 999) / 1000, 0, 1 << 30));
+  if (lent_ == buffers_.size()) {
+    // Every buffer is with the caller: nothing can arrive, and videobuf2 drivers answer poll
+    // with POLLERR when no buffer is queued, which must not read as a device error.
+    std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms));
+    return false;
+  }
   const int r = dev_->Poll(fd_, POLLIN, &revents, timeout_ms);
   if (r < 0) {
     if (errno == EINTR) return false;
@@ -500,6 +510,7 @@ bool V4l2Camera::PopFrame(Frame* frame, int64_t timeout_us) {
     throw std::runtime_error(fmt::format("{}: the driver dequeued buffer {} of {}", Who(), b.index,
                                          buffers_.size()));
   Buffer& buf = buffers_[b.index];
+  if (!buf.lent) lent_++;
   buf.lent = true;
 
   // Sequence gaps: frames the driver could not deliver (no queued buffer, or hardware loss).
@@ -573,6 +584,7 @@ void V4l2Camera::Requeue(Frame* frame) {
   frame->data = nullptr;
   if (!buf || !streaming_ || !buf->lent) return;
   buf->lent = false;
+  lent_--;
   v4l2_buffer b{};
   b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   b.memory = V4L2_MEMORY_MMAP;
