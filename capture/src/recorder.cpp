@@ -271,6 +271,13 @@ void Recorder::GrabLoop(CameraState& cam) {
 }
 
 void Recorder::WriteLoop(CameraState& cam) {
+  // Frames waiting in the ring are written as one durability group (RecordingWriter::
+  // WriteFrames: two flushes per group instead of three per frame), so a writer that falls
+  // behind catches up in larger groups rather than losing frames to a full ring. Bounded so the
+  // index trails the images by little.
+  constexpr int kMaxGroup = 32;
+  std::vector<FrameRecord> records;
+  std::vector<cv::Mat> images;
   try {
     while (true) {
       std::unique_lock<std::mutex> lock(cam.mutex);
@@ -279,20 +286,38 @@ void Recorder::WriteLoop(CameraState& cam) {
       // writer's own failure (it throws) ends it early.
       cam.not_empty.wait(lock, [&] { return cam.count > 0 || cam.grab_done; });
       if (cam.count == 0) break;
-      CameraState::Slot& slot = cam.slots[cam.head];
-      // A gap in the written indices is a frame lost anywhere upstream (transport, no backend
-      // buffer, full ring, skipped incomplete buffer).
-      if (slot.record.frame_index != cam.last_written_index + 1)
-        slot.record.flags |= kFrameDropBefore;
-      lock.unlock();
-      const cv::Mat image(cam.settings.height, cam.settings.width, cam.cv_type, slot.data.data());
-      writer_->WriteFrame(cam.index, slot.record, image);
+      const int n = std::min(cam.count, kMaxGroup);
+      records.clear();
+      images.clear();
+      int64_t previous = cam.last_written_index;
+      for (int i = 0; i < n; ++i) {
+        CameraState::Slot& slot = cam.slots[(cam.head + i) % int(cam.slots.size())];
+        // A gap in the written indices is a frame lost anywhere upstream (transport, no backend
+        // buffer, full ring, skipped incomplete buffer).
+        if (slot.record.frame_index != previous + 1) slot.record.flags |= kFrameDropBefore;
+        previous = slot.record.frame_index;
+        records.push_back(slot.record);
+        images.emplace_back(cam.settings.height, cam.settings.width, cam.cv_type,
+                            slot.data.data());
+      }
+      lock.unlock();  // the grab thread only fills slots past head + count
+      size_t committed = 0;
+      std::exception_ptr failure;
+      try {
+        committed = writer_->WriteFrames(cam.index, records, images);
+      } catch (...) {
+        failure = std::current_exception();
+        const int64_t last = writer_->last_frame_index(cam.index);
+        while (committed < records.size() && records[committed].frame_index <= last) ++committed;
+      }
       lock.lock();
-      cam.last_written_index = slot.record.frame_index;
-      cam.stats.frames_written++;
-      cam.stats.bytes_written += int64_t(cam.frame_bytes);
-      cam.head = (cam.head + 1) % int(cam.slots.size());
-      cam.count--;
+      if (committed > 0) cam.last_written_index = records[committed - 1].frame_index;
+      cam.stats.frames_written += int64_t(committed);
+      cam.stats.bytes_written += int64_t(committed * cam.frame_bytes);
+      cam.head = (cam.head + int(committed)) % int(cam.slots.size());
+      cam.count -= int(committed);
+      lock.unlock();
+      if (failure) std::rethrow_exception(failure);
     }
   } catch (const std::exception& e) {
     SetError(&cam, fmt::format("camera '{}': {}", cam.name, e.what()));

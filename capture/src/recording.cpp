@@ -61,12 +61,12 @@ int WriteAll(int fd, const void* data, size_t n) {
   return 0;
 }
 
-// Creates/truncates path, writes the bytes and fsyncs. Returns 0 or an errno value.
-int WriteFileDurable(const std::string& path, const void* data, size_t n) {
+// Creates/truncates path, writes the bytes and (sync) fsyncs. Returns 0 or an errno value.
+int WriteFileDurable(const std::string& path, const void* data, size_t n, bool sync = true) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return errno;
   int err = WriteAll(fd, data, n);
-  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  if (sync && err == 0 && ::fsync(fd) != 0) err = errno;
   if (::close(fd) != 0 && err == 0) err = errno;
   return err;
 }
@@ -77,6 +77,17 @@ int FsyncDir(const std::string& dir) {
   if (fd < 0) return errno;
   int err = 0;
   if (::fsync(fd) != 0) err = errno;
+  ::close(fd);
+  return err;
+}
+
+// Flushes the whole file system that holds `dir` (data and metadata, waiting for it). Returns 0
+// or an errno value (Linux >= 5.8 reports write-back errors such as ENOSPC or EIO here).
+int SyncFileSystemOf(const std::string& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return errno;
+  int err = 0;
+  if (::syncfs(fd) != 0) err = errno;
   ::close(fd);
   return err;
 }
@@ -384,13 +395,26 @@ RecordingWriter::RecordingWriter(const std::string& dir, const RecordingInfo& in
 
 RecordingWriter::~RecordingWriter() = default;
 
-void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image) {
+int64_t RecordingWriter::last_frame_index(int camera) const {
+  return cameras_.at(size_t(camera))->last_frame_index;
+}
+
+// Checks a frame against the camera and its predecessor and encodes it; the file name and bytes.
+struct RecordingWriter::Encoded {
+  std::string file;
+  std::string path;
+  std::vector<uchar> bytes;
+};
+
+RecordingWriter::Encoded RecordingWriter::Encode(int camera, const FrameRecord& record,
+                                                 const cv::Mat& image,
+                                                 int64_t previous_index) const {
   if (camera < 0 || camera >= int(cameras_.size()))
     throw std::invalid_argument(fmt::format("RecordingWriter::WriteFrame: camera {} out of range "
                                             "({} cameras in {})",
                                             camera, cameras_.size(), dir_));
   const RecordingCamera& cam = info_.cameras[camera];
-  CameraState& st = *cameras_[camera];
+  const CameraState& st = *cameras_[camera];
   const std::string who = fmt::format("{}: camera '{}' frame {}", st.dir, cam.name,
                                       record.frame_index);
   if (st.broken)
@@ -404,18 +428,19 @@ void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv
                                             image.cols, image.rows, CvTypeName(image.type()),
                                             cam.width, cam.height, CvTypeName(type),
                                             cam.pixel_format));
-  if (record.frame_index < 0 || record.frame_index <= st.last_frame_index)
+  if (record.frame_index < 0 || record.frame_index <= previous_index)
     throw std::invalid_argument(fmt::format(
         "{}: frame_index must be >= 0 and greater than the previous one ({})", who,
-        st.last_frame_index));
-  const std::string file = record.file.empty() ? FrameFileName(record.frame_index) : record.file;
-  const std::string ext = Extension(file);
-  if (!IsValidFrameFile(file) || !IsOneOf(ext, {".tiff", ".tif", ".png"}) ||
+        previous_index));
+  Encoded e;
+  e.file = record.file.empty() ? FrameFileName(record.frame_index) : record.file;
+  const std::string ext = Extension(e.file);
+  if (!IsValidFrameFile(e.file) || !IsOneOf(ext, {".tiff", ".tif", ".png"}) ||
       (ext == ".png" && type == CV_32FC1))
     throw std::invalid_argument(fmt::format(
         "{}: file '{}' (expected a plain file name ending in .tiff or .tif, or .png for "
         "integer formats)",
-        who, file));
+        who, e.file));
   if (type == CV_32FC1) {
     for (int y = 0; y < image.rows; ++y) {
       const float* row = image.ptr<float>(y);
@@ -425,42 +450,114 @@ void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv
               fmt::format("{}: pixel ({}, {}) is {}", who, x, y, std::isnan(row[x]) ? "NaN" : "Inf"));
     }
   }
-
-  const std::string path = JoinPath(st.dir, file);
-  auto fail = [&](const std::string& p, const std::string& why) {
-    return std::runtime_error(fmt::format("{}: write failed ({})", p, why));
-  };
+  e.path = JoinPath(st.dir, e.file);
   // Encode in memory so that our own write()/fsync() report the errno (imwrite only says false).
-  std::vector<uchar> bytes;
   try {
-    if (!cv::imencode(ext, image, bytes)) throw fail(path, "image encoding failed");
-  } catch (const cv::Exception& e) {
-    throw fail(path, e.err);
+    if (!cv::imencode(ext, image, e.bytes))
+      throw std::runtime_error(fmt::format("{}: write failed (image encoding failed)", e.path));
+  } catch (const cv::Exception& ex) {
+    throw std::runtime_error(fmt::format("{}: write failed ({})", e.path, ex.err));
   }
-  const std::string tmp = JoinPath(st.dir, "." + file + ".tmp");
-  int err = WriteFileDurable(tmp, bytes.data(), bytes.size());
-  if (err == 0 && ::rename(tmp.c_str(), path.c_str()) != 0) err = errno;
-  if (err != 0) {
-    ::unlink(tmp.c_str());
-    throw fail(path, ErrnoText(err));
-  }
-  err = FsyncDir(st.dir);
-  if (err != 0) throw fail(path, ErrnoText(err));
+  return e;
+}
 
-  // The frame is durable; now its index line (one write so a crash truncates, never interleaves).
-  const std::string line = fmt::format("{},{},{},{}\n", record.frame_index, record.timestamp_ns,
-                                       record.flags, file);
-  err = WriteAll(st.index_fd, line.data(), line.size());
+// Appends index lines in one write and fsyncs the index; on failure undoes the partial append
+// (or marks the camera broken) and throws naming the index.
+void RecordingWriter::AppendIndex(CameraState& st, const std::string& lines) {
+  int err = WriteAll(st.index_fd, lines.data(), lines.size());
   if (err == 0 && ::fsync(st.index_fd) != 0) err = errno;
   if (err != 0) {
     // Undo a partial line so later appends do not follow garbage; if that fails too, stop.
     if (::ftruncate(st.index_fd, st.index_size) != 0 || ::fsync(st.index_fd) != 0)
       st.broken = true;
-    ::unlink(path.c_str());
-    throw fail(st.index_path, ErrnoText(err));
+    throw std::runtime_error(fmt::format("{}: write failed ({})", st.index_path, ErrnoText(err)));
   }
-  st.index_size += off_t(line.size());
+  st.index_size += off_t(lines.size());
+}
+
+void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image) {
+  const Encoded e = Encode(camera, record, image,
+                           camera >= 0 && camera < int(cameras_.size())
+                               ? cameras_[camera]->last_frame_index
+                               : -1);
+  CameraState& st = *cameras_[camera];
+  auto fail = [&](const std::string& p, const std::string& why) {
+    return std::runtime_error(fmt::format("{}: write failed ({})", p, why));
+  };
+  const std::string tmp = JoinPath(st.dir, "." + e.file + ".tmp");
+  int err = WriteFileDurable(tmp, e.bytes.data(), e.bytes.size());
+  if (err == 0 && ::rename(tmp.c_str(), e.path.c_str()) != 0) err = errno;
+  if (err != 0) {
+    ::unlink(tmp.c_str());
+    throw fail(e.path, ErrnoText(err));
+  }
+  err = FsyncDir(st.dir);
+  if (err != 0) throw fail(e.path, ErrnoText(err));
+
+  // The frame is durable; now its index line (one write so a crash truncates, never interleaves).
+  try {
+    AppendIndex(st, fmt::format("{},{},{},{}\n", record.frame_index, record.timestamp_ns,
+                                record.flags, e.file));
+  } catch (...) {
+    ::unlink(e.path.c_str());
+    throw;
+  }
   st.last_frame_index = record.frame_index;
+}
+
+size_t RecordingWriter::WriteFrames(int camera, const std::vector<FrameRecord>& records,
+                                    const std::vector<cv::Mat>& images) {
+  if (records.size() != images.size())
+    throw std::invalid_argument(fmt::format("RecordingWriter::WriteFrames: {} records, {} images",
+                                            records.size(), images.size()));
+  if (records.empty()) return 0;
+  int64_t previous = camera >= 0 && camera < int(cameras_.size())
+                         ? cameras_[camera]->last_frame_index
+                         : -1;
+  std::vector<Encoded> placed;  // renamed into place, not yet durable or indexed
+  std::exception_ptr failure;
+  for (size_t i = 0; i < records.size(); ++i) {
+    try {
+      Encoded e = Encode(camera, records[i], images[i], previous);
+      const std::string tmp = JoinPath(cameras_[camera]->dir, "." + e.file + ".tmp");
+      int err = WriteFileDurable(tmp, e.bytes.data(), e.bytes.size(), /*sync=*/false);
+      if (err == 0 && ::rename(tmp.c_str(), e.path.c_str()) != 0) err = errno;
+      if (err != 0) {
+        ::unlink(tmp.c_str());
+        throw std::runtime_error(fmt::format("{}: write failed ({})", e.path, ErrnoText(err)));
+      }
+      previous = records[i].frame_index;
+      e.bytes.clear();
+      placed.push_back(std::move(e));
+    } catch (...) {
+      failure = std::current_exception();
+      break;
+    }
+  }
+  CameraState& st = *cameras_[camera];
+  if (!placed.empty()) {
+    // One flush of the file system makes every placed image and its name durable (syncfs: one
+    // journal commit instead of two fsyncs per frame), and only then are they indexed.
+    const int err = SyncFileSystemOf(st.dir);
+    if (err != 0) {
+      for (const Encoded& e : placed) ::unlink(e.path.c_str());
+      throw std::runtime_error(
+          fmt::format("{}: write failed ({})", placed.front().path, ErrnoText(err)));
+    }
+    std::string lines;
+    for (size_t i = 0; i < placed.size(); ++i)
+      lines += fmt::format("{},{},{},{}\n", records[i].frame_index, records[i].timestamp_ns,
+                           records[i].flags, placed[i].file);
+    try {
+      AppendIndex(st, lines);
+    } catch (...) {
+      for (const Encoded& e : placed) ::unlink(e.path.c_str());
+      throw;
+    }
+    st.last_frame_index = records[placed.size() - 1].frame_index;
+  }
+  if (failure) std::rethrow_exception(failure);
+  return placed.size();
 }
 
 // ---- RecordingReader --------------------------------------------------------------------------

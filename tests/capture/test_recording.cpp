@@ -369,5 +369,59 @@ TEST(Recording, WriteFailureNamesFileAndKeepsEarlierFrames) {
   EXPECT_EQ(RecordingReader(dir).frames(0).size(), 13u);
 }
 
+TEST(Recording, WriteFramesCommitsAGroupAndStopsAtTheFirstBadFrame) {
+  TempDir tmp("rec");
+  const std::string dir = tmp / "rec";
+  const RecordingInfo info = MakeInfo({"Mono16"}, 40, 30);
+  RecordingWriter writer(dir, info);
+  std::vector<FrameRecord> records;
+  std::vector<cv::Mat> images;
+  for (int f = 0; f < 6; ++f) {
+    FrameRecord r;
+    r.frame_index = f;
+    r.timestamp_ns = 1000 + 10 * f;
+    r.flags = f == 3 ? uint32_t(kFrameIncomplete) : uint32_t(kFrameOk);
+    records.push_back(r);
+    images.push_back(RandomImage(info.cameras[0], 100 + f));
+  }
+  EXPECT_EQ(writer.WriteFrames(0, records, images), 6u);
+  EXPECT_EQ(writer.last_frame_index(0), 5);
+  {
+    const RecordingReader reader(dir);
+    ASSERT_EQ(reader.frames(0).size(), 6u);
+    for (int f = 0; f < 6; ++f) {
+      EXPECT_EQ(reader.frames(0)[f].timestamp_ns, 1000 + 10 * f);
+      EXPECT_EQ(reader.frames(0)[f].flags, records[f].flags);
+      EXPECT_TRUE(BitExact(reader.ReadFrame(0, f), images[f])) << f;
+    }
+  }
+  // 6, 7, then 7 again: the bad frame throws, the frames before it are committed, none after.
+  records.clear();
+  images.clear();
+  for (int f : {6, 7, 7, 9}) {
+    FrameRecord r;
+    r.frame_index = f;
+    records.push_back(r);
+    images.push_back(RandomImage(info.cameras[0], 200 + f));
+  }
+  ExpectErrorContaining([&] { writer.WriteFrames(0, records, images); },
+                        {"camera 'cam0' frame 7", "greater than the previous one (7)"});
+  EXPECT_EQ(writer.last_frame_index(0), 7);
+  {
+    const RecordingReader reader(dir);
+    ASSERT_EQ(reader.frames(0).size(), 8u);
+    EXPECT_TRUE(BitExact(reader.ReadFrame(0, 7), images[1]));
+  }
+  EXPECT_FALSE(fs::exists(dir + "/cam0/frame_000009.tiff"));
+  for (const auto& e : fs::directory_iterator(dir + "/cam0"))
+    EXPECT_NE(e.path().filename().string()[0], '.') << "leftover " << e.path();
+  // Single-frame writes continue the same index.
+  FrameRecord r;
+  r.frame_index = 9;
+  writer.WriteFrame(0, r, images[3]);
+  EXPECT_EQ(RecordingReader(dir).frames(0).size(), 9u);
+  EXPECT_THROW(writer.WriteFrames(0, {r}, {}), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace tomofluid::capture

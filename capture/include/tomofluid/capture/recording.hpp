@@ -118,11 +118,27 @@ class RecordingWriter {
   // disk); frames written before stay readable and the failed frame is not in the index. If even
   // the index could not be restored after a failed append, later calls for that camera throw.
   void WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image);
+  // Writes consecutive frames of one camera as one durability group: each image is written and
+  // renamed into place, then one syncfs() makes all of them durable, then their index lines are
+  // appended in one write and fsync'd. The same guarantee as WriteFrame (an index line only ever
+  // points to a complete, durable image) for two flushes per group instead of three per frame:
+  // what lets a recorder keep up with a fast camera on a disk whose flush costs milliseconds.
+  // The checks and errors are WriteFrame's. If frame k fails, frames before k are still
+  // committed (indexed) and the error for frame k is thrown; later frames are not written.
+  // Returns the number of frames committed (all of them when it returns).
+  size_t WriteFrames(int camera, const std::vector<FrameRecord>& records,
+                     const std::vector<cv::Mat>& images);
+  // The frame index last committed for `camera` (-1 before the first).
+  int64_t last_frame_index(int camera) const;
   const RecordingInfo& info() const { return info_; }
   const std::string& dir() const { return dir_; }
 
  private:
   struct CameraState;
+  struct Encoded;
+  Encoded Encode(int camera, const FrameRecord& record, const cv::Mat& image,
+                 int64_t previous_index) const;
+  static void AppendIndex(CameraState& st, const std::string& lines);
   std::string dir_;
   RecordingInfo info_;
   std::vector<std::unique_ptr<CameraState>> cameras_;
