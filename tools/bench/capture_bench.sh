@@ -3,10 +3,12 @@
 # record` beside `arv-camera-test-0.8` (Aravis's own streaming check, which writes nothing) on the
 # same fake camera process, one configuration after the other in the same run.
 #
-# Per configuration (WIDTHxHEIGHT@FPS, Mono8, free run): frames, frames per second, pixel MB/s
-# (1e6 bytes), frames lost (id gaps / ring overflows for the recorder, n_missing_frames for
-# arv-camera-test), damaged buffers, and CPU use of the process (user+sys over wall time, in % of
-# one core). The recorder writes a recording folder (one fsync'd TIFF per frame + index) to
+# Per configuration (WIDTHxHEIGHT@FPS, Mono8, free run): frames, frames per second (the
+# recorder's from its index timestamps: the rate the camera delivered and the recording holds;
+# arv-camera-test's over its --duration), pixel MB/s (1e6 bytes) at that rate, wall time of the
+# process (the recorder's includes setup and writing out what is left in its ring), frames lost
+# (id gaps and ring overflows for the recorder, n_missing_frames for arv-camera-test), damaged
+# buffers, and CPU use of the process (user+sys over wall time, in % of one core). The recorder writes a recording folder (one fsync'd TIFF per frame + index) to
 # --out (default: a fresh folder under ${TMPDIR:-/tmp}) and, with --shm, also to /dev/shm, which
 # separates the disk's part from the capture path's.
 #
@@ -29,7 +31,7 @@ while [[ $# -gt 0 ]]; do
     --out) out="$2"; shift 2 ;;
     --shm) shm=1; shift ;;
     --config) configs+=("$2"); shift 2 ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) echo "capture_bench.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -76,7 +78,8 @@ for cfg in "${configs[@]}"; do
   done_n=${done_n:-0}
   rows+=("$(awk -v c="$cfg" -v n="$done_n" -v s="$seconds" -v w="$w" -v h="$h" \
     -v lost="${miss_n:-?}" -v bad="${fail_n:-?}" -v cpu="$(cpu_pct "$work/act.time")" \
-    'BEGIN { printf "| %s | arv-camera-test-0.8 (no writing) | %d | %.1f | %.1f | %s | %s | %s |", c, n, n / s, n * w * h / s / 1e6, lost, bad, cpu }')")
+    -v wall="$(awk '{ print $3 }' "$work/act.time")" \
+    'BEGIN { printf "| %s | arv-camera-test-0.8 (no writing) | %d | %.1f | %.1f | %s | %s | %s | %s |", c, n, n / s, n * w * h / s / 1e6, wall, lost, bad, cpu }')")
 
   # 2. tomofluid capture record, to the disk (and to tmpfs with --shm).
   targets=("$out/rec_${w}x${h}_${fps}")
@@ -91,16 +94,19 @@ for cfg in "${configs[@]}"; do
     line=$(grep -a '^cam0 (127.0.0.1):' "$work/rec.log" | tail -1 || true)
     if [[ -z "$line" ]]; then
       echo "capture_bench.sh: $cfg: the recorder failed:" >&2; tail -5 "$work/rec.log" >&2
-      rows+=("| $cfg | tomofluid capture record | failed | | | | | |")
+      rows+=("| $cfg | tomofluid capture record | failed | | | | | | |")
       continue
     fi
     written=$(sed -E 's/.*: ([0-9]+) written.*/\1/' <<<"$line")
     dropped=$(sed -E 's/.* ([0-9]+) dropped.*/\1/' <<<"$line")
     incomplete=$(sed -E 's/.* ([0-9]+) incomplete.*/\1/' <<<"$line")
-    rate=$(sed -E 's/.*; ([0-9.]+) fps, ([0-9.]+) MB\/s.*/\1 \2/' <<<"$line")
+    wall=$(awk '{ print $3 }' "$work/rec.time")
+    # The camera-side rate from the index timestamps (host time at buffer completion); the
+    # recorder's own fps (written / wall) also counts setup and the final drain of the ring.
+    ts_fps=$("$cli" -q capture info "$dir" | sed -nE 's/.* ([0-9.]+) fps from timestamps.*/\1/p')
     disk=$(du -sb "$dir" | cut -f1)
     where=$([[ "$dir" == /dev/shm/* ]] && echo "tmpfs" || echo "disk")
-    rows+=("| $cfg | tomofluid capture record ($where, $(awk -v b="$disk" -v n="$written" 'BEGIN { printf "%.0f", n ? b / n / 1024 : 0 }') KiB/frame on disk) | $written | ${rate% *} | ${rate#* } | $dropped | $incomplete | $(cpu_pct "$work/rec.time") |")
+    rows+=("| $cfg | tomofluid capture record ($where, $(awk -v b="$disk" -v n="$written" 'BEGIN { printf "%.0f", n ? b / n / 1024 : 0 }') KiB/frame on disk) | $written | ${ts_fps:-?} | $(awk -v f="${ts_fps:-0}" -v w="$w" -v h="$h" 'BEGIN { printf "%.1f", f * w * h / 1e6 }') | $wall | $dropped | $incomplete | $(cpu_pct "$work/rec.time") |")
     rm -rf "$dir"
   done
 
@@ -111,6 +117,6 @@ done
 echo
 echo "Fake GigE camera (arv-fake-gv-camera-0.8, 127.0.0.1), Mono8 free run, ${seconds} s per run, $(nproc) cores"
 echo
-echo "| config | tool | frames | fps | MB/s (pixels) | frames lost | damaged buffers | CPU % of a core |"
-echo "|---|---|---|---|---|---|---|---|"
+echo "| config | tool | frames | fps | MB/s (pixels) | wall s | frames lost | damaged buffers | CPU % of a core |"
+echo "|---|---|---|---|---|---|---|---|---|"
 printf '%s\n' "${rows[@]}"
