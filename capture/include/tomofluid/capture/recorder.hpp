@@ -2,7 +2,8 @@
 //
 // Per camera: a grab thread pops frames from the backend, copies them into a bounded ring of
 // preallocated slots and requeues the backend's buffer at once; a writer thread drains the ring
-// into the RecordingWriter (TIFF per frame). The ring absorbs disk stalls (single writes stall
+// into the RecordingWriter (TIFF per frame; what waits in the ring, up to 32 frames, is written
+// as one durability group, so a writer that falls behind catches up instead of overflowing). The ring absorbs disk stalls (single writes stall
 // up to 50 ms here, an fsync'd frame costs several ms): size it for well over 50 ms of frames.
 // In software-trigger mode one trigger thread fires every camera once per frame group and waits
 // (bounded) for each camera's frame of that group before firing the next, so a camera that

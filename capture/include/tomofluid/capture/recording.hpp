@@ -95,8 +95,10 @@ struct FrameRecord {
 // Durability: each frame is encoded in memory, written to a hidden temporary file, fsync'd,
 // renamed to its final name, the camera folder is fsync'd, and only then is the index line
 // appended (one write) and the index fsync'd. That is three fsyncs per frame: correct after a
-// power cut, but on a slow disk it bounds the frame rate; a faster raw container would be a
-// separate recorder with an export to this form.
+// power cut, but on a slow disk it bounds the frame rate (here ~115 fps). WriteFrames keeps the
+// guarantee for a group of frames with two flushes per group (the Recorder writes whatever waits
+// in its ring as one group); a faster raw container would be a separate recorder with an export
+// to this form.
 class RecordingWriter {
  public:
   // Creates dir and one folder per camera with an index.csv holding only the header, then
