@@ -95,8 +95,10 @@ struct FrameRecord {
 // Durability: each frame is encoded in memory, written to a hidden temporary file, fsync'd,
 // renamed to its final name, the camera folder is fsync'd, and only then is the index line
 // appended (one write) and the index fsync'd. That is three fsyncs per frame: correct after a
-// power cut, but on a slow disk it bounds the frame rate; a faster raw container would be a
-// separate recorder with an export to this form.
+// power cut, but on a slow disk it bounds the frame rate (here ~115 fps). WriteFrames keeps the
+// guarantee for a group of frames with two flushes per group (the Recorder writes whatever waits
+// in its ring as one group); a faster raw container would be a separate recorder with an export
+// to this form.
 class RecordingWriter {
  public:
   // Creates dir and one folder per camera with an index.csv holding only the header, then
@@ -118,11 +120,27 @@ class RecordingWriter {
   // disk); frames written before stay readable and the failed frame is not in the index. If even
   // the index could not be restored after a failed append, later calls for that camera throw.
   void WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image);
+  // Writes consecutive frames of one camera as one durability group: each image is written and
+  // renamed into place, then one syncfs() makes all of them durable, then their index lines are
+  // appended in one write and fsync'd. The same guarantee as WriteFrame (an index line only ever
+  // points to a complete, durable image) for two flushes per group instead of three per frame:
+  // what lets a recorder keep up with a fast camera on a disk whose flush costs milliseconds.
+  // The checks and errors are WriteFrame's. If frame k fails, frames before k are still
+  // committed (indexed) and the error for frame k is thrown; later frames are not written.
+  // Returns the number of frames committed (all of them when it returns).
+  size_t WriteFrames(int camera, const std::vector<FrameRecord>& records,
+                     const std::vector<cv::Mat>& images);
+  // The frame index last committed for `camera` (-1 before the first).
+  int64_t last_frame_index(int camera) const;
   const RecordingInfo& info() const { return info_; }
   const std::string& dir() const { return dir_; }
 
  private:
   struct CameraState;
+  struct Encoded;
+  Encoded Encode(int camera, const FrameRecord& record, const cv::Mat& image,
+                 int64_t previous_index) const;
+  static void AppendIndex(CameraState& st, const std::string& lines);
   std::string dir_;
   RecordingInfo info_;
   std::vector<std::unique_ptr<CameraState>> cameras_;
