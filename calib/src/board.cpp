@@ -1,0 +1,477 @@
+#include "tomofluid/calib/board.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <yaml-cpp/yaml.h>
+
+extern "C" {
+#include <apriltag/apriltag.h>
+#include <apriltag/tag36h11.h>
+}
+
+#include "calib_internal.hpp"
+
+namespace tomofluid::calib {
+
+using internal::FormatDouble;
+
+namespace {
+
+// libapriltag's tag36h11 family, created once and shared read-only (the codes never change).
+const apriltag_family_t& Tag36h11() {
+  static const std::unique_ptr<apriltag_family_t, void (*)(apriltag_family_t*)> family(
+      tag36h11_create(), &tag36h11_destroy);
+  return *family;
+}
+
+const char* TypeName(BoardType type) {
+  return type == BoardType::kAprilGrid ? "aprilgrid" : "apriltag_grid";
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Geometry
+
+std::string Board::Check() const {
+  if (tag_cols <= 0 || tag_rows <= 0) {
+    return fmt::format("tagCols x tagRows = {} x {} (expected both > 0)", tag_cols, tag_rows);
+  }
+  if (!(std::isfinite(tag_size_m) && tag_size_m > 0)) {
+    return fmt::format("tagSize = {} (expected a size in metres > 0)", tag_size_m);
+  }
+  if (!(std::isfinite(tag_spacing) && tag_spacing > 0)) {
+    return fmt::format("tagSpacing = {} (expected a ratio > 0)", tag_spacing);
+  }
+  if (type == BoardType::kAprilTagGrid && tag_spacing != 1.0) {
+    return fmt::format("tagSpacing = {} (expected 1.0 for apriltag_grid: only then do all tag "
+                       "corners lie on one uniform grid)",
+                       tag_spacing);
+  }
+  if (family != "tag36h11") return fmt::format("family = '{}' (expected tag36h11)", family);
+  const int ncodes = static_cast<int>(Tag36h11().ncodes);
+  if (first_id < 0 || first_id + NumTags() > ncodes) {
+    return fmt::format("first_id = {} with {} tags (expected ids within 0..{} of {})", first_id,
+                       NumTags(), ncodes - 1, family);
+  }
+  return {};
+}
+
+int Board::CornerIndex(int tag_id, int corner) const {
+  assert(HasTag(tag_id) && corner >= 0 && corner < 4);
+  const int tag = tag_id - first_id;
+  const int col = tag % tag_cols, row = tag / tag_cols;
+  const int ix = 2 * col + ((corner == 1 || corner == 2) ? 1 : 0);
+  const int iy = 2 * row + (corner >= 2 ? 1 : 0);
+  return iy * GridWidth() + ix;
+}
+
+void Board::CornerOfIndex(int index, int* tag_id, int* corner) const {
+  assert(index >= 0 && index < NumCorners());
+  const int ix = index % GridWidth(), iy = index / GridWidth();
+  *tag_id = first_id + (iy / 2) * tag_cols + ix / 2;
+  const int right = ix % 2, top = iy % 2;
+  *corner = top ? (right ? 2 : 3) : (right ? 1 : 0);
+}
+
+Eigen::Vector3d Board::CornerPoint(int tag_id, int corner) const {
+  const int index = CornerIndex(tag_id, corner);
+  const int ix = index % GridWidth(), iy = index / GridWidth();
+  // Kalibr's formula: a pitch per tag, plus one tag size for the tag's right/top corners.
+  return {(ix / 2) * Pitch_m() + (ix % 2) * tag_size_m, (iy / 2) * Pitch_m() + (iy % 2) * tag_size_m,
+          0.0};
+}
+
+Eigen::Vector4d Board::Extent_m() const {
+  const double gap = tag_spacing * tag_size_m;
+  // Our grid: half a gap (4 modules of white) around the outer tags, the same white that
+  // separates the tags. AprilGrid: the corner squares reach one gap beyond the outer tags; half
+  // a tag of white beyond them.
+  const double margin = type == BoardType::kAprilGrid ? gap + 0.5 * tag_size_m : 0.5 * gap;
+  const double width = (tag_cols - 1) * Pitch_m() + tag_size_m;
+  const double height = (tag_rows - 1) * Pitch_m() + tag_size_m;
+  return {-margin, width + margin, -margin, height + margin};
+}
+
+std::vector<uint8_t> Board::TagModules(int tag_id) const {
+  if (!HasTag(tag_id)) {
+    throw std::runtime_error(fmt::format("tag {} is not on the board ({})", tag_id, Summary()));
+  }
+  const apriltag_family_t& family = Tag36h11();
+  const int m = ModulesPerTag();
+  std::vector<uint8_t> modules(m * m, 0);  // black border and black bits
+  // The family's bit_x/bit_y count from the top-left of the standard black square
+  // (width_at_border modules across, its 1-module border included), as apriltag_to_image draws
+  // it; Kalibr's 2-module border shifts the data by one more module.
+  const int shift = (m - family.width_at_border) / 2;
+  const uint64_t code = family.codes[tag_id];
+  for (uint32_t i = 0; i < family.nbits; ++i) {
+    // Bit i of the code, most significant first, is white when set.
+    if (code & (uint64_t(1) << (family.nbits - 1 - i))) {
+      modules[(family.bit_y[i] + shift) * m + family.bit_x[i] + shift] = 1;
+    }
+  }
+  return modules;
+}
+
+namespace {
+std::vector<Eigen::Vector4d> BlackRectsOf(const Board& board);
+}  // namespace
+
+BoardPattern::BoardPattern(const Board& board) : board_(board), extent_m_(board.Extent_m()) {
+  const std::string error = board.Check();
+  if (!error.empty()) throw std::runtime_error("board: " + error);
+  for (int i = 0; i < board.NumTags(); ++i) modules_.push_back(board.TagModules(board.first_id + i));
+  black_rects_ = BlackRectsOf(board);
+  bin_m_ = board.ModuleSize_m() * 2;
+  bins_x_ = static_cast<int>(std::ceil((extent_m_[1] - extent_m_[0]) / bin_m_)) + 1;
+  bins_y_ = static_cast<int>(std::ceil((extent_m_[3] - extent_m_[2]) / bin_m_)) + 1;
+  bins_.assign(static_cast<size_t>(bins_x_) * bins_y_, {});
+  for (int i = 0; i < static_cast<int>(black_rects_.size()); ++i) {
+    const Eigen::Vector4d& r = black_rects_[i];
+    const int bx0 = std::clamp(static_cast<int>((r[0] - extent_m_[0]) / bin_m_), 0, bins_x_ - 1);
+    const int bx1 = std::clamp(static_cast<int>((r[2] - extent_m_[0]) / bin_m_), 0, bins_x_ - 1);
+    const int by0 = std::clamp(static_cast<int>((r[1] - extent_m_[2]) / bin_m_), 0, bins_y_ - 1);
+    const int by1 = std::clamp(static_cast<int>((r[3] - extent_m_[2]) / bin_m_), 0, bins_y_ - 1);
+    for (int by = by0; by <= by1; ++by)
+      for (int bx = bx0; bx <= bx1; ++bx) bins_[by * bins_x_ + bx].push_back(i);
+  }
+}
+
+void BoardPattern::BlackRectsNear(double x0, double y0, double x1, double y1,
+                                  std::vector<int>* out) const {
+  const int bx0 = std::clamp(static_cast<int>(std::floor((x0 - extent_m_[0]) / bin_m_)), 0, bins_x_ - 1);
+  const int bx1 = std::clamp(static_cast<int>(std::floor((x1 - extent_m_[0]) / bin_m_)), 0, bins_x_ - 1);
+  const int by0 = std::clamp(static_cast<int>(std::floor((y0 - extent_m_[2]) / bin_m_)), 0, bins_y_ - 1);
+  const int by1 = std::clamp(static_cast<int>(std::floor((y1 - extent_m_[2]) / bin_m_)), 0, bins_y_ - 1);
+  const size_t first = out->size();
+  for (int by = by0; by <= by1; ++by)
+    for (int bx = bx0; bx <= bx1; ++bx)
+      for (int i : bins_[by * bins_x_ + bx]) out->push_back(i);
+  // A rectangle spanning several bins is listed once.
+  std::sort(out->begin() + first, out->end());
+  out->erase(std::unique(out->begin() + first, out->end()), out->end());
+}
+
+double BoardPattern::Reflectance(double x, double y) const {
+  const Eigen::Vector4d& extent = extent_m_;
+  if (!(x >= extent[0] && x < extent[1] && y >= extent[2] && y < extent[3])) return -1.0;
+  const Board& b = board_;
+  const double tag_size_m = b.tag_size_m;
+  const int tag_cols = b.tag_cols, tag_rows = b.tag_rows;
+  const double pitch = b.Pitch_m();
+  const int col = static_cast<int>(std::floor(x / pitch));
+  const int row = static_cast<int>(std::floor(y / pitch));
+  const double lx = x - col * pitch, ly = y - row * pitch;
+  const bool in_tag_x = lx < tag_size_m, in_tag_y = ly < tag_size_m;
+  if (col >= 0 && col < tag_cols && row >= 0 && row < tag_rows && in_tag_x && in_tag_y) {
+    const int m = b.ModulesPerTag();
+    const int mx = std::min(m - 1, static_cast<int>(lx / b.ModuleSize_m()));
+    // Module rows count from the top of the tag as printed; board y goes up.
+    const int my = m - 1 - std::min(m - 1, static_cast<int>(ly / b.ModuleSize_m()));
+    return modules_[row * b.tag_cols + col][my * m + mx];
+  }
+  // Kalibr's squares fill every crossing of the gaps, around the outer tags too.
+  if (b.type == BoardType::kAprilGrid && !in_tag_x && !in_tag_y && col >= -1 && col < tag_cols &&
+      row >= -1 && row < tag_rows) {
+    return 0.0;
+  }
+  return 1.0;
+}
+
+std::string Board::Summary() const {
+  return fmt::format("{} {}x{} tagSize={} tagSpacing={} family={} first_id={}", TypeName(type),
+                     tag_cols, tag_rows, FormatDouble(tag_size_m), FormatDouble(tag_spacing),
+                     family, first_id);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Board file
+
+namespace {
+
+[[noreturn]] void Fail(const std::string& path, const std::string& key, const std::string& what) {
+  throw std::runtime_error(fmt::format("{}: {}: {}", path, key, what));
+}
+
+std::string Found(const YAML::Node& node) {
+  if (node.IsScalar()) return fmt::format("'{}'", node.Scalar());
+  if (node.IsSequence()) return fmt::format("a list of {}", node.size());
+  if (node.IsMap()) return "a map";
+  return "nothing";
+}
+
+double ReadNumber(const std::string& path, const YAML::Node& node, const char* key,
+                  const char* expected) {
+  double value;
+  // A quoted scalar ("0.03") is a string in YAML.
+  if (!node.IsScalar() || node.Tag() == "!" || !YAML::convert<double>::decode(node, value) ||
+      !std::isfinite(value)) {
+    Fail(path, key, fmt::format("found {} (expected {})", Found(node), expected));
+  }
+  return value;
+}
+
+int ReadInt(const std::string& path, const YAML::Node& node, const char* key, int min,
+            const char* expected) {
+  int value;
+  if (!node.IsScalar() || node.Tag() == "!" || !YAML::convert<int>::decode(node, value) ||
+      value < min) {
+    Fail(path, key, fmt::format("found {} (expected {})", Found(node), expected));
+  }
+  return value;
+}
+
+}  // namespace
+
+Board LoadBoard(const std::string& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw std::runtime_error(fmt::format("{}: cannot open", path));
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(fmt::format("{}: line {}: {}", path, e.mark.line + 1, e.msg));
+  }
+  if (!root.IsMap()) {
+    throw std::runtime_error(fmt::format("{}: found {} (expected a map of board keys)", path,
+                                         Found(root)));
+  }
+  struct Spec {
+    const char* key;
+    bool required;
+    const char* expected;
+  };
+  static const Spec kSpecs[] = {
+      {"target_type", true, "apriltag_grid or aprilgrid"},
+      {"tagCols", true, "the number of tags per row, > 0"},
+      {"tagRows", true, "the number of tags per column, > 0"},
+      {"tagSize", true, "the side of a tag's black square in metres, > 0"},
+      {"tagSpacing", false, "the gap between tags / tagSize, > 0 (1.0 for apriltag_grid)"},
+      {"family", false, "tag36h11"},
+      {"first_id", false, "the id of the bottom-left tag, >= 0"},
+  };
+  std::string names;
+  for (const Spec& spec : kSpecs) names += std::string(names.empty() ? "" : ", ") + spec.key;
+  std::map<std::string, int> seen;
+  for (const auto& entry : root) {
+    const std::string key = entry.first.IsScalar() ? entry.first.Scalar() : Found(entry.first);
+    bool known = false;
+    for (const Spec& spec : kSpecs) known = known || key == spec.key;
+    if (!known) Fail(path, key, fmt::format("unknown key (expected one of: {})", names));
+    // yaml-cpp keeps duplicate keys silently; the second value would be ignored.
+    if (++seen[key] > 1) Fail(path, key, "duplicate key");
+  }
+  for (const Spec& spec : kSpecs) {
+    if (spec.required && !seen.count(spec.key)) {
+      Fail(path, spec.key, fmt::format("missing (expected {})", spec.expected));
+    }
+  }
+
+  Board board;
+  const YAML::Node type = root["target_type"];
+  if (type.IsScalar() && type.Scalar() == "apriltag_grid") {
+    board.type = BoardType::kAprilTagGrid;
+  } else if (type.IsScalar() && type.Scalar() == "aprilgrid") {
+    board.type = BoardType::kAprilGrid;
+  } else {
+    Fail(path, "target_type", fmt::format("found {} (expected apriltag_grid or aprilgrid)", Found(type)));
+  }
+  board.tag_cols = ReadInt(path, root["tagCols"], "tagCols", 1, "a number of tags > 0");
+  board.tag_rows = ReadInt(path, root["tagRows"], "tagRows", 1, "a number of tags > 0");
+  board.tag_size_m = ReadNumber(path, root["tagSize"], "tagSize", "a size in metres > 0");
+  if (!(board.tag_size_m > 0)) {
+    Fail(path, "tagSize", fmt::format("found {} (expected a size in metres > 0)", Found(root["tagSize"])));
+  }
+  if (root["tagSpacing"]) {
+    board.tag_spacing = ReadNumber(path, root["tagSpacing"], "tagSpacing", "a ratio > 0");
+  } else if (board.type == BoardType::kAprilGrid) {
+    Fail(path, "tagSpacing", "missing (expected the gap between tags / tagSize, > 0)");
+  }
+  if (root["family"]) {
+    const YAML::Node family = root["family"];
+    if (!family.IsScalar() || family.Scalar() != "tag36h11") {
+      Fail(path, "family", fmt::format("found {} (expected tag36h11)", Found(family)));
+    }
+  }
+  if (root["first_id"]) {
+    board.first_id = ReadInt(path, root["first_id"], "first_id", 0, "a tag id >= 0");
+  }
+  const std::string error = board.Check();
+  if (!error.empty()) {
+    // Check() starts with the key's name ("tagSpacing = ..."): name it as the file spells it.
+    const std::string key = error.substr(0, error.find_first_of(" ="));
+    Fail(path, key == "tagCols" ? "tagCols/tagRows" : key, error);
+  }
+  return board;
+}
+
+void SaveBoard(const Board& board, const std::string& path) {
+  const std::string error = board.Check();
+  if (!error.empty()) throw std::runtime_error(fmt::format("{}: not written: {}", path, error));
+  std::ostringstream out;
+  out << "# TomoFluid calibration board (docs/calibration.md)\n"
+      << "target_type: " << TypeName(board.type) << "\n"
+      << "tagCols: " << board.tag_cols << "   # tags per row\n"
+      << "tagRows: " << board.tag_rows << "   # tags per column\n"
+      << "tagSize: " << FormatDouble(board.tag_size_m) << "   # black square of one tag, metres\n"
+      << "tagSpacing: " << FormatDouble(board.tag_spacing) << "   # gap between tags / tagSize\n"
+      << "family: " << board.family << "\n"
+      << "first_id: " << board.first_id << "   # id of the bottom-left tag\n";
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  if (!file) throw std::runtime_error(fmt::format("{}: cannot open for writing", path));
+  file << out.str();
+  file.close();
+  if (!file) throw std::runtime_error(fmt::format("{}: cannot write", path));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Printable pages
+
+namespace {
+
+constexpr double kPaperMargin_m = 0.01;  // white paper around the pattern
+constexpr double kTextBand_m = 0.012;    // below the pattern: the parameters
+constexpr double kFontSize_m = 0.003;
+
+// Black rectangles of the pattern in board coordinates {x0, y0, x1, y1}: one per run of black
+// modules in a tag row, plus the AprilGrid corner squares.
+std::vector<Eigen::Vector4d> BlackRectsOf(const Board& board) {
+  std::vector<Eigen::Vector4d> rects;
+  const int m = board.ModulesPerTag();
+  const double module = board.ModuleSize_m(), pitch = board.Pitch_m();
+  for (int row = 0; row < board.tag_rows; ++row) {
+    for (int col = 0; col < board.tag_cols; ++col) {
+      const std::vector<uint8_t> modules = board.TagModules(board.first_id + row * board.tag_cols + col);
+      const double x0 = col * pitch, top = row * pitch + board.tag_size_m;
+      for (int my = 0; my < m; ++my) {
+        for (int mx = 0; mx < m;) {
+          if (modules[my * m + mx]) {
+            ++mx;
+            continue;
+          }
+          int end = mx;
+          while (end < m && !modules[my * m + end]) ++end;
+          rects.emplace_back(x0 + mx * module, top - (my + 1) * module, x0 + end * module,
+                             top - my * module);
+          mx = end;
+        }
+      }
+    }
+  }
+  if (board.type == BoardType::kAprilGrid) {
+    const double gap = board.tag_spacing * board.tag_size_m;
+    for (int row = -1; row < board.tag_rows; ++row) {
+      for (int col = -1; col < board.tag_cols; ++col) {
+        const double x0 = col * pitch + board.tag_size_m, y0 = row * pitch + board.tag_size_m;
+        rects.emplace_back(x0, y0, x0 + gap, y0 + gap);
+      }
+    }
+  }
+  return rects;
+}
+
+std::vector<std::string> ParameterLines(const Board& board) {
+  const double gap_mm = board.tag_spacing * board.tag_size_m * 1e3;
+  return {
+      fmt::format("TomoFluid board: {}", board.Summary()),
+      fmt::format("tag black square {:.3f} mm, gap {:.3f} mm, ids {}..{}; print at 100 % (no "
+                  "scaling) and measure the tag size before use",
+                  board.tag_size_m * 1e3, gap_mm, board.first_id,
+                  board.first_id + board.NumTags() - 1),
+  };
+}
+
+}  // namespace
+
+BoardPage BoardPageLayout(const Board& board) {
+  const Eigen::Vector4d extent = board.Extent_m();
+  BoardPage page;
+  page.pattern_left_m = kPaperMargin_m;
+  page.pattern_top_m = kPaperMargin_m;
+  page.width_m = extent[1] - extent[0] + 2 * kPaperMargin_m;
+  page.height_m = extent[3] - extent[2] + 2 * kPaperMargin_m + kTextBand_m;
+  return page;
+}
+
+std::string BoardSvg(const Board& board) {
+  const std::string error = board.Check();
+  if (!error.empty()) throw std::runtime_error("board: " + error);
+  const BoardPage page = BoardPageLayout(board);
+  const Eigen::Vector4d extent = board.Extent_m();
+  // Board (x, y) -> page mm, y down.
+  auto px = [&](double x) { return (page.pattern_left_m + x - extent[0]) * 1e3; };
+  auto py = [&](double y) { return (page.pattern_top_m + extent[3] - y) * 1e3; };
+  std::string svg = fmt::format(
+      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}mm\" height=\"{1}mm\" "
+      "viewBox=\"0 0 {0} {1}\" shape-rendering=\"crispEdges\">\n"
+      "<rect x=\"0\" y=\"0\" width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n<g fill=\"black\">\n",
+      FormatDouble(page.width_m * 1e3), FormatDouble(page.height_m * 1e3));
+  for (const Eigen::Vector4d& r : BlackRectsOf(board)) {
+    svg += fmt::format("<rect x=\"{:.4f}\" y=\"{:.4f}\" width=\"{:.4f}\" height=\"{:.4f}\"/>\n",
+                       px(r[0]), py(r[3]), (r[2] - r[0]) * 1e3, (r[3] - r[1]) * 1e3);
+  }
+  svg += "</g>\n";
+  const std::vector<std::string> lines = ParameterLines(board);
+  for (size_t i = 0; i < lines.size(); ++i) {
+    svg += fmt::format(
+        "<text x=\"{:.3f}\" y=\"{:.3f}\" font-family=\"monospace\" font-size=\"{:.3f}\">{}</text>\n",
+        kPaperMargin_m * 1e3, (page.height_m - kTextBand_m - kPaperMargin_m / 2 + (i + 1) * 1.3 * kFontSize_m) * 1e3,
+        kFontSize_m * 1e3 * (i == 0 ? 1.0 : 0.8), lines[i]);
+  }
+  svg += "</svg>\n";
+  return svg;
+}
+
+cv::Mat BoardPng(const Board& board, double dpi) {
+  const std::string error = board.Check();
+  if (!error.empty()) throw std::runtime_error("board: " + error);
+  if (!(dpi > 0)) throw std::runtime_error(fmt::format("dpi = {} (expected > 0)", dpi));
+  const BoardPage page = BoardPageLayout(board);
+  const double px_per_m = dpi / 0.0254;
+  const double w = std::ceil(page.width_m * px_per_m), h = std::ceil(page.height_m * px_per_m);
+  if (w > 40000 || h > 40000) {
+    throw std::runtime_error(fmt::format("dpi = {}: a {:.0f} x {:.0f} pixel page is too large", dpi, w, h));
+  }
+  // Area coverage: accumulate each black rectangle's exact overlap with every pixel.
+  cv::Mat black(static_cast<int>(h), static_cast<int>(w), CV_64F, cv::Scalar(0));
+  const Eigen::Vector4d extent = board.Extent_m();
+  for (const Eigen::Vector4d& r : BlackRectsOf(board)) {
+    const double u0 = (page.pattern_left_m + r[0] - extent[0]) * px_per_m;
+    const double u1 = (page.pattern_left_m + r[2] - extent[0]) * px_per_m;
+    const double v0 = (page.pattern_top_m + extent[3] - r[3]) * px_per_m;
+    const double v1 = (page.pattern_top_m + extent[3] - r[1]) * px_per_m;
+    for (int v = std::max(0, int(std::floor(v0))); v < std::min(black.rows, int(std::ceil(v1))); ++v) {
+      const double cover_v = std::min(v1, v + 1.0) - std::max(v0, double(v));
+      double* rowp = black.ptr<double>(v);
+      for (int u = std::max(0, int(std::floor(u0))); u < std::min(black.cols, int(std::ceil(u1))); ++u) {
+        rowp[u] += cover_v * (std::min(u1, u + 1.0) - std::max(u0, double(u)));
+      }
+    }
+  }
+  cv::Mat gray;
+  black.convertTo(gray, CV_8U, -255.0, 255.0);  // saturating: 0 black -> 255
+  // The parameters, so a PNG print carries them too.
+  const std::vector<std::string> lines = ParameterLines(board);
+  const double text_px = kFontSize_m * px_per_m;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    const int y = static_cast<int>((page.height_m - kTextBand_m - kPaperMargin_m / 2 +
+                                    (i + 1) * 1.3 * kFontSize_m) * px_per_m);
+    cv::putText(gray, lines[i], cv::Point(static_cast<int>(kPaperMargin_m * px_per_m), y),
+                cv::FONT_HERSHEY_SIMPLEX, std::max(0.2, text_px / 30.0), cv::Scalar(0),
+                std::max(1, static_cast<int>(text_px / 15)));
+  }
+  return gray;
+}
+
+}  // namespace tomofluid::calib
