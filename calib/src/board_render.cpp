@@ -68,6 +68,22 @@ std::string BoardRenderOptions::Check() const {
   return {};
 }
 
+Pose BoardFacingCamera(const Board& board, double tilt_x_deg, double tilt_y_deg,
+                       const Eigen::Vector3d& centre_world) {
+  constexpr double kPi = 3.14159265358979323846;
+  const Eigen::Matrix3d facing = Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Matrix3d tilt =
+      (Eigen::AngleAxisd(tilt_y_deg * kPi / 180, Eigen::Vector3d::UnitY()) *
+       Eigen::AngleAxisd(tilt_x_deg * kPi / 180, Eigen::Vector3d::UnitX()))
+          .toRotationMatrix();
+  Pose world_from_board;
+  world_from_board.rotation = tilt * facing;
+  const Eigen::Vector4d e = board.Extent_m();
+  const Eigen::Vector3d centre_board(0.5 * (e[0] + e[1]), 0.5 * (e[2] + e[3]), 0.0);
+  world_from_board.translation = centre_world - world_from_board.rotation * centre_board;
+  return world_from_board;
+}
+
 RenderedBoard RenderBoard(const Board& board, const CameraModel& camera,
                           const Pose& world_from_board, const BoardRenderOptions& options) {
   const std::string error = options.Check();

@@ -48,6 +48,13 @@ struct RenderedBoard {
   std::vector<TagCorner> corners;
 };
 
+// A board pose for synthetic scenes, world_from_board, for a camera at the world origin looking
+// along +z (rt_cam_from_world = 0): the print faces the camera (board +z towards -z_world),
+// upright in the image, turned by tilt_x_deg about the board's x axis and then tilt_y_deg about
+// the world y axis, the centre of its Extent_m() at `centre_world` (metres).
+Pose BoardFacingCamera(const Board& board, double tilt_x_deg, double tilt_y_deg,
+                       const Eigen::Vector3d& centre_world);
+
 // Renders `board` at pose world_from_board seen by `camera` (any lens model) by inverse mapping:
 // the camera's pixel-centre rays (ComputeRays, mrcal's unprojection) meet the board plane, the
 // board point of any sub-pixel corner is interpolated bilinearly between them (the
