@@ -8,6 +8,12 @@
 
 #include "commands.hpp"
 
+namespace tomofluid::cli {
+// Calibration subcommands (cmd_board.cpp, cmd_calib.cpp).
+void RegisterBoard(CLI::App& app);
+void RegisterCalib(CLI::App& app);
+}  // namespace tomofluid::cli
+
 int main(int argc, char** argv) {
   CLI::App app{"TomoFluid: 4D tomography of fluids from a few synchronized cameras"};
   app.require_subcommand(1);
@@ -21,6 +27,8 @@ int main(int argc, char** argv) {
   tomofluid::cli::RegisterRender(app);
   tomofluid::cli::RegisterDemo(app);
   tomofluid::cli::RegisterCapture(app);
+  tomofluid::cli::RegisterBoard(app);
+  tomofluid::cli::RegisterCalib(app);
   app.parse_complete_callback([&] {
     spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
     spdlog::set_level(verbose ? spdlog::level::debug : quiet ? spdlog::level::warn : spdlog::level::info);

@@ -1,0 +1,106 @@
+// Board detection: tag corners in an image, each tagged (tag id, corner) -> board point, and
+// mrcal's corners.vnl cache of them. Conventions: docs/calibration.md.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/board.hpp"
+#include "tomofluid/calib/board_render.hpp"  // TagCorner
+
+namespace tomofluid::calib {
+
+struct DetectOptions {
+  // libapriltag (apriltag_grid boards): quads are found on an image decimated by this factor
+  // (decoding stays at full resolution). 1 is the most accurate (docs/BENCHMARKS.md); 2 is
+  // ~3x faster on large images.
+  double quad_decimate = 1.0;
+  // libapriltag: snap the quad's edges to the full-resolution gradients. Only acts when
+  // quad_decimate > 1, where it removes most of the decimation's offset.
+  bool refine_edges = true;
+  // libapriltag: Gaussian blur (px) of the image used for quad segmentation; 0 = none.
+  double quad_sigma = 0.0;
+  // libapriltag: how many worker threads one detection uses.
+  int threads = 1;
+  // Tags with a corner closer than this to the image border are dropped: a tag cut by the edge
+  // still decodes, with corners up to 16 px wrong (measured, issue 4).
+  double edge_margin_px = 4.0;
+  // Our sub-pixel refinement of every accepted tag: each side of the outer black square is
+  // re-located from intensity profiles across it (where the white area of the profile balances
+  // between the local black and white levels, which a symmetric blur leaves in place), a robust line is fitted to
+  // each side, and the corners are the intersections of neighbouring lines. Measured on
+  // rendered boards against ground truth (docs/calibration.md): it lowers the RMS corner error
+  // of both detectors; a corner it would move by more than 1.5 px keeps the detector's value.
+  bool refine_corners = true;
+  // OpenCV aruco (aprilgrid boards): sub-pixel corner refinement (cv::aruco
+  // CORNER_REFINE_SUBPIX). Without it aruco's corners are fits to integer contour pixels.
+  bool aruco_subpix = true;
+  // Empty if valid, else e.g. "DetectOptions::quad_decimate = 0.5, expected >= 1".
+  std::string Check() const;
+};
+
+// The board seen in one image. `corners` holds the four corners of every accepted tag, pixel
+// coordinates in mrcal's convention (the centre of the top-left pixel is (0, 0)).
+struct BoardDetection {
+  int width = 0, height = 0;       // image size
+  std::vector<int> tag_ids;        // accepted tags, ascending
+  std::vector<TagCorner> corners;  // 4 per accepted tag, in tag_ids order, corners 0..3
+  int dropped_at_edge = 0;         // tags dropped by edge_margin_px
+  int dropped_other = 0;           // tags not on the board, or seen twice
+};
+
+// One decoded tag, before any board logic: id and corners 0..3 (Board's order), mrcal pixels.
+struct TagDetection {
+  int id = 0;
+  Eigen::Vector2d corner[4];
+};
+// Every tag36h11 tag libapriltag finds in an 8-bit gray image (ids may repeat), corners shifted
+// by -0.5 px into mrcal's pixel convention. Throws like DetectBoard.
+std::vector<TagDetection> DetectAprilTags(const cv::Mat& gray, const DetectOptions& options = {});
+
+// Detects `board` in an 8-bit gray image (libapriltag for apriltag_grid, OpenCV aruco with
+// DICT_APRILTAG_36h11 and markerBorderBits = 2 for aprilgrid). Thread-safe (each call makes its
+// own detector). Throws std::runtime_error for invalid options or a board/image it cannot use
+// (not CV_8UC1, empty).
+BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const DetectOptions& options = {});
+
+// ---------------------------------------------------------------------------------------------
+// corners.vnl: mrcal's corner file. A legend line "# filename x y level", then for each image
+// either board.NumCorners() rows in Board::CornerIndex order (mrcal's object-point order) or one
+// row "filename - - -" when no tag was found. Corners not seen are written "nan nan -" (mrcal's
+// tools seed partial boards wrongly from "- - -" rows, issue 4); seen corners have level 0
+// (weight 1). A comment "## board: <Board::Summary()>" names the board the rows belong to.
+
+struct ImageCorners {
+  std::string filename;  // as given to DetectImages, also mrcal's key
+  BoardDetection detection;  // width/height 0 when read back from a file
+};
+
+void WriteCornersVnl(const Board& board, const std::vector<ImageCorners>& images,
+                     const std::string& path);
+// Reads a corners.vnl written for `board`. Throws std::runtime_error naming the file and line
+// for a file of another board, a malformed row, or an image with the wrong number of rows.
+std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& path);
+
+struct DetectRunSummary {
+  int images = 0;
+  int cached = 0;             // taken from an existing corners.vnl
+  int with_board = 0;         // images with at least one accepted tag
+  long corners = 0;           // accepted corners over all images
+  long dropped_at_edge = 0;   // tags
+};
+
+// Detects the board in every image, reusing the rows of `corners_vnl` if it exists and was
+// written for the same board (a file for another board is ignored with a warning), then writes
+// `corners_vnl` with all images in the given order. `progress(done, total, filename)` is called
+// after each image (may be empty). Throws std::runtime_error naming an image that cannot be
+// read; images detected before it are saved first.
+std::vector<ImageCorners> DetectImages(
+    const Board& board, const std::vector<std::string>& image_paths, const std::string& corners_vnl,
+    const DetectOptions& options,
+    const std::function<void(int, int, const std::string&)>& progress, DetectRunSummary* summary);
+
+}  // namespace tomofluid::calib
