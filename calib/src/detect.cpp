@@ -147,9 +147,9 @@ bool FitLine(std::vector<Eigen::Vector2d> points, Eigen::Vector2d* normal, doubl
   return true;
 }
 
-// Re-locates the four sides of a tag's outer black square and intersects them (see
-// DetectOptions::refine_corners). `border_modules` is the black border's width in modules.
-void RefineTag(const cv::Mat& gray, int modules_per_tag, int border_modules, TagDetection* tag) {
+}  // namespace
+
+bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules, TagDetection* tag) {
   const Eigen::Vector2d centre =
       0.25 * (tag->corner[0] + tag->corner[1] + tag->corner[2] + tag->corner[3]);
   Eigen::Vector2d normal[4];
@@ -164,7 +164,7 @@ void RefineTag(const cv::Mat& gray, int modules_per_tag, int border_modules, Tag
   // reach, and levels taken deeper inside a 1-module border pick up the blur of the white data
   // bits (measured: edges moved by 0.2 px at 0.7 px blur). Too small a tag is left alone.
   const double reach = std::min(3.0, 0.5 * module_px * border_modules);
-  if (reach < 1.0) return;
+  if (reach < 1.0) return false;
   const double step = 0.25;  // px between samples along a profile
   const int half = static_cast<int>(reach / step);
   for (int k = 0; k < 4; ++k) {
@@ -192,13 +192,13 @@ void RefineTag(const cv::Mat& gray, int modules_per_tag, int border_modules, Tag
       profiles.push_back(std::move(profile));
       foot.push_back(p);
     }
-    if (profiles.size() < 6) return;
+    if (profiles.size() < 6) return false;
     auto median = [](std::vector<double> v) {
       std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
       return v[v.size() / 2];
     };
     const double black = median(blacks), white = median(whites);
-    if (!(white - black > 20.0)) return;  // no contrast
+    if (!(white - black > 20.0)) return false;  // no contrast
     std::vector<Eigen::Vector2d> crossings;
     for (size_t j = 0; j < profiles.size(); ++j) {
       const std::vector<double>& profile = profiles[j];
@@ -213,7 +213,7 @@ void RefineTag(const cv::Mat& gray, int modules_per_tag, int border_modules, Tag
       const double edge = half * step - integral;
       if (std::abs(edge) < half * step) crossings.push_back(foot[j] + edge * n);
     }
-    if (!FitLine(crossings, &normal[k], &offset[k])) return;
+    if (!FitLine(crossings, &normal[k], &offset[k])) return false;
   }
   Eigen::Vector2d refined[4];
   for (int k = 0; k < 4; ++k) {
@@ -221,14 +221,13 @@ void RefineTag(const cv::Mat& gray, int modules_per_tag, int border_modules, Tag
     const int prev = (k + 3) % 4;
     Eigen::Matrix2d m;
     m << normal[prev].transpose(), normal[k].transpose();
-    if (std::abs(m.determinant()) < 1e-3) return;
+    if (std::abs(m.determinant()) < 1e-3) return false;
     refined[k] = m.inverse() * Eigen::Vector2d(offset[prev], offset[k]);
-    if ((refined[k] - tag->corner[k]).norm() > 1.5) return;
+    if ((refined[k] - tag->corner[k]).norm() > 1.5) return false;
   }
   for (int k = 0; k < 4; ++k) tag->corner[k] = refined[k];
+  return true;
 }
-
-}  // namespace
 
 std::vector<TagDetection> DetectAprilTags(const cv::Mat& gray, const DetectOptions& options) {
   const std::string error = options.Check();
@@ -274,7 +273,7 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   const int border_modules = board.type == BoardType::kAprilGrid ? 2 : 1;
   for (const RawTag* raw_tag : accepted) {
     TagDetection tag = *raw_tag;
-    if (options.refine_corners) RefineTag(gray, board.ModulesPerTag(), border_modules, &tag);
+    if (options.refine_corners) RefineTagCorners(gray, board.ModulesPerTag(), border_modules, &tag);
     detection.tag_ids.push_back(tag.id);
     for (int k = 0; k < 4; ++k) detection.corners.push_back({tag.id, k, tag.corner[k]});
   }

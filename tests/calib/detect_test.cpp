@@ -295,8 +295,20 @@ TEST(Detect, AprilTagReferencePhotographs) {
         EXPECT_LT(e, kReferenceTolerance_px) << name << " tag " << r.id << " corner " << k;
       }
     }
-    std::printf("%s: %zu reference tags found, worst corner difference %.4f px\n", name,
-                reference.size(), worst);
+    // The refinement on the same photographs: how far it moves the detector's corners (there
+    // is no truth to say which is right; the rendered tests measure that).
+    double shift_sum = 0;
+    int refined = 0, shifted_corners = 0;
+    for (TagDetection tag : found) {
+      const TagDetection before = tag;
+      if (!RefineTagCorners(gray, 8, 1, &tag)) continue;
+      ++refined;
+      for (int k = 0; k < 4; ++k, ++shifted_corners) shift_sum += (tag.corner[k] - before.corner[k]).norm();
+    }
+    std::printf("%s: %zu reference tags found, worst corner difference %.4f px; refinement "
+                "applied to %d of %zu tags, mean corner shift %.3f px\n",
+                name, reference.size(), worst, refined, found.size(),
+                shifted_corners ? shift_sum / shifted_corners : 0.0);
   }
 }
 

@@ -61,6 +61,12 @@ struct TagDetection {
 // by -0.5 px into mrcal's pixel convention. Throws like DetectBoard.
 std::vector<TagDetection> DetectAprilTags(const cv::Mat& gray, const DetectOptions& options = {});
 
+// DetectOptions::refine_corners on one tag whose outer black square is modules_per_tag modules
+// across with a black border of border_modules (standard tag36h11: 8 and 1; Kalibr's: 10 and
+// 2). Leaves the corners unchanged when a side cannot be re-located (too small, no contrast,
+// off the image) or a corner would move by more than 1.5 px; returns whether it refined.
+bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules, TagDetection* tag);
+
 // Detects `board` in an 8-bit gray image (libapriltag for apriltag_grid, OpenCV aruco with
 // DICT_APRILTAG_36h11 and markerBorderBits = 2 for aprilgrid). Thread-safe (each call makes its
 // own detector). Throws std::runtime_error for invalid options or a board/image it cannot use
