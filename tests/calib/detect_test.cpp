@@ -418,6 +418,12 @@ TEST(CornersVnl, CliDetect) {
   const std::string summary = testing::ReadText(dir / "out/detect-summary.yaml");
   EXPECT_NE(summary.find("cached_images: 2"), std::string::npos) << summary;
   EXPECT_NE(summary.find("images_with_board: 2"), std::string::npos) << summary;
+  // Two views tilted by 15-18 deg: a usable seed (measured fx 1153.6, 0.3 % off; 2 % bound).
+  const size_t fx_at = summary.find("  fx: ");
+  ASSERT_NE(fx_at, std::string::npos) << summary;
+  const double fx = std::stod(summary.substr(fx_at + 6));
+  std::printf("calib detect pinhole seed from 2 views: fx %.3f (true 1150)\n", fx);
+  EXPECT_NEAR(fx, 1150.0, 0.02 * 1150.0) << summary;
 
   ASSERT_TRUE(cv::imwrite(dir / "empty.png", cv::Mat(64, 64, CV_8UC1, cv::Scalar(128))));
   const auto none = testing::RunCommand(std::string(TOMOFLUID_CLI) + " calib detect --board " +
