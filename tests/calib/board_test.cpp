@@ -199,9 +199,10 @@ TEST(Board, CliPagesDecodeBack) {
                                    (page.pattern_top_m + extent[3] - p.y()) * px_per_m - 0.5);
     worst_px = std::max(worst_px, (c.pixel - expected).norm());
   }
-  // Measured 0.38 px worst (errors of 0.05-0.3 px): libapriltag's line fits on a print with
-  // one-pixel sharp, axis-aligned edges. The bound is the 0.5 px.
-  EXPECT_LT(worst_px, 0.5);
+  // Measured 0.0025 px worst with the refinement (libapriltag alone: 0.38 px on these sharp,
+  // axis-aligned edges). 0.02 px still catches a half-pixel convention slip or a scale error of
+  // 1e-5 over the page.
+  EXPECT_LT(worst_px, 0.02);
   std::printf("board PNG at %g dpi: %zu tags, worst corner error %.4f px\n", dpi,
               detection.tag_ids.size(), worst_px);
 }
