@@ -15,8 +15,9 @@ namespace tomofluid::calib {
 
 struct DetectOptions {
   // libapriltag (apriltag_grid boards): quads are found on an image decimated by this factor
-  // (decoding stays at full resolution). 1 is the most accurate (docs/BENCHMARKS.md); 2 is
-  // ~3x faster on large images.
+  // (decoding stays at full resolution). On the rendered benchmark (docs/calibration.md) 1, 1.5
+  // and 2 find the same tags with the same refined accuracy and 2 is ~2-3x faster; from 3 on,
+  // small tags are lost. 1 is the default for the smallest tags.
   double quad_decimate = 1.0;
   // libapriltag: snap the quad's edges to the full-resolution gradients. Only acts when
   // quad_decimate > 1, where it removes most of the decimation's offset.
