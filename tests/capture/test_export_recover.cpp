@@ -26,6 +26,7 @@ namespace {
 
 using tomofluid::testing::BitExact;
 using tomofluid::testing::ErrorOf;
+using tomofluid::testing::ExpectOneLineError;
 using tomofluid::testing::ReadText;
 using tomofluid::testing::WriteText;
 
@@ -48,21 +49,6 @@ std::vector<cv::Mat> Frames12(int n, int width, int height, uint32_t seed) {
   return out;
 }
 
-// Bad input: exactly one line "tomofluid: error: ..." that mentions `needle`, non-zero exit.
-void ExpectOneLineError(const CommandResult& r, const std::string& needle) {
-  EXPECT_NE(r.exit_code, 0) << r.output;
-  std::istringstream lines(r.output);
-  std::string line, error_line;
-  int error_lines = 0;
-  while (std::getline(lines, line))
-    if (line.rfind("tomofluid: error:", 0) == 0) {
-      ++error_lines;
-      error_line = line;
-    }
-  EXPECT_EQ(error_lines, 1) << r.output;
-  EXPECT_NE(error_line.find(needle), std::string::npos)
-      << "error line should mention '" << needle << "': " << error_line;
-}
 
 std::string WriteMraw12(const TempDir& tmp, const std::string& name, int n,
                         std::vector<cv::Mat>* frames, double rate_hz = 2000.0) {

@@ -1,14 +1,18 @@
-// Small checks shared by the tests: whole-file text I/O, bit-exact image comparison, and the
-// message of an expected exception.
+// Small checks shared by the tests: whole-file text I/O, bit-exact image comparison, the
+// message of an expected exception, and the CLI's one-line errors.
 #pragma once
 
 #include <cstring>
 #include <exception>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 
+#include <gtest/gtest.h>
 #include <opencv2/core.hpp>
+
+#include "test_helpers.hpp"
 
 namespace tomofluid::testing {
 
@@ -39,6 +43,23 @@ std::string ErrorOf(F f) {
     return e.what();
   }
   return "(no exception)";
+}
+
+// Bad input from the CLI: a non-zero exit and exactly one line "tomofluid: error: ..." that
+// mentions `needle` (the file, usually).
+inline void ExpectOneLineError(const CommandResult& r, const std::string& needle) {
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  std::istringstream lines(r.output);
+  std::string line, error_line;
+  int error_lines = 0;
+  while (std::getline(lines, line))
+    if (line.rfind("tomofluid: error:", 0) == 0) {
+      ++error_lines;
+      error_line = line;
+    }
+  EXPECT_EQ(error_lines, 1) << r.output;
+  EXPECT_NE(error_line.find(needle), std::string::npos)
+      << "error line should mention '" << needle << "': " << error_line;
 }
 
 }  // namespace tomofluid::testing

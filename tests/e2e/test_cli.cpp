@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/volume_io.hpp"
@@ -17,6 +18,7 @@
 namespace tomofluid {
 namespace {
 
+using testing::ExpectOneLineError;
 using testing::RunCommand;
 using testing::TempDir;
 
@@ -44,21 +46,6 @@ class CliTest : public ::testing::Test {
 };
 TempDir* CliTest::data_ = nullptr;
 
-// Bad input must be reported as one line "tomofluid: error: ..." that names the file.
-void ExpectOneLineError(const testing::CommandResult& r, const std::string& must_mention) {
-  EXPECT_NE(r.exit_code, 0) << r.output;
-  std::istringstream lines(r.output);
-  std::string line, error_line;
-  int error_lines = 0;
-  while (std::getline(lines, line))
-    if (line.rfind("tomofluid: error:", 0) == 0) {
-      ++error_lines;
-      error_line = line;
-    }
-  EXPECT_EQ(error_lines, 1) << r.output;
-  EXPECT_NE(error_line.find(must_mention), std::string::npos)
-      << "error line should mention '" << must_mention << "': " << error_line;
-}
 
 TEST_F(CliTest, EveryCommandHasHelp) {
   for (const char* sub : {"synth", "recon", "eval", "render", "demo"}) {
