@@ -93,23 +93,52 @@ inline float IntegrateRayPlanar(const Record& r, const float* x, std::ptrdiff_t 
   return acc;
 }
 
+// One sample of a planar ray's scatter at (gx, gz) on plane.
+inline void ScatterSamplePlanar(float gx, float gz, float w, float* plane, std::ptrdiff_t sz) {
+  const int ix = int(gx), iz = int(gz);
+  const float fx = gx - ix, fz = gz - iz;
+  float* c = plane + ix + sz * iz;
+  const float w1 = w * fz, w0 = w - w1;
+  c[0] += w0 - w0 * fx;
+  c[1] += w0 * fx;
+  c[sz] += w1 - w1 * fx;
+  c[sz + 1] += w1 * fx;
+}
+
 template <typename Record>
 inline void ScatterRayPlanar(const Record& r, float w, float* out, std::ptrdiff_t sz,
                              std::ptrdiff_t sy) {
   float* plane = out + sy * int(r.start[1]);
   float gx = r.start[0], gz = r.start[2];
   for (int i = 0; i < r.n; ++i) {
-    const int ix = int(gx), iz = int(gz);
-    const float fx = gx - ix, fz = gz - iz;
-    float* c = plane + ix + sz * iz;
-    const float w1 = w * fz, w0 = w - w1;
-    c[0] += w0 - w0 * fx;
-    c[1] += w0 * fx;
-    c[sz] += w1 - w1 * fx;
-    c[sz + 1] += w1 * fx;
+    ScatterSamplePlanar(gx, gz, w, plane, sz);
     gx += r.step[0];
     gz += r.step[2];
   }
+}
+
+// Two planar rays scattered sample by sample in turn: the read-modify-writes of consecutive
+// samples of one ray hit neighbouring cells and wait on each other; interleaving a second ray
+// gives the core independent work in between. Each ray's samples keep their order.
+template <typename Record>
+inline void ScatterTwoRaysPlanar(const Record& a, float wa, const Record& b, float wb, float* out,
+                                 std::ptrdiff_t sz, std::ptrdiff_t sy) {
+  float* plane_a = out + sy * int(a.start[1]);
+  float* plane_b = out + sy * int(b.start[1]);
+  float ax = a.start[0], az = a.start[2], bx = b.start[0], bz = b.start[2];
+  const int n = std::min(a.n, b.n);
+  for (int i = 0; i < n; ++i) {
+    ScatterSamplePlanar(ax, az, wa, plane_a, sz);
+    ScatterSamplePlanar(bx, bz, wb, plane_b, sz);
+    ax += a.step[0];
+    az += a.step[2];
+    bx += b.step[0];
+    bz += b.step[2];
+  }
+  for (int i = n; i < a.n; ++i, ax += a.step[0], az += a.step[2])
+    ScatterSamplePlanar(ax, az, wa, plane_a, sz);
+  for (int i = n; i < b.n; ++i, bx += b.step[0], bz += b.step[2])
+    ScatterSamplePlanar(bx, bz, wb, plane_b, sz);
 }
 
 // Adds w times the stencil weights of every sample of ray r into out (the adjoint of
@@ -292,6 +321,31 @@ float Projector::ForwardPixel(const float* padded, int view, int pixel) const {
   const int sub = vw.supersample * vw.supersample;
   return IntegratePixel(&vw.rays[std::size_t(pixel) * sub], sub, padded, nx_p_,
                         std::ptrdiff_t(nx_p_) * nz_p_);
+}
+
+void Projector::BackwardPixels(const float* values, int view, PixelList pixels,
+                               float* padded) const {
+  const View& vw = views_[view];
+  const int sub = vw.supersample * vw.supersample;
+  const std::ptrdiff_t sz = nx_p_, sy = std::ptrdiff_t(nx_p_) * nz_p_;
+  const std::ptrdiff_t count = pixels.end - pixels.begin;
+  std::ptrdiff_t k = 0;
+  if (sub == 1) {
+    for (; k + 1 < count; k += 2) {
+      const RayRecord& a = vw.rays[pixels.begin[k]];
+      const RayRecord& b = vw.rays[pixels.begin[k + 1]];
+      const float wa = values[k] * a.dt_m, wb = values[k + 1] * b.dt_m;
+      if (IsPlanar(a) && IsPlanar(b) && wa != 0.0f && wb != 0.0f) {
+        ScatterTwoRaysPlanar(a, wa, b, wb, padded, sz, sy);
+      } else {
+        if (values[k] != 0.0f) ScatterPixel(&a, 1, values[k], padded, sz, sy);
+        if (values[k + 1] != 0.0f) ScatterPixel(&b, 1, values[k + 1], padded, sz, sy);
+      }
+    }
+  }
+  for (; k < count; ++k)
+    if (values[k] != 0.0f)
+      ScatterPixel(&vw.rays[std::size_t(pixels.begin[k]) * sub], sub, values[k], padded, sz, sy);
 }
 
 void Projector::BackwardPixel(float value, int view, int pixel, float* padded) const {

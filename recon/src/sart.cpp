@@ -219,32 +219,37 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
       // Each plane is an independent 2-D problem: take it through every view of the sweep
       // while its unknowns, update and scales stay in cache.
       res2 = unseen_res2;
-#pragma omp parallel for schedule(dynamic, 1) reduction(+ : res2, change2, norm2)
-      for (int py = 1; py <= grid.ny; ++py) {
-        const std::size_t base = std::size_t(py) * plane_size;
-        float* xs = x.data() + base;
-        float* upd = update.data() + base;
-        float* prev = x_prev.data() + base;
-        std::copy(xs, xs + plane_size, prev);
-        for (int v = 0; v < num_views; ++v) {
-          const float* b = data[v].ptr<float>();
-          const float* w = inv_row[v].data();
-          const Projector::PixelList list = projector.PlanePixels(v, py);
-          for (const int32_t* p = list.begin; p != list.end; ++p) {
-            const float diff = b[*p] - projector.ForwardPixel(x.data(), v, *p);
-            res2 += double(diff) * diff;
-            const float c = diff * w[*p];
-            if (c != 0.0f) projector.BackwardPixel(c, v, *p, update.data());
+#pragma omp parallel reduction(+ : res2, change2, norm2)
+      {
+        std::vector<float> corrections;  // per pixel of a plane: W (b - A x), then scattered
+#pragma omp for schedule(dynamic, 1)
+        for (int py = 1; py <= grid.ny; ++py) {
+          const std::size_t base = std::size_t(py) * plane_size;
+          float* xs = x.data() + base;
+          float* upd = update.data() + base;
+          float* prev = x_prev.data() + base;
+          std::copy(xs, xs + plane_size, prev);
+          for (int v = 0; v < num_views; ++v) {
+            const float* b = data[v].ptr<float>();
+            const float* w = inv_row[v].data();
+            const Projector::PixelList list = projector.PlanePixels(v, py);
+            corrections.resize(list.end - list.begin);
+            for (const int32_t* p = list.begin; p != list.end; ++p) {
+              const float diff = b[*p] - projector.ForwardPixel(x.data(), v, *p);
+              res2 += double(diff) * diff;
+              corrections[p - list.begin] = diff * w[*p];
+            }
+            projector.BackwardPixels(corrections.data(), v, list, update.data());
+            if (!simultaneous) apply(step_scale[v].data() + base, xs, upd, plane_size);
           }
-          if (!simultaneous) apply(step_scale[v].data() + base, xs, upd, plane_size);
+          if (simultaneous) apply(step_scale[0].data() + base, xs, upd, plane_size);
+          for (std::size_t i = 0; i < plane_size; ++i) {
+            const double d = double(xs[i]) - prev[i];
+            change2 += d * d;
+            norm2 += double(xs[i]) * xs[i];
+          }
         }
-        if (simultaneous) apply(step_scale[0].data() + base, xs, upd, plane_size);
-        for (std::size_t i = 0; i < plane_size; ++i) {
-          const double d = double(xs[i]) - prev[i];
-          change2 += d * d;
-          norm2 += double(xs[i]) * xs[i];
-        }
-      }
+      }  // omp parallel
     } else {
       if (simultaneous) x_prev = x;
       for (int v = 0; v < num_views; ++v) {

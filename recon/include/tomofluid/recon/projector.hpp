@@ -83,6 +83,9 @@ class Projector {
   // One pixel of ForwardPadded, and its adjoint: padded += value * (row pixel of A_view)^T.
   float ForwardPixel(const float* padded, int view, int pixel) const;
   void BackwardPixel(float value, int view, int pixel, float* padded) const;
+  // BackwardPixel for every pixel of a list, values[k] for pixels.begin[k]; rays of one plane
+  // are scattered two at a time (the same sums per ray, in another order across rays).
+  void BackwardPixels(const float* values, int view, PixelList pixels, float* padded) const;
 
  private:
   struct RayRecord {
