@@ -23,6 +23,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "file_text.hpp"
+
 namespace tomofluid::capture {
 namespace {
 
@@ -602,11 +604,7 @@ std::string ParseIndexLine(const std::string& line, FrameRecord* r) {
 std::vector<FrameRecord> ReadIndex(const std::string& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw std::runtime_error(fmt::format("{}: missing", path));
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot be read ({})", path, ErrnoText(errno)));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
+  const std::string text = detail::ReadFileText(path);
 
   std::vector<std::string> lines = Split(text, '\n');
   // The segment after the last '\n' is a line the writer did not finish (empty if none).

@@ -15,6 +15,7 @@
 
 #include <fmt/format.h>
 
+#include "file_text.hpp"
 #include "tomofluid/capture/recording.hpp"
 
 namespace tomofluid::capture {
@@ -23,15 +24,6 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr const char* kIndexHeader = "frame_index,timestamp_ns,flags,file";
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot be read ({})", path,
-                                                std::strerror(errno)));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Writes path atomically (temporary file, fsync, rename, fsync of the folder).
 void ReplaceFile(const std::string& path, const std::string& content) {
@@ -125,7 +117,7 @@ RecoveryReport RecoverRecording(const std::string& dir, const RecoverOptions& op
     r.frames_listed = int64_t(frames.size());
 
     // What the reader silently dropped: the text after the last complete line it accepted.
-    const std::string text = ReadText(index_path);
+    const std::string text = detail::ReadFileText(index_path);
     std::string rebuilt = std::string(kIndexHeader) + "\n";
     std::vector<FrameRecord> kept;
     bool gap = false;

@@ -19,6 +19,8 @@
 
 #include <fmt/format.h>
 
+#include "file_text.hpp"
+
 namespace tomofluid::capture {
 namespace {
 
@@ -35,15 +37,6 @@ std::string Trim(const std::string& s) {
 std::string Lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
   return s;
-}
-
-std::string ReadWholeFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot be read ({})", path,
-                                                std::strerror(errno)));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
 }
 
 // Header values by key; the key spelling in errors is the file's own ("Image Width" for .cih,
@@ -282,7 +275,7 @@ MrawHeader ReadMrawHeader(const std::string& header_path) {
   std::error_code ec;
   if (!fs::is_regular_file(header_path, ec))
     throw std::runtime_error(fmt::format("{}: missing", header_path));
-  const std::string data = ReadWholeFile(header_path);
+  const std::string data = detail::ReadFileText(header_path);
   MrawHeader h = ext == ".cih" ? HeaderFromCih(KeyValues(header_path, ParseCihText(data)))
                                : HeaderFromCihx(KeyValues(header_path, ParseCihx(header_path, data)));
   const std::string problem = h.Check();
