@@ -52,11 +52,30 @@ std::vector<Blob> Cloud(unsigned seed) {
   return blobs;
 }
 
-TEST(VolumeFlow, RecoversARigidTranslation) {
-  const std::vector<Blob> blobs = Cloud(3);
+// A turn of deg degrees about the world's vertical axis (through the grid centre, the origin).
+Motion RotationAboutY(double deg) {
   Motion m;
-  m.translation_m = Eigen::Vector3d(1.6, -0.8, 2.3) * 1e-3;  // voxels: (1.6, -0.8, 2.3)
-  const Volume x0 = BlobPhantom(kGrid, blobs), x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  m.rotation = Eigen::AngleAxisd(deg * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  return m;
+}
+
+// The cloud of `seed` (x0) and the same cloud moved by `motion` (x1).
+struct MovedCloud {
+  Motion motion;
+  Volume x0, x1;
+  MovedCloud(unsigned seed, const Motion& m) : motion(m) {
+    const std::vector<Blob> blobs = Cloud(seed);
+    x0 = BlobPhantom(kGrid, blobs);
+    x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  }
+};
+
+TEST(VolumeFlow, RecoversARigidTranslation) {
+  Motion shift;
+  shift.translation_m = Eigen::Vector3d(1.6, -0.8, 2.3) * 1e-3;  // voxels: (1.6, -0.8, 2.3)
+  const MovedCloud pair(3, shift);
+  const Volume &x0 = pair.x0, &x1 = pair.x1;
+  const Motion& m = pair.motion;
   VolumeFlowReport report;
   const VectorVolume u = ComputeVolumeFlow(x0, x1, {}, &report);
   const double epe = SupportEpeVoxels(u, x0, m);
@@ -74,10 +93,9 @@ TEST(VolumeFlow, RecoversARigidTranslation) {
 }
 
 TEST(VolumeFlow, RecoversARotationAboutTheVerticalAxis) {
-  const std::vector<Blob> blobs = Cloud(5);
-  Motion m;
-  m.rotation = Eigen::AngleAxisd(4.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const Volume x0 = BlobPhantom(kGrid, blobs), x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  const MovedCloud pair(5, RotationAboutY(4.0));
+  const Volume &x0 = pair.x0, &x1 = pair.x1;
+  const Motion& m = pair.motion;
   const VectorVolume u = ComputeVolumeFlow(x0, x1);
   const double epe = SupportEpeVoxels(u, x0, m);
   RecordProperty("epe_voxels", std::to_string(epe));
@@ -95,10 +113,9 @@ TEST(VolumeFlow, RecoversARotationAboutTheVerticalAxis) {
 
 // A rotation is divergence-free: the penalty pushes the estimate's divergence down.
 TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
-  const std::vector<Blob> blobs = Cloud(7);
-  Motion m;
-  m.rotation = Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const Volume x0 = BlobPhantom(kGrid, blobs), x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  const MovedCloud pair(7, RotationAboutY(3.0));
+  const Volume &x0 = pair.x0, &x1 = pair.x1;
+  const Motion& m = pair.motion;
   VolumeFlowOptions options;
   const double free_div = MeanSquaredDivergence(ComputeVolumeFlow(x0, x1, options));
   // Measured mean (div u)^2: 0.0075 free; zeta 0.05, 0.2, 1, 5: 0.0059, 0.0035, 0.00082, 0.00011,
@@ -116,10 +133,9 @@ TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
 
 // The projection removes the divergence up to the open top layer, at one Poisson solve.
 TEST(VolumeFlow, ProjectionMakesTheFlowDivergenceFree) {
-  const std::vector<Blob> blobs = Cloud(7);
-  Motion m;
-  m.rotation = Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const Volume x0 = BlobPhantom(kGrid, blobs), x1 = BlobPhantom(kGrid, Moved(blobs, m));
+  const MovedCloud pair(7, RotationAboutY(3.0));
+  const Volume &x0 = pair.x0, &x1 = pair.x1;
+  const Motion& m = pair.motion;
   VolumeFlowOptions options;
   const double free_div = MeanSquaredDivergence(ComputeVolumeFlow(x0, x1, options));
   options.project_divergence_free = true;
