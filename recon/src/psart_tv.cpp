@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "finite_differences.hpp"
 #include "sart_system.hpp"
 #include "tomofluid/recon/sart.hpp"
 
@@ -28,21 +29,17 @@ struct PaddedGrid {
       for (int pz = 1; pz <= nz; ++pz)
         for (int px = 1; px <= nx; ++px) f(py, pz, px, px + sz * pz + sy * py);
   }
+  // Padded coordinates p run 1..n, so the 0-based coordinate is p - 1.
   void Gradient(const float* x, int py, int pz, int px, std::ptrdiff_t i, float g[3]) const {
-    g[0] = px < nx ? x[i + 1] - x[i] : 0.0f;
-    g[1] = py < ny ? x[i + sy] - x[i] : 0.0f;
-    g[2] = pz < nz ? x[i + sz] - x[i] : 0.0f;
+    g[0] = detail::ForwardDifference(x, i, 1, px - 1, nx);
+    g[1] = detail::ForwardDifference(x, i, sy, py - 1, ny);
+    g[2] = detail::ForwardDifference(x, i, sz, pz - 1, nz);
   }
   // -(adjoint of Gradient): the discrete divergence of p = (p0, p1, p2).
   float Divergence(const float* const p[3], int py, int pz, int px, std::ptrdiff_t i) const {
-    float d = 0.0f;
-    if (px < nx) d += p[0][i];
-    if (px > 1) d -= p[0][i - 1];
-    if (py < ny) d += p[1][i];
-    if (py > 1) d -= p[1][i - sy];
-    if (pz < nz) d += p[2][i];
-    if (pz > 1) d -= p[2][i - sz];
-    return d;
+    return detail::BackwardDivergence(p[0], i, 1, px - 1, nx) +
+           detail::BackwardDivergence(p[1], i, sy, py - 1, ny) +
+           detail::BackwardDivergence(p[2], i, sz, pz - 1, nz);
   }
 };
 

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <omp.h>
 
+#include "finite_differences.hpp"
 #include "smoke_pressure.hpp"
 
 namespace tomofluid::recon {
@@ -71,13 +72,11 @@ void ForEach(const Dims& d, F&& f) {
 
 // Forward difference along axis a at (coords, i), 0 at the last voxel (Neumann).
 inline float ForwardDiff(const Field& f, const Dims& d, const int c[3], std::size_t i, int a) {
-  return c[a] + 1 < d.n[a] ? f[i + d.stride(a)] - f[i] : 0.0f;
+  return detail::ForwardDifference(f.data(), std::ptrdiff_t(i), d.stride(a), c[a], d.n[a]);
 }
 // -(adjoint of ForwardDiff) along a: the backward difference with Neumann ends.
 inline float BackwardDiv(const Field& p, const Dims& d, const int c[3], std::size_t i, int a) {
-  float v = c[a] + 1 < d.n[a] ? p[i] : 0.0f;
-  if (c[a] > 0) v -= p[i - d.stride(a)];
-  return v;
+  return detail::BackwardDivergence(p.data(), std::ptrdiff_t(i), d.stride(a), c[a], d.n[a]);
 }
 
 using Vec3Field = std::array<Field, 3>;
