@@ -15,6 +15,9 @@ endif()
 
 # The balanced preset is compiled in, so `tomofluid demo` and `tomofluid recon` without
 # --config need no file next to the binary.
+# CMake re-runs when the preset changes, so the binary never carries a stale copy.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+             "${PROJECT_SOURCE_DIR}/configs/recon/balanced.yaml")
 file(READ "${PROJECT_SOURCE_DIR}/configs/recon/balanced.yaml" TOMOFLUID_BALANCED_YAML)
 configure_file(cli/builtin_configs.hpp.in "${CMAKE_CURRENT_BINARY_DIR}/generated/builtin_configs.hpp" @ONLY)
 target_include_directories(tomofluid PRIVATE "${CMAKE_CURRENT_BINARY_DIR}/generated")

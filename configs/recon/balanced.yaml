@@ -2,15 +2,17 @@
 # Every key is optional; a missing key keeps the default shown here.
 preset: balanced
 solver:
-  method: sart               # sart (ordered by view) | sirt (simultaneous, the plain baseline)
+  method: psart_tv           # sart (ordered by view) | sirt (simultaneous, the plain baseline) | psart_tv (SART + TV) | split_bregman_tv (the Getreuer TV baseline)
                              # | psart_tv (SART + total variation, Chambolle-Pock; slower)
   iterations: 40             # sweeps over all views at most
-  relaxation: 0.5            # in (0, 2); lower is more stable on noisy, sparse views
+  relaxation: 1.0            # in (0, 2); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
-  tv_weight: 0.005           # psart_tv: TV weight, fraction of the data's density scale
+  tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of the data's density scale
   tv_softness: 0.0           # psart_tv: > 0 fits the data softly (per-ray accumulator); 0 exact
+  bregman_penalty: 0.1       # split_bregman_tv: splitting penalty, times the mean column sum
+  bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration (more fit the noise)
   warm_start: false          # start each frame from the previous frame's volume
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
@@ -26,14 +28,23 @@ novel_views:                 # projections at angles no camera captured (orthogr
   confidence_sigma_deg: 20   # d: angular distance to the nearest captured (or mirrored) view
   carve_hull: true           # the novel views' silhouettes carve the visual hull too
   flow_levels: 8             # optical-flow pyramid levels between neighbouring views
-velocity:                    # 3-D TV-L1 flow between consecutive reconstructed frames (the u-problem)
+velocity:                    # 3-D TV-L1 flow between consecutive frames (the u-problem; also the temporal u-step)
   enabled: false             # writes velocity/frame_XXXXXX.npy in m/s (needs two frames or more)
   lambda: 30.0               # density consistency against the flow's total variation
   zeta: 0.0                  # divergence penalty; > 0 only for incompressible flows
   project_divergence_free: false  # or: project the flow onto divergence-free fields (one Poisson solve)
   levels: 4                  # pyramid levels (coarse to fine, for motions of several voxels)
-  warps: 3                   # re-linearisations per level
-  iterations: 30             # TV-L1 iterations per warp
+  warps: 2                   # re-linearisations per level
+  iterations: 20             # TV-L1 iterations per warp
+temporal:                    # the 4-D solve over all frames: alternating u-step (flow, the velocity: settings) and x-step
+  enabled: true              # needs two frames or more (one frame: off, with a log line)
+  method: tomofluid          # tomofluid (PSART-TV + density consistency) | warp_and_project (the Zang et al. baseline: SART + warped neighbours)
+  outer_iterations: 2        # u-step + x-step rounds at most
+  sweeps: 10                 # x-step iterations per frame and round
+  consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off)
+  smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, 0: off)
+  warp_blend: 0.2            # start each x-step from this much of the warped neighbours' mean
+  min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
 memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
 input:                       # only for recordings of quantity `intensity` (transmitted light)
   dark_level: 0.0            # counts with no light

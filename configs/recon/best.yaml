@@ -1,10 +1,13 @@
-# Best preset: more sweeps at low relaxation, half-voxel ray steps and 2x2 sub-rays per pixel.
+# Best preset: the full TomoFluid solve with more of everything: PSART-TV sweeps to closer
+# convergence, half-voxel ray steps and 2x2 sub-rays per pixel, three rounds of the 4-D solve
+# with the finer flow. Keys not set here take the defaults documented in balanced.yaml.
 preset: best
 solver:
-  method: sart
-  iterations: 100
-  relaxation: 0.3
+  method: psart_tv
+  iterations: 60
+  relaxation: 1.0
   min_relative_change: 1.0e-5
+  tv_weight: 0.002
 projector:
   step_voxels: 0.5
   supersample: 2
@@ -12,3 +15,14 @@ visual_hull:
   enabled: true
   threshold_fraction: 0.01
   dilate_px: 1
+velocity:
+  levels: 4
+  warps: 3
+  iterations: 30
+temporal:
+  enabled: true
+  method: tomofluid
+  outer_iterations: 3
+  sweeps: 15
+  consistency_weight: 0.001
+  warp_blend: 0.2

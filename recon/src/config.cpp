@@ -22,7 +22,7 @@ std::string ReconConfig::Check() const {
     return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
                        memory_budget_mb);
   for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
-                               novel_views.Check(), flow.Check(), input.Check(),
+                               novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return e;
   return {};
@@ -43,6 +43,8 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("plane_by_plane", &c.sart.plane_by_plane);
     m.Read("tv_weight", &c.sart.tv_weight);
     m.Read("tv_softness", &c.sart.tv_softness);
+    m.Read("bregman_penalty", &c.sart.bregman_penalty);
+    m.Read("bregman_cg_iterations", &c.sart.bregman_cg_iterations);
     m.Read("warm_start", &c.warm_start);
     m.RejectUnknown();
   }
@@ -80,6 +82,18 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("levels", &c.flow.levels);
     m.Read("warps", &c.flow.warps);
     m.Read("iterations", &c.flow.iterations);
+    m.RejectUnknown();
+  }
+  {
+    auto m = root.Sub("temporal");
+    m.Read("enabled", &c.temporal.enabled);
+    m.Read("method", &c.temporal.method);
+    m.Read("outer_iterations", &c.temporal.outer_iterations);
+    m.Read("sweeps", &c.temporal.sweeps);
+    m.Read("consistency_weight", &c.temporal.consistency_weight);
+    m.Read("smoothness_weight", &c.temporal.smoothness_weight);
+    m.Read("warp_blend", &c.temporal.warp_blend);
+    m.Read("min_relative_change", &c.temporal.min_relative_change);
     m.RejectUnknown();
   }
   {
@@ -128,6 +142,8 @@ YAML::Node ReconConfig::ToYaml() const {
   n["solver"]["plane_by_plane"] = sart.plane_by_plane;
   n["solver"]["tv_weight"] = sart.tv_weight;
   n["solver"]["tv_softness"] = sart.tv_softness;
+  n["solver"]["bregman_penalty"] = sart.bregman_penalty;
+  n["solver"]["bregman_cg_iterations"] = sart.bregman_cg_iterations;
   n["solver"]["warm_start"] = warm_start;
   n["projector"]["step_voxels"] = projector.step_voxels;
   n["projector"]["supersample"] = projector.supersample;
@@ -147,6 +163,14 @@ YAML::Node ReconConfig::ToYaml() const {
   n["velocity"]["levels"] = flow.levels;
   n["velocity"]["warps"] = flow.warps;
   n["velocity"]["iterations"] = flow.iterations;
+  n["temporal"]["enabled"] = temporal.enabled;
+  n["temporal"]["method"] = temporal.method;
+  n["temporal"]["outer_iterations"] = temporal.outer_iterations;
+  n["temporal"]["sweeps"] = temporal.sweeps;
+  n["temporal"]["consistency_weight"] = temporal.consistency_weight;
+  n["temporal"]["smoothness_weight"] = temporal.smoothness_weight;
+  n["temporal"]["warp_blend"] = temporal.warp_blend;
+  n["temporal"]["min_relative_change"] = temporal.min_relative_change;
   n["input"]["dark_level"] = input.dark_level;
   n["input"]["flat_level"] = input.flat_level;
   n["input"]["min_transmission"] = input.min_transmission;

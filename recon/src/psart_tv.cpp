@@ -12,56 +12,17 @@
 
 namespace tomofluid::recon {
 
-namespace {
-
-// The padded layout of Projector (one zero layer around the grid, x fastest, y slowest) and
-// forward differences on the grid's voxels with a Neumann boundary (no difference across the
-// last voxel of an axis).
-struct PaddedGrid {
-  int nx, ny, nz;
-  std::ptrdiff_t sz, sy;
-  explicit PaddedGrid(const Grid& g)
-      : nx(g.nx), ny(g.ny), nz(g.nz), sz(g.nx + 2), sy(std::ptrdiff_t(g.nx + 2) * (g.nz + 2)) {}
-  template <typename F>  // f(py, pz, px, padded index) over the grid's voxels, planes in parallel
-  void ForEachVoxel(F&& f) const {
-#pragma omp parallel for schedule(static)
-    for (int py = 1; py <= ny; ++py)
-      for (int pz = 1; pz <= nz; ++pz)
-        for (int px = 1; px <= nx; ++px) f(py, pz, px, px + sz * pz + sy * py);
-  }
-  // Padded coordinates p run 1..n, so the 0-based coordinate is p - 1.
-  void Gradient(const float* x, int py, int pz, int px, std::ptrdiff_t i, float g[3]) const {
-    g[0] = detail::ForwardDifference(x, i, 1, px - 1, nx);
-    g[1] = detail::ForwardDifference(x, i, sy, py - 1, ny);
-    g[2] = detail::ForwardDifference(x, i, sz, pz - 1, nz);
-  }
-  // -(adjoint of Gradient): the discrete divergence of p = (p0, p1, p2).
-  float Divergence(const float* const p[3], int py, int pz, int px, std::ptrdiff_t i) const {
-    return detail::BackwardDivergence(p[0], i, 1, px - 1, nx) +
-           detail::BackwardDivergence(p[1], i, sy, py - 1, ny) +
-           detail::BackwardDivergence(p[2], i, sz, pz - 1, nz);
-  }
-};
-
-double TotalVariation(const PaddedGrid& pg, const std::vector<float>& x) {
-  double tv = 0.0;
-#pragma omp parallel for reduction(+ : tv) schedule(static)
-  for (int py = 1; py <= pg.ny; ++py)
-    for (int pz = 1; pz <= pg.nz; ++pz)
-      for (int px = 1; px <= pg.nx; ++px) {
-        float g[3];
-        pg.Gradient(x.data(), py, pz, px, px + pg.sz * pz + pg.sy * py, g);
-        tv += std::sqrt(double(g[0]) * g[0] + double(g[1]) * g[1] + double(g[2]) * g[2]);
-      }
-  return tv;
-}
-
-}  // namespace
-
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
                     const SartOptions& options, const std::vector<uint8_t>* free_mask,
-                    SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+                    SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
+                    const std::vector<AnchorTerm>& anchors) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  for (const AnchorTerm& a : anchors)
+    if (!a.target || !(a.target->grid == projector.grid()) || !(a.weight > 0.0) ||
+        !std::isfinite(a.weight))
+      throw std::invalid_argument(
+          "SolvePsartTv: an anchor term needs a target on the projector's grid and a finite "
+          "weight > 0");
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
@@ -78,21 +39,26 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   }
 
   // gamma from the mean ray length through the free voxels; alpha from the density scale.
-  double row_total = 0.0, density_scale = 0.0;
-  int64_t rows = 0;
-  for (int v = 0; v < num_views; ++v) {
-    const float* b = sys.data[v].ptr<float>();
-    for (std::size_t i = 0; i < sys.row_sum[v].size(); ++i)
-      if (sys.inv_row[v][i] > 0.0f) {
-        row_total += sys.row_sum[v][i];
-        ++rows;
-        density_scale = std::max(density_scale, double(b[i]) / sys.row_sum[v][i]);
-      }
-  }
-  const float gamma = rows > 0 ? float(options.tv_softness * row_total / double(rows)) : 0.0f;
+  const double density_scale = sys.density_scale;
+  const float gamma = sys.rows > 0 ? float(options.tv_softness * sys.row_total / double(sys.rows)) : 0.0f;
   const float alpha = float(options.tv_weight * density_scale);
-  // Chambolle-Pock steps: |grad|^2 <= 12 for 3-D forward differences, so sigma tau 12 <= 1.
-  const float tau = 1.0f, sigma = 1.0f / (12.0f * tau);
+  // Chambolle-Pock steps: |grad|^2 <= 12 for 3-D forward differences and |I|^2 = 1, so with
+  // tau = 1 the condition sigma * 12 + sum of the anchors' sigma_k <= 1 holds.
+  const float tau = 1.0f;
+  const float sigma = (anchors.empty() ? 1.0f : 0.5f) / (12.0f * tau);
+  const float sigma_anchor = anchors.empty() ? 0.0f : 0.5f / (float(anchors.size()) * tau);
+  struct AnchorState {
+    std::vector<float> target, dual;
+    float weight;
+    bool l1;
+  };
+  std::vector<AnchorState> anchor(anchors.size());
+  for (std::size_t k = 0; k < anchors.size(); ++k) {
+    anchor[k].target = detail::InitialPadded(projector, sys, anchors[k].target);
+    anchor[k].dual.assign(np, 0.0f);
+    anchor[k].l1 = anchors[k].l1;
+    anchor[k].weight = float(anchors[k].l1 ? anchors[k].weight * density_scale : anchors[k].weight);
+  }
   const float relax = float(options.relaxation);
   std::vector<std::vector<float>> inv_soft(num_views), accumulator(num_views), ray(num_views);
   for (int v = 0; v < num_views; ++v) {
@@ -103,7 +69,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     ray[v].resize(inv_soft[v].size());
   }
 
-  const PaddedGrid pg(grid);
+  const detail::PaddedGrid pg(grid);
   std::vector<float> p0(np, 0.0f), p1(np, 0.0f), p2(np, 0.0f);
   float* const p[3] = {p0.data(), p1.data(), p2.data()};
   const float* const pc[3] = {p0.data(), p1.data(), p2.data()};
@@ -123,10 +89,24 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       p[1][i] = q1 * shrink;
       p[2][i] = q2 * shrink;
     });
-    // Primal step: z = x - tau grad^T p = x + tau div p, then one PSART sweep from z.
+    // Anchors: q <- project_{|q| <= w}(q + s (x_bar - c)) for L1, the prox of the conjugate of
+    // w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)).
+    for (AnchorState& a : anchor) {
+      const float s = sigma_anchor, w = a.weight, l2_scale = 1.0f / (1.0f + s / (2.0f * w));
+      float* q = a.dual.data();
+      const float* c = a.target.data();
+#pragma omp parallel for schedule(static)
+      for (std::size_t i = 0; i < np; ++i) {
+        const float v = q[i] + s * (x_bar[i] - c[i]);
+        q[i] = a.l1 ? std::clamp(v, -w, w) : v * l2_scale;
+      }
+    }
+    // Primal step: z = x - tau K^T y = x + tau (div p - sum q), then one PSART sweep from z.
     x_old = x;
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-      x[i] = (x_old[i] + tau * pg.Divergence(pc, py, pz, px, i)) * free[i];
+      float kt = -pg.Divergence(pc, py, pz, px, i);
+      for (const AnchorState& a : anchor) kt += a.dual[i];
+      x[i] = (x_old[i] - tau * kt) * free[i];
     });
     double res2 = 0.0;
     for (int v = 0; v < num_views; ++v) {
@@ -163,7 +143,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       norm2 += double(x[i]) * x[i];
       x_bar[i] = 2.0f * x[i] - x_old[i];
     }
-    rep.total_variation.push_back(TotalVariation(pg, x));
+    rep.total_variation.push_back(pg.TotalVariation(x.data()));
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
   return detail::FinishSolve(projector, x, t_start, &rep);

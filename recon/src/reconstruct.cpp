@@ -164,12 +164,13 @@ void WritePng(const std::string& path, const cv::Mat& image) {
 
 std::string MemoryEstimate::Summary() const {
   auto mb = [](double bytes) { return fmt::format("{:.0f} MB", bytes / 1e6); };
-  return fmt::format("{} (projector rays {}, solver {}, velocity {}, images {})", mb(total()),
-                     mb(projector_rays), mb(solver), mb(velocity), mb(images));
+  return fmt::format("{} (projector rays {}, solver {}, velocity {}, images {}, 4-D solve {})",
+                     mb(total()), mb(projector_rays), mb(solver), mb(velocity), mb(images),
+                     mb(temporal));
 }
 
 MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
-                                   const ReconConfig& config) {
+                                   const ReconConfig& config, int frames) {
   MemoryEstimate m;
   const double sub = double(config.projector.supersample) * config.projector.supersample;
   double pixels = 0.0;
@@ -181,13 +182,24 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   m.projector_rays = 32.0 * pixels * sub * (novel > 0 ? 2.0 : 1.0);  // captured-only + all
   m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
   const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
-  const bool tv = config.sart.method == "psart_tv";
-  // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old.
-  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 5.0 : 0.0));
+  const bool tv = config.sart.method == "psart_tv" || config.temporal.enabled;
+  const bool bregman = config.sart.method == "split_bregman_tv";
+  // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old;
+  // split Bregman adds d, e, the gradient (3 each) and 6 CG vectors.
+  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 5.0 : 0.0) +
+                       (bregman ? 15.0 : 0.0));
   // The volumes kept for warm start / velocity and the output copy.
   m.solver += 3.0 * double(grid.size()) * 4.0;
   // The flow: u, v, u0, g (3 each), p (9), x0, x1, x1w, div: ~25 fields, and the pyramid (1/7).
-  if (config.velocity) m.velocity = 25.0 * double(grid.size()) * 4.0 * 8.0 / 7.0;
+  if (config.velocity || config.temporal.enabled)
+    m.velocity = 25.0 * double(grid.size()) * 4.0 * 8.0 / 7.0;
+  // The 4-D solve keeps per frame: the volume, its previous iterate, the hull (1 byte), the
+  // flow to the next frame (3 floats) and the images; its x-step adds two warped targets, and
+  // per anchor a padded target and dual (4).
+  if (config.temporal.enabled && frames > 1) {
+    m.temporal = double(frames) * (double(grid.size()) * (4.0 + 4.0 + 1.0 + 12.0) + 4.0 * pixels);
+    m.temporal += 2.0 * double(grid.size()) * 4.0 + 8.0 * padded;
+  }
   return m;
 }
 
@@ -215,17 +227,6 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const Grid grid = Grid::FromBox(cfg.volume ? *cfg.volume : *in.rig.volume);
   if (const std::string e = grid.Check(); !e.empty()) throw std::runtime_error(in.rig_path + ": volume: " + e);
 
-  {
-    const MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, cfg);
-    const double budget = cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
-    if (budget > 0.0 && memory.total() > budget)
-      throw std::runtime_error(fmt::format(
-          "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
-          "voxel_size_m, a smaller volume or fewer views would fit)",
-          in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
-          cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
-    spdlog::info("recon: estimated memory {}", memory.Summary());
-  }
   const capture::RecordingReader recording(in.recording_dir);
   std::vector<int64_t> frames = recording.CompleteFrameIndices();
   std::vector<int64_t> selected;
@@ -235,6 +236,17 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   if (selected.empty())
     throw std::runtime_error(fmt::format("{}: no complete frame group from frame {}",
                                          in.recording_dir, in.first_frame));
+  {
+    const MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, cfg, int(selected.size()));
+    const double budget = cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
+    if (budget > 0.0 && memory.total() > budget)
+      throw std::runtime_error(fmt::format(
+          "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
+          "voxel_size_m, a smaller volume or fewer views would fit)",
+          in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
+          cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
+    spdlog::info("recon: estimated memory {}", memory.Summary());
+  }
   // Cheap input checks before any work, so a missing frame is reported in seconds rather than
   // after hours of reconstruction: every camera of the rig is recorded, and every selected
   // frame's file exists. (Decoding errors and NaN pixels are caught when each frame loads.)
@@ -308,6 +320,30 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     if (cfg.output.png)
       WritePng(fmt::format("{}/png/frame_{:06d}_velocity.png", out_dir, as), VelocityImage(density_as, v));
   };
+  // The 4-D solve keeps every frame's data and first volume, and writes after the loop.
+  bool use_temporal = cfg.temporal.enabled;
+  if (use_temporal && selected.size() < 2) {
+    spdlog::warn("recon: temporal terms off: they need two frames or more, {} selected", selected.size());
+    use_temporal = false;
+  }
+  std::vector<FrameData> temporal_data;
+  std::vector<Volume> temporal_x;
+  std::vector<std::vector<cv::Mat>> temporal_images;
+  SartOptions temporal_sart = cfg.sart;
+  // Writes a frame's density: .npy, the .vdb unless it waits for the velocity, the pictures.
+  auto write_density = [&](int64_t frame, const Volume& density, const std::vector<cv::Mat>& images) {
+    if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
+    if (cfg.output.vdb && !use_velocity)
+      WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
+    if (cfg.output.png) {
+      WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", out_dir, frame),
+               SlicesImage(density, density.Max()));
+      std::vector<cv::Mat> reprojected;
+      for (int v = 0; v < projector.num_views(); ++v) reprojected.push_back(projector.Forward(density, v));
+      WritePng(fmt::format("{}/png/frame_{:06d}_views.png", out_dir, frame), ViewsImage(images, reprojected));
+    }
+  };
+  const Projector* temporal_projector = &projector;
   VectorVolume last_flow;
   for (std::size_t k = 0; k < selected.size(); ++k) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -361,19 +397,22 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     Volume density = SolveSart(*solve_projector, solve_images, sart,
                                cfg.use_visual_hull ? &hull : nullptr, &fr.solve, init,
                                progress.on_sweep);
-    const auto t_write = std::chrono::steady_clock::now();
-    if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
-    // With velocity, the .vdb waits for the flow to the next frame (write_velocity).
-    if (cfg.output.vdb && !use_velocity)
-      WriteVdb(VolumeSequence::DensityPath(out_dir, frame, "vdb"), density);
-    if (cfg.output.png) {
-      WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", out_dir, frame),
-               SlicesImage(density, density.Max()));
-      std::vector<cv::Mat> reprojected;
-      for (int v = 0; v < projector.num_views(); ++v) reprojected.push_back(projector.Forward(density, v));
-      WritePng(fmt::format("{}/png/frame_{:06d}_views.png", out_dir, frame), ViewsImage(images, reprojected));
-    }
     sequence.frames.push_back(frame);
+    if (use_temporal) {
+      if (cfg.warm_start) previous = density;
+      temporal_data.push_back({solve_images, std::move(hull)});
+      temporal_images.push_back(images);
+      temporal_x.push_back(std::move(density));
+      temporal_sart = sart;
+      temporal_projector = solve_projector;
+      fr.seconds = since(t0);
+      summary.frames.push_back(fr);
+      if (progress.on_frame) progress.on_frame(int(k + 1), int(selected.size()));
+      continue;
+    }
+    const auto t_write = std::chrono::steady_clock::now();
+    // With velocity, the .vdb waits for the flow to the next frame (write_velocity).
+    write_density(frame, density, images);
     fr.write_seconds = since(t_write);
     if (use_velocity && k > 0) {
       // The flow from the previous frame to this one is the previous frame's velocity.
@@ -387,6 +426,20 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     summary.frames.push_back(fr);
     if (cfg.warm_start || use_velocity) previous = std::move(density);
     if (progress.on_frame) progress.on_frame(int(k + 1), int(selected.size()));
+  }
+  if (use_temporal) {
+    const auto t_temporal = std::chrono::steady_clock::now();
+    std::vector<VectorVolume> flows;
+    SolveTemporal(*temporal_projector, temporal_data, temporal_sart, cfg.temporal, cfg.flow,
+                  &temporal_x, use_velocity ? &flows : nullptr, &summary.temporal);
+    summary.temporal_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_temporal).count();
+    for (std::size_t k = 0; k < selected.size(); ++k) {
+      write_density(selected[k], temporal_x[k], temporal_images[k]);
+      if (!use_velocity) continue;
+      const std::size_t pair = std::min(k, flows.size() - 1);  // the last frame: the last pair
+      write_velocity(flows[pair], selected[pair], selected[pair + 1], selected[k], temporal_x[k]);
+    }
   }
   sequence.has_velocity = use_velocity;
   if (cfg.output.npy) sequence.Save(out_dir);
@@ -409,6 +462,28 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       << YAML::EndMap;
   out << YAML::Key << "total_seconds" << YAML::Value << summary.total_seconds;
   out << YAML::Key << "seconds_per_frame" << YAML::Value << summary.total_seconds / summary.frames.size();
+  if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty()) {
+    out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
+    out << YAML::Key << "seconds" << YAML::Value << summary.temporal_seconds;
+    out << YAML::Key << "stop_reason" << YAML::Value << summary.temporal.stop_reason;
+    out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
+    for (const OuterIterationReport& it : summary.temporal.outer) {
+      out << YAML::Flow << YAML::BeginMap;
+      out << YAML::Key << "data_residual" << YAML::Value << it.data_residual;
+      out << YAML::Key << "total_variation" << YAML::Value << it.total_variation;
+      out << YAML::Key << "consistency" << YAML::Value << it.consistency;
+      out << YAML::Key << "temporal_l2" << YAML::Value << it.temporal_l2;
+      out << YAML::Key << "flow_data" << YAML::Value << it.flow_data;
+      out << YAML::Key << "flow_tv" << YAML::Value << it.flow_tv;
+      out << YAML::Key << "flow_divergence" << YAML::Value << it.flow_divergence;
+      out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
+      out << YAML::Key << "seconds_flow" << YAML::Value << it.seconds_flow;
+      out << YAML::Key << "seconds_x" << YAML::Value << it.seconds_x;
+      out << YAML::EndMap;
+    }
+    out << YAML::EndSeq << YAML::EndMap;
+  }
   out << YAML::Key << "frames" << YAML::Value << YAML::BeginSeq;
   for (const FrameReport& fr : summary.frames) {
     out << YAML::BeginMap;

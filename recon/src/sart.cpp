@@ -19,8 +19,14 @@ std::string SartOptions::Check() const {
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
     return fmt::format("SartOptions::min_relative_change = {}, expected in [0, 1)",
                        min_relative_change);
-  if (method != "sart" && method != "sirt" && method != "psart_tv")
-    return fmt::format("SartOptions::method = '{}', expected sart, sirt or psart_tv", method);
+  if (method != "sart" && method != "sirt" && method != "psart_tv" && method != "split_bregman_tv")
+    return fmt::format(
+        "SartOptions::method = '{}', expected sart, sirt, psart_tv or split_bregman_tv", method);
+  if (!(bregman_penalty > 0.0 && bregman_penalty <= 1e6))
+    return fmt::format("SartOptions::bregman_penalty = {}, expected in (0, 1e6]", bregman_penalty);
+  if (bregman_cg_iterations < 1 || bregman_cg_iterations > 1000)
+    return fmt::format("SartOptions::bregman_cg_iterations = {}, expected in [1, 1000]",
+                       bregman_cg_iterations);
   if (!(tv_weight >= 0.0 && tv_weight <= 100.0))
     return fmt::format("SartOptions::tv_weight = {}, expected in [0, 100]", tv_weight);
   if (!(tv_softness >= 0.0 && tv_softness <= 1e6))
@@ -100,7 +106,14 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     sys.step_scale[v].assign(np, 0.0f);
     projector.BackwardPadded(ones.data(), v, &sys.step_scale[v]);
     const float* b = sys.data[v].ptr<float>();
-    for (std::size_t i = 0; i < n; ++i) sys.data_norm2 += double(b[i]) * b[i];
+    for (std::size_t i = 0; i < n; ++i) {
+      sys.data_norm2 += double(b[i]) * b[i];
+      if (sys.inv_row[v][i] > 0.0f) {
+        ++sys.rows;
+        sys.row_total += sys.row_sum[v][i];
+        sys.density_scale = std::max(sys.density_scale, double(b[i]) / sys.row_sum[v][i]);
+      }
+    }
   }
   sys.weight.assign(num_views, 1.0f);
   for (int v = 0; v < num_views && !options.view_weights.empty(); ++v) {
@@ -162,6 +175,8 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   if (options.method == "psart_tv")
     return SolvePsartTv(projector, images, options, free_mask, report, initial, on_sweep);
+  if (options.method == "split_bregman_tv")
+    return SolveSplitBregmanTv(projector, images, options, free_mask, report, initial, on_sweep);
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();

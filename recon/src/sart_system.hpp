@@ -23,6 +23,12 @@ struct SartSystem {
   std::vector<std::vector<float>> step_scale;
   std::vector<cv::Mat> data;                 // the images, continuous CV_32F
   double data_norm2 = 0.0;                   // sum of squares of all pixels
+  // Over the rays that meet free voxels: their number, the sum of their row sums (= the sum of
+  // the free voxels' column sums), and the largest mean density along one, max b / (A 1): the
+  // data's density scale that the regularisers' weights are fractions of.
+  int64_t rows = 0;
+  double row_total = 0.0;
+  double density_scale = 0.0;
 };
 
 // Checks images and mask against the projector (std::invalid_argument naming `caller`), then

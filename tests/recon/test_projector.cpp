@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "recon_scenes.hpp"
 #include "tomofluid/recon/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
@@ -13,6 +14,9 @@
 
 namespace tomofluid::recon {
 namespace {
+
+using testing::RenderFine;
+using testing::VolumePsnr;
 
 Grid TestGrid(int nx, int ny, int nz, double h = 0.002) { return Grid::Centred(nx, ny, nz, h); }
 
@@ -187,26 +191,6 @@ TEST(Projector, RaysMissingTheBoxGiveZero) {
   EXPECT_GT(image.at<float>(5, 20), 0.0f);
 }
 
-// Renders the truth more finely than the solver's projector (supersampled rays, quarter step)
-// so the solver cannot profit from the inverse crime.
-std::vector<cv::Mat> RenderFine(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
-                                const Volume& truth) {
-  const Projector fine(grid, cameras, {0.25, 3});
-  std::vector<cv::Mat> images;
-  for (int v = 0; v < fine.num_views(); ++v) images.push_back(fine.Forward(truth, v));
-  return images;
-}
-
-double VolumePsnr(const Volume& estimate, const Volume& truth) {
-  const double range = truth.Max();
-  double mse = 0.0;
-  for (std::size_t i = 0; i < truth.data.size(); ++i) {
-    const double d = (double(estimate.data[i]) - truth.data[i]) / range;
-    mse += d * d;
-  }
-  return 10.0 * std::log10(truth.data.size() / mse);
-}
-
 // The bar for a well-posed case: 60 views of a smooth phantom reach 35 dB.
 constexpr double kWellPosedPsnrDb = 35.0;
 // PSART-TV over SART on the piecewise-constant test object: measured 26.58 -> 28.8-28.9 dB for
@@ -363,38 +347,49 @@ TEST(PsartTv, WithoutRegularisationItIsSart) {
   EXPECT_EQ(report.total_variation.size(), 15u);
 }
 
-// On a piecewise-constant object from 3 noisy views, the TV prior lowers the total variation
-// and the volume error against plain SART (both with the visual hull), and the residual falls.
-TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
-  const Grid grid = TestGrid(32, 32, 32);
-  const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
-  const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
-                                Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
-  Volume truth(grid);
-  for (std::size_t i = 0; i < truth.data.size(); ++i) truth.data[i] = ball.data[i] + box.data[i];
-  const auto cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
-  auto images = RenderFine(grid, cameras, truth);
-  std::mt19937 rng(7);
-  for (cv::Mat& im : images) {
-    double max_value;
-    cv::minMaxLoc(im, nullptr, &max_value);
-    std::normal_distribution<float> noise(0.0f, float(0.02 * max_value));
-    for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += noise(rng);
+// A piecewise-constant object (a ball and a box) seen from 3 views with 2 % noise, and its
+// visual hull.
+struct NoisyBallBox {
+  Grid grid = TestGrid(32, 32, 32);
+  Volume truth;
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  std::vector<cv::Mat> images;
+  std::vector<uint8_t> hull;
+  NoisyBallBox() {
+    const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
+    const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
+                                  Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
+    truth = Volume(grid);
+    for (std::size_t i = 0; i < truth.data.size(); ++i) truth.data[i] = ball.data[i] + box.data[i];
+    images = RenderFine(grid, cameras, truth);
+    std::mt19937 rng(7);
+    for (cv::Mat& im : images) {
+      double max_value;
+      cv::minMaxLoc(im, nullptr, &max_value);
+      std::normal_distribution<float> noise(0.0f, float(0.02 * max_value));
+      for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += noise(rng);
+    }
+    std::vector<cv::Mat> silhouettes;
+    for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+    hull = VisualHull(grid, cameras, silhouettes);
   }
-  std::vector<cv::Mat> silhouettes;
-  for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
-  const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
-  const Projector projector(grid, cameras);
+};
+
+// On the noisy ball + box, the TV prior lowers the total variation and the volume error
+// against plain SART (both with the visual hull), and the residual falls.
+TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
+  const NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
   SartOptions options;
   options.iterations = 40;
   options.min_relative_change = 0.0;
   SolveReport sart_report, tv_report;
-  const Volume sart = SolveSart(projector, images, options, &hull, &sart_report);
+  const Volume sart = SolveSart(projector, scene.images, options, &scene.hull, &sart_report);
   options.method = "psart_tv";
   options.tv_weight = 0.005;
   options.tv_softness = 0.0;
-  const Volume tv = SolveSart(projector, images, options, &hull, &tv_report);
-  const double sart_psnr = VolumePsnr(sart, truth), tv_psnr = VolumePsnr(tv, truth);
+  const Volume tv = SolveSart(projector, scene.images, options, &scene.hull, &tv_report);
+  const double sart_psnr = VolumePsnr(sart, scene.truth), tv_psnr = VolumePsnr(tv, scene.truth);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
   RecordProperty("tv_psnr_db", std::to_string(tv_psnr));
   EXPECT_GT(tv_psnr, sart_psnr + kTvMarginDb) << "SART " << sart_psnr << " TV " << tv_psnr;
@@ -403,6 +398,31 @@ TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
   // The iterate's TV settles: the last sweeps change it by under 1 %.
   EXPECT_NEAR(tv_report.total_variation[39], tv_report.total_variation[34],
               0.01 * tv_report.total_variation[39]);
+}
+
+// The Getreuer baseline (split Bregman) on the same scene: better than SART by the same
+// margin, with the residual at the noise level and the TV falling.
+TEST(SplitBregmanTv, BeatsSartOnAPiecewiseConstantObject) {
+  const NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions options;
+  options.iterations = 40;
+  options.min_relative_change = 0.0;
+  const Volume sart = SolveSart(projector, scene.images, options, &scene.hull, nullptr);
+  options.method = "split_bregman_tv";
+  options.iterations = 30;
+  options.tv_weight = 0.002;  // measured best of 0.0005-0.02 here (penalty 0.1, 3 CG steps)
+  SolveReport report;
+  const Volume tv = SolveSart(projector, scene.images, options, &scene.hull, &report);
+  const double sart_psnr = VolumePsnr(sart, scene.truth), tv_psnr = VolumePsnr(tv, scene.truth);
+  RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
+  RecordProperty("split_bregman_psnr_db", std::to_string(tv_psnr));
+  EXPECT_GT(tv_psnr, sart_psnr + kTvMarginDb) << "SART " << sart_psnr << " split Bregman " << tv_psnr;
+  ASSERT_EQ(report.residual.size(), 30u);
+  // The first CG steps already fit the data to the noise (2 %); the iterations then trade a
+  // little of that fit for a lower TV.
+  EXPECT_LT(report.residual.back(), 0.1);
+  EXPECT_LT(report.total_variation.back(), report.total_variation.front());
 }
 
 TEST(Sart, ZeroImagesGiveZeroVolume) {

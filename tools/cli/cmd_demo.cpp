@@ -46,7 +46,7 @@ void RegisterDemo(CLI::App& app) {
 
     const recon::EvalOptions eval_options;
     recon::EvalResult ev = RunEval(out + "/synth/truth", out + "/recon", eval_options,
-                                   "SART+hull", out + "/recon");
+                                   "TomoFluid", out + "/recon");
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("\nTable 1 (PSNR dB / SSIM), %d frames, 3 views at 0/45/90 deg, %d evaluation angles:\n%s",
                 ev.row.frames, eval_options.num_angles,

@@ -11,6 +11,7 @@
 #include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
@@ -45,6 +46,9 @@ struct ReconConfig {
   // written per frame in m/s. Needs two frames or more.
   bool velocity = false;
   VolumeFlowOptions flow;
+  // The 4-D solve over all frames (temporal.hpp): the alternating x/u loop of the paper, or the
+  // warp-and-project baseline. Its u-step uses `flow`. Needs two frames or more.
+  TemporalOptions temporal;
   // Start each frame from the previous frame's result (fewer sweeps to converge on videos).
   bool warm_start = false;
   InputOptions input;

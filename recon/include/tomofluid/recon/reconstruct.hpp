@@ -15,6 +15,7 @@
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/recon/config.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 
@@ -49,6 +50,8 @@ struct FrameReport {
 struct ReconSummary {
   Grid grid;
   std::vector<FrameReport> frames;
+  TemporalReport temporal;        // the 4-D solve (temporal: enabled), per outer iteration
+  double temporal_seconds = 0.0;  // its wall time (frames[].seconds: the first per-frame solves)
   double total_seconds = 0.0;
 };
 
@@ -65,11 +68,12 @@ struct MemoryEstimate {
   double solver = 0.0;          // padded volumes of the solver, per-view column sums included
   double velocity = 0.0;        // the flow's fields at the finest level, plus two volumes
   double images = 0.0;          // one frame group's images, captured and novel
-  double total() const { return projector_rays + solver + velocity + images; }
+  double temporal = 0.0;        // the 4-D solve's frames, flows and x-step (temporal: enabled)
+  double total() const { return projector_rays + solver + velocity + images + temporal; }
   std::string Summary() const;  // "1234 MB (projector rays 12 MB, solver ..., ...)"
 };
 MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
-                                   const ReconConfig& config);
+                                   const ReconConfig& config, int frames = 1);
 // MemAvailable of /proc/meminfo in bytes, or 0 if unknown.
 double AvailableMemoryBytes();
 

@@ -1,0 +1,90 @@
+// The 4-D reconstruction of a frame sequence: the alternating x/u optimisation of the paper's
+// Algorithm 1 (sections 3.1.5-3.1.6), and Zang et al.'s warp-and-project baseline.
+//
+// Both start from per-frame reconstructions (Algorithm 1, lines 1-5: SART or PSART-TV inside
+// each frame's visual hull, done by the caller) and then repeat, until the volumes stop changing
+// or outer_iterations is reached:
+//   u-step: u_t = ComputeVolumeFlow(x_t, x_t+1) for every pair (volume_flow.hpp: TV-L1 flow,
+//           gamma |grad u|_1 + delta |x_t+1(p + u) - x_t(p)|_1 + zeta (div u)^2, coarse to fine).
+//   x-step, method "tomofluid", every frame from the previous iterate (Jacobi order):
+//     min_x  data_t(x) + alpha TV(x) + delta (|x - W(x_t+1, u_t)|_1 + |x - W(x_t-1, -u_t-1)|_1)
+//            + beta (|x - x_t-1|^2 + |x - x_t+1|^2)      subject to the hull and x >= 0,
+//     by `sweeps` iterations of PSART inside Chambolle-Pock (SolvePsartTv with anchor terms),
+//     started, as warp-and-project is, from the blend below.
+//     W(y, u)(p) = y(p + u(p)) samples y trilinearly: the density-consistency term
+//     |x_t+1(p + u_t(p)) - x_t(p)| of eq. 9 without its linearisation, and its backward half
+//     x_t(p + u_t-1) ~ x_t-1(p) approximated semi-Lagrangian as x_t(p) ~ x_t-1(p - u_t-1(p)),
+//     so every temporal term is a pull toward a fixed target (the neighbours are held fixed).
+//   x-step, method "warp_and_project" (the Zang et al. baseline as the issue defines it: SART
+//     plus temporal warping with the estimated flow): x_t <- (1 - blend) x_t + blend * the mean
+//     of the neighbours warped into frame t, then `sweeps` SART sweeps on frame t's own views.
+// Per outer iteration the report logs the terms of the energy, so the loop can be judged.
+//
+// Thread safety: pure function over its arguments; OpenMP inside the solvers.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/volume.hpp"
+#include "tomofluid/recon/volume_flow.hpp"
+
+namespace tomofluid::recon {
+
+struct TemporalOptions {
+  bool enabled = false;
+  std::string method = "tomofluid";  // "tomofluid" or "warp_and_project"
+  int outer_iterations = 2;          // u-step + x-step rounds at most
+  int sweeps = 10;                   // x-step iterations (PSART or SART sweeps) per frame
+  // delta: weight of the L1 density consistency, as a fraction of the data's density scale
+  // (as SartOptions::tv_weight); 0 switches the term off.
+  double consistency_weight = 0.02;
+  // beta: weight of the plain temporal smoothness |x_t - x_t+-1|^2 (no motion compensation:
+  // it blurs moving fluid, so 0 by default); 0 switches the term off.
+  double smoothness_weight = 0.0;
+  // How much of the warped neighbours' mean replaces x_t before its x-step (both methods).
+  double warp_blend = 0.5;
+  // Stop when sqrt(sum_t |x_t - x_t'|^2 / sum_t |x_t|^2) between outer iterations falls below.
+  double min_relative_change = 1e-3;
+  std::string Check() const;  // empty if valid
+};
+
+// One frame group's inputs to the solve.
+struct FrameData {
+  std::vector<cv::Mat> images;  // per projector view, CV_32F
+  std::vector<uint8_t> hull;    // free voxels (grid order); empty: every voxel is free
+};
+
+struct OuterIterationReport {
+  // Sums over frames (or frame pairs) at the end of the iteration, densities in the data's
+  // units: mean over frames of |b - A x| / |b|; sum TV(x_t) (voxel differences); sum of
+  // |x_t+1(p + u_t) - x_t|_1 (density consistency); sum |x_t+1 - x_t|^2; of the u-step (at the
+  // start of the iteration, normalised volumes, see VolumeFlowReport): the flow's data, TV and
+  // divergence terms summed over pairs.
+  double data_residual = 0.0, total_variation = 0.0, consistency = 0.0, temporal_l2 = 0.0;
+  double flow_data = 0.0, flow_tv = 0.0, flow_divergence = 0.0;
+  double relative_change = 0.0;  // of the x-step, as in min_relative_change
+  double seconds_flow = 0.0, seconds_x = 0.0;
+};
+
+struct TemporalReport {
+  std::vector<OuterIterationReport> outer;
+  std::string stop_reason;  // "iterations", "relative_change" or "single_frame"
+};
+
+// x: the per-frame volumes (initial reconstructions in, results out), one per frame of
+// `frames`, on the projector's grid. sart: the solver options of the x-step (tv_weight is
+// alpha; iterations is replaced by sweeps). flows_out (optional): the T - 1 flows (voxels per
+// frame, u_t from x_t to x_t+1) recomputed on the final volumes. A single frame has no temporal
+// terms: x is left as it is (stop_reason "single_frame").
+void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
+                   const SartOptions& sart, const TemporalOptions& options,
+                   const VolumeFlowOptions& flow, std::vector<Volume>* x,
+                   std::vector<VectorVolume>* flows_out, TemporalReport* report);
+
+}  // namespace tomofluid::recon

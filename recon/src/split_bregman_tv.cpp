@@ -1,0 +1,151 @@
+// Split-Bregman TV reconstruction, the Getreuer baseline (see SolveSplitBregmanTv in sart.hpp).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "finite_differences.hpp"
+#include "sart_system.hpp"
+#include "tomofluid/recon/sart.hpp"
+
+namespace tomofluid::recon {
+
+namespace {
+
+using Field = std::vector<float>;
+
+double Dot(const Field& a, const Field& b) {
+  double s = 0.0;
+#pragma omp parallel for reduction(+ : s) schedule(static)
+  for (std::size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+  return s;
+}
+
+}  // namespace
+
+Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat>& images,
+                           const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                           SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  const auto t_start = std::chrono::steady_clock::now();
+  const Grid& grid = projector.grid();
+  const int num_views = projector.num_views();
+  const detail::SartSystem sys =
+      detail::BuildSartSystem(projector, images, free_mask, options, "SolveSplitBregmanTv");
+  const std::size_t np = sys.np;
+  Field x = detail::InitialPadded(projector, sys, initial);
+  SolveReport local;
+  SolveReport& rep = report ? *report : local;
+  rep = SolveReport{};
+  double free_voxels = 0.0;
+  for (float f : sys.free_padded) free_voxels += f;
+  if (sys.data_norm2 == 0.0 || free_voxels == 0.0) {
+    rep.stop_reason = "zero_data";
+    return Volume(grid);
+  }
+  const double column_scale = sys.row_total / free_voxels;  // mean column sum over free voxels
+  const float lambda = float(options.bregman_penalty * column_scale);
+  const float threshold = float(options.tv_weight * sys.density_scale / options.bregman_penalty);
+  const Field& free = sys.free_padded;
+  const detail::PaddedGrid pg(grid);
+  std::vector<Field> ray(num_views);
+  for (int v = 0; v < num_views; ++v) ray[v].resize(sys.inv_row[v].size());
+
+  // out = P (A^T W A + lambda grad^T grad) P in, with grad^T = -div.
+  Field g0(np, 0.0f), g1(np, 0.0f), g2(np, 0.0f);
+  float* const g[3] = {g0.data(), g1.data(), g2.data()};
+  const float* const gc[3] = {g0.data(), g1.data(), g2.data()};
+  auto gradient = [&](const Field& in) {
+    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+      float d[3];
+      pg.Gradient(in.data(), py, pz, px, i, d);
+      g[0][i] = d[0];
+      g[1][i] = d[1];
+      g[2][i] = d[2];
+    });
+  };
+  auto apply = [&](const Field& in, Field* out) {
+    std::fill(out->begin(), out->end(), 0.0f);
+    for (int v = 0; v < num_views; ++v) {
+      projector.ForwardPadded(in, v, ray[v].data());
+      for (std::size_t i = 0; i < ray[v].size(); ++i) ray[v][i] *= sys.inv_row[v][i];
+      projector.BackwardPadded(ray[v].data(), v, out);
+    }
+    gradient(in);
+    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+      (*out)[i] = ((*out)[i] - lambda * pg.Divergence(gc, py, pz, px, i)) * free[i];
+    });
+  };
+  // A^T W b, fixed.
+  Field rhs_data(np, 0.0f);
+  for (int v = 0; v < num_views; ++v) {
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < ray[v].size(); ++i) ray[v][i] = b[i] * sys.inv_row[v][i];
+    projector.BackwardPadded(ray[v].data(), v, &rhs_data);
+  }
+  Field d0(np, 0.0f), d1(np, 0.0f), d2(np, 0.0f), e0(np, 0.0f), e1(np, 0.0f), e2(np, 0.0f);
+  float* const d[3] = {d0.data(), d1.data(), d2.data()};
+  float* const e[3] = {e0.data(), e1.data(), e2.data()};
+  Field rhs(np), r(np), p(np), hp(np), x_old(np);
+  rep.stop_reason = "iterations";
+  for (int it = 0; it < options.iterations; ++it) {
+    // rhs = A^T W b + lambda grad^T (d - e) = A^T W b - lambda div (d - e).
+    pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
+      for (int c = 0; c < 3; ++c) g[c][i] = d[c][i] - e[c][i];
+    });
+    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+      rhs[i] = (rhs_data[i] - lambda * pg.Divergence(gc, py, pz, px, i)) * free[i];
+    });
+    x_old = x;
+    apply(x, &hp);
+    for (std::size_t i = 0; i < np; ++i) r[i] = rhs[i] - hp[i];
+    p = r;
+    double rr = Dot(r, r);
+    for (int k = 0; k < options.bregman_cg_iterations && rr > 0.0; ++k) {
+      apply(p, &hp);
+      const double php = Dot(p, hp);
+      if (!(php > 0.0)) break;
+      const float step = float(rr / php);
+      for (std::size_t i = 0; i < np; ++i) {
+        x[i] += step * p[i];
+        r[i] -= step * hp[i];
+      }
+      const double rr_new = Dot(r, r);
+      const float beta = float(rr_new / rr);
+      rr = rr_new;
+      for (std::size_t i = 0; i < np; ++i) p[i] = r[i] + beta * p[i];
+    }
+    if (options.nonnegative)
+      for (float& value : x) value = std::max(value, 0.0f);
+    // d = shrink(grad x + e, threshold), e += grad x - d (isotropic shrinkage).
+    gradient(x);
+    pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
+      float s[3], norm2 = 0.0f;
+      for (int c = 0; c < 3; ++c) {
+        s[c] = g[c][i] + e[c][i];
+        norm2 += s[c] * s[c];
+      }
+      const float norm = std::sqrt(norm2);
+      const float shrink = norm > threshold ? (norm - threshold) / norm : 0.0f;
+      for (int c = 0; c < 3; ++c) {
+        d[c][i] = s[c] * shrink;
+        e[c][i] = s[c] - d[c][i];
+      }
+    });
+    double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
+    for (int v = 0; v < num_views; ++v) {
+      projector.ForwardPadded(x, v, ray[v].data());
+      const float* b = sys.data[v].ptr<float>();
+      for (std::size_t i = 0; i < ray[v].size(); ++i) res2 += double(b[i] - ray[v][i]) * (b[i] - ray[v][i]);
+    }
+    for (std::size_t i = 0; i < np; ++i) {
+      change2 += double(x[i] - x_old[i]) * (x[i] - x_old[i]);
+      norm2 += double(x[i]) * x[i];
+    }
+    rep.total_variation.push_back(pg.TotalVariation(x.data()));
+    if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
+  }
+  return detail::FinishSolve(projector, x, t_start, &rep);
+}
+
+}  // namespace tomofluid::recon

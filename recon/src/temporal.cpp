@@ -1,0 +1,188 @@
+// The alternating x/u optimisation over a frame sequence, and warp-and-project (temporal.hpp).
+#include "tomofluid/recon/temporal.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "finite_differences.hpp"
+
+namespace tomofluid::recon {
+
+std::string TemporalOptions::Check() const {
+  if (method != "tomofluid" && method != "warp_and_project")
+    return fmt::format("temporal.method = '{}', expected tomofluid or warp_and_project", method);
+  if (outer_iterations < 1 || outer_iterations > 100)
+    return fmt::format("temporal.outer_iterations = {}, expected 1..100", outer_iterations);
+  if (sweeps < 1 || sweeps > 10000) return fmt::format("temporal.sweeps = {}, expected 1..10000", sweeps);
+  if (!(consistency_weight >= 0.0 && consistency_weight <= 1e6))
+    return fmt::format("temporal.consistency_weight = {}, expected in [0, 1e6]", consistency_weight);
+  if (!(smoothness_weight >= 0.0 && smoothness_weight <= 1e6))
+    return fmt::format("temporal.smoothness_weight = {}, expected in [0, 1e6]", smoothness_weight);
+  if (!(warp_blend >= 0.0 && warp_blend <= 1.0))
+    return fmt::format("temporal.warp_blend = {}, expected in [0, 1]", warp_blend);
+  if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
+    return fmt::format("temporal.min_relative_change = {}, expected in [0, 1)", min_relative_change);
+  return {};
+}
+
+namespace {
+
+double TotalVariation(const Volume& v) {
+  const Grid& g = v.grid;
+  const std::ptrdiff_t sy = g.nx, sz = std::ptrdiff_t(g.nx) * g.ny;
+  double tv = 0.0;
+#pragma omp parallel for reduction(+ : tv) schedule(static)
+  for (int iz = 0; iz < g.nz; ++iz)
+    for (int iy = 0; iy < g.ny; ++iy)
+      for (int ix = 0; ix < g.nx; ++ix) {
+        const std::ptrdiff_t i = std::ptrdiff_t(g.Index(ix, iy, iz));
+        const double dx = detail::ForwardDifference(v.data.data(), i, 1, ix, g.nx);
+        const double dy = detail::ForwardDifference(v.data.data(), i, sy, iy, g.ny);
+        const double dz = detail::ForwardDifference(v.data.data(), i, sz, iz, g.nz);
+        tv += std::sqrt(dx * dx + dy * dy + dz * dz);
+      }
+  return tv;
+}
+
+VectorVolume Negated(const VectorVolume& u) {
+  VectorVolume n = u;
+  for (float& c : n.data) c = -c;
+  return n;
+}
+
+// sum |a - b|_1 and sum |a - b|^2.
+void Differences(const Volume& a, const Volume& b, double* l1, double* l2) {
+  double s1 = 0.0, s2 = 0.0;
+#pragma omp parallel for reduction(+ : s1, s2) schedule(static)
+  for (std::size_t i = 0; i < a.data.size(); ++i) {
+    const double d = double(a.data[i]) - b.data[i];
+    s1 += std::abs(d);
+    s2 += d * d;
+  }
+  *l1 += s1;
+  *l2 += s2;
+}
+
+// The flows between consecutive frames, with their energies added to rep.
+std::vector<VectorVolume> FlowStep(const std::vector<Volume>& x, const VolumeFlowOptions& flow,
+                                   OuterIterationReport* rep) {
+  std::vector<VectorVolume> u(x.size() - 1);
+  for (std::size_t t = 0; t + 1 < x.size(); ++t) {
+    VolumeFlowReport fr;
+    u[t] = ComputeVolumeFlow(x[t], x[t + 1], flow, &fr);
+    if (rep && !fr.data_term.empty()) {
+      rep->flow_data += fr.data_term.back();
+      rep->flow_tv += fr.tv_term.back();
+      rep->flow_divergence += fr.divergence_term.back();
+    }
+  }
+  return u;
+}
+
+}  // namespace
+
+void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
+                   const SartOptions& sart, const TemporalOptions& options,
+                   const VolumeFlowOptions& flow, std::vector<Volume>* x,
+                   std::vector<VectorVolume>* flows_out, TemporalReport* report) {
+  using Clock = std::chrono::steady_clock;
+  for (const std::string& e : {options.Check(), sart.Check(), flow.Check()})
+    if (!e.empty()) throw std::invalid_argument(e);
+  if (!x || x->size() != frames.size())
+    throw std::invalid_argument("SolveTemporal: one initial volume per frame is needed");
+  for (const Volume& v : *x)
+    if (!(v.grid == projector.grid()))
+      throw std::invalid_argument("SolveTemporal: an initial volume is not on the projector's grid");
+  TemporalReport local;
+  TemporalReport& rep = report ? *report : local;
+  rep = TemporalReport{};
+  const std::size_t T = frames.size();
+  if (T < 2) {
+    rep.stop_reason = "single_frame";
+    if (flows_out) flows_out->clear();
+    return;
+  }
+  auto seconds_since = [](Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+  };
+  SartOptions xs = sart;
+  xs.iterations = options.sweeps;
+  xs.min_relative_change = 0.0;  // a fixed number of sweeps per outer iteration
+  const bool tomofluid = options.method == "tomofluid";
+  if (tomofluid) xs.method = "psart_tv";
+  else if (xs.method == "psart_tv") xs.method = "sart";
+  rep.stop_reason = "iterations";
+  for (int k = 0; k < options.outer_iterations; ++k) {
+    OuterIterationReport it;
+    auto t0 = Clock::now();
+    const std::vector<VectorVolume> u = FlowStep(*x, flow, &it);
+    it.seconds_flow = seconds_since(t0);
+    t0 = Clock::now();
+    // Every frame's targets come from the previous iterate (Jacobi order).
+    const std::vector<Volume> prev = *x;
+    double change2 = 0.0, norm2 = 0.0, residual_sum = 0.0;
+    for (std::size_t t = 0; t < T; ++t) {
+      Volume ahead, behind;  // x_t+1 warped back to frame t, x_t-1 carried forward to it
+      if (t + 1 < T) ahead = WarpByFlow(prev[t + 1], u[t]);
+      if (t > 0) behind = WarpByFlow(prev[t - 1], Negated(u[t - 1]));
+      const std::vector<uint8_t>* hull = frames[t].hull.empty() ? nullptr : &frames[t].hull;
+      // The start: x_t blended with the mean of its warped neighbours.
+      Volume start = prev[t];
+      if (options.warp_blend > 0.0) {
+        const int n = int(!ahead.data.empty()) + int(!behind.data.empty());
+        const float keep = 1.0f - float(options.warp_blend), w = float(options.warp_blend) / float(n);
+        for (std::size_t i = 0; i < start.data.size(); ++i) {
+          float s = keep * start.data[i];
+          if (!ahead.data.empty()) s += w * ahead.data[i];
+          if (!behind.data.empty()) s += w * behind.data[i];
+          start.data[i] = s;
+        }
+      }
+      SolveReport sr;
+      Volume next;
+      if (tomofluid) {
+        std::vector<AnchorTerm> anchors;
+        for (const Volume* target : {t + 1 < T ? &ahead : nullptr, t > 0 ? &behind : nullptr})
+          if (target && options.consistency_weight > 0.0)
+            anchors.push_back({target, options.consistency_weight, true});
+        for (const Volume* target : {t + 1 < T ? &prev[t + 1] : nullptr, t > 0 ? &prev[t - 1] : nullptr})
+          if (target && options.smoothness_weight > 0.0)
+            anchors.push_back({target, options.smoothness_weight, false});
+        next = SolvePsartTv(projector, frames[t].images, xs, hull, &sr, &start, {}, anchors);
+      } else {
+        next = SolveSart(projector, frames[t].images, xs, hull, &sr, &start);
+      }
+      if (!sr.residual.empty()) residual_sum += sr.residual.back();
+      double l1 = 0.0;
+      Differences(next, prev[t], &l1, &change2);
+      for (float v : next.data) norm2 += double(v) * v;
+      (*x)[t] = std::move(next);
+    }
+    it.seconds_x = seconds_since(t0);
+    it.relative_change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
+    it.data_residual = residual_sum / double(T);
+    for (std::size_t t = 0; t < T; ++t) it.total_variation += TotalVariation((*x)[t]);
+    for (std::size_t t = 0; t + 1 < T; ++t) {
+      double unused = 0.0;
+      Differences(WarpByFlow((*x)[t + 1], u[t]), (*x)[t], &it.consistency, &unused);
+      Differences((*x)[t + 1], (*x)[t], &unused, &it.temporal_l2);
+    }
+    spdlog::info(
+        "recon: temporal {} iteration {}: residual {:.4g}, TV {:.4g}, consistency {:.4g}, "
+        "change {:.3g} ({:.1f} s flow, {:.1f} s x-step)",
+        options.method, k + 1, it.data_residual, it.total_variation, it.consistency,
+        it.relative_change, it.seconds_flow, it.seconds_x);
+    rep.outer.push_back(it);
+    if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
+      rep.stop_reason = "relative_change";
+      break;
+    }
+  }
+  if (flows_out) *flows_out = FlowStep(*x, flow, nullptr);
+}
+
+}  // namespace tomofluid::recon

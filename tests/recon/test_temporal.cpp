@@ -1,0 +1,183 @@
+// The 4-D solve (temporal.hpp): anchor terms of PSART-TV, the alternating x/u loop and
+// warp-and-project, and TomoFluid against SART + hull on a small simulated plume.
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "recon_scenes.hpp"
+#include "test_helpers.hpp"
+#include "tomofluid/recon/eval.hpp"
+#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/synth.hpp"
+#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/recon/temporal.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
+
+namespace tomofluid::recon {
+namespace {
+
+using testing::RenderFine;
+using testing::VolumePsnr;
+
+bool AllFinite(const Volume& v) {
+  for (float f : v.data)
+    if (!std::isfinite(f)) return false;
+  return true;
+}
+
+// A cloud of blobs that turns about the vertical axis by `step_deg` per frame: each frame
+// shows the rig the cloud from new angles, the case where temporal coupling adds information.
+struct TurningCloud {
+  Grid grid = Grid::Centred(24, 20, 24, 0.002);
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  std::vector<Volume> truth;
+  std::vector<FrameData> frames;
+  TurningCloud(int count, double step_deg) {
+    const std::vector<Blob> blobs = RandomBlobs(grid, 5, 11);
+    for (int t = 0; t < count; ++t) {
+      const double a = step_deg * t * M_PI / 180.0;
+      std::vector<Blob> turned = blobs;
+      for (Blob& b : turned) {
+        const Eigen::Vector3d c = b.centre_m;
+        b.centre_m = Eigen::Vector3d(std::cos(a) * c.x() + std::sin(a) * c.z(), c.y(),
+                                     -std::sin(a) * c.x() + std::cos(a) * c.z());
+      }
+      truth.push_back(BlobPhantom(grid, turned));
+      FrameData f;
+      f.images = RenderFine(grid, cameras, truth.back());
+      std::vector<cv::Mat> silhouettes;
+      for (const cv::Mat& im : f.images) silhouettes.push_back(Silhouette(im, {}));
+      f.hull = VisualHull(grid, cameras, silhouettes);
+      frames.push_back(std::move(f));
+    }
+  }
+  std::vector<Volume> PerFrameSart(const Projector& projector, const SartOptions& options) const {
+    std::vector<Volume> x;
+    for (const FrameData& f : frames) x.push_back(SolveSart(projector, f.images, options, &f.hull, nullptr));
+    return x;
+  }
+  double MeanPsnr(const std::vector<Volume>& x) const {
+    double s = 0.0;
+    for (std::size_t t = 0; t < x.size(); ++t) s += VolumePsnr(x[t], truth[t]);
+    return s / double(x.size());
+  }
+};
+
+TEST(Temporal, ASingleFrameIsLeftAsItIs) {
+  const TurningCloud scene(1, 0.0);
+  const Projector projector(scene.grid, scene.cameras);
+  std::vector<Volume> x = scene.PerFrameSart(projector, {});
+  const std::vector<float> before = x[0].data;
+  TemporalReport report;
+  std::vector<VectorVolume> flows;
+  SolveTemporal(projector, scene.frames, {}, TemporalOptions{}, {}, &x, &flows, &report);
+  EXPECT_EQ(report.stop_reason, "single_frame");
+  EXPECT_EQ(x[0].data, before);
+  EXPECT_TRUE(flows.empty());
+}
+
+// An L2 anchor at the true volume pulls the 3-view solution toward it; an L1 anchor with an
+// extreme weight (1e6) keeps everything finite and lands on its target inside the hull.
+TEST(Temporal, AnchorTermsPullTowardTheirTarget) {
+  const TurningCloud scene(1, 0.0);
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions options;
+  options.method = "psart_tv";
+  options.tv_weight = 0.0;
+  options.iterations = 30;
+  options.min_relative_change = 0.0;
+  const FrameData& f = scene.frames[0];
+  const Volume plain = SolvePsartTv(projector, f.images, options, &f.hull, nullptr);
+  const Volume pulled =
+      SolvePsartTv(projector, f.images, options, &f.hull, nullptr, nullptr, {}, {{&scene.truth[0], 1.0, false}});
+  EXPECT_GT(VolumePsnr(pulled, scene.truth[0]), VolumePsnr(plain, scene.truth[0]) + 3.0);
+  const Volume hard =
+      SolvePsartTv(projector, f.images, options, &f.hull, nullptr, nullptr, {}, {{&scene.truth[0], 1e6, true}});
+  ASSERT_TRUE(AllFinite(hard));
+  EXPECT_GT(VolumePsnr(hard, scene.truth[0]), VolumePsnr(plain, scene.truth[0]));
+  EXPECT_THROW(SolvePsartTv(projector, f.images, options, &f.hull, nullptr, nullptr, {},
+                            {{&scene.truth[0], 0.0, true}}),
+               std::invalid_argument);
+}
+
+// On a cloud turning 6 degrees per frame, both temporal methods beat per-frame SART + hull,
+// log one energy record per outer iteration, and return one flow per frame pair.
+TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
+  const TurningCloud scene(4, 6.0);
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions sart;
+  sart.iterations = 40;
+  const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+  const double sart_psnr = scene.MeanPsnr(initial);
+  RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
+  VolumeFlowOptions flow;
+  flow.levels = 2;
+  flow.warps = 2;
+  flow.iterations = 20;
+  for (const char* method : {"warp_and_project", "tomofluid"}) {
+    TemporalOptions options;
+    options.enabled = true;
+    options.method = method;
+    options.outer_iterations = 3;
+    options.min_relative_change = 0.0;
+    std::vector<Volume> x = initial;
+    std::vector<VectorVolume> flows;
+    TemporalReport report;
+    SolveTemporal(projector, scene.frames, sart, options, flow, &x, &flows, &report);
+    ASSERT_EQ(report.outer.size(), 3u) << method;
+    EXPECT_EQ(flows.size(), 3u) << method;
+    for (const Volume& v : x) ASSERT_TRUE(AllFinite(v)) << method;
+    const double psnr = scene.MeanPsnr(x);
+    RecordProperty(std::string(method) + "_psnr_db", std::to_string(psnr));
+    EXPECT_GT(psnr, sart_psnr) << method << ": SART " << sart_psnr;
+    for (const OuterIterationReport& it : report.outer) {
+      EXPECT_TRUE(std::isfinite(it.consistency) && std::isfinite(it.total_variation)) << method;
+      EXPECT_GT(it.flow_tv, 0.0) << method;
+    }
+  }
+}
+
+// The bar: on a small simulated plume (8 frames of the 32x48x32 preset, 3 views at
+// 0/45/90 deg), the balanced preset (TomoFluid) beats SART + hull (tools/bench/configs/sart.yaml)
+// on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured with the
+// CLI on this scene (2026-12-16): +0.30 dB Avg. Vol. (32.43 against 32.13) and +0.45 dB at 25 deg
+// (38.24 against 37.79); the bars are half of that.
+constexpr double kPlumeVolumeMarginDb = 0.15;
+constexpr double kPlume25DegMarginDb = 0.2;
+
+TEST(Temporal, TomoFluidBeatsSartAndHullOnASmallPlume) {
+  const tomofluid::testing::TempDir dir("tomofluid-temporal-plume");
+  SynthOptions synth;
+  synth.sim = SmokeSimOptions::Small();
+  synth.frames = 8;
+  synth.skip_frames = 16;
+  Synthesize(synth, dir / "synth");
+  auto run = [&](const std::string& config_path, const std::string& name) {
+    ReconInputs in;
+    in.rig_path = dir / "synth/rig.yaml";
+    in.rig = calib::LoadRig(in.rig_path);
+    in.recording_dir = dir / "synth/recording";
+    in.config = ReconConfig::Load(config_path);
+    in.config.output = {true, false, false};
+    in.config_path = config_path;
+    const ReconSummary summary = Reconstruct(in, dir / name);
+    EvalOptions eval;
+    eval.table_angles_deg = {25.0};
+    return std::make_pair(summary, Evaluate(dir / "synth/truth", dir / name, eval, name).row);
+  };
+  const auto [sart_summary, sart] = run(std::string(TOMOFLUID_SOURCE_DIR) + "/tools/bench/configs/sart.yaml", "sart");
+  const auto [tf_summary, tf] = run(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml", "tomofluid");
+  RecordProperty("sart_avg_vol_db", std::to_string(sart.avg_vol.psnr));
+  RecordProperty("tomofluid_avg_vol_db", std::to_string(tf.avg_vol.psnr));
+  RecordProperty("sart_25deg_db", std::to_string(sart.table[0].psnr));
+  RecordProperty("tomofluid_25deg_db", std::to_string(tf.table[0].psnr));
+  EXPECT_GT(tf.avg_vol.psnr, sart.avg_vol.psnr + kPlumeVolumeMarginDb);
+  EXPECT_GT(tf.table[0].psnr, sart.table[0].psnr + kPlume25DegMarginDb);
+  // The 4-D solve ran and logged its rounds; SART alone has no temporal record.
+  EXPECT_FALSE(tf_summary.temporal.outer.empty());
+  EXPECT_TRUE(sart_summary.temporal.outer.empty());
+}
+
+}  // namespace
+}  // namespace tomofluid::recon
