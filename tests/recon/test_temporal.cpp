@@ -138,6 +138,33 @@ TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
   }
 }
 
+// Extremes: all-zero images stay all zero through both methods (the flow of empty volumes
+// included), and an extreme consistency weight (1e6) keeps every volume finite.
+TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {
+  TurningCloud scene(3, 6.0);
+  const Projector projector(scene.grid, scene.cameras);
+  VolumeFlowOptions flow;
+  flow.levels = 2;
+  flow.iterations = 10;
+  TurningCloud empty = scene;
+  for (FrameData& f : empty.frames)
+    for (cv::Mat& im : f.images) im.setTo(0.0f);
+  for (const char* method : {"warp_and_project", "tomofluid"}) {
+    TemporalOptions options;
+    options.method = method;
+    std::vector<Volume> x(3, Volume(scene.grid));
+    SolveTemporal(projector, empty.frames, {}, options, flow, &x, nullptr, nullptr);
+    for (const Volume& v : x)
+      for (float f : v.data) ASSERT_EQ(f, 0.0f) << method;
+  }
+  TemporalOptions heavy;
+  heavy.consistency_weight = 1e6;
+  heavy.smoothness_weight = 1e6;
+  std::vector<Volume> x = scene.PerFrameSart(projector, {});
+  SolveTemporal(projector, scene.frames, {}, heavy, flow, &x, nullptr, nullptr);
+  for (const Volume& v : x) EXPECT_TRUE(AllFinite(v));
+}
+
 // The bar: on a small simulated plume (8 frames of the 32x48x32 preset, 3 views at
 // 0/45/90 deg), the balanced preset (TomoFluid) beats SART + hull (tools/bench/configs/sart.yaml)
 // on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured with the
