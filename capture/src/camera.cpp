@@ -14,6 +14,7 @@ const char* TriggerModeName(TriggerMode mode) {
   switch (mode) {
     case TriggerMode::kFreeRun: return "free_run";
     case TriggerMode::kSoftware: return "software";
+    case TriggerMode::kHardware: return "hardware";
   }
   return "?";
 }
@@ -21,6 +22,7 @@ const char* TriggerModeName(TriggerMode mode) {
 std::optional<TriggerMode> ParseTriggerMode(const std::string& name) {
   if (name == "free_run") return TriggerMode::kFreeRun;
   if (name == "software") return TriggerMode::kSoftware;
+  if (name == "hardware") return TriggerMode::kHardware;
   return std::nullopt;
 }
 

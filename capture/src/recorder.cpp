@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdlib>
 #include <cstring>
 #include <mutex>
 #include <stdexcept>
@@ -53,6 +54,8 @@ bool StorageFormat(const std::string& pixel_format, std::string* stored, int* bi
 std::string RecorderOptions::Check() const {
   if (out_dir.empty()) return "RecorderOptions::out_dir: empty";
   if (frames < 1) return fmt::format("RecorderOptions::frames = {}, expected >= 1", frames);
+  if (!(duration_s >= 0.0) || !std::isfinite(duration_s))
+    return fmt::format("RecorderOptions::duration_s = {}, expected >= 0 (0 = no limit)", duration_s);
   if (!(trigger_rate_hz >= 0.0) || !std::isfinite(trigger_rate_hz))
     return fmt::format("RecorderOptions::trigger_rate_hz = {}, expected >= 0", trigger_rate_hz);
   if (group_timeout_ms < 1)
@@ -92,8 +95,12 @@ struct Recorder::CameraState {
   size_t frame_bytes = 0;
 
   struct Slot {
-    std::vector<uint8_t> data;
+    // kRawAlignment-aligned, the writer's raw_stride bytes (or frame_bytes for image files):
+    // the raw container writes the slot itself, with O_DIRECT, no copy.
+    std::unique_ptr<uint8_t, void (*)(void*)> data{nullptr, &std::free};
     FrameRecord record;
+    // The gap before it is a re-match to a later group (no frame was lost): no drop flag.
+    bool regrouped = false;
   };
   // The ring: slots_[head_ .. head_+count_) hold frames waiting for the writer.
   std::vector<Slot> slots;
@@ -104,6 +111,24 @@ struct Recorder::CameraState {
   bool grab_done = false;  // no more frames will enter the ring
 
   FrameIdTracker tracker;
+  // Frame group of the camera's first frame, added to the tracker's index (see AlignFirstFrame).
+  // A negative offset skips frames from before group 0.
+  int64_t group_offset = 0;
+  // The group and host time of the camera's latest frame (-1: none yet), under align_mutex_:
+  // what a late camera's first frame is matched against.
+  int64_t align_group = -1;
+  int64_t align_host_ns = 0;
+  // Under `mutex`: whether group_offset is decided; frames held (with their pixels in
+  // held_data, kAlignFrames buffers preallocated for time matching) and each one's offset
+  // candidate until it is.
+  bool aligned = false;
+  std::vector<HeldFrame> held;
+  std::vector<std::vector<uint8_t>> held_data;
+  std::vector<int64_t> candidates;
+  // Re-matching after joining: the offset that the latest frames suggest, and how many
+  // consecutive frames did.
+  int64_t rematch_offset = 0;
+  int rematch_streak = 0;
   std::atomic<int64_t> last_index{-1};  // highest frame index placed (written or not)
   std::atomic<bool> writer_done{false};
   std::atomic<bool> grab_finished{false};
@@ -169,8 +194,127 @@ void Recorder::SetError(CameraState* cam, const std::string& message) {
   for (auto& c : cams_) c->not_empty.notify_all();
 }
 
+bool Recorder::MatchByTime() const {
+  return cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware;
+}
+
+int64_t Recorder::GroupOffsetCandidate(const CameraState& cam, int64_t index, const Frame& f,
+                                       bool* decided) {
+  *decided = true;
+  if (cams_.size() == 1) return -index;
+  // Software trigger: the frame answers the group being fired (the trigger thread fires group
+  // g+1 only after every camera delivered g or timed out).
+  if (options_.trigger == TriggerMode::kSoftware) return group_firing_.load() - index;
+  // Free run / hardware: approximate-time matching on the host clock (comparable across
+  // cameras without PTP) against the latest frame of a camera already recording, so neither
+  // that camera's start-up nor its rate error over the seconds this one was late enters.
+  // The groups are the master's frames (the first camera to deliver); the others match it.
+  std::lock_guard<std::mutex> lock(align_mutex_);
+  if (!master_ || master_ == &cam) {
+    master_ = &cam;
+    return -index;  // the first camera to deliver defines group 0
+  }
+  const CameraState* reference = master_;
+  if (reference->align_group < 0) {
+    *decided = false;  // the master's first frame is not placed yet: match on the next frame
+    return -index;
+  }
+  if (!(group_period_ns_ > 0.0)) {
+    spdlog::warn("camera '{}': no frame rate known, so its first frame is put in group 0 "
+                 "(set frame_rate_hz to align cameras that start at different times)",
+                 cam.camera->description().id);
+    return -index;
+  }
+  *decided = false;
+  return reference->align_group - index +
+         std::llround(double(int64_t(f.host_timestamp_ns) - reference->align_host_ns) /
+                      group_period_ns_);
+}
+
+void Recorder::SetGroupOffset(CameraState& cam, int64_t offset) {
+  cam.aligned = true;
+  cam.group_offset = offset;
+  cam.stats.first_group = std::max<int64_t>(0, offset);
+  // A late camera's first group is where it joined, not a drop: the groups before it are
+  // incomplete in the recording (it has no frame there), nothing is misaligned.
+  cam.last_written_index = std::max<int64_t>(-1, offset - 1);
+}
+
+bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
+                          const HeldFrame& h, const uint8_t* data) {
+  const int64_t group = h.index + cam.group_offset;
+  if (group < 0) {  // before group 0 (this camera delivered before the first group's time)
+    cam.stats.before_start++;
+    return false;
+  }
+  if (group <= cam.last_index) {
+    // Re-matched to an earlier group (this camera ran faster than the master): its group
+    // already has this camera's frame.
+    cam.stats.unmatched++;
+    return false;
+  }
+  cam.stats.dropped += h.dropped_before;
+  if (MatchByTime()) {
+    std::lock_guard<std::mutex> align_lock(align_mutex_);  // order: cam.mutex, then this
+    cam.align_group = group;
+    cam.align_host_ns = int64_t(h.host_ns);
+  }
+  const int64_t limit = frames_limit_;
+  if (group >= limit) {  // free run: the camera is past the last frame we want
+    cam.last_index = group;
+    return true;
+  }
+  cam.stats.last_frame_id = h.frame_id;
+  if (h.bad) cam.stats.frames_incomplete++;
+  if (!h.size_ok || (h.bad && !options_.write_incomplete)) {
+    if (!h.bad) cam.stats.frames_incomplete++;  // a "good" buffer of the wrong shape
+    cam.stats.incomplete_skipped++;
+  } else if (cam.count == int(cam.slots.size())) {
+    cam.stats.ring_overflows++;
+    cam.stats.dropped++;
+  } else {
+    CameraState::Slot& slot = cam.slots[(cam.head + cam.count) % int(cam.slots.size())];
+    lock.unlock();  // the copy needs no lock: the writer never touches slots past count
+    std::memcpy(slot.data.get(), data, cam.frame_bytes);
+    slot.record = FrameRecord();
+    slot.record.frame_index = group;
+    slot.record.timestamp_ns =
+        int64_t(options_.timestamp_source == "device" ? h.device_ns : h.host_ns);
+    slot.record.flags = h.bad ? kFrameIncomplete : kFrameOk;
+    slot.regrouped = h.regrouped;
+    lock.lock();
+    cam.count++;
+    cam.stats.ring_high_water = std::max(cam.stats.ring_high_water, cam.count);
+    cam.not_empty.notify_one();
+  }
+  lock.unlock();
+  cam.last_index = group;
+  {
+    std::lock_guard<std::mutex> plock(progress_mutex_);
+  }
+  progress_.notify_all();
+  lock.lock();
+  return group == limit - 1;
+}
+
+bool Recorder::PlaceHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock) {
+  std::vector<int64_t> c = cam.candidates;
+  std::sort(c.begin(), c.end());
+  SetGroupOffset(cam, c.empty() ? 0 : c[c.size() / 2]);
+  std::string offsets;
+  for (int64_t o : cam.candidates) offsets += fmt::format("{}{}", offsets.empty() ? "" : " ", o);
+  spdlog::info("camera '{}' joined the recording at group {} (its first {} frames matched "
+               "the others' timestamps at offsets {})",
+               cam.camera->description().id, cam.group_offset, cam.held.size(), offsets);
+  bool stop = false;
+  for (size_t i = 0; i < cam.held.size() && !stop; ++i)
+    stop = PlaceFrame(cam, lock, cam.held[i], cam.held_data[i].data());
+  cam.held.clear();
+  cam.candidates.clear();
+  return stop;
+}
+
 void Recorder::GrabLoop(CameraState& cam) {
-  const int64_t frames = options_.frames;
   const bool software = options_.trigger == TriggerMode::kSoftware;
   auto last_frame_time = Clock::now();
   try {
@@ -181,7 +325,7 @@ void Recorder::GrabLoop(CameraState& cam) {
         // Software trigger: the trigger thread decides when a group is late; we only give up
         // once it has fired everything and a full group timeout has passed.
         if (software) {
-          if (groups_triggered_ >= frames &&
+          if (groups_triggered_ >= frames_limit_ &&
               idle > std::chrono::milliseconds(options_.group_timeout_ms))
             break;
         } else if (idle > std::chrono::milliseconds(options_.stall_timeout_ms)) {
@@ -207,49 +351,70 @@ void Recorder::GrabLoop(CameraState& cam) {
         cam.stats.duplicates++;
         continue;
       }
-      cam.stats.dropped += r.dropped_before;
       if (r.index == 0) cam.stats.first_frame_id = f.frame_id;
-      if (r.index >= frames) {  // free run: the camera is past the last frame we want
-        cam.last_index = r.index;
-        break;
-      }
-      cam.stats.last_frame_id = f.frame_id;
-      const bool bad = f.status != BufferStatus::kOk;
-      if (bad) cam.stats.frames_incomplete++;
-      const bool size_ok = f.data && f.width == cam.settings.width &&
-                           f.height == cam.settings.height &&
-                           f.bytes_per_pixel == cam.bytes_per_pixel && f.size >= cam.frame_bytes;
-      if (!size_ok || (bad && !options_.write_incomplete)) {
-        if (!bad) cam.stats.frames_incomplete++;  // a "good" buffer of the wrong shape
-        cam.stats.incomplete_skipped++;
-      } else if (cam.count == int(cam.slots.size())) {
-        cam.stats.ring_overflows++;
-        cam.stats.dropped++;
-      } else {
-        CameraState::Slot& slot = cam.slots[(cam.head + cam.count) % int(cam.slots.size())];
-        lock.unlock();  // the copy needs no lock: the writer never touches slots past count
-        std::memcpy(slot.data.data(), f.data, cam.frame_bytes);
-        slot.record = FrameRecord();
-        slot.record.frame_index = r.index;
-        slot.record.timestamp_ns = int64_t(options_.timestamp_source == "device"
-                                               ? f.device_timestamp_ns
-                                               : f.host_timestamp_ns);
-        slot.record.flags = bad ? kFrameIncomplete : kFrameOk;
+      HeldFrame h;
+      h.index = r.index;
+      h.frame_id = f.frame_id;
+      h.host_ns = f.host_timestamp_ns;
+      h.device_ns = f.device_timestamp_ns;
+      h.dropped_before = r.dropped_before;
+      h.bad = f.status != BufferStatus::kOk;
+      h.size_ok = f.data && f.width == cam.settings.width && f.height == cam.settings.height &&
+                  f.bytes_per_pixel == cam.bytes_per_pixel && f.size >= cam.frame_bytes;
+      if (!cam.aligned) {
+        lock.unlock();  // GroupOffsetCandidate takes align_mutex_
+        bool decided = false;
+        const int64_t candidate = GroupOffsetCandidate(cam, r.index, f, &decided);
         lock.lock();
-        cam.count++;
-        cam.stats.ring_high_water = std::max(cam.stats.ring_high_water, cam.count);
-        cam.not_empty.notify_one();
+        if (decided) {
+          SetGroupOffset(cam, candidate);
+        } else {
+          // A camera joining others in free run: its first frames' times scatter (the fake
+          // sends its first frame at once, then settles on its period; a loaded host delays
+          // some), so its frames are held until the median of kAlignFrames matches decides.
+          if (h.size_ok)
+            std::memcpy(cam.held_data[cam.held.size()].data(), f.data, cam.frame_bytes);
+          cam.held.push_back(h);
+          cam.candidates.push_back(candidate);
+          if (int(cam.held.size()) == kAlignFrames && PlaceHeldFrames(cam, lock)) break;
+          continue;
+        }
       }
-      lock.unlock();
-      cam.last_index = r.index;
-      {
-        std::lock_guard<std::mutex> plock(progress_mutex_);
+      if (MatchByTime()) {
+        // Approximate-time matching goes on after joining: two free-running cameras drift
+        // apart (their clocks, a stalled sender). A follower moves to another group only
+        // when kAlignFrames consecutive frames agree on it, so jitter near half a period
+        // does not make it flicker between two groups.
+        lock.unlock();
+        bool decided = false;
+        const int64_t candidate = GroupOffsetCandidate(cam, r.index, f, &decided);
+        lock.lock();
+        if (!decided && candidate != cam.group_offset) {
+          if (candidate == cam.rematch_offset) {
+            cam.rematch_streak++;
+          } else {
+            cam.rematch_offset = candidate;
+            cam.rematch_streak = 1;
+          }
+          if (cam.rematch_streak >= kAlignFrames) {
+            h.regrouped = candidate > cam.group_offset;
+            cam.group_offset = candidate;
+            cam.stats.regroups++;
+            cam.rematch_streak = 0;
+          }
+        } else {
+          cam.rematch_streak = 0;
+        }
       }
-      progress_.notify_all();
-      if (r.index == frames - 1) break;
+      if (PlaceFrame(cam, lock, h, f.data)) break;
     }
   } catch (const std::exception& e) {
     SetError(&cam, e.what());
+  }
+  // Frames held for matching when the recording ended are placed with what was matched.
+  {
+    std::unique_lock<std::mutex> lock(cam.mutex);
+    if (!cam.held.empty()) PlaceHeldFrames(cam, lock);
   }
   // Free run: stop this camera now rather than when every camera is done, or its stream keeps
   // filling buffers nobody pops and counts underruns that are not losses. (Software trigger:
@@ -276,8 +441,10 @@ void Recorder::WriteLoop(CameraState& cam) {
   // behind catches up in larger groups rather than losing frames to a full ring. Bounded so the
   // index trails the images by little.
   constexpr int kMaxGroup = 32;
+  const bool raw = writer_->storage() == FrameStorage::kRawContainer;
   std::vector<FrameRecord> records;
   std::vector<cv::Mat> images;
+  std::vector<const uint8_t*> blocks;
   try {
     while (true) {
       std::unique_lock<std::mutex> lock(cam.mutex);
@@ -289,22 +456,28 @@ void Recorder::WriteLoop(CameraState& cam) {
       const int n = std::min(cam.count, kMaxGroup);
       records.clear();
       images.clear();
+      blocks.clear();
       int64_t previous = cam.last_written_index;
       for (int i = 0; i < n; ++i) {
         CameraState::Slot& slot = cam.slots[(cam.head + i) % int(cam.slots.size())];
         // A gap in the written indices is a frame lost anywhere upstream (transport, no backend
         // buffer, full ring, skipped incomplete buffer).
-        if (slot.record.frame_index != previous + 1) slot.record.flags |= kFrameDropBefore;
+        if (slot.record.frame_index != previous + 1 && !slot.regrouped)
+          slot.record.flags |= kFrameDropBefore;
         previous = slot.record.frame_index;
         records.push_back(slot.record);
-        images.emplace_back(cam.settings.height, cam.settings.width, cam.cv_type,
-                            slot.data.data());
+        if (raw)
+          blocks.push_back(slot.data.get());
+        else
+          images.emplace_back(cam.settings.height, cam.settings.width, cam.cv_type,
+                              slot.data.get());
       }
       lock.unlock();  // the grab thread only fills slots past head + count
       size_t committed = 0;
       std::exception_ptr failure;
       try {
-        committed = writer_->WriteFrames(cam.index, records, images);
+        committed = raw ? writer_->WriteRawFrames(cam.index, records, blocks)
+                        : writer_->WriteFrames(cam.index, records, images);
       } catch (...) {
         failure = std::current_exception();
         const int64_t last = writer_->last_frame_index(cam.index);
@@ -330,11 +503,16 @@ void Recorder::TriggerLoop() {
                           ? std::chrono::nanoseconds(int64_t(1e9 / options_.trigger_rate_hz))
                           : std::chrono::nanoseconds(0);
   auto next_fire = Clock::now();
-  for (int64_t g = 0; g < options_.frames && !abort_ && !stop_requested_; ++g) {
+  for (int64_t g = 0; g < frames_limit_ && !abort_ && !stop_requested_; ++g) {
     if (period.count() > 0) {
       std::this_thread::sleep_until(next_fire);
       next_fire += period;
     }
+    if (duration_reached_) {  // the recording ends with the groups fired so far
+      frames_limit_ = g;
+      break;
+    }
+    group_firing_ = g;
     for (auto& cam : cams_) {
       if (cam->grab_finished) continue;
       try {
@@ -363,7 +541,7 @@ void Recorder::TriggerLoop() {
         }
     }
   }
-  groups_triggered_ = options_.frames;  // let grab threads time out even after an early stop
+  groups_triggered_ = frames_limit_.load();  // let grab threads time out even after an early stop
 }
 
 RecorderStats Recorder::Snapshot(double interval_s) {
@@ -401,12 +579,18 @@ RecorderStats Recorder::Run() {
   double rate = 0.0;
   if (options_.trigger == TriggerMode::kSoftware && options_.trigger_rate_hz > 0)
     rate = options_.trigger_rate_hz;
+  else if (options_.trigger == TriggerMode::kHardware && options_.trigger_rate_hz > 0)
+    rate = options_.trigger_rate_hz;  // the trigger box's rate, as the caller knows it
   else if (options_.trigger == TriggerMode::kFreeRun && cams_[0]->settings.frame_rate_hz)
     rate = *cams_[0]->settings.frame_rate_hz;
   if (!(rate > 0)) rate = options_.nominal_frame_rate_hz;
   if (!(rate > 0) && cams_[0]->settings.frame_rate_hz) rate = *cams_[0]->settings.frame_rate_hz;
+  // Free run / hardware: the period that late cameras' first frames are matched with (none
+  // when no rate is known).
+  group_period_ns_ = rate > 0 ? 1e9 / rate : 0.0;
   if (!(rate > 0)) rate = 1.0;  // unknown: recording.yaml needs a positive value
   info.frame_rate_hz = rate;
+  frames_limit_ = options_.frames;
   info.quantity = "intensity";
   start_ns_ = RealtimeNs();
   info.start_time_ns = start_ns_;
@@ -426,13 +610,13 @@ RecorderStats Recorder::Run() {
                                : "device clock");
     info.cameras.push_back(rc);
   }
-  writer_ = std::make_unique<RecordingWriter>(options_.out_dir, info);
+  writer_ = std::make_unique<RecordingWriter>(options_.out_dir, info, options_.storage);
 
   // Preallocate every ring before any camera starts.
   for (auto& cam : cams_) {
     double fps = 100.0;
-    // Software trigger: the camera's free-run rate says nothing about the group rate.
-    if (options_.trigger == TriggerMode::kSoftware) {
+    // Software / hardware trigger: the camera's free-run rate says nothing about the group rate.
+    if (options_.trigger != TriggerMode::kFreeRun) {
       if (options_.trigger_rate_hz > 0)
         fps = options_.trigger_rate_hz;
       else if (options_.nominal_frame_rate_hz > 0)
@@ -448,8 +632,17 @@ RecorderStats Recorder::Run() {
       slots = int(std::min<size_t>(size_t(slots), fit));
     }
     cam->slots.resize(size_t(slots));
-    for (auto& slot : cam->slots) slot.data.assign(cam->frame_bytes, 0);  // touch: no page faults later
+    const size_t slot_bytes =
+        options_.storage == FrameStorage::kRawContainer
+            ? writer_->raw_stride(cam->index)
+            : (cam->frame_bytes + kRawAlignment - 1) / kRawAlignment * kRawAlignment;
+    for (auto& slot : cam->slots) {
+      slot.data.reset(static_cast<uint8_t*>(std::aligned_alloc(kRawAlignment, slot_bytes)));
+      if (!slot.data) throw std::bad_alloc();
+      std::memset(slot.data.get(), 0, slot_bytes);  // touch: no page faults later; zero padding
+    }
     cam->stats.ring_capacity = slots;
+    if (MatchByTime()) cam->held_data.assign(kAlignFrames, std::vector<uint8_t>(cam->frame_bytes));
   }
 
   size_t started = 0;
@@ -472,12 +665,26 @@ RecorderStats Recorder::Run() {
   std::thread trigger;
   if (options_.trigger == TriggerMode::kSoftware) trigger = std::thread([this] { TriggerLoop(); });
 
-  auto last_stats = Clock::now();
+  const auto started_at = Clock::now();
+  auto last_stats = started_at;
   while (true) {
     bool all_done = true;
     for (auto& cam : cams_) all_done = all_done && cam->writer_done && cam->grab_finished;
     if (all_done) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (options_.duration_s > 0 && !duration_reached_ &&
+        std::chrono::duration<double>(Clock::now() - started_at).count() >= options_.duration_s) {
+      duration_reached_ = true;
+      if (options_.trigger != TriggerMode::kSoftware) {
+        // End on a common group: every camera records up to the highest group any reached.
+        int64_t highest = -1;
+        for (auto& cam : cams_) highest = std::max<int64_t>(highest, cam->last_index);
+        if (highest < 0)
+          stop_requested_ = true;  // nothing arrived at all
+        else
+          frames_limit_ = std::min<int64_t>(frames_limit_, highest + 1);
+      }
+    }
     const double since = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (since >= options_.stats_interval_s) {
       last_stats = Clock::now();
@@ -486,7 +693,7 @@ RecorderStats Recorder::Run() {
     }
   }
   if (trigger.joinable()) {
-    groups_triggered_ = options_.frames;
+    groups_triggered_ = frames_limit_.load();
     stop_requested_ = true;  // every camera is done: stop firing
     progress_.notify_all();
     trigger.join();

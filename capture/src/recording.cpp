@@ -5,6 +5,8 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <climits>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -15,6 +17,7 @@
 
 #include <fcntl.h>
 #include <sys/stat.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
@@ -24,13 +27,16 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "file_text.hpp"
+#include "yaml_reader.hpp"
 
 namespace tomofluid::capture {
 namespace {
 
 namespace fs = std::filesystem;
+using detail::YamlReader;
 
 constexpr const char* kIndexHeader = "frame_index,timestamp_ns,flags,file";
+constexpr const char* kContainerIndexHeader = "frame_index,timestamp_ns,flags,file,offset";
 constexpr const char* kIndexFile = "index.csv";
 constexpr const char* kInfoFile = "recording.yaml";
 
@@ -148,51 +154,6 @@ std::string Extension(const std::string& file) {
   return dot == std::string::npos ? std::string() : Lower(file.substr(dot));
 }
 
-// ---- YAML reading with key checks -------------------------------------------------------------
-
-class YamlReader {
- public:
-  explicit YamlReader(std::string file) : file_(std::move(file)) {}
-
-  [[noreturn]] void Fail(const std::string& key, const std::string& what) const {
-    throw std::runtime_error(key.empty() ? fmt::format("{}: {}", file_, what)
-                                         : fmt::format("{}: {}: {}", file_, key, what));
-  }
-
-  // Rejects keys of map `node` (at key path `prefix`) that are not in `allowed`.
-  void CheckKeys(const YAML::Node& node, const std::string& prefix,
-                 const std::vector<std::string>& allowed) const {
-    for (const auto& kv : node) {
-      const std::string key = kv.first.as<std::string>("");
-      if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-        std::string list;
-        for (size_t i = 0; i < allowed.size(); ++i) list += (i ? ", " : "") + allowed[i];
-        Fail(prefix + key, fmt::format("unknown key (expected one of {})", list));
-      }
-    }
-  }
-
-  YAML::Node Required(const YAML::Node& map, const std::string& prefix, const std::string& key,
-                      const std::string& expected) const {
-    const YAML::Node n = map[key];
-    if (!n.IsDefined()) Fail(prefix + key, fmt::format("missing (expected {})", expected));
-    return n;
-  }
-
-  template <typename T>
-  T Scalar(const YAML::Node& n, const std::string& key, const std::string& expected) const {
-    if (!n.IsScalar()) Fail(key, fmt::format("not a scalar (expected {})", expected));
-    try {
-      return n.as<T>();
-    } catch (const YAML::Exception&) {
-      Fail(key, fmt::format("'{}' (expected {})", n.Scalar(), expected));
-    }
-  }
-
- private:
-  std::string file_;
-};
-
 }  // namespace
 
 // ---- RecordingInfo ----------------------------------------------------------------------------
@@ -248,15 +209,7 @@ RecordingInfo LoadRecordingInfo(const std::string& path) {
   const YamlReader r(path);
   std::error_code ec;
   if (!fs::exists(path, ec)) r.Fail("", "missing (not a recording folder?)");
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::ParserException& e) {
-    r.Fail("", fmt::format("malformed YAML at line {}, column {}: {}", e.mark.line + 1,
-                           e.mark.column + 1, e.msg));
-  } catch (const YAML::Exception& e) {
-    r.Fail("", fmt::format("cannot be read ({})", e.msg));
-  }
+  const YAML::Node root = r.LoadFile("");
   if (!root.IsMap())
     r.Fail("", "not a YAML map (expected format_version, frame_rate_hz, trigger_mode, "
                "start_time_ns, quantity, cameras)");
@@ -339,6 +292,27 @@ void SaveRecordingInfo(const RecordingInfo& info, const std::string& path) {
 
 // ---- RecordingWriter --------------------------------------------------------------------------
 
+std::string FormatIndex(const std::vector<FrameRecord>& frames, bool container) {
+  std::string out = std::string(container ? kContainerIndexHeader : kIndexHeader) + "\n";
+  for (const FrameRecord& f : frames) {
+    out += fmt::format("{},{},{},{}", f.frame_index, f.timestamp_ns, f.flags, f.file);
+    out += container ? fmt::format(",{}\n", f.offset) : std::string("\n");
+  }
+  return out;
+}
+
+std::optional<FrameStorage> ParseFrameStorage(const std::string& name) {
+  if (name == "raw") return FrameStorage::kRawContainer;
+  if (name == "tiff") return FrameStorage::kImageFiles;
+  return std::nullopt;
+}
+
+// The index lines of `frames` alone (FormatIndex without its header).
+std::string IndexLines(const std::vector<FrameRecord>& frames, bool container) {
+  const std::string all = FormatIndex(frames, container);
+  return all.substr(all.find('\n') + 1);
+}
+
 struct RecordingWriter::CameraState {
   std::string dir;
   std::string index_path;
@@ -346,13 +320,35 @@ struct RecordingWriter::CameraState {
   off_t index_size = 0;          // bytes of complete lines in index.csv
   int64_t last_frame_index = -1;
   bool broken = false;           // a failed append could not be undone
+  // Raw container.
+  std::string data_path;
+  int data_fd = -1;
+  bool direct = false;           // data_fd has O_DIRECT
+  off_t data_size = 0;           // bytes of committed frames in frames.raw
+  size_t frame_bytes = 0;
+  size_t stride = 0;
   ~CameraState() {
     if (index_fd >= 0) ::close(index_fd);
+    if (data_fd >= 0) ::close(data_fd);
   }
 };
 
-RecordingWriter::RecordingWriter(const std::string& dir, const RecordingInfo& info)
-    : dir_(dir), info_(info) {
+namespace {
+
+size_t BytesPerPixel(const std::string& pixel_format) {
+  return CV_ELEM_SIZE(PixelFormatCvType(pixel_format));
+}
+
+// Frees what std::aligned_alloc returned.
+struct FreeDeleter {
+  void operator()(uint8_t* p) const { std::free(p); }
+};
+
+}  // namespace
+
+RecordingWriter::RecordingWriter(const std::string& dir, const RecordingInfo& info,
+                                 FrameStorage storage)
+    : dir_(dir), info_(info), storage_(storage) {
   const std::string yaml_path = JoinPath(dir, kInfoFile);
   const std::string problem = info.Check();
   if (!problem.empty()) throw std::invalid_argument(fmt::format("{}: {}", yaml_path, problem));
@@ -381,7 +377,26 @@ RecordingWriter::RecordingWriter(const std::string& dir, const RecordingInfo& in
       throw std::runtime_error(
           fmt::format("{}: cannot create ({})", st->index_path, ErrnoText(err)));
     }
-    const std::string header = std::string(kIndexHeader) + "\n";
+    const bool container = storage_ == FrameStorage::kRawContainer;
+    if (container) {
+      st->data_path = JoinPath(st->dir, kRawContainerFile);
+      st->frame_bytes = size_t(c.width) * size_t(c.height) * BytesPerPixel(c.pixel_format);
+      st->stride = (st->frame_bytes + kRawAlignment - 1) / kRawAlignment * kRawAlignment;
+      const int flags = O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC;
+      // O_DIRECT: the blocks go from the recorder's ring to the disk without a page-cache copy,
+      // and the kernel never stalls the writer to flush a cache full of frames. A file system
+      // without it (older tmpfs) answers EINVAL: write buffered there.
+      st->data_fd = ::open(st->data_path.c_str(), flags | O_DIRECT, 0644);
+      st->direct = st->data_fd >= 0;
+      if (st->data_fd < 0 && errno == EINVAL) st->data_fd = ::open(st->data_path.c_str(), flags, 0644);
+      if (st->data_fd < 0) {
+        const int err = errno;
+        throw std::runtime_error(fmt::format(
+            "{}: cannot create ({})", st->data_path,
+            err == EEXIST ? "already exists: refusing to overwrite a recording" : ErrnoText(err)));
+      }
+    }
+    const std::string header = FormatIndex({}, container);
     int err = WriteAll(st->index_fd, header.data(), header.size());
     if (err == 0 && ::fsync(st->index_fd) != 0) err = errno;
     if (err == 0) err = FsyncDir(st->dir);
@@ -401,6 +416,13 @@ int64_t RecordingWriter::last_frame_index(int camera) const {
   return cameras_.at(size_t(camera))->last_frame_index;
 }
 
+size_t RecordingWriter::raw_stride(int camera) const {
+  const CameraState& st = *cameras_.at(size_t(camera));
+  if (st.stride == 0)
+    throw std::logic_error("RecordingWriter::raw_stride: the writer stores image files");
+  return st.stride;
+}
+
 // Checks a frame against the camera and its predecessor and encodes it; the file name and bytes.
 struct RecordingWriter::Encoded {
   std::string file;
@@ -408,9 +430,8 @@ struct RecordingWriter::Encoded {
   std::vector<uchar> bytes;
 };
 
-RecordingWriter::Encoded RecordingWriter::Encode(int camera, const FrameRecord& record,
-                                                 const cv::Mat& image,
-                                                 int64_t previous_index) const {
+void RecordingWriter::CheckFrame(int camera, const FrameRecord& record, const cv::Mat& image,
+                                 int64_t previous_index) const {
   if (camera < 0 || camera >= int(cameras_.size()))
     throw std::invalid_argument(fmt::format("RecordingWriter::WriteFrame: camera {} out of range "
                                             "({} cameras in {})",
@@ -434,15 +455,10 @@ RecordingWriter::Encoded RecordingWriter::Encode(int camera, const FrameRecord& 
     throw std::invalid_argument(fmt::format(
         "{}: frame_index must be >= 0 and greater than the previous one ({})", who,
         previous_index));
-  Encoded e;
-  e.file = record.file.empty() ? FrameFileName(record.frame_index) : record.file;
-  const std::string ext = Extension(e.file);
-  if (!IsValidFrameFile(e.file) || !IsOneOf(ext, {".tiff", ".tif", ".png"}) ||
-      (ext == ".png" && type == CV_32FC1))
+  if (storage_ == FrameStorage::kRawContainer && !record.file.empty())
     throw std::invalid_argument(fmt::format(
-        "{}: file '{}' (expected a plain file name ending in .tiff or .tif, or .png for "
-        "integer formats)",
-        who, e.file));
+        "{}: file '{}' given, but this writer stores frames in {} (leave file empty)", who,
+        record.file, kRawContainerFile));
   if (type == CV_32FC1) {
     for (int y = 0; y < image.rows; ++y) {
       const float* row = image.ptr<float>(y);
@@ -452,6 +468,23 @@ RecordingWriter::Encoded RecordingWriter::Encode(int camera, const FrameRecord& 
               fmt::format("{}: pixel ({}, {}) is {}", who, x, y, std::isnan(row[x]) ? "NaN" : "Inf"));
     }
   }
+}
+
+RecordingWriter::Encoded RecordingWriter::Encode(int camera, const FrameRecord& record,
+                                                 const cv::Mat& image,
+                                                 int64_t previous_index) const {
+  CheckFrame(camera, record, image, previous_index);
+  const CameraState& st = *cameras_[camera];
+  const int type = PixelFormatCvType(info_.cameras[camera].pixel_format);
+  Encoded e;
+  e.file = record.file.empty() ? FrameFileName(record.frame_index) : record.file;
+  const std::string ext = Extension(e.file);
+  if (!IsValidFrameFile(e.file) || !IsOneOf(ext, {".tiff", ".tif", ".png"}) ||
+      (ext == ".png" && type == CV_32FC1))
+    throw std::invalid_argument(fmt::format(
+        "{}: camera '{}' frame {}: file '{}' (expected a plain file name ending in .tiff or "
+        ".tif, or .png for integer formats)",
+        st.dir, info_.cameras[camera].name, record.frame_index, e.file));
   e.path = JoinPath(st.dir, e.file);
   // Encode in memory so that our own write()/fsync() report the errno (imwrite only says false).
   try {
@@ -478,6 +511,10 @@ void RecordingWriter::AppendIndex(CameraState& st, const std::string& lines) {
 }
 
 void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv::Mat& image) {
+  if (storage_ == FrameStorage::kRawContainer) {
+    WriteFrames(camera, {record}, {image});
+    return;
+  }
   const Encoded e = Encode(camera, record, image,
                            camera >= 0 && camera < int(cameras_.size())
                                ? cameras_[camera]->last_frame_index
@@ -498,8 +535,9 @@ void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv
 
   // The frame is durable; now its index line (one write so a crash truncates, never interleaves).
   try {
-    AppendIndex(st, fmt::format("{},{},{},{}\n", record.frame_index, record.timestamp_ns,
-                                record.flags, e.file));
+    FrameRecord indexed = record;
+    indexed.file = e.file;
+    AppendIndex(st, IndexLines({indexed}, false));
   } catch (...) {
     ::unlink(e.path.c_str());
     throw;
@@ -516,6 +554,35 @@ size_t RecordingWriter::WriteFrames(int camera, const std::vector<FrameRecord>& 
   int64_t previous = camera >= 0 && camera < int(cameras_.size())
                          ? cameras_[camera]->last_frame_index
                          : -1;
+  if (storage_ == FrameStorage::kRawContainer) {
+    // Check each frame and copy it into an aligned block; a frame that fails its check ends the
+    // group there (the frames before it are still written), as with image files.
+    const size_t stride = raw_stride(camera);
+    std::unique_ptr<uint8_t, FreeDeleter> staging(
+        static_cast<uint8_t*>(std::aligned_alloc(kRawAlignment, stride * records.size())));
+    if (!staging) throw std::bad_alloc();
+    std::vector<const uint8_t*> blocks;
+    std::exception_ptr failure;
+    for (size_t i = 0; i < records.size(); ++i) {
+      try {
+        CheckFrame(camera, records[i], images[i], previous);
+      } catch (...) {
+        failure = std::current_exception();
+        break;
+      }
+      uint8_t* block = staging.get() + i * stride;
+      const size_t row_bytes = size_t(images[i].cols) * images[i].elemSize();
+      for (int y = 0; y < images[i].rows; ++y)
+        std::memcpy(block + size_t(y) * row_bytes, images[i].ptr(y), row_bytes);
+      std::memset(block + cameras_[camera]->frame_bytes, 0, stride - cameras_[camera]->frame_bytes);
+      blocks.push_back(block);
+      previous = records[i].frame_index;
+    }
+    const std::vector<FrameRecord> valid(records.begin(), records.begin() + blocks.size());
+    const size_t committed = WriteRawFrames(camera, valid, blocks);
+    if (failure) std::rethrow_exception(failure);
+    return committed;
+  }
   std::vector<Encoded> placed;  // renamed into place, not yet durable or indexed
   std::exception_ptr failure;
   for (size_t i = 0; i < records.size(); ++i) {
@@ -546,10 +613,9 @@ size_t RecordingWriter::WriteFrames(int camera, const std::vector<FrameRecord>& 
       throw std::runtime_error(
           fmt::format("{}: write failed ({})", placed.front().path, ErrnoText(err)));
     }
-    std::string lines;
-    for (size_t i = 0; i < placed.size(); ++i)
-      lines += fmt::format("{},{},{},{}\n", records[i].frame_index, records[i].timestamp_ns,
-                           records[i].flags, placed[i].file);
+    std::vector<FrameRecord> indexed(records.begin(), records.begin() + placed.size());
+    for (size_t i = 0; i < placed.size(); ++i) indexed[i].file = placed[i].file;
+    const std::string lines = IndexLines(indexed, false);
     try {
       AppendIndex(st, lines);
     } catch (...) {
@@ -560,6 +626,100 @@ size_t RecordingWriter::WriteFrames(int camera, const std::vector<FrameRecord>& 
   }
   if (failure) std::rethrow_exception(failure);
   return placed.size();
+}
+
+size_t RecordingWriter::WriteRawFrames(int camera, const std::vector<FrameRecord>& records,
+                                       const std::vector<const uint8_t*>& blocks) {
+  if (storage_ != FrameStorage::kRawContainer)
+    throw std::logic_error("RecordingWriter::WriteRawFrames: the writer stores image files");
+  if (records.size() != blocks.size())
+    throw std::invalid_argument(fmt::format(
+        "RecordingWriter::WriteRawFrames: {} records, {} blocks", records.size(), blocks.size()));
+  if (camera < 0 || camera >= int(cameras_.size()))
+    throw std::invalid_argument(fmt::format("RecordingWriter::WriteRawFrames: camera {} out of "
+                                            "range ({} cameras in {})",
+                                            camera, cameras_.size(), dir_));
+  if (records.empty()) return 0;
+  CameraState& st = *cameras_[camera];
+  const RecordingCamera& cam = info_.cameras[camera];
+  const int type = PixelFormatCvType(cam.pixel_format);
+  int64_t previous = st.last_frame_index;
+  for (size_t i = 0; i < records.size(); ++i) {
+    if (reinterpret_cast<uintptr_t>(blocks[i]) % kRawAlignment != 0)
+      throw std::invalid_argument(fmt::format(
+          "RecordingWriter::WriteRawFrames: block {} not aligned to {} bytes", i, kRawAlignment));
+    // The pixel checks of WriteFrame, on the block seen as an image (no copy).
+    CheckFrame(camera, records[i],
+               cv::Mat(cam.height, cam.width, type, const_cast<uint8_t*>(blocks[i])), previous);
+    previous = records[i].frame_index;
+  }
+
+  // One pwritev of the aligned blocks at the end of the container; a short write continues
+  // where it stopped (buffered if that is not on an aligned boundary).
+  const size_t total = st.stride * records.size();
+  size_t done = 0;
+  int err = 0;
+  while (done < total) {
+    std::vector<iovec> iov;
+    for (size_t i = done / st.stride; i < records.size() && iov.size() < IOV_MAX; ++i) {
+      const size_t skip = i == done / st.stride ? done % st.stride : 0;
+      iov.push_back({const_cast<uint8_t*>(blocks[i]) + skip, st.stride - skip});
+    }
+    const ssize_t w = ::pwritev(st.data_fd, iov.data(), int(iov.size()), st.data_size + off_t(done));
+    if (w < 0 && errno == EINTR) continue;
+    if (w < 0 && errno == EINVAL && st.direct) {
+      // The file system takes O_DIRECT at open but not for this write: go buffered.
+      if (::fcntl(st.data_fd, F_SETFL, ::fcntl(st.data_fd, F_GETFL) & ~O_DIRECT) != 0) {
+        err = errno;
+        break;
+      }
+      st.direct = false;
+      continue;
+    }
+    if (w <= 0) {
+      err = w < 0 ? errno : ENOSPC;
+      break;
+    }
+    done += size_t(w);
+    if (st.direct && done % kRawAlignment != 0) {
+      ::fcntl(st.data_fd, F_SETFL, ::fcntl(st.data_fd, F_GETFL) & ~O_DIRECT);
+      st.direct = false;
+    }
+  }
+  const size_t complete = done / st.stride;
+  // Bytes past the last complete frame (a write cut short) are removed so the container ends on
+  // a frame boundary; failing that they stay, unindexed, and are never read.
+  auto trim = [&](off_t size) {
+    if (::ftruncate(st.data_fd, size) != 0)
+      spdlog::warn("{}: could not trim to {} bytes ({})", st.data_path, size, ErrnoText(errno));
+  };
+  if (complete > 0) {
+    // fdatasync: the frames' bytes and the file's new size are durable before the index names
+    // them (O_DIRECT alone leaves both in the disk's cache and the journal).
+    if (::fdatasync(st.data_fd) != 0) {
+      const int sync_err = errno;
+      trim(st.data_size);
+      throw std::runtime_error(fmt::format("{}: write failed ({})", st.data_path, ErrnoText(sync_err)));
+    }
+    std::vector<FrameRecord> indexed(records.begin(), records.begin() + complete);
+    for (size_t i = 0; i < complete; ++i) {
+      indexed[i].file = kRawContainerFile;
+      indexed[i].offset = int64_t(st.data_size) + int64_t(i * st.stride);
+    }
+    try {
+      AppendIndex(st, IndexLines(indexed, true));
+    } catch (...) {
+      trim(st.data_size);
+      throw;
+    }
+    st.data_size += off_t(complete * st.stride);
+    st.last_frame_index = records[complete - 1].frame_index;
+  }
+  if (err != 0) {
+    if (done % st.stride != 0) trim(st.data_size);
+    throw std::runtime_error(fmt::format("{}: write failed ({})", st.data_path, ErrnoText(err)));
+  }
+  return complete;
 }
 
 // ---- RecordingReader --------------------------------------------------------------------------
@@ -586,10 +746,14 @@ std::vector<std::string> Split(const std::string& s, char sep) {
   return out;
 }
 
-// Parses one index line; empty string if fine, else what is wrong.
-std::string ParseIndexLine(const std::string& line, FrameRecord* r) {
+// Parses one index line (with the offset field in a container's index); empty string if fine,
+// else what is wrong.
+std::string ParseIndexLine(const std::string& line, bool container, FrameRecord* r) {
   const std::vector<std::string> f = Split(line, ',');
-  if (f.size() != 4) return fmt::format("{} fields (expected 4: {})", f.size(), kIndexHeader);
+  const size_t fields = container ? 5 : 4;
+  if (f.size() != fields)
+    return fmt::format("{} fields (expected {}: {})", f.size(), fields,
+                       container ? kContainerIndexHeader : kIndexHeader);
   if (!ParseInt(f[0], &r->frame_index) || r->frame_index < 0)
     return fmt::format("frame_index '{}' (expected an integer >= 0)", f[0]);
   if (!ParseInt(f[1], &r->timestamp_ns))
@@ -598,10 +762,16 @@ std::string ParseIndexLine(const std::string& line, FrameRecord* r) {
   if (!IsValidFrameFile(f[3]))
     return fmt::format("file '{}' (expected a plain file name in the camera folder)", f[3]);
   r->file = f[3];
+  r->offset = -1;
+  if (container && (!ParseInt(f[4], &r->offset) || r->offset < 0 ||
+                    r->offset % int64_t(kRawAlignment) != 0))
+    return fmt::format("offset '{}' (expected a byte offset >= 0, a multiple of {})", f[4],
+                       kRawAlignment);
   return {};
 }
 
-std::vector<FrameRecord> ReadIndex(const std::string& path) {
+// Reads index.csv; *container tells which header it has.
+std::vector<FrameRecord> ReadIndex(const std::string& path, bool* container) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw std::runtime_error(fmt::format("{}: missing", path));
   const std::string text = detail::ReadFileText(path);
@@ -612,14 +782,16 @@ std::vector<FrameRecord> ReadIndex(const std::string& path) {
   lines.pop_back();
   for (std::string& l : lines)
     if (!l.empty() && l.back() == '\r') l.pop_back();  // tolerate CRLF from hand edits
-  if (lines.empty() || lines[0] != kIndexHeader)
-    throw std::runtime_error(fmt::format("{}: line 1: '{}' (expected the header '{}')", path,
-                                         lines.empty() ? tail : lines[0], kIndexHeader));
+  *container = !lines.empty() && lines[0] == kContainerIndexHeader;
+  if (lines.empty() || (lines[0] != kIndexHeader && !*container))
+    throw std::runtime_error(fmt::format("{}: line 1: '{}' (expected the header '{}' or '{}')",
+                                         path, lines.empty() ? tail : lines[0], kIndexHeader,
+                                         kContainerIndexHeader));
 
   std::vector<FrameRecord> frames;
   for (size_t i = 1; i < lines.size(); ++i) {
     FrameRecord r;
-    const std::string problem = ParseIndexLine(lines[i], &r);
+    const std::string problem = ParseIndexLine(lines[i], *container, &r);
     if (!problem.empty()) {
       // Only the last line can be what a crash left behind (a filesystem may leave a zero-filled
       // tail); anywhere else the file is damaged.
@@ -641,12 +813,43 @@ std::vector<FrameRecord> ReadIndex(const std::string& path) {
   return frames;
 }
 
+// One frame of a raw container: width*height pixels of `type` at `offset`.
+cv::Mat ReadRawFrame(const std::string& path, int64_t offset, const RecordingCamera& cam,
+                     int type) {
+  cv::Mat image(cam.height, cam.width, type);
+  const size_t bytes = image.total() * image.elemSize();
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(fmt::format("{}: cannot be read ({})", path, ErrnoText(errno)));
+  size_t done = 0;
+  int err = 0;
+  while (done < bytes) {
+    const ssize_t r = ::pread(fd, image.data + done, bytes - done, off_t(offset) + off_t(done));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) {
+      err = r < 0 ? errno : 0;
+      break;
+    }
+    done += size_t(r);
+  }
+  ::close(fd);
+  if (done < bytes)
+    throw std::runtime_error(
+        err != 0 ? fmt::format("{}: cannot be read at byte {} ({})", path, offset, ErrnoText(err))
+                 : fmt::format("{}: truncated: the frame at byte {} needs {} bytes, {} there "
+                               "(cut off by a crash or a copy?)",
+                               path, offset, bytes, done));
+  return image;
+}
+
 }  // namespace
 
 RecordingReader::RecordingReader(const std::string& dir) : dir_(dir) {
   info_ = LoadRecordingInfo(JoinPath(dir, kInfoFile));
-  for (const RecordingCamera& c : info_.cameras)
-    frames_.push_back(ReadIndex(JoinPath(JoinPath(dir, c.name), kIndexFile)));
+  for (const RecordingCamera& c : info_.cameras) {
+    bool container = false;
+    frames_.push_back(ReadIndex(JoinPath(JoinPath(dir, c.name), kIndexFile), &container));
+    container_.push_back(container);
+  }
 }
 
 int RecordingReader::CameraIndex(const std::string& name) const {
@@ -690,15 +893,19 @@ cv::Mat RecordingReader::ReadFrame(int camera, int64_t frame_index) const {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec))
     throw std::runtime_error(fmt::format("{}: missing (listed in {})", path, kIndexFile));
-  cv::Mat image;
-  try {
-    image = cv::imread(path, cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error(fmt::format("{}: unreadable or corrupt image ({})", path, e.err));
-  }
-  if (image.empty())
-    throw std::runtime_error(fmt::format("{}: unreadable or corrupt image", path));
   const int type = PixelFormatCvType(cam.pixel_format);
+  cv::Mat image;
+  if (it->offset >= 0) {
+    image = ReadRawFrame(path, it->offset, cam, type);
+  } else {
+    try {
+      image = cv::imread(path, cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception& e) {
+      throw std::runtime_error(fmt::format("{}: unreadable or corrupt image ({})", path, e.err));
+    }
+    if (image.empty())
+      throw std::runtime_error(fmt::format("{}: unreadable or corrupt image", path));
+  }
   if (image.type() != type)
     throw std::runtime_error(fmt::format("{}: image type {} (expected {} for {})", path,
                                          CvTypeName(image.type()), CvTypeName(type),

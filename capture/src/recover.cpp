@@ -23,8 +23,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr const char* kIndexHeader = "frame_index,timestamp_ns,flags,file";
-
 // Writes path atomically (temporary file, fsync, rename, fsync of the folder).
 void ReplaceFile(const std::string& path, const std::string& content) {
   const fs::path p(path);
@@ -118,7 +116,6 @@ RecoveryReport RecoverRecording(const std::string& dir, const RecoverOptions& op
 
     // What the reader silently dropped: the text after the last complete line it accepted.
     const std::string text = detail::ReadFileText(index_path);
-    std::string rebuilt = std::string(kIndexHeader) + "\n";
     std::vector<FrameRecord> kept;
     bool gap = false;
     for (const FrameRecord& f : frames) {
@@ -139,11 +136,8 @@ RecoveryReport RecoverRecording(const std::string& dir, const RecoverOptions& op
       kept.push_back(k);
     }
     r.frames_kept = int64_t(kept.size());
-    std::string original_lines = std::string(kIndexHeader) + "\n";
-    for (const FrameRecord& f : frames)
-      original_lines += fmt::format("{},{},{},{}\n", f.frame_index, f.timestamp_ns, f.flags, f.file);
-    for (const FrameRecord& f : kept)
-      rebuilt += fmt::format("{},{},{},{}\n", f.frame_index, f.timestamp_ns, f.flags, f.file);
+    const std::string original_lines = FormatIndex(frames, reader.is_container(c));
+    const std::string rebuilt = FormatIndex(kept, reader.is_container(c));
     // Normalize CRLF of hand-edited files before comparing, as the reader tolerates it.
     std::string normalized;
     for (size_t i = 0; i < text.size(); ++i)

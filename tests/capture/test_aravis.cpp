@@ -9,7 +9,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
@@ -17,10 +20,12 @@
 #include <thread>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
 #include "arv_fake_fixture.hpp"
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/capture/camera.hpp"
 #include "tomofluid/capture/recorder.hpp"
@@ -34,6 +39,49 @@ using tomofluid::testing::RunCommand;
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
 using namespace fake_gv;
+
+// A real camera whose acquisition starts `delay` after the recorder starts it: what a camera
+// that is slow to start (or plugged in late) looks like to the recorder. Start() only notes the
+// time; the first PopFrame after the delay starts the camera.
+class LateStartCamera : public Camera {
+ public:
+  LateStartCamera(Camera* camera, std::chrono::milliseconds delay)
+      : camera_(camera), delay_(delay) {}
+  const CameraDescription& description() const override { return camera_->description(); }
+  ConfigureResult Configure(const CameraSettings& s) override { return camera_->Configure(s); }
+  void Start() override { due_ = Clock::now() + delay_; }
+  void Stop() override {
+    if (started_) camera_->Stop();
+    started_ = false;
+  }
+  void SoftwareTrigger() override {
+    if (started_) camera_->SoftwareTrigger();
+  }
+  bool PopFrame(Frame* frame, int64_t timeout_us) override {
+    if (!started_) {
+      const auto now = Clock::now();
+      if (now < due_) {
+        std::this_thread::sleep_for(
+            std::min<Clock::duration>(due_ - now, std::chrono::microseconds(timeout_us)));
+        return false;
+      }
+      camera_->Start();
+      started_ = true;
+    }
+    return camera_->PopFrame(frame, timeout_us);
+  }
+  void Requeue(Frame* frame) override { camera_->Requeue(frame); }
+  StreamCounters counters() const override {
+    return started_ ? camera_->counters() : StreamCounters();
+  }
+  uint64_t frame_id_period() const override { return camera_->frame_id_period(); }
+
+ private:
+  Camera* camera_;
+  std::chrono::milliseconds delay_;
+  Clock::time_point due_;
+  std::atomic<bool> started_{false};
+};
 
 class CaptureAravis : public ::testing::Test {
  protected:
@@ -64,6 +112,19 @@ class CaptureAravis : public ::testing::Test {
     std::unique_ptr<Camera> cam = fakes_.back()->WaitAndOpen(&why);
     EXPECT_TRUE(cam) << "camera '" << address << "': " << why;
     return cam;
+  }
+
+  // Makes sure lo has `address` (added for the test, removed in TearDown); false if it cannot.
+  bool HaveLoopbackAddress(const std::string& address, std::string* why) {
+    const auto have = RunCommand("ip -4 addr show dev lo 2>&1");
+    if (have.output.find(address + "/") != std::string::npos) return true;
+    const auto add = RunCommand("ip addr add " + address + "/8 dev lo 2>&1");
+    if (add.exit_code != 0) {
+      *why = "cannot add " + address + " to lo (needs root): " + add.output;
+      return false;
+    }
+    added_address_ = address;
+    return true;
   }
 
   static CameraSettings Small(TriggerMode trigger, int width = 256, int height = 128) {
@@ -241,13 +302,8 @@ TEST_F(CaptureAravis, FreeRunThroughTheFrameIdWrapLosesNothing) {
 TEST_F(CaptureAravis, TwoFakeProcessesOnTwoLoopbackAddressesRecordAlignedGroups) {
   // A second camera needs a second address that an interface really has.
   const std::string second = "127.0.0.2";
-  const auto have = RunCommand("ip -4 addr show dev lo 2>&1");
-  if (have.output.find(second + "/") == std::string::npos) {
-    const auto add = RunCommand("ip addr add " + second + "/8 dev lo 2>&1");
-    if (add.exit_code != 0)
-      GTEST_SKIP() << "cannot add " << second << " to lo (needs root): " << add.output;
-    added_address_ = second;
-  }
+  std::string why;
+  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
   std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
   std::unique_ptr<Camera> b = StartFake(second, "TF02");
   ASSERT_TRUE(a && b);
@@ -290,6 +346,101 @@ TEST_F(CaptureAravis, TwoFakeProcessesOnTwoLoopbackAddressesRecordAlignedGroups)
   EXPECT_LT(sum.spread_max_ms, 120.0) << sum.Format();
 }
 
+// The median over complete groups of |t(cam 0) - t(cam 1)| with camera 1's frames shifted by
+// `shift` groups.
+double MedianSpreadMs(const RecordingReader& reader, int64_t shift) {
+  std::vector<double> spreads;
+  for (const FrameRecord& a : reader.frames(0))
+    for (const FrameRecord& b : reader.frames(1))
+      if (b.frame_index == a.frame_index + shift)
+        spreads.push_back(std::abs(double(a.timestamp_ns - b.timestamp_ns)) * 1e-6);
+  if (spreads.empty()) return 1e9;
+  std::sort(spreads.begin(), spreads.end());
+  return spreads[spreads.size() / 2];
+}
+
+TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligned) {
+  const std::string second = "127.0.0.2";
+  std::string why;
+  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
+  std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
+  std::unique_ptr<Camera> b_real = StartFake(second, "TF02");
+  ASSERT_TRUE(a && b_real);
+  // Free-running at 50 Hz; camera b's acquisition starts 1 s after camera a's.
+  constexpr double kRateHz = 50.0;
+  CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
+  s.frame_rate_hz = kRateHz;
+  const ConfigureResult ra = a->Configure(s);
+  const ConfigureResult rb = b_real->Configure(s);
+  ASSERT_NE(ra.status, SettingStatus::kInvalid) << ra.Summary();
+  ASSERT_NE(rb.status, SettingStatus::kInvalid) << rb.Summary();
+  LateStartCamera b(b_real.get(), std::chrono::milliseconds(1000));
+  constexpr int kGroups = 120;
+  RecorderOptions o;
+  o.out_dir = *tmp_ / "rec_late";
+  o.frames = kGroups;
+  o.trigger = TriggerMode::kFreeRun;
+  Recorder rec({a.get(), &b}, {ra.actual, rb.actual}, o);
+  const RecorderStats st = rec.Run();
+  ASSERT_TRUE(st.error.empty()) << st.error;
+  const CameraRecordStats& early = st.cameras[0];
+  const CameraRecordStats& late = st.cameras[1];
+  EXPECT_EQ(early.first_group, 0);
+  EXPECT_EQ(early.frames_written, kGroups);
+  EXPECT_EQ(early.dropped, 0);
+  // The late camera joined at a later group and recorded the groups from there (all of them
+  // unless the two free-running fakes drifted and it was re-matched: then a group is skipped,
+  // or a frame that found its group taken is left out, and counted).
+  ASSERT_GT(late.first_group, 0) << "camera b started 1 s late but joined at group 0";
+  EXPECT_EQ(late.dropped, 0);
+  if (late.regroups == 0) {
+    EXPECT_EQ(late.frames_written, kGroups - late.first_group);
+  }
+
+  const RecordingReader reader(o.out_dir);
+  ASSERT_EQ(reader.frames(1).size(), size_t(late.frames_written));
+  EXPECT_EQ(reader.frames(1).front().frame_index, late.first_group);
+  // Joining late (or moving to a later group) is not a drop: no frame carries the flag.
+  for (const FrameRecord& r : reader.frames(1)) EXPECT_EQ(r.flags, uint32_t(kFrameOk));
+  const RecordingSummary sum = SummarizeRecording(reader);
+  EXPECT_EQ(sum.complete_groups, late.frames_written) << sum.Format();
+  EXPECT_EQ(sum.incomplete_groups, kGroups - late.frames_written) << sum.Format();
+  // Aligned: each complete group pairs the two cameras' frames nearest in time. Two
+  // independently free-running cameras are some phase apart; the right pairing is off by at
+  // most half a period, a pairing one group off by at least half a period. (The median over
+  // ~70 groups is immune to a few frames delayed by a loaded machine.)
+  std::string times;
+  for (size_t i = 0; i < 4; ++i) {
+    const FrameRecord& rb = reader.frames(1)[i];
+    const FrameRecord& ra = reader.frames(0)[size_t(rb.frame_index)];
+    times += fmt::format("group {}: a {:.3f} ms, b {:.3f} ms\n", rb.frame_index,
+                         (ra.timestamp_ns - reader.frames(0)[0].timestamp_ns) * 1e-6,
+                         (rb.timestamp_ns - reader.frames(0)[0].timestamp_ns) * 1e-6);
+  }
+  SCOPED_TRACE(times);
+  const double half_period_ms = 0.5e3 / kRateHz;
+  const double aligned = MedianSpreadMs(reader, 0);
+  EXPECT_LE(aligned, MedianSpreadMs(reader, 1) + 1.0) << sum.Format();
+  EXPECT_LE(aligned, MedianSpreadMs(reader, -1) + 1.0) << sum.Format();
+  EXPECT_LE(aligned, half_period_ms + 2.0) << sum.Format();
+  // Every frame is the fake's, in order (camera b's frames left out are the only gaps).
+  for (int cam = 0; cam < 2; ++cam) {
+    int prev = -1;
+    int64_t skipped = 0;
+    for (const FrameRecord& r : reader.frames(cam)) {
+      const int phase = RampPhase(reader.ReadFrame(cam, r.frame_index), &why);
+      ASSERT_GE(phase, 0) << cam << " " << r.frame_index << ": " << why;
+      if (prev >= 0) {
+        const int step = (phase - prev + 255) % 255;
+        EXPECT_GE(step, 1) << cam << " " << r.frame_index;
+        skipped += step - 1;
+      }
+      prev = phase;
+    }
+    EXPECT_EQ(skipped, cam == 0 ? 0 : late.unmatched) << cam;
+  }
+}
+
 TEST_F(CaptureAravis, InProcessFakeCamerasRecordTogether) {
   std::unique_ptr<Camera> a, b;
   try {
@@ -318,6 +469,58 @@ TEST_F(CaptureAravis, InProcessFakeCamerasRecordTogether) {
   EXPECT_EQ(reader.CompleteFrameIndices().size(), 10u);
   std::string why;
   EXPECT_GE(RampPhase(reader.ReadFrame(1, 9), &why), 0) << why;
+}
+
+// `capture record --config`: the rig file drives the camera; --frames and --seconds bound the
+// recording; flags override the file.
+TEST_F(CaptureAravis, CliRecordFromAConfigWithFramesAndWithSeconds) {
+  {
+    std::unique_ptr<Camera> probe = StartFake("127.0.0.1", "TF01");
+    ASSERT_TRUE(probe);
+  }  // release the control channel for the CLI process
+  const std::string config = *tmp_ / "rig.yaml";
+  tomofluid::testing::WriteText(config, R"(recording:
+  trigger: free_run
+  frames: 1000
+cameras:
+  - id: 127.0.0.1
+    name: top
+    pixel_format: Mono8
+    width: 128
+    height: 96
+    frame_rate_hz: 50.0
+)");
+  const std::string cli = TOMOFLUID_CLI;
+  const std::string by_frames = *tmp_ / "rec_frames";
+  const auto r1 = RunCommand(cli + " capture record --config " + config + " --out " + by_frames +
+                             " --frames 15 --width 96 2>&1");
+  ASSERT_EQ(r1.exit_code, 0) << r1.output;
+  EXPECT_NE(r1.output.find("top (127.0.0.1): 15 written, 0 dropped"), std::string::npos)
+      << r1.output;
+  {
+    const RecordingReader reader(by_frames);
+    ASSERT_EQ(reader.num_cameras(), 1);
+    EXPECT_EQ(reader.info().cameras[0].name, "top");
+    EXPECT_EQ(reader.info().cameras[0].width, 96);  // the flag overrode the file's 128
+    EXPECT_EQ(reader.info().cameras[0].height, 96);
+    EXPECT_EQ(reader.info().trigger_mode, "free_run");
+    EXPECT_DOUBLE_EQ(reader.info().frame_rate_hz, 50.0);
+    ASSERT_EQ(reader.frames(0).size(), 15u);
+    std::string why;
+    EXPECT_GE(RampPhase(reader.ReadFrame(0, 14), &why), 0) << why;
+  }
+  const std::string by_seconds = *tmp_ / "rec_seconds";
+  const auto r2 = RunCommand(cli + " capture record --config " + config + " --out " + by_seconds +
+                             " --seconds 1.5 2>&1");
+  ASSERT_EQ(r2.exit_code, 0) << r2.output;
+  const RecordingReader reader(by_seconds);
+  const size_t n = reader.frames(0).size();
+  // 1.5 s at 50 Hz is 75 frames; the bounds only say it stopped on time rather than at the
+  // file's 1000 frames, and that it recorded (a loaded machine starts the camera late).
+  EXPECT_GE(n, 10u);
+  EXPECT_LT(n, 1000u);
+  for (size_t i = 0; i < n; ++i) EXPECT_EQ(reader.frames(0)[i].frame_index, int64_t(i));
+  EXPECT_EQ(reader.info().cameras[0].width, 128);
 }
 
 TEST_F(CaptureAravis, CliRecordThenInfoAndTheReaderOpensIt) {

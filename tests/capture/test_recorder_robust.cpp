@@ -30,6 +30,7 @@
 #include <opencv2/core.hpp>
 
 #include "arv_fake_fixture.hpp"
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/capture/camera.hpp"
 #include "tomofluid/capture/recorder.hpp"
@@ -39,6 +40,8 @@
 namespace tomofluid::capture {
 namespace {
 
+using tomofluid::testing::ExpectOneLineError;
+using tomofluid::testing::ReadText;
 using tomofluid::testing::RunCommand;
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
@@ -46,13 +49,6 @@ using namespace fake_gv;
 
 // A loaded 2-core machine (parallel ctest, benchmarks) can stall a process for seconds.
 constexpr auto kProgressTimeout = std::chrono::seconds(60);
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Complete lines after the header in a camera's index.csv (0 if absent).
 int IndexLines(const std::string& index_path) {
@@ -265,7 +261,7 @@ TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
   mounted_ = mnt;
   ASSERT_TRUE(StartFake());
   const std::string out = mnt + "/rec";
-  // 256x256 Mono8 TIFFs (~64 KiB each): the disk is full after about 15 frames.
+  // 256x256 Mono8 frames (64 KiB each in the raw container): the disk is full after about 15.
   const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
                             out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
                             "--height 256 2>&1");
@@ -287,8 +283,35 @@ TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
   EXPECT_LT(n, 500u);
   EXPECT_EQ(CheckFrames(reader), 0);
   for (std::size_t i = 0; i < n; ++i) EXPECT_EQ(reader.frames(0)[i].frame_index, int64_t(i));
-  // Nothing half-written is left beside the indexed frames: the failed frame's temporary file
-  // was removed, and no image exists without its index line.
+  // Nothing half-written is left beside the indexed frames: the container ends with the last
+  // indexed frame (the cut-off write was trimmed), and no temporary file is left.
+  for (const auto& e : fs::directory_iterator(out + "/cam0")) {
+    const std::string name = e.path().filename().string();
+    EXPECT_NE(name[0], '.') << "leftover " << name;
+  }
+  ASSERT_TRUE(reader.is_container(0));
+  EXPECT_EQ(fs::file_size(out + "/cam0/" + kRawContainerFile), n * 256 * 256);
+}
+
+TEST_F(CaptureRobust, FullDiskWithTiffStorageKeepsEveryIndexedImage) {
+  const std::string mnt = *tmp_ / "small_disk";
+  fs::create_directories(mnt);
+  const auto m = RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
+  if (m.exit_code != 0)
+    GTEST_SKIP() << "cannot mount a 1 MiB tmpfs for the full-disk test: " << m.output;
+  mounted_ = mnt;
+  ASSERT_TRUE(StartFake());
+  const std::string out = mnt + "/rec";
+  const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
+                            out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
+                            "--height 256 --storage tiff 2>&1");
+  ExpectOneLineError(r, out + "/cam0/");
+  EXPECT_NE(r.output.find("No space left on device"), std::string::npos) << r.output;
+  const RecordingReader reader(out);
+  const std::size_t n = reader.frames(0).size();
+  EXPECT_GE(n, 5u);
+  EXPECT_EQ(CheckFrames(reader), 0);
+  // No image without its index line, no leftover temporary file.
   int images = 0;
   for (const auto& e : fs::directory_iterator(out + "/cam0")) {
     const std::string name = e.path().filename().string();

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <functional>
 #include <filesystem>
 #include <memory>
 #include <stdexcept>
@@ -17,6 +18,7 @@
 #include "commands.hpp"
 #include "progress.hpp"
 #include "tomofluid/capture/camera.hpp"
+#include "tomofluid/capture/capture_config.hpp"
 #include "tomofluid/capture/recorder.hpp"
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/capture/recording_summary.hpp"
@@ -31,39 +33,111 @@ using namespace tomofluid::capture;
 std::atomic<bool> g_interrupted{false};
 extern "C" void OnInterrupt(int) { g_interrupted = true; }
 
+// `record`'s flags. Each one that was given overrides --config's value (for every camera).
 struct RecordArgs {
+  std::string config;
   std::vector<std::string> cameras;
   std::vector<std::string> names;
   std::string out;
   int64_t frames = 100;
+  double seconds = 0.0;
   std::string trigger = "software";
   double trigger_rate_hz = 0.0;
   CameraSettings settings;
-  double exposure_us = 0, gain = -1e300, frame_rate_hz = 0;
+  double exposure_us = 0, gain = 0, frame_rate_hz = 0;
+  std::string trigger_source;
   int ring_slots = 0;
   std::string timestamps = "host";
+  std::string storage = "raw";
   bool skip_incomplete = false;
+  // Which flags were given (CLI11's count() of each option).
+  std::function<bool(const std::string&)> given;
 };
 
-void RunRecord(const RecordArgs& a) {
-  CameraSettings settings = a.settings;
-  const auto trigger = ParseTriggerMode(a.trigger);
-  if (!trigger)
-    throw std::runtime_error(
-        fmt::format("--trigger '{}': expected software or free_run", a.trigger));
-  settings.trigger = *trigger;
-  if (a.exposure_us > 0) settings.exposure_us = a.exposure_us;
-  if (a.gain > -1e299) settings.gain = a.gain;
-  if (a.frame_rate_hz > 0) settings.frame_rate_hz = a.frame_rate_hz;
-  const std::string problem = settings.Check();
-  if (!problem.empty()) throw std::runtime_error(problem);
+// The rig file (or, without --config, the flags alone) with the given flags applied on top.
+CaptureConfig MergeRecordArgs(const RecordArgs& a) {
+  const auto given = [&](const char* flag) { return a.given(flag); };
+  CaptureConfig c;
+  if (!a.config.empty()) {
+    c = LoadCaptureConfig(a.config);
+    if (given("--camera") || given("--name"))
+      throw std::runtime_error(fmt::format(
+          "--camera/--name: {} lists the cameras (edit it, or record without --config)",
+          a.config));
+  } else {
+    if (a.cameras.empty())
+      throw std::runtime_error("record: give --config configs/capture/<rig>.yaml or --camera");
+    if (!a.names.empty() && a.names.size() != a.cameras.size())
+      throw std::runtime_error(fmt::format("--name given {} time(s) for {} camera(s)",
+                                           a.names.size(), a.cameras.size()));
+    c.recorder.trigger = TriggerMode::kSoftware;
+    for (size_t i = 0; i < a.cameras.size(); ++i) {
+      CaptureCameraConfig cam;
+      cam.id = a.cameras[i];
+      cam.name = a.names.empty() ? std::string() : a.names[i];
+      c.cameras.push_back(cam);
+    }
+  }
+  if (given("--trigger")) {
+    const auto trigger = ParseTriggerMode(a.trigger);
+    if (!trigger)
+      throw std::runtime_error(
+          fmt::format("--trigger '{}': expected software, free_run or hardware", a.trigger));
+    c.recorder.trigger = *trigger;
+  }
+  if (given("--frames") && given("--seconds"))
+    throw std::runtime_error("--frames and --seconds: give one (the length in groups or in s)");
+  if (given("--frames")) {
+    c.recorder.frames = a.frames;
+    c.recorder.duration_s = 0.0;
+  }
+  if (given("--seconds")) {
+    if (!(a.seconds > 0.0))
+      throw std::runtime_error(fmt::format("--seconds {}: expected a duration > 0", a.seconds));
+    c.recorder.frames = RecorderOptions::kUnlimitedFrames;
+    c.recorder.duration_s = a.seconds;
+  }
+  if (given("--trigger-rate")) c.recorder.trigger_rate_hz = a.trigger_rate_hz;
+  if (given("--ring-slots")) c.recorder.ring_slots = a.ring_slots;
+  if (given("--timestamps")) c.recorder.timestamp_source = a.timestamps;
+  if (given("--skip-incomplete")) c.recorder.write_incomplete = !a.skip_incomplete;
+  if (given("--storage")) {
+    const auto storage = ParseFrameStorage(a.storage);
+    if (!storage)
+      throw std::runtime_error(fmt::format("--storage '{}': expected raw or tiff", a.storage));
+    c.recorder.storage = *storage;
+  }
+  for (CaptureCameraConfig& cam : c.cameras) {
+    CameraSettings& s = cam.settings;
+    s.trigger = c.recorder.trigger;
+    if (given("--pixel-format")) s.pixel_format = a.settings.pixel_format;
+    if (given("--width")) s.width = a.settings.width;
+    if (given("--height")) s.height = a.settings.height;
+    if (given("--offset-x")) s.offset_x = a.settings.offset_x;
+    if (given("--offset-y")) s.offset_y = a.settings.offset_y;
+    if (given("--exposure-us")) s.exposure_us = a.exposure_us;
+    if (given("--gain")) s.gain = a.gain;
+    if (given("--frame-rate")) s.frame_rate_hz = a.frame_rate_hz;
+    if (given("--trigger-source")) s.trigger_source = a.trigger_source;
+    if (given("--packet-size")) s.packet_size = a.settings.packet_size;
+    if (given("--buffers")) s.num_buffers = a.settings.num_buffers;
+  }
+  const std::string problem = c.Check();
+  if (!problem.empty())
+    throw std::runtime_error(a.config.empty() ? problem : fmt::format("{}: {}", a.config, problem));
+  return c;
+}
 
+void RunRecord(const RecordArgs& a) {
+  const CaptureConfig config = MergeRecordArgs(a);
   std::vector<std::unique_ptr<Camera>> cameras;
   std::vector<Camera*> borrowed;
   std::vector<CameraSettings> actual;
-  for (const std::string& id : a.cameras) {
+  std::vector<std::string> names;
+  for (size_t i = 0; i < config.cameras.size(); ++i) {
+    const std::string& id = config.cameras[i].id;
     cameras.push_back(OpenCamera(id));
-    const ConfigureResult r = cameras.back()->Configure(settings);
+    const ConfigureResult r = cameras.back()->Configure(config.cameras[i].settings);
     const std::string summary = r.Summary();
     if (r.status == SettingStatus::kInvalid)
       throw std::runtime_error(fmt::format("camera '{}': {}", id, summary));
@@ -79,18 +153,16 @@ void RunRecord(const RecordArgs& a) {
                  r.actual.width, r.actual.height, r.actual.pixel_format);
     borrowed.push_back(cameras.back().get());
     actual.push_back(r.actual);
+    names.push_back(config.cameras[i].name.empty() ? fmt::format("cam{}", i)
+                                                   : config.cameras[i].name);
   }
 
-  RecorderOptions options;
+  RecorderOptions options = config.recorder;
   options.out_dir = a.out;
-  options.camera_names = a.names;
-  options.frames = a.frames;
-  options.trigger = *trigger;
-  options.trigger_rate_hz = a.trigger_rate_hz;
-  if (a.frame_rate_hz > 0) options.nominal_frame_rate_hz = a.frame_rate_hz;
-  options.ring_slots = a.ring_slots;
-  options.timestamp_source = a.timestamps;
-  options.write_incomplete = !a.skip_incomplete;
+  options.camera_names = names;
+  // recording.yaml's rate when the cameras report none: the first camera's asked free-run rate.
+  if (config.cameras[0].settings.frame_rate_hz)
+    options.nominal_frame_rate_hz = *config.cameras[0].settings.frame_rate_hz;
   // The status line goes to stderr every second; Ctrl-C finishes the frames in the rings.
   options.on_stats = [](const RecorderStats& s) {
     if (!s.finished) std::fprintf(stderr, "\r%s ", s.StatusLine().c_str());
@@ -129,6 +201,10 @@ void RunRecord(const RecordArgs& a) {
         (unsigned long long)c.stream.completed, (unsigned long long)c.stream.failed,
         (unsigned long long)c.stream.underruns, (unsigned long long)c.stream.missing_packets,
         (unsigned long long)c.stream.resent_packets);
+    if (c.first_group > 0 || c.before_start > 0)
+      std::printf("%s: first frame in group %lld (groups before it lack this camera), %lld "
+                  "frame(s) from before group 0 not written\n",
+                  c.name.c_str(), (long long)c.first_group, (long long)c.before_start);
   }
   std::printf("wrote %s in %.2f s\n", a.out.c_str(), s.elapsed_s);
   if (!s.error.empty()) throw std::runtime_error(s.error);
@@ -249,41 +325,49 @@ void RegisterCapture(CLI::App& app) {
   });
 
   auto* record = cmd->add_subcommand(
-      "record", "Record frame groups from one or more cameras into a recording folder");
+      "record",
+      "Record frame groups from one or more cameras into a recording folder: the cameras and "
+      "settings from a capture rig file (--config) or flags; a flag given overrides the file");
   auto a = std::make_shared<RecordArgs>();
+  record->add_option("-c,--config", a->config,
+                     "capture rig file, e.g. configs/capture/fake_gige.yaml (cameras by id with "
+                     "their settings, trigger, length, ring, timestamps)");
   record->add_option("--camera", a->cameras,
-                     "camera id (repeatable): an IPv4 address, an Aravis device id, Fake_1, "
-                     "or a V4L2 device path such as /dev/video0 (free_run only)")
-      ->required();
-  record->add_option("--name", a->names, "folder name per camera (repeatable; default cam0, cam1...)");
+                     "without --config: camera id (repeatable): an IPv4 address, an Aravis device "
+                     "id, Fake_1, or a V4L2 device path such as /dev/video0 (free_run only)");
+  record->add_option("--name", a->names,
+                     "without --config: folder name per camera (repeatable; default cam0, cam1...)");
   record->add_option("-o,--out", a->out, "output recording folder (must not hold a recording)")
       ->required();
-  record->add_option("--frames", a->frames, "frame groups to record")->capture_default_str();
-  record->add_option("--trigger", a->trigger, "software | free_run")->capture_default_str();
+  record->add_option("--frames", a->frames, "frame groups to record (default 100)");
+  record->add_option("--seconds", a->seconds, "record for this many seconds instead of --frames");
+  record->add_option("--trigger", a->trigger, "software | free_run | hardware (default software)");
   record->add_option("--trigger-rate", a->trigger_rate_hz,
-                     "software trigger: groups per second at most (0 = as fast as delivered)")
-      ->capture_default_str();
-  record->add_option("--pixel-format", a->settings.pixel_format, "GenICam pixel format")
-      ->capture_default_str();
-  record->add_option("--width", a->settings.width, "ROI width (0 = sensor)")->capture_default_str();
-  record->add_option("--height", a->settings.height, "ROI height (0 = sensor)")->capture_default_str();
-  record->add_option("--offset-x", a->settings.offset_x, "ROI offset x")->capture_default_str();
-  record->add_option("--offset-y", a->settings.offset_y, "ROI offset y")->capture_default_str();
+                     "software trigger: groups per second at most (0 = as fast as delivered); "
+                     "hardware: the trigger box's rate, for recording.yaml");
+  record->add_option("--trigger-source", a->trigger_source,
+                     "hardware trigger input, GenICam TriggerSource (default Line1)");
+  record->add_option("--pixel-format", a->settings.pixel_format,
+                     "GenICam pixel format (default Mono8)");
+  record->add_option("--width", a->settings.width, "ROI width (0 = sensor)");
+  record->add_option("--height", a->settings.height, "ROI height (0 = sensor)");
+  record->add_option("--offset-x", a->settings.offset_x, "ROI offset x");
+  record->add_option("--offset-y", a->settings.offset_y, "ROI offset y");
   record->add_option("--exposure-us", a->exposure_us, "exposure time, microseconds (default: keep)");
   record->add_option("--gain", a->gain, "gain in the camera's unit (default: keep)");
   record->add_option("--frame-rate", a->frame_rate_hz, "free-run frame rate, Hz (default: keep)");
   record->add_option("--packet-size", a->settings.packet_size,
-                     "GigE Vision packet size, bytes (0 = keep)")
-      ->capture_default_str();
-  record->add_option("--buffers", a->settings.num_buffers, "backend buffers per camera")
-      ->capture_default_str();
+                     "GigE Vision packet size, bytes (0 = negotiated)");
+  record->add_option("--buffers", a->settings.num_buffers, "backend buffers per camera (default 32)");
   record->add_option("--ring-slots", a->ring_slots,
-                     "recorder ring slots per camera (0 = 0.5 s of frames, at least 16)")
-      ->capture_default_str();
-  record->add_option("--timestamps", a->timestamps, "index timestamps: host | device")
-      ->capture_default_str();
+                     "recorder ring slots per camera (0 = 0.5 s of frames, at least 16)");
+  record->add_option("--timestamps", a->timestamps, "index timestamps: host | device (default host)");
+  record->add_option("--storage", a->storage,
+                     "raw (frames.raw per camera, fast; default) | tiff (a TIFF per frame); "
+                     "`capture export` turns raw into TIFF");
   record->add_flag("--skip-incomplete", a->skip_incomplete,
                    "skip buffers with missing packets instead of writing them flagged");
+  a->given = [record](const std::string& flag) { return record->count(flag) > 0; };
   record->callback([a] { RunRecord(*a); });
 
   auto* info = cmd->add_subcommand("info", "Summarize a recording: frames, drops, flags, sync");

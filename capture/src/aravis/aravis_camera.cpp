@@ -413,6 +413,17 @@ ConfigureResult AravisCamera::Configure(const CameraSettings& s) {
         else
           add({"trigger", mode, mode, SettingStatus::kValid, ""});
       }
+    } else if (s.trigger == TriggerMode::kHardware) {
+      const std::string source = s.trigger_source.empty() ? "Line1" : s.trigger_source;
+      const std::string asked = fmt::format("hardware ({})", source);
+      // arv_camera_set_trigger sets TriggerSelector=FrameStart, TriggerMode=On and the source;
+      // a camera without that line refuses it here rather than never delivering.
+      arv_camera_set_trigger(camera_, source.c_str(), &error);
+      if (error)
+        invalid("trigger", asked, error);
+      else
+        add({"trigger", asked, asked, SettingStatus::kValid, ""});
+      result.actual.trigger_source = source;
     } else {
       arv_camera_clear_triggers(camera_, &error);
       if (error)

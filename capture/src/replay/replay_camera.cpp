@@ -113,6 +113,9 @@ ConfigureResult ReplayCamera::Configure(const CameraSettings& wanted) {
   if (wanted.packet_size != 0)
     add(Result("packet_size", std::to_string(wanted.packet_size), "0", SettingStatus::kInvalid,
                "a replay has no network stream"));
+  if (wanted.trigger == TriggerMode::kHardware)
+    add(Result("trigger", "hardware", TriggerModeName(TriggerMode::kFreeRun),
+               SettingStatus::kInvalid, "a replay has no trigger input"));
   if (const std::string p = wanted.Check(); !p.empty())
     add(Result("settings", "", "", SettingStatus::kInvalid, p));
 

@@ -365,9 +365,9 @@ ConfigureResult V4l2Camera::Configure(const CameraSettings& s) {
   if (s.gain)
     result.actual.gain = set_control("gain", V4L2_CID_GAIN, *s.gain, 1.0, fmt::format("{}", *s.gain));
 
-  if (s.trigger == TriggerMode::kSoftware)
-    add({"trigger", "software", "free_run", SettingStatus::kInvalid,
-         "V4L2 devices free-run; there is no software trigger"});
+  if (s.trigger != TriggerMode::kFreeRun)
+    add({"trigger", TriggerModeName(s.trigger), "free_run", SettingStatus::kInvalid,
+         "V4L2 devices free-run; there is no software or hardware trigger"});
   else
     add({"trigger", "free_run", "free_run", SettingStatus::kValid, ""});
   result.actual.trigger = TriggerMode::kFreeRun;

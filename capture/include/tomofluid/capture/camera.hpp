@@ -22,9 +22,10 @@ namespace tomofluid::capture {
 enum class TriggerMode {
   kFreeRun,   // the camera runs at its frame rate
   kSoftware,  // one frame per SoftwareTrigger()
+  kHardware,  // one frame per edge on CameraSettings::trigger_source (a trigger box, a line)
 };
-const char* TriggerModeName(TriggerMode mode);  // "free_run", "software"
-// Parses "free_run" / "software"; std::nullopt for anything else.
+const char* TriggerModeName(TriggerMode mode);  // "free_run", "software", "hardware"
+// Parses "free_run" / "software" / "hardware"; std::nullopt for anything else.
 std::optional<TriggerMode> ParseTriggerMode(const std::string& name);
 
 // What to ask of the camera. Unset optionals leave the camera's current value.
@@ -42,6 +43,9 @@ struct CameraSettings {
   std::optional<double> gain;           // the camera's Gain feature unit (usually dB)
   std::optional<double> frame_rate_hz;  // free-run rate; ignored by cameras without the feature
   TriggerMode trigger = TriggerMode::kFreeRun;
+  // GenICam TriggerSource of kHardware (e.g. "Line1", "Line0"); empty means "Line1". Software
+  // trigger always uses the source "Software".
+  std::string trigger_source;
   // GigE Vision stream packet size in bytes; 0 keeps the camera's (Aravis negotiates on start).
   int packet_size = 0;
   // Buffers in the backend's pool; more buffers ride out longer stalls of the popping thread.

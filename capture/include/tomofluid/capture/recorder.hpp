@@ -1,10 +1,19 @@
 // The recorder: N cameras -> one recording folder (docs/formats.md), losing no frame silently.
 //
 // Per camera: a grab thread pops frames from the backend, copies them into a bounded ring of
-// preallocated slots and requeues the backend's buffer at once; a writer thread drains the ring
-// into the RecordingWriter (TIFF per frame; what waits in the ring, up to 32 frames, is written
-// as one durability group, so a writer that falls behind catches up instead of overflowing). The ring absorbs disk stalls (single writes stall
-// up to 50 ms here, an fsync'd frame costs several ms): size it for well over 50 ms of frames.
+// preallocated, page-aligned slots and requeues the backend's buffer at once; a writer thread
+// drains the ring into the RecordingWriter (by default the raw container: the slots themselves
+// are written with one O_DIRECT pwritev; or TIFF per frame). What waits in the ring, up to 32
+// frames, is written as one durability group, so a writer that falls behind catches up in
+// larger writes instead of overflowing. The ring absorbs disk stalls (single writes stall
+// up to 50 ms here, a flush costs several ms): size it for well over 50 ms of frames.
+//
+// Frame groups: with a software trigger a frame belongs to the group whose trigger it answers;
+// free-running or hardware-triggered cameras are matched by host timestamp at their first
+// frame (the first frame of any camera is group 0; a camera whose first frame comes later
+// joins at the group nearest in time to the latest frame of the cameras already recording, at
+// the frame period), and by frame id after that. So a
+// camera that starts late leaves the groups before it incomplete, never shifted.
 // In software-trigger mode one trigger thread fires every camera once per frame group and waits
 // (bounded) for each camera's frame of that group before firing the next, so a camera that
 // samples its trigger at a fixed tick (Aravis's fake: 25 Hz) never merges two triggers.
@@ -33,6 +42,7 @@
 #include <vector>
 
 #include "tomofluid/capture/camera.hpp"
+#include "tomofluid/capture/recording.hpp"
 
 namespace tomofluid::capture {
 
@@ -43,6 +53,13 @@ struct RecorderOptions {
   std::vector<std::string> camera_names;
   // Frame groups to record (each camera records frame indices 0 .. frames-1).
   int64_t frames = 100;
+  // For a recording bounded by duration_s alone.
+  static constexpr int64_t kUnlimitedFrames = int64_t(1) << 60;
+  // Stop after this many seconds from the start of acquisition (0 = no limit; `frames` still
+  // bounds it). The recording then ends on a common group: software trigger stops firing,
+  // free-running cameras stop after the highest group any camera has reached, so the last
+  // group is complete unless a camera falls silent.
+  double duration_s = 0.0;
   TriggerMode trigger = TriggerMode::kSoftware;
   // Software trigger: groups per second at most (0 = as fast as every camera delivers).
   double trigger_rate_hz = 0.0;
@@ -56,6 +73,9 @@ struct RecorderOptions {
   double ring_seconds = 0.5;
   // Upper bound of one camera's ring memory; ring_slots is reduced to fit (at least 4 slots).
   size_t ring_max_bytes = size_t(512) << 20;
+  // How frames are stored: the raw container (fast: large aligned O_DIRECT writes straight from
+  // the ring) or a TIFF per frame (the interchange form; `capture export` converts later).
+  FrameStorage storage = FrameStorage::kRawContainer;
   // Write buffers with a bad status flagged kFrameIncomplete (true) or skip them (false);
   // either way they are counted.
   bool write_incomplete = true;
@@ -82,6 +102,10 @@ struct CameraRecordStats {
   int64_t ring_overflows = 0;     // frames lost because the ring was full (also in `dropped`)
   int64_t duplicates = 0;         // repeated / stale / invalid frame ids, not written
   int64_t trigger_timeouts = 0;   // software trigger: groups this camera did not deliver in time
+  int64_t first_group = 0;        // frame group of the camera's first frame (> 0: it started late)
+  int64_t before_start = 0;       // frames from before group 0 (another camera started later), not written
+  int64_t regroups = 0;           // free run: re-matches to another group (the cameras drifted)
+  int64_t unmatched = 0;          // free run: frames whose group already had this camera's frame
   uint64_t first_frame_id = 0;    // device frame ids of the first and last placed frame
   uint64_t last_frame_id = 0;
   int ring_capacity = 0;
@@ -128,6 +152,28 @@ class Recorder {
   void GrabLoop(CameraState& cam);
   void WriteLoop(CameraState& cam);
   void TriggerLoop();
+  // Frame groups (see the header comment on late cameras). A frame popped but not yet placed.
+  struct HeldFrame {
+    int64_t index = 0;  // the tracker's, relative to the camera's first frame
+    uint64_t frame_id = 0, host_ns = 0, device_ns = 0;
+    int64_t dropped_before = 0;
+    bool bad = false, size_ok = false;
+    bool regrouped = false;  // the first frame after a re-match to a later group
+  };
+  // Frames a joining camera is matched on before its group offset is decided.
+  static constexpr int kAlignFrames = 5;
+  bool MatchByTime() const;
+  // The offset (group - index) that frame `index` of `cam` suggests; *decided if it needs no
+  // more frames (one camera, software trigger, or the first camera to deliver).
+  int64_t GroupOffsetCandidate(const CameraState& cam, int64_t index, const Frame& f,
+                               bool* decided);
+  void SetGroupOffset(CameraState& cam, int64_t offset);
+  // Places a frame in the ring (or counts why not); true when the camera has its last group.
+  // `lock` holds cam.mutex on entry and exit.
+  bool PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock, const HeldFrame& h,
+                  const uint8_t* data);
+  // Decides the offset from the held frames' median candidate and places them.
+  bool PlaceHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock);
   RecorderStats Snapshot(double interval_s);
   void SetError(CameraState* cam, const std::string& message);
 
@@ -137,6 +183,14 @@ class Recorder {
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> abort_{false};  // an error: stop everything
   std::atomic<int64_t> groups_triggered_{0};
+  std::atomic<int64_t> group_firing_{0};  // software trigger: the group being fired
+  // Groups to record: options_.frames, lowered when duration_s is reached.
+  std::atomic<int64_t> frames_limit_{0};
+  std::atomic<bool> duration_reached_{false};
+  // Free run / hardware: guards each camera's align_group/align_host_ns; the frame period.
+  std::mutex align_mutex_;
+  const CameraState* master_ = nullptr;  // the camera whose frames are the groups
+  double group_period_ns_ = 0.0;
   std::mutex error_mutex_;  // guards first_error_
   std::string first_error_;
   // Signalled when a camera places a frame (the trigger thread waits for its group).

@@ -1,12 +1,17 @@
 // The recording folder (DESIGN.md "Recording"; schema in docs/formats.md):
 //
 //   rec/recording.yaml          cameras, pixel format, bit depth, frame rate, trigger, start time
-//   rec/<camera>/index.csv      frame_index,timestamp_ns,flags,file   (one line per frame)
-//   rec/<camera>/<file>         one image per frame: TIFF (8/16-bit integer or 32-bit float) or PNG
+//   rec/<camera>/index.csv      frame_index,timestamp_ns,flags,file[,offset]   (one line a frame)
+//   rec/<camera>/<file>         one image per frame: TIFF (8/16-bit integer or 32-bit float) or
+//                               PNG; or
+//   rec/<camera>/frames.raw     the raw container: every frame's pixels as stored in memory
+//                               (rows packed, little endian), at the byte `offset` its index line
+//                               gives, each frame padded to a multiple of kRawAlignment bytes
 //
-// The writer appends a frame's index line only after its image file is completely written and
-// flushed, so after a crash every line of index.csv points to a complete frame; a truncated
-// last line is ignored by the reader.
+// The writer appends a frame's index line only after its image (or its bytes in the container)
+// is completely written and flushed, so after a crash every line of index.csv points to a
+// complete frame; a truncated last line is ignored by the reader, and container bytes past the
+// last indexed frame are never read.
 //
 // recording.yaml (format_version 1), written exactly in this shape; the reader rejects unknown
 // and missing keys (only `notes` may be absent) with "rec/recording.yaml: cameras[1].width: ...":
@@ -26,11 +31,15 @@
 //
 // index.csv: the header line `frame_index,timestamp_ns,flags,file`, then one line per frame with
 // strictly increasing frame indices; `file` is a plain file name in the camera folder
-// (default frame_000012.tiff: the frame index, 6 digits or more).
+// (default frame_000012.tiff: the frame index, 6 digits or more). A raw-container camera's
+// index has the header `frame_index,timestamp_ns,flags,file,offset` and every line names the
+// container (`frames.raw`) and the frame's byte offset in it. `tomofluid capture export`
+// turns either into TIFF per frame.
 #pragma once
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -80,12 +89,33 @@ std::string FrameFileName(int64_t frame_index);
 RecordingInfo LoadRecordingInfo(const std::string& path);
 void SaveRecordingInfo(const RecordingInfo& info, const std::string& path);
 
+// Frames in a raw container start at multiples of this (O_DIRECT's alignment on every disk we
+// know of: 4 KiB pages and sectors); a frame's slot is its size rounded up to it.
+inline constexpr size_t kRawAlignment = 4096;
+// The container's file name in each camera folder.
+inline constexpr const char* kRawContainerFile = "frames.raw";
+
 struct FrameRecord {
   int64_t frame_index = 0;
   int64_t timestamp_ns = 0;
   uint32_t flags = kFrameOk;
   std::string file;  // relative to the camera folder
+  // Byte offset of the frame in `file` when `file` is a raw container; -1 for an image file.
+  int64_t offset = -1;
 };
+
+// index.csv's text for `frames`: the header (with the offset column when `container`) and one
+// line per frame. What the writer appends and `capture recover` rewrites.
+std::string FormatIndex(const std::vector<FrameRecord>& frames, bool container);
+
+// How a RecordingWriter stores frames.
+enum class FrameStorage {
+  kImageFiles,    // a TIFF/PNG per frame: the interchange form
+  kRawContainer,  // frames.raw per camera, written in large aligned blocks (O_DIRECT where the
+                  // file system has it): the recorder's form, several times faster
+};
+// "raw" / "tiff" (as in capture rig files and `capture record --storage`); nullopt otherwise.
+std::optional<FrameStorage> ParseFrameStorage(const std::string& name);
 
 // Writes a recording folder. Not thread-safe; one writer per folder.
 // Exception (relied on by the Recorder's writer thread per camera): WriteFrame calls for
@@ -99,13 +129,20 @@ struct FrameRecord {
 // guarantee for a group of frames with two flushes per group (the Recorder writes whatever waits
 // in its ring as one group); a faster raw container would be a separate recorder with an export
 // to this form.
+//
+// Raw container (FrameStorage::kRawContainer): a group of frames is written with one pwritev of
+// aligned blocks at the end of frames.raw (opened O_DIRECT, so the page cache neither copies
+// nor stalls on them; buffered where the file system refuses O_DIRECT), fdatasync'd, and then
+// indexed: the same two flushes per group and the same guarantee. A write that fails part-way
+// (a full disk) commits the frames that were wholly written, truncates the rest and throws.
 class RecordingWriter {
  public:
   // Creates dir and one folder per camera with an index.csv holding only the header, then
   // writes recording.yaml. Throws std::invalid_argument if info.Check() fails and
   // std::runtime_error naming the file if dir already holds a recording.yaml (or a camera folder
   // already holds an index.csv) or on any I/O failure.
-  RecordingWriter(const std::string& dir, const RecordingInfo& info);
+  RecordingWriter(const std::string& dir, const RecordingInfo& info,
+                  FrameStorage storage = FrameStorage::kImageFiles);
   ~RecordingWriter();
   RecordingWriter(const RecordingWriter&) = delete;
   RecordingWriter& operator=(const RecordingWriter&) = delete;
@@ -128,8 +165,19 @@ class RecordingWriter {
   // The checks and errors are WriteFrame's. If frame k fails, frames before k are still
   // committed (indexed) and the error for frame k is thrown; later frames are not written.
   // Returns the number of frames committed (all of them when it returns).
+  // With kRawContainer, WriteFrame and WriteFrames copy the images into aligned blocks and call
+  // WriteRawFrames; record.file must then be empty.
   size_t WriteFrames(int camera, const std::vector<FrameRecord>& records,
                      const std::vector<cv::Mat>& images);
+  // kRawContainer only: writes consecutive frames of one camera from caller-owned blocks, each
+  // raw_stride(camera) bytes (the frame's pixels, rows packed, then padding) at an address
+  // aligned to kRawAlignment; the blocks are borrowed for the call. Checks, errors and the
+  // return value as WriteFrames. std::invalid_argument for a misaligned block.
+  size_t WriteRawFrames(int camera, const std::vector<FrameRecord>& records,
+                        const std::vector<const uint8_t*>& blocks);
+  // Bytes a frame of `camera` occupies in the container: its size rounded up to kRawAlignment.
+  size_t raw_stride(int camera) const;
+  FrameStorage storage() const { return storage_; }
   // The frame index last committed for `camera` (-1 before the first).
   int64_t last_frame_index(int camera) const;
   const RecordingInfo& info() const { return info_; }
@@ -141,8 +189,11 @@ class RecordingWriter {
   Encoded Encode(int camera, const FrameRecord& record, const cv::Mat& image,
                  int64_t previous_index) const;
   static void AppendIndex(CameraState& st, const std::string& lines);
+  void CheckFrame(int camera, const FrameRecord& record, const cv::Mat& image,
+                  int64_t previous_index) const;
   std::string dir_;
   RecordingInfo info_;
+  FrameStorage storage_ = FrameStorage::kImageFiles;
   std::vector<std::unique_ptr<CameraState>> cameras_;
 };
 
@@ -160,6 +211,8 @@ class RecordingReader {
   int num_cameras() const { return int(info_.cameras.size()); }
   int CameraIndex(const std::string& name) const;  // -1 if absent
   const std::vector<FrameRecord>& frames(int camera) const { return frames_[camera]; }
+  // Whether the camera's frames are in a raw container (its index has the offset column).
+  bool is_container(int camera) const { return container_[size_t(camera)]; }
   // Frame indices present for every camera (the complete frame groups), ascending.
   std::vector<int64_t> CompleteFrameIndices() const;
   // Reads the image of `camera` with frame index `frame_index`; throws std::runtime_error naming
@@ -175,6 +228,7 @@ class RecordingReader {
   std::string dir_;
   RecordingInfo info_;
   std::vector<std::vector<FrameRecord>> frames_;
+  std::vector<bool> container_;
 };
 
 }  // namespace tomofluid::capture
