@@ -1,5 +1,6 @@
 // Recording folder I/O: round trips, crash leftovers, and every reader error naming its file.
 #include "tomofluid/capture/recording.hpp"
+#include "tomofluid/capture/recover.hpp"
 
 #include <csignal>
 #include <cmath>
@@ -26,6 +27,7 @@ namespace {
 using tomofluid::testing::BitExact;
 using tomofluid::testing::ErrorOf;
 using tomofluid::testing::ReadText;
+using tomofluid::testing::RunCommand;
 using tomofluid::testing::WriteText;
 
 using tomofluid::testing::TempDir;
@@ -421,6 +423,126 @@ TEST(Recording, WriteFramesCommitsAGroupAndStopsAtTheFirstBadFrame) {
   writer.WriteFrame(0, r, images[3]);
   EXPECT_EQ(RecordingReader(dir).frames(0).size(), 9u);
   EXPECT_THROW(writer.WriteFrames(0, {r}, {}), std::invalid_argument);
+}
+
+// The raw container (FrameStorage::kRawContainer): what the recorder writes.
+TEST(RawContainer, RoundTripIsBitExactForEveryFormatWithPaddedFrames) {
+  const TempDir tmp("raw_container");
+  const std::string dir = tmp / "rec";
+  // 33x17: no format's frame is a multiple of 4 KiB, so every frame is padded.
+  const RecordingInfo info = MakeInfo({"Mono8", "Mono16", "Mono32f"}, 33, 17);
+  std::vector<std::vector<cv::Mat>> images(3);
+  {
+    RecordingWriter w(dir, info, FrameStorage::kRawContainer);
+    EXPECT_EQ(w.raw_stride(0), kRawAlignment);
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < 5; ++i) images[c].push_back(RandomImage(info.cameras[c], 100 * c + i));
+      FrameRecord r;
+      r.frame_index = 0;
+      r.timestamp_ns = 1000;
+      w.WriteFrame(c, r, images[c][0]);  // one frame alone, then a group with a gap
+      std::vector<FrameRecord> group;
+      for (int i = 1; i < 5; ++i) {
+        FrameRecord g;
+        g.frame_index = i + 1;
+        g.timestamp_ns = 1000 + i;
+        g.flags = i == 1 ? kFrameDropBefore : kFrameOk;
+        group.push_back(g);
+      }
+      EXPECT_EQ(w.WriteFrames(c, group, {images[c].begin() + 1, images[c].end()}), 4u);
+    }
+  }
+  EXPECT_EQ(ReadText(dir + "/cam0/index.csv").substr(0, 65),
+            "frame_index,timestamp_ns,flags,file,offset\n0,1000,0,frames.raw,0\n");
+  const RecordingReader reader(dir);
+  for (int c = 0; c < 3; ++c) {
+    SCOPED_TRACE(info.cameras[c].pixel_format);
+    ASSERT_TRUE(reader.is_container(c));
+    ASSERT_EQ(reader.frames(c).size(), 5u);
+    EXPECT_EQ(reader.frames(c)[1].frame_index, 2);
+    EXPECT_EQ(reader.frames(c)[1].flags, uint32_t(kFrameDropBefore));
+    const size_t stride = (33 * 17 * images[c][0].elemSize() + kRawAlignment - 1) /
+                          kRawAlignment * kRawAlignment;
+    EXPECT_EQ(reader.frames(c)[4].offset, int64_t(4 * stride));
+    EXPECT_EQ(fs::file_size(dir + "/cam" + std::to_string(c) + "/frames.raw"), 5 * stride);
+    for (int i = 0; i < 5; ++i)
+      EXPECT_TRUE(BitExact(reader.ReadFrame(c, reader.frames(c)[i].frame_index), images[c][i]))
+          << "frame " << i;
+  }
+  // The writer's checks hold for the container as for images: a NaN is refused, and so is a
+  // file name (the container names the file).
+  RecordingWriter w(tmp / "rec2", info, FrameStorage::kRawContainer);
+  cv::Mat nan_image = images[2][0].clone();
+  nan_image.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_NE(ErrorOf([&] { w.WriteFrame(2, FrameRecord(), nan_image); }).find("pixel (4, 3) is NaN"),
+            std::string::npos);
+  FrameRecord named;
+  named.file = "x.tiff";
+  EXPECT_NE(ErrorOf([&] { w.WriteFrame(0, named, images[0][0]); }).find("leave file empty"),
+            std::string::npos);
+}
+
+TEST(RawContainer, ACutOffContainerIsReportedAndRecoverKeepsTheWholeFrames) {
+  const TempDir tmp("raw_cut");
+  const std::string dir = tmp / "rec";
+  const RecordingInfo info = MakeInfo({"Mono16"}, 64, 64);  // 8 KiB frames, no padding
+  std::vector<cv::Mat> images;
+  {
+    RecordingWriter w(dir, info, FrameStorage::kRawContainer);
+    for (int i = 0; i < 4; ++i) {
+      images.push_back(RandomImage(info.cameras[0], i));
+      FrameRecord r;
+      r.frame_index = i;
+      w.WriteFrame(0, r, images.back());
+    }
+  }
+  // A copy that stopped in the middle of the last frame.
+  fs::resize_file(dir + "/cam0/frames.raw", 3 * 8192 + 100);
+  const RecordingReader cut(dir);
+  EXPECT_EQ(ErrorOf([&] { cut.ReadFrame(0, 3); }),
+            dir + "/cam0/frames.raw: truncated: the frame at byte 24576 needs 8192 bytes, 100 "
+                  "there (cut off by a crash or a copy?)");
+  const RecoveryReport report = RecoverRecording(dir, RecoverOptions());
+  ASSERT_EQ(report.cameras.size(), 1u);
+  EXPECT_EQ(report.cameras[0].frames_kept, 3);
+  const RecordingReader after(dir);
+  ASSERT_TRUE(after.is_container(0));
+  ASSERT_EQ(after.frames(0).size(), 3u);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(BitExact(after.ReadFrame(0, i), images[i]));
+  EXPECT_EQ(ReadText(dir + "/cam0/index.csv").rfind("frame_index,timestamp_ns,flags,file,offset\n", 0),
+            0u);
+}
+
+TEST(RawContainer, ExportTurnsItIntoATiffRecording) {
+  const TempDir tmp("raw_export");
+  const std::string dir = tmp / "rec";
+  const RecordingInfo info = MakeInfo({"Mono8", "Mono16"}, 40, 30);
+  std::vector<std::vector<cv::Mat>> images(2);
+  {
+    RecordingWriter w(dir, info, FrameStorage::kRawContainer);
+    for (int c = 0; c < 2; ++c)
+      for (int i = 0; i < 3; ++i) {
+        images[c].push_back(RandomImage(info.cameras[c], 10 * c + i));
+        FrameRecord r;
+        r.frame_index = i;
+        r.timestamp_ns = 5000 + i;
+        w.WriteFrame(c, r, images[c].back());
+      }
+  }
+  const std::string out = tmp / "tiff";
+  const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture export " +
+                                                dir + " --out " + out + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const RecordingReader tiff(out);
+  for (int c = 0; c < 2; ++c) {
+    EXPECT_FALSE(tiff.is_container(c));
+    ASSERT_EQ(tiff.frames(c).size(), 3u);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(tiff.frames(c)[i].file, FrameFileName(i));
+      EXPECT_EQ(tiff.frames(c)[i].timestamp_ns, 5000 + i);
+      EXPECT_TRUE(BitExact(tiff.ReadFrame(c, i), images[c][i]));
+    }
+  }
 }
 
 }  // namespace
