@@ -523,6 +523,71 @@ cameras:
   EXPECT_EQ(reader.info().cameras[0].width, 128);
 }
 
+// The issue's done-when: `tomofluid recon` reads a recording that `tomofluid capture record`
+// made, from two fake cameras driven by a capture rig file, with a rig.yaml that has a camera
+// per recording camera (orthographic, 90 degrees apart).
+TEST_F(CaptureAravis, ReconReadsARecordingThatCaptureRecordMadeFromTwoCameras) {
+  const std::string second = "127.0.0.2";
+  std::string why;
+  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
+  {
+    std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
+    std::unique_ptr<Camera> b = StartFake(second, "TF02");
+    ASSERT_TRUE(a && b);
+  }  // release the control channels for the CLI process
+  const std::string capture_rig = *tmp_ / "capture.yaml";
+  tomofluid::testing::WriteText(capture_rig, R"(recording:
+  trigger: software
+  frames: 3
+cameras:
+  - id: 127.0.0.1
+    name: side
+    pixel_format: Mono8
+    width: 64
+    height: 48
+  - id: 127.0.0.2
+    name: front
+    pixel_format: Mono8
+    width: 64
+    height: 48
+)");
+  const std::string cli = TOMOFLUID_CLI;
+  const std::string rec = *tmp_ / "rec_for_recon";
+  const auto r = RunCommand(cli + " capture record --config " + capture_rig + " --out " + rec +
+                            " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // 64x48 pixels at 1000 px/m see a 64 x 48 mm window; the volume fits inside both views.
+  const std::string rig = *tmp_ / "rig.yaml";
+  tomofluid::testing::WriteText(rig, R"(cameras:
+  - name: side
+    imagersize: [64, 48]
+    model: orthographic
+    intrinsics: [1000.0, 1000.0, 31.5, 23.5]
+    rt_cam_from_world: [0, 0, 0, 0, 0, 0.3]
+  - name: front
+    imagersize: [64, 48]
+    model: orthographic
+    intrinsics: [1000.0, 1000.0, 31.5, 23.5]
+    rt_cam_from_world: [0, 1.5707963267948966, 0, 0, 0, 0.3]
+volume:
+  min_m: [-0.02, -0.02, -0.02]
+  max_m: [0.02, 0.02, 0.02]
+  voxel_size_m: 0.002
+)");
+  // The fake's pixels are intensities (its ramp): recon needs their flat level.
+  const std::string config = *tmp_ / "recon.yaml";
+  tomofluid::testing::WriteText(
+      config, tomofluid::testing::ReadText(std::string(TOMOFLUID_SOURCE_DIR) +
+                                           "/configs/recon/fast.yaml") +
+                  "input:\n  flat_level: 255.0\n");
+  const std::string out = *tmp_ / "recon_out";
+  const auto recon = RunCommand(cli + " recon --rig " + rig + " --recording " + rec +
+                                " --config " + config + " --out " + out + " 2>&1");
+  ASSERT_EQ(recon.exit_code, 0) << recon.output;
+  for (int f = 0; f < 3; ++f)
+    EXPECT_TRUE(fs::exists(out + "/density/" + fmt::format("frame_{:06d}.npy", f))) << recon.output;
+}
+
 TEST_F(CaptureAravis, CliRecordThenInfoAndTheReaderOpensIt) {
   {
     std::unique_ptr<Camera> probe = StartFake("127.0.0.1", "TF01");
