@@ -483,17 +483,25 @@ void Recorder::WriteLoop(CameraState& cam) {
         const int64_t last = writer_->last_frame_index(cam.index);
         while (committed < records.size() && records[committed].frame_index <= last) ++committed;
       }
+      const int64_t indexed = writer_->frames_committed(cam.index);
       lock.lock();
       if (committed > 0) cam.last_written_index = records[committed - 1].frame_index;
-      cam.stats.frames_written += int64_t(committed);
-      cam.stats.bytes_written += int64_t(committed * cam.frame_bytes);
+      // What is in index.csv (the raw container commits every 100 ms or so).
+      cam.stats.frames_written = indexed;
+      cam.stats.bytes_written = indexed * int64_t(cam.frame_bytes);
       cam.head = (cam.head + int(committed)) % int(cam.slots.size());
       cam.count -= int(committed);
       lock.unlock();
       if (failure) std::rethrow_exception(failure);
     }
+    writer_->Commit(cam.index);
   } catch (const std::exception& e) {
     SetError(&cam, fmt::format("camera '{}': {}", cam.name, e.what()));
+  }
+  {
+    std::lock_guard<std::mutex> lock(cam.mutex);
+    cam.stats.frames_written = writer_->frames_committed(cam.index);
+    cam.stats.bytes_written = cam.stats.frames_written * int64_t(cam.frame_bytes);
   }
   cam.writer_done = true;
 }

@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cerrno>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <climits>
 #include <cstdlib>
@@ -324,7 +325,12 @@ struct RecordingWriter::CameraState {
   std::string data_path;
   int data_fd = -1;
   bool direct = false;           // data_fd has O_DIRECT
-  off_t data_size = 0;           // bytes of committed frames in frames.raw
+  off_t data_size = 0;           // bytes of committed (indexed) frames in frames.raw
+  off_t written_size = 0;        // bytes written, committed or not
+  std::vector<FrameRecord> uncommitted;  // written, not yet flushed and indexed
+  std::chrono::steady_clock::time_point last_commit = std::chrono::steady_clock::now();
+  int64_t last_committed_index = -1;
+  int64_t frames_committed = 0;
   size_t frame_bytes = 0;
   size_t stride = 0;
   ~CameraState() {
@@ -410,7 +416,16 @@ RecordingWriter::RecordingWriter(const std::string& dir, const RecordingInfo& in
   SaveRecordingInfo(info_, yaml_path);
 }
 
-RecordingWriter::~RecordingWriter() = default;
+RecordingWriter::~RecordingWriter() {
+  for (auto& st : cameras_) {
+    if (st->data_fd < 0) continue;
+    try {
+      CommitRaw(*st);
+    } catch (const std::exception& e) {
+      spdlog::error("{}", e.what());  // a destructor cannot throw; the frames are not indexed
+    }
+  }
+}
 
 int64_t RecordingWriter::last_frame_index(int camera) const {
   return cameras_.at(size_t(camera))->last_frame_index;
@@ -538,6 +553,7 @@ void RecordingWriter::WriteFrame(int camera, const FrameRecord& record, const cv
     FrameRecord indexed = record;
     indexed.file = e.file;
     AppendIndex(st, IndexLines({indexed}, false));
+    st.frames_committed++;
   } catch (...) {
     ::unlink(e.path.c_str());
     throw;
@@ -622,6 +638,7 @@ size_t RecordingWriter::WriteFrames(int camera, const std::vector<FrameRecord>& 
       for (const Encoded& e : placed) ::unlink(e.path.c_str());
       throw;
     }
+    st.frames_committed += int64_t(placed.size());
     st.last_frame_index = records[placed.size() - 1].frame_index;
   }
   if (failure) std::rethrow_exception(failure);
@@ -665,7 +682,8 @@ size_t RecordingWriter::WriteRawFrames(int camera, const std::vector<FrameRecord
       const size_t skip = i == done / st.stride ? done % st.stride : 0;
       iov.push_back({const_cast<uint8_t*>(blocks[i]) + skip, st.stride - skip});
     }
-    const ssize_t w = ::pwritev(st.data_fd, iov.data(), int(iov.size()), st.data_size + off_t(done));
+    const ssize_t w =
+        ::pwritev(st.data_fd, iov.data(), int(iov.size()), st.written_size + off_t(done));
     if (w < 0 && errno == EINTR) continue;
     if (w < 0 && errno == EINVAL && st.direct) {
       // The file system takes O_DIRECT at open but not for this write: go buffered.
@@ -687,39 +705,69 @@ size_t RecordingWriter::WriteRawFrames(int camera, const std::vector<FrameRecord
     }
   }
   const size_t complete = done / st.stride;
-  // Bytes past the last complete frame (a write cut short) are removed so the container ends on
-  // a frame boundary; failing that they stay, unindexed, and are never read.
-  auto trim = [&](off_t size) {
-    if (::ftruncate(st.data_fd, size) != 0)
-      spdlog::warn("{}: could not trim to {} bytes ({})", st.data_path, size, ErrnoText(errno));
-  };
-  if (complete > 0) {
-    // fdatasync: the frames' bytes and the file's new size are durable before the index names
-    // them (O_DIRECT alone leaves both in the disk's cache and the journal).
-    if (::fdatasync(st.data_fd) != 0) {
-      const int sync_err = errno;
-      trim(st.data_size);
-      throw std::runtime_error(fmt::format("{}: write failed ({})", st.data_path, ErrnoText(sync_err)));
-    }
-    std::vector<FrameRecord> indexed(records.begin(), records.begin() + complete);
-    for (size_t i = 0; i < complete; ++i) {
-      indexed[i].file = kRawContainerFile;
-      indexed[i].offset = int64_t(st.data_size) + int64_t(i * st.stride);
-    }
-    try {
-      AppendIndex(st, IndexLines(indexed, true));
-    } catch (...) {
-      trim(st.data_size);
-      throw;
-    }
-    st.data_size += off_t(complete * st.stride);
-    st.last_frame_index = records[complete - 1].frame_index;
+  for (size_t i = 0; i < complete; ++i) {
+    FrameRecord r = records[i];
+    r.file = kRawContainerFile;
+    r.offset = int64_t(st.written_size) + int64_t(i * st.stride);
+    st.uncommitted.push_back(r);
   }
+  st.written_size += off_t(complete * st.stride);
+  if (complete > 0) st.last_frame_index = records[complete - 1].frame_index;
   if (err != 0) {
-    if (done % st.stride != 0) trim(st.data_size);
+    // A write cut short (a full disk): the bytes past the last complete frame are removed so
+    // the container ends on a frame boundary (failing that they stay, unindexed, never read);
+    // every whole frame is committed; then the write's error.
+    if (done % st.stride != 0 && ::ftruncate(st.data_fd, st.written_size) != 0)
+      spdlog::warn("{}: could not trim to {} bytes ({})", st.data_path, st.written_size,
+                   ErrnoText(errno));
+    CommitRaw(st);
     throw std::runtime_error(fmt::format("{}: write failed ({})", st.data_path, ErrnoText(err)));
   }
+  if (st.uncommitted.size() >= kCommitFrames ||
+      std::chrono::steady_clock::now() - st.last_commit >= kCommitInterval)
+    CommitRaw(st);
   return complete;
+}
+
+void RecordingWriter::CommitRaw(CameraState& st) {
+  st.last_commit = std::chrono::steady_clock::now();
+  if (st.uncommitted.empty()) return;
+  // On failure the uncommitted frames are given up: the container is cut back to the
+  // committed frames, the camera's last frame index is the last committed one.
+  auto give_up = [&]() {
+    if (::ftruncate(st.data_fd, st.data_size) != 0)
+      spdlog::warn("{}: could not trim to {} bytes ({})", st.data_path, st.data_size,
+                   ErrnoText(errno));
+    st.written_size = st.data_size;
+    st.last_frame_index = st.last_committed_index;
+    st.uncommitted.clear();
+  };
+  // fdatasync: the frames' bytes and the file's new size are durable before the index names
+  // them (O_DIRECT alone leaves both in the disk's cache and the journal).
+  if (::fdatasync(st.data_fd) != 0) {
+    const int err = errno;
+    give_up();
+    throw std::runtime_error(fmt::format("{}: write failed ({})", st.data_path, ErrnoText(err)));
+  }
+  try {
+    AppendIndex(st, IndexLines(st.uncommitted, true));
+  } catch (...) {
+    give_up();
+    throw;
+  }
+  st.data_size = st.written_size;
+  st.last_committed_index = st.uncommitted.back().frame_index;
+  st.frames_committed += int64_t(st.uncommitted.size());
+  st.uncommitted.clear();
+}
+
+void RecordingWriter::Commit(int camera) {
+  CameraState& st = *cameras_.at(size_t(camera));
+  if (st.data_fd >= 0) CommitRaw(st);
+}
+
+int64_t RecordingWriter::frames_committed(int camera) const {
+  return cameras_.at(size_t(camera))->frames_committed;
 }
 
 // ---- RecordingReader --------------------------------------------------------------------------

@@ -8,15 +8,28 @@
 # arv-camera-test's over its --duration), pixel MB/s (1e6 bytes) at that rate, wall time of the
 # process (the recorder's includes setup and writing out what is left in its ring), frames lost
 # (id gaps and ring overflows for the recorder, n_missing_frames for arv-camera-test), damaged
-# buffers, and CPU use of the process (user+sys over wall time, in % of one core). The recorder writes a recording folder (one fsync'd TIFF per frame + index) to
-# --out (default: a fresh folder under ${TMPDIR:-/tmp}) and, with --shm, also to /dev/shm, which
-# separates the disk's part from the capture path's.
+# buffers, and CPU use of the process (user+sys over wall time, in % of one core). The recorder
+# writes a recording folder (--storage raw: frames.raw per camera, the default; or tiff: one
+# TIFF per frame) to --out (default: a fresh folder under ${TMPDIR:-/tmp}) and, with --shm, also
+# to /dev/shm, which separates the disk's part from the capture path's.
 #
-# The fake camera binds GVCP on 127.0.0.1: the script holds the same lock file as the capture
-# tests so it never runs beside them.
+# --writer: writer throughput to the --out disk: bench_capture_writer (RecordingWriter alone,
+#   1024x1024 Mono8 frames in groups of 32 and of 4, as the recorder's writer sends them) beside
+#   `dd oflag=direct conv=fdatasync` of the same block size (the raw disk rate) and buffered
+#   `dd conv=fdatasync` (what any page-cache path, e.g. uncompressed TIFF, is bounded by), each
+#   --repeats times in turn; medians.
+# --grouping: two free-running fakes (--address and --address2) recorded together for
+#   --seconds; `capture info`'s timestamp spread within frame groups (median, max), at 50 and
+#   100 Hz.
+#
+# The fake cameras bind GVCP on --address (default 127.0.0.1; the second on --address2, default
+# 127.0.0.2, added to lo for the run if missing): the script holds the same lock file as the
+# capture tests so it never runs beside them.
 #
 # Usage: tools/bench/capture_bench.sh [--cli build/tools/tomofluid] [--seconds 8]
-#            [--out DIR] [--shm] [--config 512x512@100 ...]
+#            [--out DIR] [--shm] [--config 512x512@100 ...] [--storage raw|tiff]
+#            [--writer] [--grouping] [--no-sustained] [--repeats 3]
+#            [--address 127.0.0.1] [--address2 127.0.0.2]
 set -euo pipefail
 
 cli=build/tools/tomofluid
@@ -24,6 +37,13 @@ seconds=8
 out=""
 shm=0
 configs=()
+storage=raw
+writer=0
+grouping=0
+sustained=1
+repeats=3
+address=127.0.0.1
+address2=127.0.0.2
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --cli) cli="$2"; shift 2 ;;
@@ -31,6 +51,13 @@ while [[ $# -gt 0 ]]; do
     --out) out="$2"; shift 2 ;;
     --shm) shm=1; shift ;;
     --config) configs+=("$2"); shift 2 ;;
+    --storage) storage="$2"; shift 2 ;;
+    --writer) writer=1; shift ;;
+    --grouping) grouping=1; shift ;;
+    --no-sustained) sustained=0; shift ;;
+    --repeats) repeats="$2"; shift 2 ;;
+    --address) address="$2"; shift 2 ;;
+    --address2) address2="$2"; shift 2 ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) echo "capture_bench.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -50,28 +77,42 @@ exec 9>/tmp/tomofluid_test_arv_fake.lock
 flock -w 600 9 || { echo "capture_bench.sh: the fake-camera lock stayed busy" >&2; exit 1; }
 
 fake_pid=""
+fake2_pid=""
+added=()
 cleanup() {
   [[ -n "$fake_pid" ]] && kill "$fake_pid" 2>/dev/null && wait "$fake_pid" 2>/dev/null
+  [[ -n "$fake2_pid" ]] && kill "$fake2_pid" 2>/dev/null && wait "$fake2_pid" 2>/dev/null
+  for a in "${added[@]}"; do ip addr del "$a/8" dev lo 2>/dev/null || true; done
   rm -rf "$work"
   [[ -d /dev/shm/tomofluid_capture_bench.$$ ]] && rm -rf "/dev/shm/tomofluid_capture_bench.$$"
   return 0
 }
 trap cleanup EXIT
 
+# An address the fake can bind: on lo already, or added for this run.
+need_address() {
+  ip -4 addr show dev lo | grep -q "inet $1/" && return 0
+  ip addr add "$1/8" dev lo || { echo "capture_bench.sh: cannot add $1 to lo (root?)" >&2; exit 1; }
+  added+=("$1")
+}
+need_address "$address"
+median() { sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
+
 # CPU % of one core from /usr/bin/time's "user sys wall" line.
 cpu_pct() { awk '{ if ($3 > 0) printf "%.0f", 100 * ($1 + $2) / $3; else print "?" }' "$1"; }
 
 rows=()
+[[ $sustained -eq 1 ]] || configs=()
 for cfg in "${configs[@]}"; do
   size=${cfg%@*}; fps=${cfg#*@}; w=${size%x*}; h=${size#*x}
   frames=$(( fps * seconds ))
-  "$(command -v arv-fake-gv-camera-0.8)" -i 127.0.0.1 -s TFBENCH >"$work/fake.log" 2>&1 &
+  "$(command -v arv-fake-gv-camera-0.8)" -i "$address" -s TFBENCH >"$work/fake.log" 2>&1 &
   fake_pid=$!
   sleep 2
 
   # 1. arv-camera-test: Aravis streaming, nothing written.
   /usr/bin/time -f "%U %S %e" -o "$work/act.time" \
-    arv-camera-test-0.8 -n 127.0.0.1 --duration="$seconds" -w "$w" -h "$h" -f "$fps" \
+    arv-camera-test-0.8 -n "$address" --duration="$seconds" -w "$w" -h "$h" -f "$fps" \
     >"$work/act.log" 2>&1 || true
   get() { awk -v k="$1" '$1 == k { print $3 }' "$work/act.log"; }
   done_n=$(get n_completed_buffers); fail_n=$(get n_failures); miss_n=$(get n_missing_frames)
@@ -89,9 +130,9 @@ for cfg in "${configs[@]}"; do
     mkdir -p "$(dirname "$dir")"
     sleep 1  # let the previous client's control channel go
     /usr/bin/time -f "%U %S %e" -o "$work/rec.time" \
-      "$cli" -q capture record --camera 127.0.0.1 --trigger free_run --frame-rate "$fps" \
+      "$cli" -q capture record --camera "$address" --storage "$storage" --trigger free_run --frame-rate "$fps" \
       --width "$w" --height "$h" --frames "$frames" --out "$dir" >"$work/rec.log" 2>&1 || true
-    line=$(grep -a '^cam0 (127.0.0.1):' "$work/rec.log" | tail -1 || true)
+    line=$(grep -a "^cam0 ($address):" "$work/rec.log" | tail -1 || true)
     if [[ -z "$line" ]]; then
       echo "capture_bench.sh: $cfg: the recorder failed:" >&2; tail -5 "$work/rec.log" >&2
       rows+=("| $cfg | tomofluid capture record | failed | | | | | | |")
@@ -114,9 +155,73 @@ for cfg in "${configs[@]}"; do
   fake_pid=""
 done
 
-echo
-echo "Fake GigE camera (arv-fake-gv-camera-0.8, 127.0.0.1), Mono8 free run, ${seconds} s per run, $(nproc) cores"
-echo
-echo "| config | tool | frames | fps | MB/s (pixels) | wall s | frames lost | damaged buffers | CPU % of a core |"
-echo "|---|---|---|---|---|---|---|---|---|"
-printf '%s\n' "${rows[@]}"
+if [[ ${#rows[@]} -gt 0 ]]; then
+  echo
+  echo "Fake GigE camera (arv-fake-gv-camera-0.8, $address), Mono8 free run, ${seconds} s per run, storage $storage, $(nproc) cores"
+  echo
+  echo "| config | tool | frames | fps | MB/s (pixels) | wall s | frames lost | damaged buffers | CPU % of a core |"
+  echo "|---|---|---|---|---|---|---|---|---|"
+  printf '%s\n' "${rows[@]}"
+fi
+
+# (a) Writer throughput against the raw disk rate, same block sizes, same run.
+if [[ $writer -eq 1 ]]; then
+  bench="$(dirname "$cli")/bench_capture_writer"
+  [[ -x "$bench" ]] || { echo "capture_bench.sh: $bench missing (build it)" >&2; exit 2; }
+  echo
+  echo "Writer throughput to $(df --output=source,fstype "$out" | tail -1 | tr -s ' '), 1024x1024 Mono8, medians of $repeats, MB/s = 1e6 bytes"
+  echo
+  echo "| block (frames x 1 MiB) | RecordingWriter raw | dd oflag=direct | raw / direct | dd buffered + fdatasync | RecordingWriter tiff (LZW) |"
+  echo "|---|---|---|---|---|---|"
+  for group in 32 4; do
+    n=$(( group >= 32 ? 1024 : 512 ))
+    raw=(); direct=(); buffered=(); tiff=()
+    for ((i = 0; i < repeats; ++i)); do
+      rm -rf "$out/wb"
+      raw+=("$("$bench" --dir "$out/wb" --frames "$n" --group "$group" | sed -E 's/.* ([0-9.]+) MB\/s.*/\1/')")
+      rm -rf "$out/wb"
+      direct+=("$(dd if=/dev/zero of="$out/dd.bin" bs=$((group))M count=$(( n / group )) oflag=direct conv=fdatasync 2>&1 | awk '/copied/ { printf "%.1f", $1 / $(NF-3) / 1e6 }')")
+      rm -f "$out/dd.bin"
+      buffered+=("$(dd if=/dev/zero of="$out/dd.bin" bs=$((group))M count=$(( n / group )) conv=fdatasync 2>&1 | awk '/copied/ { printf "%.1f", $1 / $(NF-3) / 1e6 }')")
+      rm -f "$out/dd.bin"
+      tiff+=("$("$bench" --dir "$out/wb" --frames 128 --group "$group" --storage tiff | sed -E 's/.* ([0-9.]+) MB\/s.*/\1/')")
+      rm -rf "$out/wb"
+    done
+    r=$(printf '%s\n' "${raw[@]}" | median); d=$(printf '%s\n' "${direct[@]}" | median)
+    echo "| $group | $r (${raw[*]}) | $d (${direct[*]}) | $(awk -v r="$r" -v d="$d" 'BEGIN { printf "%.0f %%", 100 * r / d }') | $(printf '%s\n' "${buffered[@]}" | median) | $(printf '%s\n' "${tiff[@]}" | median) |"
+  done
+fi
+
+# (b) Grouping accuracy: two free-running fakes, timestamp spread within groups.
+if [[ $grouping -eq 1 ]]; then
+  need_address "$address2"
+  echo
+  echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s, host timestamps"
+  echo
+  echo "| rate | groups complete | incomplete | spread median ms | spread max ms | regroups | period ms |"
+  echo "|---|---|---|---|---|---|---|"
+  for fps in 50 100; do
+    "$(command -v arv-fake-gv-camera-0.8)" -i "$address" -s TFG1 >"$work/fake.log" 2>&1 &
+    fake_pid=$!
+    "$(command -v arv-fake-gv-camera-0.8)" -i "$address2" -s TFG2 >"$work/fake2.log" 2>&1 &
+    fake2_pid=$!
+    sleep 2
+    cat >"$work/two.yaml" <<YAML
+recording:
+  trigger: free_run
+  seconds: $seconds
+cameras:
+  - {id: "$address", name: a, pixel_format: Mono8, width: 256, height: 256, frame_rate_hz: $fps}
+  - {id: "$address2", name: b, pixel_format: Mono8, width: 256, height: 256, frame_rate_hz: $fps}
+YAML
+    rm -rf "$out/two"
+    "$cli" capture record --config "$work/two.yaml" --out "$out/two" >"$work/two.log" 2>&1 || true
+    regroups=$(grep -a 'regroup' "$work/two.log" | sed -nE 's/.* ([0-9]+) regroups.*/\1/p' | paste -sd+ | bc 2>/dev/null || echo "?")
+    info=$("$cli" -q capture info "$out/two" 2>&1 || true)
+    groups=$(sed -nE 's/.*groups: ([0-9]+) complete, ([0-9]+) incomplete.*median ([0-9.]+) ms, max ([0-9.]+) ms.*/\1 | \2 | \3 | \4/p' <<<"$info")
+    echo "| $fps Hz | ${groups:-failed: $(tail -1 "$work/two.log")} | ${regroups:-0} | $(awk -v f="$fps" 'BEGIN { printf "%.1f", 1000 / f }') |"
+    kill "$fake_pid" "$fake2_pid" 2>/dev/null; wait "$fake_pid" "$fake2_pid" 2>/dev/null || true
+    fake_pid=""; fake2_pid=""
+    rm -rf "$out/two"
+  done
+fi

@@ -18,8 +18,8 @@
 // (bounded) for each camera's frame of that group before firing the next, so a camera that
 // samples its trigger at a fixed tick (Aravis's fake: 25 Hz) never merges two triggers.
 //
-// Frame indices come from the device frame ids (wrap-aware, FrameIdTracker), relative to each
-// camera's first frame, so a frame lost anywhere (in transport, for want of a buffer, or
+// Within a camera, frame indices follow the device frame ids (wrap-aware, FrameIdTracker) from
+// the group of its first frame, so a frame lost anywhere (in transport, for want of a buffer, or
 // because the ring was full) leaves a gap and the next frame written carries kFrameDropBefore.
 // A buffer with a bad status (missing packets, timeout...) is written with kFrameIncomplete
 // when its size is right (the holes are the camera's, never passed off as good) and skipped

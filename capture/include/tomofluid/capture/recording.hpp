@@ -37,6 +37,7 @@
 // turns either into TIFF per frame.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -127,14 +128,19 @@ std::optional<FrameStorage> ParseFrameStorage(const std::string& name);
 // appended (one write) and the index fsync'd. That is three fsyncs per frame: correct after a
 // power cut, but on a slow disk it bounds the frame rate (here ~115 fps). WriteFrames keeps the
 // guarantee for a group of frames with two flushes per group (the Recorder writes whatever waits
-// in its ring as one group); a faster raw container would be a separate recorder with an export
-// to this form.
+// in its ring as one group). Image files cost an encode per frame (OpenCV's TIFF is LZW) and
+// go through the page cache: measured ~200 MB/s at 1024x1024 here, where the disk takes
+// ~1.3 GB/s O_DIRECT; hence the raw container below for recording.
 //
 // Raw container (FrameStorage::kRawContainer): a group of frames is written with one pwritev of
 // aligned blocks at the end of frames.raw (opened O_DIRECT, so the page cache neither copies
-// nor stalls on them; buffered where the file system refuses O_DIRECT), fdatasync'd, and then
-// indexed: the same two flushes per group and the same guarantee. A write that fails part-way
-// (a full disk) commits the frames that were wholly written, truncates the rest and throws.
+// nor stalls on them; buffered where the file system refuses O_DIRECT). Written frames are
+// committed — fdatasync, then their index lines appended and fsync'd: the same guarantee —
+// once kCommitFrames are waiting or kCommitInterval has passed since the last commit, and by
+// Commit() and the destructor: two flushes per commit rather than per group, so a writer that
+// keeps up with small groups still runs at the disk's rate. A crash loses at most the frames
+// of the last interval (they were never indexed). A write that fails part-way (a full disk)
+// commits the frames that were wholly written, truncates the rest and throws.
 class RecordingWriter {
  public:
   // Creates dir and one folder per camera with an index.csv holding only the header, then
@@ -173,12 +179,22 @@ class RecordingWriter {
   // raw_stride(camera) bytes (the frame's pixels, rows packed, then padding) at an address
   // aligned to kRawAlignment; the blocks are borrowed for the call. Checks, errors and the
   // return value as WriteFrames. std::invalid_argument for a misaligned block.
+  // Returns the frames written (their blocks may be reused); they are indexed at the next
+  // commit. If a commit fails, the uncommitted frames are lost, last_frame_index() goes back to
+  // the last committed frame and the error is thrown.
   size_t WriteRawFrames(int camera, const std::vector<FrameRecord>& records,
                         const std::vector<const uint8_t*>& blocks);
+  // Commits the camera's written frames now (raw container; image files commit at once).
+  void Commit(int camera);
+  // Frames of `camera` in index.csv so far.
+  int64_t frames_committed(int camera) const;
+  static constexpr size_t kCommitFrames = 256;
+  static constexpr std::chrono::milliseconds kCommitInterval{100};
   // Bytes a frame of `camera` occupies in the container: its size rounded up to kRawAlignment.
   size_t raw_stride(int camera) const;
   FrameStorage storage() const { return storage_; }
-  // The frame index last committed for `camera` (-1 before the first).
+  // The frame index last written for `camera` (-1 before the first); committed except for a
+  // raw container's frames waiting for their commit.
   int64_t last_frame_index(int camera) const;
   const RecordingInfo& info() const { return info_; }
   const std::string& dir() const { return dir_; }
@@ -189,6 +205,7 @@ class RecordingWriter {
   Encoded Encode(int camera, const FrameRecord& record, const cv::Mat& image,
                  int64_t previous_index) const;
   static void AppendIndex(CameraState& st, const std::string& lines);
+  void CommitRaw(CameraState& st);
   void CheckFrame(int camera, const FrameRecord& record, const cv::Mat& image,
                   int64_t previous_index) const;
   std::string dir_;
