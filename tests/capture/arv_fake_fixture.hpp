@@ -1,7 +1,7 @@
 // The fixture parts shared by the tests that run Aravis's `arv-fake-gv-camera-0.8` (a real GigE
 // Vision camera served on a loopback address): finding the program, the cross-process lock that
 // keeps two test processes (or two worktrees' test runs) off the same GVCP port, the fake's
-// process, and the check of its test pattern.
+// process, the fixture base class that ties them together, and the check of its test pattern.
 //
 // The fake draws a diagonal ramp: pixel (x, y) of internal frame n is ((x + y + n) % 255) * s,
 // s = 1 + gain + log10(exposure_us / 10000), i.e. s = 1 at its default exposure and gain. So a
@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
 #include "test_helpers.hpp"
@@ -160,6 +161,70 @@ class FakeGvCamera {
  private:
   std::string address_;
   std::string log_path_;
+};
+
+// The fixture of every test that runs the fake program: skips (with the reason) without Aravis
+// or the program, holds the cross-process lock, starts fakes and always kills them, and adds
+// loopback addresses for second cameras (removed afterwards). `tag` names the temporary folder;
+// `lock_timeout` is how long to wait for other fake-camera tests (other worktrees' included).
+class FakeCameraTest : public ::testing::Test {
+ protected:
+  FakeCameraTest(std::string tag, std::chrono::seconds lock_timeout)
+      : tag_(std::move(tag)), lock_timeout_(lock_timeout) {}
+
+  void SetUp() override {
+#ifndef TOMOFLUID_WITH_ARAVIS
+    GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
+#endif
+    program_ = FindInPath(kFakeProgram);
+    if (program_.empty())
+      GTEST_SKIP() << kFakeProgram << " not in PATH (Debian package aravis-tools)";
+    tmp_ = std::make_unique<tomofluid::testing::TempDir>(tag_);
+    ASSERT_TRUE(lock_.Acquire(lock_timeout_)) << "could not lock the fake camera port";
+  }
+  void TearDown() override {
+    fakes_.clear();  // kills every process we started
+    for (const std::string& a : added_addresses_)
+      tomofluid::testing::RunCommand("ip addr del " + a + "/8 dev lo 2>&1");
+  }
+
+  // Starts a fake on `address` (`extra`: more arguments, e.g. {"-r", "20"}) and opens it;
+  // nullptr (the test failed) if it does not answer.
+  std::unique_ptr<Camera> StartFake(const std::string& address, const std::string& serial,
+                                    const std::vector<std::string>& extra = {}) {
+    fakes_.push_back(std::make_unique<FakeGvCamera>());
+    const std::string err = fakes_.back()->Start(program_, address, serial,
+                                                 *tmp_ / ("fake_" + serial + ".log"), extra);
+    EXPECT_TRUE(err.empty()) << err;
+    if (!err.empty()) return nullptr;
+    std::string why;
+    std::unique_ptr<Camera> cam = fakes_.back()->WaitAndOpen(&why);
+    EXPECT_TRUE(cam) << "camera '" << address << "': " << why;
+    return cam;
+  }
+
+  // Makes sure lo has `address` (added for the test if missing); false and *why if it cannot.
+  bool HaveLoopbackAddress(const std::string& address, std::string* why) {
+    const auto have = tomofluid::testing::RunCommand("ip -4 addr show dev lo 2>&1");
+    if (have.output.find(address + "/") != std::string::npos) return true;
+    const auto add = tomofluid::testing::RunCommand("ip addr add " + address + "/8 dev lo 2>&1");
+    if (add.exit_code != 0) {
+      *why = "cannot add " + address + " to lo (needs root): " + add.output;
+      return false;
+    }
+    added_addresses_.push_back(address);
+    return true;
+  }
+
+  std::string program_;
+  std::unique_ptr<tomofluid::testing::TempDir> tmp_;
+  std::vector<std::unique_ptr<FakeGvCamera>> fakes_;
+
+ private:
+  std::string tag_;
+  std::chrono::seconds lock_timeout_;
+  CrossProcessLock lock_;
+  std::vector<std::string> added_addresses_;
 };
 
 // Checks the fake's ramp on an 8-bit image; returns its phase (pixel (0,0)) or -1 (and a

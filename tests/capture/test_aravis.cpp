@@ -83,49 +83,9 @@ class LateStartCamera : public Camera {
   std::atomic<bool> started_{false};
 };
 
-class CaptureAravis : public ::testing::Test {
+class CaptureAravis : public FakeCameraTest {
  protected:
-  void SetUp() override {
-#ifndef TOMOFLUID_WITH_ARAVIS
-    GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
-#endif
-    program_ = FindInPath(kFakeProgram);
-    if (program_.empty())
-      GTEST_SKIP() << kFakeProgram << " not in PATH (Debian package aravis-tools)";
-    tmp_ = std::make_unique<TempDir>("capture_aravis");
-    ASSERT_TRUE(lock_.Acquire(std::chrono::seconds(120))) << "could not lock the fake camera port";
-  }
-  void TearDown() override {
-    fakes_.clear();  // kills every process we started
-    if (!added_address_.empty())
-      RunCommand("ip addr del " + added_address_ + "/8 dev lo 2>&1");
-  }
-
-  // Starts a fake on `address` and opens it; fails the test if it does not answer.
-  std::unique_ptr<Camera> StartFake(const std::string& address, const std::string& serial) {
-    fakes_.push_back(std::make_unique<FakeGvCamera>());
-    const std::string err =
-        fakes_.back()->Start(program_, address, serial, *tmp_ / ("fake_" + serial + ".log"));
-    EXPECT_TRUE(err.empty()) << err;
-    if (!err.empty()) return nullptr;
-    std::string why;
-    std::unique_ptr<Camera> cam = fakes_.back()->WaitAndOpen(&why);
-    EXPECT_TRUE(cam) << "camera '" << address << "': " << why;
-    return cam;
-  }
-
-  // Makes sure lo has `address` (added for the test, removed in TearDown); false if it cannot.
-  bool HaveLoopbackAddress(const std::string& address, std::string* why) {
-    const auto have = RunCommand("ip -4 addr show dev lo 2>&1");
-    if (have.output.find(address + "/") != std::string::npos) return true;
-    const auto add = RunCommand("ip addr add " + address + "/8 dev lo 2>&1");
-    if (add.exit_code != 0) {
-      *why = "cannot add " + address + " to lo (needs root): " + add.output;
-      return false;
-    }
-    added_address_ = address;
-    return true;
-  }
+  CaptureAravis() : FakeCameraTest("capture_aravis", std::chrono::seconds(120)) {}
 
   static CameraSettings Small(TriggerMode trigger, int width = 256, int height = 128) {
     CameraSettings s;
@@ -136,11 +96,6 @@ class CaptureAravis : public ::testing::Test {
     return s;
   }
 
-  std::string program_;
-  std::unique_ptr<TempDir> tmp_;
-  CrossProcessLock lock_;
-  std::vector<std::unique_ptr<FakeGvCamera>> fakes_;
-  std::string added_address_;
 };
 
 TEST_F(CaptureAravis, StreamDeliversTheRampInOrderAndConfigureReportsAdjustments) {

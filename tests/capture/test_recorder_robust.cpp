@@ -150,39 +150,22 @@ int CheckFrames(const RecordingReader& reader, int* broken = nullptr) {
   return flagged;
 }
 
-class CaptureRobust : public ::testing::Test {
+class CaptureRobust : public FakeCameraTest {
  protected:
-  void SetUp() override {
-#ifndef TOMOFLUID_WITH_ARAVIS
-    GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
-#endif
-    program_ = FindInPath(kFakeProgram);
-    if (program_.empty())
-      GTEST_SKIP() << kFakeProgram << " not in PATH (Debian package aravis-tools)";
-    tmp_ = std::make_unique<TempDir>("capture_robust");
-    // The same lock as every other fake-camera test (other worktrees' runs included): one
-    // process at a time binds GVCP on 127.0.0.1.
-    ASSERT_TRUE(lock_.Acquire(std::chrono::seconds(300))) << "could not lock the fake camera port";
-  }
+  // The same lock as every other fake-camera test (other worktrees' runs included): one
+  // process at a time binds GVCP on 127.0.0.1.
+  CaptureRobust() : FakeCameraTest("capture_robust", std::chrono::seconds(300)) {}
   void TearDown() override {
-    fake_.reset();
+    FakeCameraTest::TearDown();
     if (!mounted_.empty()) {
       const auto r = RunCommand("umount '" + mounted_ + "' 2>&1");
       EXPECT_EQ(r.exit_code, 0) << "umount " << mounted_ << ": " << r.output;
     }
   }
 
-  // Starts the fake and opens it; nullptr (test failed) if it does not answer.
+  // The one fake of these tests, on 127.0.0.1.
   std::unique_ptr<Camera> StartFake(const std::vector<std::string>& extra = {}) {
-    fake_ = std::make_unique<FakeGvCamera>();
-    const std::string err =
-        fake_->Start(program_, "127.0.0.1", "TFR1", *tmp_ / "fake.log", extra);
-    EXPECT_TRUE(err.empty()) << err;
-    if (!err.empty()) return nullptr;
-    std::string why;
-    std::unique_ptr<Camera> cam = fake_->WaitAndOpen(&why);
-    EXPECT_TRUE(cam) << why;
-    return cam;
+    return FakeCameraTest::StartFake("127.0.0.1", "TFR1", extra);
   }
 
   // Waits until the CLI has indexed `lines` frames; false (test failed) if it exits or stalls.
@@ -202,10 +185,6 @@ class CaptureRobust : public ::testing::Test {
     return true;
   }
 
-  std::string program_;
-  std::unique_ptr<TempDir> tmp_;
-  CrossProcessLock lock_;
-  std::unique_ptr<FakeGvCamera> fake_;
   std::string mounted_;
 };
 
@@ -379,7 +358,7 @@ TEST_F(CaptureRobust, VanishingCameraIsAClearErrorAndTheDataIsKept) {
   CliProcess cli;
   cli.Start(RecordArgs(out, 1000000, 128, 64, 50.0), *tmp_ / "record.log");
   ASSERT_TRUE(WaitForFrames(cli, out + "/cam0/index.csv", 20));
-  fake_->Kill(SIGKILL);  // the camera is gone, mid-stream
+  fakes_.back()->Kill(SIGKILL);  // the camera is gone, mid-stream
   const auto t0 = Clock::now();
   const std::optional<int> status = cli.Wait(std::chrono::seconds(60));
   ASSERT_TRUE(status) << "the recorder did not give up on the vanished camera:\n" << cli.Log();
