@@ -87,6 +87,26 @@ class CaptureAravis : public FakeCameraTest {
  protected:
   CaptureAravis() : FakeCameraTest("capture_aravis", std::chrono::seconds(120)) {}
 
+  // Fakes on 127.0.0.1 and 127.0.0.2 (a second camera needs a second address that an
+  // interface really has: added to lo if missing); false and *why (skip) if it cannot be.
+  bool StartTwoFakes(std::unique_ptr<Camera>* a, std::unique_ptr<Camera>* b, std::string* why) {
+    if (!HaveLoopbackAddress("127.0.0.2", why)) return false;
+    *a = StartFake("127.0.0.1", "TF01");
+    *b = StartFake("127.0.0.2", "TF02");
+    return true;
+  }
+
+  // `tomofluid capture record --config <capture_rig> --out <out> <flags>`, the rig file
+  // written first from `rig_text`.
+  static tomofluid::testing::CommandResult RecordWithConfig(const std::string& capture_rig,
+                                                            const std::string& rig_text,
+                                                            const std::string& out,
+                                                            const std::string& flags = "") {
+    tomofluid::testing::WriteText(capture_rig, rig_text);
+    return RunCommand(std::string(TOMOFLUID_CLI) + " capture record --config " + capture_rig +
+                      " --out " + out + " " + flags + " 2>&1");
+  }
+
   static CameraSettings Small(TriggerMode trigger, int width = 256, int height = 128) {
     CameraSettings s;
     s.pixel_format = "Mono8";
@@ -255,12 +275,9 @@ TEST_F(CaptureAravis, FreeRunThroughTheFrameIdWrapLosesNothing) {
 }
 
 TEST_F(CaptureAravis, TwoFakeProcessesOnTwoLoopbackAddressesRecordAlignedGroups) {
-  // A second camera needs a second address that an interface really has.
-  const std::string second = "127.0.0.2";
+  std::unique_ptr<Camera> a, b;
   std::string why;
-  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
-  std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
-  std::unique_ptr<Camera> b = StartFake(second, "TF02");
+  if (!StartTwoFakes(&a, &b, &why)) GTEST_SKIP() << why;
   ASSERT_TRUE(a && b);
   EXPECT_NE(a->description().serial, b->description().serial);
   const ConfigureResult ra = a->Configure(Small(TriggerMode::kSoftware, 128, 96));
@@ -315,11 +332,9 @@ double MedianSpreadMs(const RecordingReader& reader, int64_t shift) {
 }
 
 TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligned) {
-  const std::string second = "127.0.0.2";
+  std::unique_ptr<Camera> a, b_real;
   std::string why;
-  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
-  std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
-  std::unique_ptr<Camera> b_real = StartFake(second, "TF02");
+  if (!StartTwoFakes(&a, &b_real, &why)) GTEST_SKIP() << why;
   ASSERT_TRUE(a && b_real);
   // Free-running at 50 Hz; camera b's acquisition starts 1 s after camera a's.
   constexpr double kRateHz = 50.0;
@@ -434,7 +449,7 @@ TEST_F(CaptureAravis, CliRecordFromAConfigWithFramesAndWithSeconds) {
     ASSERT_TRUE(probe);
   }  // release the control channel for the CLI process
   const std::string config = *tmp_ / "rig.yaml";
-  tomofluid::testing::WriteText(config, R"(recording:
+  const std::string rig_text = R"(recording:
   trigger: free_run
   frames: 1000
 cameras:
@@ -444,11 +459,9 @@ cameras:
     width: 128
     height: 96
     frame_rate_hz: 50.0
-)");
-  const std::string cli = TOMOFLUID_CLI;
+)";
   const std::string by_frames = *tmp_ / "rec_frames";
-  const auto r1 = RunCommand(cli + " capture record --config " + config + " --out " + by_frames +
-                             " --frames 15 --width 96 2>&1");
+  const auto r1 = RecordWithConfig(config, rig_text, by_frames, "--frames 15 --width 96");
   ASSERT_EQ(r1.exit_code, 0) << r1.output;
   EXPECT_NE(r1.output.find("top (127.0.0.1): 15 written, 0 dropped"), std::string::npos)
       << r1.output;
@@ -465,8 +478,7 @@ cameras:
     EXPECT_GE(RampPhase(reader.ReadFrame(0, 14), &why), 0) << why;
   }
   const std::string by_seconds = *tmp_ / "rec_seconds";
-  const auto r2 = RunCommand(cli + " capture record --config " + config + " --out " + by_seconds +
-                             " --seconds 1.5 2>&1");
+  const auto r2 = RecordWithConfig(config, rig_text, by_seconds, "--seconds 1.5");
   ASSERT_EQ(r2.exit_code, 0) << r2.output;
   const RecordingReader reader(by_seconds);
   const size_t n = reader.frames(0).size();
@@ -482,16 +494,14 @@ cameras:
 // made, from two fake cameras driven by a capture rig file, with a rig.yaml that has a camera
 // per recording camera (orthographic, 90 degrees apart).
 TEST_F(CaptureAravis, ReconReadsARecordingThatCaptureRecordMadeFromTwoCameras) {
-  const std::string second = "127.0.0.2";
-  std::string why;
-  if (!HaveLoopbackAddress(second, &why)) GTEST_SKIP() << why;
   {
-    std::unique_ptr<Camera> a = StartFake("127.0.0.1", "TF01");
-    std::unique_ptr<Camera> b = StartFake(second, "TF02");
+    std::unique_ptr<Camera> a, b;
+    std::string why;
+    if (!StartTwoFakes(&a, &b, &why)) GTEST_SKIP() << why;
     ASSERT_TRUE(a && b);
   }  // release the control channels for the CLI process
-  const std::string capture_rig = *tmp_ / "capture.yaml";
-  tomofluid::testing::WriteText(capture_rig, R"(recording:
+  const std::string rec = *tmp_ / "rec_for_recon";
+  const auto r = RecordWithConfig(*tmp_ / "capture.yaml", R"(recording:
   trigger: software
   frames: 3
 cameras:
@@ -505,12 +515,10 @@ cameras:
     pixel_format: Mono8
     width: 64
     height: 48
-)");
-  const std::string cli = TOMOFLUID_CLI;
-  const std::string rec = *tmp_ / "rec_for_recon";
-  const auto r = RunCommand(cli + " capture record --config " + capture_rig + " --out " + rec +
-                            " 2>&1");
+)",
+                                  rec);
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string cli = TOMOFLUID_CLI;
   // 64x48 pixels at 1000 px/m see a 64 x 48 mm window; the volume fits inside both views.
   const std::string rig = *tmp_ / "rig.yaml";
   tomofluid::testing::WriteText(rig, R"(cameras:

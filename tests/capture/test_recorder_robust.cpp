@@ -163,6 +163,29 @@ class CaptureRobust : public FakeCameraTest {
     }
   }
 
+  // Mounts a 1 MiB tmpfs (unmounted in TearDown), starts the fake and records 256x256 Mono8
+  // frames (64 KiB each) with `storage` until the disk is full, after about 15 frames; *out is
+  // the recording. False (and *why) if it cannot mount: the test is then skipped.
+  bool RecordOntoAFullDisk(const std::string& storage, std::string* out,
+                           tomofluid::testing::CommandResult* result, std::string* why) {
+    const std::string mnt = *tmp_ / "small_disk";
+    fs::create_directories(mnt);
+    const auto m =
+        RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
+    if (m.exit_code != 0) {
+      *why = "cannot mount a 1 MiB tmpfs for the full-disk test (needs root or CAP_SYS_ADMIN): " +
+             m.output;
+      return false;
+    }
+    mounted_ = mnt;
+    EXPECT_TRUE(StartFake());
+    *out = mnt + "/rec";
+    *result = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
+                         *out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
+                         "--height 256 --storage " + storage + " 2>&1");
+    return true;
+  }
+
   // The one fake of these tests, on 127.0.0.1.
   std::unique_ptr<Camera> StartFake(const std::vector<std::string>& extra = {}) {
     return FakeCameraTest::StartFake("127.0.0.1", "TFR1", extra);
@@ -230,20 +253,9 @@ TEST_F(CaptureRobust, Kill9MidRecordingLosesNoCompleteFrame) {
 }
 
 TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
-  const std::string mnt = *tmp_ / "small_disk";
-  fs::create_directories(mnt);
-  const auto m = RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
-  if (m.exit_code != 0)
-    GTEST_SKIP() << "cannot mount a 1 MiB tmpfs for the full-disk test (needs root or "
-                    "CAP_SYS_ADMIN): "
-                 << m.output;
-  mounted_ = mnt;
-  ASSERT_TRUE(StartFake());
-  const std::string out = mnt + "/rec";
-  // 256x256 Mono8 frames (64 KiB each in the raw container): the disk is full after about 15.
-  const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
-                            out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
-                            "--height 256 2>&1");
+  std::string out, why;
+  tomofluid::testing::CommandResult r;
+  if (!RecordOntoAFullDisk("raw", &out, &r, &why)) GTEST_SKIP() << why;
   EXPECT_NE(r.exit_code, 0) << r.output;
   // One error line, naming the file that did not fit and why.
   std::vector<std::string> errors;
@@ -273,17 +285,9 @@ TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
 }
 
 TEST_F(CaptureRobust, FullDiskWithTiffStorageKeepsEveryIndexedImage) {
-  const std::string mnt = *tmp_ / "small_disk";
-  fs::create_directories(mnt);
-  const auto m = RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
-  if (m.exit_code != 0)
-    GTEST_SKIP() << "cannot mount a 1 MiB tmpfs for the full-disk test: " << m.output;
-  mounted_ = mnt;
-  ASSERT_TRUE(StartFake());
-  const std::string out = mnt + "/rec";
-  const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
-                            out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
-                            "--height 256 --storage tiff 2>&1");
+  std::string out, why;
+  tomofluid::testing::CommandResult r;
+  if (!RecordOntoAFullDisk("tiff", &out, &r, &why)) GTEST_SKIP() << why;
   ExpectOneLineError(r, out + "/cam0/");
   EXPECT_NE(r.output.find("No space left on device"), std::string::npos) << r.output;
   const RecordingReader reader(out);
