@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -122,8 +123,9 @@ struct Recorder::CameraState {
   // held_data, kAlignFrames buffers preallocated for time matching) and each one's offset
   // candidate until it is.
   bool aligned = false;
-  std::vector<HeldFrame> held;
+  std::deque<HeldFrame> held;
   std::vector<std::vector<uint8_t>> held_data;
+  std::vector<int> free_buffers;  // of held_data
   std::vector<int64_t> candidates;
   // Re-matching after joining: the offset that the latest frames suggest, and how many
   // consecutive frames did.
@@ -242,7 +244,7 @@ void Recorder::SetGroupOffset(CameraState& cam, int64_t offset) {
 
 bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
                           const HeldFrame& h, const uint8_t* data) {
-  const int64_t group = h.index + cam.group_offset;
+  const int64_t group = h.index + h.offset;
   if (group < 0) {  // before group 0 (this camera delivered before the first group's time)
     cam.stats.before_start++;
     return false;
@@ -297,7 +299,22 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
   return group == limit - 1;
 }
 
-bool Recorder::PlaceHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock) {
+void Recorder::HoldFrame(CameraState& cam, HeldFrame h, const uint8_t* data) {
+  h.buffer = cam.free_buffers.back();
+  cam.free_buffers.pop_back();
+  if (h.size_ok) std::memcpy(cam.held_data[size_t(h.buffer)].data(), data, cam.frame_bytes);
+  cam.held.push_back(h);
+}
+
+bool Recorder::PlaceOldestHeld(CameraState& cam, std::unique_lock<std::mutex>& lock) {
+  const HeldFrame h = cam.held.front();
+  cam.held.pop_front();
+  const bool stop = PlaceFrame(cam, lock, h, cam.held_data[size_t(h.buffer)].data());
+  cam.free_buffers.push_back(h.buffer);
+  return stop;
+}
+
+bool Recorder::JoinWithHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock) {
   std::vector<int64_t> c = cam.candidates;
   std::sort(c.begin(), c.end());
   SetGroupOffset(cam, c.empty() ? 0 : c[c.size() / 2]);
@@ -306,11 +323,10 @@ bool Recorder::PlaceHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& l
   spdlog::info("camera '{}' joined the recording at group {} (its first {} frames matched "
                "the others' timestamps at offsets {})",
                cam.camera->description().id, cam.group_offset, cam.held.size(), offsets);
-  bool stop = false;
-  for (size_t i = 0; i < cam.held.size() && !stop; ++i)
-    stop = PlaceFrame(cam, lock, cam.held[i], cam.held_data[i].data());
-  cam.held.clear();
   cam.candidates.clear();
+  for (HeldFrame& h : cam.held) h.offset = cam.group_offset;
+  bool stop = false;
+  while (!cam.held.empty() && !stop) stop = PlaceOldestHeld(cam, lock);
   return stop;
 }
 
@@ -361,52 +377,55 @@ void Recorder::GrabLoop(CameraState& cam) {
       h.bad = f.status != BufferStatus::kOk;
       h.size_ok = f.data && f.width == cam.settings.width && f.height == cam.settings.height &&
                   f.bytes_per_pixel == cam.bytes_per_pixel && f.size >= cam.frame_bytes;
+      lock.unlock();  // GroupOffsetCandidate takes align_mutex_
+      bool decided = true;
+      const int64_t candidate =
+          cam.aligned && !MatchByTime() ? cam.group_offset
+                                        : GroupOffsetCandidate(cam, r.index, f, &decided);
+      lock.lock();
+      if (!cam.aligned && decided) SetGroupOffset(cam, candidate);
       if (!cam.aligned) {
-        lock.unlock();  // GroupOffsetCandidate takes align_mutex_
-        bool decided = false;
-        const int64_t candidate = GroupOffsetCandidate(cam, r.index, f, &decided);
-        lock.lock();
-        if (decided) {
-          SetGroupOffset(cam, candidate);
-        } else {
-          // A camera joining others in free run: its first frames' times scatter (the fake
-          // sends its first frame at once, then settles on its period; a loaded host delays
-          // some), so its frames are held until the median of kAlignFrames matches decides.
-          if (h.size_ok)
-            std::memcpy(cam.held_data[cam.held.size()].data(), f.data, cam.frame_bytes);
-          cam.held.push_back(h);
-          cam.candidates.push_back(candidate);
-          if (int(cam.held.size()) == kAlignFrames && PlaceHeldFrames(cam, lock)) break;
-          continue;
-        }
+        // A camera joining others in free run: its first frames' times scatter (the fake
+        // sends its first frame at once, then settles on its period; a loaded host delays
+        // some), so its frames are held until the median of kAlignFrames matches decides.
+        cam.candidates.push_back(candidate);
+        HoldFrame(cam, h, f.data);
+        if (int(cam.held.size()) == kAlignFrames && JoinWithHeldFrames(cam, lock)) break;
+        continue;
       }
-      if (MatchByTime()) {
-        // Approximate-time matching goes on after joining: two free-running cameras drift
-        // apart (their clocks, a stalled sender). A follower moves to another group only
-        // when kAlignFrames consecutive frames agree on it, so jitter near half a period
-        // does not make it flicker between two groups.
-        lock.unlock();
-        bool decided = false;
-        const int64_t candidate = GroupOffsetCandidate(cam, r.index, f, &decided);
-        lock.lock();
-        if (!decided && candidate != cam.group_offset) {
-          if (candidate == cam.rematch_offset) {
-            cam.rematch_streak++;
-          } else {
-            cam.rematch_offset = candidate;
-            cam.rematch_streak = 1;
-          }
-          if (cam.rematch_streak >= kAlignFrames) {
-            h.regrouped = candidate > cam.group_offset;
-            cam.group_offset = candidate;
-            cam.stats.regroups++;
-            cam.rematch_streak = 0;
-          }
-        } else {
-          cam.rematch_streak = 0;
-        }
+      if (decided) {  // one camera, software trigger, or the master of a free run
+        h.offset = cam.group_offset;
+        if (PlaceFrame(cam, lock, h, f.data)) break;
+        continue;
       }
-      if (PlaceFrame(cam, lock, h, f.data)) break;
+      // A follower in free run: approximate-time matching goes on after joining, since two
+      // free-running cameras drift apart (their clocks, a stalled sender). It moves to another
+      // group only when kAlignFrames consecutive frames agree on it, so jitter near half a
+      // period does not make it flicker; its frames wait that long in `held`, so the frames
+      // that showed the move are placed in the new group too.
+      if (candidate == cam.group_offset) {
+        cam.rematch_streak = 0;
+      } else if (candidate == cam.rematch_offset && cam.rematch_streak > 0) {
+        cam.rematch_streak++;
+      } else {
+        cam.rematch_offset = candidate;
+        cam.rematch_streak = 1;
+      }
+      h.offset = cam.group_offset;
+      HoldFrame(cam, h, f.data);
+      if (cam.rematch_streak >= kAlignFrames) {
+        const bool later = candidate > cam.group_offset;
+        cam.group_offset = candidate;
+        cam.stats.regroups++;
+        cam.rematch_streak = 0;
+        // The streak's frames are the newest kAlignFrames in `held`.
+        for (size_t i = cam.held.size() - size_t(kAlignFrames); i < cam.held.size(); ++i)
+          cam.held[i].offset = candidate;
+        cam.held[cam.held.size() - size_t(kAlignFrames)].regrouped = later;
+      }
+      bool stop = false;
+      while (int(cam.held.size()) >= kAlignFrames && !stop) stop = PlaceOldestHeld(cam, lock);
+      if (stop) break;
     }
   } catch (const std::exception& e) {
     SetError(&cam, e.what());
@@ -414,7 +433,12 @@ void Recorder::GrabLoop(CameraState& cam) {
   // Frames held for matching when the recording ended are placed with what was matched.
   {
     std::unique_lock<std::mutex> lock(cam.mutex);
-    if (!cam.held.empty()) PlaceHeldFrames(cam, lock);
+    if (!cam.aligned && !cam.held.empty()) {
+      JoinWithHeldFrames(cam, lock);
+    } else {
+      bool stop = false;
+      while (!cam.held.empty() && !stop) stop = PlaceOldestHeld(cam, lock);
+    }
   }
   // Free run: stop this camera now rather than when every camera is done, or its stream keeps
   // filling buffers nobody pops and counts underruns that are not losses. (Software trigger:
@@ -650,7 +674,10 @@ RecorderStats Recorder::Run() {
       std::memset(slot.data.get(), 0, slot_bytes);  // touch: no page faults later; zero padding
     }
     cam->stats.ring_capacity = slots;
-    if (MatchByTime()) cam->held_data.assign(kAlignFrames, std::vector<uint8_t>(cam->frame_bytes));
+    if (MatchByTime()) {
+      cam->held_data.assign(kAlignFrames + 1, std::vector<uint8_t>(cam->frame_bytes));
+      for (int b = 0; b <= kAlignFrames; ++b) cam->free_buffers.push_back(b);
+    }
   }
 
   size_t started = 0;

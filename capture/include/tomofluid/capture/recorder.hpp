@@ -159,6 +159,8 @@ class Recorder {
     int64_t dropped_before = 0;
     bool bad = false, size_ok = false;
     bool regrouped = false;  // the first frame after a re-match to a later group
+    int64_t offset = 0;      // its group is index + offset
+    int buffer = -1;         // its pixels in the camera's held_data while held
   };
   // Frames a joining camera is matched on before its group offset is decided.
   static constexpr int kAlignFrames = 5;
@@ -172,8 +174,11 @@ class Recorder {
   // `lock` holds cam.mutex on entry and exit.
   bool PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock, const HeldFrame& h,
                   const uint8_t* data);
-  // Decides the offset from the held frames' median candidate and places them.
-  bool PlaceHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock);
+  // Holds a frame (copies its pixels) / places the oldest held one.
+  void HoldFrame(CameraState& cam, HeldFrame h, const uint8_t* data);
+  bool PlaceOldestHeld(CameraState& cam, std::unique_lock<std::mutex>& lock);
+  // Decides a joining camera's offset from its held frames' median candidate; places them.
+  bool JoinWithHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock);
   RecorderStats Snapshot(double interval_s);
   void SetError(CameraState* cam, const std::string& message);
 
