@@ -52,6 +52,8 @@ RecordingSummary SummarizeRecording(const RecordingReader& reader) {
     s.complete_groups++;
     const auto [lo, hi] = std::minmax_element(stamps.begin(), stamps.end());
     spreads_ms.push_back(double(*hi - *lo) * 1e-6);
+    if (s.frame_rate_hz > 0 && spreads_ms.back() > 0.5e3 / s.frame_rate_hz)
+      s.groups_over_half_period++;
   }
   if (!spreads_ms.empty()) {
     std::sort(spreads_ms.begin(), spreads_ms.end());
@@ -76,8 +78,9 @@ std::string RecordingSummary::Format() const {
   }
   out += fmt::format("  groups: {} complete, {} incomplete", complete_groups, incomplete_groups);
   if (cameras.size() > 1 && complete_groups > 0)
-    out += fmt::format("; timestamp spread within groups: median {:.3f} ms, max {:.3f} ms",
-                       spread_median_ms, spread_max_ms);
+    out += fmt::format("; timestamp spread within groups: median {:.3f} ms, max {:.3f} ms, {} "
+                       "over half a frame period",
+                       spread_median_ms, spread_max_ms, groups_over_half_period);
   out += "\n";
   return out;
 }

@@ -19,8 +19,10 @@
 #   `dd conv=fdatasync` (what any page-cache path, e.g. uncompressed TIFF, is bounded by), each
 #   --repeats times in turn; medians.
 # --grouping: two free-running fakes (--address and --address2) recorded together for
-#   --seconds; `capture info`'s timestamp spread within frame groups (median, max), at 50 and
-#   100 Hz.
+#   --seconds (groups matched on host timestamps); `capture info`'s timestamp spread within
+#   frame groups (median, max, groups over half a period), at 50 and 100 Hz, with host and with
+#   device timestamps in the index (the fake stamps a frame when it draws it: the spread of
+#   those is what the matching got right or wrong, without the host's receive jitter).
 #
 # The fake cameras bind GVCP on --address (default 127.0.0.1; the second on --address2, default
 # 127.0.0.2, added to lo for the run if missing): the script holds the same lock file as the
@@ -196,11 +198,12 @@ fi
 if [[ $grouping -eq 1 ]]; then
   need_address "$address2"
   echo
-  echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s, host timestamps"
+  echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s; groups matched on host timestamps, spread measured on the timestamps index.csv holds"
   echo
-  echo "| rate | groups complete | incomplete | spread median ms | spread max ms | regroups | period ms |"
-  echo "|---|---|---|---|---|---|---|"
+  echo "| rate | index timestamps | groups complete | incomplete | spread median ms | spread max ms | groups over half a period | regroups | period ms |"
+  echo "|---|---|---|---|---|---|---|---|---|"
   for fps in 50 100; do
+  for ts in host device; do
     "$(command -v arv-fake-gv-camera-0.8)" -i "$address" -s TFG1 >"$work/fake.log" 2>&1 &
     fake_pid=$!
     "$(command -v arv-fake-gv-camera-0.8)" -i "$address2" -s TFG2 >"$work/fake2.log" 2>&1 &
@@ -210,6 +213,7 @@ if [[ $grouping -eq 1 ]]; then
 recording:
   trigger: free_run
   seconds: $seconds
+  timestamps: $ts
 cameras:
   - {id: "$address", name: a, pixel_format: Mono8, width: 256, height: 256, frame_rate_hz: $fps}
   - {id: "$address2", name: b, pixel_format: Mono8, width: 256, height: 256, frame_rate_hz: $fps}
@@ -218,10 +222,11 @@ YAML
     "$cli" capture record --config "$work/two.yaml" --out "$out/two" >"$work/two.log" 2>&1 || true
     regroups=$(grep -a 'regroup' "$work/two.log" | sed -nE 's/.* ([0-9]+) regroups.*/\1/p' | paste -sd+ | bc 2>/dev/null || echo "?")
     info=$("$cli" -q capture info "$out/two" 2>&1 || true)
-    groups=$(sed -nE 's/.*groups: ([0-9]+) complete, ([0-9]+) incomplete.*median ([0-9.]+) ms, max ([0-9.]+) ms.*/\1 | \2 | \3 | \4/p' <<<"$info")
-    echo "| $fps Hz | ${groups:-failed: $(tail -1 "$work/two.log")} | ${regroups:-0} | $(awk -v f="$fps" 'BEGIN { printf "%.1f", 1000 / f }') |"
+    groups=$(sed -nE 's/.*groups: ([0-9]+) complete, ([0-9]+) incomplete.*median ([0-9.]+) ms, max ([0-9.]+) ms, ([0-9]+) over.*/\1 | \2 | \3 | \4 | \5/p' <<<"$info")
+    echo "| $fps Hz | $ts | ${groups:-failed: $(tail -1 "$work/two.log")} | ${regroups:-0} | $(awk -v f="$fps" 'BEGIN { printf "%.1f", 1000 / f }') |"
     kill "$fake_pid" "$fake2_pid" 2>/dev/null; wait "$fake_pid" "$fake2_pid" 2>/dev/null || true
     fake_pid=""; fake2_pid=""
     rm -rf "$out/two"
+  done
   done
 fi

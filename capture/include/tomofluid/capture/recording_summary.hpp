@@ -35,6 +35,10 @@ struct RecordingSummary {
   // Per complete group: max - min timestamp over the cameras (0 with one camera).
   double spread_median_ms = 0.0;
   double spread_max_ms = 0.0;
+  // Complete groups whose spread exceeds half a frame period (1 / frame_rate_hz): frames that
+  // are nearer another group's time than their own (free run), or timestamps delayed by a
+  // stalled host or sender.
+  int64_t groups_over_half_period = 0;
   // Human-readable report, several lines.
   std::string Format() const;
 };
