@@ -9,11 +9,16 @@
 // up to 50 ms here, a flush costs several ms): size it for well over 50 ms of frames.
 //
 // Frame groups: with a software trigger a frame belongs to the group whose trigger it answers;
-// free-running or hardware-triggered cameras are matched by host timestamp at their first
-// frame (the first frame of any camera is group 0; a camera whose first frame comes later
-// joins at the group nearest in time to the latest frame of the cameras already recording, at
-// the frame period), and by frame id after that. So a
-// camera that starts late leaves the groups before it incomplete, never shifted.
+// free-running or hardware-triggered cameras are matched by host timestamp (the first camera
+// to deliver is the master: its frames are the groups; a camera whose first frame comes later
+// joins at the group nearest in time to the master's latest frame, at the frame period,
+// decided on the median of its first kAlignFrames frames), and by frame id after that,
+// re-matched when kAlignFrames consecutive frames agree on another group (free-running cameras
+// drift; a follower's frames wait that long, so the frames that showed the move move too). So
+// a camera that starts late leaves the groups before it incomplete, never shifted; a re-match
+// leaves a group without the camera (no drop flag) or a frame whose group is taken (not
+// written, counted as unmatched).
+//
 // In software-trigger mode one trigger thread fires every camera once per frame group and waits
 // (bounded) for each camera's frame of that group before firing the next, so a camera that
 // samples its trigger at a fixed tick (Aravis's fake: 25 Hz) never merges two triggers.
