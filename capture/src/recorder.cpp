@@ -112,7 +112,7 @@ struct Recorder::CameraState {
   bool grab_done = false;  // no more frames will enter the ring
 
   FrameIdTracker tracker;
-  // Frame group of the camera's first frame, added to the tracker's index (see AlignFirstFrame).
+  // Added to the tracker's index gives the frame group (see GroupOffsetCandidate).
   // A negative offset skips frames from before group 0.
   int64_t group_offset = 0;
   // The group and host time of the camera's latest frame (-1: none yet), under align_mutex_:
@@ -197,7 +197,7 @@ void Recorder::SetError(CameraState* cam, const std::string& message) {
 }
 
 bool Recorder::MatchByTime() const {
-  return cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware;
+  return cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware && group_period_ns_ > 0.0;
 }
 
 int64_t Recorder::GroupOffsetCandidate(const CameraState& cam, int64_t index, const Frame& f,
@@ -207,10 +207,10 @@ int64_t Recorder::GroupOffsetCandidate(const CameraState& cam, int64_t index, co
   // Software trigger: the frame answers the group being fired (the trigger thread fires group
   // g+1 only after every camera delivered g or timed out).
   if (options_.trigger == TriggerMode::kSoftware) return group_firing_.load() - index;
-  // Free run / hardware: approximate-time matching on the host clock (comparable across
-  // cameras without PTP) against the latest frame of a camera already recording, so neither
-  // that camera's start-up nor its rate error over the seconds this one was late enters.
-  // The groups are the master's frames (the first camera to deliver); the others match it.
+  // Free run / hardware (MatchByTime): approximate-time matching on the host clock (comparable
+  // across cameras without PTP) against the master's latest frame, so neither the master's
+  // start-up nor its rate error over the seconds this camera was late enters. The groups are
+  // the master's frames (the first camera to deliver); the others match it.
   std::lock_guard<std::mutex> lock(align_mutex_);
   if (!master_ || master_ == &cam) {
     master_ = &cam;
@@ -219,12 +219,6 @@ int64_t Recorder::GroupOffsetCandidate(const CameraState& cam, int64_t index, co
   const CameraState* reference = master_;
   if (reference->align_group < 0) {
     *decided = false;  // the master's first frame is not placed yet: match on the next frame
-    return -index;
-  }
-  if (!(group_period_ns_ > 0.0)) {
-    spdlog::warn("camera '{}': no frame rate known, so its first frame is put in group 0 "
-                 "(set frame_rate_hz to align cameras that start at different times)",
-                 cam.camera->description().id);
     return -index;
   }
   *decided = false;
@@ -620,6 +614,10 @@ RecorderStats Recorder::Run() {
   // Free run / hardware: the period that late cameras' first frames are matched with (none
   // when no rate is known).
   group_period_ns_ = rate > 0 ? 1e9 / rate : 0.0;
+  if (cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware && !(rate > 0))
+    spdlog::warn("no frame rate known: every camera's first frame is put in group 0, not matched "
+                 "by time (set frame_rate_hz, or the trigger rate, to align cameras that start at "
+                 "different times)");
   if (!(rate > 0)) rate = 1.0;  // unknown: recording.yaml needs a positive value
   info.frame_rate_hz = rate;
   frames_limit_ = options_.frames;
