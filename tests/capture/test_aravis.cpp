@@ -411,6 +411,48 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   }
 }
 
+TEST_F(CaptureAravis, ALateCameraUnderSoftwareTriggerJoinsAtTheGroupItAnswers) {
+  std::unique_ptr<Camera> a, b_real;
+  std::string why;
+  if (!StartTwoFakes(&a, &b_real, &why)) GTEST_SKIP() << why;
+  ASSERT_TRUE(a && b_real);
+  const ConfigureResult ra = a->Configure(Small(TriggerMode::kSoftware, 64, 48));
+  const ConfigureResult rb = b_real->Configure(Small(TriggerMode::kSoftware, 64, 48));
+  ASSERT_EQ(ra.status, SettingStatus::kValid) << ra.Summary();
+  ASSERT_EQ(rb.status, SettingStatus::kValid) << rb.Summary();
+  // Camera b starts acquiring 700 ms late: the triggers before that reach no camera (the
+  // wrapper drops them), so those groups time out for b.
+  LateStartCamera b(b_real.get(), std::chrono::milliseconds(700));
+  constexpr int kGroups = 30;
+  RecorderOptions o;
+  o.out_dir = *tmp_ / "rec_late_sw";
+  o.frames = kGroups;
+  o.trigger = TriggerMode::kSoftware;
+  o.group_timeout_ms = 250;
+  Recorder rec({a.get(), &b}, {ra.actual, rb.actual}, o);
+  const RecorderStats st = rec.Run();
+  ASSERT_TRUE(st.error.empty()) << st.error;
+  const CameraRecordStats& late = st.cameras[1];
+  EXPECT_EQ(st.cameras[0].frames_written, kGroups);
+  ASSERT_GT(late.first_group, 0);
+  // Every group from the one it joined at, each frame answering that group's trigger: the
+  // groups it missed are exactly the ones that timed out for it.
+  EXPECT_EQ(late.frames_written, kGroups - late.first_group);
+  EXPECT_EQ(late.trigger_timeouts, late.first_group);
+  EXPECT_EQ(late.dropped, 0);
+  const RecordingReader reader(o.out_dir);
+  const RecordingSummary sum = SummarizeRecording(reader);
+  EXPECT_EQ(sum.incomplete_groups, late.first_group) << sum.Format();
+  // Same trigger, same group: the two frames of a group are one fake trigger tick (40 ms)
+  // apart at most, plus scheduling slack (as in the two-fake test above); one group off would
+  // be a whole group period (>= 40 ms at the fake's 25 Hz tick) on every group.
+  EXPECT_LT(sum.spread_median_ms, 40.0) << sum.Format();
+  for (const FrameRecord& r : reader.frames(1)) {
+    EXPECT_EQ(r.flags, uint32_t(kFrameOk)) << r.frame_index;
+    ASSERT_GE(RampPhase(reader.ReadFrame(1, r.frame_index), &why), 0) << why;
+  }
+}
+
 TEST_F(CaptureAravis, InProcessFakeCamerasRecordTogether) {
   std::unique_ptr<Camera> a, b;
   try {
