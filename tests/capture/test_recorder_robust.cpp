@@ -30,6 +30,7 @@
 #include <opencv2/core.hpp>
 
 #include "arv_fake_fixture.hpp"
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/capture/camera.hpp"
 #include "tomofluid/capture/recorder.hpp"
@@ -39,6 +40,8 @@
 namespace tomofluid::capture {
 namespace {
 
+using tomofluid::testing::ExpectOneLineError;
+using tomofluid::testing::ReadText;
 using tomofluid::testing::RunCommand;
 using tomofluid::testing::TempDir;
 namespace fs = std::filesystem;
@@ -46,13 +49,6 @@ using namespace fake_gv;
 
 // A loaded 2-core machine (parallel ctest, benchmarks) can stall a process for seconds.
 constexpr auto kProgressTimeout = std::chrono::seconds(60);
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Complete lines after the header in a camera's index.csv (0 if absent).
 int IndexLines(const std::string& index_path) {
@@ -154,39 +150,45 @@ int CheckFrames(const RecordingReader& reader, int* broken = nullptr) {
   return flagged;
 }
 
-class CaptureRobust : public ::testing::Test {
+class CaptureRobust : public FakeCameraTest {
  protected:
-  void SetUp() override {
-#ifndef TOMOFLUID_WITH_ARAVIS
-    GTEST_SKIP() << "built without TOMOFLUID_WITH_ARAVIS";
-#endif
-    program_ = FindInPath(kFakeProgram);
-    if (program_.empty())
-      GTEST_SKIP() << kFakeProgram << " not in PATH (Debian package aravis-tools)";
-    tmp_ = std::make_unique<TempDir>("capture_robust");
-    // The same lock as every other fake-camera test (other worktrees' runs included): one
-    // process at a time binds GVCP on 127.0.0.1.
-    ASSERT_TRUE(lock_.Acquire(std::chrono::seconds(300))) << "could not lock the fake camera port";
-  }
+  // The same lock as every other fake-camera test (other worktrees' runs included): one
+  // process at a time binds GVCP on 127.0.0.1.
+  CaptureRobust() : FakeCameraTest("capture_robust", std::chrono::seconds(300)) {}
   void TearDown() override {
-    fake_.reset();
+    FakeCameraTest::TearDown();
     if (!mounted_.empty()) {
       const auto r = RunCommand("umount '" + mounted_ + "' 2>&1");
       EXPECT_EQ(r.exit_code, 0) << "umount " << mounted_ << ": " << r.output;
     }
   }
 
-  // Starts the fake and opens it; nullptr (test failed) if it does not answer.
+  // Mounts a 1 MiB tmpfs (unmounted in TearDown), starts the fake and records 256x256 Mono8
+  // frames (64 KiB each) with `storage` until the disk is full, after about 15 frames; *out is
+  // the recording. False (and *why) if it cannot mount: the test is then skipped.
+  bool RecordOntoAFullDisk(const std::string& storage, std::string* out,
+                           tomofluid::testing::CommandResult* result, std::string* why) {
+    const std::string mnt = *tmp_ / "small_disk";
+    fs::create_directories(mnt);
+    const auto m =
+        RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
+    if (m.exit_code != 0) {
+      *why = "cannot mount a 1 MiB tmpfs for the full-disk test (needs root or CAP_SYS_ADMIN): " +
+             m.output;
+      return false;
+    }
+    mounted_ = mnt;
+    EXPECT_TRUE(StartFake());
+    *out = mnt + "/rec";
+    *result = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
+                         *out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
+                         "--height 256 --storage " + storage + " 2>&1");
+    return true;
+  }
+
+  // The one fake of these tests, on 127.0.0.1.
   std::unique_ptr<Camera> StartFake(const std::vector<std::string>& extra = {}) {
-    fake_ = std::make_unique<FakeGvCamera>();
-    const std::string err =
-        fake_->Start(program_, "127.0.0.1", "TFR1", *tmp_ / "fake.log", extra);
-    EXPECT_TRUE(err.empty()) << err;
-    if (!err.empty()) return nullptr;
-    std::string why;
-    std::unique_ptr<Camera> cam = fake_->WaitAndOpen(&why);
-    EXPECT_TRUE(cam) << why;
-    return cam;
+    return FakeCameraTest::StartFake("127.0.0.1", "TFR1", extra);
   }
 
   // Waits until the CLI has indexed `lines` frames; false (test failed) if it exits or stalls.
@@ -206,10 +208,6 @@ class CaptureRobust : public ::testing::Test {
     return true;
   }
 
-  std::string program_;
-  std::unique_ptr<TempDir> tmp_;
-  CrossProcessLock lock_;
-  std::unique_ptr<FakeGvCamera> fake_;
   std::string mounted_;
 };
 
@@ -255,20 +253,9 @@ TEST_F(CaptureRobust, Kill9MidRecordingLosesNoCompleteFrame) {
 }
 
 TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
-  const std::string mnt = *tmp_ / "small_disk";
-  fs::create_directories(mnt);
-  const auto m = RunCommand("mount -t tmpfs -o size=1m tomofluid_test_full_disk '" + mnt + "' 2>&1");
-  if (m.exit_code != 0)
-    GTEST_SKIP() << "cannot mount a 1 MiB tmpfs for the full-disk test (needs root or "
-                    "CAP_SYS_ADMIN): "
-                 << m.output;
-  mounted_ = mnt;
-  ASSERT_TRUE(StartFake());
-  const std::string out = mnt + "/rec";
-  // 256x256 Mono8 TIFFs (~64 KiB each): the disk is full after about 15 frames.
-  const auto r = RunCommand(std::string(TOMOFLUID_CLI) + " capture record --camera 127.0.0.1 --out " +
-                            out + " --frames 500 --trigger free_run --frame-rate 50 --width 256 "
-                            "--height 256 2>&1");
+  std::string out, why;
+  tomofluid::testing::CommandResult r;
+  if (!RecordOntoAFullDisk("raw", &out, &r, &why)) GTEST_SKIP() << why;
   EXPECT_NE(r.exit_code, 0) << r.output;
   // One error line, naming the file that did not fit and why.
   std::vector<std::string> errors;
@@ -287,8 +274,27 @@ TEST_F(CaptureRobust, FullDiskIsOneCleanErrorAndTheRecordingStaysReadable) {
   EXPECT_LT(n, 500u);
   EXPECT_EQ(CheckFrames(reader), 0);
   for (std::size_t i = 0; i < n; ++i) EXPECT_EQ(reader.frames(0)[i].frame_index, int64_t(i));
-  // Nothing half-written is left beside the indexed frames: the failed frame's temporary file
-  // was removed, and no image exists without its index line.
+  // Nothing half-written is left beside the indexed frames: the container ends with the last
+  // indexed frame (the cut-off write was trimmed), and no temporary file is left.
+  for (const auto& e : fs::directory_iterator(out + "/cam0")) {
+    const std::string name = e.path().filename().string();
+    EXPECT_NE(name[0], '.') << "leftover " << name;
+  }
+  ASSERT_TRUE(reader.is_container(0));
+  EXPECT_EQ(fs::file_size(out + "/cam0/" + kRawContainerFile), n * 256 * 256);
+}
+
+TEST_F(CaptureRobust, FullDiskWithTiffStorageKeepsEveryIndexedImage) {
+  std::string out, why;
+  tomofluid::testing::CommandResult r;
+  if (!RecordOntoAFullDisk("tiff", &out, &r, &why)) GTEST_SKIP() << why;
+  ExpectOneLineError(r, out + "/cam0/");
+  EXPECT_NE(r.output.find("No space left on device"), std::string::npos) << r.output;
+  const RecordingReader reader(out);
+  const std::size_t n = reader.frames(0).size();
+  EXPECT_GE(n, 5u);
+  EXPECT_EQ(CheckFrames(reader), 0);
+  // No image without its index line, no leftover temporary file.
   int images = 0;
   for (const auto& e : fs::directory_iterator(out + "/cam0")) {
     const std::string name = e.path().filename().string();
@@ -356,7 +362,7 @@ TEST_F(CaptureRobust, VanishingCameraIsAClearErrorAndTheDataIsKept) {
   CliProcess cli;
   cli.Start(RecordArgs(out, 1000000, 128, 64, 50.0), *tmp_ / "record.log");
   ASSERT_TRUE(WaitForFrames(cli, out + "/cam0/index.csv", 20));
-  fake_->Kill(SIGKILL);  // the camera is gone, mid-stream
+  fakes_.back()->Kill(SIGKILL);  // the camera is gone, mid-stream
   const auto t0 = Clock::now();
   const std::optional<int> status = cli.Wait(std::chrono::seconds(60));
   ASSERT_TRUE(status) << "the recorder did not give up on the vanished camera:\n" << cli.Log();
