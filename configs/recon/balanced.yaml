@@ -1,11 +1,13 @@
-# Balanced reconstruction preset: SART with the visual hull, one sample per voxel along rays.
+# Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
+# visual hull, then two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
+# density-consistency prior); one sample per voxel along rays.
 # Every key is optional; a missing key keeps the default shown here.
 preset: balanced
 solver:
-  method: psart_tv           # sart (ordered by view) | sirt (simultaneous, the plain baseline) | psart_tv (SART + TV) | split_bregman_tv (the Getreuer TV baseline)
-                             # | psart_tv (SART + total variation, Chambolle-Pock; slower)
-  iterations: 40             # sweeps over all views at most
-  relaxation: 1.0            # in (0, 2); lower is more stable on noisy, sparse views
+  method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)
+                             # | psart_tv (SART + total variation, Chambolle-Pock) | split_bregman_tv (the same TV energy by split Bregman)
+  iterations: 30             # sweeps over all views at most (split_bregman_tv: Bregman iterations)
+  relaxation: 1.0            # in (0, 2), SART sweeps (also the 4-D x-step's); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)

@@ -1,10 +1,10 @@
-# Best preset: the full TomoFluid solve with more of everything: PSART-TV sweeps to closer
-# convergence, half-voxel ray steps and 2x2 sub-rays per pixel, three rounds of the 4-D solve
+# Best preset: the full TomoFluid solve with more of everything: more split-Bregman iterations,
+# half-voxel ray steps and 2x2 sub-rays per pixel, three rounds of the 4-D solve
 # with the finer flow. Keys not set here take the defaults documented in balanced.yaml.
 preset: best
 solver:
-  method: psart_tv
-  iterations: 60
+  method: split_bregman_tv
+  iterations: 50
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: 0.002

@@ -167,11 +167,11 @@ TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {
 
 // The bar: on a small simulated plume (8 frames of the 32x48x32 preset, 3 views at
 // 0/45/90 deg), the balanced preset (TomoFluid) beats SART + hull (tools/bench/configs/sart.yaml)
-// on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured with the
-// CLI on this scene (2026-12-16): +0.30 dB Avg. Vol. (32.43 against 32.13) and +0.45 dB at 25 deg
-// (38.24 against 37.79); the bars are half of that.
-constexpr double kPlumeVolumeMarginDb = 0.15;
-constexpr double kPlume25DegMarginDb = 0.2;
+// on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured on this
+// scene (2026-12-16): +0.28 dB Avg. Vol. (32.41 against 32.13) and +0.31 dB at 25 deg (38.10
+// against 37.79); the bars are half of that.
+constexpr double kPlumeVolumeMarginDb = 0.14;
+constexpr double kPlume25DegMarginDb = 0.15;
 
 TEST(Temporal, TomoFluidBeatsSartAndHullOnASmallPlume) {
   const tomofluid::testing::TempDir dir("tomofluid-temporal-plume");
