@@ -31,6 +31,13 @@ if(TOMOFLUID_WITH_OPENVDB AND TARGET test_recon)
   target_link_libraries(test_recon PRIVATE OpenVDB::openvdb)
 endif()
 
+# The calib tests check the rig solve's private cost functions (calib/src/reprojection_cost.hpp)
+# with Ceres' GradientChecker.
+if(TARGET test_calib)
+  target_include_directories(test_calib PRIVATE ${PROJECT_SOURCE_DIR}/calib/src)
+  target_link_libraries(test_calib PRIVATE Ceres::ceres mrcal::mrcal)
+endif()
+
 # The end-to-end tests compare what the CLI wrote with the library's readers and metrics.
 if(TARGET test_e2e)
   target_link_libraries(test_e2e PRIVATE tomofluid_recon)

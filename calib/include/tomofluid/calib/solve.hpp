@@ -1,0 +1,146 @@
+// The rig solve: every camera's intrinsics, every camera pose and every board pose, jointly, by
+// Ceres from board corners seen by several cameras. Initialization needs no user hints
+// (init.hpp seeds each camera; a camera graph of simultaneous board views chains the camera
+// poses). A robust loss and iterated outlier rejection name every observation they drop.
+//
+// Frames and units (docs/conventions.md): the world is the reference camera's frame
+// (RigSolveOptions::reference_camera, camera 0 by default); poses are mrcal's rt_a_from_b
+// (rotation vector in rad, then translation in m); pixels in mrcal's convention (the centre of
+// the top-left pixel is (0, 0)).
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "tomofluid/calib/board.hpp"
+#include "tomofluid/calib/board_render.hpp"  // TagCorner
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/calib/rig.hpp"
+
+namespace tomofluid::calib {
+
+// A camera to calibrate: its imager and the projection model to fit ("orthographic" or an
+// mrcal lens model name, e.g. "LENSMODEL_OPENCV8").
+struct RigCameraSpec {
+  std::string name;
+  int width = 0, height = 0;  // pixels
+  std::string lensmodel = "LENSMODEL_OPENCV8";
+};
+
+// The board seen by one camera at one instant. Views of different cameras with the same
+// `time` saw the board in the same pose: those tie the cameras together.
+struct RigView {
+  int camera = 0;     // index into the RigCameraSpec list
+  int time = 0;       // board pose index (>= 0), shared across cameras
+  std::string image;  // where the corners came from, for reports
+  std::vector<TagCorner> corners;
+};
+
+enum class RobustLoss { kNone, kHuber, kCauchy };
+
+struct RigSolveOptions {
+  // The camera whose frame is the world (rt_cam_from_world = 0).
+  int reference_camera = 0;
+  // Robust loss on each corner's 2-D residual, with its scale in pixels: residuals below the
+  // scale count as least squares. Huber keeps the statistical efficiency of least squares for
+  // detector noise (~0.03 px) while bounding the pull of a grossly wrong corner; Cauchy down-
+  // weights such corners further but makes the cost non-convex.
+  RobustLoss loss = RobustLoss::kHuber;
+  double loss_scale_px = 1.0;
+  // Outlier rejection: after each solve, corners whose residual norm exceeds
+  // outlier_k * sigma are dropped and the rig is solved again, until none is dropped or
+  // max_outlier_rounds is reached. sigma is the camera's robust residual spread per coordinate
+  // (1.4826 x the median absolute residual coordinate), so detector noise of any level is
+  // judged alike. 5 sigma drops ~4e-6 of Gaussian corners (|r| / sigma is Rayleigh) and catches
+  // the 0.3-2.7 px biases of tags seen at grazing angles (issue 4). 0 turns rejection off.
+  double outlier_k = 5.0;
+  int max_outlier_rounds = 6;
+  // A weak prior on every distortion coefficient (all intrinsics after fx, fy, cx, cy of mrcal
+  // models): each costs (coefficient / sigma)^2 px^2, like one corner's residual of
+  // coefficient / sigma px. It keeps the rational OPENCV8/12 terms out of their degenerate
+  // valley (measured without it: k1 = 6430 for a true -0.12, and the focal length 0.15 % off,
+  // while projections agreed within 0.1 px). 0 turns it off.
+  double distortion_prior_sigma = 1.0;
+  // Ceres: Levenberg-Marquardt iterations per solve, and threads (0: all cores).
+  int max_iterations = 200;
+  int threads = 0;
+  // Empty if valid, else e.g. "RigSolveOptions::loss_scale_px = 0, expected > 0".
+  std::string Check() const;
+};
+
+// One corner that the outlier rejection dropped.
+struct DroppedCorner {
+  int camera = 0;
+  int time = 0;
+  std::string image;
+  int tag_id = 0;
+  int corner = 0;
+  double residual_px = 0;  // norm of its residual when it was dropped
+  int round = 0;           // outlier round that dropped it (1 = after the first solve)
+};
+
+// One corner's residual after the final solve, for reports.
+struct CornerResidual {
+  int camera = 0;
+  int time = 0;
+  std::string image;
+  int tag_id = 0;
+  int corner = 0;
+  double dx_px = 0, dy_px = 0;  // projected minus observed
+  double norm_px() const;
+};
+
+struct CameraSolveStats {
+  int views = 0;          // board views (images with corners) used
+  int corners = 0;        // corners kept in the final solve
+  int dropped = 0;        // corners dropped as outliers
+  // Root mean square of the residual coordinates of the kept corners (mrcal's definition:
+  // sqrt(sum(dx^2 + dy^2) / (2 corners))); with Gaussian detector noise of sigma per
+  // coordinate this approaches sigma.
+  double rms_px = 0;
+  double robust_sigma_px = 0;  // 1.4826 x median |residual coordinate|
+  std::vector<CornerResidual> worst;  // the largest residuals, largest first (up to 10)
+};
+
+struct RigSolveResult {
+  Rig rig;  // the solved cameras, in RigCameraSpec order, with the reference camera at 0
+  std::vector<CameraSolveStats> stats;  // per camera
+  // world_from_board of every board pose index (NaN where no camera saw it).
+  std::vector<std::array<double, 6>> rt_world_from_board;
+  std::vector<DroppedCorner> dropped;
+  std::vector<CornerResidual> residuals;  // every kept corner after the final solve
+  int outlier_rounds = 0;  // solves after the first one
+  bool converged = false;  // Ceres' last termination: converged (not iteration limit / failure)
+  double final_cost = 0;   // Ceres' cost (robustified, 1/2 sum) of the last solve
+  std::string ceres_summary;  // Ceres' one-line report of the last solve
+};
+
+// Solves the rig. Throws std::runtime_error with a one-line reason for unusable input: invalid
+// options or camera specs; a camera with too few views for its model
+// ("camera 'cam1': 2 board views with >= 8 corners (LENSMODEL_OPENCV8 needs >= 3)");
+// cameras that share no board pose ("cameras {cam2} share no board pose with {cam0, cam1}").
+RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& cameras,
+                        const std::vector<RigView>& views, const RigSolveOptions& options = {});
+
+// Board views tied to one camera graph, for error messages and tests: the connected groups of
+// cameras (camera indices, ascending; the group of the reference camera first) where two
+// cameras are joined when they saw the same board pose (each view >= 4 corners).
+std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<RigView>& views,
+                                            int reference_camera = 0);
+
+// calib-report.yaml: per camera the model, views, corners, RMS, robust sigma, worst residuals,
+// and every dropped corner. `notes` (may be empty) are added as a `notes:` list, e.g. how the
+// model was chosen. Throws std::runtime_error naming the file if it cannot be written.
+void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
+                      const std::string& path);
+
+// Everything a solve leaves behind, in `out_dir` (created if needed): rig.yaml (SaveRig, read
+// by `tomofluid recon`), <camera name>.cameramodel for every camera mrcal can model (all but
+// orthographic ones; full precision, for mrcal's tools) and calib-report.yaml. Returns the paths
+// written. Throws std::runtime_error naming the file that could not be written.
+std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
+                                      const std::vector<std::string>& notes,
+                                      const std::string& out_dir);
+
+}  // namespace tomofluid::calib

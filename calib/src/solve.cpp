@@ -1,0 +1,907 @@
+#include "tomofluid/calib/solve.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <set>
+#include <stdexcept>
+#include <thread>
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <Eigen/SVD>
+
+#include "calib_internal.hpp"
+#include "mrcal_c.hpp"
+#include "reprojection_cost.hpp"
+#include "tomofluid/calib/init.hpp"
+
+namespace tomofluid::calib {
+
+namespace {
+
+using Rt = std::array<double, 6>;
+
+// Corners a board view needs to give a board pose (6 unknowns; PnP needs 4 points).
+constexpr size_t kMinCornersForPose = 4;
+// Corners a view needs to enter the homography seed (SeedPinhole's own limit).
+constexpr size_t kMinCornersForSeed = 8;
+constexpr int kWorstPerCamera = 10;
+// 1 / Phi^-1(3/4): the median absolute deviation of a Gaussian is 0.6745 sigma.
+constexpr double kMadToSigma = 1.4826;
+
+double AngleBetween(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return Eigen::AngleAxisd(a.transpose() * b).angle();
+}
+
+std::string NameList(const std::vector<RigCameraSpec>& cameras, const std::vector<int>& indices) {
+  std::string text = "{";
+  for (size_t i = 0; i < indices.size(); ++i) text += (i ? ", " : "") + cameras[indices[i]].name;
+  return text + "}";
+}
+
+// What the solve needs to know about a camera's projection model.
+struct ModelInfo {
+  bool orthographic = false;
+  mrcal_lensmodel_t lensmodel{};
+  int num_intrinsics = 4;
+  int min_views = 2;  // board views with >= kMinCornersForSeed corners the model needs
+  // Intrinsics from this index on are held at 0 in the first stage (-1: none). The rich models
+  // are first solved as their simpler prefix (OPENCV5/8/12 as OPENCV4: k1, k2, p1, p2; the
+  // splined model as its stereographic core), then freed: started from a pinhole seed, the
+  // rational OPENCV8 terms measurably often settled in a basin with the focal length 0.1-0.2 %
+  // off (issue 4's unidentifiable coefficients); mrcal's docs advise the same staging.
+  int staged_from = -1;
+};
+
+// Parses and vets a camera spec. Throws with "camera 'x': ..." for what the solve cannot fit.
+ModelInfo ParseSpec(const RigCameraSpec& spec) {
+  auto fail = [&spec](const std::string& message) {
+    throw std::runtime_error(fmt::format("camera '{}': {}", spec.name, message));
+  };
+  if (spec.name.empty()) throw std::runtime_error("a camera has an empty name");
+  if (spec.width <= 0 || spec.height <= 0) {
+    fail(fmt::format("imagersize [{}, {}] (expected both > 0)", spec.width, spec.height));
+  }
+  ModelInfo info;
+  if (spec.lensmodel == kOrthographic) {
+    info.orthographic = true;
+    return info;
+  }
+  const std::string error = internal::ParseLensModel(spec.lensmodel, &info.lensmodel);
+  if (!error.empty()) fail("model: " + error);
+  switch (info.lensmodel.type) {
+    case MRCAL_LENSMODEL_PINHOLE:
+    case MRCAL_LENSMODEL_STEREOGRAPHIC:
+      info.min_views = 2;
+      break;
+    case MRCAL_LENSMODEL_OPENCV5:
+    case MRCAL_LENSMODEL_OPENCV8:
+    case MRCAL_LENSMODEL_OPENCV12:
+      info.staged_from = 8;
+      [[fallthrough]];
+    case MRCAL_LENSMODEL_OPENCV4:
+      // Distortion wants views that fill different parts of the imager; two tilted views fix
+      // the focal lengths only.
+      info.min_views = 3;
+      break;
+    case MRCAL_LENSMODEL_SPLINED_STEREOGRAPHIC:
+      info.staged_from = 4;
+      info.min_views = 3;
+      break;
+    default:
+      fail(fmt::format("model: {} is not supported by the rig solve (expected orthographic, "
+                       "LENSMODEL_PINHOLE, LENSMODEL_STEREOGRAPHIC, LENSMODEL_OPENCV4/5/8/12 or "
+                       "LENSMODEL_SPLINED_STEREOGRAPHIC_...)",
+                       spec.lensmodel));
+  }
+  info.num_intrinsics = mrcal_lensmodel_num_params(&info.lensmodel);
+  return info;
+}
+
+// One corner of one view, flattened.
+struct Observation {
+  int camera = 0;
+  int time = 0;
+  int view = 0;  // index into the views
+  int tag_id = 0;
+  int corner = 0;
+  Eigen::Vector3d p_board;
+  Eigen::Vector2d pixel;
+  bool active = true;
+};
+
+// The unknowns of the solve. Board poses seen by two or more cameras live in the world frame;
+// a board pose seen by one camera only is that camera's rt_cam_from_board (it ties nothing
+// together, and so it needs no camera pose, which keeps single-camera rigs and the per-camera
+// pre-solve in one code path).
+struct State {
+  std::vector<std::vector<double>> intrinsics;
+  std::vector<Rt> rt_cam_from_world;
+  std::map<int, Rt> rt_world_from_board;             // by time
+  std::map<std::pair<int, int>, Rt> rt_cam_from_board;  // by (camera, time)
+};
+
+// Which cameras saw which board pose (time), over active observations with enough corners.
+std::map<int, std::vector<int>> CamerasPerTime(const std::vector<Observation>& observations) {
+  std::map<std::pair<int, int>, size_t> count;
+  for (const Observation& o : observations) {
+    if (o.active) ++count[{o.time, o.camera}];
+  }
+  std::map<int, std::vector<int>> cameras;
+  for (const auto& [key, n] : count) {
+    if (n >= kMinCornersForPose) cameras[key.first].push_back(key.second);
+  }
+  return cameras;
+}
+
+ceres::LossFunction* MakeLoss(const RigSolveOptions& options) {
+  // Ceres' losses act on the squared norm s = |r|^2; their scale is in s units.
+  const double a = options.loss_scale_px;
+  switch (options.loss) {
+    case RobustLoss::kHuber:
+      return new ceres::HuberLoss(a);
+    case RobustLoss::kCauchy:
+      return new ceres::CauchyLoss(a);
+    case RobustLoss::kNone:
+      break;
+  }
+  return nullptr;
+}
+
+// A weak prior on the distortion coefficients (intrinsics 4...), each residual
+// coefficient / sigma. Without it the rational OPENCV8 terms ran off along their degenerate
+// valley (k1 = 6430 against a true -0.12, k4 alike: (1 + k1 r^2) / (1 + k4 r^2) ~ k1 / k4 away
+// from the centre), which rescales the focal length by 0.15 % while every projection moves by
+// < 0.1 px. At sigma = 1 a true coefficient of ~0.1 costs what a 0.1 px residual of one corner
+// of thousands costs: no measurable bias.
+class DistortionPrior final : public ceres::CostFunction {
+ public:
+  DistortionPrior(int num_intrinsics, double sigma) : n_(num_intrinsics), sigma_(sigma) {
+    set_num_residuals(n_ - 4);
+    mutable_parameter_block_sizes()->push_back(n_);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    for (int i = 4; i < n_; ++i) residuals[i - 4] = parameters[0][i] / sigma_;
+    if (jacobians && jacobians[0]) {
+      std::fill(jacobians[0], jacobians[0] + (n_ - 4) * n_, 0.0);
+      for (int i = 4; i < n_; ++i) jacobians[0][(i - 4) * n_ + i] = 1.0 / sigma_;
+    }
+    return true;
+  }
+
+ private:
+  int n_;
+  double sigma_;
+};
+
+struct SolveOutcome {
+  bool converged = false;
+  double cost = 0;
+  std::string summary;
+};
+
+// One Ceres solve over the active observations of `cameras` (a subset for the per-camera
+// pre-solves). `world_boards`: whether board poses seen by several of these cameras use the
+// world frame (false: every view gets its own rt_cam_from_board, the pre-solve).
+SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<int>& cameras,
+                        const std::vector<Observation>& observations, bool world_boards,
+                        bool staged, int reference_camera, const RigSolveOptions& options,
+                        State* state) {
+  std::vector<char> in_subset(models.size(), 0);
+  for (const int c : cameras) in_subset[c] = 1;
+  std::vector<Observation> used;
+  for (const Observation& o : observations) {
+    if (o.active && in_subset[o.camera]) used.push_back(o);
+  }
+  const std::map<int, std::vector<int>> cameras_per_time = CamerasPerTime(used);
+
+  ceres::Problem::Options problem_options;
+  // The loss is shared by every residual block; the problem must not delete it once per block.
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
+
+  std::vector<char> camera_pose_used(models.size(), 0);
+  std::set<std::pair<int, int>> single_used;
+  std::set<int> world_used;
+  for (const Observation& o : used) {
+    const auto it = cameras_per_time.find(o.time);
+    if (it == cameras_per_time.end() ||
+        std::find(it->second.begin(), it->second.end(), o.camera) == it->second.end()) {
+      continue;  // a view with too few corners for a pose
+    }
+    const bool in_world = world_boards && it->second.size() >= 2;
+    double* intrinsics = state->intrinsics[o.camera].data();
+    std::vector<double*> blocks = {intrinsics};
+    if (in_world) {
+      blocks.push_back(state->rt_cam_from_world[o.camera].data());
+      blocks.push_back(state->rt_world_from_board.at(o.time).data());
+      camera_pose_used[o.camera] = 1;
+      world_used.insert(o.time);
+    } else {
+      blocks.push_back(state->rt_cam_from_board.at({o.camera, o.time}).data());
+      single_used.insert({o.camera, o.time});
+    }
+    const int num_poses = static_cast<int>(blocks.size()) - 1;
+    ceres::CostFunction* cost =
+        models[o.camera].orthographic
+            ? internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel)
+            : internal::MakeMrcalReprojectionCost(models[o.camera].lensmodel, num_poses, o.p_board,
+                                                  o.pixel);
+    problem.AddResidualBlock(cost, loss.get(), blocks);
+  }
+  if (problem.NumResidualBlocks() == 0) throw std::runtime_error("no corners to solve for");
+
+  // Gauges and unobservable parameters.
+  for (const int c : cameras) {
+    if (!problem.HasParameterBlock(state->intrinsics[c].data())) continue;
+    if (!models[c].orthographic && models[c].num_intrinsics > 4 &&
+        options.distortion_prior_sigma > 0) {
+      problem.AddResidualBlock(
+          new DistortionPrior(models[c].num_intrinsics, options.distortion_prior_sigma), nullptr,
+          state->intrinsics[c].data());
+    }
+    if (models[c].orthographic) {
+      // The principal point of a telecentric camera is indistinguishable from a sideways shift of
+      // the camera (u = s x + cx): keep it at the seed, the imager centre.
+      problem.SetManifold(state->intrinsics[c].data(), new ceres::SubsetManifold(4, {2, 3}));
+    } else if (staged && models[c].staged_from >= 0) {
+      std::vector<int> held(models[c].num_intrinsics - models[c].staged_from);
+      std::iota(held.begin(), held.end(), models[c].staged_from);
+      problem.SetManifold(state->intrinsics[c].data(),
+                          new ceres::SubsetManifold(models[c].num_intrinsics, held));
+    }
+  }
+  for (const int c : cameras) {
+    double* pose = state->rt_cam_from_world[c].data();
+    if (!camera_pose_used[c]) continue;
+    if (c == reference_camera) {
+      problem.SetParameterBlockConstant(pose);
+    } else if (models[c].orthographic) {
+      // A telecentric camera does not see depth along its axis: its z translation stays put.
+      problem.SetManifold(pose, new ceres::SubsetManifold(6, {5}));
+    }
+  }
+  for (const auto& key : single_used) {
+    if (models[key.first].orthographic) {
+      problem.SetManifold(state->rt_cam_from_board.at(key).data(),
+                          new ceres::SubsetManifold(6, {5}));
+    }
+  }
+
+  ceres::Solver::Options solver_options;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.num_threads =
+      options.threads > 0 ? options.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  solver_options.linear_solver_type =
+      ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE) ? ceres::SPARSE_SCHUR
+                                                                            : ceres::DENSE_SCHUR;
+  // Stop at a relative cost change of 1e-8: Ceres' default 1e-6 can stop while the camera
+  // poses still move by ~0.01 deg on a 3-camera rig, while tighter tolerances let the rational
+  // OPENCV8 models crawl for hundreds of iterations along their flat valley (numerator and
+  // denominator coefficients trading with no change in projection: issue 4's k1 = -4.4).
+  solver_options.function_tolerance = 1e-8;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  SolveOutcome outcome;
+  outcome.converged = summary.termination_type == ceres::CONVERGENCE;
+  outcome.cost = summary.final_cost;
+  outcome.summary = summary.BriefReport();
+  if (!summary.IsSolutionUsable()) {
+    throw std::runtime_error("the solver failed: " + summary.message);
+  }
+  return outcome;
+}
+
+// Residual (projected - observed) of one observation under `state`, or NaN when the board pose is
+// not part of the state.
+Eigen::Vector2d Residual(const std::vector<ModelInfo>& models, const State& state,
+                         const std::map<int, std::vector<int>>& cameras_per_time, bool world_boards,
+                         const Observation& o) {
+  const auto it = cameras_per_time.find(o.time);
+  const bool in_world = world_boards && it != cameras_per_time.end() && it->second.size() >= 2;
+  std::vector<const double*> blocks = {state.intrinsics[o.camera].data()};
+  if (in_world) {
+    blocks.push_back(state.rt_cam_from_world[o.camera].data());
+    blocks.push_back(state.rt_world_from_board.at(o.time).data());
+  } else {
+    const auto single = state.rt_cam_from_board.find({o.camera, o.time});
+    if (single == state.rt_cam_from_board.end()) return Eigen::Vector2d::Constant(NAN);
+    blocks.push_back(single->second.data());
+  }
+  const int num_poses = static_cast<int>(blocks.size()) - 1;
+  std::unique_ptr<ceres::CostFunction> cost(
+      models[o.camera].orthographic
+          ? internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel)
+          : internal::MakeMrcalReprojectionCost(models[o.camera].lensmodel, num_poses, o.p_board,
+                                                o.pixel));
+  Eigen::Vector2d r;
+  if (!cost->Evaluate(blocks.data(), r.data(), nullptr)) return Eigen::Vector2d::Constant(NAN);
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Seeds
+
+// Board views of one camera with their times, for the seeds.
+struct CameraViews {
+  std::vector<int> times;
+  std::vector<BoardView> views;
+};
+
+CameraViews ViewsOfCamera(const std::vector<Observation>& observations, int camera) {
+  std::map<int, BoardView> by_time;
+  for (const Observation& o : observations) {
+    if (o.camera != camera || !o.active) continue;
+    BoardView& view = by_time[o.time];
+    view.board_points.push_back(o.p_board);
+    view.pixels.push_back(o.pixel);
+  }
+  CameraViews out;
+  for (auto& [time, view] : by_time) {
+    if (view.pixels.size() < kMinCornersForPose) continue;
+    out.times.push_back(time);
+    out.views.push_back(std::move(view));
+  }
+  return out;
+}
+
+// A telecentric camera sees a planar board through an affine map, pixel = A (x, y) + b with
+// A = s P, P the top-left 2 x 2 of rt_cam_from_board's rotation (for equal pixels per metre on
+// both axes). P's larger singular value is 1, so s = sigma_max(A); the rotation's third column
+// follows up to the sign of its tilt, which no telecentric view of a plane can tell (the Necker
+// ambiguity). `flip` picks the sign. Translation: x, y from b; z = 0 (unobservable).
+Rt AffineBoardPose(const Eigen::Matrix2d& a, const Eigen::Vector2d& b, double scale,
+                   const Eigen::Vector2d& principal, bool flip) {
+  const Eigen::Matrix2d p = a / scale;
+  // z = (r1z, r2z): I - P P^T = z z^T.
+  const Eigen::Matrix2d m = Eigen::Matrix2d::Identity() - p * p.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(m);
+  const double lambda = std::max(0.0, eig.eigenvalues()(1));
+  Eigen::Vector2d z = std::sqrt(lambda) * eig.eigenvectors().col(1);
+  if (flip) z = -z;
+  Eigen::Matrix3d r;
+  r.row(0) << p(0, 0), p(0, 1), z(0);
+  r.row(1) << p(1, 0), p(1, 1), z(1);
+  r.row(2) = r.row(0).cross(r.row(1));
+  // Nearest rotation (noise leaves the rows slightly off orthonormal).
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d u = svd.matrixU();
+  if ((u * svd.matrixV().transpose()).determinant() < 0) u.col(2) = -u.col(2);
+  Pose pose;
+  pose.rotation = u * svd.matrixV().transpose();
+  pose.translation = Eigen::Vector3d((b.x() - principal.x()) / scale,
+                                     (b.y() - principal.y()) / scale, 0.0);
+  return pose.ToRt();
+}
+
+// Least-squares affine map of one view: pixel = A (x, y) + b.
+void FitAffine(const BoardView& view, Eigen::Matrix2d* a, Eigen::Vector2d* b) {
+  Eigen::MatrixXd design(view.pixels.size(), 3);
+  Eigen::MatrixXd rhs(view.pixels.size(), 2);
+  for (size_t i = 0; i < view.pixels.size(); ++i) {
+    design.row(i) << view.board_points[i].x(), view.board_points[i].y(), 1.0;
+    rhs.row(i) = view.pixels[i].transpose();
+  }
+  const Eigen::MatrixXd x = design.colPivHouseholderQr().solve(rhs);  // 3 x 2
+  *a = x.topRows(2).transpose();
+  *b = x.row(2).transpose();
+}
+
+// Seeds one camera: intrinsics and the rt_cam_from_board of each of its views. `flip_alternative`
+// receives, for telecentric cameras, the other tilt sign of each view (empty otherwise).
+void SeedCamera(const RigCameraSpec& spec, const ModelInfo& model, const CameraViews& cv,
+                std::vector<double>* intrinsics, std::vector<Rt>* rt_cam_from_board,
+                std::vector<Rt>* flip_alternative) {
+  const Eigen::Vector2d centre((spec.width - 1) / 2.0, (spec.height - 1) / 2.0);
+  rt_cam_from_board->clear();
+  flip_alternative->clear();
+  if (model.orthographic) {
+    std::vector<double> scales;
+    std::vector<Eigen::Matrix2d> as;
+    std::vector<Eigen::Vector2d> bs;
+    for (const BoardView& view : cv.views) {
+      Eigen::Matrix2d a;
+      Eigen::Vector2d b;
+      FitAffine(view, &a, &b);
+      as.push_back(a);
+      bs.push_back(b);
+      scales.push_back(Eigen::JacobiSVD<Eigen::Matrix2d>(a).singularValues()(0));
+    }
+    std::vector<double> sorted = scales;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double scale = sorted[sorted.size() / 2];
+    *intrinsics = {scale, scale, centre.x(), centre.y()};
+    for (size_t i = 0; i < as.size(); ++i) {
+      rt_cam_from_board->push_back(AffineBoardPose(as[i], bs[i], scale, centre, false));
+      flip_alternative->push_back(AffineBoardPose(as[i], bs[i], scale, centre, true));
+    }
+    return;
+  }
+  std::vector<BoardView> seed_views;
+  for (const BoardView& view : cv.views) {
+    if (view.pixels.size() >= kMinCornersForSeed) seed_views.push_back(view);
+  }
+  PinholeSeed seed;
+  try {
+    seed = SeedPinhole(seed_views, spec.width, spec.height);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(fmt::format("camera '{}': {}", spec.name, e.what()));
+  }
+  intrinsics->assign(model.num_intrinsics, 0.0);
+  (*intrinsics)[0] = seed.fx;
+  (*intrinsics)[1] = seed.fy;
+  (*intrinsics)[2] = seed.cx;
+  (*intrinsics)[3] = seed.cy;
+  // Zero distortion is the pinhole for the OpenCV models and the stereographic core for the
+  // splined ones (which match a pinhole of the same focal length near the centre).
+  CameraModel camera;
+  camera.name = spec.name;
+  camera.width = spec.width;
+  camera.height = spec.height;
+  camera.lensmodel = spec.lensmodel;
+  camera.intrinsics = *intrinsics;
+  for (const BoardView& view : cv.views) {
+    rt_cam_from_board->push_back(EstimateBoardPose(camera, view));
+  }
+}
+
+// The pose among `candidates` closest to all others (a medoid: one wrong view, or the wrong tilt
+// sign of a telecentric view, cannot drag it).
+Pose Medoid(const std::vector<Pose>& candidates) {
+  // 1 rad of rotation weighs like 0.1 m of translation (a rig spans ~1 m).
+  constexpr double kMetresPerRadian = 0.1;
+  size_t best = 0;
+  double best_sum = INFINITY;
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    double sum = 0;
+    for (size_t j = 0; j < candidates.size(); ++j) {
+      sum += AngleBetween(candidates[i].rotation, candidates[j].rotation) * kMetresPerRadian +
+             (candidates[i].translation - candidates[j].translation).norm();
+    }
+    if (sum < best_sum) {
+      best_sum = sum;
+      best = i;
+    }
+  }
+  return candidates[best];
+}
+
+// Robust spread of residual coordinates: 1.4826 x median |component|.
+double RobustSigma(const std::vector<Eigen::Vector2d>& residuals) {
+  std::vector<double> values;
+  for (const Eigen::Vector2d& r : residuals) {
+    values.push_back(std::abs(r.x()));
+    values.push_back(std::abs(r.y()));
+  }
+  if (values.empty()) return 0.0;
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return kMadToSigma * values[values.size() / 2];
+}
+
+}  // namespace
+
+double CornerResidual::norm_px() const { return std::hypot(dx_px, dy_px); }
+
+std::string RigSolveOptions::Check() const {
+  if (reference_camera < 0) {
+    return fmt::format("RigSolveOptions::reference_camera = {}, expected >= 0", reference_camera);
+  }
+  if (!(loss_scale_px > 0) || !std::isfinite(loss_scale_px)) {
+    return fmt::format("RigSolveOptions::loss_scale_px = {}, expected > 0", loss_scale_px);
+  }
+  if (!(outlier_k >= 0) || !std::isfinite(outlier_k)) {
+    return fmt::format("RigSolveOptions::outlier_k = {}, expected >= 0 (0: no rejection)",
+                       outlier_k);
+  }
+  if (outlier_k > 0 && outlier_k < 2) {
+    return fmt::format(
+        "RigSolveOptions::outlier_k = {}, expected 0 or >= 2 (below 2 sigma good corners go)",
+        outlier_k);
+  }
+  if (max_outlier_rounds < 0) {
+    return fmt::format("RigSolveOptions::max_outlier_rounds = {}, expected >= 0",
+                       max_outlier_rounds);
+  }
+  if (max_iterations < 1) {
+    return fmt::format("RigSolveOptions::max_iterations = {}, expected >= 1", max_iterations);
+  }
+  if (!(distortion_prior_sigma >= 0) || !std::isfinite(distortion_prior_sigma)) {
+    return fmt::format("RigSolveOptions::distortion_prior_sigma = {}, expected >= 0 (0: off)",
+                       distortion_prior_sigma);
+  }
+  if (threads < 0) return fmt::format("RigSolveOptions::threads = {}, expected >= 0", threads);
+  return {};
+}
+
+std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<RigView>& views,
+                                            int reference_camera) {
+  std::map<int, std::set<int>> cameras_per_time;
+  for (const RigView& view : views) {
+    if (view.corners.size() >= kMinCornersForPose && view.camera >= 0 && view.camera < num_cameras) {
+      cameras_per_time[view.time].insert(view.camera);
+    }
+  }
+  // Union-find over cameras.
+  std::vector<int> parent(num_cameras);
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&parent](int c) {
+    while (parent[c] != c) c = parent[c] = parent[parent[c]];
+    return c;
+  };
+  for (const auto& [time, cameras] : cameras_per_time) {
+    for (const int c : cameras) parent[find(c)] = find(*cameras.begin());
+  }
+  std::map<int, std::vector<int>> groups;
+  for (int c = 0; c < num_cameras; ++c) groups[find(c)].push_back(c);
+  std::vector<std::vector<int>> islands;
+  if (reference_camera >= 0 && reference_camera < num_cameras) {
+    islands.push_back(groups[find(reference_camera)]);
+    groups.erase(find(reference_camera));
+  }
+  for (auto& [root, members] : groups) islands.push_back(std::move(members));
+  return islands;
+}
+
+RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& cameras,
+                        const std::vector<RigView>& views, const RigSolveOptions& options) {
+  if (const std::string error = options.Check(); !error.empty()) throw std::runtime_error(error);
+  if (const std::string error = board.Check(); !error.empty()) throw std::runtime_error(error);
+  const int num_cameras = static_cast<int>(cameras.size());
+  if (num_cameras == 0) throw std::runtime_error("no cameras to solve for");
+  if (options.reference_camera >= num_cameras) {
+    throw std::runtime_error(fmt::format("RigSolveOptions::reference_camera = {}, expected < {}",
+                                         options.reference_camera, num_cameras));
+  }
+  std::vector<ModelInfo> models;
+  for (int c = 0; c < num_cameras; ++c) {
+    models.push_back(ParseSpec(cameras[c]));
+    for (int d = 0; d < c; ++d) {
+      if (cameras[d].name == cameras[c].name) {
+        throw std::runtime_error(fmt::format("camera '{}': the name is used twice", cameras[c].name));
+      }
+    }
+  }
+
+  // Flatten the corners; check the views.
+  std::vector<Observation> observations;
+  std::map<std::pair<int, int>, int> view_of;  // (camera, time) -> view index
+  for (size_t v = 0; v < views.size(); ++v) {
+    const RigView& view = views[v];
+    if (view.camera < 0 || view.camera >= num_cameras) {
+      throw std::runtime_error(fmt::format("{}: camera index {} (expected 0 to {})", view.image,
+                                           view.camera, num_cameras - 1));
+    }
+    if (view.time < 0) {
+      throw std::runtime_error(fmt::format("{}: time {} (expected >= 0)", view.image, view.time));
+    }
+    const auto [it, inserted] = view_of.insert({{view.camera, view.time}, static_cast<int>(v)});
+    if (!inserted && !view.corners.empty() && !views[it->second].corners.empty()) {
+      throw std::runtime_error(fmt::format(
+          "{} and {}: camera '{}' has two views at time {} (expected one image per camera per "
+          "instant)",
+          views[it->second].image, view.image, cameras[view.camera].name, view.time));
+    }
+    if (!inserted && views[it->second].corners.empty()) it->second = static_cast<int>(v);
+    for (const TagCorner& corner : view.corners) {
+      if (!board.HasTag(corner.tag_id) || corner.corner < 0 || corner.corner > 3) {
+        throw std::runtime_error(fmt::format("{}: tag {} corner {} is not on the board ({})",
+                                             view.image, corner.tag_id, corner.corner,
+                                             board.Summary()));
+      }
+      if (!corner.pixel.allFinite()) continue;
+      Observation o;
+      o.camera = view.camera;
+      o.time = view.time;
+      o.view = static_cast<int>(v);
+      o.tag_id = corner.tag_id;
+      o.corner = corner.corner;
+      o.p_board = board.CornerPoint(corner.tag_id, corner.corner);
+      o.pixel = corner.pixel;
+      observations.push_back(o);
+    }
+  }
+
+  // Enough views for each model?
+  std::vector<CameraViews> camera_views(num_cameras);
+  for (int c = 0; c < num_cameras; ++c) {
+    camera_views[c] = ViewsOfCamera(observations, c);
+    int seed_views = 0;
+    for (const BoardView& view : camera_views[c].views) {
+      seed_views += view.pixels.size() >= kMinCornersForSeed ? 1 : 0;
+    }
+    const int needed = models[c].orthographic ? 1 : models[c].min_views;
+    if (seed_views < needed) {
+      throw std::runtime_error(fmt::format(
+          "camera '{}': {} board view(s) with >= {} corners ({} needs >= {})", cameras[c].name,
+          seed_views, kMinCornersForSeed, cameras[c].lensmodel, needed));
+    }
+  }
+
+  // Connected?
+  const std::vector<std::vector<int>> islands =
+      CameraIslands(num_cameras, views, options.reference_camera);
+  if (islands.size() > 1) {
+    std::string others;
+    for (size_t i = 1; i < islands.size(); ++i) {
+      others += (i > 1 ? ", " : "") + NameList(cameras, islands[i]);
+    }
+    throw std::runtime_error(fmt::format("cameras {} share no board pose with {}", others,
+                                         NameList(cameras, islands[0])));
+  }
+
+  // 1. Each camera alone: seed, then solve its intrinsics with its own board poses.
+  State state;
+  state.intrinsics.resize(num_cameras);
+  state.rt_cam_from_world.assign(num_cameras, Rt{0, 0, 0, 0, 0, 0});
+  std::map<std::pair<int, int>, Rt> flipped;  // telecentric views: the other tilt sign
+  for (int c = 0; c < num_cameras; ++c) {
+    std::vector<Rt> poses, alternatives;
+    SeedCamera(cameras[c], models[c], camera_views[c], &state.intrinsics[c], &poses,
+               &alternatives);
+    for (size_t i = 0; i < poses.size(); ++i) {
+      state.rt_cam_from_board[{c, camera_views[c].times[i]}] = poses[i];
+      if (!alternatives.empty()) flipped[{c, camera_views[c].times[i]}] = alternatives[i];
+    }
+    const SolveOutcome alone = SolveState(models, {c}, observations, false, true,
+                                          options.reference_camera, options, &state);
+    spdlog::debug("rig solve: camera '{}' alone: {}", cameras[c].name, alone.summary);
+  }
+
+  // 2. Camera poses through the camera graph: a maximum spanning tree (edge weight = board poses
+  // two cameras share) grown from the reference camera, each camera placed from the medoid of
+  // the poses its shared views give.
+  const std::map<int, std::vector<int>> cameras_per_time = CamerasPerTime(observations);
+  std::vector<char> placed(num_cameras, 0);
+  placed[options.reference_camera] = 1;
+  for (int step = 1; step < num_cameras; ++step) {
+    int best_new = -1, best_from = -1, best_shared = 0;
+    for (int from = 0; from < num_cameras; ++from) {
+      if (!placed[from]) continue;
+      for (int to = 0; to < num_cameras; ++to) {
+        if (placed[to]) continue;
+        int shared = 0;
+        for (const auto& [time, cams] : cameras_per_time) {
+          const bool has_from = std::find(cams.begin(), cams.end(), from) != cams.end();
+          const bool has_to = std::find(cams.begin(), cams.end(), to) != cams.end();
+          shared += has_from && has_to ? 1 : 0;
+        }
+        if (shared > best_shared) {
+          best_shared = shared;
+          best_new = to;
+          best_from = from;
+        }
+      }
+    }
+    // Connectivity was checked above.
+    assert(best_new >= 0);
+    const Pose from_from_world = Pose::FromRt(state.rt_cam_from_world[best_from]);
+    std::vector<Pose> candidates;
+    for (const auto& [time, cams] : cameras_per_time) {
+      if (std::find(cams.begin(), cams.end(), best_from) == cams.end() ||
+          std::find(cams.begin(), cams.end(), best_new) == cams.end()) {
+        continue;
+      }
+      const Pose board_from_world =
+          Pose::FromRt(state.rt_cam_from_board.at({best_from, time})).Inverse() * from_from_world;
+      candidates.push_back(Pose::FromRt(state.rt_cam_from_board.at({best_new, time})) *
+                           board_from_world);
+      if (flipped.count({best_new, time})) {
+        candidates.push_back(Pose::FromRt(flipped.at({best_new, time})) * board_from_world);
+      }
+    }
+    state.rt_cam_from_world[best_new] = Medoid(candidates).ToRt();
+    placed[best_new] = 1;
+  }
+  // Board poses seen by several cameras move into the world frame, from the camera that saw most
+  // of the board (preferring perspective cameras, whose board poses have no tilt ambiguity).
+  for (const auto& [time, cams] : cameras_per_time) {
+    if (cams.size() < 2) continue;
+    int best = -1;
+    double best_score = -1;
+    for (const int c : cams) {
+      size_t corners = 0;
+      for (const Observation& o : observations) corners += (o.camera == c && o.time == time);
+      const double score = static_cast<double>(corners) + (models[c].orthographic ? 0 : 1e6);
+      if (score > best_score) {
+        best_score = score;
+        best = c;
+      }
+    }
+    state.rt_world_from_board[time] =
+        (Pose::FromRt(state.rt_cam_from_world[best]).Inverse() *
+         Pose::FromRt(state.rt_cam_from_board.at({best, time})))
+            .ToRt();
+  }
+
+  // 3. Jointly, with outlier rounds.
+  std::vector<int> all(num_cameras);
+  std::iota(all.begin(), all.end(), 0);
+  RigSolveResult result;
+  SolveOutcome outcome;
+  const bool any_staged = std::any_of(models.begin(), models.end(),
+                                      [](const ModelInfo& m) { return m.staged_from >= 0; });
+  if (any_staged) {
+    outcome = SolveState(models, all, observations, true, true, options.reference_camera, options,
+                         &state);
+    spdlog::debug("rig solve: simpler models first: {}", outcome.summary);
+  }
+  for (int round = 0;; ++round) {
+    outcome = SolveState(models, all, observations, true, false, options.reference_camera, options,
+                         &state);
+    spdlog::debug("rig solve: round {}: {}", round, outcome.summary);
+    if (options.outlier_k <= 0 || round >= options.max_outlier_rounds) break;
+    const std::map<int, std::vector<int>> per_time = CamerasPerTime(observations);
+    std::vector<std::vector<Eigen::Vector2d>> per_camera(num_cameras);
+    std::vector<Eigen::Vector2d> residuals(observations.size(), Eigen::Vector2d::Constant(NAN));
+    for (size_t i = 0; i < observations.size(); ++i) {
+      if (!observations[i].active) continue;
+      residuals[i] = Residual(models, state, per_time, true, observations[i]);
+      if (residuals[i].allFinite()) per_camera[observations[i].camera].push_back(residuals[i]);
+    }
+    std::vector<double> sigma(num_cameras);
+    for (int c = 0; c < num_cameras; ++c) sigma[c] = RobustSigma(per_camera[c]);
+    int dropped = 0;
+    for (size_t i = 0; i < observations.size(); ++i) {
+      Observation& o = observations[i];
+      if (!o.active || !residuals[i].allFinite()) continue;
+      const double norm = residuals[i].norm();
+      if (norm > options.outlier_k * sigma[o.camera]) {
+        o.active = false;
+        ++dropped;
+        result.dropped.push_back(
+            {o.camera, o.time, views[o.view].image, o.tag_id, o.corner, norm, round + 1});
+      }
+    }
+    if (dropped == 0) break;
+    ++result.outlier_rounds;
+    spdlog::debug("rig solve: round {} dropped {} corners", round + 1, dropped);
+  }
+
+  // Results.
+  result.converged = outcome.converged;
+  result.final_cost = outcome.cost;
+  result.ceres_summary = outcome.summary;
+  result.stats.resize(num_cameras);
+  const std::map<int, std::vector<int>> per_time = CamerasPerTime(observations);
+  std::vector<std::vector<Eigen::Vector2d>> per_camera(num_cameras);
+  std::vector<std::set<int>> times_used(num_cameras);
+  for (const Observation& o : observations) {
+    if (!o.active) continue;
+    const Eigen::Vector2d r = Residual(models, state, per_time, true, o);
+    if (!r.allFinite()) continue;
+    per_camera[o.camera].push_back(r);
+    times_used[o.camera].insert(o.time);
+    result.residuals.push_back({o.camera, o.time, views[o.view].image, o.tag_id, o.corner, r.x(), r.y()});
+  }
+  for (const DroppedCorner& d : result.dropped) ++result.stats[d.camera].dropped;
+  for (int c = 0; c < num_cameras; ++c) {
+    CameraSolveStats& s = result.stats[c];
+    s.views = static_cast<int>(times_used[c].size());
+    s.corners = static_cast<int>(per_camera[c].size());
+    double sum_sq = 0;
+    for (const Eigen::Vector2d& r : per_camera[c]) sum_sq += r.squaredNorm();
+    s.rms_px = s.corners ? std::sqrt(sum_sq / (2.0 * s.corners)) : 0.0;
+    s.robust_sigma_px = RobustSigma(per_camera[c]);
+    for (const CornerResidual& r : result.residuals) {
+      if (r.camera == c) s.worst.push_back(r);
+    }
+    std::sort(s.worst.begin(), s.worst.end(),
+              [](const CornerResidual& a, const CornerResidual& b) { return a.norm_px() > b.norm_px(); });
+    if (s.worst.size() > kWorstPerCamera) s.worst.resize(kWorstPerCamera);
+
+    CameraModel camera;
+    camera.name = cameras[c].name;
+    camera.width = cameras[c].width;
+    camera.height = cameras[c].height;
+    camera.lensmodel = cameras[c].lensmodel;
+    camera.intrinsics = state.intrinsics[c];
+    camera.rt_cam_from_world = state.rt_cam_from_world[c];
+    result.rig.cameras.push_back(camera);
+  }
+  // Every board pose in the world frame.
+  int max_time = -1;
+  for (const RigView& view : views) max_time = std::max(max_time, view.time);
+  result.rt_world_from_board.assign(max_time + 1, Rt{NAN, NAN, NAN, NAN, NAN, NAN});
+  for (const auto& [time, rt] : state.rt_world_from_board) result.rt_world_from_board[time] = rt;
+  for (const auto& [key, rt] : state.rt_cam_from_board) {
+    const auto it = per_time.find(key.second);
+    if (it != per_time.end() && it->second.size() >= 2) continue;
+    result.rt_world_from_board[key.second] =
+        (Pose::FromRt(state.rt_cam_from_world[key.first]).Inverse() * Pose::FromRt(rt)).ToRt();
+  }
+  return result;
+}
+
+// ---------------------------------------------------------------------------------------------
+// calib-report.yaml
+
+void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
+                      const std::string& path) {
+  using internal::FormatDouble;
+  auto quote = [](const std::string& text) {
+    std::string out = "\"";
+    for (const char ch : text) {
+      if (ch == '"' || ch == '\\') out += '\\';
+      out += ch;
+    }
+    return out + "\"";
+  };
+  std::string out =
+      "# TomoFluid calibration report (docs/calibration.md). Pixels in mrcal's convention;\n"
+      "# rms_px is per residual coordinate: sqrt(sum(dx^2 + dy^2) / (2 corners)).\n";
+  out += fmt::format("converged: {}\n", result.converged ? "true" : "false");
+  out += fmt::format("outlier_rounds: {}\n", result.outlier_rounds);
+  out += fmt::format("final_cost: {}\n", FormatDouble(result.final_cost));
+  out += fmt::format("ceres: {}\n", quote(result.ceres_summary));
+  int board_poses = 0;
+  for (const auto& rt : result.rt_world_from_board) board_poses += std::isfinite(rt[0]) ? 1 : 0;
+  out += fmt::format("board_poses: {}\n", board_poses);
+  out += "cameras:\n";
+  for (size_t c = 0; c < result.rig.cameras.size(); ++c) {
+    const CameraModel& camera = result.rig.cameras[c];
+    const CameraSolveStats& s = result.stats[c];
+    out += fmt::format("  - name: {}\n", quote(camera.name));
+    out += fmt::format("    model: {}\n", camera.lensmodel);
+    out += fmt::format("    imagersize: [{}, {}]\n", camera.width, camera.height);
+    out += fmt::format("    views: {}\n", s.views);
+    out += fmt::format("    corners: {}\n", s.corners);
+    out += fmt::format("    corners_dropped: {}\n", s.dropped);
+    out += fmt::format("    rms_px: {:.5f}\n", s.rms_px);
+    out += fmt::format("    robust_sigma_px: {:.5f}\n", s.robust_sigma_px);
+    out += "    worst_residuals:   # image, tag, corner, dx, dy, |r| (px)\n";
+    for (const CornerResidual& r : s.worst) {
+      out += fmt::format("      - {{image: {}, tag: {}, corner: {}, dx_px: {:.4f}, dy_px: {:.4f}, "
+                         "norm_px: {:.4f}}}\n",
+                         quote(r.image), r.tag_id, r.corner, r.dx_px, r.dy_px, r.norm_px());
+    }
+  }
+  out += fmt::format("dropped:   # {} corners, by the outlier rounds\n", result.dropped.size());
+  for (const DroppedCorner& d : result.dropped) {
+    out += fmt::format("  - {{camera: {}, image: {}, tag: {}, corner: {}, residual_px: {:.4f}, "
+                       "round: {}}}\n",
+                       quote(result.rig.cameras[d.camera].name), quote(d.image), d.tag_id,
+                       d.corner, d.residual_px, d.round);
+  }
+  if (!notes.empty()) {
+    out += "notes:\n";
+    for (const std::string& note : notes) out += "  - " + quote(note) + "\n";
+  }
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  file << out;
+  file.close();
+  if (!file) throw std::runtime_error(fmt::format("{}: cannot write", path));
+}
+
+std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
+                                      const std::vector<std::string>& notes,
+                                      const std::string& out_dir) {
+  std::error_code error;
+  std::filesystem::create_directories(out_dir, error);
+  if (error) throw std::runtime_error(fmt::format("{}: cannot create ({})", out_dir, error.message()));
+  const std::filesystem::path dir(out_dir);
+  std::vector<std::string> written;
+  written.push_back((dir / "rig.yaml").string());
+  SaveRig(result.rig, written.back());
+  for (const CameraModel& camera : result.rig.cameras) {
+    if (camera.IsOrthographic()) continue;
+    written.push_back((dir / (camera.name + ".cameramodel")).string());
+    SaveCameraModel(camera, written.back());
+  }
+  written.push_back((dir / "calib-report.yaml").string());
+  WriteCalibReport(result, notes, written.back());
+  return written;
+}
+
+}  // namespace tomofluid::calib

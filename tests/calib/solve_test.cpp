@@ -1,0 +1,356 @@
+// The rig solve on synthetic corners with exact ground truth: the true projections of board
+// corners through known cameras plus Gaussian noise (SynthesizeCornerViews). The rendered-image
+// path (render, detect, solve through the CLI) is calib_solve_cli_test.cpp's.
+#include <cmath>
+#include <random>
+#include <set>
+#include <tuple>
+#include <string>
+#include <vector>
+
+#include <ceres/gradient_checker.h>
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "calib_internal.hpp"
+#include "calib_test_models.hpp"
+#include "reprojection_cost.hpp"
+#include "test_checks.hpp"
+#include "test_helpers.hpp"
+#include "tomofluid/calib/board_render.hpp"
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/calib/solve.hpp"
+#include "tomofluid/calib/synthetic_views.hpp"
+
+namespace tomofluid::calib {
+namespace {
+
+using testing::ErrorOf;
+using testing::TempDir;
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+Board OurGrid() {
+  Board board;
+  board.tag_cols = 7, board.tag_rows = 5, board.tag_size_m = 0.025;
+  return board;
+}
+
+// The tank rig of issue 4: cameras at 0, 45 and 90 deg around a volume centred 0.6 m in front
+// of camera 0 (world = camera 0's frame), OPENCV8 lenses with ~25 px of barrel distortion at the
+// imager corners, 1024 x 1024.
+constexpr double kTankDistance_m = 0.6;
+const Eigen::Vector3d kTankCentre(0.0, 0.0, kTankDistance_m);
+
+CameraModel TankCamera(int index, double angle_deg) {
+  CameraModel camera;
+  camera.name = fmt::format("cam{}", index);
+  camera.width = camera.height = 1024;
+  camera.lensmodel = "LENSMODEL_OPENCV8";
+  camera.intrinsics = {1150.0 + 7.0 * index, 1152.5 + 6.0 * index, 511.3 + 1.7 * index,
+                       512.6 - 2.1 * index, -0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002};
+  Pose world_from_cam;
+  world_from_cam.rotation = Eigen::AngleAxisd(angle_deg * kDeg, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  world_from_cam.translation = kTankCentre - world_from_cam.rotation * Eigen::Vector3d(0, 0, kTankDistance_m);
+  camera.rt_cam_from_world = world_from_cam.Inverse().ToRt();
+  return camera;
+}
+
+std::vector<CameraModel> TankRig() { return {TankCamera(0, 0), TankCamera(1, 45), TankCamera(2, 90)}; }
+
+// Board poses waved through the tank: centres within +-12 cm sideways and +-7 cm in depth of its
+// centre, facing directions
+// spread over the cameras' 0-90 deg (so that most poses are seen by two or three cameras),
+// tilted up to +-30 deg. Boards are often cut by the image edges.
+std::vector<Pose> WavedBoard(const Board& board, int count, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> offset(-0.12, 0.12), depth(-0.07, 0.07),
+      facing(-20.0, 110.0), tilt(-30.0, 30.0);
+  std::vector<Pose> poses;
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Vector3d centre = kTankCentre + Eigen::Vector3d(offset(rng), offset(rng), depth(rng));
+    const double face = facing(rng), tx = tilt(rng);
+    poses.push_back(BoardFacingCamera(board, tx, face, centre));
+  }
+  return poses;
+}
+
+std::vector<RigCameraSpec> SpecsOf(const std::vector<CameraModel>& cameras, const std::string& model) {
+  std::vector<RigCameraSpec> specs;
+  for (const CameraModel& c : cameras) specs.push_back({c.name, c.width, c.height, model});
+  return specs;
+}
+
+double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return Eigen::AngleAxisd(a.transpose() * b).angle() / kDeg;
+}
+
+// Issue 4's accuracy targets.
+constexpr double kFocalRelTol = 5e-4;       // 0.05 %
+constexpr double kPrincipalTol_px = 0.5;
+constexpr double kRotationTol_deg = 0.02;
+constexpr double kTranslationTol_m = 2e-4;  // 0.2 mm
+constexpr double kRmsRelTol = 0.10;         // RMS within 10 % of the injected noise
+
+// Noise per corner coordinate, px: above the refined detector's worst measured RMS on rendered
+// boards (0.034 px, docs/calibration.md). At 0.06 px a camera translation came out 0.2025 mm off
+// in one of 8 scenes (target 0.2 mm).
+constexpr double kNoise_px = 0.04;
+
+void ExpectRigMatches(const std::vector<CameraModel>& truth, const RigSolveResult& result) {
+  ASSERT_EQ(result.rig.cameras.size(), truth.size());
+  const Pose world_from_cam0 = truth[0].CamFromWorld().Inverse();  // truth's world is cam0 here
+  for (size_t c = 0; c < truth.size(); ++c) {
+    const CameraModel& t = truth[c];
+    const CameraModel& s = result.rig.cameras[c];
+    SCOPED_TRACE(t.name);
+    EXPECT_NEAR(s.intrinsics[0], t.intrinsics[0], kFocalRelTol * t.intrinsics[0]);
+    EXPECT_NEAR(s.intrinsics[1], t.intrinsics[1], kFocalRelTol * t.intrinsics[1]);
+    EXPECT_NEAR(s.intrinsics[2], t.intrinsics[2], kPrincipalTol_px);
+    EXPECT_NEAR(s.intrinsics[3], t.intrinsics[3], kPrincipalTol_px);
+    const Pose true_cam_from_cam0 = t.CamFromWorld() * world_from_cam0;
+    const Pose solved = s.CamFromWorld();
+    const double angle = AngleDeg(true_cam_from_cam0.rotation, solved.rotation);
+    const double shift = (true_cam_from_cam0.translation - solved.translation).norm();
+    const CameraSolveStats& stats = result.stats[c];
+    std::printf("%s: f %.3f %.3f (true %.1f %.1f), c %.3f %.3f (true %.2f %.2f), rotation %.5f deg, "
+                "translation %.4f mm, RMS %.4f px over %d corners in %d views, %d dropped\n",
+                t.name.c_str(), s.intrinsics[0], s.intrinsics[1], t.intrinsics[0], t.intrinsics[1],
+                s.intrinsics[2], s.intrinsics[3], t.intrinsics[2], t.intrinsics[3], angle,
+                shift * 1e3, stats.rms_px, stats.corners, stats.views, stats.dropped);
+    EXPECT_LT(angle, kRotationTol_deg);
+    EXPECT_LT(shift, kTranslationTol_m);
+    EXPECT_NEAR(stats.rms_px, kNoise_px, kRmsRelTol * kNoise_px);
+  }
+}
+
+TEST(Solve, ThreeCamerasOpenCv8FromNoisyCorners) {
+  const Board board = OurGrid();
+  const std::vector<CameraModel> truth = TankRig();
+  SyntheticCornerOptions synth;
+  synth.noise_sigma_px = kNoise_px;
+  // 36 poses: over 10 scenes (seeds 1-10) the worst camera errors measured 0.014 deg and
+  // 0.10 mm (at 0.06 px noise, 0.013 % in focal length); with 24 poses and 0.06 px noise the
+  // 90 deg camera, which sees fewest poses, missed the 0.02 deg and 0.2 mm targets.
+  const std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 36, 7), synth);
+  // The scene must be what the test claims: partial boards and poses shared by cameras.
+  int partial = 0;
+  for (const RigView& v : views) partial += v.corners.size() < static_cast<size_t>(board.NumCorners());
+  std::printf("%zu views, %d of them partial boards\n", views.size(), partial);
+  EXPECT_GT(partial, 15);
+  ASSERT_EQ(CameraIslands(3, views).size(), 1u);
+
+  const RigSolveResult result = SolveRig(board, SpecsOf(truth, "LENSMODEL_OPENCV8"), views);
+  EXPECT_TRUE(result.converged) << result.ceres_summary;
+  ExpectRigMatches(truth, result);
+  // Gaussian noise has no 5-sigma corners to speak of (4e-6 of them).
+  EXPECT_LE(result.dropped.size(), 2u);
+}
+
+TEST(Solve, OutliersAreDroppedAndReported) {
+  const Board board = OurGrid();
+  const std::vector<CameraModel> truth = TankRig();
+  SyntheticCornerOptions synth;
+  synth.noise_sigma_px = kNoise_px;
+  synth.seed = 3;
+  std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 36, 11), synth);
+  // Plant 12 outliers of 1-6 px (a grazing-angle bias is up to 2.7 px, a misdecoded corner more)
+  // in different views.
+  std::mt19937_64 rng(5);
+  std::set<std::tuple<std::string, int, int>> planted;
+  for (size_t i = 0; planted.size() < 12; i += 3) {
+    RigView& v = views[i % views.size()];
+    TagCorner& corner = v.corners[(7 * i) % v.corners.size()];
+    if (planted.count({v.image, corner.tag_id, corner.corner})) continue;
+    const double size = 1.0 + 5.0 * std::uniform_real_distribution<double>(0, 1)(rng);
+    const double angle = std::uniform_real_distribution<double>(0, 2 * kPi)(rng);
+    corner.pixel += size * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    planted.insert({v.image, corner.tag_id, corner.corner});
+  }
+  const RigSolveResult result = SolveRig(board, SpecsOf(truth, "LENSMODEL_OPENCV8"), views);
+  std::set<std::tuple<std::string, int, int>> dropped;
+  for (const DroppedCorner& d : result.dropped) dropped.insert({d.image, d.tag_id, d.corner});
+  for (const auto& p : planted) {
+    EXPECT_TRUE(dropped.count(p)) << std::get<0>(p) << " tag " << std::get<1>(p) << " corner "
+                                  << std::get<2>(p) << " was planted but not dropped";
+  }
+  // Beyond the planted ones, only what 5 sigma of Gaussian noise leaves.
+  EXPECT_LE(dropped.size(), planted.size() + 2);
+  ExpectRigMatches(truth, result);
+
+  // The report names them.
+  TempDir dir("solve_report");
+  WriteCalibReport(result, {"a note"}, dir / "calib-report.yaml");
+  const std::string report = testing::ReadText(dir / "calib-report.yaml");
+  const auto& first = *planted.begin();
+  EXPECT_NE(report.find(fmt::format("image: \"{}\", tag: {}, corner: {}", std::get<0>(first),
+                                    std::get<1>(first), std::get<2>(first))),
+            std::string::npos)
+      << report;
+  EXPECT_NE(report.find("a note"), std::string::npos);
+}
+
+// The mrcal Jacobians wrapped for Ceres, against central differences, for every model the solve
+// fits, at a point off the optical axis, with one and two pose blocks.
+TEST(Solve, ReprojectionJacobiansMatchNumericalDifferences) {
+  const std::vector<CameraModel> models = {test::Pinhole(),    test::OpenCv4(), test::OpenCv5(),
+                                           test::OpenCv8(),    test::OpenCv12(), test::Stereographic(),
+                                           test::Splined()};
+  const Eigen::Vector3d p_board(0.04, -0.03, 0.0);
+  const std::vector<double> rt_world_from_board = {0.3, -0.2, 0.1, 0.02, 0.05, 0.3};
+  const std::vector<double> rt_cam_from_board = {0.25, -0.35, 0.12, 0.12, -0.04, 1.4};
+  std::vector<double> rt_cam_from_world(test::SomePose().begin(), test::SomePose().end());
+  ceres::NumericDiffOptions numeric;
+  const std::vector<const ceres::Manifold*>* kNoManifolds = nullptr;  // plain Euclidean blocks
+  // mrcal's analytic gradients against central differences: relative agreement to 1e-5. Ceres'
+  // relative error divides by the entry itself, and central differences of entries ~1e-8 (the
+  // OPENCV12 thin-prism terms) carry ~1e-13 absolute noise, ~2e-6 relative (measured).
+  constexpr double kRelativeTolerance = 1e-5;
+  for (const CameraModel& camera : models) {
+    SCOPED_TRACE(camera.lensmodel);
+    mrcal_lensmodel_t lensmodel;
+    ASSERT_EQ(internal::ParseLensModel(camera.lensmodel, &lensmodel), "");
+    std::vector<double> intrinsics = camera.intrinsics;
+    for (int num_poses = 1; num_poses <= 2; ++num_poses) {
+      std::unique_ptr<ceres::CostFunction> cost(internal::MakeMrcalReprojectionCost(
+          lensmodel, num_poses, p_board, Eigen::Vector2d(300.0, 200.0)));
+      std::vector<double*> blocks = {intrinsics.data()};
+      if (num_poses == 1) {
+        blocks.push_back(const_cast<double*>(rt_cam_from_board.data()));
+      } else {
+        blocks.push_back(rt_cam_from_world.data());
+        blocks.push_back(const_cast<double*>(rt_world_from_board.data()));
+      }
+      ceres::GradientChecker checker(cost.get(), kNoManifolds, numeric);
+      ceres::GradientChecker::ProbeResults probe;
+      EXPECT_TRUE(checker.Probe(blocks.data(), kRelativeTolerance, &probe))
+          << num_poses << " poses: " << probe.error_log;
+      // Not vacuous: the residual is finite and depends on every block.
+      EXPECT_TRUE(std::isfinite(probe.residuals[0]) && std::isfinite(probe.residuals[1]));
+      for (const auto& j : probe.jacobians) EXPECT_GT(j.norm(), 0.0);
+    }
+  }
+  // The orthographic cost is autodiff; check it too (a wrong formula would still differentiate).
+  std::vector<double> ortho = {2000.0, 2010.0, 79.5, 119.5};
+  std::unique_ptr<ceres::CostFunction> cost(
+      internal::MakeOrthographicReprojectionCost(2, p_board, Eigen::Vector2d(50.0, 60.0)));
+  std::vector<double*> blocks = {ortho.data(), rt_cam_from_world.data(),
+                                 const_cast<double*>(rt_world_from_board.data())};
+  ceres::GradientChecker checker(cost.get(), kNoManifolds, numeric);
+  ceres::GradientChecker::ProbeResults probe;
+  EXPECT_TRUE(checker.Probe(blocks.data(), kRelativeTolerance, &probe)) << probe.error_log;
+  // And its value is the camera model's projection.
+  CameraModel camera = test::Orthographic();
+  camera.intrinsics = ortho;
+  camera.rt_cam_from_world = {rt_cam_from_world[0], rt_cam_from_world[1], rt_cam_from_world[2],
+                              rt_cam_from_world[3], rt_cam_from_world[4], rt_cam_from_world[5]};
+  Eigen::Vector2d pixel;
+  std::array<double, 6> rt_wb;
+  std::copy(rt_world_from_board.begin(), rt_world_from_board.end(), rt_wb.begin());
+  ASSERT_TRUE(camera.Project(Pose::FromRt(rt_wb) * p_board, &pixel));
+  EXPECT_NEAR(probe.residuals[0], pixel.x() - 50.0, 1e-9);
+  EXPECT_NEAR(probe.residuals[1], pixel.y() - 60.0, 1e-9);
+}
+
+TEST(Solve, CamerasThatShareNoBoardPoseAreNamed) {
+  const Board board = OurGrid();
+  const std::vector<CameraModel> truth = TankRig();
+  std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 20, 7));
+  // cam2 saw the board only at instants no other camera saw it.
+  std::vector<RigView> kept;
+  for (RigView v : views) {
+    if (v.camera == 2) v.time += 1000;
+    kept.push_back(std::move(v));
+  }
+  EXPECT_EQ(ErrorOf([&] { SolveRig(board, SpecsOf(truth, "LENSMODEL_OPENCV8"), kept); }),
+            "cameras {cam2} share no board pose with {cam0, cam1}");
+  const auto islands = CameraIslands(3, kept);
+  ASSERT_EQ(islands.size(), 2u);
+  EXPECT_EQ(islands[0], (std::vector<int>{0, 1}));
+}
+
+TEST(Solve, TooFewViewsForTheModel) {
+  const Board board = OurGrid();
+  const std::vector<CameraModel> truth = TankRig();
+  std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 20, 7));
+  std::vector<RigView> kept;
+  int cam1_views = 0;
+  for (const RigView& v : views) {
+    if (v.camera == 1 && ++cam1_views > 2) continue;
+    kept.push_back(v);
+  }
+  EXPECT_EQ(ErrorOf([&] { SolveRig(board, SpecsOf(truth, "LENSMODEL_OPENCV8"), kept); }),
+            "camera 'cam1': 2 board view(s) with >= 8 corners (LENSMODEL_OPENCV8 needs >= 3)");
+}
+
+// The solve's outputs: rig.yaml reads back (as `tomofluid recon` reads it) to the very same
+// numbers, and so do the .cameramodel files, at full precision.
+TEST(Solve, OutputsReadBackAtFullPrecision) {
+  const Board board = OurGrid();
+  const std::vector<CameraModel> truth = TankRig();
+  const std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 14, 21));
+  const RigSolveResult result = SolveRig(board, SpecsOf(truth, "LENSMODEL_OPENCV8"), views);
+  TempDir dir("solve_outputs");
+  const std::vector<std::string> written = SaveRigSolve(result, {}, dir.path());
+  EXPECT_EQ(written.size(), 5u);  // rig.yaml, 3 .cameramodel, calib-report.yaml
+  const Rig rig = LoadRig(dir / "rig.yaml");
+  ASSERT_EQ(rig.cameras.size(), 3u);
+  for (size_t c = 0; c < 3; ++c) {
+    const CameraModel& solved = result.rig.cameras[c];
+    const CameraModel from_rig = rig.cameras[c];
+    const CameraModel from_model = LoadCameraModel(dir / (solved.name + ".cameramodel"));
+    for (const CameraModel* read : {&from_rig, &from_model}) {
+      EXPECT_EQ(read->name, solved.name);
+      EXPECT_EQ(read->lensmodel, solved.lensmodel);
+      EXPECT_EQ(read->intrinsics, solved.intrinsics);  // bit-exact
+      EXPECT_EQ(read->rt_cam_from_world, solved.rt_cam_from_world);
+    }
+    // The small distortion terms that mrcal's own 6-decimal writer would round away survive.
+    EXPECT_NE(solved.intrinsics[6], 0.0);
+  }
+}
+
+// A long lens: f = 20 000 px at 6 m (a 2.9 deg field of view). A pinhole fit is ill-posed there
+// (focal length and distance correlate > 0.99, issue 4); the orthographic model recovers the
+// magnification, f / distance, in pixels per metre.
+TEST(Solve, LongLensOrthographicMagnification) {
+  Board board;
+  board.tag_cols = 6, board.tag_rows = 4, board.tag_size_m = 0.012;  // 0.14 x 0.09 m
+  CameraModel camera;
+  camera.name = "longlens";
+  camera.width = camera.height = 1024;
+  camera.lensmodel = "LENSMODEL_PINHOLE";
+  constexpr double kFocal_px = 20000.0, kDistance_m = 6.0;
+  camera.intrinsics = {kFocal_px, kFocal_px, 511.5, 511.5};
+  // Boards about 6 m away, tilted up to 15 deg (a long lens has a shallow depth of field), their
+  // centres within +-1 cm of 6 m in depth, so each board's magnification is f/6 within 0.2 %.
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> lateral(-0.04, 0.04), depth(-0.01, 0.01), tilt(-15.0, 15.0);
+  std::vector<Pose> poses;
+  for (int i = 0; i < 10; ++i) {
+    const double tx = tilt(rng), ty = tilt(rng);
+    poses.push_back(BoardFacingCamera(
+        board, tx, ty, Eigen::Vector3d(lateral(rng), lateral(rng), kDistance_m + depth(rng))));
+  }
+  SyntheticCornerOptions synth;
+  synth.noise_sigma_px = kNoise_px;
+  const std::vector<RigView> views = SynthesizeCornerViews(board, {camera}, poses, synth);
+  ASSERT_GE(views.size(), 8u);
+  const RigSolveResult result =
+      SolveRig(board, {{camera.name, camera.width, camera.height, kOrthographic}}, views);
+  const CameraModel& solved = result.rig.cameras[0];
+  constexpr double kMagnification_px_per_m = kFocal_px / kDistance_m;
+  std::printf("orthographic fit: %.3f %.3f px/m (f / distance %.3f), RMS %.4f px, %zu dropped\n",
+              solved.intrinsics[0], solved.intrinsics[1], kMagnification_px_per_m,
+              result.stats[0].rms_px, result.dropped.size());
+  // Issue 4: within 0.1 %.
+  EXPECT_NEAR(solved.intrinsics[0], kMagnification_px_per_m, 1e-3 * kMagnification_px_per_m);
+  EXPECT_NEAR(solved.intrinsics[1], kMagnification_px_per_m, 1e-3 * kMagnification_px_per_m);
+  // The residual is the noise plus the perspective the model leaves out: ~1 px on a 15 deg
+  // tilted board.
+  EXPECT_LT(result.stats[0].rms_px, 1.0);
+}
+
+}  // namespace
+}  // namespace tomofluid::calib
