@@ -1,10 +1,12 @@
-// tomofluid calib: camera calibration from board images. Today: `calib detect`, the corner
-// detection stage, cached in mrcal's corners.vnl, and a pinhole seed per camera (the rig
-// solve's first stage). One camera's images per call.
+// tomofluid calib: camera calibration from board images. `calib detect`: the corner detection
+// stage of one camera, cached in mrcal's corners.vnl, with a pinhole seed. `calib solve`: the rig
+// solve of several cameras (detection with the same cache, then calib/solve.hpp), writing
+// rig.yaml, one .cameramodel per camera and calib-report.yaml.
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <glob.h>
+#include <set>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -16,6 +18,7 @@
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/detect.hpp"
 #include "tomofluid/calib/init.hpp"
+#include "tomofluid/calib/solve.hpp"
 
 namespace tomofluid::cli {
 namespace {
@@ -33,6 +36,221 @@ std::vector<std::string> ExpandGlob(const std::string& pattern) {
   if (paths.empty()) throw std::runtime_error(fmt::format("--images '{}': no file matches", pattern));
   std::sort(paths.begin(), paths.end());
   return paths;
+}
+
+// The images of one --camera NAME=PATH: PATH is a folder (its image files, sorted) or a quoted
+// glob.
+std::vector<std::string> CameraImages(const std::string& name, const std::string& path) {
+  static const std::set<std::string> kImageExtensions = {".png", ".tif", ".tiff", ".jpg",
+                                                         ".jpeg", ".bmp", ".pgm", ".pnm"};
+  std::error_code error;
+  if (!std::filesystem::is_directory(path, error)) {
+    try {
+      return ExpandGlob(path);
+    } catch (const std::runtime_error&) {
+      throw std::runtime_error(fmt::format(
+          "--camera {}={}: not a folder, and no file matches it as a glob", name, path));
+    }
+  }
+  std::vector<std::string> images;
+  for (const auto& entry : std::filesystem::directory_iterator(path)) {
+    std::string ext = entry.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (entry.is_regular_file() && kImageExtensions.count(ext)) images.push_back(entry.path().string());
+  }
+  if (images.empty()) {
+    throw std::runtime_error(fmt::format("{}: no image files (expected .png, .tif, .jpg, .bmp or "
+                                         ".pgm) for camera '{}'",
+                                         path, name));
+  }
+  std::sort(images.begin(), images.end());
+  return images;
+}
+
+// "NAME=VALUE" -> {NAME, VALUE}; throws naming the flag.
+std::pair<std::string, std::string> SplitAssignment(const std::string& flag, const std::string& text) {
+  const size_t eq = text.find('=');
+  if (eq == std::string::npos || eq == 0 || eq + 1 == text.size()) {
+    throw std::runtime_error(fmt::format("{} '{}': expected NAME=VALUE", flag, text));
+  }
+  return {text.substr(0, eq), text.substr(eq + 1)};
+}
+
+// The image size of a camera's detections (any image read fresh carries it), else of its first
+// image.
+void ImageSize(const std::vector<calib::ImageCorners>& detected, int* width, int* height) {
+  for (const calib::ImageCorners& image : detected) {
+    if (image.detection.width > 0) {
+      *width = image.detection.width;
+      *height = image.detection.height;
+      return;
+    }
+  }
+  const cv::Mat first = cv::imread(detected.front().filename, cv::IMREAD_UNCHANGED);
+  if (first.empty()) throw std::runtime_error(fmt::format("{}: cannot read the image", detected.front().filename));
+  *width = first.cols;
+  *height = first.rows;
+}
+
+void RegisterSolve(CLI::App& calib_cmd) {
+  auto* cmd = calib_cmd.add_subcommand(
+      "solve",
+      "Calibrate a rig: detect the board in every camera's images (cached in OUT/NAME/corners.vnl), "
+      "then solve all intrinsics, camera poses and board poses jointly; write OUT/rig.yaml, "
+      "OUT/NAME.cameramodel and OUT/calib-report.yaml");
+  struct Args {
+    std::string board, out = "calib", reference, loss = "huber";
+    std::vector<std::string> cameras, models;
+    calib::DetectOptions detect;
+    calib::RigSolveOptions solve;
+    bool no_refine = false;
+  };
+  auto args = std::make_shared<Args>();
+  cmd->add_option("--board", args->board, "board file (configs/boards/*.yaml)")->required();
+  cmd->add_option("--camera", args->cameras,
+                  "NAME=PATH, once per camera: PATH is a folder of images or a quoted glob. Images "
+                  "of different cameras with the same file name (without extension) were taken "
+                  "at the same instant, e.g. cam0/frame007.png and cam1/frame007.png")
+      ->required();
+  cmd->add_option("--model", args->models,
+                  "projection model to fit: orthographic (telecentric lenses) or an mrcal lens model "
+                  "(LENSMODEL_PINHOLE, LENSMODEL_STEREOGRAPHIC, LENSMODEL_OPENCV4/5/8/12, "
+                  "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=12_fov_x_deg=100...); MODEL for "
+                  "every camera or NAME=MODEL for one, repeatable (default LENSMODEL_OPENCV8)");
+  cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
+  cmd->add_option("--reference", args->reference,
+                  "camera whose frame is the world (rt_cam_from_world = 0); default the first --camera");
+  cmd->add_option("--loss", args->loss, "robust loss on each corner's residual: huber, cauchy or none")
+      ->capture_default_str();
+  cmd->add_option("--loss-scale", args->solve.loss_scale_px,
+                  "robust loss scale, px: residuals below it count as least squares")
+      ->capture_default_str();
+  cmd->add_option("--outlier-k", args->solve.outlier_k,
+                  "drop corners whose residual exceeds k x the camera's robust sigma, then re-solve "
+                  "(0: keep all)")
+      ->capture_default_str();
+  cmd->add_option("--outlier-rounds", args->solve.max_outlier_rounds,
+                  "at most this many drop-and-re-solve rounds")->capture_default_str();
+  cmd->add_option("--max-iterations", args->solve.max_iterations,
+                  "Levenberg-Marquardt iterations per solve")->capture_default_str();
+  cmd->add_option("--threads", args->solve.threads, "solver threads (0: all cores)")
+      ->capture_default_str();
+  cmd->add_option("--decimate", args->detect.quad_decimate,
+                  "libapriltag quad_decimate (1: most accurate)")->capture_default_str();
+  cmd->add_option("--edge-margin", args->detect.edge_margin_px,
+                  "drop tags with a corner closer than this to the image border, px")
+      ->capture_default_str();
+  cmd->add_flag("--no-refine", args->no_refine,
+                "keep the detector's corners (skip the sub-pixel side refinement)");
+  cmd->callback([args] {
+    const calib::Board board = calib::LoadBoard(args->board);
+    args->detect.refine_corners = !args->no_refine;
+    if (const std::string check = args->detect.Check(); !check.empty()) throw std::runtime_error(check);
+    if (args->loss == "huber") {
+      args->solve.loss = calib::RobustLoss::kHuber;
+    } else if (args->loss == "cauchy") {
+      args->solve.loss = calib::RobustLoss::kCauchy;
+    } else if (args->loss == "none") {
+      args->solve.loss = calib::RobustLoss::kNone;
+    } else {
+      throw std::runtime_error(fmt::format("--loss '{}': expected huber, cauchy or none", args->loss));
+    }
+
+    // Cameras and their models.
+    std::vector<calib::RigCameraSpec> specs;
+    std::vector<std::string> paths;
+    for (const std::string& text : args->cameras) {
+      const auto [name, path] = SplitAssignment("--camera", text);
+      for (const calib::RigCameraSpec& spec : specs) {
+        if (spec.name == name) throw std::runtime_error(fmt::format("--camera {}: named twice", name));
+      }
+      specs.push_back({name, 0, 0, "LENSMODEL_OPENCV8"});
+      paths.push_back(path);
+    }
+    for (const std::string& text : args->models) {
+      if (text.find('=') == std::string::npos) {
+        for (calib::RigCameraSpec& spec : specs) spec.lensmodel = text;
+        continue;
+      }
+      const auto [name, model] = SplitAssignment("--model", text);
+      auto it = std::find_if(specs.begin(), specs.end(),
+                             [&name = name](const calib::RigCameraSpec& s) { return s.name == name; });
+      if (it == specs.end()) {
+        throw std::runtime_error(fmt::format("--model {}: no --camera named '{}'", text, name));
+      }
+      it->lensmodel = model;
+    }
+    if (!args->reference.empty()) {
+      auto it = std::find_if(specs.begin(), specs.end(),
+                             [&](const calib::RigCameraSpec& s) { return s.name == args->reference; });
+      if (it == specs.end()) {
+        throw std::runtime_error(fmt::format("--reference {}: no --camera of that name", args->reference));
+      }
+      args->solve.reference_camera = static_cast<int>(it - specs.begin());
+    }
+    if (const std::string check = args->solve.Check(); !check.empty()) throw std::runtime_error(check);
+
+    // Detection, cached per camera. Instants: the image file names without extension.
+    std::vector<std::vector<calib::ImageCorners>> detected(specs.size());
+    std::set<std::string> stems;
+    for (size_t c = 0; c < specs.size(); ++c) {
+      const std::vector<std::string> images = CameraImages(specs[c].name, paths[c]);
+      const std::string folder = args->out + "/" + specs[c].name;
+      std::filesystem::create_directories(folder);
+      ProgressLine progress("detect " + specs[c].name, "images");
+      calib::DetectRunSummary summary;
+      detected[c] = calib::DetectImages(
+          board, images, folder + "/corners.vnl", args->detect,
+          [&](int done, int total, const std::string&) { progress.Update(done, total); }, &summary);
+      if (summary.with_board == 0) {
+        throw std::runtime_error(fmt::format("{}: no board tag found in any of the {} images of camera '{}'",
+                                             paths[c], summary.images, specs[c].name));
+      }
+      spdlog::info("calib solve: camera '{}': board in {} of {} images ({} cached), {} corners",
+                   specs[c].name, summary.with_board, summary.images, summary.cached, summary.corners);
+      ImageSize(detected[c], &specs[c].width, &specs[c].height);
+      for (const calib::ImageCorners& image : detected[c]) {
+        stems.insert(std::filesystem::path(image.filename).stem().string());
+      }
+    }
+    const std::vector<std::string> instants(stems.begin(), stems.end());
+    std::vector<calib::RigView> views;
+    for (size_t c = 0; c < specs.size(); ++c) {
+      for (const calib::ImageCorners& image : detected[c]) {
+        if (image.detection.corners.empty()) continue;
+        calib::RigView view;
+        view.camera = static_cast<int>(c);
+        const std::string stem = std::filesystem::path(image.filename).stem().string();
+        view.time = static_cast<int>(std::lower_bound(instants.begin(), instants.end(), stem) -
+                                     instants.begin());
+        view.image = image.filename;
+        view.corners = image.detection.corners;
+        views.push_back(std::move(view));
+      }
+    }
+
+    spdlog::info("calib solve: solving {} cameras over {} instants", specs.size(), instants.size());
+    const calib::RigSolveResult result = calib::SolveRig(board, specs, views, args->solve);
+    std::vector<std::string> notes;
+    notes.push_back(fmt::format("board: {}", board.Summary()));
+    notes.push_back(fmt::format("world frame: camera '{}'", specs[args->solve.reference_camera].name));
+    for (size_t c = 0; c < specs.size(); ++c) {
+      notes.push_back(fmt::format("camera '{}': model {} as requested (--model)", specs[c].name,
+                                  specs[c].lensmodel));
+    }
+    if (!result.converged) {
+      notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
+      spdlog::warn("calib solve: the last solve stopped before converging: {}", result.ceres_summary);
+    }
+    calib::SaveRigSolve(result, notes, args->out);
+    for (size_t c = 0; c < specs.size(); ++c) {
+      const calib::CameraSolveStats& s = result.stats[c];
+      spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
+                   specs[c].name, specs[c].lensmodel, s.rms_px, s.corners, s.views, s.dropped);
+    }
+    spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files and calib-report.yaml",
+                 args->out);
+  });
 }
 
 }  // namespace
@@ -125,6 +343,7 @@ void RegisterCalib(CLI::App& app) {
                                            args->images, summary.images));
     }
   });
+  RegisterSolve(*calib_cmd);
 }
 
 }  // namespace tomofluid::cli
