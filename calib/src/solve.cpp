@@ -183,6 +183,42 @@ class DistortionPrior final : public ceres::CostFunction {
   double sigma_;
 };
 
+// min over board poses b of |corr(fx, tz_b)| from Ceres' covariance at the solution (a dense
+// SVD: the problems are one camera's, and near-degenerate is what is being measured): how well
+// even the best-determined board's distance trades with the focal length. The minimum, not the
+// maximum: a board's distance inherits the focal length's uncertainty, so with few views some
+// board correlates highly for any lens (measured on 16 views of a 1150 px lens: max 0.971,
+// min 0.86-0.88; f = 20 000 px at 6 m: min 0.99991). NaN if the covariance cannot be computed.
+double FocalDistanceCorrelation(ceres::Problem* problem, double* intrinsics,
+                                const std::set<std::pair<int, int>>& board_keys, State* state) {
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;
+  // No pseudo-inverse: dropping the weakest directions would drop the very degeneracy measured.
+  covariance_options.null_space_rank = 0;
+  covariance_options.min_reciprocal_condition_number = 1e-300;
+  ceres::Covariance covariance(covariance_options);
+  std::vector<std::pair<const double*, const double*>> blocks = {{intrinsics, intrinsics}};
+  for (const auto& key : board_keys) {
+    const double* pose = state->rt_cam_from_board.at(key).data();
+    blocks.push_back({pose, pose});
+    blocks.push_back({intrinsics, pose});
+  }
+  if (!covariance.Compute(blocks, problem)) return NAN;
+  const int n = problem->ParameterBlockSize(intrinsics);
+  std::vector<double> c_ii(n * n), c_pp(36), c_ip(n * 6);
+  covariance.GetCovarianceBlock(intrinsics, intrinsics, c_ii.data());
+  double weakest = 1.0;
+  for (const auto& key : board_keys) {
+    const double* pose = state->rt_cam_from_board.at(key).data();
+    covariance.GetCovarianceBlock(pose, pose, c_pp.data());
+    covariance.GetCovarianceBlock(intrinsics, pose, c_ip.data());
+    // fx is intrinsics[0]; the distance is the pose's z translation, index 5.
+    const double denominator = std::sqrt(c_ii[0] * c_pp[5 * 6 + 5]);
+    if (denominator > 0) weakest = std::min(weakest, std::abs(c_ip[5]) / denominator);
+  }
+  return weakest;
+}
+
 struct SolveOutcome {
   bool converged = false;
   double cost = 0;
@@ -192,10 +228,23 @@ struct SolveOutcome {
 // One Ceres solve over the active observations of `cameras` (a subset for the per-camera
 // pre-solves). `world_boards`: whether board poses seen by several of these cameras use the
 // world frame (false: every view gets its own rt_cam_from_board, the pre-solve).
+// How one solve treats the unknowns.
+struct Stage {
+  // Board poses seen by several of the solved cameras live in the world frame (false: every
+  // view gets its own rt_cam_from_board, for the per-camera solves).
+  bool world_boards = true;
+  // Rich models solved as their simpler prefix (ModelInfo::staged_from).
+  bool staged = false;
+  // Intrinsics held constant (board poses only: the held-out views of cross-validation).
+  bool fix_intrinsics = false;
+  // If set (a single camera, world_boards false): FocalDistanceCorrelation at the solution.
+  double* focal_distance_correlation = nullptr;
+};
+
 SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<int>& cameras,
-                        const std::vector<Observation>& observations, bool world_boards,
-                        bool staged, int reference_camera, const RigSolveOptions& options,
-                        State* state) {
+                        const std::vector<Observation>& observations, const Stage& stage,
+                        int reference_camera, const RigSolveOptions& options, State* state) {
+  const bool world_boards = stage.world_boards;
   std::vector<char> in_subset(models.size(), 0);
   for (const int c : cameras) in_subset[c] = 1;
   std::vector<Observation> used;
@@ -254,7 +303,7 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
       // The principal point of a telecentric camera is indistinguishable from a sideways shift of
       // the camera (u = s x + cx): keep it at the seed, the imager centre.
       problem.SetManifold(state->intrinsics[c].data(), new ceres::SubsetManifold(4, {2, 3}));
-    } else if (staged && models[c].staged_from >= 0) {
+    } else if (stage.staged && models[c].staged_from >= 0) {
       std::vector<int> held(models[c].num_intrinsics - models[c].staged_from);
       std::iota(held.begin(), held.end(), models[c].staged_from);
       problem.SetManifold(state->intrinsics[c].data(),
@@ -275,6 +324,14 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
     if (models[key.first].orthographic) {
       problem.SetManifold(state->rt_cam_from_board.at(key).data(),
                           new ceres::SubsetManifold(6, {5}));
+    }
+  }
+
+  if (stage.fix_intrinsics) {
+    for (const int c : cameras) {
+      if (problem.HasParameterBlock(state->intrinsics[c].data())) {
+        problem.SetParameterBlockConstant(state->intrinsics[c].data());
+      }
     }
   }
 
@@ -300,6 +357,10 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
   outcome.summary = summary.BriefReport();
   if (!summary.IsSolutionUsable()) {
     throw std::runtime_error("the solver failed: " + summary.message);
+  }
+  if (stage.focal_distance_correlation) {
+    *stage.focal_distance_correlation = FocalDistanceCorrelation(
+        &problem, state->intrinsics[cameras.front()].data(), single_used, state);
   }
   return outcome;
 }
@@ -490,6 +551,158 @@ double RobustSigma(const std::vector<Eigen::Vector2d>& residuals) {
   return kMadToSigma * values[values.size() / 2];
 }
 
+// ---------------------------------------------------------------------------------------------
+// --model auto
+
+// A pinhole fit whose focal length and board distances correlate beyond this is degenerate: the
+// data cannot tell a longer lens further away from a shorter one closer (issue 4 measured > 0.99
+// for f ~ 20 000 px at 6 m, with a 20 % wrong focal length at the same RMS).
+constexpr double kDegenerateCorrelation = 0.99;
+constexpr int kCrossValidationFolds = 5;
+constexpr size_t kMinViewsForAuto = 4;
+
+// The candidates of --model auto, simplest first.
+const char* const kAutoCandidates[] = {kOrthographic, "LENSMODEL_PINHOLE", "LENSMODEL_OPENCV4",
+                                       "LENSMODEL_OPENCV8"};
+
+struct ModelChoice {
+  std::string model;
+  std::string reason;
+};
+
+// One camera alone with `spec`'s model, fitted to the active observations (camera index 0): seed,
+// the staged solve, then the full model. Returns the state; `correlation` as Stage's.
+State FitAlone(const RigCameraSpec& spec, const ModelInfo& model,
+               const std::vector<Observation>& observations, const RigSolveOptions& options,
+               double* correlation) {
+  State state;
+  state.intrinsics.resize(1);
+  state.rt_cam_from_world.assign(1, Rt{0, 0, 0, 0, 0, 0});
+  const CameraViews cv = ViewsOfCamera(observations, 0);
+  std::vector<Rt> poses, alternatives;
+  SeedCamera(spec, model, cv, &state.intrinsics[0], &poses, &alternatives);
+  for (size_t i = 0; i < poses.size(); ++i) state.rt_cam_from_board[{0, cv.times[i]}] = poses[i];
+  const std::vector<ModelInfo> models = {model};
+  if (model.staged_from >= 0) SolveState(models, {0}, observations, {false, true}, 0, options, &state);
+  Stage full{false, false};
+  full.focal_distance_correlation = correlation;
+  SolveState(models, {0}, observations, full, 0, options, &state);
+  return state;
+}
+
+// Held-out reprojection RMS of `spec`'s model over `folds` folds of the camera's board poses:
+// the intrinsics are fitted without the fold's views, then only those views' board poses are
+// fitted with the intrinsics fixed. Residuals beyond outlier_k robust sigmas are left out, so an
+// outlier weighs alike on every model.
+double CrossValidatedRms(const RigCameraSpec& spec, const std::vector<Observation>& observations,
+                         const std::vector<int>& times, const RigSolveOptions& options) {
+  const ModelInfo model = ParseSpec(spec);
+  const std::vector<ModelInfo> models = {model};
+  const int folds = std::min<int>(kCrossValidationFolds, static_cast<int>(times.size()));
+  std::vector<Eigen::Vector2d> residuals;
+  for (int fold = 0; fold < folds; ++fold) {
+    std::set<int> held_out;
+    for (size_t i = fold; i < times.size(); i += folds) held_out.insert(times[i]);
+    std::vector<Observation> train = observations, test = observations;
+    for (Observation& o : train) o.active = o.active && !held_out.count(o.time);
+    for (Observation& o : test) o.active = o.active && held_out.count(o.time);
+    State state = FitAlone(spec, model, train, options, nullptr);
+    // Seed the held-out poses through the fitted camera.
+    const CameraViews test_views = ViewsOfCamera(test, 0);
+    CameraModel camera;
+    camera.name = spec.name;
+    camera.width = spec.width;
+    camera.height = spec.height;
+    camera.lensmodel = spec.lensmodel;
+    camera.intrinsics = state.intrinsics[0];
+    for (size_t i = 0; i < test_views.times.size(); ++i) {
+      Rt pose;
+      if (model.orthographic) {
+        Eigen::Matrix2d a;
+        Eigen::Vector2d b;
+        FitAffine(test_views.views[i], &a, &b);
+        pose = AffineBoardPose(a, b, camera.intrinsics[0],
+                               Eigen::Vector2d(camera.intrinsics[2], camera.intrinsics[3]), false);
+      } else {
+        pose = EstimateBoardPose(camera, test_views.views[i]);
+      }
+      state.rt_cam_from_board[{0, test_views.times[i]}] = pose;
+    }
+    SolveState(models, {0}, test, {false, false, true}, 0, options, &state);
+    const std::map<int, std::vector<int>> per_time = CamerasPerTime(test);
+    for (const Observation& o : test) {
+      if (!o.active) continue;
+      const Eigen::Vector2d r = Residual(models, state, per_time, false, o);
+      if (r.allFinite()) residuals.push_back(r);
+    }
+  }
+  const double sigma = RobustSigma(residuals);
+  double sum_sq = 0;
+  size_t n = 0;
+  for (const Eigen::Vector2d& r : residuals) {
+    if (options.outlier_k > 0 && r.norm() > options.outlier_k * sigma) continue;
+    sum_sq += r.squaredNorm();
+    ++n;
+  }
+  return n ? std::sqrt(sum_sq / (2.0 * n)) : INFINITY;
+}
+
+// --model auto for one camera: orthographic if a pinhole fit is degenerate, else the simplest
+// candidate whose cross-validated RMS is within model_selection_tolerance of the best.
+ModelChoice ChooseModel(const RigCameraSpec& spec, const std::vector<Observation>& observations,
+                        const RigSolveOptions& options) {
+  std::vector<int> times;
+  for (const auto& [time, cams] : CamerasPerTime(observations)) times.push_back(time);
+  if (times.size() < kMinViewsForAuto) {
+    throw std::runtime_error(fmt::format(
+        "camera '{}': {} board view(s) (--model auto needs >= {} to cross-validate)", spec.name,
+        times.size(), kMinViewsForAuto));
+  }
+  RigCameraSpec pinhole = spec;
+  pinhole.lensmodel = "LENSMODEL_PINHOLE";
+  double correlation = NAN;  // NaN (no covariance) does not count as degenerate
+  FitAlone(pinhole, ParseSpec(pinhole), observations, options, &correlation);
+  if (correlation > kDegenerateCorrelation) {
+    return {kOrthographic,
+            fmt::format("auto: orthographic, because the pinhole fit is degenerate (focal length "
+                        "and board distance correlate {:.4f} > {}: a telecentric or long lens)",
+                        correlation, kDegenerateCorrelation)};
+  }
+  std::vector<std::pair<std::string, double>> scores;
+  double best = INFINITY;
+  for (const char* candidate : kAutoCandidates) {
+    RigCameraSpec s = spec;
+    s.lensmodel = candidate;
+    double rms = INFINITY;
+    try {
+      rms = CrossValidatedRms(s, observations, times, options);
+    } catch (const std::runtime_error& e) {
+      spdlog::debug("model selection: camera '{}': {} failed: {}", spec.name, candidate, e.what());
+    }
+    scores.push_back({candidate, rms});
+    best = std::min(best, rms);
+  }
+  if (!std::isfinite(best)) {
+    throw std::runtime_error(
+        fmt::format("camera '{}': --model auto: no candidate model could be fitted", spec.name));
+  }
+  std::string table;
+  for (const auto& [name, rms] : scores) {
+    table += fmt::format("{}{} {:.4f} px", table.empty() ? "" : ", ", name, rms);
+  }
+  for (const auto& [name, rms] : scores) {
+    if (rms <= best * (1.0 + options.model_selection_tolerance)) {
+      return {name, fmt::format("auto: {}, the simplest model within {:.0f} % of the best "
+                                "held-out RMS ({}-fold cross-validation over board poses: {}); "
+                                "pinhole focal/distance correlation {:.4f}",
+                                name, 100 * options.model_selection_tolerance,
+                                std::min<int>(kCrossValidationFolds, times.size()), table,
+                                correlation)};
+    }
+  }
+  return {scores.back().first, "auto: fallback"};  // unreachable: best is in scores
+}
+
 }  // namespace
 
 double CornerResidual::norm_px() const { return std::hypot(dx_px, dy_px); }
@@ -509,6 +722,10 @@ std::string RigSolveOptions::Check() const {
     return fmt::format(
         "RigSolveOptions::outlier_k = {}, expected 0 or >= 2 (below 2 sigma good corners go)",
         outlier_k);
+  }
+  if (!(model_selection_tolerance >= 0) || !std::isfinite(model_selection_tolerance)) {
+    return fmt::format("RigSolveOptions::model_selection_tolerance = {}, expected >= 0",
+                       model_selection_tolerance);
   }
   if (max_outlier_rounds < 0) {
     return fmt::format("RigSolveOptions::max_outlier_rounds = {}, expected >= 0",
@@ -554,8 +771,10 @@ std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<R
   return islands;
 }
 
-RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& cameras,
+RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& requested,
                         const std::vector<RigView>& views, const RigSolveOptions& options) {
+  // The cameras as solved: --model auto's choice replaces "auto".
+  std::vector<RigCameraSpec> cameras = requested;
   if (const std::string error = options.Check(); !error.empty()) throw std::runtime_error(error);
   if (const std::string error = board.Check(); !error.empty()) throw std::runtime_error(error);
   const int num_cameras = static_cast<int>(cameras.size());
@@ -564,9 +783,8 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& ca
     throw std::runtime_error(fmt::format("RigSolveOptions::reference_camera = {}, expected < {}",
                                          options.reference_camera, num_cameras));
   }
-  std::vector<ModelInfo> models;
   for (int c = 0; c < num_cameras; ++c) {
-    models.push_back(ParseSpec(cameras[c]));
+    if (cameras[c].lensmodel != kAutoModel) ParseSpec(cameras[c]);
     for (int d = 0; d < c; ++d) {
       if (cameras[d].name == cameras[c].name) {
         throw std::runtime_error(fmt::format("camera '{}': the name is used twice", cameras[c].name));
@@ -613,6 +831,30 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& ca
     }
   }
 
+  // Models: as requested, or chosen.
+  RigSolveResult result;
+  std::vector<ModelInfo> models;
+  for (int c = 0; c < num_cameras; ++c) {
+    if (cameras[c].lensmodel == kAutoModel) {
+      std::vector<Observation> own;
+      for (const Observation& o : observations) {
+        if (o.camera != c) continue;
+        own.push_back(o);
+        own.back().camera = 0;
+      }
+      RigCameraSpec probe = cameras[c];
+      probe.lensmodel = kOrthographic;
+      ParseSpec(probe);  // name and imager checks before the fits
+      const ModelChoice choice = ChooseModel(cameras[c], own, options);
+      cameras[c].lensmodel = choice.model;
+      result.model_reasons.push_back(choice.reason);
+      spdlog::info("rig solve: camera '{}': {}", cameras[c].name, choice.reason);
+    } else {
+      result.model_reasons.push_back("as requested");
+    }
+    models.push_back(ParseSpec(cameras[c]));
+  }
+
   // Enough views for each model?
   std::vector<CameraViews> camera_views(num_cameras);
   for (int c = 0; c < num_cameras; ++c) {
@@ -654,7 +896,7 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& ca
       state.rt_cam_from_board[{c, camera_views[c].times[i]}] = poses[i];
       if (!alternatives.empty()) flipped[{c, camera_views[c].times[i]}] = alternatives[i];
     }
-    const SolveOutcome alone = SolveState(models, {c}, observations, false, true,
+    const SolveOutcome alone = SolveState(models, {c}, observations, {false, true},
                                           options.reference_camera, options, &state);
     spdlog::debug("rig solve: camera '{}' alone: {}", cameras[c].name, alone.summary);
   }
@@ -728,18 +970,17 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& ca
   // 3. Jointly, with outlier rounds.
   std::vector<int> all(num_cameras);
   std::iota(all.begin(), all.end(), 0);
-  RigSolveResult result;
   SolveOutcome outcome;
   const bool any_staged = std::any_of(models.begin(), models.end(),
                                       [](const ModelInfo& m) { return m.staged_from >= 0; });
   if (any_staged) {
-    outcome = SolveState(models, all, observations, true, true, options.reference_camera, options,
-                         &state);
+    outcome = SolveState(models, all, observations, {true, true}, options.reference_camera,
+                         options, &state);
     spdlog::debug("rig solve: simpler models first: {}", outcome.summary);
   }
   for (int round = 0;; ++round) {
-    outcome = SolveState(models, all, observations, true, false, options.reference_camera, options,
-                         &state);
+    outcome = SolveState(models, all, observations, {true, false}, options.reference_camera,
+                         options, &state);
     spdlog::debug("rig solve: round {}: {}", round, outcome.summary);
     if (options.outlier_k <= 0 || round >= options.max_outlier_rounds) break;
     const std::map<int, std::vector<int>> per_time = CamerasPerTime(observations);
@@ -854,6 +1095,9 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
     const CameraSolveStats& s = result.stats[c];
     out += fmt::format("  - name: {}\n", quote(camera.name));
     out += fmt::format("    model: {}\n", camera.lensmodel);
+    if (c < result.model_reasons.size()) {
+      out += fmt::format("    model_reason: {}\n", quote(result.model_reasons[c]));
+    }
     out += fmt::format("    imagersize: [{}, {}]\n", camera.width, camera.height);
     out += fmt::format("    views: {}\n", s.views);
     out += fmt::format("    corners: {}\n", s.corners);

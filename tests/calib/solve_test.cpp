@@ -311,6 +311,35 @@ TEST(Solve, OutputsReadBackAtFullPrecision) {
   }
 }
 
+// --model auto on one camera: a distorted lens needs distortion terms, a pinhole lens does not.
+TEST(Solve, AutoModelFitsWhatTheLensNeeds) {
+  const Board board = OurGrid();
+  for (const bool distorted : {true, false}) {
+    CameraModel camera = TankCamera(0, 0);
+    if (!distorted) {
+      camera.lensmodel = "LENSMODEL_PINHOLE";
+      camera.intrinsics.resize(4);
+    }
+    SyntheticCornerOptions synth;
+    synth.noise_sigma_px = kNoise_px;
+    const std::vector<RigView> views =
+        SynthesizeCornerViews(board, {camera}, WavedBoard(board, 16, 5), synth);
+    const RigSolveResult result =
+        SolveRig(board, {{camera.name, camera.width, camera.height, kAutoModel}}, views);
+    const std::string chosen = result.rig.cameras[0].lensmodel;
+    std::printf("%s lens: %s\n", distorted ? "OPENCV8" : "pinhole", result.model_reasons[0].c_str());
+    if (distorted) {
+      // ~25 px of distortion at the corners: pinhole and orthographic are far worse on held-out
+      // poses. OPENCV4 may do as well as the true OPENCV8 (the extra terms are small here).
+      EXPECT_TRUE(chosen == "LENSMODEL_OPENCV4" || chosen == "LENSMODEL_OPENCV8") << chosen;
+    } else {
+      EXPECT_EQ(chosen, "LENSMODEL_PINHOLE");
+    }
+    EXPECT_NE(result.model_reasons[0].find("cross-validation"), std::string::npos);
+    EXPECT_NEAR(result.stats[0].rms_px, kNoise_px, kRmsRelTol * kNoise_px);
+  }
+}
+
 // A long lens: f = 20 000 px at 6 m (a 2.9 deg field of view). A pinhole fit is ill-posed there
 // (focal length and distance correlate > 0.99, issue 4); the orthographic model recovers the
 // magnification, f / distance, in pixels per metre.
@@ -350,6 +379,15 @@ TEST(Solve, LongLensOrthographicMagnification) {
   // The residual is the noise plus the perspective the model leaves out: ~1 px on a 15 deg
   // tilted board.
   EXPECT_LT(result.stats[0].rms_px, 1.0);
+
+  // --model auto finds the pinhole fit degenerate and picks the orthographic model.
+  const RigSolveResult automatic =
+      SolveRig(board, {{camera.name, camera.width, camera.height, kAutoModel}}, views);
+  std::printf("auto: %s\n", automatic.model_reasons[0].c_str());
+  EXPECT_EQ(automatic.rig.cameras[0].lensmodel, kOrthographic);
+  EXPECT_NE(automatic.model_reasons[0].find("degenerate"), std::string::npos);
+  EXPECT_NEAR(automatic.rig.cameras[0].intrinsics[0], kMagnification_px_per_m,
+              1e-3 * kMagnification_px_per_m);
 }
 
 }  // namespace

@@ -113,10 +113,17 @@ void RegisterSolve(CLI::App& calib_cmd) {
                   "at the same instant, e.g. cam0/frame007.png and cam1/frame007.png")
       ->required();
   cmd->add_option("--model", args->models,
-                  "projection model to fit: orthographic (telecentric lenses) or an mrcal lens model "
+                  "projection model to fit: orthographic (telecentric lenses), an mrcal lens model "
                   "(LENSMODEL_PINHOLE, LENSMODEL_STEREOGRAPHIC, LENSMODEL_OPENCV4/5/8/12, "
-                  "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=12_fov_x_deg=100...); MODEL for "
-                  "every camera or NAME=MODEL for one, repeatable (default LENSMODEL_OPENCV8)");
+                  "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=12_fov_x_deg=100...) or auto "
+                  "(orthographic if a pinhole fit is degenerate, else the simplest of orthographic, "
+                  "PINHOLE, OPENCV4, OPENCV8 not worse on held-out board poses; the report says "
+                  "why); MODEL for every camera or NAME=MODEL for one, repeatable (default "
+                  "LENSMODEL_OPENCV8)");
+  cmd->add_option("--model-tolerance", args->solve.model_selection_tolerance,
+                  "auto: a simpler model wins while its held-out RMS is within this fraction of "
+                  "the best")
+      ->capture_default_str();
   cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--reference", args->reference,
                   "camera whose frame is the world (rt_cam_from_world = 0); default the first --camera");
@@ -235,8 +242,8 @@ void RegisterSolve(CLI::App& calib_cmd) {
     notes.push_back(fmt::format("board: {}", board.Summary()));
     notes.push_back(fmt::format("world frame: camera '{}'", specs[args->solve.reference_camera].name));
     for (size_t c = 0; c < specs.size(); ++c) {
-      notes.push_back(fmt::format("camera '{}': model {} as requested (--model)", specs[c].name,
-                                  specs[c].lensmodel));
+      notes.push_back(fmt::format("camera '{}': {} ({})", specs[c].name,
+                                  result.rig.cameras[c].lensmodel, result.model_reasons[c]));
     }
     if (!result.converged) {
       notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
@@ -246,7 +253,8 @@ void RegisterSolve(CLI::App& calib_cmd) {
     for (size_t c = 0; c < specs.size(); ++c) {
       const calib::CameraSolveStats& s = result.stats[c];
       spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
-                   specs[c].name, specs[c].lensmodel, s.rms_px, s.corners, s.views, s.dropped);
+                   specs[c].name, result.rig.cameras[c].lensmodel, s.rms_px, s.corners, s.views,
+                   s.dropped);
     }
     spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files and calib-report.yaml",
                  args->out);

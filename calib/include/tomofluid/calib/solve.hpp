@@ -20,8 +20,11 @@
 
 namespace tomofluid::calib {
 
-// A camera to calibrate: its imager and the projection model to fit ("orthographic" or an
-// mrcal lens model name, e.g. "LENSMODEL_OPENCV8").
+// The model name that asks SolveRig to choose (RigSolveOptions::model_selection_tolerance).
+inline constexpr const char* kAutoModel = "auto";
+
+// A camera to calibrate: its imager and the projection model to fit ("orthographic", an mrcal
+// lens model name, e.g. "LENSMODEL_OPENCV8", or "auto").
 struct RigCameraSpec {
   std::string name;
   int width = 0, height = 0;  // pixels
@@ -62,6 +65,13 @@ struct RigSolveOptions {
   // valley (measured without it: k1 = 6430 for a true -0.12, and the focal length 0.15 % off,
   // while projections agreed within 0.1 px). 0 turns it off.
   double distortion_prior_sigma = 1.0;
+  // --model auto: a camera whose pinhole fit is degenerate (focal length and board distance
+  // correlate > 0.99 for every board pose) gets the orthographic model; otherwise each candidate (orthographic,
+  // LENSMODEL_PINHOLE, LENSMODEL_OPENCV4, LENSMODEL_OPENCV8) is fitted to the camera alone and
+  // scored by its reprojection RMS on held-out board poses (5-fold cross-validation), and the
+  // simplest within this fraction of the best score wins. 0.05: with thousands of held-out
+  // corners the RMS is known to ~1 %, while a missing distortion term costs tens of percent.
+  double model_selection_tolerance = 0.05;
   // Ceres: Levenberg-Marquardt iterations per solve, and threads (0: all cores).
   int max_iterations = 200;
   int threads = 0;
@@ -104,7 +114,10 @@ struct CameraSolveStats {
 };
 
 struct RigSolveResult {
-  Rig rig;  // the solved cameras, in RigCameraSpec order, with the reference camera at 0
+  Rig rig;  // the solved cameras, in RigCameraSpec order; the reference camera's pose is 0
+  // Per camera: "as requested", or why --model auto chose the model (the cross-validated RMS of
+  // every candidate, or the pinhole fit's degeneracy).
+  std::vector<std::string> model_reasons;
   std::vector<CameraSolveStats> stats;  // per camera
   // world_from_board of every board pose index (NaN where no camera saw it).
   std::vector<std::array<double, 6>> rt_world_from_board;
