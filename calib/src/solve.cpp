@@ -228,6 +228,25 @@ struct SolveOutcome {
 // One Ceres solve over the active observations of `cameras` (a subset for the per-camera
 // pre-solves). `world_boards`: whether board poses seen by several of these cameras use the
 // world frame (false: every view gets its own rt_cam_from_board, the pre-solve).
+// The reprojection cost of one observation with `num_poses` pose blocks (reprojection_cost.hpp).
+ceres::CostFunction* MakeCost(const ModelInfo& model, int num_poses, const Observation& o) {
+  if (model.orthographic) {
+    return internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel);
+  }
+  return internal::MakeMrcalReprojectionCost(model.lensmodel, num_poses, o.p_board, o.pixel);
+}
+
+// A camera of `spec` with `intrinsics` at rt_cam_from_world = 0.
+CameraModel CameraOf(const RigCameraSpec& spec, const std::vector<double>& intrinsics) {
+  CameraModel camera;
+  camera.name = spec.name;
+  camera.width = spec.width;
+  camera.height = spec.height;
+  camera.lensmodel = spec.lensmodel;
+  camera.intrinsics = intrinsics;
+  return camera;
+}
+
 // How one solve treats the unknowns.
 struct Stage {
   // Board poses seen by several of the solved cameras live in the world frame (false: every
@@ -280,13 +299,8 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
       blocks.push_back(state->rt_cam_from_board.at({o.camera, o.time}).data());
       single_used.insert({o.camera, o.time});
     }
-    const int num_poses = static_cast<int>(blocks.size()) - 1;
-    ceres::CostFunction* cost =
-        models[o.camera].orthographic
-            ? internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel)
-            : internal::MakeMrcalReprojectionCost(models[o.camera].lensmodel, num_poses, o.p_board,
-                                                  o.pixel);
-    problem.AddResidualBlock(cost, loss.get(), blocks);
+    problem.AddResidualBlock(MakeCost(models[o.camera], static_cast<int>(blocks.size()) - 1, o),
+                             loss.get(), blocks);
   }
   if (problem.NumResidualBlocks() == 0) throw std::runtime_error("no corners to solve for");
 
@@ -381,12 +395,8 @@ Eigen::Vector2d Residual(const std::vector<ModelInfo>& models, const State& stat
     if (single == state.rt_cam_from_board.end()) return Eigen::Vector2d::Constant(NAN);
     blocks.push_back(single->second.data());
   }
-  const int num_poses = static_cast<int>(blocks.size()) - 1;
   std::unique_ptr<ceres::CostFunction> cost(
-      models[o.camera].orthographic
-          ? internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel)
-          : internal::MakeMrcalReprojectionCost(models[o.camera].lensmodel, num_poses, o.p_board,
-                                                o.pixel));
+      MakeCost(models[o.camera], static_cast<int>(blocks.size()) - 1, o));
   Eigen::Vector2d r;
   if (!cost->Evaluate(blocks.data(), r.data(), nullptr)) return Eigen::Vector2d::Constant(NAN);
   return r;
@@ -507,12 +517,7 @@ void SeedCamera(const RigCameraSpec& spec, const ModelInfo& model, const CameraV
   (*intrinsics)[3] = seed.cy;
   // Zero distortion is the pinhole for the OpenCV models and the stereographic core for the
   // splined ones (which match a pinhole of the same focal length near the centre).
-  CameraModel camera;
-  camera.name = spec.name;
-  camera.width = spec.width;
-  camera.height = spec.height;
-  camera.lensmodel = spec.lensmodel;
-  camera.intrinsics = *intrinsics;
+  const CameraModel camera = CameraOf(spec, *intrinsics);
   for (const BoardView& view : cv.views) {
     rt_cam_from_board->push_back(EstimateBoardPose(camera, view));
   }
@@ -609,12 +614,7 @@ double CrossValidatedRms(const RigCameraSpec& spec, const std::vector<Observatio
     State state = FitAlone(spec, model, train, options, nullptr);
     // Seed the held-out poses through the fitted camera.
     const CameraViews test_views = ViewsOfCamera(test, 0);
-    CameraModel camera;
-    camera.name = spec.name;
-    camera.width = spec.width;
-    camera.height = spec.height;
-    camera.lensmodel = spec.lensmodel;
-    camera.intrinsics = state.intrinsics[0];
+    const CameraModel camera = CameraOf(spec, state.intrinsics[0]);
     for (size_t i = 0; i < test_views.times.size(); ++i) {
       Rt pose;
       if (model.orthographic) {
@@ -1042,12 +1042,7 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
               [](const CornerResidual& a, const CornerResidual& b) { return a.norm_px() > b.norm_px(); });
     if (s.worst.size() > kWorstPerCamera) s.worst.resize(kWorstPerCamera);
 
-    CameraModel camera;
-    camera.name = cameras[c].name;
-    camera.width = cameras[c].width;
-    camera.height = cameras[c].height;
-    camera.lensmodel = cameras[c].lensmodel;
-    camera.intrinsics = state.intrinsics[c];
+    CameraModel camera = CameraOf(cameras[c], state.intrinsics[c]);
     camera.rt_cam_from_world = state.rt_cam_from_world[c];
     result.rig.cameras.push_back(camera);
   }

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "calib_test_models.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/board.hpp"
@@ -46,11 +47,7 @@ std::vector<CameraModel> TwoCameras() {
     camera.height = 512;
     camera.lensmodel = "LENSMODEL_OPENCV4";
     camera.intrinsics = {760.0 + 5 * i, 761.5 + 5 * i, 319.2 + i, 256.3 - i, -0.08, 0.05, 2e-4, -1e-4};
-    Pose world_from_cam;
-    world_from_cam.rotation =
-        Eigen::AngleAxisd(40.0 * i * kPi / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
-    world_from_cam.translation = target - world_from_cam.rotation * Eigen::Vector3d(0, 0, 0.55);
-    camera.rt_cam_from_world = world_from_cam.Inverse().ToRt();
+    camera.rt_cam_from_world = test::RingCameraPose(40.0 * i, target, 0.55);
     cameras.push_back(camera);
   }
   return cameras;

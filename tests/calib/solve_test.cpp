@@ -50,10 +50,7 @@ CameraModel TankCamera(int index, double angle_deg) {
   camera.lensmodel = "LENSMODEL_OPENCV8";
   camera.intrinsics = {1150.0 + 7.0 * index, 1152.5 + 6.0 * index, 511.3 + 1.7 * index,
                        512.6 - 2.1 * index, -0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002};
-  Pose world_from_cam;
-  world_from_cam.rotation = Eigen::AngleAxisd(angle_deg * kDeg, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  world_from_cam.translation = kTankCentre - world_from_cam.rotation * Eigen::Vector3d(0, 0, kTankDistance_m);
-  camera.rt_cam_from_world = world_from_cam.Inverse().ToRt();
+  camera.rt_cam_from_world = test::RingCameraPose(angle_deg, kTankCentre, kTankDistance_m);
   return camera;
 }
 
