@@ -3,6 +3,9 @@
 
 #include <optional>
 #include <string>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include "mrcal_c.hpp"
 #include "tomofluid/calib/camera.hpp"
@@ -25,6 +28,15 @@ std::string ParseLensModel(const std::string& name, mrcal_lensmodel_t* lensmodel
 
 // The first problem with `camera`'s fields, if any. CameraModel::Check() formats it.
 std::optional<FieldError> CheckCameraFields(const CameraModel& camera);
+
+// Orthographic radial distortion (CameraModel::intrinsics): g = 1 + k1 rho^2 + k2 rho^4 at
+// rho^2 = x_cam^2 + y_cam^2 (metres); absent terms are 0.
+double OrthographicRadialFactor(double rho2, const std::vector<double>& intrinsics);
+// The camera-frame (x_cam, y_cam) in metres that an orthographic camera images at `pixel`: the
+// inverse of u = px_per_m_x x g + cx by Newton's method on the radius. NaN beyond the fold of
+// the distortion polynomial (where it has no inverse).
+Eigen::Vector2d UndistortOrthographic(const Eigen::Vector2d& pixel,
+                                      const std::vector<double>& intrinsics);
 
 // The shortest decimal text that reads back to exactly `value` (fmt's round-trip formatting),
 // always with a '.' or an exponent ("2000.0", "0.1", "1e-20") so that YAML and Python both read

@@ -138,7 +138,16 @@ std::optional<FieldError> CheckCameraFields(const CameraModel& camera) {
   }
   size_t num_params = 4;
   bool has_core = true;  // intrinsics start with fx, fy, cx, cy (or the orthographic analogue)
-  if (!camera.IsOrthographic()) {
+  if (camera.IsOrthographic()) {
+    // 4 to 6: the optional radial terms k1, k2.
+    if (camera.intrinsics.size() < 4 || camera.intrinsics.size() > 6) {
+      return FieldError{"intrinsics",
+                        fmt::format("{} values, orthographic needs 4 (px_per_m_x, px_per_m_y, cx, "
+                                    "cy), 5 (+ k1) or 6 (+ k1, k2)",
+                                    camera.intrinsics.size())};
+    }
+    num_params = camera.intrinsics.size();
+  } else {
     mrcal_lensmodel_t lensmodel;
     std::string error = ParseLensModel(camera.lensmodel, &lensmodel);
     if (!error.empty()) return FieldError{"model", std::move(error)};
@@ -172,6 +181,40 @@ std::optional<FieldError> CheckCameraFields(const CameraModel& camera) {
     }
   }
   return std::nullopt;
+}
+
+double OrthographicRadialFactor(double rho2, const std::vector<double>& intrinsics) {
+  const double k1 = intrinsics.size() > 4 ? intrinsics[4] : 0.0;
+  const double k2 = intrinsics.size() > 5 ? intrinsics[5] : 0.0;
+  return 1.0 + rho2 * (k1 + rho2 * k2);
+}
+
+Eigen::Vector2d UndistortOrthographic(const Eigen::Vector2d& pixel,
+                                      const std::vector<double>& intrinsics) {
+  const Eigen::Vector2d d((pixel.x() - intrinsics[2]) / intrinsics[0],
+                          (pixel.y() - intrinsics[3]) / intrinsics[1]);
+  if (intrinsics.size() <= 4) return d;
+  // |d| = rho g(rho^2): Newton on f(rho) = rho (1 + k1 rho^2 + k2 rho^4) - |d| from rho = |d|.
+  const double k1 = intrinsics[4];
+  const double k2 = intrinsics.size() > 5 ? intrinsics[5] : 0.0;
+  const double target = d.norm();
+  if (target == 0.0) return d;
+  double rho = target;
+  for (int iteration = 0; iteration < 50; ++iteration) {
+    const double r2 = rho * rho;
+    const double f = rho * (1.0 + r2 * (k1 + r2 * k2)) - target;
+    const double df = 1.0 + r2 * (3.0 * k1 + 5.0 * r2 * k2);
+    // Past the fold of the polynomial (df <= 0) the distortion has no inverse.
+    if (!(df > 0)) return Eigen::Vector2d::Constant(NAN);
+    const double step = f / df;
+    rho -= step;
+    if (std::abs(step) <= 1e-15 * std::max(1.0, rho)) break;
+  }
+  const double r2 = rho * rho;
+  if (!(rho >= 0) || !(1.0 + r2 * (3.0 * k1 + 5.0 * r2 * k2) > 0)) {
+    return Eigen::Vector2d::Constant(NAN);
+  }
+  return d * (rho / target);
 }
 
 std::string FormatDouble(double value) {
@@ -243,7 +286,9 @@ class PreparedCamera {
   // Camera-frame point -> pixel, orthographic model.
   Eigen::Vector2d ProjectOrthographic(const Eigen::Vector3d& p_cam) const {
     const std::vector<double>& k = camera_.intrinsics;
-    return {k[0] * p_cam.x() + k[2], k[1] * p_cam.y() + k[3]};
+    const double g = internal::OrthographicRadialFactor(
+        p_cam.x() * p_cam.x() + p_cam.y() * p_cam.y(), k);
+    return {k[0] * p_cam.x() * g + k[2], k[1] * p_cam.y() * g + k[3]};
   }
 
   // Unprojects n pixels into camera-frame unit vectors (NaN where mrcal could not unproject).
@@ -340,8 +385,13 @@ Ray CameraModel::Unproject(const Eigen::Vector2d& pixel) const {
   }
   Ray ray;
   if (IsOrthographic()) {
-    const Eigen::Vector3d origin_cam((pixel.x() - intrinsics[2]) / intrinsics[0],
-                                     (pixel.y() - intrinsics[3]) / intrinsics[1], 0.0);
+    const Eigen::Vector2d xy = internal::UndistortOrthographic(pixel, intrinsics);
+    if (!xy.allFinite()) {
+      throw std::runtime_error(fmt::format("camera '{}': the orthographic distortion cannot be "
+                                           "inverted at pixel ({}, {})",
+                                           name, pixel.x(), pixel.y()));
+    }
+    const Eigen::Vector3d origin_cam(xy.x(), xy.y(), 0.0);
     ray.origin = world_from_cam * origin_cam;
     ray.direction = world_from_cam.rotation.col(2);  // camera +z in world
     return ray;
@@ -400,13 +450,17 @@ RayBundle ComputeRays(const CameraModel& camera, int supersample) {
 
   if (bundle.orthographic) {
     const Eigen::Vector3d direction = world_from_cam.rotation.col(2);
-    const std::vector<double>& k = camera.intrinsics;
+    const Eigen::Vector3d nan = Eigen::Vector3d::Constant(NAN);
     for (int v = 0; v < bundle.height; ++v) {
-      const double y_cam = (pixel_coordinate(v) - k[3]) / k[1];
       for (int u = 0; u < bundle.width; ++u) {
-        const double x_cam = (pixel_coordinate(u) - k[2]) / k[0];
-        store(static_cast<size_t>(v) * bundle.width + u,
-              world_from_cam * Eigen::Vector3d(x_cam, y_cam, 0.0), direction);
+        const Eigen::Vector2d xy = internal::UndistortOrthographic(
+            Eigen::Vector2d(pixel_coordinate(u), pixel_coordinate(v)), camera.intrinsics);
+        const size_t i = static_cast<size_t>(v) * bundle.width + u;
+        if (!xy.allFinite()) {
+          store(i, nan, nan);
+          continue;
+        }
+        store(i, world_from_cam * Eigen::Vector3d(xy.x(), xy.y(), 0.0), direction);
       }
     }
     return bundle;

@@ -1,5 +1,6 @@
 #include "reprojection_cost.hpp"
 
+#include <cassert>
 #include <cmath>
 
 #include <ceres/rotation.h>
@@ -87,14 +88,23 @@ class MrcalReprojectionCost final : public ceres::CostFunction {
   Eigen::Vector2d observed_;
 };
 
+// kIntrinsics = 4 + the radial terms (0 to 2).
+template <int kIntrinsics>
 struct OrthographicResidual {
   Eigen::Vector3d p_board;
   Eigen::Vector2d observed;
 
   template <typename T>
   bool Project(const T* k, const T* p_cam, T* residual) const {
-    residual[0] = k[0] * p_cam[0] + k[2] - T(observed.x());
-    residual[1] = k[1] * p_cam[1] + k[3] - T(observed.y());
+    T g(1.0);
+    if constexpr (kIntrinsics > 4) {
+      const T rho2 = p_cam[0] * p_cam[0] + p_cam[1] * p_cam[1];
+      T poly = k[4];
+      if constexpr (kIntrinsics > 5) poly += k[5] * rho2;
+      g += rho2 * poly;
+    }
+    residual[0] = k[0] * p_cam[0] * g + k[2] - T(observed.x());
+    residual[1] = k[1] * p_cam[1] * g + k[3] - T(observed.y());
     return true;
   }
   template <typename T>
@@ -114,6 +124,15 @@ struct OrthographicResidual {
   }
 };
 
+template <int kIntrinsics>
+ceres::CostFunction* MakeOrthographic(int num_poses, const Eigen::Vector3d& p_board,
+                                      const Eigen::Vector2d& observed_px) {
+  using Residual = OrthographicResidual<kIntrinsics>;
+  auto* residual = new Residual{p_board, observed_px};
+  if (num_poses == 1) return new ceres::AutoDiffCostFunction<Residual, 2, kIntrinsics, 6>(residual);
+  return new ceres::AutoDiffCostFunction<Residual, 2, kIntrinsics, 6, 6>(residual);
+}
+
 }  // namespace
 
 ceres::CostFunction* MakeMrcalReprojectionCost(const mrcal_lensmodel_t& lensmodel, int num_poses,
@@ -122,13 +141,18 @@ ceres::CostFunction* MakeMrcalReprojectionCost(const mrcal_lensmodel_t& lensmode
   return new MrcalReprojectionCost(lensmodel, num_poses, p_board, observed_px);
 }
 
-ceres::CostFunction* MakeOrthographicReprojectionCost(int num_poses, const Eigen::Vector3d& p_board,
+ceres::CostFunction* MakeOrthographicReprojectionCost(int num_intrinsics, int num_poses,
+                                                      const Eigen::Vector3d& p_board,
                                                       const Eigen::Vector2d& observed_px) {
-  auto* residual = new OrthographicResidual{p_board, observed_px};
-  if (num_poses == 1) {
-    return new ceres::AutoDiffCostFunction<OrthographicResidual, 2, 4, 6>(residual);
+  switch (num_intrinsics) {
+    case 4:
+      return MakeOrthographic<4>(num_poses, p_board, observed_px);
+    case 5:
+      return MakeOrthographic<5>(num_poses, p_board, observed_px);
+    default:
+      assert(num_intrinsics == 6);
+      return MakeOrthographic<6>(num_poses, p_board, observed_px);
   }
-  return new ceres::AutoDiffCostFunction<OrthographicResidual, 2, 4, 6, 6>(residual);
 }
 
 }  // namespace tomofluid::calib::internal

@@ -24,9 +24,11 @@ ceres::CostFunction* MakeMrcalReprojectionCost(const mrcal_lensmodel_t& lensmode
                                                const Eigen::Vector3d& p_board,
                                                const Eigen::Vector2d& observed_px);
 
-// The orthographic (telecentric) camera, intrinsics [px_per_m_x, px_per_m_y, cx, cy]:
-// u = px_per_m_x * x_cam + cx, v = px_per_m_y * y_cam + cy (z_cam is not seen). Autodiff.
-ceres::CostFunction* MakeOrthographicReprojectionCost(int num_poses, const Eigen::Vector3d& p_board,
+// The orthographic (telecentric) camera, intrinsics [px_per_m_x, px_per_m_y, cx, cy] plus 0 to
+// 2 radial terms (num_intrinsics 4 to 6; CameraModel::intrinsics): u = px_per_m_x x_cam g + cx,
+// v alike, g = 1 + k1 rho^2 + k2 rho^4 (z_cam is not seen). Autodiff.
+ceres::CostFunction* MakeOrthographicReprojectionCost(int num_intrinsics, int num_poses,
+                                                      const Eigen::Vector3d& p_board,
                                                       const Eigen::Vector2d& observed_px);
 
 }  // namespace tomofluid::calib::internal

@@ -71,8 +71,16 @@ ModelInfo ParseSpec(const RigCameraSpec& spec) {
     fail(fmt::format("imagersize [{}, {}] (expected both > 0)", spec.width, spec.height));
   }
   ModelInfo info;
+  if (spec.orthographic_radial_terms < 0 || spec.orthographic_radial_terms > 2) {
+    fail(fmt::format("orthographic_radial_terms = {} (expected 0, 1 or 2)",
+                     spec.orthographic_radial_terms));
+  }
   if (spec.lensmodel == kOrthographic) {
     info.orthographic = true;
+    info.num_intrinsics = 4 + spec.orthographic_radial_terms;
+    info.min_views = 1;
+    // The distortion is solved after the magnification, like the mrcal models' extra terms.
+    if (spec.orthographic_radial_terms > 0) info.staged_from = 4;
     return info;
   }
   const std::string error = internal::ParseLensModel(spec.lensmodel, &info.lensmodel);
@@ -231,7 +239,8 @@ struct SolveOutcome {
 // The reprojection cost of one observation with `num_poses` pose blocks (reprojection_cost.hpp).
 ceres::CostFunction* MakeCost(const ModelInfo& model, int num_poses, const Observation& o) {
   if (model.orthographic) {
-    return internal::MakeOrthographicReprojectionCost(num_poses, o.p_board, o.pixel);
+    return internal::MakeOrthographicReprojectionCost(model.num_intrinsics, num_poses, o.p_board,
+                                                      o.pixel);
   }
   return internal::MakeMrcalReprojectionCost(model.lensmodel, num_poses, o.p_board, o.pixel);
 }
@@ -313,13 +322,17 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
           new DistortionPrior(models[c].num_intrinsics, options.distortion_prior_sigma), nullptr,
           state->intrinsics[c].data());
     }
+    std::vector<int> held;
     if (models[c].orthographic) {
       // The principal point of a telecentric camera is indistinguishable from a sideways shift of
-      // the camera (u = s x + cx): keep it at the seed, the imager centre.
-      problem.SetManifold(state->intrinsics[c].data(), new ceres::SubsetManifold(4, {2, 3}));
-    } else if (stage.staged && models[c].staged_from >= 0) {
-      std::vector<int> held(models[c].num_intrinsics - models[c].staged_from);
-      std::iota(held.begin(), held.end(), models[c].staged_from);
+      // the camera (u = s x + cx): keep it at the seed, the imager centre. (With radial
+      // distortion the camera's x, y translation then places the distortion centre.)
+      held = {2, 3};
+    }
+    if (stage.staged && models[c].staged_from >= 0) {
+      for (int i = models[c].staged_from; i < models[c].num_intrinsics; ++i) held.push_back(i);
+    }
+    if (!held.empty()) {
       problem.SetManifold(state->intrinsics[c].data(),
                           new ceres::SubsetManifold(models[c].num_intrinsics, held));
     }
@@ -494,6 +507,7 @@ void SeedCamera(const RigCameraSpec& spec, const ModelInfo& model, const CameraV
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
     const double scale = sorted[sorted.size() / 2];
     *intrinsics = {scale, scale, centre.x(), centre.y()};
+    intrinsics->resize(model.num_intrinsics, 0.0);  // no radial distortion to start
     for (size_t i = 0; i < as.size(); ++i) {
       rt_cam_from_board->push_back(AffineBoardPose(as[i], bs[i], scale, centre, false));
       flip_alternative->push_back(AffineBoardPose(as[i], bs[i], scale, centre, true));
@@ -863,7 +877,7 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     for (const BoardView& view : camera_views[c].views) {
       seed_views += view.pixels.size() >= kMinCornersForSeed ? 1 : 0;
     }
-    const int needed = models[c].orthographic ? 1 : models[c].min_views;
+    const int needed = models[c].min_views;
     if (seed_views < needed) {
       throw std::runtime_error(fmt::format(
           "camera '{}': {} board view(s) with >= {} corners ({} needs >= {})", cameras[c].name,

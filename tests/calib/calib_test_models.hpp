@@ -117,4 +117,13 @@ inline CameraModel Orthographic() {
   return camera;
 }
 
+// The same with radial distortion: k1 = 2 m^-2, k2 = -40 m^-4 move the imager corners (rho ~
+// 0.072 m on the object) by ~1 % (~1.5 px).
+inline CameraModel OrthographicRadial() {
+  CameraModel camera = Orthographic();
+  camera.name = "ortho_radial";
+  camera.intrinsics.insert(camera.intrinsics.end(), {2.0, -40.0});
+  return camera;
+}
+
 }  // namespace tomofluid::calib::test

@@ -14,6 +14,7 @@ namespace {
 
 using test::OpenCv8;
 using test::Orthographic;
+using test::OrthographicRadial;
 using test::Pinhole;
 using test::Splined;
 
@@ -96,7 +97,7 @@ TEST(CameraModel, SplinedProjectRejectsPointsOutsideItsKnots) {
 }
 
 TEST(CameraModel, ProjectManyMatchesProject) {
-  for (const CameraModel& camera : {OpenCv8(), Orthographic(), Splined()}) {
+  for (const CameraModel& camera : {OpenCv8(), Orthographic(), OrthographicRadial(), Splined()}) {
     const Pose world_from_cam = camera.CamFromWorld().Inverse();
     std::vector<Eigen::Vector3d> points_cam = {
         {0.1, -0.2, 1.5}, {0.0, 0.0, 0.3}, {-0.4, 0.3, 2.0},  // in view
@@ -289,7 +290,8 @@ void ExpectRaysHitTheirPixels(const CameraModel& camera, const RayBundle& bundle
 
 TEST(ComputeRays, EveryRayProjectsOntoItsPixel) {
   // Small imagers keep the test fast; the models are the same as above, scaled.
-  for (const CameraModel& camera : {OpenCv8(64, 48), Splined(64, 48), Orthographic()}) {
+  for (const CameraModel& camera :
+       {OpenCv8(64, 48), Splined(64, 48), Orthographic(), OrthographicRadial()}) {
     const RayBundle bundle = ComputeRays(camera);
     EXPECT_EQ(bundle.orthographic, camera.IsOrthographic());
     ExpectRaysHitTheirPixels(camera, bundle, 1, 1.0);

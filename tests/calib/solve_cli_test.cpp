@@ -196,7 +196,7 @@ TEST_F(CalibSolveCli, HelpDocumentsEveryFlag) {
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--board", "--camera", "--model", "--out", "--reference", "--loss",
                            "--loss-scale", "--outlier-k", "--outlier-rounds", "--max-iterations",
-                           "--threads", "--decimate", "--model-tolerance", "--edge-margin", "--no-refine"}) {
+                           "--threads", "--decimate", "--model-tolerance", "--orthographic-radial", "--edge-margin", "--no-refine"}) {
     EXPECT_NE(help.output.find(flag), std::string::npos) << flag << "\n" << help.output;
   }
 }

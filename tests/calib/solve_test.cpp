@@ -197,7 +197,8 @@ TEST(Solve, ReprojectionJacobiansMatchNumericalDifferences) {
   const Eigen::Vector3d p_board(0.04, -0.03, 0.0);
   const std::vector<double> rt_world_from_board = {0.3, -0.2, 0.1, 0.02, 0.05, 0.3};
   const std::vector<double> rt_cam_from_board = {0.25, -0.35, 0.12, 0.12, -0.04, 1.4};
-  std::vector<double> rt_cam_from_world(test::SomePose().begin(), test::SomePose().end());
+  const std::array<double, 6> some_pose = test::SomePose();
+  std::vector<double> rt_cam_from_world(some_pose.begin(), some_pose.end());
   ceres::NumericDiffOptions numeric;
   const std::vector<const ceres::Manifold*>* kNoManifolds = nullptr;  // plain Euclidean blocks
   // mrcal's analytic gradients against central differences: relative agreement to 1e-5. Ceres'
@@ -229,14 +230,40 @@ TEST(Solve, ReprojectionJacobiansMatchNumericalDifferences) {
     }
   }
   // The orthographic cost is autodiff; check it too (a wrong formula would still differentiate).
-  std::vector<double> ortho = {2000.0, 2010.0, 79.5, 119.5};
+  std::vector<double> ortho = {2000.0, 2010.0, 79.5, 119.5, 3.0, -20.0};  // k1, k2 in m^-2, m^-4
   std::unique_ptr<ceres::CostFunction> cost(
-      internal::MakeOrthographicReprojectionCost(2, p_board, Eigen::Vector2d(50.0, 60.0)));
+      internal::MakeOrthographicReprojectionCost(6, 2, p_board, Eigen::Vector2d(50.0, 60.0)));
   std::vector<double*> blocks = {ortho.data(), rt_cam_from_world.data(),
                                  const_cast<double*>(rt_world_from_board.data())};
-  ceres::GradientChecker checker(cost.get(), kNoManifolds, numeric);
-  ceres::GradientChecker::ProbeResults probe;
-  EXPECT_TRUE(checker.Probe(blocks.data(), kRelativeTolerance, &probe)) << probe.error_log;
+  // Central differences by hand: on this cost (with k1, k2) Ceres 2.1's GradientChecker reported
+  // numeric translation derivatives 5 % off (2161 against 2056) while its own rotation columns
+  // and central differences of the very same Evaluate() at its step (1e-7) agree with autodiff to
+  // 1e-10 relative; unexplained, so the check is explicit here.
+  Eigen::Vector2d value;
+  std::vector<Eigen::Matrix<double, 2, 6, Eigen::RowMajor>> jacobians(3);
+  double* jacobian_ptrs[3] = {jacobians[0].data(), jacobians[1].data(), jacobians[2].data()};
+  ASSERT_TRUE(cost->Evaluate(blocks.data(), value.data(), jacobian_ptrs));
+  for (int b = 0; b < 3; ++b) {
+    for (int j = 0; j < 6; ++j) {
+      double* x = blocks[b] + j;
+      const double saved = *x, step = 1e-6 * std::max(1.0, std::abs(saved));
+      Eigen::Vector2d plus, minus;
+      *x = saved + step;
+      cost->Evaluate(blocks.data(), plus.data(), nullptr);
+      *x = saved - step;
+      cost->Evaluate(blocks.data(), minus.data(), nullptr);
+      *x = saved;
+      const Eigen::Vector2d numeric_column = (plus - minus) / (2 * step);
+      for (int r = 0; r < 2; ++r) {
+        EXPECT_NEAR(jacobians[b](r, j), numeric_column[r],
+                    kRelativeTolerance * std::max(1.0, std::abs(numeric_column[r])))
+            << "block " << b << " row " << r << " column " << j;
+      }
+    }
+  }
+  struct {
+    double residuals[2];
+  } probe{{value.x(), value.y()}};
   // And its value is the camera model's projection.
   CameraModel camera = test::Orthographic();
   camera.intrinsics = ortho;
@@ -335,6 +362,50 @@ TEST(Solve, AutoModelFitsWhatTheLensNeeds) {
     EXPECT_NE(result.model_reasons[0].find("cross-validation"), std::string::npos);
     EXPECT_NEAR(result.stats[0].rms_px, kNoise_px, kRmsRelTol * kNoise_px);
   }
+}
+
+// A telecentric lens with radial distortion, solved with and without the k1 term.
+TEST(Solve, TelecentricRadialDistortion) {
+  Board board;
+  board.tag_cols = 6, board.tag_rows = 4, board.tag_size_m = 0.012;  // 0.14 x 0.09 m
+  CameraModel camera;
+  camera.name = "telecentric";
+  camera.width = camera.height = 1024;
+  camera.lensmodel = kOrthographic;
+  // 4000 px/m (a 0.26 m field); k1 = 1.5 m^-2 moves the imager edge (rho 0.128 m) by 2.5 %, 12 px.
+  camera.intrinsics = {4000.0, 4004.0, 511.5, 511.5, 1.5};
+  std::mt19937_64 rng(23);
+  std::uniform_real_distribution<double> lateral(-0.06, 0.06), tilt(-30.0, 30.0);
+  std::vector<Pose> poses;
+  for (int i = 0; i < 12; ++i) {
+    const double tx = tilt(rng), ty = tilt(rng);
+    poses.push_back(BoardFacingCamera(board, tx, ty,
+                                      Eigen::Vector3d(lateral(rng), lateral(rng), 1.0 + lateral(rng))));
+  }
+  SyntheticCornerOptions synth;
+  synth.noise_sigma_px = kNoise_px;
+  const std::vector<RigView> views = SynthesizeCornerViews(board, {camera}, poses, synth);
+  RigCameraSpec spec{camera.name, camera.width, camera.height, kOrthographic};
+  spec.orthographic_radial_terms = 1;
+  const RigSolveResult with_k1 = SolveRig(board, {spec}, views);
+  const std::vector<double>& k = with_k1.rig.cameras[0].intrinsics;
+  ASSERT_EQ(k.size(), 5u);
+  std::printf("with k1: %.3f %.3f px/m, k1 %.5f m^-2 (true 4000, 4004, 1.5), RMS %.4f px\n", k[0],
+              k[1], k[4], with_k1.stats[0].rms_px);
+  EXPECT_NEAR(k[0], 4000.0, 1e-3 * 4000.0);
+  EXPECT_NEAR(k[1], 4004.0, 1e-3 * 4004.0);
+  // k1 is the size of a ~12 px effect seen with 0.04 px noise: 2 % is loose.
+  EXPECT_NEAR(k[4], 1.5, 0.02 * 1.5);
+  EXPECT_NEAR(with_k1.stats[0].rms_px, kNoise_px, kRmsRelTol * kNoise_px);
+  // Without it the distortion stays in the residuals.
+  spec.orthographic_radial_terms = 0;
+  const RigSolveResult without = SolveRig(board, {spec}, views);
+  std::printf("without k1: RMS %.4f px\n", without.stats[0].rms_px);
+  EXPECT_GT(without.stats[0].rms_px, 5 * kNoise_px);
+  // The rig file keeps the term (recon reads it through CameraModel).
+  TempDir dir("solve_telecentric");
+  SaveRig(with_k1.rig, dir / "rig.yaml");
+  EXPECT_EQ(LoadRig(dir / "rig.yaml").cameras[0].intrinsics, k);
 }
 
 // A long lens: f = 20 000 px at 6 m (a 2.9 deg field of view). A pinhole fit is ill-posed there

@@ -104,6 +104,7 @@ void RegisterSolve(CLI::App& calib_cmd) {
     calib::DetectOptions detect;
     calib::RigSolveOptions solve;
     bool no_refine = false;
+    int orthographic_radial = 0;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("--board", args->board, "board file (configs/boards/*.yaml)")->required();
@@ -120,6 +121,9 @@ void RegisterSolve(CLI::App& calib_cmd) {
                   "PINHOLE, OPENCV4, OPENCV8 not worse on held-out board poses; the report says "
                   "why); MODEL for every camera or NAME=MODEL for one, repeatable (default "
                   "LENSMODEL_OPENCV8)");
+  cmd->add_option("--orthographic-radial", args->orthographic_radial,
+                  "radial distortion terms of orthographic cameras: 0, 1 (k1) or 2 (k1, k2)")
+      ->capture_default_str();
   cmd->add_option("--model-tolerance", args->solve.model_selection_tolerance,
                   "auto: a simpler model wins while its held-out RMS is within this fraction of "
                   "the best")
@@ -171,7 +175,7 @@ void RegisterSolve(CLI::App& calib_cmd) {
       for (const calib::RigCameraSpec& spec : specs) {
         if (spec.name == name) throw std::runtime_error(fmt::format("--camera {}: named twice", name));
       }
-      specs.push_back({name, 0, 0, "LENSMODEL_OPENCV8"});
+      specs.push_back({name, 0, 0, "LENSMODEL_OPENCV8", args->orthographic_radial});
       paths.push_back(path);
     }
     for (const std::string& text : args->models) {

@@ -46,7 +46,9 @@ class CameraModel {
   // "orthographic" or an mrcal lens model name (e.g. "LENSMODEL_OPENCV8",
   // "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=12_fov_x_deg=100").
   std::string lensmodel = kOrthographic;
-  // orthographic: [px_per_m_x, px_per_m_y, cx_px, cy_px]  (u = px_per_m_x * x_cam + cx).
+  // orthographic: [px_per_m_x, px_per_m_y, cx_px, cy_px], optionally followed by radial
+  // distortion k1 (m^-2) and k2 (m^-4): with rho^2 = x_cam^2 + y_cam^2 (metres on the object),
+  // g = 1 + k1 rho^2 + k2 rho^4, u = px_per_m_x * x_cam * g + cx (v alike).
   // mrcal models: mrcal's intrinsics vector (fx, fy, cx, cy, distortion...).
   std::vector<double> intrinsics;
   std::array<double, 6> rt_cam_from_world{0, 0, 0, 0, 0, 0};

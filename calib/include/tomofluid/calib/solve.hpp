@@ -29,6 +29,9 @@ struct RigCameraSpec {
   std::string name;
   int width = 0, height = 0;  // pixels
   std::string lensmodel = "LENSMODEL_OPENCV8";
+  // Orthographic only: radial distortion terms to fit, 0 (none), 1 (k1) or 2 (k1, k2); see
+  // CameraModel::intrinsics.
+  int orthographic_radial_terms = 0;
 };
 
 // The board seen by one camera at one instant. Views of different cameras with the same
