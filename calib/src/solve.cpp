@@ -227,6 +227,82 @@ double FocalDistanceCorrelation(ceres::Problem* problem, double* intrinsics,
   return weakest;
 }
 
+// Ceres' covariance of every camera's intrinsics block at the solution, for unit-variance
+// residuals (scale by the residual variance). A dense SVD pseudo-inverse: the problems have a few
+// hundred parameters, and a direction the data and priors leave free must not fail the report.
+std::vector<Eigen::MatrixXd> IntrinsicsCovariance(ceres::Problem* problem,
+                                                  const std::vector<int>& cameras, State* state) {
+  std::vector<Eigen::MatrixXd> out(state->intrinsics.size());
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;
+  covariance_options.null_space_rank = -1;
+  ceres::Covariance covariance(covariance_options);
+  std::vector<std::pair<const double*, const double*>> blocks;
+  for (const int c : cameras) {
+    const double* k = state->intrinsics[c].data();
+    if (problem->HasParameterBlock(k)) blocks.push_back({k, k});
+  }
+  if (!covariance.Compute(blocks, problem)) return out;
+  for (const int c : cameras) {
+    const double* k = state->intrinsics[c].data();
+    if (!problem->HasParameterBlock(k)) continue;
+    const int n = static_cast<int>(state->intrinsics[c].size());
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> block(n, n);
+    if (covariance.GetCovarianceBlock(k, k, block.data())) out[c] = block;
+  }
+  return out;
+}
+
+// 1-sigma projection uncertainty of `camera` (at rt = 0) from its intrinsics covariance, on a
+// 9 x 9 grid of pixels over the imager, for points `range_m` away along each pixel's ray: the
+// larger axis of the 2 x 2 pixel covariance J C J^T (J = dq/dintrinsics by central
+// differences of CameraModel::Project).
+ProjectionUncertainty GridUncertainty(const CameraModel& camera, const Eigen::MatrixXd& covariance,
+                                      double range_m) {
+  ProjectionUncertainty u;
+  u.range_m = range_m;
+  const int n = static_cast<int>(camera.intrinsics.size());
+  if (covariance.rows() != n || !(range_m > 0)) return u;
+  constexpr int kGrid = 9;
+  u.worst_px = 0;
+  double sum = 0;
+  int count = 0;
+  for (int gy = 0; gy < kGrid; ++gy) {
+    for (int gx = 0; gx < kGrid; ++gx) {
+      const Eigen::Vector2d pixel((camera.width - 1) * (0.05 + 0.9 * gx / (kGrid - 1)),
+                                  (camera.height - 1) * (0.05 + 0.9 * gy / (kGrid - 1)));
+      Eigen::Vector3d p;
+      try {
+        const Ray ray = camera.Unproject(pixel);
+        p = ray.origin + range_m * ray.direction;
+      } catch (const std::runtime_error&) {
+        continue;
+      }
+      Eigen::MatrixXd j(2, n);
+      bool ok = true;
+      for (int i = 0; i < n && ok; ++i) {
+        CameraModel plus = camera, minus = camera;
+        const double step = 1e-6 * std::max(1.0, std::abs(camera.intrinsics[i]));
+        plus.intrinsics[i] += step;
+        minus.intrinsics[i] -= step;
+        Eigen::Vector2d qp, qm;
+        ok = plus.Project(p, &qp) && minus.Project(p, &qm);
+        if (ok) j.col(i) = (qp - qm) / (2 * step);
+      }
+      if (!ok) continue;
+      const Eigen::Matrix2d c = j * covariance * j.transpose();
+      const double sigma = std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(c)
+                                                       .eigenvalues()(1)));
+      if (gx == kGrid / 2 && gy == kGrid / 2) u.centre_px = sigma;
+      u.worst_px = std::max(u.worst_px, sigma);
+      sum += sigma;
+      ++count;
+    }
+  }
+  u.mean_px = count ? sum / count : NAN;
+  return u;
+}
+
 struct SolveOutcome {
   bool converged = false;
   double cost = 0;
@@ -267,6 +343,9 @@ struct Stage {
   bool fix_intrinsics = false;
   // If set (a single camera, world_boards false): FocalDistanceCorrelation at the solution.
   double* focal_distance_correlation = nullptr;
+  // If set: each solved camera's intrinsics covariance (ambient, unit residual variance) from
+  // ceres::Covariance at the solution; empty matrices where it could not be computed.
+  std::vector<Eigen::MatrixXd>* intrinsics_covariance = nullptr;
 };
 
 SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<int>& cameras,
@@ -384,6 +463,9 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
   outcome.summary = summary.BriefReport();
   if (!summary.IsSolutionUsable()) {
     throw std::runtime_error("the solver failed: " + summary.message);
+  }
+  if (stage.intrinsics_covariance) {
+    *stage.intrinsics_covariance = IntrinsicsCovariance(&problem, cameras, state);
   }
   if (stage.focal_distance_correlation) {
     *stage.focal_distance_correlation = FocalDistanceCorrelation(
@@ -1024,6 +1106,15 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     spdlog::debug("rig solve: round {} dropped {} corners", round + 1, dropped);
   }
 
+  // Projection uncertainty: the covariance at the final solution, scaled by the residual variance
+  // per coordinate (the pooled RMS^2: Ceres assumes unit-variance residuals).
+  std::vector<Eigen::MatrixXd> covariance;
+  {
+    Stage last{true, false};
+    last.intrinsics_covariance = &covariance;
+    SolveState(models, all, observations, last, options.reference_camera, options, &state);
+  }
+
   // Results.
   result.converged = outcome.converged;
   result.final_cost = outcome.cost;
@@ -1041,6 +1132,12 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     result.residuals.push_back({o.camera, o.time, views[o.view].image, o.tag_id, o.corner, r.x(), r.y()});
   }
   for (const DroppedCorner& d : result.dropped) ++result.stats[d.camera].dropped;
+  // The residual variance per coordinate, pooled over all kept corners.
+  double variance = 0;
+  for (const CornerResidual& r : result.residuals) {
+    variance += 0.5 * (r.dx_px * r.dx_px + r.dy_px * r.dy_px);
+  }
+  if (!result.residuals.empty()) variance /= static_cast<double>(result.residuals.size());
   for (int c = 0; c < num_cameras; ++c) {
     CameraSolveStats& s = result.stats[c];
     s.views = static_cast<int>(times_used[c].size());
@@ -1057,6 +1154,25 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     if (s.worst.size() > kWorstPerCamera) s.worst.resize(kWorstPerCamera);
 
     CameraModel camera = CameraOf(cameras[c], state.intrinsics[c]);
+    {
+      // At the median distance of this camera's board poses.
+      std::vector<double> ranges;
+      const Pose cam_from_world = Pose::FromRt(state.rt_cam_from_world[c]);
+      for (const int time : times_used[c]) {
+        const auto single = state.rt_cam_from_board.find({c, time});
+        const auto it = per_time.find(time);
+        const bool in_world = it != per_time.end() && it->second.size() >= 2;
+        const Pose cam_from_board =
+            in_world ? cam_from_world * Pose::FromRt(state.rt_world_from_board.at(time))
+                     : Pose::FromRt(single->second);
+        ranges.push_back(cam_from_board.translation.norm());
+      }
+      std::sort(ranges.begin(), ranges.end());
+      if (!ranges.empty() && c < static_cast<int>(covariance.size()) && covariance[c].size() > 0) {
+        s.uncertainty =
+            GridUncertainty(camera, covariance[c] * variance, ranges[ranges.size() / 2]);
+      }
+    }
     camera.rt_cam_from_world = state.rt_cam_from_world[c];
     result.rig.cameras.push_back(camera);
   }
@@ -1113,6 +1229,12 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
     out += fmt::format("    corners_dropped: {}\n", s.dropped);
     out += fmt::format("    rms_px: {:.5f}\n", s.rms_px);
     out += fmt::format("    robust_sigma_px: {:.5f}\n", s.robust_sigma_px);
+    out += fmt::format(
+        "    projection_uncertainty:   # 1 sigma from the intrinsics' covariance, px, at range_m\n"
+        "      range_m: {:.4f}\n      centre_px: {:.5f}\n      mean_px: {:.5f}\n"
+        "      worst_px: {:.5f}\n",
+        s.uncertainty.range_m, s.uncertainty.centre_px, s.uncertainty.mean_px,
+        s.uncertainty.worst_px);
     out += "    worst_residuals:   # image, tag, corner, dx, dy, |r| (px)\n";
     for (const CornerResidual& r : s.worst) {
       out += fmt::format("      - {{image: {}, tag: {}, corner: {}, dx_px: {:.4f}, dy_px: {:.4f}, "

@@ -335,6 +335,46 @@ TEST(Solve, OutputsReadBackAtFullPrecision) {
   }
 }
 
+// The reported projection uncertainty matches the spread of the solution over noise draws: the
+// same scene solved with 12 noise seeds, the projection of a fixed camera-frame point at the
+// imager centre, 0.6 m out, through each solved camera.
+TEST(Solve, ProjectionUncertaintyMatchesTheSpreadOverNoise) {
+  const Board board = OurGrid();
+  CameraModel camera = TankCamera(0, 0);
+  camera.lensmodel = "LENSMODEL_OPENCV4";
+  camera.intrinsics.resize(8);
+  const std::vector<Pose> poses = WavedBoard(board, 12, 9);
+  const Ray axis = camera.Unproject(Eigen::Vector2d(511.5, 511.5));
+  const Eigen::Vector3d point = axis.origin + 0.6 * axis.direction;
+  Eigen::Vector2d truth;
+  ASSERT_TRUE(camera.Project(point, &truth));
+  constexpr int kDraws = 12;
+  std::vector<Eigen::Vector2d> deviations;
+  double predicted = 0;
+  for (int draw = 0; draw < kDraws; ++draw) {
+    SyntheticCornerOptions synth;
+    synth.noise_sigma_px = kNoise_px;
+    synth.seed = 100 + draw;
+    const RigSolveResult result =
+        SolveRig(board, {{camera.name, camera.width, camera.height, camera.lensmodel}},
+                 SynthesizeCornerViews(board, {camera}, poses, synth));
+    Eigen::Vector2d q;
+    ASSERT_TRUE(result.rig.cameras[0].Project(point, &q));
+    deviations.push_back(q - truth);
+    predicted += result.stats[0].uncertainty.centre_px / kDraws;
+    EXPECT_GE(result.stats[0].uncertainty.worst_px, result.stats[0].uncertainty.centre_px);
+  }
+  Eigen::Matrix2d spread = Eigen::Matrix2d::Zero();
+  for (const Eigen::Vector2d& d : deviations) spread += d * d.transpose() / kDraws;
+  const double measured = std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(spread).eigenvalues()(1));
+  std::printf("projection uncertainty at the centre: predicted %.4f px, measured over %d draws %.4f px\n",
+              predicted, kDraws, measured);
+  // 12 draws estimate a standard deviation to ~+-20 %; a factor 2 either way catches a missing
+  // variance scale (0.04^2 = 1/625) or a covariance of the wrong block.
+  EXPECT_GT(predicted, 0.5 * measured);
+  EXPECT_LT(predicted, 2.0 * measured);
+}
+
 // --model auto on one camera: a distorted lens needs distortion terms, a pinhole lens does not.
 TEST(Solve, AutoModelFitsWhatTheLensNeeds) {
   const Board board = OurGrid();

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -104,6 +105,18 @@ struct CornerResidual {
   double norm_px() const;
 };
 
+// How far a camera's projections may be off because its intrinsics are uncertain: 1 sigma, the
+// larger axis of the pixel covariance, from ceres::Covariance of the final solve scaled by the
+// residual variance, on a 9 x 9 grid over the imager (5 % in from the edges) for points at
+// range_m along each pixel's ray. Intrinsics only: the camera pose's own uncertainty (and its
+// correlation with the intrinsics) is not in it. NaN where not computed.
+struct ProjectionUncertainty {
+  double range_m = NAN;     // the median distance of the camera's board poses
+  double centre_px = NAN;   // at the imager centre
+  double mean_px = NAN;     // over the grid
+  double worst_px = NAN;    // the grid's largest (usually a corner)
+};
+
 struct CameraSolveStats {
   int views = 0;          // board views (images with corners) used
   int corners = 0;        // corners kept in the final solve
@@ -114,6 +127,7 @@ struct CameraSolveStats {
   double rms_px = 0;
   double robust_sigma_px = 0;  // 1.4826 x median |residual coordinate|
   std::vector<CornerResidual> worst;  // the largest residuals, largest first (up to 10)
+  ProjectionUncertainty uncertainty;
 };
 
 struct RigSolveResult {
