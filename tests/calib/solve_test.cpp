@@ -404,6 +404,41 @@ TEST(Solve, AutoModelFitsWhatTheLensNeeds) {
   }
 }
 
+// A perspective camera and a telecentric one 45 deg apart: the telecentric camera's board poses
+// have a tilt-sign ambiguity that the camera graph must resolve, and its depth along its axis is
+// not observable (only its rotation and sideways position are compared).
+TEST(Solve, MixedPerspectiveAndTelecentricRig) {
+  const Board board = OurGrid();
+  CameraModel perspective = TankCamera(0, 0);
+  CameraModel telecentric;
+  telecentric.name = "tele";
+  telecentric.width = telecentric.height = 1024;
+  telecentric.lensmodel = kOrthographic;
+  telecentric.intrinsics = {2500.0, 2500.0, 511.5, 511.5};  // a 0.41 m field
+  telecentric.rt_cam_from_world = test::RingCameraPose(45.0, kTankCentre, kTankDistance_m);
+  SyntheticCornerOptions synth;
+  synth.noise_sigma_px = kNoise_px;
+  const std::vector<CameraModel> truth = {perspective, telecentric};
+  const std::vector<RigView> views = SynthesizeCornerViews(board, truth, WavedBoard(board, 24, 13), synth);
+  std::vector<RigCameraSpec> specs = {{perspective.name, 1024, 1024, "LENSMODEL_OPENCV8"},
+                                      {telecentric.name, 1024, 1024, kOrthographic}};
+  const RigSolveResult result = SolveRig(board, specs, views);
+  const CameraModel& solved = result.rig.cameras[1];
+  const Pose true_pose = telecentric.CamFromWorld(), pose = solved.CamFromWorld();
+  const double angle = AngleDeg(true_pose.rotation, pose.rotation);
+  const Eigen::Vector2d sideways_mm =
+      1e3 * (true_pose.translation - pose.translation).head<2>();
+  std::printf("telecentric: %.3f %.3f px/m (true 2500), rotation %.4f deg, sideways %.4f %.4f mm, "
+              "RMS %.4f / %.4f px\n",
+              solved.intrinsics[0], solved.intrinsics[1], angle, sideways_mm.x(), sideways_mm.y(),
+              result.stats[0].rms_px, result.stats[1].rms_px);
+  EXPECT_NEAR(solved.intrinsics[0], 2500.0, 1e-3 * 2500.0);
+  EXPECT_NEAR(solved.intrinsics[1], 2500.0, 1e-3 * 2500.0);
+  EXPECT_LT(angle, 0.02);
+  EXPECT_LT(sideways_mm.norm(), 0.2);
+  EXPECT_NEAR(result.stats[1].rms_px, kNoise_px, kRmsRelTol * kNoise_px);
+}
+
 // A telecentric lens with radial distortion, solved with and without the k1 term.
 TEST(Solve, TelecentricRadialDistortion) {
   Board board;
