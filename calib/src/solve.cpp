@@ -312,6 +312,10 @@ struct SolveOutcome {
 // One Ceres solve over the active observations of `cameras` (a subset for the per-camera
 // pre-solves). `world_boards`: whether board poses seen by several of these cameras use the
 // world frame (false: every view gets its own rt_cam_from_board, the pre-solve).
+CornerRef RefOf(const Observation& o, const std::vector<RigView>& views) {
+  return {o.camera, o.time, views[o.view].image, o.tag_id, o.corner};
+}
+
 // The reprojection cost of one observation with `num_poses` pose blocks (reprojection_cost.hpp).
 ceres::CostFunction* MakeCost(const ModelInfo& model, int num_poses, const Observation& o) {
   if (model.orthographic) {
@@ -1097,8 +1101,7 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
       if (norm > options.outlier_k * sigma[o.camera]) {
         o.active = false;
         ++dropped;
-        result.dropped.push_back(
-            {o.camera, o.time, views[o.view].image, o.tag_id, o.corner, norm, round + 1});
+        result.dropped.push_back({RefOf(o, views), norm, round + 1});
       }
     }
     if (dropped == 0) break;
@@ -1129,7 +1132,7 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     if (!r.allFinite()) continue;
     per_camera[o.camera].push_back(r);
     times_used[o.camera].insert(o.time);
-    result.residuals.push_back({o.camera, o.time, views[o.view].image, o.tag_id, o.corner, r.x(), r.y()});
+    result.residuals.push_back({RefOf(o, views), r.x(), r.y()});
   }
   for (const DroppedCorner& d : result.dropped) ++result.stats[d.camera].dropped;
   // The residual variance per coordinate, pooled over all kept corners.

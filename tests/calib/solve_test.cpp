@@ -37,6 +37,24 @@ Board OurGrid() {
   return board;
 }
 
+// A 6 x 4 grid of 12 mm tags (0.14 x 0.09 m) for the narrow fields of long and telecentric lenses.
+Board SmallBoard() {
+  Board board;
+  board.tag_cols = 6, board.tag_rows = 4, board.tag_size_m = 0.012;
+  return board;
+}
+
+// A 1024 x 1024 camera at the world origin.
+CameraModel SquareCamera(const std::string& name, const std::string& model,
+                         const std::vector<double>& intrinsics) {
+  CameraModel camera;
+  camera.name = name;
+  camera.width = camera.height = 1024;
+  camera.lensmodel = model;
+  camera.intrinsics = intrinsics;
+  return camera;
+}
+
 // The tank rig of issue 4: cameras at 0, 45 and 90 deg around a volume centred 0.6 m in front
 // of camera 0 (world = camera 0's frame), OPENCV8 lenses with ~25 px of barrel distortion at the
 // imager corners, 1024 x 1024.
@@ -410,11 +428,8 @@ TEST(Solve, AutoModelFitsWhatTheLensNeeds) {
 TEST(Solve, MixedPerspectiveAndTelecentricRig) {
   const Board board = OurGrid();
   CameraModel perspective = TankCamera(0, 0);
-  CameraModel telecentric;
-  telecentric.name = "tele";
-  telecentric.width = telecentric.height = 1024;
-  telecentric.lensmodel = kOrthographic;
-  telecentric.intrinsics = {2500.0, 2500.0, 511.5, 511.5};  // a 0.41 m field
+  // A 0.41 m field.
+  CameraModel telecentric = SquareCamera("tele", kOrthographic, {2500.0, 2500.0, 511.5, 511.5});
   telecentric.rt_cam_from_world = test::RingCameraPose(45.0, kTankCentre, kTankDistance_m);
   SyntheticCornerOptions synth;
   synth.noise_sigma_px = kNoise_px;
@@ -441,14 +456,10 @@ TEST(Solve, MixedPerspectiveAndTelecentricRig) {
 
 // A telecentric lens with radial distortion, solved with and without the k1 term.
 TEST(Solve, TelecentricRadialDistortion) {
-  Board board;
-  board.tag_cols = 6, board.tag_rows = 4, board.tag_size_m = 0.012;  // 0.14 x 0.09 m
-  CameraModel camera;
-  camera.name = "telecentric";
-  camera.width = camera.height = 1024;
-  camera.lensmodel = kOrthographic;
+  const Board board = SmallBoard();
   // 4000 px/m (a 0.26 m field); k1 = 1.5 m^-2 moves the imager edge (rho 0.128 m) by 2.5 %, 12 px.
-  camera.intrinsics = {4000.0, 4004.0, 511.5, 511.5, 1.5};
+  const CameraModel camera =
+      SquareCamera("telecentric", kOrthographic, {4000.0, 4004.0, 511.5, 511.5, 1.5});
   std::mt19937_64 rng(23);
   std::uniform_real_distribution<double> lateral(-0.06, 0.06), tilt(-30.0, 30.0);
   std::vector<Pose> poses;
@@ -487,14 +498,10 @@ TEST(Solve, TelecentricRadialDistortion) {
 // (focal length and distance correlate > 0.99, issue 4); the orthographic model recovers the
 // magnification, f / distance, in pixels per metre.
 TEST(Solve, LongLensOrthographicMagnification) {
-  Board board;
-  board.tag_cols = 6, board.tag_rows = 4, board.tag_size_m = 0.012;  // 0.14 x 0.09 m
-  CameraModel camera;
-  camera.name = "longlens";
-  camera.width = camera.height = 1024;
-  camera.lensmodel = "LENSMODEL_PINHOLE";
+  const Board board = SmallBoard();
   constexpr double kFocal_px = 20000.0, kDistance_m = 6.0;
-  camera.intrinsics = {kFocal_px, kFocal_px, 511.5, 511.5};
+  const CameraModel camera =
+      SquareCamera("longlens", "LENSMODEL_PINHOLE", {kFocal_px, kFocal_px, 511.5, 511.5});
   // Boards about 6 m away, tilted up to 15 deg (a long lens has a shallow depth of field), their
   // centres within +-1 cm of 6 m in depth, so each board's magnification is f/6 within 0.2 %.
   std::mt19937_64 rng(17);

@@ -38,6 +38,17 @@ std::vector<std::string> ExpandGlob(const std::string& pattern) {
   return paths;
 }
 
+// The detector's flags that `calib detect` and `calib solve` share.
+void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refine) {
+  cmd->add_option("--decimate", options->quad_decimate,
+                  "libapriltag quad_decimate (1: most accurate)")->capture_default_str();
+  cmd->add_option("--edge-margin", options->edge_margin_px,
+                  "drop tags with a corner closer than this to the image border, px")
+      ->capture_default_str();
+  cmd->add_flag("--no-refine", *no_refine,
+                "keep the detector's corners (skip the sub-pixel side refinement)");
+}
+
 // The images of one --camera NAME=PATH: PATH is a folder (its image files, sorted) or a quoted
 // glob.
 std::vector<std::string> CameraImages(const std::string& name, const std::string& path) {
@@ -146,13 +157,7 @@ void RegisterSolve(CLI::App& calib_cmd) {
                   "Levenberg-Marquardt iterations per solve")->capture_default_str();
   cmd->add_option("--threads", args->solve.threads, "solver threads (0: all cores)")
       ->capture_default_str();
-  cmd->add_option("--decimate", args->detect.quad_decimate,
-                  "libapriltag quad_decimate (1: most accurate)")->capture_default_str();
-  cmd->add_option("--edge-margin", args->detect.edge_margin_px,
-                  "drop tags with a corner closer than this to the image border, px")
-      ->capture_default_str();
-  cmd->add_flag("--no-refine", args->no_refine,
-                "keep the detector's corners (skip the sub-pixel side refinement)");
+  AddDetectFlags(cmd, &args->detect, &args->no_refine);
   cmd->callback([args] {
     const calib::Board board = calib::LoadBoard(args->board);
     args->detect.refine_corners = !args->no_refine;
@@ -285,14 +290,8 @@ void RegisterCalib(CLI::App& app) {
   cmd->add_option("-o,--out", args->out,
                   "output folder: corners.vnl (reused on re-runs) and detect-summary.yaml")
       ->capture_default_str();
-  cmd->add_option("--decimate", args->options.quad_decimate,
-                  "libapriltag quad_decimate (1: most accurate)")->capture_default_str();
-  cmd->add_option("--edge-margin", args->options.edge_margin_px,
-                  "drop tags with a corner closer than this to the image border, px")
-      ->capture_default_str();
+  AddDetectFlags(cmd, &args->options, &args->no_refine);
   cmd->add_option("--threads", args->options.threads, "detector threads")->capture_default_str();
-  cmd->add_flag("--no-refine", args->no_refine,
-                "keep the detector's corners (skip the sub-pixel side refinement)");
   cmd->callback([args] {
     const calib::Board board = calib::LoadBoard(args->board);
     args->options.refine_corners = !args->no_refine;

@@ -83,24 +83,23 @@ struct RigSolveOptions {
   std::string Check() const;
 };
 
-// One corner that the outlier rejection dropped.
-struct DroppedCorner {
+// Which corner of which view: the key of every per-corner report.
+struct CornerRef {
   int camera = 0;
   int time = 0;
   std::string image;
   int tag_id = 0;
   int corner = 0;
+};
+
+// One corner that the outlier rejection dropped.
+struct DroppedCorner : CornerRef {
   double residual_px = 0;  // norm of its residual when it was dropped
   int round = 0;           // outlier round that dropped it (1 = after the first solve)
 };
 
 // One corner's residual after the final solve, for reports.
-struct CornerResidual {
-  int camera = 0;
-  int time = 0;
-  std::string image;
-  int tag_id = 0;
-  int corner = 0;
+struct CornerResidual : CornerRef {
   double dx_px = 0, dy_px = 0;  // projected minus observed
   double norm_px() const;
 };
