@@ -805,6 +805,18 @@ ModelChoice ChooseModel(const RigCameraSpec& spec, const std::vector<Observation
 
 }  // namespace
 
+std::string CheckSolveModel(const RigCameraSpec& spec) {
+  RigCameraSpec probe = spec;
+  probe.width = probe.height = 1;
+  if (probe.lensmodel == kAutoModel) probe.lensmodel = kOrthographic;
+  try {
+    ParseSpec(probe);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return {};
+}
+
 double CornerResidual::norm_px() const { return std::hypot(dx_px, dy_px); }
 
 std::string RigSolveOptions::Check() const {

@@ -34,6 +34,10 @@ const std::string& BoardFile() {
   return path;
 }
 
+std::string Solve(const std::string& extra) {
+  return std::string(TOMOFLUID_CLI) + " calib solve --board " + BoardFile() + " " + extra;
+}
+
 // Two small cameras 40 deg apart looking at a point 0.55 m in front of camera 0; OPENCV4 lenses
 // with mild barrel distortion. Small images keep the test fast (rendering and detection
 // dominate).
@@ -85,16 +89,14 @@ class CalibSolveCli : public ::testing::Test {
   }
   static void TearDownTestSuite() { dir_.reset(); }
 
-  static std::string Solve(const std::string& extra) {
-    return std::string(TOMOFLUID_CLI) + " calib solve --board " + BoardFile() + " " + extra;
-  }
-
   static std::unique_ptr<TempDir> dir_;
   static std::vector<CameraModel> cameras_;
 };
 std::unique_ptr<TempDir> CalibSolveCli::dir_;
 std::vector<CameraModel> CalibSolveCli::cameras_;
 
+// One test for everything that needs the rendered images: each CTest test is its own process,
+// and rendering is most of the cost.
 TEST_F(CalibSolveCli, RenderedRigEndToEnd) {
   const std::string out = *dir_ / "out";
   const auto run = RunCommand(Solve(fmt::format("--camera cam0={} --camera cam1={} --model "
@@ -151,23 +153,9 @@ TEST_F(CalibSolveCli, RenderedRigEndToEnd) {
     ASSERT_EQ(read.exit_code, 0) << read.output;
     EXPECT_EQ(std::stod(read.output), rig.cameras[1].intrinsics[0]) << read.output;
   }
-}
 
-TEST_F(CalibSolveCli, BadInputIsOneLineError) {
-  // An image that is not one.
-  const std::string broken = *dir_ / "broken";
-  fs::create_directories(broken);
-  testing::WriteText(broken + "/000.png", "not a png");
-  ExpectOneLineError(RunCommand(Solve(fmt::format("--camera cam0={} --camera cam1={} --out {}",
-                                                  *dir_ / "cam0", broken, *dir_ / "out_broken"))),
-                     broken + "/000.png");
-  // No tag in any image of a camera.
-  const std::string blank = *dir_ / "blank";
-  fs::create_directories(blank);
-  cv::imwrite(blank + "/000.png", cv::Mat(128, 128, CV_8UC1, cv::Scalar(128)));
-  ExpectOneLineError(RunCommand(Solve(fmt::format("--camera cam0={} --camera cam1={} --out {}",
-                                                  *dir_ / "cam0", blank, *dir_ / "out_blank"))),
-                     blank + ": no board tag found in any of the 1 images of camera 'cam1'");
+  // Bad input that needs detections (the rendered images): cameras without a shared instant,
+  // too few views for the model. One-line errors.
   // cam1's images renamed: no instant in common with cam0.
   const std::string renamed = *dir_ / "renamed";
   fs::create_directories(renamed);
@@ -185,13 +173,33 @@ TEST_F(CalibSolveCli, BadInputIsOneLineError) {
       RunCommand(Solve(fmt::format("--camera cam0={} --camera cam1={} --model LENSMODEL_OPENCV4 --out {}",
                                    *dir_ / "cam0", two, *dir_ / "out_two"))),
       "camera 'cam1': 2 board view(s) with >= 8 corners (LENSMODEL_OPENCV4 needs >= 3)");
-  // A model that does not exist.
+}
+
+// Bad input that needs no rendered images: the error comes before any camera with tags is
+// detected (an unreadable image, images without tags, a lens model that does not exist).
+TEST(CalibSolveCliErrors, BadInputIsOneLineError) {
+  TempDir dir("calib_solve_errors");
+  // An image that is not one.
+  const std::string broken = dir / "broken";
+  fs::create_directories(broken);
+  testing::WriteText(broken + "/000.png", "not a png");
+  ExpectOneLineError(RunCommand(Solve(fmt::format("--camera cam0={} --out {}", broken,
+                                                  dir / "out_broken"))),
+                     broken + "/000.png");
+  // No tag in any image of a camera.
+  const std::string blank = dir / "blank";
+  fs::create_directories(blank);
+  cv::imwrite(blank + "/000.png", cv::Mat(128, 128, CV_8UC1, cv::Scalar(128)));
+  ExpectOneLineError(RunCommand(Solve(fmt::format("--camera cam0={} --out {}", blank,
+                                                  dir / "out_blank"))),
+                     blank + ": no board tag found in any of the 1 images of camera 'cam0'");
+  // A model that does not exist: refused before any detection.
   ExpectOneLineError(RunCommand(Solve(fmt::format("--camera cam0={} --model LENSMODEL_FOO --out {}",
-                                                  *dir_ / "cam0", *dir_ / "out_foo"))),
+                                                  blank, dir / "out_foo"))),
                      "LENSMODEL_FOO");
 }
 
-TEST_F(CalibSolveCli, HelpDocumentsEveryFlag) {
+TEST(CalibSolveCliErrors, HelpDocumentsEveryFlag) {
   const auto help = RunCommand(std::string(TOMOFLUID_CLI) + " calib solve --help");
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--board", "--camera", "--model", "--out", "--reference", "--loss",

@@ -196,6 +196,12 @@ void RegisterSolve(CLI::App& calib_cmd) {
       }
       it->lensmodel = model;
     }
+    // Refuse a model the solve cannot fit before detecting anything.
+    for (const calib::RigCameraSpec& spec : specs) {
+      if (const std::string error = calib::CheckSolveModel(spec); !error.empty()) {
+        throw std::runtime_error(error);
+      }
+    }
     if (!args->reference.empty()) {
       auto it = std::find_if(specs.begin(), specs.end(),
                              [&](const calib::RigCameraSpec& s) { return s.name == args->reference; });

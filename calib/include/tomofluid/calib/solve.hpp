@@ -152,6 +152,11 @@ struct RigSolveResult {
 RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& cameras,
                         const std::vector<RigView>& views, const RigSolveOptions& options = {});
 
+// Whether SolveRig can fit `spec`'s model ("auto" included), before any image is read: empty,
+// or the reason as SolveRig would give it ("camera 'cam1': model: 'LENSMODEL_FOO' is not a lens
+// model (...)"). The imager size is not checked.
+std::string CheckSolveModel(const RigCameraSpec& spec);
+
 // Board views tied to one camera graph, for error messages and tests: the connected groups of
 // cameras (camera indices, ascending; the group of the reference camera first) where two
 // cameras are joined when they saw the same board pose (each view >= 4 corners).
