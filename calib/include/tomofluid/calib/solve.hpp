@@ -1,0 +1,180 @@
+// The rig solve: every camera's intrinsics, every camera pose and every board pose, jointly, by
+// Ceres from board corners seen by several cameras. Initialization needs no user hints
+// (init.hpp seeds each camera; a camera graph of simultaneous board views chains the camera
+// poses). A robust loss and iterated outlier rejection name every observation they drop.
+//
+// Frames and units (docs/conventions.md): the world is the reference camera's frame
+// (RigSolveOptions::reference_camera, camera 0 by default); poses are mrcal's rt_a_from_b
+// (rotation vector in rad, then translation in m); pixels in mrcal's convention (the centre of
+// the top-left pixel is (0, 0)).
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "tomofluid/calib/board.hpp"
+#include "tomofluid/calib/board_render.hpp"  // TagCorner
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/calib/rig.hpp"
+
+namespace tomofluid::calib {
+
+// The model name that asks SolveRig to choose (RigSolveOptions::model_selection_tolerance).
+inline constexpr const char* kAutoModel = "auto";
+
+// A camera to calibrate: its imager and the projection model to fit ("orthographic", an mrcal
+// lens model name, e.g. "LENSMODEL_OPENCV8", or "auto").
+struct RigCameraSpec {
+  std::string name;
+  int width = 0, height = 0;  // pixels
+  std::string lensmodel = "LENSMODEL_OPENCV8";
+  // Orthographic only: radial distortion terms to fit, 0 (none), 1 (k1) or 2 (k1, k2); see
+  // CameraModel::intrinsics.
+  int orthographic_radial_terms = 0;
+};
+
+// The board seen by one camera at one instant. Views of different cameras with the same
+// `time` saw the board in the same pose: those tie the cameras together.
+struct RigView {
+  int camera = 0;     // index into the RigCameraSpec list
+  int time = 0;       // board pose index (>= 0), shared across cameras
+  std::string image;  // where the corners came from, for reports
+  std::vector<TagCorner> corners;
+};
+
+enum class RobustLoss { kNone, kHuber, kCauchy };
+
+struct RigSolveOptions {
+  // The camera whose frame is the world (rt_cam_from_world = 0).
+  int reference_camera = 0;
+  // Robust loss on each corner's 2-D residual, with its scale in pixels: residuals below the
+  // scale count as least squares. Huber keeps the statistical efficiency of least squares for
+  // detector noise (~0.03 px) while bounding the pull of a grossly wrong corner; Cauchy down-
+  // weights such corners further but makes the cost non-convex.
+  RobustLoss loss = RobustLoss::kHuber;
+  double loss_scale_px = 1.0;
+  // Outlier rejection: after each solve, corners whose residual norm exceeds
+  // outlier_k * sigma are dropped and the rig is solved again, until none is dropped or
+  // max_outlier_rounds is reached. sigma is the camera's robust residual spread per coordinate
+  // (1.4826 x the median absolute residual coordinate), so detector noise of any level is
+  // judged alike. 5 sigma drops ~4e-6 of Gaussian corners (|r| / sigma is Rayleigh) and catches
+  // the 0.3-2.7 px biases of tags seen at grazing angles (issue 4). 0 turns rejection off.
+  double outlier_k = 5.0;
+  int max_outlier_rounds = 6;
+  // A weak prior on every distortion coefficient (all intrinsics after fx, fy, cx, cy of mrcal
+  // models): each costs (coefficient / sigma)^2 px^2, like one corner's residual of
+  // coefficient / sigma px. It keeps the rational OPENCV8/12 terms out of their degenerate
+  // valley (measured without it: k1 = 6430 for a true -0.12, and the focal length 0.15 % off,
+  // while projections agreed within 0.1 px). 0 turns it off.
+  double distortion_prior_sigma = 1.0;
+  // --model auto: a camera whose pinhole fit is degenerate (focal length and board distance
+  // correlate > 0.99 for every board pose) gets the orthographic model; otherwise each candidate (orthographic,
+  // LENSMODEL_PINHOLE, LENSMODEL_OPENCV4, LENSMODEL_OPENCV8) is fitted to the camera alone and
+  // scored by its reprojection RMS on held-out board poses (5-fold cross-validation), and the
+  // simplest within this fraction of the best score wins. 0.05: with thousands of held-out
+  // corners the RMS is known to ~1 %, while a missing distortion term costs tens of percent.
+  double model_selection_tolerance = 0.05;
+  // Ceres: Levenberg-Marquardt iterations per solve, and threads (0: all cores).
+  int max_iterations = 200;
+  int threads = 0;
+  // Empty if valid, else e.g. "RigSolveOptions::loss_scale_px = 0, expected > 0".
+  std::string Check() const;
+};
+
+// Which corner of which view: the key of every per-corner report.
+struct CornerRef {
+  int camera = 0;
+  int time = 0;
+  std::string image;
+  int tag_id = 0;
+  int corner = 0;
+};
+
+// One corner that the outlier rejection dropped.
+struct DroppedCorner : CornerRef {
+  double residual_px = 0;  // norm of its residual when it was dropped
+  int round = 0;           // outlier round that dropped it (1 = after the first solve)
+};
+
+// One corner's residual after the final solve, for reports.
+struct CornerResidual : CornerRef {
+  double dx_px = 0, dy_px = 0;  // projected minus observed
+  double norm_px() const;
+};
+
+// How far a camera's projections may be off because its intrinsics are uncertain: 1 sigma, the
+// larger axis of the pixel covariance, from ceres::Covariance of the final solve scaled by the
+// residual variance, on a 9 x 9 grid over the imager (5 % in from the edges) for points at
+// range_m along each pixel's ray. Intrinsics only: the camera pose's own uncertainty (and its
+// correlation with the intrinsics) is not in it. NaN where not computed.
+struct ProjectionUncertainty {
+  double range_m = NAN;     // the median distance of the camera's board poses
+  double centre_px = NAN;   // at the imager centre
+  double mean_px = NAN;     // over the grid
+  double worst_px = NAN;    // the grid's largest (usually a corner)
+};
+
+struct CameraSolveStats {
+  int views = 0;          // board views (images with corners) used
+  int corners = 0;        // corners kept in the final solve
+  int dropped = 0;        // corners dropped as outliers
+  // Root mean square of the residual coordinates of the kept corners (mrcal's definition:
+  // sqrt(sum(dx^2 + dy^2) / (2 corners))); with Gaussian detector noise of sigma per
+  // coordinate this approaches sigma.
+  double rms_px = 0;
+  double robust_sigma_px = 0;  // 1.4826 x median |residual coordinate|
+  std::vector<CornerResidual> worst;  // the largest residuals, largest first (up to 10)
+  ProjectionUncertainty uncertainty;
+};
+
+struct RigSolveResult {
+  Rig rig;  // the solved cameras, in RigCameraSpec order; the reference camera's pose is 0
+  // Per camera: "as requested", or why --model auto chose the model (the cross-validated RMS of
+  // every candidate, or the pinhole fit's degeneracy).
+  std::vector<std::string> model_reasons;
+  std::vector<CameraSolveStats> stats;  // per camera
+  // world_from_board of every board pose index (NaN where no camera saw it).
+  std::vector<std::array<double, 6>> rt_world_from_board;
+  std::vector<DroppedCorner> dropped;
+  std::vector<CornerResidual> residuals;  // every kept corner after the final solve
+  int outlier_rounds = 0;  // solves after the first one
+  bool converged = false;  // Ceres' last termination: converged (not iteration limit / failure)
+  double final_cost = 0;   // Ceres' cost (robustified, 1/2 sum) of the last solve
+  std::string ceres_summary;  // Ceres' one-line report of the last solve
+};
+
+// Solves the rig. Throws std::runtime_error with a one-line reason for unusable input: invalid
+// options or camera specs; a camera with too few views for its model
+// ("camera 'cam1': 2 board views with >= 8 corners (LENSMODEL_OPENCV8 needs >= 3)");
+// cameras that share no board pose ("cameras {cam2} share no board pose with {cam0, cam1}").
+RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& cameras,
+                        const std::vector<RigView>& views, const RigSolveOptions& options = {});
+
+// Whether SolveRig can fit `spec`'s model ("auto" included), before any image is read: empty,
+// or the reason as SolveRig would give it ("camera 'cam1': model: 'LENSMODEL_FOO' is not a lens
+// model (...)"). The imager size is not checked.
+std::string CheckSolveModel(const RigCameraSpec& spec);
+
+// Board views tied to one camera graph, for error messages and tests: the connected groups of
+// cameras (camera indices, ascending; the group of the reference camera first) where two
+// cameras are joined when they saw the same board pose (each view >= 4 corners).
+std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<RigView>& views,
+                                            int reference_camera = 0);
+
+// calib-report.yaml: per camera the model, views, corners, RMS, robust sigma, worst residuals,
+// and every dropped corner. `notes` (may be empty) are added as a `notes:` list, e.g. how the
+// model was chosen. Throws std::runtime_error naming the file if it cannot be written.
+void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
+                      const std::string& path);
+
+// Everything a solve leaves behind, in `out_dir` (created if needed): rig.yaml (SaveRig, read
+// by `tomofluid recon`), <camera name>.cameramodel for every camera mrcal can model (all but
+// orthographic ones; full precision, for mrcal's tools) and calib-report.yaml. Returns the paths
+// written. Throws std::runtime_error naming the file that could not be written.
+std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
+                                      const std::vector<std::string>& notes,
+                                      const std::string& out_dir);
+
+}  // namespace tomofluid::calib
