@@ -16,6 +16,21 @@ inline constexpr const char* kSplinedModel =
 // A camera 1.2 m from the world origin, turned ~20 deg, looking roughly along world +z.
 inline std::array<double, 6> SomePose() { return {0.05, -0.35, 0.02, 0.1, -0.03, 1.2}; }
 
+// The 1024x1024 camera of the board-detection tests and benchmark: pinhole, or OPENCV8 with
+// moderate distortion.
+inline CameraModel BoardCamera(bool distorted) {
+  CameraModel camera;
+  camera.name = distorted ? "opencv8" : "pinhole";
+  camera.width = camera.height = 1024;
+  camera.lensmodel = distorted ? "LENSMODEL_OPENCV8" : "LENSMODEL_PINHOLE";
+  camera.intrinsics = {1150.0, 1152.5, 511.3, 512.6};
+  if (distorted) {
+    camera.intrinsics.insert(camera.intrinsics.end(),
+                             {-0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002});
+  }
+  return camera;
+}
+
 inline CameraModel Pinhole(int width = 640, int height = 480) {
   CameraModel camera;
   camera.name = "pinhole";

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "calib_test_models.hpp"
 #include "test_checks.hpp"
 #include "tomofluid/calib/board_render.hpp"
 #include "tomofluid/calib/detect.hpp"
@@ -14,19 +15,6 @@ namespace tomofluid::calib {
 namespace {
 
 using testing::ErrorOf;
-
-CameraModel Camera(bool distorted) {
-  CameraModel camera;
-  camera.name = distorted ? "opencv8" : "pinhole";
-  camera.width = camera.height = 1024;
-  camera.lensmodel = distorted ? "LENSMODEL_OPENCV8" : "LENSMODEL_PINHOLE";
-  camera.intrinsics = {1150.0, 1152.5, 511.3, 512.6};
-  if (distorted) {
-    camera.intrinsics.insert(camera.intrinsics.end(),
-                             {-0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002});
-  }
-  return camera;
-}
 
 Board OurGrid() {
   Board board;
@@ -64,7 +52,7 @@ double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
 }
 
 TEST(Init, PinholeSeedFromHomographies) {
-  const CameraModel camera = Camera(false);
+  const CameraModel camera = test::BoardCamera(false);
   const Views v = RenderViews(OurGrid(), camera);
   const PinholeSeed seed = SeedPinhole(v.views, camera.width, camera.height);
   std::printf("pinhole seed: fx %.2f fy %.2f (true 1150, 1152.5), reprojection RMS %.3f px\n",
@@ -86,7 +74,7 @@ TEST(Init, PinholeSeedFromHomographies) {
 // With the true lens model, PnP through the model's unprojection recovers each pose closely:
 // ~0.03 px corner noise on a 300 mm board at 0.6 m. Measured: <= 0.003 deg, <= 0.027 mm.
 TEST(Init, BoardPoseThroughTheLensModel) {
-  const CameraModel camera = Camera(true);
+  const CameraModel camera = test::BoardCamera(true);
   const Views v = RenderViews(OurGrid(), camera);
   for (size_t i = 0; i < v.views.size(); ++i) {
     const Pose p = Pose::FromRt(EstimateBoardPose(camera, v.views[i]));
@@ -101,7 +89,7 @@ TEST(Init, BoardPoseThroughTheLensModel) {
 TEST(Init, ErrorsSayWhy) {
   EXPECT_EQ(ErrorOf([] { SeedPinhole({}, 1024, 1024); }),
             "0 board view(s) with >= 8 corners (expected >= 2 to initialise the focal length)");
-  CameraModel ortho = Camera(false);
+  CameraModel ortho = test::BoardCamera(false);
   ortho.lensmodel = kOrthographic;
   EXPECT_NE(ErrorOf([&] { EstimateBoardPose(ortho, BoardView{}); }).find("orthographic"),
             std::string::npos);

@@ -11,6 +11,7 @@
 #include <map>
 #include <vector>
 
+#include "calib_test_models.hpp"
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/board_render.hpp"
 #include "tomofluid/calib/detect.hpp"
@@ -18,19 +19,6 @@
 using namespace tomofluid::calib;
 
 namespace {
-
-CameraModel Camera(bool distorted) {
-  CameraModel camera;
-  camera.name = distorted ? "opencv8" : "pinhole";
-  camera.width = camera.height = 1024;
-  camera.lensmodel = distorted ? "LENSMODEL_OPENCV8" : "LENSMODEL_PINHOLE";
-  camera.intrinsics = {1150.0, 1152.5, 511.3, 512.6};
-  if (distorted) {
-    camera.intrinsics.insert(camera.intrinsics.end(),
-                             {-0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002});
-  }
-  return camera;
-}
 
 struct Scene {
   double tilt_x, tilt_y;
@@ -96,7 +84,7 @@ int main(int argc, char** argv) {
     std::vector<Image> images;
     int seed = 1;
     for (bool distorted : {false, true}) {
-      const CameraModel camera = Camera(distorted);
+      const CameraModel camera = test::BoardCamera(distorted);
       const RayBundle rays = ComputeRays(camera, 1);
       for (const Scene& s : kScenes) {
         render.seed = seed++;
