@@ -1,6 +1,8 @@
 #include "tomofluid/recon/config.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include <fmt/format.h>
 
@@ -126,8 +128,75 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
   return c;
 }
 
-ReconConfig ReconConfig::Load(const std::string& path) {
-  return FromYaml(detail::LoadYamlFile(path), path);
+namespace {
+
+// Sets each "a.b=value" of `overrides` on `root` (maps created as needed); throws one line
+// naming the override that is malformed.
+void ApplyOverrides(YAML::Node root, const std::vector<std::string>& overrides,
+                    const std::string& source) {
+  for (const std::string& o : overrides) {
+    const size_t eq = o.find('=');
+    const std::string path = o.substr(0, eq);
+    if (eq == std::string::npos || path.empty() || path.front() == '.' || path.back() == '.' ||
+        path.find("..") != std::string::npos)
+      throw std::runtime_error(
+          fmt::format("{}: --set '{}': expected SECTION.KEY=VALUE, e.g. velocity.enabled=true",
+                      source, o));
+    YAML::Node value;
+    try {
+      value = YAML::Load(o.substr(eq + 1));
+    } catch (const YAML::ParserException& e) {
+      throw std::runtime_error(
+          fmt::format("{}: --set '{}': the value is not valid YAML: {}", source, o, e.msg));
+    }
+    std::vector<std::string> keys;
+    for (size_t start = 0; start <= path.size();) {
+      const size_t dot = std::min(path.find('.', start), path.size());
+      keys.push_back(path.substr(start, dot - start));
+      start = dot + 1;
+    }
+    // Walk with fresh handles (yaml-cpp's operator= on a node handle would overwrite the node).
+    std::vector<YAML::Node> chain = {root};
+    for (size_t i = 0; i + 1 < keys.size(); ++i) {
+      YAML::Node child = chain.back()[keys[i]];
+      if (child && !child.IsMap() && !child.IsNull())
+        throw std::runtime_error(fmt::format("{}: --set '{}': '{}' is not a section", source, o,
+                                             keys[i]));
+      if (!child || child.IsNull()) chain.back()[keys[i]] = YAML::Node(YAML::NodeType::Map);
+      chain.push_back(chain.back()[keys[i]]);
+    }
+    chain.back()[keys.back()] = value;
+  }
+}
+
+std::string WithOverrides(const std::string& source, const std::vector<std::string>& overrides) {
+  if (overrides.empty()) return source;
+  std::string s = source + " with --set";
+  for (const std::string& o : overrides) s += " " + o;
+  return s;
+}
+
+}  // namespace
+
+ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::string>& overrides) {
+  YAML::Node node = detail::LoadYamlFile(path);
+  if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
+  ApplyOverrides(node, overrides, path);
+  return FromYaml(node, WithOverrides(path, overrides));
+}
+
+ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string& source,
+                                      const std::vector<std::string>& overrides) {
+  YAML::Node node;
+  try {
+    node = YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw std::runtime_error(fmt::format("{}: YAML parse error at line {}, column {}: {}", source,
+                                         e.mark.line + 1, e.mark.column + 1, e.msg));
+  }
+  if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
+  ApplyOverrides(node, overrides, source);
+  return FromYaml(node, WithOverrides(source, overrides));
 }
 
 YAML::Node ReconConfig::ToYaml() const {

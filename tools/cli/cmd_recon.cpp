@@ -12,12 +12,15 @@ void RegisterRecon(CLI::App& app) {
   struct Args {
     std::string rig, recording, config, out = "recon-out";
     int64_t first = 0, count = -1;
+    std::vector<std::string> set;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("--rig", args->rig, "rig file (rig.yaml)")->required();
   cmd->add_option("--recording", args->recording, "recording folder")->required();
   cmd->add_option("--config", args->config,
                   "recon config (configs/recon/{fast,balanced,best}.yaml); default: built-in balanced");
+  cmd->add_option("--set", args->set,
+                  "change one config key, SECTION.KEY=VALUE (repeatable), e.g. --set velocity.enabled=true");
   cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--first", args->first, "first frame index")->capture_default_str();
   cmd->add_option("--frames", args->count, "number of frames (-1: all)")->capture_default_str();
@@ -26,8 +29,10 @@ void RegisterRecon(CLI::App& app) {
     in.rig = calib::LoadRig(args->rig);
     in.rig_path = args->rig;
     in.recording_dir = args->recording;
-    in.config = args->config.empty() ? BuiltinBalancedConfig() : recon::ReconConfig::Load(args->config);
-    in.config_path = args->config;
+    in.config = args->config.empty() ? BuiltinBalancedConfig(args->set)
+                                     : recon::ReconConfig::Load(args->config, args->set);
+    in.config_path = args->config.empty() ? "<built-in balanced.yaml>" : args->config;
+    for (const std::string& o : args->set) in.config_path += " --set " + o;
     in.first_frame = args->first;
     in.max_frames = args->count;
     RunRecon(in, args->out);

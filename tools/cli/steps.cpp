@@ -36,12 +36,15 @@ recon::EvalResult RunEval(const std::string& truth_dir, const std::string& recon
   ProgressLine progress("eval", "steps");
   recon::EvalResult r = recon::Evaluate(truth_dir, recon_dir, options, name,
                                         [&](int done, int total) { progress.Update(done, total); });
+  if (r.resampled)
+    spdlog::info("eval: {} is on another grid than the truth; resampled onto the truth's grid "
+                 "(trilinear) for every metric", recon_dir);
   recon::WriteEval(r, out_dir);
   return r;
 }
 
-recon::ReconConfig BuiltinBalancedConfig() {
-  return recon::ReconConfig::FromYaml(YAML::Load(kBalancedYaml), "<built-in balanced.yaml>");
+recon::ReconConfig BuiltinBalancedConfig(const std::vector<std::string>& overrides) {
+  return recon::ReconConfig::FromYamlText(kBalancedYaml, "<built-in balanced.yaml>", overrides);
 }
 
 }  // namespace tomofluid::cli

@@ -16,6 +16,6 @@ recon::EvalResult RunEval(const std::string& truth_dir, const std::string& recon
                           const recon::EvalOptions& options, const std::string& name,
                           const std::string& out_dir);
 // The built-in balanced preset (configs/recon/balanced.yaml, compiled in).
-recon::ReconConfig BuiltinBalancedConfig();
+recon::ReconConfig BuiltinBalancedConfig(const std::vector<std::string>& overrides = {});
 
 }  // namespace tomofluid::cli

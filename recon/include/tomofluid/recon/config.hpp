@@ -4,6 +4,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <yaml-cpp/yaml.h>
 
@@ -61,7 +62,12 @@ struct ReconConfig {
 
   std::string Check() const;
   static ReconConfig FromYaml(const YAML::Node& node, const std::string& source);
-  static ReconConfig Load(const std::string& path);
+  // `overrides` are "SECTION.KEY=VALUE" (or "KEY=VALUE" for top-level keys) set on the file's
+  // YAML before it is read, e.g. "velocity.enabled=true": how the CLI's --set and parameter
+  // sweeps change one setting without writing a config. VALUE is read as YAML.
+  static ReconConfig Load(const std::string& path, const std::vector<std::string>& overrides = {});
+  static ReconConfig FromYamlText(const std::string& text, const std::string& source,
+                                  const std::vector<std::string>& overrides = {});
   YAML::Node ToYaml() const;
 };
 

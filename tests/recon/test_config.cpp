@@ -1,0 +1,66 @@
+// Recon config: --set overrides on top of a file or the built-in text.
+#include <fstream>
+#include <stdexcept>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "test_helpers.hpp"
+#include "tomofluid/recon/config.hpp"
+
+namespace tomofluid::recon {
+namespace {
+
+// The message of the std::runtime_error that `f` throws ("" if none).
+template <typename F>
+std::string ErrorOf(F f) {
+  try {
+    f();
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return {};
+}
+
+TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
+  testing::TempDir dir("config");
+  const std::string path = dir.path() + "/c.yaml";
+  std::ofstream(path) << "solver: {method: sart, iterations: 10}\nvelocity:\n  enabled: false\n";
+  const ReconConfig c = ReconConfig::Load(
+      path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
+             "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
+  EXPECT_EQ(c.sart.method, "sart");
+  EXPECT_EQ(c.sart.iterations, 25);
+  EXPECT_TRUE(c.velocity);
+  EXPECT_EQ(c.temporal.sweeps, 7);
+  EXPECT_DOUBLE_EQ(c.memory_budget_mb, 512.0);
+  EXPECT_DOUBLE_EQ(c.visual_hull.threshold_fraction, 0.25);
+  // The last of two overrides of one key wins; text configs take them too.
+  const ReconConfig t = ReconConfig::FromYamlText("solver: {iterations: 3}\n", "<text>",
+                                                  {"solver.iterations=4", "solver.iterations=5"});
+  EXPECT_EQ(t.sart.iterations, 5);
+  EXPECT_EQ(ReconConfig::FromYamlText("", "<empty>", {"solver.iterations=6"}).sart.iterations, 6);
+}
+
+TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
+  const std::string text = "solver: {iterations: 3}\n";
+  auto error = [&](const std::string& o) {
+    return ErrorOf([&] { ReconConfig::FromYamlText(text, "<text>", {o}); });
+  };
+  for (const std::string o : {"solver.iterations", "=3", ".iterations=3", "solver..x=1",
+                              "solver.=1"})
+    EXPECT_NE(error(o).find("expected SECTION.KEY=VALUE"), std::string::npos) << o << ": " << error(o);
+  EXPECT_NE(error("solver.iterations.x=1").find("'iterations' is not a section"), std::string::npos)
+      << error("solver.iterations.x=1");
+  // Unknown keys and bad values are the reader's errors, naming the override.
+  const std::string unknown = error("solver.iteratoins=5");
+  EXPECT_NE(unknown.find("--set solver.iteratoins=5"), std::string::npos) << unknown;
+  EXPECT_NE(unknown.find("solver.iteratoins: unknown key"), std::string::npos) << unknown;
+  EXPECT_NE(error("solver.iterations=abc").find("not a valid integer"), std::string::npos);
+  EXPECT_NE(error("solver.relaxation=[1").find("not valid YAML"), std::string::npos);
+  for (const std::string& e : {unknown, error("solver.iterations")})
+    EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+}
+
+}  // namespace
+}  // namespace tomofluid::recon
