@@ -2,15 +2,64 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/format.h>
 
 #include "finite_differences.hpp"
 #include "sart_system.hpp"
+#include "tomofluid/recon/primal_dual.hpp"
 #include "tomofluid/recon/sart.hpp"
 
 namespace tomofluid::recon {
+
+PrimalDualSteps PsartTvSteps(int anchors) {
+  PrimalDualSteps s;
+  s.tau = 1.0;
+  s.sigma_tv = (anchors > 0 ? 0.5 : 1.0) / (12.0 * s.tau);
+  s.sigma_anchor = anchors > 0 ? 0.5 / (anchors * s.tau) : 0.0;
+  return s;
+}
+
+double GradientNormSquared(const Grid& grid, int iterations) {
+  const detail::PaddedGrid pg(grid);
+  const std::size_t np = std::size_t(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2);
+  std::vector<float> x(np, 0.0f), p0(np, 0.0f), p1(np, 0.0f), p2(np, 0.0f);
+  float* const p[3] = {p0.data(), p1.data(), p2.data()};
+  const float* const pc[3] = {p0.data(), p1.data(), p2.data()};
+  // A start with a component along every eigenvector: a deterministic pseudo-random field.
+  uint32_t state = 12345u;
+  for (int py = 1; py <= grid.ny; ++py)
+    for (int pz = 1; pz <= grid.nz; ++pz)
+      for (int px = 1; px <= grid.nx; ++px) {
+        state = state * 1664525u + 1013904223u;
+        x[px + pg.sz * pz + pg.sy * py] = float(state >> 8) / float(1u << 24) - 0.5f;
+      }
+  double eigenvalue = 0.0;
+  for (int it = 0; it < iterations; ++it) {
+    double norm2 = 0.0;
+    for (float v : x) norm2 += double(v) * v;
+    if (norm2 == 0.0) return 0.0;  // a 1x1x1 grid: grad is zero
+    const float inv = float(1.0 / std::sqrt(norm2));
+    for (float& v : x) v *= inv;
+    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+      float g[3];
+      pg.Gradient(x.data(), py, pz, px, i, g);
+      p[0][i] = g[0], p[1][i] = g[1], p[2][i] = g[2];
+    });
+    // x <- grad^T grad x = -div(grad x); the Rayleigh quotient is |grad x|^2 for unit x.
+    double rayleigh = 0.0;
+    for (std::size_t i = 0; i < np; ++i)
+      rayleigh += double(p0[i]) * p0[i] + double(p1[i]) * p1[i] + double(p2[i]) * p2[i];
+    eigenvalue = rayleigh;
+    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+      x[i] = -pg.Divergence(pc, py, pz, px, i);
+    });
+  }
+  return eigenvalue;
+}
 
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
                     const SartOptions& options, const std::vector<uint8_t>* free_mask,
@@ -44,9 +93,9 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   const float alpha = float(options.tv_weight * density_scale);
   // Chambolle-Pock steps: |grad|^2 <= 12 for 3-D forward differences and |I|^2 = 1, so with
   // tau = 1 the condition sigma * 12 + sum of the anchors' sigma_k <= 1 holds.
-  const float tau = 1.0f;
-  const float sigma = (anchors.empty() ? 1.0f : 0.5f) / (12.0f * tau);
-  const float sigma_anchor = anchors.empty() ? 0.0f : 0.5f / (float(anchors.size()) * tau);
+  const PrimalDualSteps steps = PsartTvSteps(int(anchors.size()));
+  const float tau = float(steps.tau), sigma = float(steps.sigma_tv),
+              sigma_anchor = float(steps.sigma_anchor);
   struct AnchorState {
     std::vector<float> target, dual;
     float weight;

@@ -10,6 +10,7 @@
 
 #include "finite_differences.hpp"
 #include "smoke_pressure.hpp"
+#include "tomofluid/recon/primal_dual.hpp"
 
 namespace tomofluid::recon {
 
@@ -137,10 +138,11 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
   Vec3Field& u = *u_io;
   const std::size_t n = d.size();
   const float lambda_theta = float(o.lambda * o.theta), theta = float(o.theta);
-  const float tau = 1.0f / 12.0f, tt = tau / theta;
+  const float tau = float(kVolumeFlowDualStep), tt = tau / theta;
   // The penalty's explicit step 2 theta zeta, split into sub-steps of at most 1/12 (stable:
   // the operator grad div has norm <= 12).
-  const int div_substeps = o.zeta > 0.0 ? int(std::ceil(2.0 * o.theta * o.zeta * 12.0)) : 0;
+  const int div_substeps =
+      o.zeta > 0.0 ? int(std::ceil(2.0 * o.theta * o.zeta / kDivergencePenaltyMaxStep)) : 0;
   const float div_step = div_substeps > 0 ? float(2.0 * o.theta * o.zeta / div_substeps) : 0.0f;
   std::array<Vec3Field, 3> p;  // p[c][a]: dual of component c, axis a
   for (auto& pc : p)
