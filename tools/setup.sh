@@ -26,7 +26,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev
   libopencv-dev libtiff-dev libpng-dev
-  libmrcal-dev python3-mrcal python3-numpy mrcal
+  libmrcal-dev python3-mrcal python3-numpy mrcal python3-matplotlib
   libapriltag-dev
   libceres-dev
   libaravis-dev libusb-1.0-0-dev aravis-tools

@@ -43,10 +43,15 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const VolumeSequence truth = VolumeSequence::Load(truth_dir);
   const VolumeSequence recon = VolumeSequence::Load(recon_dir);
-  if (!(truth.grid == recon.grid))
+  // Another grid over the same box (e.g. a coarser voxel size) is resampled onto the truth's;
+  // a box that differs by more than one of its voxels is refused.
+  const double box_tolerance_m = std::max(recon.grid.voxel_size_m, truth.grid.voxel_size_m);
+  if (!(truth.grid == recon.grid) &&
+      ((recon.grid.origin_m - truth.grid.origin_m).cwiseAbs().maxCoeff() > box_tolerance_m ||
+       (recon.grid.MaxCorner() - truth.grid.MaxCorner()).cwiseAbs().maxCoeff() > box_tolerance_m))
     throw std::runtime_error(fmt::format(
-        "{}/volumes.yaml: grid {}x{}x{} at {} m does not match the truth's {}x{}x{} at {} m "
-        "({}/volumes.yaml)", recon_dir, recon.grid.nx, recon.grid.ny, recon.grid.nz,
+        "{}/volumes.yaml: grid {}x{}x{} at {} m covers another box than the truth's {}x{}x{} at "
+        "{} m ({}/volumes.yaml)", recon_dir, recon.grid.nx, recon.grid.ny, recon.grid.nz,
         recon.grid.voxel_size_m, truth.grid.nx, truth.grid.ny, truth.grid.nz,
         truth.grid.voxel_size_m, truth_dir));
   std::vector<int64_t> frames;
@@ -57,6 +62,7 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
 
   EvalResult result;
   result.options = options;
+  result.resampled = !(truth.grid == recon.grid);
   for (int i = 0; i < options.num_angles; ++i) result.angles_deg.push_back(180.0 * i / options.num_angles);
   const Grid& grid = truth.grid;
   const Projector renderer(grid, OrthographicRing(grid, result.angles_deg, 1.0, true), options.render);
@@ -108,7 +114,7 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   for (std::size_t k = 0; k < frames.size(); ++k) {
     const int64_t f = frames[k];
     const Volume t = truth.ReadDensity(truth_dir, f);
-    const Volume r = recon.ReadDensity(recon_dir, f);
+    const Volume r = ResampleOnto(recon.ReadDensity(recon_dir, f), truth.grid);
     EvalRow row;
     row.name = std::to_string(f);
     row.frames = 1;
@@ -127,7 +133,8 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
     row.avg_proj = Scaled(row.avg_proj, 1.0 / n_views);
     for (std::size_t k = 0; k < table_view.size(); ++k) row.table.push_back(per_view[table_view[k]]);
     if (velocity) {
-      row.velocity_epe_m_per_s = EndpointError(recon.ReadVelocity(recon_dir, f), truth.ReadVelocity(truth_dir, f));
+      row.velocity_epe_m_per_s = EndpointError(
+          ResampleOnto(recon.ReadVelocity(recon_dir, f), truth.grid), truth.ReadVelocity(truth_dir, f));
       epe_sum += row.velocity_epe_m_per_s;
     }
     for (std::size_t k = 0; k < table_view.size(); ++k) Accumulate(&avg.table[k], row.table[k]);
@@ -179,6 +186,7 @@ void WriteEval(const EvalResult& result, const std::string& out_dir) {
   out.SetDoublePrecision(6);
   out << YAML::BeginMap;
   out << YAML::Key << "num_angles" << YAML::Value << result.options.num_angles;
+  out << YAML::Key << "resampled_onto_truth_grid" << YAML::Value << result.resampled;
   out << YAML::Key << "average" << YAML::Value;
   EmitRow(out, result.row, result.options.table_angles_deg);
   out << YAML::Key << "psnr_per_angle_db" << YAML::Value << YAML::Flow << result.psnr_per_angle;

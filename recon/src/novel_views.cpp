@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
 
 namespace tomofluid::recon {
 
@@ -82,6 +83,86 @@ calib::CameraModel RingCamera(const std::vector<calib::CameraModel>& cameras,
   out.name = fmt::format("novel_{:.2f}", angle_rad * 180.0 / M_PI);
   out.rt_cam_from_world = turned.ToRt();
   return out;
+}
+
+VirtualOrthographicRig MakeVirtualOrthographicRig(const std::vector<calib::CameraModel>& cameras,
+                                                  const Grid& grid) {
+  if (cameras.size() < 2)
+    throw std::invalid_argument("virtual orthographic views: need two cameras or more");
+  const Eigen::Vector3d centre = 0.5 * (grid.origin_m + grid.MaxCorner());
+  const double extent_x = grid.nx * grid.voxel_size_m, extent_z = grid.nz * grid.voxel_size_m;
+  // One pixel per voxel; the width covers the box's diagonal in x/z (any angle), odd sizes put
+  // the axis on a pixel centre.
+  const int width = 2 * int(std::ceil(0.5 * std::hypot(extent_x, extent_z) / grid.voxel_size_m)) + 1;
+  const int height = grid.ny;
+  const double f = 1.0 / grid.voxel_size_m;
+  VirtualOrthographicRig rig;
+  for (const calib::CameraModel& c : cameras) {
+    const Eigen::Vector3d optical_axis = c.CamFromWorld().rotation.row(2).transpose();
+    if (std::abs(optical_axis.y()) > std::sin(30.0 * M_PI / 180.0))
+      throw std::invalid_argument(fmt::format(
+          "virtual orthographic views: camera '{}' looks {:.1f} degrees off the horizontal "
+          "(at most 30)", c.name, std::asin(std::abs(optical_axis.y())) * 180.0 / M_PI));
+    Eigen::Vector3d d = centre - c.CentreInWorld();
+    if (c.IsOrthographic()) d = optical_axis;
+    d.y() = 0.0;
+    if (d.norm() < 1e-9)
+      throw std::invalid_argument(fmt::format(
+          "virtual orthographic views: camera '{}' sits on the rotation axis", c.name));
+    d.normalize();
+    Eigen::Matrix3d r;
+    r.row(2) = d.transpose();
+    r.row(1) = Eigen::RowVector3d(0, -1, 0);
+    r.row(0) = r.row(1).cross(r.row(2));
+    calib::Pose pose;
+    pose.rotation = r;
+    // The axis point (centre) maps to camera x = y = 0, the box in front of the camera.
+    pose.translation = -r * centre + Eigen::Vector3d(0, 0, grid.voxel_size_m * (grid.nx + grid.ny + grid.nz));
+    calib::CameraModel v;
+    v.name = "virtual_" + c.name;
+    v.lensmodel = calib::kOrthographic;
+    v.width = width;
+    v.height = height;
+    v.intrinsics = {f, f, 0.5 * (width - 1), 0.5 * (height - 1)};
+    v.rt_cam_from_world = pose.ToRt();
+    cv::Mat map(height, width, CV_32FC2), scale(height, width, CV_32F, cv::Scalar(0));
+    const Eigen::Vector3d eye = c.CentreInWorld();
+    for (int row = 0; row < height; ++row)
+      for (int col = 0; col < width; ++col) {
+        const Eigen::Vector3d q =
+            centre + r.transpose() * Eigen::Vector3d((col - v.intrinsics[2]) / f,
+                                                     (row - v.intrinsics[3]) / f, 0.0);
+        Eigen::Vector2d px;
+        cv::Vec2f& m = map.at<cv::Vec2f>(row, col);
+        m = cv::Vec2f(-1.0f, -1.0f);
+        if (!c.Project(q, &px) || !(px.x() >= 0.0 && px.y() >= 0.0 && px.x() <= c.width - 1 &&
+                                    px.y() <= c.height - 1))
+          continue;
+        m = cv::Vec2f(float(px.x()), float(px.y()));
+        const Eigen::Vector3d ray = c.IsOrthographic() ? optical_axis : (q - eye).normalized();
+        const double cosine = std::abs(ray.dot(d));
+        scale.at<float>(row, col) = float(cosine);
+        rig.max_obliquity_deg = std::max(rig.max_obliquity_deg, std::acos(std::min(cosine, 1.0)) * 180.0 / M_PI);
+      }
+    rig.cameras.push_back(std::move(v));
+    rig.maps.push_back(map);
+    rig.path_scale.push_back(scale);
+  }
+  rig.ring = DetectOrthographicRing(rig.cameras);
+  if (!rig.ring.valid)
+    throw std::invalid_argument("virtual orthographic views: " + rig.ring.why_not);
+  return rig;
+}
+
+cv::Mat ToVirtualView(const VirtualOrthographicRig& rig, int camera, const cv::Mat& image) {
+  if (camera < 0 || camera >= int(rig.maps.size()))
+    throw std::invalid_argument(fmt::format("ToVirtualView: no camera {}", camera));
+  if (image.type() != CV_32FC1 || image.empty())
+    throw std::invalid_argument("ToVirtualView: the image must be a non-empty CV_32F image");
+  cv::Mat out;
+  cv::remap(image, out, rig.maps[camera], cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+            cv::Scalar(0));
+  return out.mul(rig.path_scale[camera]);
 }
 
 std::string NovelViewOptions::Check() const {

@@ -175,9 +175,13 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   const double sub = double(config.projector.supersample) * config.projector.supersample;
   double pixels = 0.0;
   for (const calib::CameraModel& c : cameras) pixels += double(c.width) * c.height;
-  // Novel views share the captured imager size (an orthographic ring).
+  // Novel views share the captured imager size (an orthographic ring), or the virtual views'
+  // (perspective rigs: the box's x/z diagonal by its height, one pixel per voxel); take the
+  // larger.
   const int novel = config.novel_views.enabled ? config.novel_views.count : 0;
-  if (!cameras.empty()) pixels += novel * double(cameras[0].width) * cameras[0].height;
+  if (!cameras.empty())
+    pixels += novel * std::max(double(cameras[0].width) * cameras[0].height,
+                               (std::hypot(grid.nx, grid.nz) + 2.0) * grid.ny);
   const double views = double(cameras.size() + novel);
   m.projector_rays = 32.0 * pixels * sub * (novel > 0 ? 2.0 : 1.0);  // captured-only + all
   m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
@@ -268,14 +272,24 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   fs::create_directories(out_dir + "/density");
   if (cfg.output.png) fs::create_directories(out_dir + "/png");
   const Projector projector(grid, in.rig.cameras, cfg.projector);
-  // Novel views need an orthographic ring; other rigs run without them, and say so.
+  // Novel views need an orthographic ring: the captured cameras' own, or else (perspective
+  // rigs) one of virtual orthographic views resampled from the captured images. Rigs where
+  // neither works run without them, and say so.
   bool use_novel = cfg.novel_views.enabled;
   OrthographicRingGeometry ring;
+  std::optional<VirtualOrthographicRig> virtual_rig;
   if (use_novel) {
     ring = DetectOrthographicRing(in.rig.cameras);
     if (!ring.valid) {
-      spdlog::warn("recon: novel views off: {}", ring.why_not);
-      use_novel = false;
+      try {
+        virtual_rig = MakeVirtualOrthographicRig(in.rig.cameras, grid);
+        spdlog::info("recon: novel views from virtual orthographic views ({}; captured rays up to "
+                     "{:.1f} degrees from them)", ring.why_not, virtual_rig->max_obliquity_deg);
+        ring = virtual_rig->ring;
+      } catch (const std::invalid_argument& e) {
+        spdlog::warn("recon: novel views off: {}; {}", ring.why_not, e.what());
+        use_novel = false;
+      }
     }
   }
   // The projector over captured + novel views, made with the first frame's novel views (their
@@ -365,7 +379,18 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     const Projector* solve_projector = &projector;
     if (use_novel) {
       const auto t_novel = std::chrono::steady_clock::now();
-      NovelViewSet novel = MakeNovelViews(in.rig.cameras, ring, images, silhouettes, cfg.novel_views);
+      NovelViewSet novel;
+      if (virtual_rig) {
+        std::vector<cv::Mat> virtual_images, virtual_silhouettes;
+        for (std::size_t c = 0; c < images.size(); ++c) {
+          virtual_images.push_back(ToVirtualView(*virtual_rig, int(c), images[c]));
+          virtual_silhouettes.push_back(Silhouette(virtual_images.back(), cfg.visual_hull));
+        }
+        novel = MakeNovelViews(virtual_rig->cameras, ring, virtual_images, virtual_silhouettes,
+                               cfg.novel_views);
+      } else {
+        novel = MakeNovelViews(in.rig.cameras, ring, images, silhouettes, cfg.novel_views);
+      }
       if (!projector_all) {
         std::vector<calib::CameraModel> all = in.rig.cameras;
         all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());

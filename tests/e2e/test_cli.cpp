@@ -106,6 +106,50 @@ TEST_F(CliTest, ReconWithVelocity) {
   EXPECT_LE(max_diff, 1e-6);
 }
 
+// A reconstruction on a coarser grid (--set volume...) is evaluated against the truth after
+// resampling onto its grid; a reconstruction over another box is refused by eval.
+TEST_F(CliTest, EvalResamplesACoarserReconstruction) {
+  TempDir out("cli-coarse");
+  auto recon = [&](const std::string& dir, const std::string& box) {
+    return RunCommand(kCli + " -q recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                      "/recording --config " TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml" +
+                      " --frames 1 --set volume.voxel_size_m=0.00625 " + box + " --out " + dir);
+  };
+  const std::string coarse = out.path() + "/coarse", shifted = out.path() + "/shifted";
+  auto r = recon(coarse, "--set volume.min_m=[-0.05,-0.075,-0.05] --set volume.max_m=[0.05,0.075,0.05]");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCommand(kCli + " eval --truth " + Synth() + "/truth --recon " + coarse + " --name coarse");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("resampled onto the truth's grid"), std::string::npos) << r.output;
+  std::ifstream eval_yaml(coarse + "/eval.yaml");
+  std::stringstream text;
+  text << eval_yaml.rdbuf();
+  EXPECT_NE(text.str().find("resampled_onto_truth_grid: true"), std::string::npos) << text.str();
+  r = recon(shifted, "--set volume.min_m=[-0.03,-0.075,-0.05] --set volume.max_m=[0.07,0.075,0.05]");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  ExpectOneLineError(RunCommand(kCli + " eval --truth " + Synth() + "/truth --recon " + shifted),
+                     "covers another box");
+}
+
+// Novel views on a perspective rig: made between virtual orthographic views (the log says so)
+// and used in the solve (report.yaml counts them per frame).
+TEST_F(CliTest, NovelViewsOnAPerspectiveRig) {
+  TempDir out("cli-perspective");
+  const std::string synth = out.path() + "/synth", recon = out.path() + "/recon";
+  auto r = RunCommand(kCli + " -q synth --small --rig perspective --frames 1 --skip 12 --out " + synth);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
+                 "/recording --config " TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml" +
+                 " --set novel_views.enabled=true --set novel_views.count=8 --out " + recon);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("novel views from virtual orthographic views"), std::string::npos)
+      << r.output;
+  std::ifstream report(recon + "/report.yaml");
+  std::stringstream text;
+  text << report.rdbuf();
+  EXPECT_NE(text.str().find("novel_views: 5"), std::string::npos) << text.str();
+}
+
 // A reconstruction that cannot fit is refused before any work, with the estimate.
 TEST_F(CliTest, OverMemoryBudgetFailsUpFront) {
   TempDir out("cli-memory");

@@ -385,5 +385,46 @@ TEST(Metrics, EndpointErrorIsTheMeanVectorNorm) {
   EXPECT_TRUE(std::isnan(EndpointError(estimate, truth, &none)));
 }
 
+// Resampling onto another grid over the same box (how eval compares a coarser reconstruction):
+// trilinear interpolation reproduces a linear field exactly between the source's voxel centres,
+// the same grid is returned unchanged, and voxels outside the source's box are 0.
+TEST(Resample, LinearFieldsAreReproducedAndOutsideIsZero) {
+  const Grid coarse = Grid::Centred(10, 15, 10, 0.002), fine = Grid::Centred(20, 30, 20, 0.001);
+  auto linear = [](const Eigen::Vector3d& p) { return 3.0 + 100.0 * p.x() - 40.0 * p.y() + 7.0 * p.z(); };
+  Volume source(coarse);
+  VectorVolume flow(coarse);
+  for (int iz = 0; iz < coarse.nz; ++iz)
+    for (int iy = 0; iy < coarse.ny; ++iy)
+      for (int ix = 0; ix < coarse.nx; ++ix) {
+        const std::size_t i = coarse.Index(ix, iy, iz);
+        source.data[i] = float(linear(coarse.VoxelCentre(ix, iy, iz)));
+        for (int c = 0; c < 3; ++c) flow.data[3 * i + c] = float((c + 1) * source.data[i]);
+      }
+  const Volume out = ResampleOnto(source, fine);
+  const VectorVolume out_flow = ResampleOnto(flow, fine);
+  ASSERT_TRUE(out.grid == fine);
+  // Inside the hull of the source's voxel centres (half a coarse voxel from the box faces).
+  const Eigen::Vector3d lo = coarse.VoxelCentre(0, 0, 0),
+                        hi = coarse.VoxelCentre(coarse.nx - 1, coarse.ny - 1, coarse.nz - 1);
+  int inside = 0;
+  for (int iz = 0; iz < fine.nz; ++iz)
+    for (int iy = 0; iy < fine.ny; ++iy)
+      for (int ix = 0; ix < fine.nx; ++ix) {
+        const Eigen::Vector3d p = fine.VoxelCentre(ix, iy, iz);
+        if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) continue;
+        ++inside;
+        const std::size_t i = fine.Index(ix, iy, iz);
+        ASSERT_NEAR(out.data[i], linear(p), 1e-4) << ix << " " << iy << " " << iz;
+        for (int c = 0; c < 3; ++c) ASSERT_NEAR(out_flow.data[3 * i + c], (c + 1) * out.data[i], 1e-3);
+      }
+  EXPECT_EQ(inside, 18 * 28 * 18);
+  // The same grid: unchanged. A target that extends past the source's box: 0 there.
+  EXPECT_EQ(ResampleOnto(source, coarse).data, source.data);
+  const Volume wide = ResampleOnto(source, Grid::Centred(30, 46, 30, 0.001));
+  EXPECT_EQ(wide.at(0, 0, 0), 0.0f);
+  EXPECT_EQ(wide.at(29, 45, 29), 0.0f);
+  EXPECT_NEAR(wide.at(15, 23, 15), ResampleOnto(source, fine).at(10, 15, 10), 1e-5);
+}
+
 }  // namespace
 }  // namespace tomofluid::recon

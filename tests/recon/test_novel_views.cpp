@@ -2,8 +2,11 @@
 // weighted novel views and their silhouettes in the hull.
 #include <cmath>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 
+#include "recon_scenes.hpp"
 #include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
@@ -14,7 +17,12 @@
 namespace tomofluid::recon {
 namespace {
 
+using testing::RenderFine;
+
 constexpr double kDeg = M_PI / 180.0;
+// Mean PSNR of the virtual orthographic views against the true orthographic projections, at 3
+// and 12 box sizes from the centre (measured: see the test's properties; bars below that).
+constexpr double kVirtualPsnrDb[2] = {40.0, 47.0};  // measured 42.6 and 49.8 dB
 
 Grid TestGrid(int nx, int ny, int nz, double h = 0.002) { return Grid::Centred(nx, ny, nz, h); }
 
@@ -115,6 +123,51 @@ TEST(NovelViews, WeightedNovelViewsInTheSolve) {
   // Weights of the wrong count are refused up front.
   sart.view_weights.pop_back();
   EXPECT_THROW(SolveSart(projector, all_images, sart, &hull12, nullptr), std::invalid_argument);
+}
+
+// Perspective rigs: the captured images resampled onto virtual orthographic views match the
+// true orthographic projections of the phantom through the virtual cameras (rendered finely),
+// the virtual cameras form a ring at the captured cameras' angles, and a longer lens (smaller
+// spread of the rays) matches better.
+TEST(NovelViews, VirtualOrthographicViewsOfAPerspectiveRig) {
+  const Grid grid = TestGrid(32, 40, 32);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 5, 43));
+  double psnr_by_distance[2];
+  const double distances[2] = {3.0, 12.0};
+  for (int k = 0; k < 2; ++k) {
+    PerspectiveRingOptions options;
+    options.distance_in_box_sizes = distances[k];
+    const auto cameras = PerspectiveRing(grid, {0, 45, 90}, options);
+    ASSERT_FALSE(DetectOrthographicRing(cameras).valid);
+    const VirtualOrthographicRig rig = MakeVirtualOrthographicRig(cameras, grid);
+    ASSERT_EQ(rig.cameras.size(), 3u);
+    ASSERT_TRUE(rig.ring.valid) << rig.ring.why_not;
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(rig.ring.angles_rad[c], c * 45.0 * kDeg, 1e-6);
+    const std::vector<cv::Mat> captured = RenderFine(grid, cameras, truth);
+    const std::vector<cv::Mat> ideal = RenderFine(grid, rig.cameras, truth);
+    double psnr = 0.0;
+    for (int c = 0; c < 3; ++c) {
+      const cv::Mat v = ToVirtualView(rig, c, captured[c]);
+      ASSERT_EQ(v.size(), ideal[c].size());
+      double peak;
+      cv::minMaxLoc(ideal[c], nullptr, &peak);
+      psnr += cv::PSNR(v, ideal[c], peak) / 3.0;
+    }
+    psnr_by_distance[k] = psnr;
+    RecordProperty(fmt::format("virtual_psnr_db_distance_{}", distances[k]), std::to_string(psnr));
+    RecordProperty(fmt::format("max_obliquity_deg_distance_{}", distances[k]),
+                   std::to_string(rig.max_obliquity_deg));
+  }
+  EXPECT_GT(psnr_by_distance[0], kVirtualPsnrDb[0]) << psnr_by_distance[0];
+  EXPECT_GT(psnr_by_distance[1], kVirtualPsnrDb[1]) << psnr_by_distance[1];
+  EXPECT_GT(psnr_by_distance[1], psnr_by_distance[0] + 3.0);
+  // A camera looking down steeply cannot join a horizontal ring.
+  auto steep = PerspectiveRing(grid, {0, 90});
+  calib::Pose down = steep[1].CamFromWorld();
+  down.rotation = Eigen::AngleAxisd(50.0 * kDeg, Eigen::Vector3d::UnitX()).toRotationMatrix() *
+                  down.rotation;  // 50 degrees down
+  steep[1].rt_cam_from_world = down.ToRt();
+  EXPECT_THROW(MakeVirtualOrthographicRig(steep, grid), std::invalid_argument);
 }
 
 }  // namespace

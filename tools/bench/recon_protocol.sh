@@ -9,7 +9,12 @@
 # Usage: tools/bench/recon_protocol.sh [frames=20] [out=bench-out/sart] [angles=0,45,90]
 #   PRESETS="sart getreuer zang balanced"  the Table-1 rows (default: fast balanced best
 #                                          balanced-nohull sirt)
+#   A row may change keys of its config: NAME:KEY=VALUE[,KEY=VALUE...] (recon --set), e.g.
+#   "balanced:solver.iterations=10" or "fast:volume.voxel_size_m=0.002" (a voxel size alone
+#   takes the rig's box; eval resamples a coarser grid onto the truth's).
 #   RECON_FRAMES=5           reconstructs and evaluates only the first 5 frames
+#   SET="velocity.enabled=true"  config overrides for every row (recon --set, space-separated);
+#                            with velocity on, the velocity endpoint error is measured too
 # Needs a Release build in ./build (BUILD=... to override) and GNU time (/usr/bin/time).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -45,18 +50,35 @@ YAML
 printf '%-13s %12s %12s %12s %12s %12s %12s %10s %12s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp epe s/frame peak_MB
 limit=()
 [ -n "${RECON_FRAMES:-}" ] && limit=(--frames "$RECON_FRAMES")
-for preset in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
+for o in ${SET:-}; do limit+=(--set "$o"); done
+# The rig's volume box, for rows that change only the voxel size.
+box_min=$(awk '/^  min_m:/ {sub(/^  min_m: */, ""); print; exit}' "$out/synth/rig.yaml")
+box_max=$(awk '/^  max_m:/ {sub(/^  max_m: */, ""); print; exit}' "$out/synth/rig.yaml")
+for row in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
+  preset="${row%%:*}"
+  row_set=()
+  if [ "$row" != "$preset" ]; then
+    IFS=',' read -ra pairs <<< "${row#*:}"
+    for o in "${pairs[@]}"; do row_set+=(--set "$o"); done
+    case "$row" in *volume.voxel_size_m=*)
+      row_set+=(--set "volume.min_m=$box_min" --set "volume.max_m=$box_max") ;; esac
+  fi
   case "$preset" in
     fast|balanced|best) cfg="$root/configs/recon/$preset.yaml" ;;
     balanced-*|sirt) cfg="$out/$preset.yaml" ;;
     *) cfg="$root/tools/bench/configs/$preset.yaml" ;;
   esac
-  dir="$out/recon-$preset"
+  dir="$out/recon-$(tr ':=,' '_~+' <<< "$row")"
   /usr/bin/time -v "$tf" -q recon --rig "$out/synth/rig.yaml" --recording "$out/synth/recording" \
-    --config "$cfg" --out "$dir" "${limit[@]}" 2> "$dir.time" || { cat "$dir.time"; exit 1; }
-  "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$preset" > "$dir.eval"
+    --config "$cfg" --out "$dir" "${limit[@]}" "${row_set[@]}" 2> "$dir.time" ||
+    { cat "$dir.time"; exit 1; }
+  "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$row" > "$dir.eval"
   peak_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$dir.time")
   spf=$(awk '/^seconds_per_frame:/ {print $2}' "$dir/report.yaml")
-  row=$(awk -v p="$preset" '$1 == p' "$dir.eval")
-  printf '%s %9.3f %9.0f\n' "$row" "$spf" "$((peak_kb / 1024))"
+  line=$(awk -v p="$row" '$1 == p' "$dir.eval")
+  printf '%s %9.3f %9.0f\n' "$line" "$spf" "$((peak_kb / 1024))"
+  if [ -d "$dir/velocity" ]; then
+    "${PYTHON:-/usr/bin/python3}" "$root/tools/bench/velocity_epe.py" "$out/synth/truth" "$dir" |
+      sed "s/^/  $row velocity: /"
+  fi
 done

@@ -51,9 +51,13 @@ struct EvalResult {
   std::vector<EvalRow> per_frame;   // name = frame index
   std::vector<double> angles_deg;   // evaluation angles
   std::vector<double> psnr_per_angle;  // averaged over frames, one per evaluation angle
+  // True when the reconstruction's grid differs from the truth's (another voxel size over the
+  // same box) and was resampled onto it (ResampleOnto, trilinear) before every metric.
+  bool resampled = false;
 };
 
-// Frames present in both sequences are evaluated; grids must match.
+// Frames present in both sequences are evaluated. A reconstruction on another grid over the
+// same box (within one voxel) is resampled onto the truth's grid; another box is an error.
 EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
                     const EvalOptions& options, const std::string& name = "recon",
                     const std::function<void(int, int)>& progress = {});

@@ -13,8 +13,11 @@
 // angles not 0 or 180 degrees apart). A novel camera at angle phi is the first captured camera
 // turned about that axis by phi - phi_0.
 //
-// Perspective rigs are not handled here yet (the virtual orthographic resampling); the
-// reconstruction logs that novel views are off for them.
+// Perspective rigs (MakeVirtualOrthographicRig): the captured images are first resampled onto
+// virtual orthographic views that share one vertical rotation axis, through the centre of the
+// volume box, so that the interpolation runs where its assumption (views on one orthographic
+// ring) holds; the novel views are then made between those virtual views. How, and what that
+// approximation costs: docs/reconstruction.md, "Novel views on perspective rigs".
 #pragma once
 
 #include <string>
@@ -25,6 +28,7 @@
 
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/recon/view_synthesis.hpp"
+#include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon {
 
@@ -41,6 +45,30 @@ OrthographicRingGeometry DetectOrthographicRing(const std::vector<calib::CameraM
 // cameras[0] turned about the ring's axis to look from angle_rad (name: "novel_<degrees>").
 calib::CameraModel RingCamera(const std::vector<calib::CameraModel>& cameras,
                               const OrthographicRingGeometry& ring, double angle_rad);
+
+// One virtual orthographic camera per captured camera, all on one ring about the vertical axis
+// through the volume box's centre: camera c looks horizontally along the horizontal direction
+// from its centre to the axis (angle phi_c), one pixel per voxel, the imager covering the box
+// from any angle. Each virtual pixel's ray meets the plane through the axis perpendicular to
+// that direction at a point q; the virtual image there is the captured image at q's projection
+// (bilinear) times the cosine of the angle between the captured ray through q and the virtual
+// ray (a line integral along a slanted ray is longer by 1 / cos). Exact for a density that is
+// constant along the virtual rays over the depth of the box; the error grows with the box depth
+// over the camera distance (the rays' spread) — nothing for telecentric lenses.
+struct VirtualOrthographicRig {
+  std::vector<calib::CameraModel> cameras;  // orthographic, one per captured camera
+  OrthographicRingGeometry ring;            // of `cameras` (valid)
+  std::vector<cv::Mat> maps;                // per camera: CV_32FC2, the captured pixel per virtual pixel
+  std::vector<cv::Mat> path_scale;          // per camera: CV_32F, cos(captured ray, virtual ray); 0 off the imager
+  double max_obliquity_deg = 0.0;           // the largest angle between a used captured ray and its virtual ray
+};
+// Throws std::invalid_argument naming the camera when one looks more than 30 degrees off the
+// horizontal, sits on the axis, or shares its angle (mod 180 degrees) with another.
+VirtualOrthographicRig MakeVirtualOrthographicRig(const std::vector<calib::CameraModel>& cameras,
+                                                  const Grid& grid);
+// The captured image of `camera` (an optical-depth image, CV_32F, the camera's size) on its
+// virtual orthographic view.
+cv::Mat ToVirtualView(const VirtualOrthographicRig& rig, int camera, const cv::Mat& image);
 
 struct NovelViewOptions {
   bool enabled = false;

@@ -66,4 +66,10 @@ struct VectorVolume {
   explicit VectorVolume(const Grid& g) : grid(g), data(3 * g.size(), 0.0f) {}
 };
 
+// The field sampled at the voxel centres of `target` (world coordinates), trilinearly between
+// the source's voxel centres (clamped to them at its border half-voxel), 0 outside the source's
+// box: how a reconstruction on a coarser (or other) grid is compared with the truth's.
+Volume ResampleOnto(const Volume& source, const Grid& target);
+VectorVolume ResampleOnto(const VectorVolume& source, const Grid& target);
+
 }  // namespace tomofluid::recon

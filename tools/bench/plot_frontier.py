@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""Speed against accuracy: seconds per frame (log scale) against Avg. Vol. PSNR for the rows of
+one or more tables printed by tools/bench/recon_protocol.sh, with the Pareto frontier (the rows
+that no other row beats on both) drawn and listed.
+
+Usage: /usr/bin/python3 tools/bench/plot_frontier.py OUT.png TABLE.txt [TABLE.txt ...]
+(needs matplotlib: Debian's python3-matplotlib, installed by tools/setup.sh)
+"""
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def rows(path):
+    """(name, avg_vol_psnr, seconds_per_frame) of each data row of a protocol table."""
+    out = []
+    with open(path) as f:
+        for line in f:
+            cols = line.split()
+            # name, 4 angle columns, avg_proj, avg_vol, vol_supp, epe, s/frame, peak_MB
+            if len(cols) != 11 or cols[0] == "preset" or "/" not in cols[6]:
+                continue
+            out.append((cols[0], float(cols[6].split("/")[0]), float(cols[9])))
+    return out
+
+
+def frontier(points):
+    """The points not beaten on both time (lower) and PSNR (higher), fastest first."""
+    best = []
+    for p in sorted(points, key=lambda r: (r[2], -r[1])):
+        if not best or p[1] > best[-1][1]:
+            best.append(p)
+    return best
+
+
+def main():
+    if len(sys.argv) < 3:
+        sys.exit(__doc__)
+    points = [r for path in sys.argv[2:] for r in rows(path)]
+    if not points:
+        sys.exit(f"{sys.argv[2]}: no table rows found")
+    front = frontier(points)
+    fig, ax = plt.subplots(figsize=(9, 6), dpi=120)
+    ax.scatter([p[2] for p in points], [p[1] for p in points], s=18, color="0.55", zorder=2)
+    ax.plot([p[2] for p in front], [p[1] for p in front], "-o", color="tab:red", ms=5,
+            zorder=3, label="frontier")
+    for name, psnr, spf in points:
+        ax.annotate(name, (spf, psnr), fontsize=6, xytext=(3, 2), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds per frame (log scale)")
+    ax.set_ylabel("Avg. Vol. PSNR (dB)")
+    ax.set_title("TomoFluid reconstruction: speed against accuracy")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(sys.argv[1])
+    print(f"wrote {sys.argv[1]}; frontier (fastest first):")
+    for name, psnr, spf in front:
+        print(f"  {name:<48} {spf:9.3f} s/frame  {psnr:.2f} dB")
+
+
+if __name__ == "__main__":
+    main()
