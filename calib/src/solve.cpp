@@ -227,45 +227,98 @@ double FocalDistanceCorrelation(ceres::Problem* problem, double* intrinsics,
   return weakest;
 }
 
-// Ceres' covariance of every camera's intrinsics block at the solution, for unit-variance
-// residuals (scale by the residual variance). A dense SVD pseudo-inverse: the problems have a few
-// hundred parameters, and a direction the data and priors leave free must not fail the report.
-std::vector<Eigen::MatrixXd> IntrinsicsCovariance(ceres::Problem* problem,
-                                                  const std::vector<int>& cameras, State* state) {
+// Ceres' covariance of every camera's [intrinsics, rt_cam_from_world] at the solution, for
+// unit-variance residuals (scale by the residual variance): the blocks of the inverse of the whole
+// problem's information matrix, so the board poses and the other cameras are marginalized, not
+// held. A dense SVD pseudo-inverse: the problems have a few hundred parameters, and a direction
+// the data and priors leave free must not fail the report. A pose block that is constant (the
+// reference camera) or not in the problem stays zero, as do held (SubsetManifold) parameters.
+std::vector<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem,
+                                              const std::vector<int>& cameras, State* state) {
   std::vector<Eigen::MatrixXd> out(state->intrinsics.size());
   ceres::Covariance::Options covariance_options;
   covariance_options.algorithm_type = ceres::DENSE_SVD;
   covariance_options.null_space_rank = -1;
   ceres::Covariance covariance(covariance_options);
+  auto free_pose = [&](int c) -> const double* {
+    const double* pose = state->rt_cam_from_world[c].data();
+    return problem->HasParameterBlock(pose) && !problem->IsParameterBlockConstant(pose) ? pose
+                                                                                        : nullptr;
+  };
   std::vector<std::pair<const double*, const double*>> blocks;
   for (const int c : cameras) {
     const double* k = state->intrinsics[c].data();
-    if (problem->HasParameterBlock(k)) blocks.push_back({k, k});
+    if (!problem->HasParameterBlock(k)) continue;
+    blocks.push_back({k, k});
+    if (const double* pose = free_pose(c)) {
+      blocks.push_back({k, pose});
+      blocks.push_back({pose, pose});
+    }
   }
   if (!covariance.Compute(blocks, problem)) return out;
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   for (const int c : cameras) {
     const double* k = state->intrinsics[c].data();
     if (!problem->HasParameterBlock(k)) continue;
     const int n = static_cast<int>(state->intrinsics[c].size());
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> block(n, n);
-    if (covariance.GetCovarianceBlock(k, k, block.data())) out[c] = block;
+    Eigen::MatrixXd joint = Eigen::MatrixXd::Zero(n + 6, n + 6);
+    RowMajor kk(n, n), kp(n, 6), pp(6, 6);
+    if (!covariance.GetCovarianceBlock(k, k, kk.data())) continue;
+    joint.topLeftCorner(n, n) = kk;
+    if (const double* pose = free_pose(c)) {
+      if (!covariance.GetCovarianceBlock(k, pose, kp.data()) ||
+          !covariance.GetCovarianceBlock(pose, pose, pp.data())) {
+        continue;
+      }
+      joint.topRightCorner(n, 6) = kp;
+      joint.bottomLeftCorner(6, n) = kp.transpose();
+      joint.bottomRightCorner(6, 6) = pp;
+    }
+    out[c] = joint;
   }
   return out;
 }
 
-// 1-sigma projection uncertainty of `camera` (at rt = 0) from its intrinsics covariance, on a
-// 9 x 9 grid of pixels over the imager, for points `range_m` away along each pixel's ray: the
-// larger axis of the 2 x 2 pixel covariance J C J^T (J = dq/dintrinsics by central
-// differences of CameraModel::Project).
+// d pixel / d [intrinsics, rt_cam_from_world] of `camera` at the world point `p_world`, by central
+// differences of CameraModel::Project (2 x (n + 6)). False if a perturbed camera cannot project
+// the point.
+bool ProjectionJacobian(const CameraModel& camera, const Eigen::Vector3d& p_world,
+                        Eigen::MatrixXd* jacobian) {
+  const int n = static_cast<int>(camera.intrinsics.size());
+  jacobian->resize(2, n + 6);
+  for (int i = 0; i < n + 6; ++i) {
+    CameraModel plus = camera, minus = camera;
+    double* value_plus = i < n ? &plus.intrinsics[i] : &plus.rt_cam_from_world[i - n];
+    double* value_minus = i < n ? &minus.intrinsics[i] : &minus.rt_cam_from_world[i - n];
+    // Relative steps for the intrinsics (focal lengths ~1e3 px, coefficients ~0.1); 1e-6 rad and
+    // 1e-6 m for the pose, where the projections are smooth over millimetres.
+    const double step = i < n ? 1e-6 * std::max(1.0, std::abs(*value_plus)) : 1e-6;
+    *value_plus += step;
+    *value_minus -= step;
+    Eigen::Vector2d qp, qm;
+    if (!plus.Project(p_world, &qp) || !minus.Project(p_world, &qm)) return false;
+    jacobian->col(i) = (qp - qm) / (2 * step);
+  }
+  return true;
+}
+
+// The larger 1-sigma axis of a 2 x 2 covariance.
+double LargerSigma(const Eigen::Matrix2d& covariance) {
+  return std::sqrt(std::max(
+      0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(covariance).eigenvalues()(1)));
+}
+
+// ProjectionUncertainty of `camera` (with its solved pose) under `covariance` (n + 6 square), on
+// a 9 x 9 grid of pixels over the imager, for points `range_m` away along each pixel's ray.
 ProjectionUncertainty GridUncertainty(const CameraModel& camera, const Eigen::MatrixXd& covariance,
                                       double range_m) {
   ProjectionUncertainty u;
   u.range_m = range_m;
   const int n = static_cast<int>(camera.intrinsics.size());
-  if (covariance.rows() != n || !(range_m > 0)) return u;
+  if (covariance.rows() != n + 6 || !(range_m > 0)) return u;
   constexpr int kGrid = 9;
-  u.worst_px = 0;
-  double sum = 0;
+  u.worst_px = u.world_worst_px = 0;
+  double sum = 0, world_sum = 0;
   int count = 0;
   for (int gy = 0; gy < kGrid; ++gy) {
     for (int gx = 0; gx < kGrid; ++gx) {
@@ -278,28 +331,58 @@ ProjectionUncertainty GridUncertainty(const CameraModel& camera, const Eigen::Ma
       } catch (const std::runtime_error&) {
         continue;
       }
-      Eigen::MatrixXd j(2, n);
-      bool ok = true;
-      for (int i = 0; i < n && ok; ++i) {
-        CameraModel plus = camera, minus = camera;
-        const double step = 1e-6 * std::max(1.0, std::abs(camera.intrinsics[i]));
-        plus.intrinsics[i] += step;
-        minus.intrinsics[i] -= step;
-        Eigen::Vector2d qp, qm;
-        ok = plus.Project(p, &qp) && minus.Project(p, &qm);
-        if (ok) j.col(i) = (qp - qm) / (2 * step);
+      Eigen::MatrixXd j;
+      if (!ProjectionJacobian(camera, p, &j)) continue;
+      const double sigma = LargerSigma(j.leftCols(n) * covariance.topLeftCorner(n, n) *
+                                       j.leftCols(n).transpose());
+      const double world_sigma = LargerSigma(j * covariance * j.transpose());
+      if (gx == kGrid / 2 && gy == kGrid / 2) {
+        u.centre_px = sigma;
+        u.world_centre_px = world_sigma;
       }
-      if (!ok) continue;
-      const Eigen::Matrix2d c = j * covariance * j.transpose();
-      const double sigma = std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(c)
-                                                       .eigenvalues()(1)));
-      if (gx == kGrid / 2 && gy == kGrid / 2) u.centre_px = sigma;
       u.worst_px = std::max(u.worst_px, sigma);
+      u.world_worst_px = std::max(u.world_worst_px, world_sigma);
       sum += sigma;
+      world_sum += world_sigma;
       ++count;
     }
   }
   u.mean_px = count ? sum / count : NAN;
+  u.world_mean_px = count ? world_sum / count : NAN;
+  if (!count) u.worst_px = u.world_worst_px = NAN;
+  return u;
+}
+
+// PoseUncertainty from the pose block of `covariance` (n + 6 square): the small rotation
+// log(R(r + dr) R(r)^T), the translation and the centre -R^T t, linearized by central
+// differences in the rotation vector.
+PoseUncertainty PoseSigmas(const CameraModel& camera, const Eigen::MatrixXd& covariance) {
+  PoseUncertainty u;
+  const int n = static_cast<int>(camera.intrinsics.size());
+  if (covariance.rows() != n + 6) return u;
+  const Eigen::Matrix<double, 6, 6> c = covariance.bottomRightCorner(6, 6);
+  const Pose pose = camera.CamFromWorld();
+  Eigen::Matrix3d j_rotation;
+  Eigen::Matrix<double, 3, 6> j_centre;
+  constexpr double kStep = 1e-6;  // rad, m
+  for (int i = 0; i < 6; ++i) {
+    std::array<double, 6> plus = camera.rt_cam_from_world, minus = plus;
+    plus[i] += kStep;
+    minus[i] -= kStep;
+    const Pose pose_plus = Pose::FromRt(plus), pose_minus = Pose::FromRt(minus);
+    if (i < 3) {
+      const Eigen::AngleAxisd dp(pose_plus.rotation * pose.rotation.transpose());
+      const Eigen::AngleAxisd dm(pose_minus.rotation * pose.rotation.transpose());
+      j_rotation.col(i) = (dp.angle() * dp.axis() - dm.angle() * dm.axis()) / (2 * kStep);
+    }
+    j_centre.col(i) = (pose_plus.Inverse().translation - pose_minus.Inverse().translation) /
+                      (2 * kStep);
+  }
+  constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
+  const Eigen::Matrix3d c_rotation = j_rotation * c.topLeftCorner<3, 3>() * j_rotation.transpose();
+  u.rotation_deg = std::sqrt(std::max(0.0, c_rotation.trace())) * kDegPerRad;
+  u.translation_mm = 1e3 * std::sqrt(std::max(0.0, c.bottomRightCorner<3, 3>().trace()));
+  u.centre_mm = 1e3 * std::sqrt(std::max(0.0, (j_centre * c * j_centre.transpose()).trace()));
   return u;
 }
 
@@ -313,7 +396,7 @@ struct SolveOutcome {
 // pre-solves). `world_boards`: whether board poses seen by several of these cameras use the
 // world frame (false: every view gets its own rt_cam_from_board, the pre-solve).
 CornerRef RefOf(const Observation& o, const std::vector<RigView>& views) {
-  return {o.camera, o.time, views[o.view].image, o.tag_id, o.corner};
+  return {o.camera, o.time, views[o.view].image, o.tag_id, o.corner, o.pixel.x(), o.pixel.y()};
 }
 
 // The reprojection cost of one observation with `num_poses` pose blocks (reprojection_cost.hpp).
@@ -347,9 +430,10 @@ struct Stage {
   bool fix_intrinsics = false;
   // If set (a single camera, world_boards false): FocalDistanceCorrelation at the solution.
   double* focal_distance_correlation = nullptr;
-  // If set: each solved camera's intrinsics covariance (ambient, unit residual variance) from
-  // ceres::Covariance at the solution; empty matrices where it could not be computed.
-  std::vector<Eigen::MatrixXd>* intrinsics_covariance = nullptr;
+  // If set: each solved camera's covariance of [intrinsics, rt_cam_from_world] (ambient, unit
+  // residual variance) from ceres::Covariance at the solution (CameraCovariance); empty
+  // matrices where it could not be computed.
+  std::vector<Eigen::MatrixXd>* camera_covariance = nullptr;
 };
 
 SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<int>& cameras,
@@ -468,8 +552,8 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
   if (!summary.IsSolutionUsable()) {
     throw std::runtime_error("the solver failed: " + summary.message);
   }
-  if (stage.intrinsics_covariance) {
-    *stage.intrinsics_covariance = IntrinsicsCovariance(&problem, cameras, state);
+  if (stage.camera_covariance) {
+    *stage.camera_covariance = CameraCovariance(&problem, cameras, state);
   }
   if (stage.focal_distance_correlation) {
     *stage.focal_distance_correlation = FocalDistanceCorrelation(
@@ -819,6 +903,77 @@ std::string CheckSolveModel(const RigCameraSpec& spec) {
 
 double CornerResidual::norm_px() const { return std::hypot(dx_px, dy_px); }
 
+RayUncertainty RayErrorInBox(const CameraModel& camera, const Eigen::MatrixXd& covariance,
+                             const VolumeBox& box, const std::string& name, int samples_per_axis) {
+  const int n = static_cast<int>(camera.intrinsics.size());
+  if (covariance.rows() != n + 6 || covariance.cols() != n + 6) {
+    throw std::runtime_error(fmt::format("RayErrorInBox: camera '{}': covariance {} x {}, "
+                                         "expected {} x {} (intrinsics, rt_cam_from_world)",
+                                         camera.name, covariance.rows(), covariance.cols(), n + 6,
+                                         n + 6));
+  }
+  if (samples_per_axis < 2) {
+    throw std::runtime_error(
+        fmt::format("RayErrorInBox: samples_per_axis = {}, expected >= 2", samples_per_axis));
+  }
+  RayUncertainty u;
+  u.box = name;
+  u.min_m = box.min_m;
+  u.max_m = box.max_m;
+  const Pose world_from_cam = camera.CamFromWorld().Inverse();
+  const Eigen::Vector3d axis_world = world_from_cam.rotation.col(2);
+  double sum = 0, worst = 0;
+  const int s = samples_per_axis;
+  for (int iz = 0; iz < s; ++iz) {
+    for (int iy = 0; iy < s; ++iy) {
+      for (int ix = 0; ix < s; ++ix) {
+        const Eigen::Vector3d f(ix / (s - 1.0), iy / (s - 1.0), iz / (s - 1.0));
+        const Eigen::Vector3d p =
+            box.min_m + (box.max_m - box.min_m).cwiseProduct(f);
+        Eigen::Vector2d pixel;
+        if (!camera.Project(p, &pixel) || pixel.x() < -0.5 || pixel.y() < -0.5 ||
+            pixel.x() > camera.width - 0.5 || pixel.y() > camera.height - 0.5) {
+          continue;
+        }
+        Eigen::MatrixXd j_parameters;
+        if (!ProjectionJacobian(camera, p, &j_parameters)) continue;
+        // The ray through `pixel` of the perturbed camera passes the point's plane across the ray
+        // at p + B s, where project(p + B s) = pixel: J_p B s = -J_parameters d_parameters.
+        const Eigen::Vector3d direction =
+            camera.IsOrthographic() ? axis_world
+                                    : Eigen::Vector3d((p - camera.CentreInWorld()).normalized());
+        Eigen::Matrix<double, 3, 2> across;
+        across.col(0) = direction.unitOrthogonal();
+        across.col(1) = direction.cross(across.col(0));
+        Eigen::Matrix2d j_across;
+        constexpr double kStep_m = 1e-6;
+        bool ok = true;
+        for (int k = 0; k < 2 && ok; ++k) {
+          Eigen::Vector2d qp, qm;
+          ok = camera.Project(p + kStep_m * across.col(k), &qp) &&
+               camera.Project(p - kStep_m * across.col(k), &qm);
+          j_across.col(k) = (qp - qm) / (2 * kStep_m);
+        }
+        if (!ok || std::abs(j_across.determinant()) < 1e-30) continue;
+        const Eigen::MatrixXd m = j_across.inverse() * j_parameters;  // metres per parameter
+        const double sigma_m = LargerSigma(m * covariance * m.transpose());
+        sum += sigma_m;
+        worst = std::max(worst, sigma_m);
+        ++u.points;
+      }
+    }
+  }
+  if (u.points == 0) return u;
+  u.mean_mm = 1e3 * sum / u.points;
+  u.worst_mm = 1e3 * worst;
+  if (box.voxel_size_m > 0) {
+    u.voxel_size_m = box.voxel_size_m;
+    u.mean_voxels = 1e-3 * u.mean_mm / box.voxel_size_m;
+    u.worst_voxels = 1e-3 * u.worst_mm / box.voxel_size_m;
+  }
+  return u;
+}
+
 std::string RigSolveOptions::Check() const {
   if (reference_camera < 0) {
     return fmt::format("RigSolveOptions::reference_camera = {}, expected >= 0", reference_camera);
@@ -851,6 +1006,11 @@ std::string RigSolveOptions::Check() const {
                        distortion_prior_sigma);
   }
   if (threads < 0) return fmt::format("RigSolveOptions::threads = {}, expected >= 0", threads);
+  if (volume) {
+    if (const std::string error = volume->Check(); !error.empty()) {
+      return "RigSolveOptions::volume: " + error;
+    }
+  }
   return {};
 }
 
@@ -1121,12 +1281,12 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     spdlog::debug("rig solve: round {} dropped {} corners", round + 1, dropped);
   }
 
-  // Projection uncertainty: the covariance at the final solution, scaled by the residual variance
-  // per coordinate (the pooled RMS^2: Ceres assumes unit-variance residuals).
+  // Uncertainty: the covariance at the final solution, scaled by the residual variance per
+  // coordinate (the pooled RMS^2: Ceres assumes unit-variance residuals).
   std::vector<Eigen::MatrixXd> covariance;
   {
     Stage last{true, false};
-    last.intrinsics_covariance = &covariance;
+    last.camera_covariance = &covariance;
     SolveState(models, all, observations, last, options.reference_camera, options, &state);
   }
 
@@ -1169,7 +1329,9 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     if (s.worst.size() > kWorstPerCamera) s.worst.resize(kWorstPerCamera);
 
     CameraModel camera = CameraOf(cameras[c], state.intrinsics[c]);
-    {
+    camera.rt_cam_from_world = state.rt_cam_from_world[c];
+    if (c < static_cast<int>(covariance.size()) && covariance[c].size() > 0) {
+      s.covariance = covariance[c] * variance;
       // At the median distance of this camera's board poses.
       std::vector<double> ranges;
       const Pose cam_from_world = Pose::FromRt(state.rt_cam_from_world[c]);
@@ -1183,12 +1345,11 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
         ranges.push_back(cam_from_board.translation.norm());
       }
       std::sort(ranges.begin(), ranges.end());
-      if (!ranges.empty() && c < static_cast<int>(covariance.size()) && covariance[c].size() > 0) {
-        s.uncertainty =
-            GridUncertainty(camera, covariance[c] * variance, ranges[ranges.size() / 2]);
+      if (!ranges.empty()) {
+        s.uncertainty = GridUncertainty(camera, s.covariance, ranges[ranges.size() / 2]);
       }
+      s.pose_uncertainty = PoseSigmas(camera, s.covariance);
     }
-    camera.rt_cam_from_world = state.rt_cam_from_world[c];
     result.rig.cameras.push_back(camera);
   }
   // Every board pose in the world frame.
@@ -1202,6 +1363,30 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
     result.rt_world_from_board[key.second] =
         (Pose::FromRt(state.rt_cam_from_world[key.first]).Inverse() * Pose::FromRt(rt)).ToRt();
   }
+
+  // The rays' error: in the reconstruction volume, else in the box of the board corners seen
+  // (where the calibration has data).
+  result.rig.volume = options.volume;
+  VolumeBox box;
+  std::string box_name = "volume";
+  if (options.volume) {
+    box = *options.volume;
+  } else {
+    box_name = "boards";
+    box.min_m = Eigen::Vector3d::Constant(INFINITY);
+    box.max_m = Eigen::Vector3d::Constant(-INFINITY);
+    for (const Observation& o : observations) {
+      if (!o.active || !std::isfinite(result.rt_world_from_board[o.time][0])) continue;
+      const Eigen::Vector3d p = Pose::FromRt(result.rt_world_from_board[o.time]) * o.p_board;
+      box.min_m = box.min_m.cwiseMin(p);
+      box.max_m = box.max_m.cwiseMax(p);
+    }
+  }
+  for (int c = 0; c < num_cameras; ++c) {
+    if (result.stats[c].covariance.size() == 0 || !box.min_m.allFinite()) continue;
+    result.stats[c].ray_uncertainty =
+        RayErrorInBox(result.rig.cameras[c], result.stats[c].covariance, box, box_name);
+  }
   return result;
 }
 
@@ -1209,8 +1394,12 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& re
 // calib-report.yaml
 
 void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
-                      const std::string& path) {
+                      const std::string& path, const std::vector<std::string>& plots) {
   using internal::FormatDouble;
+  // YAML's NaN is .nan ("nan" would read back as a string).
+  auto Fixed = [](double value, int digits) {
+    return std::isfinite(value) ? fmt::format("{:.{}f}", value, digits) : std::string(".nan");
+  };
   auto quote = [](const std::string& text) {
     std::string out = "\"";
     for (const char ch : text) {
@@ -1244,12 +1433,33 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
     out += fmt::format("    corners_dropped: {}\n", s.dropped);
     out += fmt::format("    rms_px: {:.5f}\n", s.rms_px);
     out += fmt::format("    robust_sigma_px: {:.5f}\n", s.robust_sigma_px);
+    const ProjectionUncertainty& pu = s.uncertainty;
+    out += "    projection_uncertainty:   # 1 sigma px, 9 x 9 pixels, points range_m along rays\n";
+    out += fmt::format("      range_m: {}\n", Fixed(pu.range_m, 4));
+    out += fmt::format("      centre_px: {}   # intrinsics only: a point in the camera frame\n",
+                       Fixed(pu.centre_px, 5));
+    out += fmt::format("      mean_px: {}\n      worst_px: {}\n", Fixed(pu.mean_px, 5),
+                       Fixed(pu.worst_px, 5));
+    out += fmt::format("      world_centre_px: {}   # intrinsics and pose: a point in the world\n",
+                       Fixed(pu.world_centre_px, 5));
+    out += fmt::format("      world_mean_px: {}\n      world_worst_px: {}\n",
+                       Fixed(pu.world_mean_px, 5), Fixed(pu.world_worst_px, 5));
+    const PoseUncertainty& po = s.pose_uncertainty;
     out += fmt::format(
-        "    projection_uncertainty:   # 1 sigma from the intrinsics' covariance, px, at range_m\n"
-        "      range_m: {:.4f}\n      centre_px: {:.5f}\n      mean_px: {:.5f}\n"
-        "      worst_px: {:.5f}\n",
-        s.uncertainty.range_m, s.uncertainty.centre_px, s.uncertainty.mean_px,
-        s.uncertainty.worst_px);
+        "    pose_uncertainty:   # 1 sigma (RMS length) relative to the reference camera\n"
+        "      rotation_deg: {}\n      translation_mm: {}\n      centre_mm: {}\n",
+        Fixed(po.rotation_deg, 6), Fixed(po.translation_mm, 5), Fixed(po.centre_mm, 5));
+    const RayUncertainty& ray = s.ray_uncertainty;
+    out += "    ray_uncertainty:   # 1 sigma ray displacement across the ray, at points of the box\n";
+    out += fmt::format("      box: {}\n", ray.box.empty() ? "null" : ray.box);
+    out += fmt::format("      min_m: [{}, {}, {}]\n      max_m: [{}, {}, {}]\n",
+                       Fixed(ray.min_m.x(), 5), Fixed(ray.min_m.y(), 5), Fixed(ray.min_m.z(), 5),
+                       Fixed(ray.max_m.x(), 5), Fixed(ray.max_m.y(), 5), Fixed(ray.max_m.z(), 5));
+    out += fmt::format("      points: {}\n      mean_mm: {}\n      worst_mm: {}\n", ray.points,
+                       Fixed(ray.mean_mm, 5), Fixed(ray.worst_mm, 5));
+    out += fmt::format("      voxel_size_m: {}\n      mean_voxels: {}\n      worst_voxels: {}\n",
+                       Fixed(ray.voxel_size_m, 6), Fixed(ray.mean_voxels, 4),
+                       Fixed(ray.worst_voxels, 4));
     out += "    worst_residuals:   # image, tag, corner, dx, dy, |r| (px)\n";
     for (const CornerResidual& r : s.worst) {
       out += fmt::format("      - {{image: {}, tag: {}, corner: {}, dx_px: {:.4f}, dy_px: {:.4f}, "
@@ -1263,6 +1473,10 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
                        "round: {}}}\n",
                        quote(result.rig.cameras[d.camera].name), quote(d.image), d.tag_id,
                        d.corner, d.residual_px, d.round);
+  }
+  if (!plots.empty()) {
+    out += "plots:   # PNG files beside this report (docs/calibration.md)\n";
+    for (const std::string& plot : plots) out += "  - " + quote(plot) + "\n";
   }
   if (!notes.empty()) {
     out += "notes:\n";

@@ -3,6 +3,7 @@
 // solve of several cameras (detection with the same cache, then calib/solve.hpp), writing
 // rig.yaml, one .cameramodel per camera and calib-report.yaml.
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <glob.h>
@@ -18,6 +19,7 @@
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/detect.hpp"
 #include "tomofluid/calib/init.hpp"
+#include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 
 namespace tomofluid::cli {
@@ -116,6 +118,9 @@ void RegisterSolve(CLI::App& calib_cmd) {
     calib::RigSolveOptions solve;
     bool no_refine = false;
     int orthographic_radial = 0;
+    std::vector<double> volume;
+    double voxel_size_m = 0;
+    std::string volume_from;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("--board", args->board, "board file (configs/boards/*.yaml)")->required();
@@ -157,6 +162,17 @@ void RegisterSolve(CLI::App& calib_cmd) {
                   "Levenberg-Marquardt iterations per solve")->capture_default_str();
   cmd->add_option("--threads", args->solve.threads, "solver threads (0: all cores)")
       ->capture_default_str();
+  cmd->add_option("--volume", args->volume,
+                  "reconstruction box MIN_X,MIN_Y,MIN_Z,MAX_X,MAX_Y,MAX_Z in metres, in the "
+                  "reference camera's frame (with --voxel-size): the report gives each camera's "
+                  "ray error in its voxels and rig.yaml carries it. Without --volume or "
+                  "--volume-from the ray error is given in mm over the box of the board corners")
+      ->expected(6)
+      ->delimiter(',');
+  cmd->add_option("--voxel-size", args->voxel_size_m, "voxel size of --volume, metres");
+  cmd->add_option("--volume-from", args->volume_from,
+                  "take the reconstruction box and voxel size from this rig file's volume: key "
+                  "(instead of --volume)");
   AddDetectFlags(cmd, &args->detect, &args->no_refine);
   cmd->callback([args] {
     const calib::Board board = calib::LoadBoard(args->board);
@@ -209,6 +225,33 @@ void RegisterSolve(CLI::App& calib_cmd) {
         throw std::runtime_error(fmt::format("--reference {}: no --camera of that name", args->reference));
       }
       args->solve.reference_camera = static_cast<int>(it - specs.begin());
+    }
+    if (!args->volume.empty() && !args->volume_from.empty()) {
+      throw std::runtime_error("--volume and --volume-from: give one of them");
+    }
+    if (!args->volume.empty()) {
+      if (!(args->voxel_size_m > 0)) {
+        throw std::runtime_error("--volume needs --voxel-size (metres, > 0)");
+      }
+      calib::VolumeBox box;
+      box.min_m = Eigen::Vector3d(args->volume[0], args->volume[1], args->volume[2]);
+      box.max_m = Eigen::Vector3d(args->volume[3], args->volume[4], args->volume[5]);
+      box.voxel_size_m = args->voxel_size_m;
+      if (const std::string error = box.Check(); !error.empty()) {
+        throw std::runtime_error("--volume: " + error);
+      }
+      args->solve.volume = box;
+    } else if (args->voxel_size_m != 0) {
+      throw std::runtime_error("--voxel-size: given without --volume");
+    }
+    if (!args->volume_from.empty()) {
+      const calib::Rig rig = calib::LoadRig(args->volume_from);
+      if (!rig.volume) {
+        throw std::runtime_error(
+            fmt::format("{}: volume: missing (--volume-from needs a rig file with a volume box)",
+                        args->volume_from));
+      }
+      args->solve.volume = rig.volume;
     }
     if (const std::string check = args->solve.Check(); !check.empty()) throw std::runtime_error(check);
 
@@ -270,6 +313,14 @@ void RegisterSolve(CLI::App& calib_cmd) {
       spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
                    specs[c].name, result.rig.cameras[c].lensmodel, s.rms_px, s.corners, s.views,
                    s.dropped);
+      const calib::RayUncertainty& ray = s.ray_uncertainty;
+      spdlog::info("calib solve: camera '{}': 1 sigma rotation {:.4f} deg, translation {:.3f} mm; "
+                   "rays in the {} box {:.4f} mm mean, {:.4f} mm worst{}",
+                   specs[c].name, s.pose_uncertainty.rotation_deg,
+                   s.pose_uncertainty.translation_mm, ray.box, ray.mean_mm, ray.worst_mm,
+                   std::isfinite(ray.mean_voxels)
+                       ? fmt::format(" ({:.3f} / {:.3f} voxels)", ray.mean_voxels, ray.worst_voxels)
+                       : std::string());
     }
     spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files and calib-report.yaml",
                  args->out);

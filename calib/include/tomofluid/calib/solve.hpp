@@ -11,8 +11,11 @@
 
 #include <array>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/board_render.hpp"  // TagCorner
@@ -79,17 +82,23 @@ struct RigSolveOptions {
   // Ceres: Levenberg-Marquardt iterations per solve, and threads (0: all cores).
   int max_iterations = 200;
   int threads = 0;
+  // The reconstruction volume, in the world frame (the reference camera's): the rays' 1-sigma
+  // error is sampled in it and reported in its voxels (RayUncertainty), and the solved rig
+  // carries it (rig.yaml's `volume`). Unset: the rays are sampled in the bounding box of the
+  // board corners seen, and reported in mm only.
+  std::optional<VolumeBox> volume;
   // Empty if valid, else e.g. "RigSolveOptions::loss_scale_px = 0, expected > 0".
   std::string Check() const;
 };
 
-// Which corner of which view: the key of every per-corner report.
+// Which corner of which view, and where it was seen: the key of every per-corner report.
 struct CornerRef {
   int camera = 0;
   int time = 0;
   std::string image;
   int tag_id = 0;
   int corner = 0;
+  double x_px = NAN, y_px = NAN;  // the observed corner
 };
 
 // One corner that the outlier rejection dropped.
@@ -104,16 +113,45 @@ struct CornerResidual : CornerRef {
   double norm_px() const;
 };
 
-// How far a camera's projections may be off because its intrinsics are uncertain: 1 sigma, the
-// larger axis of the pixel covariance, from ceres::Covariance of the final solve scaled by the
-// residual variance, on a 9 x 9 grid over the imager (5 % in from the edges) for points at
-// range_m along each pixel's ray. Intrinsics only: the camera pose's own uncertainty (and its
-// correlation with the intrinsics) is not in it. NaN where not computed.
+// How far a camera's projections may be off because the solve is uncertain: 1 sigma, the larger
+// axis of the pixel covariance J C J^T, from ceres::Covariance of the final solve scaled by the
+// residual variance (J = dpixel/dparameters by central differences of CameraModel::Project), on
+// a 9 x 9 grid over the imager (5 % in from the edges) for points at range_m along each pixel's
+// ray. Two figures: for a point fixed in the camera's own frame (intrinsics only), and for a
+// point fixed in the world (intrinsics and the camera pose relative to the reference camera,
+// with their correlation; the two agree for the reference camera). NaN where not computed.
 struct ProjectionUncertainty {
   double range_m = NAN;     // the median distance of the camera's board poses
-  double centre_px = NAN;   // at the imager centre
+  double centre_px = NAN;   // intrinsics only: at the imager centre
   double mean_px = NAN;     // over the grid
   double worst_px = NAN;    // the grid's largest (usually a corner)
+  double world_centre_px = NAN;  // intrinsics and pose: at the imager centre
+  double world_mean_px = NAN;
+  double world_worst_px = NAN;
+};
+
+// 1 sigma of a camera's pose relative to the reference camera (zero for the reference camera
+// itself: it defines the world), board poses marginalized. Each is the root of the trace of a
+// 3 x 3 covariance, i.e. the RMS of the error's length: the small rotation between the true and
+// the solved camera frame, the translation of rt_cam_from_world, the camera centre in the world.
+struct PoseUncertainty {
+  double rotation_deg = NAN;
+  double translation_mm = NAN;
+  double centre_mm = NAN;
+};
+
+// How far the camera's reconstruction rays may pass from where they should, inside a box of the
+// world: for points on a regular grid over the box (RayErrorInBox), the ray through the pixel the
+// point projects to moves, under the intrinsics' and pose's covariance, by a 2-D displacement
+// perpendicular to the ray at the point; its 1-sigma larger axis is the point's error. Only points
+// that project into the imager count.
+struct RayUncertainty {
+  std::string box;  // "volume" (RigSolveOptions::volume) or "boards" (the board corners' box)
+  Eigen::Vector3d min_m = Eigen::Vector3d::Constant(NAN), max_m = Eigen::Vector3d::Constant(NAN);
+  int points = 0;  // grid points in the camera's view
+  double mean_mm = NAN, worst_mm = NAN;
+  double voxel_size_m = NAN;  // the volume's; NaN for the board box
+  double mean_voxels = NAN, worst_voxels = NAN;  // the same divided by the voxel size
 };
 
 struct CameraSolveStats {
@@ -126,7 +164,15 @@ struct CameraSolveStats {
   double rms_px = 0;
   double robust_sigma_px = 0;  // 1.4826 x median |residual coordinate|
   std::vector<CornerResidual> worst;  // the largest residuals, largest first (up to 10)
+  // The covariance of [intrinsics, rt_cam_from_world] (n + 6 square, n = intrinsics.size()) at
+  // the final solve, board poses and the other cameras marginalized, scaled by the pooled residual
+  // variance per coordinate (Ceres assumes unit-variance residuals). Zero in the pose block of the
+  // reference camera and in held parameters (an orthographic camera's principal point and z
+  // translation). Empty if it could not be computed.
+  Eigen::MatrixXd covariance;
   ProjectionUncertainty uncertainty;
+  PoseUncertainty pose_uncertainty;
+  RayUncertainty ray_uncertainty;
 };
 
 struct RigSolveResult {
@@ -157,17 +203,26 @@ RigSolveResult SolveRig(const Board& board, const std::vector<RigCameraSpec>& ca
 // model (...)"). The imager size is not checked.
 std::string CheckSolveModel(const RigCameraSpec& spec);
 
+// The ray error of `camera` (with its pose) under `covariance` (as CameraSolveStats::covariance)
+// over a samples_per_axis^3 grid spanning `box` (corners included); box.voxel_size_m may be 0
+// (then the voxel figures are NaN). `name` becomes RayUncertainty::box. Throws
+// std::runtime_error if the covariance has the wrong size or samples_per_axis < 2.
+RayUncertainty RayErrorInBox(const CameraModel& camera, const Eigen::MatrixXd& covariance,
+                             const VolumeBox& box, const std::string& name = "volume",
+                             int samples_per_axis = 5);
+
 // Board views tied to one camera graph, for error messages and tests: the connected groups of
 // cameras (camera indices, ascending; the group of the reference camera first) where two
 // cameras are joined when they saw the same board pose (each view >= 4 corners).
 std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<RigView>& views,
                                             int reference_camera = 0);
 
-// calib-report.yaml: per camera the model, views, corners, RMS, robust sigma, worst residuals,
-// and every dropped corner. `notes` (may be empty) are added as a `notes:` list, e.g. how the
-// model was chosen. Throws std::runtime_error naming the file if it cannot be written.
+// calib-report.yaml: per camera the model, views, corners, RMS, robust sigma, the uncertainties,
+// worst residuals, and every dropped corner. `notes` (may be empty) are added as a `notes:` list,
+// e.g. how the model was chosen; `plots` (file names, may be empty) as a `plots:` list. Throws
+// std::runtime_error naming the file if it cannot be written.
 void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
-                      const std::string& path);
+                      const std::string& path, const std::vector<std::string>& plots = {});
 
 // Everything a solve leaves behind, in `out_dir` (created if needed): rig.yaml (SaveRig, read
 // by `tomofluid recon`), <camera name>.cameramodel for every camera mrcal can model (all but
