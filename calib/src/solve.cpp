@@ -22,6 +22,7 @@
 #include "mrcal_c.hpp"
 #include "reprojection_cost.hpp"
 #include "tomofluid/calib/init.hpp"
+#include "tomofluid/calib/solve_plots.hpp"
 
 namespace tomofluid::calib {
 
@@ -1450,7 +1451,7 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
         "      rotation_deg: {}\n      translation_mm: {}\n      centre_mm: {}\n",
         Fixed(po.rotation_deg, 6), Fixed(po.translation_mm, 5), Fixed(po.centre_mm, 5));
     const RayUncertainty& ray = s.ray_uncertainty;
-    out += "    ray_uncertainty:   # 1 sigma ray displacement across the ray, at points of the box\n";
+    out += "    ray_uncertainty:   # 1 sigma ray displacement across the ray, points of box\n";
     out += fmt::format("      box: {}\n", ray.box.empty() ? "null" : ray.box);
     out += fmt::format("      min_m: [{}, {}, {}]\n      max_m: [{}, {}, {}]\n",
                        Fixed(ray.min_m.x(), 5), Fixed(ray.min_m.y(), 5), Fixed(ray.min_m.z(), 5),
@@ -1490,7 +1491,7 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
 
 std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
                                       const std::vector<std::string>& notes,
-                                      const std::string& out_dir) {
+                                      const std::string& out_dir, bool plots) {
   std::error_code error;
   std::filesystem::create_directories(out_dir, error);
   if (error) throw std::runtime_error(fmt::format("{}: cannot create ({})", out_dir, error.message()));
@@ -1503,8 +1504,15 @@ std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
     written.push_back((dir / (camera.name + ".cameramodel")).string());
     SaveCameraModel(camera, written.back());
   }
+  std::vector<std::string> plot_names;
+  if (plots) {
+    for (const std::string& plot : WriteSolvePlots(result, out_dir)) {
+      written.push_back(plot);
+      plot_names.push_back(std::filesystem::path(plot).filename().string());
+    }
+  }
   written.push_back((dir / "calib-report.yaml").string());
-  WriteCalibReport(result, notes, written.back());
+  WriteCalibReport(result, notes, written.back(), plot_names);
   return written;
 }
 

@@ -47,7 +47,8 @@ inline std::vector<Pose> BoardPoses(const Board& board, int count) {
       facing(-15.0, 60.0), tilt(-30.0, 30.0);
   std::vector<Pose> poses;
   for (int i = 0; i < count; ++i) {
-    const Eigen::Vector3d centre = kTarget + Eigen::Vector3d(sideways(rng), sideways(rng), depth(rng));
+    const Eigen::Vector3d centre =
+        kTarget + Eigen::Vector3d(sideways(rng), sideways(rng), depth(rng));
     const double tilt_x = tilt(rng);
     poses.push_back(BoardFacingCamera(board, tilt_x, facing(rng), centre));
   }

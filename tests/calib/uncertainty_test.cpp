@@ -121,7 +121,8 @@ TEST(Uncertainty, PoseProjectionAndRayErrorsMatchTheSpreadOverNoise) {
   }
   // The world point the centre figures are about: range_m along the centre pixel's ray.
   const CameraModel& true1 = truth[1];
-  const Ray axis = true1.Unproject(Eigen::Vector2d((true1.width - 1) / 2.0, (true1.height - 1) / 2.0));
+  const Ray axis =
+      true1.Unproject(Eigen::Vector2d((true1.width - 1) / 2.0, (true1.height - 1) / 2.0));
   const Eigen::Vector3d p_world = axis.origin + range_m * axis.direction;
   const Eigen::Vector3d p_cam = true1.CamFromWorld() * p_world;
   Eigen::Vector2d q_true;
@@ -129,8 +130,9 @@ TEST(Uncertainty, PoseProjectionAndRayErrorsMatchTheSpreadOverNoise) {
   for (const RigSolveResult& result : results) {
     const CameraModel& solved = result.rig.cameras[1];
     const Pose truth_pose = true1.CamFromWorld(), pose = solved.CamFromWorld();
-    rotation_sq += std::pow(Eigen::AngleAxisd(truth_pose.rotation.transpose() * pose.rotation).angle() *
-                                180.0 / kPi, 2);
+    const double angle_deg =
+        Eigen::AngleAxisd(truth_pose.rotation.transpose() * pose.rotation).angle() * 180.0 / kPi;
+    rotation_sq += angle_deg * angle_deg;
     translation_sq += (1e3 * (pose.translation - truth_pose.translation)).squaredNorm();
     centre_sq += (1e3 * (solved.CentreInWorld() - true1.CentreInWorld())).squaredNorm();
     Eigen::Vector2d q;
@@ -146,7 +148,8 @@ TEST(Uncertainty, PoseProjectionAndRayErrorsMatchTheSpreadOverNoise) {
         ASSERT_TRUE(truth[c].Project(points[i], &pixel));
         const Ray ray = result.rig.cameras[c].Unproject(pixel);
         const Eigen::Vector3d to_point = points[i] - ray.origin;
-        const Eigen::Vector3d d = ray.origin + to_point.dot(ray.direction) * ray.direction - points[i];
+        const Eigen::Vector3d d =
+            ray.origin + to_point.dot(ray.direction) * ray.direction - points[i];
         ray_spread[c][i] += 1e6 * d * d.transpose() / kDraws;  // mm^2
       }
     }
@@ -200,7 +203,8 @@ TEST(Uncertainty, RayErrorInVoxelsAndTheReport) {
   synth.noise_sigma_px = kNoise_px;
   RigSolveOptions options;
   options.volume = TankVolume();
-  const std::vector<RigView> views = SynthesizeCornerViews(board, truth, BoardPoses(board, 14), synth);
+  const std::vector<RigView> views =
+      SynthesizeCornerViews(board, truth, BoardPoses(board, 14), synth);
   const RigSolveResult result = SolveRig(board, Specs(truth), views, options);
   ASSERT_TRUE(result.rig.volume.has_value());
   EXPECT_EQ(result.rig.volume->voxel_size_m, options.volume->voxel_size_m);
@@ -242,7 +246,9 @@ TEST(Uncertainty, RayErrorInVoxelsAndTheReport) {
     behind.max_m = behind.min_m + Eigen::Vector3d::Constant(0.02);
     EXPECT_EQ(RayErrorInBox(camera, covariance, behind).points, 0);
   }
-  EXPECT_EQ(ErrorOf([&] { RayErrorInBox(result.rig.cameras[0], Eigen::MatrixXd(3, 3), TankVolume()); }),
+  EXPECT_EQ(ErrorOf([&] {
+              RayErrorInBox(result.rig.cameras[0], Eigen::MatrixXd(3, 3), TankVolume());
+            }),
             "RayErrorInBox: camera 'cam0': covariance 3 x 3, expected 14 x 14 (intrinsics, "
             "rt_cam_from_world)");
 

@@ -110,7 +110,10 @@ void RegisterSolve(CLI::App& calib_cmd) {
       "solve",
       "Calibrate a rig: detect the board in every camera's images (cached in OUT/NAME/corners.vnl), "
       "then solve all intrinsics, camera poses and board poses jointly; write OUT/rig.yaml, "
-      "OUT/NAME.cameramodel and OUT/calib-report.yaml");
+      "OUT/NAME.cameramodel, OUT/calib-report.yaml (residuals, outliers, the chosen models, the "
+      "uncertainty of projections, poses and rays) and per camera the plots "
+      "OUT/NAME-residuals.png (residual vectors over the imager), "
+      "OUT/NAME-residual-histogram.png and OUT/NAME-coverage.png (where the board was seen)");
   struct Args {
     std::string board, out = "calib", reference, loss = "huber";
     std::vector<std::string> cameras, models;
@@ -307,7 +310,7 @@ void RegisterSolve(CLI::App& calib_cmd) {
       notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
       spdlog::warn("calib solve: the last solve stopped before converging: {}", result.ceres_summary);
     }
-    calib::SaveRigSolve(result, notes, args->out);
+    calib::SaveRigSolve(result, notes, args->out, /*plots=*/true);
     for (size_t c = 0; c < specs.size(); ++c) {
       const calib::CameraSolveStats& s = result.stats[c];
       spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
@@ -322,7 +325,8 @@ void RegisterSolve(CLI::App& calib_cmd) {
                        ? fmt::format(" ({:.3f} / {:.3f} voxels)", ray.mean_voxels, ray.worst_voxels)
                        : std::string());
     }
-    spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files and calib-report.yaml",
+    spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files, calib-report.yaml and "
+                 "the plots (NAME-residuals.png, NAME-residual-histogram.png, NAME-coverage.png)",
                  args->out);
   });
 }

@@ -226,10 +226,11 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
 
 // Everything a solve leaves behind, in `out_dir` (created if needed): rig.yaml (SaveRig, read
 // by `tomofluid recon`), <camera name>.cameramodel for every camera mrcal can model (all but
-// orthographic ones; full precision, for mrcal's tools) and calib-report.yaml. Returns the paths
+// orthographic ones; full precision, for mrcal's tools), with `plots` the PNG plots of every
+// camera (solve_plots.hpp; named in the report), and calib-report.yaml. Returns the paths
 // written. Throws std::runtime_error naming the file that could not be written.
 std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
                                       const std::vector<std::string>& notes,
-                                      const std::string& out_dir);
+                                      const std::string& out_dir, bool plots = false);
 
 }  // namespace tomofluid::calib
