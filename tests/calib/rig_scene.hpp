@@ -2,11 +2,13 @@
 // around a tank, with a reconstruction volume.
 #pragma once
 
+#include <filesystem>
 #include <random>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "calib_test_models.hpp"
 #include "tomofluid/calib/board.hpp"
@@ -68,6 +70,27 @@ inline std::vector<RigCameraSpec> Specs(const std::vector<CameraModel>& cameras)
   std::vector<RigCameraSpec> specs;
   for (const CameraModel& c : cameras) specs.push_back({c.name, c.width, c.height, c.lensmodel});
   return specs;
+}
+
+// Renders every camera's view of every pose as dir/<camera name>/<pose, 3 digits>.png, the
+// layout `tomofluid calib solve --camera NAME=dir/NAME` reads. One sample per pixel (exact for
+// an affine pixel-to-board map; enough for a solve) to keep tests fast; blur 0.7 px and noise
+// 2 gray levels like the detection tests.
+inline void RenderViews(const Board& board, const std::vector<CameraModel>& cameras,
+                        const std::vector<Pose>& world_from_board, const std::string& dir) {
+  BoardRenderOptions render;
+  render.supersample = 1;
+  render.blur_sigma_px = 0.7;
+  render.noise_sigma = 2.0;
+  for (size_t c = 0; c < cameras.size(); ++c) {
+    std::filesystem::create_directories(dir + "/" + cameras[c].name);
+    const RayBundle rays = ComputeRays(cameras[c], 1);
+    for (size_t t = 0; t < world_from_board.size(); ++t) {
+      render.seed = 1000 * c + t;
+      const RenderedBoard r = RenderBoard(board, cameras[c], rays, world_from_board[t], render);
+      cv::imwrite(fmt::format("{}/{}/{:03d}.png", dir, cameras[c].name, t), r.image);
+    }
+  }
 }
 
 }  // namespace tomofluid::calib::test

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <yaml-cpp/yaml.h>
@@ -14,6 +15,8 @@
 #include "rig_scene.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
+#include "tomofluid/calib/board.hpp"
+#include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/solve_plots.hpp"
 #include "tomofluid/calib/synthetic_views.hpp"
@@ -113,6 +116,68 @@ TEST(SolvePlots, WrittenNamedDecodedSizedAndNotBlank) {
   const int middle = (60 + kHistogramPlotWidth - 20) / 2;
   EXPECT_FALSE(IsWhite(histogram.at<cv::Vec3b>(kHistogramPlotHeight - 55, middle)));
   EXPECT_TRUE(IsWhite(histogram.at<cv::Vec3b>(60, 70)));
+}
+
+// `tomofluid calib solve` on rendered images of the two-camera rig with --volume: the plots are
+// written beside the report and named in it, rig.yaml carries the volume, and the report gives
+// the rays' error in its voxels.
+TEST(SolvePlots, CalibSolveWritesThePlotsAndTheRayErrorInVoxels) {
+  TempDir dir("solve_plots_cli");
+  const std::vector<CameraModel> cameras = test::TwoCameraRig();
+  const std::string board_file =
+      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/boards/apriltag_grid_7x5_25mm.yaml";
+  const Board board = LoadBoard(board_file);
+  test::RenderViews(board, cameras, test::BoardPoses(board, 6), dir.path());
+  const std::string out = dir / "out";
+  const testing::CommandResult run = RunCommand(fmt::format(
+      "{} calib solve --board {} --camera cam0={} --camera cam1={} --model LENSMODEL_OPENCV4 "
+      "--volume -0.05,-0.05,0.55,0.05,0.05,0.65 --voxel-size 0.0005 --out {} 2>&1",
+      TOMOFLUID_CLI, board_file, dir / "cam0", dir / "cam1", out));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const Rig rig = LoadRig(out + "/rig.yaml");
+  ASSERT_TRUE(rig.volume.has_value());
+  EXPECT_EQ(rig.volume->voxel_size_m, 0.0005);
+  EXPECT_EQ(rig.volume->min_m, Eigen::Vector3d(-0.05, -0.05, 0.55));
+  const YAML::Node report = YAML::LoadFile(out + "/calib-report.yaml");
+  ASSERT_EQ(report["plots"].size(), 6u);
+  for (const YAML::Node& plot : report["plots"]) {
+    const cv::Mat image = cv::imread(out + "/" + plot.as<std::string>(), cv::IMREAD_COLOR);
+    EXPECT_FALSE(image.empty()) << plot.as<std::string>();
+    EXPECT_GT(Inked(image), image.total() / 100) << plot.as<std::string>();
+  }
+  for (int c = 0; c < 2; ++c) {
+    const YAML::Node ray = report["cameras"][c]["ray_uncertainty"];
+    EXPECT_EQ(ray["box"].as<std::string>(), "volume");
+    // 0.5 mm voxels: the millimetres doubled.
+    EXPECT_NEAR(ray["mean_voxels"].as<double>(), 2 * ray["mean_mm"].as<double>(),
+                1e-3 * ray["mean_voxels"].as<double>() + 1e-4);
+    EXPECT_GT(ray["mean_voxels"].as<double>(), 0.0);
+  }
+  EXPECT_GT(report["cameras"][1]["pose_uncertainty"]["rotation_deg"].as<double>(), 0.0);
+}
+
+// Bad volume flags are refused before any image is read, in one line naming the flag.
+TEST(SolvePlots, BadVolumeFlagsAreOneLineErrors) {
+  TempDir dir("solve_volume_flags");
+  const std::string solve = fmt::format(
+      "{} calib solve --board {}/configs/boards/apriltag_grid_7x5_25mm.yaml --camera cam0={} "
+      "--out {} ",
+      TOMOFLUID_CLI, TOMOFLUID_SOURCE_DIR, dir.path(), dir / "out");
+  testing::ExpectOneLineError(RunCommand(solve + "--volume 0,0,0,1,1,1 2>&1"),
+                              "--volume needs --voxel-size");
+  testing::ExpectOneLineError(RunCommand(solve + "--voxel-size 0.001 2>&1"),
+                              "--voxel-size: given without --volume");
+  testing::ExpectOneLineError(
+      RunCommand(solve + "--volume 0,0,0,1,1,-1 --voxel-size 0.001 2>&1"),
+      "--volume: max_m.z = -1 is not above min_m.z = 0");
+  testing::ExpectOneLineError(
+      RunCommand(solve + "--volume-from " + (dir / "missing.yaml") + " 2>&1"), "missing.yaml");
+  // A rig file without a volume box.
+  Rig rig;
+  rig.cameras = test::TwoCameraRig();
+  SaveRig(rig, dir / "rig.yaml");
+  testing::ExpectOneLineError(RunCommand(solve + "--volume-from " + (dir / "rig.yaml") + " 2>&1"),
+                              "rig.yaml: volume: missing");
 }
 
 // The lines of `command`'s help whose option has no description. CLI11 puts an option's
