@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -207,15 +208,23 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   return m;
 }
 
-double AvailableMemoryBytes() {
-  std::ifstream meminfo("/proc/meminfo");
-  std::string key;
-  double kb = 0.0;
-  std::string unit;
-  while (meminfo >> key >> kb >> unit)
-    if (key == "MemAvailable:") return kb * 1024.0;
+namespace {
+
+// The value in kB of `key` ("MemAvailable:") in a /proc file of "key value kB" lines, in bytes;
+// 0 if absent.
+double ProcKilobytes(const char* path, const std::string& key) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.compare(0, key.size(), key) == 0) return std::atof(line.c_str() + key.size()) * 1024.0;
   return 0.0;
 }
+
+}  // namespace
+
+double AvailableMemoryBytes() { return ProcKilobytes("/proc/meminfo", "MemAvailable:"); }
+
+double PeakResidentBytes() { return ProcKilobytes("/proc/self/status", "VmHWM:"); }
 
 ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
                          const ReconProgress& progress) {
@@ -233,6 +242,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
 
   const capture::RecordingReader recording(in.recording_dir);
   std::vector<int64_t> frames = recording.CompleteFrameIndices();
+  ReconSummary summary;
   std::vector<int64_t> selected;
   for (int64_t f : frames)
     if (f >= in.first_frame && (in.max_frames < 0 || int64_t(selected.size()) < in.max_frames))
@@ -250,6 +260,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
           in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
           cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
     spdlog::info("recon: estimated memory {}", memory.Summary());
+    summary.memory_estimate_mb = memory.total() / 1e6;
   }
   // Cheap input checks before any work, so a missing frame is reported in seconds rather than
   // after hours of reconstruction: every camera of the rig is recorded, and every selected
@@ -296,7 +307,6 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   // angles do not change between frames).
   std::optional<Projector> projector_all;
 
-  ReconSummary summary;
   summary.grid = grid;
   VolumeSequence sequence;
   sequence.grid = grid;
@@ -487,6 +497,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       << YAML::EndMap;
   out << YAML::Key << "total_seconds" << YAML::Value << summary.total_seconds;
   out << YAML::Key << "seconds_per_frame" << YAML::Value << summary.total_seconds / summary.frames.size();
+  out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
+  out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
     out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;

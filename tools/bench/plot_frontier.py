@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Speed against accuracy: seconds per frame (log scale) against Avg. Vol. PSNR for the rows of
-one or more tables printed by tools/bench/recon_protocol.sh, with the Pareto frontier (the rows
-that no other row beats on both) drawn and listed.
+"""Speed against accuracy: CPU seconds per frame (log scale; wall seconds for tables without the
+CPU column) against Avg. Vol. PSNR for the rows of one or more tables printed by
+tools/bench/recon_protocol.sh, with the Pareto frontier (the rows that no other row beats on
+both) drawn and listed.
 
 Usage: /usr/bin/python3 tools/bench/plot_frontier.py OUT.png TABLE.txt [TABLE.txt ...]
 (needs matplotlib: Debian's python3-matplotlib, installed by tools/setup.sh)
@@ -20,10 +21,11 @@ def rows(path):
     with open(path) as f:
         for line in f:
             cols = line.split()
-            # name, 4 angle columns, avg_proj, avg_vol, vol_supp, epe, s/frame, peak_MB
-            if len(cols) != 11 or cols[0] == "preset" or "/" not in cols[6]:
+            # name, 4 angle columns, avg_proj, avg_vol, vol_supp, epe, s/frame, peak_MB[, cpu]
+            if len(cols) not in (11, 12) or cols[0] == "preset" or "/" not in cols[6]:
                 continue
-            out.append((cols[0], float(cols[6].split("/")[0]), float(cols[9])))
+            seconds = float(cols[11] if len(cols) == 12 else cols[9])
+            out.append((cols[0], float(cols[6].split("/")[0]), seconds))
     return out
 
 
@@ -50,7 +52,7 @@ def main():
     for name, psnr, spf in points:
         ax.annotate(name, (spf, psnr), fontsize=6, xytext=(3, 2), textcoords="offset points")
     ax.set_xscale("log")
-    ax.set_xlabel("seconds per frame (log scale)")
+    ax.set_xlabel("CPU seconds per frame (log scale)")
     ax.set_ylabel("Avg. Vol. PSNR (dB)")
     ax.set_title("TomoFluid reconstruction: speed against accuracy")
     ax.grid(True, which="both", alpha=0.3)
@@ -59,7 +61,7 @@ def main():
     fig.savefig(sys.argv[1])
     print(f"wrote {sys.argv[1]}; frontier (fastest first):")
     for name, psnr, spf in front:
-        print(f"  {name:<48} {spf:9.3f} s/frame  {psnr:.2f} dB")
+        print(f"  {name:<48} {spf:9.3f} s/frame (CPU)  {psnr:.2f} dB")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reconstruction on the paper's protocol: the 100x150x100 plume, orthographic views (default
 # 0/45/90 deg), N frames, evaluated at 180 angles; one Table-1 row, seconds per frame and peak
-# memory per config. A config name is a preset (configs/recon/NAME.yaml), a benchmark config
+# memory per config (and CPU seconds per frame). A config name is a preset (configs/recon/NAME.yaml), a benchmark config
 # (tools/bench/configs/NAME.yaml: the Table-1 baselines sart, sart-r1, getreuer and zang), or a
 # variant of balanced written here: balanced-nohull and the ablations balanced-notemporal,
 # balanced-notv, balanced-noconsistency, balanced-noblend; and sirt.
@@ -47,7 +47,7 @@ visual_hull: {enabled: false}
 temporal: {enabled: false}
 YAML
 
-printf '%-13s %12s %12s %12s %12s %12s %12s %10s %12s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp epe s/frame peak_MB
+printf '%-13s %12s %12s %12s %12s %12s %12s %10s %12s %9s %9s %9s\n' preset 05 15 25 35 avg_proj avg_vol vol_supp epe s/frame peak_MB cpu_s/frame
 limit=()
 [ -n "${RECON_FRAMES:-}" ] && limit=(--frames "$RECON_FRAMES")
 for o in ${SET:-}; do limit+=(--set "$o"); done
@@ -75,8 +75,14 @@ for row in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
   "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$row" > "$dir.eval"
   peak_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$dir.time")
   spf=$(awk '/^seconds_per_frame:/ {print $2}' "$dir/report.yaml")
+  # CPU seconds per frame (user + system of the whole run over its frames): less sensitive than
+  # the wall time to other work on a shared machine.
+  cpu=$(awk -F: '/User time|System time/ {s += $2} END {print s}' "$dir.time")
+  nframes=$(awk '/^total_seconds:/ {t = $2} /^seconds_per_frame:/ {f = $2} END {print t / f}' \
+    "$dir/report.yaml")
   line=$(awk -v p="$row" '$1 == p' "$dir.eval")
-  printf '%s %9.3f %9.0f\n' "$line" "$spf" "$((peak_kb / 1024))"
+  printf '%s %9.3f %9.0f %9.3f\n' "$line" "$spf" "$((peak_kb / 1024))" "$(awk -v c="$cpu" \
+    -v n="$nframes" 'BEGIN {print c / n}')"
   if [ -d "$dir/velocity" ]; then
     "${PYTHON:-/usr/bin/python3}" "$root/tools/bench/velocity_epe.py" "$out/synth/truth" "$dir" |
       sed "s/^/  $row velocity: /"

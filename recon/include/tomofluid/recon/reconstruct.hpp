@@ -53,6 +53,7 @@ struct ReconSummary {
   TemporalReport temporal;        // the 4-D solve (temporal: enabled), per outer iteration
   double temporal_seconds = 0.0;  // its wall time (frames[].seconds: the first per-frame solves)
   double total_seconds = 0.0;
+  double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
 };
 
 // Called after every frame (done, total) and after every sweep inside a frame.
@@ -76,6 +77,8 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
                                    const ReconConfig& config, int frames = 1);
 // MemAvailable of /proc/meminfo in bytes, or 0 if unknown.
 double AvailableMemoryBytes();
+// The process's peak resident set (VmHWM of /proc/self/status) in bytes, or 0 if unknown.
+double PeakResidentBytes();
 
 // The recording's images of one frame group, in rig camera order, as optical depth (CV_32F).
 // Errors (missing camera, wrong size, NaN) name the file.
