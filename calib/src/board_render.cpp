@@ -136,10 +136,51 @@ RenderedBoard RenderBoard(const Board& board, const CameraModel& camera, const R
   const Eigen::Vector4d extent = board.Extent_m();
   const Eigen::Vector4d extent_rect(extent[0], extent[2], extent[1], extent[3]);
   cv::Mat image(h, w, CV_64F);
+  // The level of pixel (u, v) if its whole footprint lies in one region (off the board, white,
+  // or inside one black rectangle), else NaN. Exact, not an approximation: the footprint under
+  // the piecewise bilinear pixel-to-board map lies in the convex hull of the board points of the
+  // 3 x 3 pixel centres around it, so inside their bounding box, and every sub-pixel of a
+  // uniform footprint would take that region's level anyway. Most pixels of a board image are
+  // uniform; they skip the s x s clipping (measured: rendering ~3x faster). Pixels on the
+  // imager border, where board_point extrapolates, always take the full path.
+  auto UniformLevel = [&](int u, int v, std::vector<int>* near) {
+    if (u == 0 || v == 0 || u == w - 1 || v == h - 1) return double(NAN);
+    Eigen::Vector4d box(INFINITY, INFINITY, -INFINITY, -INFINITY);  // x0, y0, x1, y1
+    for (int dv = -1; dv <= 1; ++dv) {
+      for (int du = -1; du <= 1; ++du) {
+        const Eigen::Vector2d& p = hit[(v + dv) * w + (u + du)];
+        if (!p.allFinite()) return double(NAN);
+        box = Eigen::Vector4d(std::min(box[0], p.x()), std::min(box[1], p.y()),
+                              std::max(box[2], p.x()), std::max(box[3], p.y()));
+      }
+    }
+    if (box[2] <= extent_rect[0] || box[0] >= extent_rect[2] || box[3] <= extent_rect[1] ||
+        box[1] >= extent_rect[3]) {
+      return options.background_level;
+    }
+    if (box[0] < extent_rect[0] || box[2] > extent_rect[2] || box[1] < extent_rect[1] ||
+        box[3] > extent_rect[3]) {
+      return double(NAN);  // across the board's edge
+    }
+    near->clear();
+    pattern.BlackRectsNear(box[0], box[1], box[2], box[3], near);
+    for (int i : *near) {
+      const Eigen::Vector4d& r = pattern.BlackRects()[i];
+      if (r[0] >= box[2] || r[2] <= box[0] || r[1] >= box[3] || r[3] <= box[1]) continue;
+      const bool inside = r[0] <= box[0] && r[2] >= box[2] && r[1] <= box[1] && r[3] >= box[3];
+      return inside ? black : double(NAN);
+    }
+    return white;
+  };
   auto render_rows = [&](int first, int step) {
     std::vector<int> near;
     for (int v = first; v < h; v += step) {
       for (int u = 0; u < w; ++u) {
+        const double level = UniformLevel(u, v, &near);
+        if (!std::isnan(level)) {
+          image.at<double>(v, u) = level;
+          continue;
+        }
         double sum = 0.0;
         // Each of the s x s sub-pixels is a quadrilateral on the board (its corners mapped
         // through the rays); its value is the exact area fraction of black, white and
