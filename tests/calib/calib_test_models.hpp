@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "tomofluid/calib/camera.hpp"
+#include "tomofluid/calib/rendered_rig.hpp"  // RingCameraPose
 
 namespace tomofluid::calib::test {
 
@@ -106,18 +107,8 @@ inline CameraModel Splined(int width = 640, int height = 480) {
   return camera;
 }
 
-// rt_cam_from_world of a camera on a ring about the world y axis through `target`: at angle 0 it
-// sits `distance_m` before the target on -z (looking along +z), at `angle_deg` it is turned by
-// that angle about y around the target, still looking at it. The rig tests' camera layout.
-inline std::array<double, 6> RingCameraPose(double angle_deg, const Eigen::Vector3d& target,
-                                            double distance_m) {
-  Pose world_from_cam;
-  world_from_cam.rotation =
-      Eigen::AngleAxisd(angle_deg * 3.14159265358979323846 / 180.0, Eigen::Vector3d::UnitY())
-          .toRotationMatrix();
-  world_from_cam.translation = target - world_from_cam.rotation * Eigen::Vector3d(0, 0, distance_m);
-  return world_from_cam.Inverse().ToRt();
-}
+// The rig tests' camera layout (library code: the rendered tank rig uses it too).
+using ::tomofluid::calib::RingCameraPose;
 
 // A telecentric camera: 2000 px/m (0.5 mm pixels on the object), looking along world +z after
 // a 30 deg turn about the world y axis (the rig's rotation axis).

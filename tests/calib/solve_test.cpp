@@ -13,11 +13,13 @@
 #include <gtest/gtest.h>
 
 #include "calib_internal.hpp"
+#include "calib_targets.hpp"
 #include "calib_test_models.hpp"
 #include "reprojection_cost.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/board_render.hpp"
+#include "tomofluid/calib/rendered_rig.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/synthetic_views.hpp"
@@ -55,40 +57,12 @@ CameraModel SquareCamera(const std::string& name, const std::string& model,
   return camera;
 }
 
-// The tank rig of issue 4: cameras at 0, 45 and 90 deg around a volume centred 0.6 m in front
-// of camera 0 (world = camera 0's frame), OPENCV8 lenses with ~25 px of barrel distortion at the
-// imager corners, 1024 x 1024.
-constexpr double kTankDistance_m = 0.6;
-const Eigen::Vector3d kTankCentre(0.0, 0.0, kTankDistance_m);
-
-CameraModel TankCamera(int index, double angle_deg) {
-  CameraModel camera;
-  camera.name = fmt::format("cam{}", index);
-  camera.width = camera.height = 1024;
-  camera.lensmodel = "LENSMODEL_OPENCV8";
-  camera.intrinsics = {1150.0 + 7.0 * index, 1152.5 + 6.0 * index, 511.3 + 1.7 * index,
-                       512.6 - 2.1 * index, -0.12, 0.08, 3e-4, -2e-4, -0.01, 0.02, 0.01, 0.002};
-  camera.rt_cam_from_world = test::RingCameraPose(angle_deg, kTankCentre, kTankDistance_m);
-  return camera;
-}
-
-std::vector<CameraModel> TankRig() { return {TankCamera(0, 0), TankCamera(1, 45), TankCamera(2, 90)}; }
-
-// Board poses waved through the tank: centres within +-12 cm sideways and +-7 cm in depth of its
-// centre, facing directions
-// spread over the cameras' 0-90 deg (so that most poses are seen by two or three cameras),
-// tilted up to +-30 deg. Boards are often cut by the image edges.
+// The tank rig of issue 4 (rendered_rig.hpp): cameras at 0, 45 and 90 deg around a volume
+// centred 0.6 m in front of camera 0 (world = camera 0's frame), OPENCV8, 1024 x 1024.
+const Eigen::Vector3d kTankCentre = TankCentre();
+std::vector<CameraModel> TankRig() { return TankRigCameras(); }
 std::vector<Pose> WavedBoard(const Board& board, int count, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> offset(-0.12, 0.12), depth(-0.07, 0.07),
-      facing(-20.0, 110.0), tilt(-30.0, 30.0);
-  std::vector<Pose> poses;
-  for (int i = 0; i < count; ++i) {
-    const Eigen::Vector3d centre = kTankCentre + Eigen::Vector3d(offset(rng), offset(rng), depth(rng));
-    const double face = facing(rng), tx = tilt(rng);
-    poses.push_back(BoardFacingCamera(board, tx, face, centre));
-  }
-  return poses;
+  return WaveBoardThroughTank(board, count, seed);
 }
 
 std::vector<RigCameraSpec> SpecsOf(const std::vector<CameraModel>& cameras, const std::string& model) {
@@ -101,12 +75,10 @@ double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
   return Eigen::AngleAxisd(a.transpose() * b).angle() / kDeg;
 }
 
-// Issue 4's accuracy targets.
-constexpr double kFocalRelTol = 5e-4;       // 0.05 %
-constexpr double kPrincipalTol_px = 0.5;
-constexpr double kRotationTol_deg = 0.02;
-constexpr double kTranslationTol_m = 2e-4;  // 0.2 mm
-constexpr double kRmsRelTol = 0.10;         // RMS within 10 % of the injected noise
+// Issue 4's accuracy targets (calib_targets.hpp).
+using test::kRmsRelTol;
+using test::kRotationTol_deg;
+using test::kTranslationTol_m;
 
 // Noise per corner coordinate, px: above the refined detector's worst measured RMS on rendered
 // boards (0.034 px, docs/calibration.md). At 0.06 px a camera translation came out 0.2025 mm off
@@ -120,10 +92,7 @@ void ExpectRigMatches(const std::vector<CameraModel>& truth, const RigSolveResul
     const CameraModel& t = truth[c];
     const CameraModel& s = result.rig.cameras[c];
     SCOPED_TRACE(t.name);
-    EXPECT_NEAR(s.intrinsics[0], t.intrinsics[0], kFocalRelTol * t.intrinsics[0]);
-    EXPECT_NEAR(s.intrinsics[1], t.intrinsics[1], kFocalRelTol * t.intrinsics[1]);
-    EXPECT_NEAR(s.intrinsics[2], t.intrinsics[2], kPrincipalTol_px);
-    EXPECT_NEAR(s.intrinsics[3], t.intrinsics[3], kPrincipalTol_px);
+    test::ExpectIntrinsicsWithinTargets(t, s);
     const Pose true_cam_from_cam0 = t.CamFromWorld() * world_from_cam0;
     const Pose solved = s.CamFromWorld();
     const double angle = AngleDeg(true_cam_from_cam0.rotation, solved.rotation);
