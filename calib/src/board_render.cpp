@@ -141,8 +141,9 @@ RenderedBoard RenderBoard(const Board& board, const CameraModel& camera, const R
   // the piecewise bilinear pixel-to-board map lies in the convex hull of the board points of the
   // 3 x 3 pixel centres around it, so inside their bounding box, and every sub-pixel of a
   // uniform footprint would take that region's level anyway. Most pixels of a board image are
-  // uniform; they skip the s x s clipping (measured: rendering ~3x faster). Pixels on the
-  // imager border, where board_point extrapolates, always take the full path.
+  // uniform; they skip the s x s clipping (measured: the tank rig of rendered_rig.hpp renders
+  // 4.4x faster, same images). Pixels on the imager border, where board_point extrapolates,
+  // always take the full path.
   auto UniformLevel = [&](int u, int v, std::vector<int>* near) {
     if (u == 0 || v == 0 || u == w - 1 || v == h - 1) return double(NAN);
     Eigen::Vector4d box(INFINITY, INFINITY, -INFINITY, -INFINITY);  // x0, y0, x1, y1

@@ -127,7 +127,8 @@ std::vector<RenderedRigView> RenderRigViews(const Board& board,
       BoardRenderOptions options = render;
       options.seed = render.seed + views.size();
       // RenderBoard spreads each image's rows over every core itself.
-      RenderedBoard rendered = RenderBoard(board, cameras[c], rays[c], world_from_board[t], options);
+      RenderedBoard rendered =
+          RenderBoard(board, cameras[c], rays[c], world_from_board[t], options);
       RenderedRigView view;
       view.camera = static_cast<int>(c);
       view.time = static_cast<int>(t);
@@ -171,7 +172,8 @@ CornerAccuracy MeasureCornerAccuracy(const std::vector<RenderedRigView>& rendere
     if (camera >= 0 && view.camera != camera) continue;
     const auto found = by_image.find(view.image);
     if (found == by_image.end()) {
-      throw std::runtime_error(fmt::format("corner accuracy: view '{}' was not rendered", view.image));
+      throw std::runtime_error(
+          fmt::format("corner accuracy: view '{}' was not rendered", view.image));
     }
     std::map<std::pair<int, int>, Eigen::Vector2d> truth;
     for (const TagCorner& c : found->second->truth) truth[{c.tag_id, c.corner}] = c.pixel;

@@ -73,7 +73,8 @@ RigComparison CompareRigs(const std::vector<CameraModel>& truth,
   }
   for (size_t c = 0; c < truth.size(); ++c) {
     for (const CameraModel* camera : {&truth[c], &recovered[c]}) {
-      if (const std::string error = camera->Check(); !error.empty()) throw std::runtime_error(error);
+      const std::string error = camera->Check();
+      if (!error.empty()) throw std::runtime_error(error);
     }
     if (truth[c].width != recovered[c].width || truth[c].height != recovered[c].height) {
       throw std::runtime_error(fmt::format(
@@ -91,7 +92,8 @@ RigComparison CompareRigs(const std::vector<CameraModel>& truth,
     for (int k = 0; k < n; ++k) {
       for (int j = 0; j < n; ++j) {
         for (int i = 0; i < n; ++i) {
-          const Eigen::Vector3d p = options.volume_min + step.cwiseProduct(Eigen::Vector3d(i, j, k));
+          const Eigen::Vector3d p =
+              options.volume_min + step.cwiseProduct(Eigen::Vector3d(i, j, k));
           Eigen::Vector2d q;
           if (!camera.Project(p, &q)) continue;
           if (!camera.IsOrthographic() && (camera.CamFromWorld() * p).z() <= 0) continue;

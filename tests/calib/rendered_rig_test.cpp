@@ -36,14 +36,15 @@ using test::kRmsRelTol;
 using test::kRotationTol_deg;
 using test::kTranslationTol_m;
 
-std::vector<RigCameraSpec> Specs(const std::vector<CameraModel>& cameras, const std::string& model) {
+std::vector<RigCameraSpec> Specs(const std::vector<CameraModel>& cameras,
+                                 const std::string& model) {
   std::vector<RigCameraSpec> specs;
   for (const CameraModel& c : cameras) specs.push_back({c.name, c.width, c.height, model});
   return specs;
 }
 
 void PrintComparison(const char* who, const TankScene& scene, const RigComparison& cmp) {
-  std::printf("%s: volume RMS %.4f px\n", who, cmp.volume_rms_px);
+  std::printf("%s: volume RMS %.5f px\n", who, cmp.volume_rms_px);
   for (size_t c = 0; c < cmp.cameras.size(); ++c) {
     const CameraComparison& cc = cmp.cameras[c];
     std::printf("  %s: volume RMS %.4f px (max %.4f, %d points), focal %.5f %%, principal point "
@@ -61,8 +62,10 @@ TEST(RenderedRig, ThreeCameraOpenCv8SolveMeetsIssueTargets) {
   for (const RigView& v : detected.views) {
     partial += v.corners.size() < static_cast<size_t>(scene.board.NumCorners());
   }
-  std::printf("%zu rendered views (%.1f s), %zu with tags (%d partial boards), detected in %.1f s\n",
-              scene.rendered.size(), scene.render_s, detected.views.size(), partial, scene.detect_s);
+  std::printf("%zu rendered views (%.1f s), %zu with tags (%d partial boards), detected in "
+              "%.1f s\n",
+              scene.rendered.size(), scene.render_s, detected.views.size(), partial,
+              scene.detect_s);
   // The scene is what the test claims: partial boards, and one camera graph.
   EXPECT_GT(partial, static_cast<int>(detected.views.size()) / 3);
   ASSERT_EQ(CameraIslands(3, detected.views).size(), 1u);
@@ -99,13 +102,14 @@ TEST(RenderedRig, ThreeCameraOpenCv8SolveMeetsIssueTargets) {
     // dropped as outliers left out), measured against the renderer's exact projections. A fit
     // with P parameters leaves sqrt(1 - P / 2N) of it (> 0.99 here).
     // KNOWN FAILURE, kept at the issue's target on purpose: the RMS comes out 14-17 % *below*
-    // that reference. The lens distortion bends every tag side (a ~0.02 px sagitta over a
-    // 48 px side 400 px off-centre), the refinement fits straight lines to the sides, so each
-    // view's corners carry a smooth bias (per-view mean shifts of 0.005-0.01 px, 5-9 standard
+    // that reference. The lens distortion bends every tag side (estimated: a ~0.02 px sagitta
+    // over a 48 px side 400 px off-centre), the refinement fits straight lines to the sides, so
+    // each view's corners carry a smooth bias (per-view mean shifts of 0.005-0.01 px, 5-9 standard
     // errors) that the view's board pose absorbs: the residuals understate the true corner
-    // error. The same scene with the distortion terms set to 0 meets the target (0.0143 against
-    // 0.0144 px; bench_calib_compare --no-distortion). Fixing it is a detector change (curved
-    // sides, or refining in undistorted coordinates once the lens is known).
+    // error. The same scene with the distortion terms set to 0 meets the target (RMS 0.8-1.2 %
+    // below the corner error: bench_calib_compare 24 1 --no-distortion, docs/BENCHMARKS.md).
+    // Fixing it is a detector change (curved sides, or refining in undistorted coordinates once
+    // the lens is known).
     const CornerAccuracy noise =
         MeasureCornerAccuracy(scene.rendered, detected.views, static_cast<int>(c), &result.dropped);
     const CameraSolveStats& stats = result.stats[c];
@@ -185,7 +189,8 @@ TEST(RenderedRig, OursIsAtLeastAsCloseAsMrcalCalibrateCameras) {
     const auto read = RunCommand(fmt::format(
         "/usr/bin/python3 -c \"import mrcal, numpy; m = mrcal.cameramodel('{}/{}.cameramodel'); "
         "q = mrcal.project(mrcal.transform_point_rt(m.extrinsics_rt_fromref(), "
-        "numpy.array(({:.17g}, {:.17g}, {:.17g}))), *m.intrinsics()); print(repr(q[0]), repr(q[1]))\" 2>&1",
+        "numpy.array(({:.17g}, {:.17g}, {:.17g}))), *m.intrinsics()); "
+        "print(repr(q[0]), repr(q[1]))\" 2>&1",
         dir / "out", camera.name, p.x(), p.y(), p.z()));
     ASSERT_EQ(read.exit_code, 0) << read.output;
     double u = NAN, v = NAN;

@@ -103,10 +103,13 @@ inline TankScene MakeTankScene(int poses = kTankScenePoses, int detect_threads =
   return scene;
 }
 
-// The path of Debian's mrcal-calibrate-cameras, or empty if it is not installed.
+// The path of mrcal-calibrate-cameras (Debian package mrcal) on PATH, or empty if absent.
 inline std::string FindMrcalCalibrateCameras() {
-  for (const char* path : {"/usr/bin/mrcal-calibrate-cameras", "/usr/local/bin/mrcal-calibrate-cameras"}) {
-    if (std::filesystem::exists(path)) return path;
+  const char* path = std::getenv("PATH");
+  std::stringstream dirs(path != nullptr ? path : "");
+  for (std::string dir; std::getline(dirs, dir, ':');) {
+    const std::filesystem::path tool = std::filesystem::path(dir) / "mrcal-calibrate-cameras";
+    if (!dir.empty() && std::filesystem::exists(tool)) return tool.string();
   }
   return {};
 }
@@ -151,8 +154,9 @@ inline MrcalRun RunMrcalCalibrateCameras(const std::string& tool, const TankScen
   double focal = 0;
   for (const CameraModel& c : scene.truth) focal += c.intrinsics[0] / scene.truth.size();
   std::string command = fmt::format(
-      "cd '{}' && '{}' --corners-cache corners.vnl --lensmodel {} --focal {:.0f} --imagersize {} {} "
-      "--object-spacing {} --object-width-n {} --object-height-n {} --outdir mrcal",
+      "cd '{}' && '{}' --corners-cache corners.vnl --lensmodel {} --focal {:.0f} "
+      "--imagersize {} {} --object-spacing {} --object-width-n {} --object-height-n {} "
+      "--outdir mrcal",
       dir, tool, lensmodel, 50.0 * std::round(focal / 50.0), scene.truth[0].width,
       scene.truth[0].height, scene.board.tag_size_m, scene.board.GridWidth(),
       scene.board.GridHeight());
