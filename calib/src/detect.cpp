@@ -147,13 +147,64 @@ bool FitLine(std::vector<Eigen::Vector2d> points, Eigen::Vector2d* normal, doubl
   return true;
 }
 
+// A tag side bent across its line (normal . p = offset): at arc position s along the line
+// (from `origin`, a point of the line, along the tangent) the side lies w(s) = bend[0] + bend[1]
+// s + bend[2] s^2 off the line, along the normal.
+struct SideCurve {
+  Eigen::Vector2d normal, origin;
+  double offset = 0;
+  Eigen::Vector3d bend = Eigen::Vector3d::Zero();
+  Eigen::Vector2d Tangent() const { return Eigen::Vector2d(-normal.y(), normal.x()); }
+  // The side's tangent line at the point of the curve nearest to x (by arc position).
+  void TangentLineAt(const Eigen::Vector2d& x, Eigen::Vector2d* n, double* o) const {
+    const double s = (x - origin).dot(Tangent());
+    const double w = bend[0] + s * (bend[1] + s * bend[2]);
+    const Eigen::Vector2d point = origin + s * Tangent() + w * normal;
+    *n = (normal - (bend[1] + 2 * s * bend[2]) * Tangent()).normalized();
+    *o = n->dot(point);
+  }
+};
+
+// Least-squares parabola w(s) through the crossings within FitLine's inlier limit of the line,
+// s measured from the crossings' centre (so that bend[0..2] are well conditioned).
+SideCurve FitSideCurve(const std::vector<Eigen::Vector2d>& crossings, const Eigen::Vector2d& normal,
+                       double offset) {
+  SideCurve curve;
+  curve.normal = normal;
+  curve.offset = offset;
+  std::vector<double> residual;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& c : crossings) {
+    residual.push_back(std::abs(normal.dot(c) - offset));
+    mean += c / static_cast<double>(crossings.size());
+  }
+  curve.origin = mean - (normal.dot(mean) - offset) * normal;  // on the line
+  std::vector<double> sorted = residual;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double limit = std::max(3.0 * 1.4826 * sorted[sorted.size() / 2], 0.05);
+  Eigen::Matrix3d normal_equations = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < crossings.size(); ++i) {
+    if (residual[i] > limit) continue;
+    const double s = (crossings[i] - curve.origin).dot(curve.Tangent());
+    const Eigen::Vector3d basis(1.0, s, s * s);
+    normal_equations += basis * basis.transpose();
+    rhs += basis * (normal.dot(crossings[i]) - offset);
+  }
+  curve.bend = normal_equations.ldlt().solve(rhs);
+  if (!curve.bend.allFinite()) curve.bend.setZero();  // too few points: stay straight
+  return curve;
+}
+
 }  // namespace
 
-bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules, TagDetection* tag) {
+bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules,
+                      TagDetection* tag, bool curved_sides) {
   const Eigen::Vector2d centre =
       0.25 * (tag->corner[0] + tag->corner[1] + tag->corner[2] + tag->corner[3]);
   Eigen::Vector2d normal[4];
   double offset[4];
+  SideCurve curve[4];
   // Module size across the sides: from the shortest side (foreshortening shrinks modules).
   double shortest = 1e300;
   for (int k = 0; k < 4; ++k) shortest = std::min(shortest, (tag->corner[(k + 1) % 4] - tag->corner[k]).norm());
@@ -214,6 +265,7 @@ bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modul
       if (std::abs(edge) < half * step) crossings.push_back(foot[j] + edge * n);
     }
     if (!FitLine(crossings, &normal[k], &offset[k])) return false;
+    if (curved_sides) curve[k] = FitSideCurve(crossings, normal[k], offset[k]);
   }
   Eigen::Vector2d refined[4];
   for (int k = 0; k < 4; ++k) {
@@ -223,6 +275,18 @@ bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modul
     m << normal[prev].transpose(), normal[k].transpose();
     if (std::abs(m.determinant()) < 1e-3) return false;
     refined[k] = m.inverse() * Eigen::Vector2d(offset[prev], offset[k]);
+    // Curved sides: from the lines' intersection, intersect the sides' tangent lines there;
+    // the bends are ~0.01 px, so a few rounds converge far below the noise.
+    for (int round = 0; curved_sides && round < 3; ++round) {
+      Eigen::Matrix2d tangents;
+      Eigen::Vector2d n_prev, n_k;
+      double o_prev = 0, o_k = 0;
+      curve[prev].TangentLineAt(refined[k], &n_prev, &o_prev);
+      curve[k].TangentLineAt(refined[k], &n_k, &o_k);
+      tangents << n_prev.transpose(), n_k.transpose();
+      if (std::abs(tangents.determinant()) < 1e-3) return false;
+      refined[k] = tangents.inverse() * Eigen::Vector2d(o_prev, o_k);
+    }
     if ((refined[k] - tag->corner[k]).norm() > 1.5) return false;
   }
   for (int k = 0; k < 4; ++k) tag->corner[k] = refined[k];
@@ -273,7 +337,9 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   const int border_modules = board.type == BoardType::kAprilGrid ? 2 : 1;
   for (const RawTag* raw_tag : accepted) {
     TagDetection tag = *raw_tag;
-    if (options.refine_corners) RefineTagCorners(gray, board.ModulesPerTag(), border_modules, &tag);
+    if (options.refine_corners) {
+      RefineTagCorners(gray, board.ModulesPerTag(), border_modules, &tag, options.curved_sides);
+    }
     detection.tag_ids.push_back(tag.id);
     for (int k = 0; k < 4; ++k) detection.corners.push_back({tag.id, k, tag.corner[k]});
   }

@@ -101,15 +101,11 @@ TEST(RenderedRig, ThreeCameraOpenCv8SolveMeetsIssueTargets) {
     // coordinate of (detected - true corner) over exactly the corners the solve kept (those it
     // dropped as outliers left out), measured against the renderer's exact projections. A fit
     // with P parameters leaves sqrt(1 - P / 2N) of it (> 0.99 here).
-    // KNOWN FAILURE, kept at the issue's target on purpose: the RMS comes out 14-17 % *below*
-    // that reference. The lens distortion bends every tag side (estimated: a ~0.02 px sagitta
-    // over a 48 px side 400 px off-centre), the refinement fits straight lines to the sides, so
-    // each view's corners carry a smooth bias (per-view mean shifts of 0.005-0.01 px, 5-9 standard
-    // errors) that the view's board pose absorbs: the residuals understate the true corner
-    // error. The same scene with the distortion terms set to 0 meets the target (RMS 0.8-1.2 %
-    // below the corner error: bench_calib_compare 24 1 --no-distortion, docs/BENCHMARKS.md).
-    // Fixing it is a detector change (curved sides, or refining in undistorted coordinates once
-    // the lens is known).
+    // This holds only with DetectOptions::curved_sides (the scene's setting). With straight
+    // sides the RMS came out 16-17 % *below* the reference: the lens bends every tag side, the
+    // straight-line fit leaves each view's corners a smooth bias (per-view mean shifts of up to
+    // 0.014 px, up to 9 standard errors of the per-tag scatter) that the view's board pose
+    // absorbs, so the residuals understate the true error (docs/calibration.md).
     const CornerAccuracy noise =
         MeasureCornerAccuracy(scene.rendered, detected.views, static_cast<int>(c), &result.dropped);
     const CameraSolveStats& stats = result.stats[c];
@@ -148,7 +144,7 @@ TEST(RenderedRig, OursIsAtLeastAsCloseAsMrcalCalibrateCameras) {
   const auto start = std::chrono::steady_clock::now();
   const auto run = RunCommand(fmt::format(
       "{} calib solve --board {}/configs/boards/apriltag_grid_7x5_25mm.yaml{} --model "
-      "LENSMODEL_OPENCV8 --decimate {} --out {} 2>&1",
+      "LENSMODEL_OPENCV8 --decimate {} --curved-sides --out {} 2>&1",
       TOMOFLUID_CLI, TOMOFLUID_SOURCE_DIR, cameras, test::TankSceneDetect().quad_decimate,
       dir / "out"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
@@ -163,9 +159,9 @@ TEST(RenderedRig, OursIsAtLeastAsCloseAsMrcalCalibrateCameras) {
   EXPECT_LE(ours.volume_rms_px, theirs.volume_rms_px);
   // Focal length and principal point: the RMS over the cameras of each camera's error. Both
   // tools solve nearly the same least squares, so their per-camera errors differ by noise
-  // (measured: worst-camera focal errors of 0.00285 % against mrcal's 0.00280 %, 6e-7 apart, in
-  // a solve where ours was closer on the other two cameras); the RMS over cameras is the
-  // summary that does not hinge on one camera's coin toss.
+  // (measured with straight-side corners: worst-camera focal errors of 0.00285 % against
+  // mrcal's 0.00280 %, 6e-7 apart, where ours was closer on the other two cameras); the RMS
+  // over cameras is the summary that does not hinge on one camera's coin toss.
   const auto rms_over_cameras = [](const RigComparison& cmp, double CameraComparison::*field) {
     double sum = 0;
     for (const CameraComparison& c : cmp.cameras) sum += c.*field * c.*field;

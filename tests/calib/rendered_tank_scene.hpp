@@ -32,8 +32,9 @@ namespace tomofluid::calib::test {
 // at the tank only by its tilt: boards are often cut by the image edges) waved through the tank
 // in kTankScenePoses poses, rendered through the three true OPENCV8 cameras with supersampling
 // 2, blur 0.7 px and noise sigma 2 gray levels, detected with libapriltag at quad_decimate 2
-// plus our corner refinement (decimation up to 2 loses no tag and, refined, no accuracy:
-// docs/calibration.md; it halves the detection time).
+// plus our corner refinement with curved sides (decimation up to 2 loses no tag and, refined,
+// no accuracy: docs/calibration.md; it halves the detection time; straight sides leave a
+// corner bias under this lens: DetectOptions::curved_sides).
 inline constexpr int kTankScenePoses = 24;
 inline constexpr uint64_t kTankSceneSeed = 7;
 
@@ -52,10 +53,11 @@ inline BoardRenderOptions TankSceneRender() {
   return render;
 }
 
-inline DetectOptions TankSceneDetect() {
+inline DetectOptions TankSceneDetect(bool curved_sides = true) {
   DetectOptions detect;
   detect.quad_decimate = 2.0;
   detect.refine_corners = true;
+  detect.curved_sides = curved_sides;
   return detect;
 }
 
@@ -83,7 +85,7 @@ inline double SecondsSince(std::chrono::steady_clock::time_point start) {
 // `distorted` false the cameras' distortion terms are 0 (the same OPENCV8 model, no distortion):
 // the control for how much of the corner error comes from the lens (docs/calibration.md).
 inline TankScene MakeTankScene(int poses = kTankScenePoses, int detect_threads = 2,
-                               bool distorted = true) {
+                               bool distorted = true, bool curved_sides = true) {
   TankScene scene;
   scene.board = TankSceneBoard();
   scene.truth = TankRigCameras();
@@ -98,7 +100,8 @@ inline TankScene MakeTankScene(int poses = kTankScenePoses, int detect_threads =
                                   TankSceneRender());
   scene.render_s = SecondsSince(start);
   start = std::chrono::steady_clock::now();
-  scene.detected = DetectRigViews(scene.board, scene.rendered, TankSceneDetect(), detect_threads);
+  scene.detected =
+      DetectRigViews(scene.board, scene.rendered, TankSceneDetect(curved_sides), detect_threads);
   scene.detect_s = SecondsSince(start);
   return scene;
 }

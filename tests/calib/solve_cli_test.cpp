@@ -204,7 +204,8 @@ TEST(CalibSolveCliErrors, HelpDocumentsEveryFlag) {
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--board", "--camera", "--model", "--out", "--reference", "--loss",
                            "--loss-scale", "--outlier-k", "--outlier-rounds", "--max-iterations",
-                           "--threads", "--decimate", "--model-tolerance", "--orthographic-radial", "--edge-margin", "--no-refine"}) {
+                           "--threads", "--decimate", "--model-tolerance", "--orthographic-radial",
+                           "--edge-margin", "--no-refine", "--curved-sides"}) {
     EXPECT_NE(help.output.find(flag), std::string::npos) << flag << "\n" << help.output;
   }
 }

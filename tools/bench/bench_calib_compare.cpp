@@ -9,6 +9,7 @@
 // cameras after one rigid alignment, then focal length, principal point, and each camera's
 // pose relative to camera 0.
 // Usage: bench_calib_compare [poses=24] [our solver threads=1] [--no-distortion]
+//        [--straight-sides]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -40,7 +41,8 @@ struct OpenCvModel {
 };
 OpenCvModel OpenCvModelFor(const std::string& lensmodel) {
   if (lensmodel == "LENSMODEL_PINHOLE") {
-    return {cv::CALIB_FIX_K1 | cv::CALIB_FIX_K2 | cv::CALIB_FIX_K3 | cv::CALIB_ZERO_TANGENT_DIST, 0};
+    return {cv::CALIB_FIX_K1 | cv::CALIB_FIX_K2 | cv::CALIB_FIX_K3 | cv::CALIB_ZERO_TANGENT_DIST,
+            0};
   }
   if (lensmodel == "LENSMODEL_OPENCV4") return {cv::CALIB_FIX_K3, 4};
   if (lensmodel == "LENSMODEL_OPENCV8") return {cv::CALIB_RATIONAL_MODEL, 8};
@@ -65,7 +67,8 @@ std::vector<cv::Point2f> ImagePoints(const std::vector<TagCorner>& corners) {
 // OpenCV's calibration of the scene: per camera calibrateCamera on its views (>= 8 corners),
 // then for every other camera stereoCalibrate against camera 0 on the corners both saw at the
 // same instant, intrinsics fixed. World = camera 0.
-std::vector<CameraModel> OpenCvCalibrate(const test::TankScene& scene, const std::string& lensmodel) {
+std::vector<CameraModel> OpenCvCalibrate(const test::TankScene& scene,
+                                         const std::string& lensmodel) {
   const OpenCvModel model = OpenCvModelFor(lensmodel);
   const int n = static_cast<int>(scene.truth.size());
   std::vector<cv::Mat> K(n), D(n);
@@ -160,21 +163,25 @@ void Row(const std::string& model, const std::string& tool, double wall_s,
 
 int main(int argc, char** argv) {
   int poses = test::kTankScenePoses, threads = 1;
-  bool distorted = true;
+  bool distorted = true, curved_sides = true;
   std::vector<int> positional;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--no-distortion") {
       distorted = false;
+    } else if (std::string(argv[i]) == "--straight-sides") {
+      curved_sides = false;
     } else {
       positional.push_back(std::atoi(argv[i]));
     }
   }
   if (positional.size() > 0) poses = std::max(4, positional[0]);
   if (positional.size() > 1) threads = std::max(0, positional[1]);
-  const test::TankScene scene = test::MakeTankScene(poses, 2, distorted);
-  std::printf("%d board poses%s: %zu rendered views (%.1f s), %zu with tags, %ld corners (detected "
-              "in %.1f s): bias %+.4f %+.4f px, RMS %.4f px against the truth\n\n",
-              poses, distorted ? "" : ", distortion terms 0", scene.rendered.size(), scene.render_s,
+  const test::TankScene scene = test::MakeTankScene(poses, 2, distorted, curved_sides);
+  std::printf("%d board poses%s%s: %zu rendered views (%.1f s), %zu with tags, %ld corners "
+              "(detected in %.1f s): bias %+.4f %+.4f px, RMS %.4f px against the truth\n\n",
+              poses, distorted ? "" : ", distortion terms 0",
+              curved_sides ? "" : ", straight-side refinement", scene.rendered.size(),
+              scene.render_s,
               scene.detected.views.size(),
               scene.detected.accuracy.corners, scene.detect_s, scene.detected.accuracy.bias_px.x(),
               scene.detected.accuracy.bias_px.y(), scene.detected.accuracy.rms_px);
@@ -220,7 +227,8 @@ int main(int argc, char** argv) {
         Row(short_name, "mrcal-calibrate-cameras", mrcal.wall_s,
             CompareRigs(scene.truth, mrcal.cameras, test::TankVolume()));
       } catch (const std::exception& e) {
-        std::printf("| %s | mrcal-calibrate-cameras | failed: %s |\n", short_name.c_str(), e.what());
+        std::printf("| %s | mrcal-calibrate-cameras | failed: %s |\n", short_name.c_str(),
+                    e.what());
       }
     }
     const auto start = std::chrono::steady_clock::now();

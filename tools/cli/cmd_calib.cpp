@@ -47,6 +47,9 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
       ->capture_default_str();
   cmd->add_flag("--no-refine", *no_refine,
                 "keep the detector's corners (skip the sub-pixel side refinement)");
+  cmd->add_flag("--curved-sides", options->curved_sides,
+                "refinement: fit tag sides as parabolas (removes the bias that lens distortion "
+                "leaves; 1.7x the corner noise)");
 }
 
 // The images of one --camera NAME=PATH: PATH is a folder (its image files, sorted) or a quoted

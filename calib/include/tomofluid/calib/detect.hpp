@@ -36,6 +36,15 @@ struct DetectOptions {
   // rendered boards against ground truth (docs/calibration.md): it lowers the RMS corner error
   // of both detectors; a corner it would move by more than 1.5 px keeps the detector's value.
   bool refine_corners = true;
+  // With refine_corners: fit each side as a parabola across its chord instead of a straight
+  // line, and put the corners where neighbouring parabolas meet. Lens distortion bends a tag's
+  // sides (a ~0.02 px sagitta over a 48 px side 400 px off-centre with ~25 px of distortion at
+  // the imager corners); straight lines then leave a smooth corner bias in every view that the
+  // board poses absorb and no solver removes. Measured on the rendered tank rig
+  // (docs/calibration.md): the volume reprojection error of the solved rig 0.0025 px instead
+  // of 0.0076, at 1.7x the per-corner noise (0.028 against 0.016 px RMS). Off by default: on a
+  // lens without distortion it only adds that noise.
+  bool curved_sides = false;
   // OpenCV aruco (aprilgrid boards): sub-pixel corner refinement (cv::aruco
   // CORNER_REFINE_SUBPIX). Without it aruco's corners are fits to integer contour pixels.
   bool aruco_subpix = true;
@@ -66,7 +75,9 @@ std::vector<TagDetection> DetectAprilTags(const cv::Mat& gray, const DetectOptio
 // across with a black border of border_modules (standard tag36h11: 8 and 1; Kalibr's: 10 and
 // 2). Leaves the corners unchanged when a side cannot be re-located (too small, no contrast,
 // off the image) or a corner would move by more than 1.5 px; returns whether it refined.
-bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules, TagDetection* tag);
+// `curved_sides`: DetectOptions::curved_sides.
+bool RefineTagCorners(const cv::Mat& gray, int modules_per_tag, int border_modules,
+                      TagDetection* tag, bool curved_sides = false);
 
 // Detects `board` in an 8-bit gray image (libapriltag for apriltag_grid, OpenCV aruco with
 // DICT_APRILTAG_36h11 and markerBorderBits = 2 for aprilgrid). Thread-safe (each call makes its
