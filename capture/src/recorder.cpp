@@ -1,6 +1,7 @@
 #include "tomofluid/capture/recorder.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -16,6 +17,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "tomofluid/capture/frame_grouper.hpp"
 #include "tomofluid/capture/frame_id.hpp"
 #include "tomofluid/capture/recording.hpp"
 
@@ -112,25 +114,15 @@ struct Recorder::CameraState {
   bool grab_done = false;  // no more frames will enter the ring
 
   FrameIdTracker tracker;
-  // Added to the tracker's index gives the frame group (see GroupOffsetCandidate).
-  // A negative offset skips frames from before group 0.
+  // Added to the tracker's index gives the frame group (one camera, software trigger).
   int64_t group_offset = 0;
-  // The group and host time of the camera's latest frame (-1: none yet), under align_mutex_:
-  // what a late camera's first frame is matched against.
-  int64_t align_group = -1;
-  int64_t align_host_ns = 0;
-  // Under `mutex`: whether group_offset is decided; frames held (with their pixels in
-  // held_data, kAlignFrames buffers preallocated for time matching) and each one's offset
-  // candidate until it is.
+  // Under `mutex`: whether the camera's groups are decided (time matching: it has joined);
+  // frames waiting for the FrameGrouper's decision, with their pixels in held_data
+  // (kAlignFrames + 1 buffers preallocated for time matching).
   bool aligned = false;
   std::deque<HeldFrame> held;
   std::vector<std::vector<uint8_t>> held_data;
   std::vector<int> free_buffers;  // of held_data
-  std::vector<int64_t> candidates;
-  // Re-matching after joining: the offset that the latest frames suggest, and how many
-  // consecutive frames did.
-  int64_t rematch_offset = 0;
-  int rematch_streak = 0;
   std::atomic<int64_t> last_index{-1};  // highest frame index placed (written or not)
   std::atomic<bool> writer_done{false};
   std::atomic<bool> grab_finished{false};
@@ -200,40 +192,43 @@ bool Recorder::MatchByTime() const {
   return cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware && group_period_ns_ > 0.0;
 }
 
-int64_t Recorder::GroupOffsetCandidate(const CameraState& cam, int64_t index, const Frame& f,
-                                       bool* decided) {
-  *decided = true;
+int64_t Recorder::GroupOffsetCandidate(int64_t index) const {
   if (cams_.size() == 1) return -index;
   // Software trigger: the frame answers the group being fired (the trigger thread fires group
   // g+1 only after every camera delivered g or timed out).
   if (options_.trigger == TriggerMode::kSoftware) return group_firing_.load() - index;
-  // Free run / hardware (MatchByTime): approximate-time matching on the host clock (comparable
-  // across cameras without PTP) against the master's latest frame, so neither the master's
-  // start-up nor its rate error over the seconds this camera was late enters. The groups are
-  // the master's frames (the first camera to deliver); the others match it.
-  std::lock_guard<std::mutex> lock(align_mutex_);
-  if (!master_ || master_ == &cam) {
-    master_ = &cam;
-    return -index;  // the first camera to deliver defines group 0
-  }
-  const CameraState* reference = master_;
-  if (reference->align_group < 0) {
-    *decided = false;  // the master's first frame is not placed yet: match on the next frame
-    return -index;
-  }
-  *decided = false;
-  return reference->align_group - index +
-         std::llround(double(int64_t(f.host_timestamp_ns) - reference->align_host_ns) /
-                      group_period_ns_);
+  // Free run / hardware with no known frame rate: every camera's first frame is group 0.
+  return -index;
 }
 
-void Recorder::SetGroupOffset(CameraState& cam, int64_t offset) {
+void Recorder::SetGroupOffset(CameraState& cam, int64_t offset, int64_t first_group) {
   cam.aligned = true;
   cam.group_offset = offset;
-  cam.stats.first_group = std::max<int64_t>(0, offset);
+  cam.stats.first_group = std::max<int64_t>(0, first_group);
   // A late camera's first group is where it joined, not a drop: the groups before it are
   // incomplete in the recording (it has no frame there), nothing is misaligned.
-  cam.last_written_index = std::max<int64_t>(-1, offset - 1);
+  cam.last_written_index = std::max<int64_t>(-1, first_group - 1);
+}
+
+bool Recorder::PlaceDecided(CameraState& cam, std::unique_lock<std::mutex>& lock,
+                            const std::vector<GroupDecision>& decisions, int64_t regroups) {
+  cam.stats.regroups = regroups;
+  for (const GroupDecision& d : decisions) {
+    HeldFrame& h = cam.held.front();
+    assert(h.index == d.index);
+    if (!cam.aligned) {
+      SetGroupOffset(cam, d.group - d.index, d.group);
+      if (d.group > 0)
+        spdlog::info("camera '{}' joined the recording at group {} (matched on its first {} "
+                     "frames' timestamps)",
+                     cam.camera->description().id, d.group, kAlignFrames);
+    }
+    h.offset = d.group - d.index;
+    h.regrouped = d.moved_later;
+    h.off_schedule = d.off_schedule;
+    if (PlaceOldestHeld(cam, lock)) return true;
+  }
+  return false;
 }
 
 bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
@@ -250,11 +245,6 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
     return false;
   }
   cam.stats.dropped += h.dropped_before;
-  if (MatchByTime()) {
-    std::lock_guard<std::mutex> align_lock(align_mutex_);  // order: cam.mutex, then this
-    cam.align_group = group;
-    cam.align_host_ns = int64_t(h.host_ns);
-  }
   const int64_t limit = frames_limit_;
   if (group >= limit) {  // free run: the camera is past the last frame we want
     cam.last_index = group;
@@ -276,7 +266,8 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
     slot.record.frame_index = group;
     slot.record.timestamp_ns =
         int64_t(options_.timestamp_source == "device" ? h.device_ns : h.host_ns);
-    slot.record.flags = h.bad ? kFrameIncomplete : kFrameOk;
+    slot.record.flags = (h.bad ? kFrameIncomplete : kFrameOk) |
+                        (h.off_schedule ? kFrameOffSchedule : kFrameOk);
     slot.regrouped = h.regrouped;
     lock.lock();
     cam.count++;
@@ -308,24 +299,9 @@ bool Recorder::PlaceOldestHeld(CameraState& cam, std::unique_lock<std::mutex>& l
   return stop;
 }
 
-bool Recorder::JoinWithHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock) {
-  std::vector<int64_t> c = cam.candidates;
-  std::sort(c.begin(), c.end());
-  SetGroupOffset(cam, c.empty() ? 0 : c[c.size() / 2]);
-  std::string offsets;
-  for (int64_t o : cam.candidates) offsets += fmt::format("{}{}", offsets.empty() ? "" : " ", o);
-  spdlog::info("camera '{}' joined the recording at group {} (its first {} frames matched "
-               "the others' timestamps at offsets {})",
-               cam.camera->description().id, cam.group_offset, cam.held.size(), offsets);
-  cam.candidates.clear();
-  for (HeldFrame& h : cam.held) h.offset = cam.group_offset;
-  bool stop = false;
-  while (!cam.held.empty() && !stop) stop = PlaceOldestHeld(cam, lock);
-  return stop;
-}
-
 void Recorder::GrabLoop(CameraState& cam) {
   const bool software = options_.trigger == TriggerMode::kSoftware;
+  bool reached_end = false;  // time matching: a frame past the last group was placed
   auto last_frame_time = Clock::now();
   try {
     while (!abort_ && !stop_requested_) {
@@ -371,68 +347,48 @@ void Recorder::GrabLoop(CameraState& cam) {
       h.bad = f.status != BufferStatus::kOk;
       h.size_ok = f.data && f.width == cam.settings.width && f.height == cam.settings.height &&
                   f.bytes_per_pixel == cam.bytes_per_pixel && f.size >= cam.frame_bytes;
-      lock.unlock();  // GroupOffsetCandidate takes align_mutex_
-      bool decided = true;
-      const int64_t candidate =
-          cam.aligned && !MatchByTime() ? cam.group_offset
-                                        : GroupOffsetCandidate(cam, r.index, f, &decided);
-      lock.lock();
-      if (!cam.aligned && decided) SetGroupOffset(cam, candidate);
-      if (!cam.aligned) {
-        // A camera joining others in free run: its first frames' times scatter (the fake
-        // sends its first frame at once, then settles on its period; a loaded host delays
-        // some), so its frames are held until the median of kAlignFrames matches decides.
-        cam.candidates.push_back(candidate);
-        HoldFrame(cam, h, f.data);
-        if (int(cam.held.size()) == kAlignFrames && JoinWithHeldFrames(cam, lock)) break;
-        continue;
-      }
-      if (decided) {  // one camera, software trigger, or the master of a free run
+      if (!MatchByTime()) {  // one camera, software trigger, or no frame rate known
+        if (!cam.aligned) {
+          const int64_t offset = GroupOffsetCandidate(r.index);
+          SetGroupOffset(cam, offset, r.index + offset);
+        }
         h.offset = cam.group_offset;
         if (PlaceFrame(cam, lock, h, f.data)) break;
         continue;
       }
-      // A follower in free run: approximate-time matching goes on after joining, since two
-      // free-running cameras drift apart (their clocks, a stalled sender). It moves to another
-      // group only when kAlignFrames consecutive frames agree on it, so jitter near half a
-      // period does not make it flicker; its frames wait that long in `held`, so the frames
-      // that showed the move are placed in the new group too.
-      if (candidate == cam.group_offset) {
-        cam.rematch_streak = 0;
-      } else if (candidate == cam.rematch_offset && cam.rematch_streak > 0) {
-        cam.rematch_streak++;
-      } else {
-        cam.rematch_offset = candidate;
-        cam.rematch_streak = 1;
-      }
-      h.offset = cam.group_offset;
+      // Free run / hardware: the FrameGrouper decides each frame's group from the camera's
+      // schedule (frame_grouper.hpp); it holds kAlignFrames frames undecided (a joining camera,
+      // a schedule shift being confirmed), so the frames wait here with their pixels.
       HoldFrame(cam, h, f.data);
-      if (cam.rematch_streak >= kAlignFrames) {
-        const bool later = candidate > cam.group_offset;
-        cam.group_offset = candidate;
-        cam.stats.regroups++;
-        cam.rematch_streak = 0;
-        // The streak's frames are the newest kAlignFrames in `held`.
-        for (size_t i = cam.held.size() - size_t(kAlignFrames); i < cam.held.size(); ++i)
-          cam.held[i].offset = candidate;
-        cam.held[cam.held.size() - size_t(kAlignFrames)].regrouped = later;
+      lock.unlock();
+      std::vector<GroupDecision> decided;
+      int64_t regroups = 0;
+      {
+        std::lock_guard<std::mutex> group_lock(group_mutex_);
+        decided = grouper_->Add(cam.index, r.index, int64_t(f.host_timestamp_ns));
+        regroups = grouper_->regroups(cam.index);
       }
-      bool stop = false;
-      while (int(cam.held.size()) >= kAlignFrames && !stop) stop = PlaceOldestHeld(cam, lock);
-      if (stop) break;
+      lock.lock();
+      if (PlaceDecided(cam, lock, decided, regroups)) {
+        reached_end = true;
+        break;
+      }
     }
   } catch (const std::exception& e) {
     SetError(&cam, e.what());
   }
-  // Frames held for matching when the recording ended are placed with what was matched.
-  {
-    std::unique_lock<std::mutex> lock(cam.mutex);
-    if (!cam.aligned && !cam.held.empty()) {
-      JoinWithHeldFrames(cam, lock);
-    } else {
-      bool stop = false;
-      while (!cam.held.empty() && !stop) stop = PlaceOldestHeld(cam, lock);
+  // Frames held for matching when the recording ended are placed with what was matched
+  // (unless the camera is past its last group: then the rest is later still).
+  if (grouper_ && !reached_end) {
+    std::vector<GroupDecision> decided;
+    int64_t regroups = 0;
+    {
+      std::lock_guard<std::mutex> group_lock(group_mutex_);
+      decided = grouper_->Flush(cam.index);
+      regroups = grouper_->regroups(cam.index);
     }
+    std::unique_lock<std::mutex> lock(cam.mutex);
+    PlaceDecided(cam, lock, decided, regroups);
   }
   // Free run: stop this camera now rather than when every camera is done, or its stream keeps
   // filling buffers nobody pops and counts underruns that are not losses. (Software trigger:
@@ -614,6 +570,12 @@ RecorderStats Recorder::Run() {
   // Free run / hardware: the period that late cameras' first frames are matched with (none
   // when no rate is known).
   group_period_ns_ = rate > 0 ? 1e9 / rate : 0.0;
+  if (MatchByTime()) {
+    FrameGrouperOptions go;
+    go.period_ns = group_period_ns_;
+    go.confirm_frames = kAlignFrames;
+    grouper_ = std::make_unique<FrameGrouper>(int(cams_.size()), go);
+  }
   if (cams_.size() > 1 && options_.trigger != TriggerMode::kSoftware && !(rate > 0))
     spdlog::warn("no frame rate known: every camera's first frame is put in group 0, not matched "
                  "by time (set frame_rate_hz, or the trigger rate, to align cameras that start at "

@@ -908,11 +908,14 @@ int RecordingReader::CameraIndex(const std::string& name) const {
 
 std::vector<int64_t> RecordingReader::CompleteFrameIndices() const {
   if (frames_.empty()) return {};
+  // A frame whose time did not confirm its group (kFrameOffSchedule) makes no complete group.
   std::vector<int64_t> common;
-  for (const FrameRecord& r : frames_[0]) common.push_back(r.frame_index);
+  for (const FrameRecord& r : frames_[0])
+    if (!(r.flags & kFrameOffSchedule)) common.push_back(r.frame_index);
   for (size_t c = 1; c < frames_.size(); ++c) {
     std::vector<int64_t> mine, both;
-    for (const FrameRecord& r : frames_[c]) mine.push_back(r.frame_index);
+    for (const FrameRecord& r : frames_[c])
+      if (!(r.flags & kFrameOffSchedule)) mine.push_back(r.frame_index);
     std::set_intersection(common.begin(), common.end(), mine.begin(), mine.end(),
                           std::back_inserter(both));
     common.swap(both);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 
 #include <fmt/format.h>
 
@@ -13,6 +14,7 @@ RecordingSummary SummarizeRecording(const RecordingReader& reader) {
   s.trigger_mode = reader.info().trigger_mode;
   s.frame_rate_hz = reader.info().frame_rate_hz;
   std::map<int64_t, std::vector<int64_t>> stamps_by_index;  // index -> timestamps of cameras
+  std::set<int64_t> off_schedule;  // groups with a frame whose time does not confirm it
   for (int c = 0; c < reader.num_cameras(); ++c) {
     const RecordingCamera& rc = reader.info().cameras[c];
     const std::vector<FrameRecord>& frames = reader.frames(c);
@@ -29,6 +31,10 @@ RecordingSummary SummarizeRecording(const RecordingReader& reader) {
       if (r.flags & kFrameIncomplete) cs.flagged_incomplete++;
       if (r.flags & kFrameDropBefore) cs.flagged_drop_before++;
       if (r.flags & kFrameDuplicate) cs.flagged_duplicate++;
+      if (r.flags & kFrameOffSchedule) {
+        cs.flagged_off_schedule++;
+        off_schedule.insert(r.frame_index);
+      }
       stamps_by_index[r.frame_index].push_back(r.timestamp_ns);
       if (i > 0 && r.frame_index == frames[i - 1].frame_index + 1) {
         period_sum += double(r.timestamp_ns - frames[i - 1].timestamp_ns) * 1e-9;
@@ -45,7 +51,7 @@ RecordingSummary SummarizeRecording(const RecordingReader& reader) {
   }
   std::vector<double> spreads_ms;
   for (const auto& [index, stamps] : stamps_by_index) {
-    if (int(stamps.size()) < reader.num_cameras()) {
+    if (int(stamps.size()) < reader.num_cameras() || off_schedule.count(index)) {
       s.incomplete_groups++;
       continue;
     }
@@ -69,9 +75,10 @@ std::string RecordingSummary::Format() const {
   for (const CameraSummary& c : cameras) {
     out += fmt::format(
         "  {}: {}x{} {}, {} frames (indices {}..{}), {} missing, flags: {} incomplete, {} "
-        "drop-before, {} duplicate",
+        "drop-before, {} duplicate, {} off-schedule",
         c.name, c.width, c.height, c.pixel_format, c.frames, c.first_index, c.last_index,
-        c.missing, c.flagged_incomplete, c.flagged_drop_before, c.flagged_duplicate);
+        c.missing, c.flagged_incomplete, c.flagged_drop_before, c.flagged_duplicate,
+        c.flagged_off_schedule);
     if (c.mean_period_s > 0)
       out += fmt::format(", {:.2f} fps from timestamps", 1.0 / c.mean_period_s);
     out += "\n";

@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -356,8 +357,12 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   const CameraRecordStats& early = st.cameras[0];
   const CameraRecordStats& late = st.cameras[1];
   EXPECT_EQ(early.first_group, 0);
-  EXPECT_EQ(early.frames_written, kGroups);
   EXPECT_EQ(early.dropped, 0);
+  // Every group unless the fake stalled and went on on a later schedule (a loaded machine): its
+  // later frames then go to the groups of their time and the groups between stay without it.
+  if (early.regroups == 0) {
+    EXPECT_EQ(early.frames_written, kGroups);
+  }
   // The late camera joined at a later group and recorded the groups from there (all of them
   // unless the two free-running fakes drifted and it was re-matched: then a group is skipped,
   // or a frame that found its group taken is left out, and counted).
@@ -370,11 +375,28 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   const RecordingReader reader(o.out_dir);
   ASSERT_EQ(reader.frames(1).size(), size_t(late.frames_written));
   EXPECT_EQ(reader.frames(1).front().frame_index, late.first_group);
-  // Joining late (or moving to a later group) is not a drop: no frame carries the flag.
-  for (const FrameRecord& r : reader.frames(1)) EXPECT_EQ(r.flags, uint32_t(kFrameOk));
+  // Joining late (or moving to a later group) is not a drop: no frame carries the flag. A
+  // frame may be flagged off schedule (the fake sends its first frame at once, then the next
+  // on its grid less than a period later; a loaded host delays some): its group is then not
+  // complete.
+  int64_t off_schedule = 0;
+  for (const FrameRecord& r : reader.frames(1)) {
+    EXPECT_EQ(r.flags & ~uint32_t(kFrameOffSchedule), uint32_t(kFrameOk));
+    off_schedule += (r.flags & kFrameOffSchedule) != 0;
+  }
+  int64_t early_off_schedule = 0;
+  for (const FrameRecord& r : reader.frames(0))
+    early_off_schedule += (r.flags & kFrameOffSchedule) != 0;
   const RecordingSummary sum = SummarizeRecording(reader);
-  EXPECT_EQ(sum.complete_groups, late.frames_written) << sum.Format();
-  EXPECT_EQ(sum.incomplete_groups, kGroups - late.frames_written) << sum.Format();
+  EXPECT_LE(sum.complete_groups, late.frames_written - off_schedule) << sum.Format();
+  EXPECT_GE(sum.complete_groups, late.frames_written - off_schedule - early_off_schedule)
+      << sum.Format();
+  EXPECT_EQ(sum.complete_groups, int64_t(reader.CompleteFrameIndices().size()));
+  std::set<int64_t> groups;
+  for (int cam = 0; cam < 2; ++cam)
+    for (const FrameRecord& r : reader.frames(cam)) groups.insert(r.frame_index);
+  EXPECT_EQ(sum.complete_groups + sum.incomplete_groups, int64_t(groups.size())) << sum.Format();
+  EXPECT_EQ(reader.frames(0).size(), size_t(early.frames_written));
   // Aligned: each complete group pairs the two cameras' frames nearest in time. Two
   // independently free-running cameras are some phase apart; the right pairing is off by at
   // most half a period, a pairing one group off by at least half a period. (The median over

@@ -9,13 +9,15 @@
 // up to 50 ms here, a flush costs several ms): size it for well over 50 ms of frames.
 //
 // Frame groups: with a software trigger a frame belongs to the group whose trigger it answers;
-// free-running or hardware-triggered cameras are matched by host timestamp (the first camera
-// to deliver is the master: its frames are the groups; a camera whose first frame comes later
-// joins at the group nearest in time to the master's latest frame, at the frame period,
-// decided on the median of its first kAlignFrames frames), and by frame id after that,
-// re-matched when kAlignFrames consecutive frames agree on another group (free-running cameras
-// drift; a follower's frames wait that long, so the frames that showed the move move too). So
-// a camera that starts late leaves the groups before it incomplete, never shifted; a re-match
+// free-running or hardware-triggered cameras are grouped by host timestamp through a
+// FrameGrouper (frame_grouper.hpp): each camera's frames follow its own schedule (the lower
+// envelope of its timestamps, frame ids keeping their place), the first camera matched is the
+// reference whose schedule is the group grid, and every other camera joins at the group nearest
+// in time. A camera that stalls and resumes on a shifted schedule moves its own groups (once
+// kAlignFrames frames agree; its frames wait that long, so they move too) and never another
+// camera's; a burst of late frames stays where its ids put it. So a camera that starts late
+// or stalls leaves groups incomplete, never shifted; a frame whose time does not confirm its
+// group is written flagged kFrameOffSchedule (readers count that group incomplete); a move
 // leaves a group without the camera (no drop flag) or a frame whose group is taken (not
 // written, counted as unmatched).
 //
@@ -47,6 +49,7 @@
 #include <vector>
 
 #include "tomofluid/capture/camera.hpp"
+#include "tomofluid/capture/frame_grouper.hpp"
 #include "tomofluid/capture/recording.hpp"
 
 namespace tomofluid::capture {
@@ -109,7 +112,7 @@ struct CameraRecordStats {
   int64_t trigger_timeouts = 0;   // software trigger: groups this camera did not deliver in time
   int64_t first_group = 0;        // frame group of the camera's first frame (> 0: it started late)
   int64_t before_start = 0;       // frames from before group 0 (another camera started later), not written
-  int64_t regroups = 0;           // free run: re-matches to another group (the cameras drifted)
+  int64_t regroups = 0;           // free run: moves to other groups (a stall's shift, a drift)
   int64_t unmatched = 0;          // free run: frames whose group already had this camera's frame
   uint64_t first_frame_id = 0;    // device frame ids of the first and last placed frame
   uint64_t last_frame_id = 0;
@@ -157,24 +160,25 @@ class Recorder {
   void GrabLoop(CameraState& cam);
   void WriteLoop(CameraState& cam);
   void TriggerLoop();
-  // Frame groups (see the header comment on late cameras). A frame popped but not yet placed.
+  // A frame popped but not yet placed.
   struct HeldFrame {
     int64_t index = 0;  // the tracker's, relative to the camera's first frame
     uint64_t frame_id = 0, host_ns = 0, device_ns = 0;
     int64_t dropped_before = 0;
     bool bad = false, size_ok = false;
-    bool regrouped = false;  // the first frame after a re-match to a later group
-    int64_t offset = 0;      // its group is index + offset
-    int buffer = -1;         // its pixels in the camera's held_data while held
+    bool regrouped = false;     // the first frame after a move to later groups (no drop)
+    bool off_schedule = false;  // FrameGrouper: its time does not confirm its group
+    int64_t offset = 0;         // its group is index + offset
+    int buffer = -1;            // its pixels in the camera's held_data while held
   };
-  // Frames a joining camera is matched on before its group offset is decided.
+  // Frames a joining camera is matched on, and frames that must agree before a camera's
+  // schedule shifts (FrameGrouperOptions::confirm_frames).
   static constexpr int kAlignFrames = 5;
   bool MatchByTime() const;
-  // The offset (group - index) that frame `index` of `cam` suggests; *decided if it needs no
-  // more frames (one camera, software trigger, or the first camera to deliver).
-  int64_t GroupOffsetCandidate(const CameraState& cam, int64_t index, const Frame& f,
-                               bool* decided);
-  void SetGroupOffset(CameraState& cam, int64_t offset);
+  // The offset (group - index) of a camera's first frame when groups are not matched by time
+  // (one camera, software trigger, or no frame rate known).
+  int64_t GroupOffsetCandidate(int64_t index) const;
+  void SetGroupOffset(CameraState& cam, int64_t offset, int64_t first_group);
   // Places a frame in the ring (or counts why not); true when the camera has its last group.
   // `lock` holds cam.mutex on entry and exit.
   bool PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock, const HeldFrame& h,
@@ -182,8 +186,10 @@ class Recorder {
   // Holds a frame (copies its pixels) / places the oldest held one.
   void HoldFrame(CameraState& cam, HeldFrame h, const uint8_t* data);
   bool PlaceOldestHeld(CameraState& cam, std::unique_lock<std::mutex>& lock);
-  // Decides a joining camera's offset from its held frames' median candidate; places them.
-  bool JoinWithHeldFrames(CameraState& cam, std::unique_lock<std::mutex>& lock);
+  // Places the oldest held frames as the FrameGrouper decided them (same order); true when
+  // the camera has its last group.
+  bool PlaceDecided(CameraState& cam, std::unique_lock<std::mutex>& lock,
+                    const std::vector<GroupDecision>& decisions, int64_t regroups);
   RecorderStats Snapshot(double interval_s);
   void SetError(CameraState* cam, const std::string& message);
 
@@ -197,10 +203,11 @@ class Recorder {
   // Groups to record: options_.frames, lowered when duration_s is reached.
   std::atomic<int64_t> frames_limit_{0};
   std::atomic<bool> duration_reached_{false};
-  // Free run / hardware: guards each camera's align_group/align_host_ns; the frame period.
-  std::mutex align_mutex_;
-  const CameraState* master_ = nullptr;  // the camera whose frames are the groups
+  // Free run / hardware: the frame period and the grouping of frames by time (its calls
+  // under group_mutex_; lock order: a camera's mutex is never held while taking it).
   double group_period_ns_ = 0.0;
+  std::mutex group_mutex_;
+  std::unique_ptr<FrameGrouper> grouper_;
   std::mutex error_mutex_;  // guards first_error_
   std::string first_error_;
   // Signalled when a camera places a frame (the trigger thread waits for its group).

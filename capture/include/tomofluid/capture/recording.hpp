@@ -54,6 +54,9 @@ enum FrameFlags : uint32_t {
   kFrameIncomplete = 1u << 0,  // missing packets / partial buffer
   kFrameDropBefore = 1u << 1,  // one or more frames were lost before this one
   kFrameDuplicate = 1u << 2,
+  // Free run: the frame's timestamp is more than half a period from its camera's schedule
+  // (FrameGrouper), so its group is not confirmed by time; readers count that group incomplete.
+  kFrameOffSchedule = 1u << 3,
 };
 
 // The recording.yaml format_version this code writes and reads.
@@ -230,7 +233,8 @@ class RecordingReader {
   const std::vector<FrameRecord>& frames(int camera) const { return frames_[camera]; }
   // Whether the camera's frames are in a raw container (its index has the offset column).
   bool is_container(int camera) const { return container_[size_t(camera)]; }
-  // Frame indices present for every camera (the complete frame groups), ascending.
+  // Frame indices present for every camera (the complete frame groups), ascending; a frame
+  // flagged kFrameOffSchedule counts as absent (its group is not confirmed by time).
   std::vector<int64_t> CompleteFrameIndices() const;
   // Reads the image of `camera` with frame index `frame_index`; throws std::runtime_error naming
   // the file if it is missing, unreadable, of the wrong size or type, or (float) holds a NaN or

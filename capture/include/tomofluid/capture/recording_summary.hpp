@@ -22,6 +22,7 @@ struct CameraSummary {
   int64_t flagged_incomplete = 0;
   int64_t flagged_drop_before = 0;
   int64_t flagged_duplicate = 0;
+  int64_t flagged_off_schedule = 0;  // kFrameOffSchedule: time does not confirm the group
   double mean_period_s = 0.0;  // from timestamps of consecutive indices; 0 if < 2 frames
 };
 
@@ -30,8 +31,9 @@ struct RecordingSummary {
   std::string trigger_mode;
   double frame_rate_hz = 0.0;
   std::vector<CameraSummary> cameras;
-  int64_t complete_groups = 0;    // frame indices present in every camera
-  int64_t incomplete_groups = 0;  // indices present in some cameras only
+  // Frame indices present in every camera, none flagged off schedule / the other indices.
+  int64_t complete_groups = 0;
+  int64_t incomplete_groups = 0;
   // Per complete group: max - min timestamp over the cameras (0 with one camera).
   double spread_median_ms = 0.0;
   double spread_max_ms = 0.0;
