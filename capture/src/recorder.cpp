@@ -26,6 +26,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The writer's wake-ups (CameraState::write_batch): a batch is the frames of this long, and
+// the writer looks at least this often.
+constexpr double kWriterWakeSeconds = 0.02;
+constexpr auto kWriterPoll = std::chrono::milliseconds(20);
+
 int64_t RealtimeNs() {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
@@ -109,6 +114,11 @@ struct Recorder::CameraState {
   std::vector<Slot> slots;
   std::mutex mutex;
   std::condition_variable not_empty;
+  // The grab thread wakes the writer once this many frames wait (frames of about
+  // kWriterWakeSeconds), not for each one: fewer context switches on cores the camera's
+  // sender may share (512x512 at 250 fps over loopback: 4.0 a frame, was 5.6). The writer also
+  // looks every kWriterPoll, so a slow camera's frames never wait longer than that.
+  int write_batch = 1;
   int head = 0;
   int count = 0;
   bool grab_done = false;  // no more frames will enter the ring
@@ -272,7 +282,7 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
     lock.lock();
     cam.count++;
     cam.stats.ring_high_water = std::max(cam.stats.ring_high_water, cam.count);
-    cam.not_empty.notify_one();
+    if (cam.count >= cam.write_batch) cam.not_empty.notify_one();
   }
   lock.unlock();
   cam.last_index = group;
@@ -425,8 +435,12 @@ void Recorder::WriteLoop(CameraState& cam) {
       // On an error elsewhere (a camera gone, another camera's disk error) the grab thread stops
       // and this writer still drains the ring: frames that reached the host are kept. Only this
       // writer's own failure (it throws) ends it early.
-      cam.not_empty.wait(lock, [&] { return cam.count > 0 || cam.grab_done; });
-      if (cam.count == 0) break;
+      cam.not_empty.wait_for(lock, kWriterPoll,
+                             [&] { return cam.count >= cam.write_batch || cam.grab_done; });
+      if (cam.count == 0) {
+        if (cam.grab_done) break;
+        continue;
+      }
       const int n = std::min(cam.count, kMaxGroup);
       records.clear();
       images.clear();
@@ -634,6 +648,7 @@ RecorderStats Recorder::Run() {
       std::memset(slot.data.get(), 0, slot_bytes);  // touch: no page faults later; zero padding
     }
     cam->stats.ring_capacity = slots;
+    cam->write_batch = std::clamp(int(kWriterWakeSeconds * fps), 1, std::max(1, slots / 4));
     if (MatchByTime()) {
       cam->held_data.assign(kAlignFrames + 1, std::vector<uint8_t>(cam->frame_bytes));
       for (int b = 0; b <= kAlignFrames; ++b) cam->free_buffers.push_back(b);

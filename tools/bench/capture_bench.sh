@@ -3,10 +3,12 @@
 # record` beside `arv-camera-test-0.8` (Aravis's own streaming check, which writes nothing) on the
 # same fake camera process, one configuration after the other in the same run.
 #
-# Per configuration (WIDTHxHEIGHT@FPS, Mono8, free run): frames, frames per second (the
-# recorder's from its index timestamps: the rate the camera delivered and the recording holds;
-# arv-camera-test's over its --duration), pixel MB/s (1e6 bytes) at that rate, wall time of the
-# process (the recorder's includes setup and writing out what is left in its ring), frames lost
+# Per configuration (WIDTHxHEIGHT@FPS, Mono8, free run), --repeats interleaved rounds of
+# arv-camera-test, the recorder to disk (and to tmpfs), each for --seconds: frames, frames per
+# second of the run, the steady rate (frames per second after the first second of streaming,
+# the same for both tools: the recorder's from its index timestamps, arv-camera-test's from its
+# once-a-second rate lines), pixel MB/s (1e6 bytes) at that rate, wall time of the process
+# (the recorder's includes setup and writing out what is left in its ring), frames lost
 # (id gaps and ring overflows for the recorder, n_missing_frames for arv-camera-test), damaged
 # buffers, and CPU use of the process (user+sys over wall time, in % of one core). The recorder
 # writes a recording folder (--storage raw: frames.raw per camera, the default; or tiff: one
@@ -103,15 +105,29 @@ median() { sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] 
 # CPU % of one core from /usr/bin/time's "user sys wall" line.
 cpu_pct() { awk '{ if ($3 > 0) printf "%.0f", 100 * ($1 + $2) / $3; else print "?" }' "$1"; }
 
+# The delivered rate in the steady state, the same way for both tools: frames per second after
+# the first second of streaming (the fake starts streaming up to 100 ms after the acquisition
+# starts, and its first frame is off its grid). arv-camera-test: the mean of its once-a-second
+# "N frames/s" lines after the first; the recorder: its index timestamps after the first second.
+steady_index() {
+  awk -F, 'NR > 1 { t[++n] = $2 } END {
+    for (i = 1; i <= n && t[i] < t[1] + 1e9; ++i) {}
+    if (n - i < 1) { print "?"; exit }
+    printf "%.1f", (n - i) / ((t[n] - t[i]) * 1e-9) }' "$1"
+}
+steady_peer() { awk '/frames\/s/ { if (++k > 1) { s += $1; m++ } } END { if (m) printf "%.1f", s / m; else print "?" }' "$1"; }
+
 rows=()
+pairs="$work/pairs"; : >"$pairs"
 [[ $sustained -eq 1 ]] || configs=()
 for cfg in "${configs[@]}"; do
   size=${cfg%@*}; fps=${cfg#*@}; w=${size%x*}; h=${size#*x}
-  frames=$(( fps * seconds ))
   "$(command -v arv-fake-gv-camera-0.8)" -i "$address" -s TFBENCH >"$work/fake.log" 2>&1 &
   fake_pid=$!
   sleep 2
-
+  # Interleaved rounds (peer, recorder to disk, recorder to tmpfs) on the same fake process,
+  # each a fixed --seconds, so a change of the machine's load hits every tool alike.
+  for ((round = 1; round <= repeats; ++round)); do
   # 1. arv-camera-test: Aravis streaming, nothing written.
   /usr/bin/time -f "%U %S %e" -o "$work/act.time" \
     arv-camera-test-0.8 -n "$address" --duration="$seconds" -w "$w" -h "$h" -f "$fps" \
@@ -119,12 +135,13 @@ for cfg in "${configs[@]}"; do
   get() { awk -v k="$1" '$1 == k { print $3 }' "$work/act.log"; }
   done_n=$(get n_completed_buffers); fail_n=$(get n_failures); miss_n=$(get n_missing_frames)
   done_n=${done_n:-0}
-  rows+=("$(awk -v c="$cfg" -v n="$done_n" -v s="$seconds" -v w="$w" -v h="$h" \
-    -v lost="${miss_n:-?}" -v bad="${fail_n:-?}" -v cpu="$(cpu_pct "$work/act.time")" \
+  peer_steady=$(steady_peer "$work/act.log")
+  rows+=("$(awk -v c="$cfg" -v n="$done_n" -v s="$seconds" -v w="$w" -v h="$h" -v r="$round" \
+    -v st="$peer_steady" -v lost="${miss_n:-?}" -v bad="${fail_n:-?}" -v cpu="$(cpu_pct "$work/act.time")" \
     -v wall="$(awk '{ print $3 }' "$work/act.time")" \
-    'BEGIN { printf "| %s | arv-camera-test-0.8 (no writing) | %d | %.1f | %.1f | %s | %s | %s | %s |", c, n, n / s, n * w * h / s / 1e6, wall, lost, bad, cpu }')")
+    'BEGIN { printf "| %s | %d | arv-camera-test-0.8 (no writing) | %d | %.1f | %s | %.1f | %s | %s | %s | %s |", c, r, n, n / s, st, st * w * h / 1e6, wall, lost, bad, cpu }')")
 
-  # 2. tomofluid capture record, to the disk (and to tmpfs with --shm).
+  # 2. tomofluid capture record, to the disk (and to tmpfs with --shm), for the same time.
   targets=("$out/rec_${w}x${h}_${fps}")
   [[ $shm -eq 1 ]] && targets+=("/dev/shm/tomofluid_capture_bench.$$/rec_${w}x${h}_${fps}")
   for dir in "${targets[@]}"; do
@@ -133,24 +150,24 @@ for cfg in "${configs[@]}"; do
     sleep 1  # let the previous client's control channel go
     /usr/bin/time -f "%U %S %e" -o "$work/rec.time" \
       "$cli" -q capture record --camera "$address" --storage "$storage" --trigger free_run --frame-rate "$fps" \
-      --width "$w" --height "$h" --frames "$frames" --out "$dir" >"$work/rec.log" 2>&1 || true
+      --width "$w" --height "$h" --seconds "$seconds" --out "$dir" >"$work/rec.log" 2>&1 || true
     line=$(grep -a "^cam0 ($address):" "$work/rec.log" | tail -1 || true)
     if [[ -z "$line" ]]; then
       echo "capture_bench.sh: $cfg: the recorder failed:" >&2; tail -5 "$work/rec.log" >&2
-      rows+=("| $cfg | tomofluid capture record | failed | | | | | | |")
+      rows+=("| $cfg | $round | tomofluid capture record | failed | | | | | | | |")
       continue
     fi
     written=$(sed -E 's/.*: ([0-9]+) written.*/\1/' <<<"$line")
     dropped=$(sed -E 's/.* ([0-9]+) dropped.*/\1/' <<<"$line")
     incomplete=$(sed -E 's/.* ([0-9]+) incomplete.*/\1/' <<<"$line")
     wall=$(awk '{ print $3 }' "$work/rec.time")
-    # The camera-side rate from the index timestamps (host time at buffer completion); the
-    # recorder's own fps (written / wall) also counts setup and the final drain of the ring.
-    ts_fps=$("$cli" -q capture info "$dir" | sed -nE 's/.* ([0-9.]+) fps from timestamps.*/\1/p')
+    rec_steady=$(steady_index "$dir/cam0/index.csv")
     disk=$(du -sb "$dir" | cut -f1)
     where=$([[ "$dir" == /dev/shm/* ]] && echo "tmpfs" || echo "disk")
-    rows+=("| $cfg | tomofluid capture record ($where, $(awk -v b="$disk" -v n="$written" 'BEGIN { printf "%.0f", n ? b / n / 1024 : 0 }') KiB/frame on disk) | $written | ${ts_fps:-?} | $(awk -v f="${ts_fps:-0}" -v w="$w" -v h="$h" 'BEGIN { printf "%.1f", f * w * h / 1e6 }') | $wall | $dropped | $incomplete | $(cpu_pct "$work/rec.time") |")
+    echo "$cfg $where $peer_steady $rec_steady" >>"$pairs"
+    rows+=("| $cfg | $round | tomofluid capture record ($where, $(awk -v b="$disk" -v n="$written" 'BEGIN { printf "%.0f", n ? b / n / 1024 : 0 }') KiB/frame on disk) | $written | $(awk -v n="$written" -v s="$seconds" 'BEGIN { printf "%.1f", n / s }') | $rec_steady | $(awk -v f="${rec_steady/\?/0}" -v w="$w" -v h="$h" 'BEGIN { printf "%.1f", f * w * h / 1e6 }') | $wall | $dropped | $incomplete | $(cpu_pct "$work/rec.time") |")
     rm -rf "$dir"
+  done
   done
 
   kill "$fake_pid" 2>/dev/null; wait "$fake_pid" 2>/dev/null || true
@@ -159,11 +176,18 @@ done
 
 if [[ ${#rows[@]} -gt 0 ]]; then
   echo
-  echo "Fake GigE camera (arv-fake-gv-camera-0.8, $address), Mono8 free run, ${seconds} s per run, storage $storage, $(nproc) cores"
+  echo "Fake GigE camera (arv-fake-gv-camera-0.8, $address), Mono8 free run, ${seconds} s per run, $repeats interleaved rounds, storage $storage, $(nproc) cores"
   echo
-  echo "| config | tool | frames | fps | MB/s (pixels) | wall s | frames lost | damaged buffers | CPU % of a core |"
-  echo "|---|---|---|---|---|---|---|---|---|"
+  echo "| config | round | tool | frames | frames / s | steady fps | MB/s (pixels, steady) | wall s | frames lost | damaged buffers | CPU % of a core |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
   printf '%s\n' "${rows[@]}"
+  echo
+  echo "Steady fps, recorder / arv-camera-test of the same round: median (all rounds)"
+  echo
+  awk '$3 != "?" && $4 != "?" { k = $1 " " $2; r[k] = r[k] " " sprintf("%.3f", $4 / $3) }
+       END { for (k in r) print k, r[k] }' "$pairs" | sort | while read -r c where list; do
+    echo "- $c, $where: $(tr ' ' '\n' <<<"$list" | grep . | median) ($list)"
+  done
 fi
 
 # (a) Writer throughput against the raw disk rate, same block sizes, same run.
@@ -200,8 +224,8 @@ if [[ $grouping -eq 1 ]]; then
   echo
   echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s; groups matched on host timestamps, spread measured on the timestamps index.csv holds"
   echo
-  echo "| rate | index timestamps | groups complete | incomplete | spread median ms | spread max ms | groups over half a period | regroups | period ms |"
-  echo "|---|---|---|---|---|---|---|---|---|"
+  echo "| rate | index timestamps | groups complete | incomplete | spread median ms | spread max ms | groups over half a period | regroups | frames off schedule | period ms |"
+  echo "|---|---|---|---|---|---|---|---|---|---|"
   for fps in 50 100; do
   for ts in host device; do
     "$(command -v arv-fake-gv-camera-0.8)" -i "$address" -s TFG1 >"$work/fake.log" 2>&1 &
@@ -223,7 +247,9 @@ YAML
     regroups=$(grep -a 'regroup' "$work/two.log" | sed -nE 's/.* ([0-9]+) regroups.*/\1/p' | paste -sd+ | bc 2>/dev/null || echo "?")
     info=$("$cli" -q capture info "$out/two" 2>&1 || true)
     groups=$(sed -nE 's/.*groups: ([0-9]+) complete, ([0-9]+) incomplete.*median ([0-9.]+) ms, max ([0-9.]+) ms, ([0-9]+) over.*/\1 | \2 | \3 | \4 | \5/p' <<<"$info")
-    echo "| $fps Hz | $ts | ${groups:-failed: $(tail -1 "$work/two.log")} | ${regroups:-0} | $(awk -v f="$fps" 'BEGIN { printf "%.1f", 1000 / f }') |"
+    # Frames whose time did not confirm their group (flag 8; their groups count as incomplete).
+    off=$(sed -nE 's/.* ([0-9]+) off-schedule.*/\1/p' <<<"$info" | paste -sd+ | bc 2>/dev/null || true)
+    echo "| $fps Hz | $ts | ${groups:-failed: $(tail -1 "$work/two.log")} | ${regroups:-0} | ${off:-?} | $(awk -v f="$fps" 'BEGIN { printf "%.1f", 1000 / f }') |"
     kill "$fake_pid" "$fake2_pid" 2>/dev/null; wait "$fake_pid" "$fake2_pid" 2>/dev/null || true
     fake_pid=""; fake2_pid=""
     rm -rf "$out/two"

@@ -485,6 +485,9 @@ void AravisCamera::Start() {
     throw std::runtime_error(fmt::format("{}: cannot allocate {} buffers of {} bytes", Who(),
                                          num_buffers_, payload));
   }
+  // Touched now: otherwise Aravis's stream thread takes the page faults (64 per 256 KiB
+  // buffer) while the first frames stream in.
+  std::memset(pool_, 0, slot * size_t(num_buffers_));
   for (int i = 0; i < num_buffers_; ++i)
     arv_stream_push_buffer(stream, arv_buffer_new(payload, pool_ + size_t(i) * slot));
   {
