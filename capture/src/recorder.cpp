@@ -249,7 +249,7 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
     return false;
   }
   if (group <= cam.last_index) {
-    // Re-matched to an earlier group (this camera ran faster than the master): its group
+    // Moved to an earlier group (this camera ran faster than the reference): its group
     // already has this camera's frame.
     cam.stats.unmatched++;
     return false;
@@ -280,6 +280,7 @@ bool Recorder::PlaceFrame(CameraState& cam, std::unique_lock<std::mutex>& lock,
                         (h.off_schedule ? kFrameOffSchedule : kFrameOk);
     slot.regrouped = h.regrouped;
     lock.lock();
+    if (h.off_schedule) cam.stats.off_schedule++;
     cam.count++;
     cam.stats.ring_high_water = std::max(cam.stats.ring_high_water, cam.count);
     if (cam.count >= cam.write_batch) cam.not_empty.notify_one();

@@ -26,7 +26,8 @@ using tomofluid::testing::TempDir;
 struct ScriptFrame {
   uint64_t id;
   BufferStatus status = BufferStatus::kOk;
-  int width = 0;  // 0 = the configured size
+  int width = 0;        // 0 = the configured size
+  uint64_t host_ns = 0;  // 0 = 1 s + id us
 };
 
 // The pixel value of frame id `id` at (x, y): distinct per frame and per pixel.
@@ -75,7 +76,7 @@ class ScriptedCamera : public Camera {
     f->height = height_;
     f->bytes_per_pixel = 1;
     f->pixel_format = "Mono8";
-    f->host_timestamp_ns = 1000000000ull + s.id * 1000;
+    f->host_timestamp_ns = s.host_ns > 0 ? s.host_ns : 1000000000ull + s.id * 1000;
     f->device_timestamp_ns = s.id;
     auto* buf = new std::vector<uint8_t>(size_t(f->width) * size_t(f->height));
     for (int y = 0; y < f->height; ++y)
@@ -233,6 +234,58 @@ TEST(CaptureRecorder, SoftwareTriggerFiresEveryCameraOncePerGroup) {
   EXPECT_EQ(reader.CameraIndex("left"), 0);
   EXPECT_EQ(reader.CompleteFrameIndices().size(), size_t(kGroups));
   EXPECT_EQ(reader.info().cameras[1].width, 20);
+}
+
+// Free run, two cameras at 50 Hz (Options' nominal rate): camera a stalls after its 20th frame
+// and goes on 100 ms (5 periods) later without a gap in its ids, as Aravis's fake does under
+// load. Its later frames go to the groups of their time, the 5 groups of the stall stay without
+// it (incomplete, no drop flag), and camera b's frames stay in theirs, whichever camera the
+// grouper took as its reference (the grab threads race).
+TEST(CaptureRecorder, FreeRunCameraThatStallsOnAShiftedScheduleMovesOnlyItself) {
+  TempDir tmp("recorder_stall");
+  constexpr int kGroups = 60;
+  constexpr uint64_t kT0 = 1'800'000'000'000'000'000ull;
+  constexpr uint64_t kPeriodNs = 20'000'000;
+  std::vector<ScriptFrame> a, b;
+  // More frames than groups: a camera stops at the first frame decided past the last group.
+  for (uint64_t id = 1; id <= 70; ++id) {
+    const uint64_t stall = id > 20 ? 5 * kPeriodNs : 0;
+    a.push_back({id, BufferStatus::kOk, 0, kT0 + (id - 1) * kPeriodNs + stall});
+    b.push_back({id + 500, BufferStatus::kOk, 0, kT0 + (id - 1) * kPeriodNs + 1'000'000});
+  }
+  ScriptedCamera cam_a("a", a, 16, 8), cam_b("b", b, 16, 8);
+  RecorderOptions o = Options(tmp / "rec", kGroups, TriggerMode::kFreeRun);
+  o.ring_slots = 128;  // the script arrives at once: no ring overflow
+  Recorder rec({&cam_a, &cam_b},
+               {Configured(cam_a, TriggerMode::kFreeRun), Configured(cam_b, TriggerMode::kFreeRun)},
+               o);
+  const RecorderStats s = rec.Run();
+  ASSERT_TRUE(s.error.empty()) << s.error;
+  EXPECT_EQ(s.cameras[0].regroups, 1);
+  EXPECT_EQ(s.cameras[1].regroups, 0);
+  for (const CameraRecordStats& c : s.cameras) {
+    EXPECT_EQ(c.dropped, 0) << c.name;
+    EXPECT_EQ(c.unmatched, 0) << c.name;
+  }
+  const RecordingReader reader(tmp / "rec");
+  ASSERT_EQ(reader.frames(0).size(), size_t(kGroups - 5));
+  ASSERT_EQ(reader.frames(1).size(), size_t(kGroups));
+  for (const FrameRecord& r : reader.frames(0)) {
+    // Frame id k was taken at group k - 1 before the stall and k - 1 + 5 after it.
+    const uint64_t id = r.frame_index < 20 ? uint64_t(r.frame_index) + 1 : r.frame_index - 5 + 1;
+    EXPECT_TRUE(r.frame_index < 20 || r.frame_index >= 25) << r.frame_index;
+    EXPECT_EQ(r.timestamp_ns, int64_t(kT0 + uint64_t(r.frame_index) * kPeriodNs))
+        << r.frame_index;
+    EXPECT_EQ(r.flags, uint32_t(kFrameOk)) << r.frame_index;
+    const cv::Mat img = reader.ReadFrame(0, r.frame_index);
+    EXPECT_EQ(img.at<uint8_t>(3, 5), Pattern(id, 5, 3)) << r.frame_index;
+  }
+  for (const FrameRecord& r : reader.frames(1)) EXPECT_EQ(r.flags, uint32_t(kFrameOk));
+  const RecordingSummary sum = SummarizeRecording(reader);
+  EXPECT_EQ(sum.complete_groups, kGroups - 5) << sum.Format();
+  EXPECT_EQ(sum.incomplete_groups, 5) << sum.Format();
+  EXPECT_EQ(sum.groups_over_half_period, 0) << sum.Format();
+  EXPECT_NEAR(sum.spread_max_ms, 1.0, 1e-6) << sum.Format();
 }
 
 TEST(CaptureRecorder, RefusesAnExistingRecordingBeforeStartingCameras) {

@@ -201,12 +201,13 @@ void RunRecord(const RecordArgs& a) {
         (unsigned long long)c.stream.completed, (unsigned long long)c.stream.failed,
         (unsigned long long)c.stream.underruns, (unsigned long long)c.stream.missing_packets,
         (unsigned long long)c.stream.resent_packets);
-    if (c.first_group > 0 || c.before_start > 0 || c.regroups > 0 || c.unmatched > 0)
+    if (c.first_group > 0 || c.before_start > 0 || c.regroups > 0 || c.unmatched > 0 ||
+        c.off_schedule > 0)
       std::printf("%s: first frame in group %lld (groups before it lack this camera), %lld "
                   "frame(s) from before group 0 not written; timestamp matching: %lld regroups, "
-                  "%lld unmatched frame(s) not written\n",
+                  "%lld unmatched frame(s) not written, %lld written flagged off schedule\n",
                   c.name.c_str(), (long long)c.first_group, (long long)c.before_start,
-                  (long long)c.regroups, (long long)c.unmatched);
+                  (long long)c.regroups, (long long)c.unmatched, (long long)c.off_schedule);
   }
   std::printf("wrote %s in %.2f s\n", a.out.c_str(), s.elapsed_s);
   if (!s.error.empty()) throw std::runtime_error(s.error);

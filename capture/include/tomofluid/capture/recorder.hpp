@@ -114,6 +114,7 @@ struct CameraRecordStats {
   int64_t before_start = 0;       // frames from before group 0 (another camera started later), not written
   int64_t regroups = 0;           // free run: moves to other groups (a stall's shift, a drift)
   int64_t unmatched = 0;          // free run: frames whose group already had this camera's frame
+  int64_t off_schedule = 0;       // free run: frames written flagged kFrameOffSchedule
   uint64_t first_frame_id = 0;    // device frame ids of the first and last placed frame
   uint64_t last_frame_id = 0;
   int ring_capacity = 0;
