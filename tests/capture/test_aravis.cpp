@@ -433,6 +433,56 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   }
 }
 
+// The failure of the grouping benchmark, planted: two free-running fakes, each stopped
+// (SIGSTOP) for 200 ms in turn. A fake that goes on sends one frame at once, then draws on its
+// CLOCK_REALTIME grid again, 5 periods later, without a gap in its frame ids, as a loaded host
+// makes it do by chance. With device timestamps in the index (both fakes draw on the same grid)
+// a right group has a spread of the fakes' wake-up latency (that first frame after a stop: up to
+// half a period, or it is flagged off schedule), a group one frame off at least a period minus
+// that latency. The recorder of commit 0e00b9c, in this scene: max spreads of 166 and 192 ms
+// (the stopped reference dragged the other camera), 5 and 6 groups over half a period.
+TEST_F(CaptureAravis, AFakeStoppedAndResumedOnAShiftedScheduleDragsNoOtherCamera) {
+  std::unique_ptr<Camera> a, b;
+  std::string why;
+  if (!StartTwoFakes(&a, &b, &why)) GTEST_SKIP() << why;
+  ASSERT_TRUE(a && b);
+  constexpr double kRateHz = 25.0;  // half a period (20 ms) well above wake-up latency under load
+  CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
+  s.frame_rate_hz = kRateHz;
+  const ConfigureResult ra = a->Configure(s);
+  const ConfigureResult rb = b->Configure(s);
+  ASSERT_NE(ra.status, SettingStatus::kInvalid) << ra.Summary();
+  ASSERT_NE(rb.status, SettingStatus::kInvalid) << rb.Summary();
+  constexpr int kGroups = 90;
+  RecorderOptions o;
+  o.out_dir = *tmp_ / "rec_stop";
+  o.frames = kGroups;
+  o.trigger = TriggerMode::kFreeRun;
+  o.timestamp_source = "device";
+  std::thread stopper([this] {
+    for (size_t i = 0; i < 2; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+      ::kill(fakes_[i]->pid(), SIGSTOP);
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      ::kill(fakes_[i]->pid(), SIGCONT);
+    }
+  });
+  Recorder rec({a.get(), b.get()}, {ra.actual, rb.actual}, o);
+  const RecorderStats st = rec.Run();
+  stopper.join();
+  ASSERT_TRUE(st.error.empty()) << st.error;
+  for (const CameraRecordStats& c : st.cameras) EXPECT_GE(c.regroups, 1) << c.name;
+  const RecordingReader reader(o.out_dir);
+  const RecordingSummary sum = SummarizeRecording(reader);
+  // Over half a period only by a frame sent at a resume (one per stop, and only if it lands
+  // within a millisecond of the tolerance, where host delay decides); never a period off.
+  EXPECT_LE(sum.groups_over_half_period, 2) << sum.Format();
+  EXPECT_LT(sum.spread_max_ms, 0.75e3 / kRateHz) << sum.Format();
+  // Each stop leaves the groups of its 200 ms (5 periods) without that camera.
+  EXPECT_GE(sum.incomplete_groups, 2 * 4) << sum.Format();
+  EXPECT_GE(sum.complete_groups, kGroups / 2) << sum.Format();
+}
+
 TEST_F(CaptureAravis, ALateCameraUnderSoftwareTriggerJoinsAtTheGroupItAnswers) {
   std::unique_ptr<Camera> a, b_real;
   std::string why;

@@ -25,6 +25,8 @@
 #   frame groups (median, max, groups over half a period), at 50 and 100 Hz, with host and with
 #   device timestamps in the index (the fake stamps a frame when it draws it: the spread of
 #   those is what the matching got right or wrong, without the host's receive jitter).
+#   --stop-ms N plants the stalls that a loaded host causes by chance: 2 s into each recording
+#   the first fake is stopped (SIGSTOP) for N ms, 2 s later the second one.
 #
 # The fake cameras bind GVCP on --address (default 127.0.0.1; the second on --address2, default
 # 127.0.0.2, added to lo for the run if missing): the script holds the same lock file as the
@@ -33,7 +35,7 @@
 # Usage: tools/bench/capture_bench.sh [--cli build/tools/tomofluid] [--seconds 8]
 #            [--out DIR] [--shm] [--config 512x512@100 ...] [--storage raw|tiff]
 #            [--writer] [--grouping] [--no-sustained] [--repeats 3]
-#            [--address 127.0.0.1] [--address2 127.0.0.2]
+#            [--address 127.0.0.1] [--address2 127.0.0.2] [--stop-ms 0]
 set -euo pipefail
 
 cli=build/tools/tomofluid
@@ -48,6 +50,7 @@ sustained=1
 repeats=3
 address=127.0.0.1
 address2=127.0.0.2
+stop_ms=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --cli) cli="$2"; shift 2 ;;
@@ -62,6 +65,7 @@ while [[ $# -gt 0 ]]; do
     --repeats) repeats="$2"; shift 2 ;;
     --address) address="$2"; shift 2 ;;
     --address2) address2="$2"; shift 2 ;;
+    --stop-ms) stop_ms="$2"; shift 2 ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) echo "capture_bench.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -84,8 +88,9 @@ fake_pid=""
 fake2_pid=""
 added=()
 cleanup() {
-  [[ -n "$fake_pid" ]] && kill "$fake_pid" 2>/dev/null && wait "$fake_pid" 2>/dev/null
-  [[ -n "$fake2_pid" ]] && kill "$fake2_pid" 2>/dev/null && wait "$fake2_pid" 2>/dev/null
+  # (-CONT first: a fake stopped by --stop-ms would not act on the TERM)
+  [[ -n "$fake_pid" ]] && kill -CONT "$fake_pid" 2>/dev/null && kill "$fake_pid" 2>/dev/null && wait "$fake_pid" 2>/dev/null
+  [[ -n "$fake2_pid" ]] && kill -CONT "$fake2_pid" 2>/dev/null && kill "$fake2_pid" 2>/dev/null && wait "$fake2_pid" 2>/dev/null
   for a in "${added[@]}"; do ip addr del "$a/8" dev lo 2>/dev/null || true; done
   rm -rf "$work"
   [[ -d /dev/shm/tomofluid_capture_bench.$$ ]] && rm -rf "/dev/shm/tomofluid_capture_bench.$$"
@@ -222,7 +227,7 @@ fi
 if [[ $grouping -eq 1 ]]; then
   need_address "$address2"
   echo
-  echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s; groups matched on host timestamps, spread measured on the timestamps index.csv holds"
+  echo "Grouping: two free-running fakes ($address, $address2), 256x256 Mono8, ${seconds} s; groups matched on host timestamps, spread measured on the timestamps index.csv holds$([[ $stop_ms -gt 0 ]] && echo "; each fake stopped for $stop_ms ms in turn")"
   echo
   echo "| rate | index timestamps | groups complete | incomplete | spread median ms | spread max ms | groups over half a period | regroups | frames off schedule | period ms |"
   echo "|---|---|---|---|---|---|---|---|---|---|"
@@ -243,7 +248,16 @@ cameras:
   - {id: "$address2", name: b, pixel_format: Mono8, width: 256, height: 256, frame_rate_hz: $fps}
 YAML
     rm -rf "$out/two"
-    "$cli" capture record --config "$work/two.yaml" --out "$out/two" >"$work/two.log" 2>&1 || true
+    "$cli" capture record --config "$work/two.yaml" --out "$out/two" >"$work/two.log" 2>&1 &
+    rec_pid=$!
+    if [[ $stop_ms -gt 0 ]]; then
+      # Planted stalls: each fake stopped for --stop-ms in turn (it then goes on on its grid,
+      # later, without a gap in its frame ids).
+      for p in "$fake_pid" "$fake2_pid"; do
+        sleep 2; kill -STOP "$p"; sleep "$(awk -v m="$stop_ms" 'BEGIN { print m / 1000 }')"; kill -CONT "$p"
+      done
+    fi
+    wait "$rec_pid" || true
     regroups=$(grep -a 'regroup' "$work/two.log" | sed -nE 's/.* ([0-9]+) regroups.*/\1/p' | paste -sd+ | bc 2>/dev/null || echo "?")
     info=$("$cli" -q capture info "$out/two" 2>&1 || true)
     groups=$(sed -nE 's/.*groups: ([0-9]+) complete, ([0-9]+) incomplete.*median ([0-9.]+) ms, max ([0-9.]+) ms, ([0-9]+) over.*/\1 | \2 | \3 | \4 | \5/p' <<<"$info")
