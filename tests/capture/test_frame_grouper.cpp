@@ -254,6 +254,28 @@ TEST(FrameGrouper, DriftMovesTheSlowerCameraToTheNeighbouringGroup) {
   EXPECT_EQ(r.decisions[1].back().group, 1499 + 1);
 }
 
+// Both cameras 2 % slower than their nominal rate (what the grouper is told): the schedules
+// follow, nothing moves and every frame stays in its slot. (With the envelope moved up every 64
+// frames instead of 8, 37 regroups each and 67 of 1000 groups paired frames more than half a
+// period apart.)
+TEST(FrameGrouper, CamerasSlowerThanTheirNominalRateStayInTheirSlots) {
+  std::vector<std::vector<ScriptFrame>> cams = {Schedule(0, 1000, 0.0, 1.02),
+                                                Schedule(0, 1000, 0.1, 1.02)};
+  Deliver(&cams[0], 13);
+  Deliver(&cams[1], 14);
+  FrameGrouper g(2, Options());
+  const Result r = Feed(&g, cams);
+  EXPECT_EQ(g.regroups(0), 0);
+  EXPECT_EQ(g.regroups(1), 0);
+  // Both cameras' frame i is in group i; frame i was taken at slot 1.02 i (+ 0.1), so compare
+  // with the reference's frame of the same group, not with the nominal grid.
+  for (size_t c = 0; c < 2; ++c)
+    for (const GroupDecision& d : r.decisions[c]) {
+      EXPECT_EQ(d.group, d.index) << c;
+      EXPECT_FALSE(d.off_schedule) << c << " " << d.index;
+    }
+}
+
 TEST(FrameGrouper, OptionsCheckNamesTheField) {
   FrameGrouperOptions o;
   EXPECT_NE(o.Check().find("period_ns"), std::string::npos);

@@ -54,8 +54,12 @@ struct FrameGrouperOptions {
   // Frames a camera is matched on before it joins, and consecutive frames that must agree
   // before its schedule shifts. Each camera's frames wait this many frames undecided.
   int confirm_frames = 5;
-  // Frames after which the schedule moves up to the lowest lateness seen (slow clock drift).
-  int envelope_frames = 64;
+  // Frames after which the schedule moves up to the lowest lateness seen: how fast it follows
+  // a camera slower than the nominal rate. Short, so that a camera 2 % slow (an exposure longer
+  // than the period, a host clock against the camera's) slips at most 8 x 2 % = 0.16 periods
+  // between moves, well inside the tolerance; a burst of late frames that moves it up is undone
+  // by the next frame on time (the envelope goes down at once).
+  int envelope_frames = 8;
   // Empty if valid, else e.g. "FrameGrouperOptions::period_ns = 0, expected > 0".
   std::string Check() const;
 };
