@@ -117,6 +117,20 @@ class CaptureAravis : public FakeCameraTest {
     return s;
   }
 
+  // Configures two cameras free-running at `rate_hz`, 64x48 Mono8; their actual settings (a
+  // setting refused fails the test).
+  static std::vector<CameraSettings> FreeRunPair(Camera& a, Camera& b, double rate_hz) {
+    CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
+    s.frame_rate_hz = rate_hz;
+    std::vector<CameraSettings> actual;
+    for (Camera* cam : {&a, &b}) {
+      const ConfigureResult r = cam->Configure(s);
+      EXPECT_NE(r.status, SettingStatus::kInvalid) << r.Summary();
+      actual.push_back(r.actual);
+    }
+    return actual;
+  }
+
 };
 
 TEST_F(CaptureAravis, StreamDeliversTheRampInOrderAndConfigureReportsAdjustments) {
@@ -339,19 +353,14 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   ASSERT_TRUE(a && b_real);
   // Free-running at 50 Hz; camera b's acquisition starts 1 s after camera a's.
   constexpr double kRateHz = 50.0;
-  CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
-  s.frame_rate_hz = kRateHz;
-  const ConfigureResult ra = a->Configure(s);
-  const ConfigureResult rb = b_real->Configure(s);
-  ASSERT_NE(ra.status, SettingStatus::kInvalid) << ra.Summary();
-  ASSERT_NE(rb.status, SettingStatus::kInvalid) << rb.Summary();
+  const std::vector<CameraSettings> settings = FreeRunPair(*a, *b_real, kRateHz);
   LateStartCamera b(b_real.get(), std::chrono::milliseconds(1000));
   constexpr int kGroups = 120;
   RecorderOptions o;
   o.out_dir = *tmp_ / "rec_late";
   o.frames = kGroups;
   o.trigger = TriggerMode::kFreeRun;
-  Recorder rec({a.get(), &b}, {ra.actual, rb.actual}, o);
+  Recorder rec({a.get(), &b}, settings, o);
   const RecorderStats st = rec.Run();
   ASSERT_TRUE(st.error.empty()) << st.error;
   const CameraRecordStats& early = st.cameras[0];
@@ -447,12 +456,7 @@ TEST_F(CaptureAravis, AFakeStoppedAndResumedOnAShiftedScheduleDragsNoOtherCamera
   if (!StartTwoFakes(&a, &b, &why)) GTEST_SKIP() << why;
   ASSERT_TRUE(a && b);
   constexpr double kRateHz = 25.0;  // half a period (20 ms) well above wake-up latency under load
-  CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
-  s.frame_rate_hz = kRateHz;
-  const ConfigureResult ra = a->Configure(s);
-  const ConfigureResult rb = b->Configure(s);
-  ASSERT_NE(ra.status, SettingStatus::kInvalid) << ra.Summary();
-  ASSERT_NE(rb.status, SettingStatus::kInvalid) << rb.Summary();
+  const std::vector<CameraSettings> settings = FreeRunPair(*a, *b, kRateHz);
   constexpr int kGroups = 90;
   RecorderOptions o;
   o.out_dir = *tmp_ / "rec_stop";
@@ -467,7 +471,7 @@ TEST_F(CaptureAravis, AFakeStoppedAndResumedOnAShiftedScheduleDragsNoOtherCamera
       ::kill(fakes_[i]->pid(), SIGCONT);
     }
   });
-  Recorder rec({a.get(), b.get()}, {ra.actual, rb.actual}, o);
+  Recorder rec({a.get(), b.get()}, settings, o);
   const RecorderStats st = rec.Run();
   stopper.join();
   ASSERT_TRUE(st.error.empty()) << st.error;
