@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -114,6 +115,20 @@ class CaptureAravis : public FakeCameraTest {
     s.height = height;
     s.trigger = trigger;
     return s;
+  }
+
+  // Configures two cameras free-running at `rate_hz`, 64x48 Mono8; their actual settings (a
+  // setting refused fails the test).
+  static std::vector<CameraSettings> FreeRunPair(Camera& a, Camera& b, double rate_hz) {
+    CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
+    s.frame_rate_hz = rate_hz;
+    std::vector<CameraSettings> actual;
+    for (Camera* cam : {&a, &b}) {
+      const ConfigureResult r = cam->Configure(s);
+      EXPECT_NE(r.status, SettingStatus::kInvalid) << r.Summary();
+      actual.push_back(r.actual);
+    }
+    return actual;
   }
 
 };
@@ -338,26 +353,25 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   ASSERT_TRUE(a && b_real);
   // Free-running at 50 Hz; camera b's acquisition starts 1 s after camera a's.
   constexpr double kRateHz = 50.0;
-  CameraSettings s = Small(TriggerMode::kFreeRun, 64, 48);
-  s.frame_rate_hz = kRateHz;
-  const ConfigureResult ra = a->Configure(s);
-  const ConfigureResult rb = b_real->Configure(s);
-  ASSERT_NE(ra.status, SettingStatus::kInvalid) << ra.Summary();
-  ASSERT_NE(rb.status, SettingStatus::kInvalid) << rb.Summary();
+  const std::vector<CameraSettings> settings = FreeRunPair(*a, *b_real, kRateHz);
   LateStartCamera b(b_real.get(), std::chrono::milliseconds(1000));
   constexpr int kGroups = 120;
   RecorderOptions o;
   o.out_dir = *tmp_ / "rec_late";
   o.frames = kGroups;
   o.trigger = TriggerMode::kFreeRun;
-  Recorder rec({a.get(), &b}, {ra.actual, rb.actual}, o);
+  Recorder rec({a.get(), &b}, settings, o);
   const RecorderStats st = rec.Run();
   ASSERT_TRUE(st.error.empty()) << st.error;
   const CameraRecordStats& early = st.cameras[0];
   const CameraRecordStats& late = st.cameras[1];
   EXPECT_EQ(early.first_group, 0);
-  EXPECT_EQ(early.frames_written, kGroups);
   EXPECT_EQ(early.dropped, 0);
+  // Every group unless the fake stalled and went on on a later schedule (a loaded machine): its
+  // later frames then go to the groups of their time and the groups between stay without it.
+  if (early.regroups == 0) {
+    EXPECT_EQ(early.frames_written, kGroups);
+  }
   // The late camera joined at a later group and recorded the groups from there (all of them
   // unless the two free-running fakes drifted and it was re-matched: then a group is skipped,
   // or a frame that found its group taken is left out, and counted).
@@ -370,11 +384,28 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   const RecordingReader reader(o.out_dir);
   ASSERT_EQ(reader.frames(1).size(), size_t(late.frames_written));
   EXPECT_EQ(reader.frames(1).front().frame_index, late.first_group);
-  // Joining late (or moving to a later group) is not a drop: no frame carries the flag.
-  for (const FrameRecord& r : reader.frames(1)) EXPECT_EQ(r.flags, uint32_t(kFrameOk));
+  // Joining late (or moving to a later group) is not a drop: no frame carries the flag. A
+  // frame may be flagged off schedule (the fake sends its first frame at once, then the next
+  // on its grid less than a period later; a loaded host delays some): its group is then not
+  // complete.
+  int64_t off_schedule = 0;
+  for (const FrameRecord& r : reader.frames(1)) {
+    EXPECT_EQ(r.flags & ~uint32_t(kFrameOffSchedule), uint32_t(kFrameOk));
+    off_schedule += (r.flags & kFrameOffSchedule) != 0;
+  }
+  int64_t early_off_schedule = 0;
+  for (const FrameRecord& r : reader.frames(0))
+    early_off_schedule += (r.flags & kFrameOffSchedule) != 0;
   const RecordingSummary sum = SummarizeRecording(reader);
-  EXPECT_EQ(sum.complete_groups, late.frames_written) << sum.Format();
-  EXPECT_EQ(sum.incomplete_groups, kGroups - late.frames_written) << sum.Format();
+  EXPECT_LE(sum.complete_groups, late.frames_written - off_schedule) << sum.Format();
+  EXPECT_GE(sum.complete_groups, late.frames_written - off_schedule - early_off_schedule)
+      << sum.Format();
+  EXPECT_EQ(sum.complete_groups, int64_t(reader.CompleteFrameIndices().size()));
+  std::set<int64_t> groups;
+  for (int cam = 0; cam < 2; ++cam)
+    for (const FrameRecord& r : reader.frames(cam)) groups.insert(r.frame_index);
+  EXPECT_EQ(sum.complete_groups + sum.incomplete_groups, int64_t(groups.size())) << sum.Format();
+  EXPECT_EQ(reader.frames(0).size(), size_t(early.frames_written));
   // Aligned: each complete group pairs the two cameras' frames nearest in time. Two
   // independently free-running cameras are some phase apart; the right pairing is off by at
   // most half a period, a pairing one group off by at least half a period. (The median over
@@ -409,6 +440,51 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
     }
     EXPECT_EQ(skipped, cam == 0 ? 0 : late.unmatched) << cam;
   }
+}
+
+// The failure of the grouping benchmark, planted: two free-running fakes, each stopped
+// (SIGSTOP) for 200 ms in turn. A fake that goes on sends one frame at once, then draws on its
+// CLOCK_REALTIME grid again, 5 periods later, without a gap in its frame ids, as a loaded host
+// makes it do by chance. With device timestamps in the index (both fakes draw on the same grid)
+// a right group has a spread of the fakes' wake-up latency (that first frame after a stop: up to
+// half a period, or it is flagged off schedule), a group one frame off at least a period minus
+// that latency. The recorder of commit 0e00b9c, in this scene: max spreads of 166 and 192 ms
+// (the stopped reference dragged the other camera), 5 and 6 groups over half a period.
+TEST_F(CaptureAravis, AFakeStoppedAndResumedOnAShiftedScheduleDragsNoOtherCamera) {
+  std::unique_ptr<Camera> a, b;
+  std::string why;
+  if (!StartTwoFakes(&a, &b, &why)) GTEST_SKIP() << why;
+  ASSERT_TRUE(a && b);
+  constexpr double kRateHz = 25.0;  // half a period (20 ms) well above wake-up latency under load
+  const std::vector<CameraSettings> settings = FreeRunPair(*a, *b, kRateHz);
+  constexpr int kGroups = 90;
+  RecorderOptions o;
+  o.out_dir = *tmp_ / "rec_stop";
+  o.frames = kGroups;
+  o.trigger = TriggerMode::kFreeRun;
+  o.timestamp_source = "device";
+  std::thread stopper([this] {
+    for (size_t i = 0; i < 2; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+      ::kill(fakes_[i]->pid(), SIGSTOP);
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      ::kill(fakes_[i]->pid(), SIGCONT);
+    }
+  });
+  Recorder rec({a.get(), b.get()}, settings, o);
+  const RecorderStats st = rec.Run();
+  stopper.join();
+  ASSERT_TRUE(st.error.empty()) << st.error;
+  for (const CameraRecordStats& c : st.cameras) EXPECT_GE(c.regroups, 1) << c.name;
+  const RecordingReader reader(o.out_dir);
+  const RecordingSummary sum = SummarizeRecording(reader);
+  // Over half a period only by a frame sent at a resume (one per stop, and only if it lands
+  // within a millisecond of the tolerance, where host delay decides); never a period off.
+  EXPECT_LE(sum.groups_over_half_period, 2) << sum.Format();
+  EXPECT_LT(sum.spread_max_ms, 0.75e3 / kRateHz) << sum.Format();
+  // Each stop leaves the groups of its 200 ms (5 periods) without that camera.
+  EXPECT_GE(sum.incomplete_groups, 2 * 4) << sum.Format();
+  EXPECT_GE(sum.complete_groups, kGroups / 2) << sum.Format();
 }
 
 TEST_F(CaptureAravis, ALateCameraUnderSoftwareTriggerJoinsAtTheGroupItAnswers) {
