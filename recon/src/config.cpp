@@ -187,13 +187,7 @@ ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::st
 
 ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string& source,
                                       const std::vector<std::string>& overrides) {
-  YAML::Node node;
-  try {
-    node = YAML::Load(text);
-  } catch (const YAML::ParserException& e) {
-    throw std::runtime_error(fmt::format("{}: YAML parse error at line {}, column {}: {}", source,
-                                         e.mark.line + 1, e.mark.column + 1, e.msg));
-  }
+  YAML::Node node = detail::ParseYamlText(text, source);
   if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
   ApplyOverrides(node, overrides, source);
   return FromYaml(node, WithOverrides(source, overrides));

@@ -133,8 +133,9 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
     row.avg_proj = Scaled(row.avg_proj, 1.0 / n_views);
     for (std::size_t k = 0; k < table_view.size(); ++k) row.table.push_back(per_view[table_view[k]]);
     if (velocity) {
-      row.velocity_epe_m_per_s = EndpointError(
-          ResampleOnto(recon.ReadVelocity(recon_dir, f), truth.grid), truth.ReadVelocity(truth_dir, f));
+      row.velocity_epe_m_per_s =
+          EndpointError(ResampleOnto(recon.ReadVelocity(recon_dir, f), truth.grid),
+                        truth.ReadVelocity(truth_dir, f));
       epe_sum += row.velocity_epe_m_per_s;
     }
     for (std::size_t k = 0; k < table_view.size(); ++k) Accumulate(&avg.table[k], row.table[k]);

@@ -93,7 +93,8 @@ VirtualOrthographicRig MakeVirtualOrthographicRig(const std::vector<calib::Camer
   const double extent_x = grid.nx * grid.voxel_size_m, extent_z = grid.nz * grid.voxel_size_m;
   // One pixel per voxel; the width covers the box's diagonal in x/z (any angle), odd sizes put
   // the axis on a pixel centre.
-  const int width = 2 * int(std::ceil(0.5 * std::hypot(extent_x, extent_z) / grid.voxel_size_m)) + 1;
+  const int width =
+      2 * int(std::ceil(0.5 * std::hypot(extent_x, extent_z) / grid.voxel_size_m)) + 1;
   const int height = grid.ny;
   const double f = 1.0 / grid.voxel_size_m;
   VirtualOrthographicRig rig;
@@ -117,7 +118,8 @@ VirtualOrthographicRig MakeVirtualOrthographicRig(const std::vector<calib::Camer
     calib::Pose pose;
     pose.rotation = r;
     // The axis point (centre) maps to camera x = y = 0, the box in front of the camera.
-    pose.translation = -r * centre + Eigen::Vector3d(0, 0, grid.voxel_size_m * (grid.nx + grid.ny + grid.nz));
+    pose.translation =
+        -r * centre + Eigen::Vector3d(0, 0, grid.voxel_size_m * (grid.nx + grid.ny + grid.nz));
     calib::CameraModel v;
     v.name = "virtual_" + c.name;
     v.lensmodel = calib::kOrthographic;
@@ -142,7 +144,8 @@ VirtualOrthographicRig MakeVirtualOrthographicRig(const std::vector<calib::Camer
         const Eigen::Vector3d ray = c.IsOrthographic() ? optical_axis : (q - eye).normalized();
         const double cosine = std::abs(ray.dot(d));
         scale.at<float>(row, col) = float(cosine);
-        rig.max_obliquity_deg = std::max(rig.max_obliquity_deg, std::acos(std::min(cosine, 1.0)) * 180.0 / M_PI);
+        rig.max_obliquity_deg =
+            std::max(rig.max_obliquity_deg, std::acos(std::min(cosine, 1.0)) * 180.0 / M_PI);
       }
     rig.cameras.push_back(std::move(v));
     rig.maps.push_back(map);

@@ -216,7 +216,8 @@ double ProcKilobytes(const char* path, const std::string& key) {
   std::ifstream in(path);
   std::string line;
   while (std::getline(in, line))
-    if (line.compare(0, key.size(), key) == 0) return std::atof(line.c_str() + key.size()) * 1024.0;
+    if (line.compare(0, key.size(), key) == 0)
+      return std::atof(line.c_str() + key.size()) * 1024.0;
   return 0.0;
 }
 

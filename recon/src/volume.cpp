@@ -91,7 +91,8 @@ void ForEachTrilinear(const Grid& source, const Grid& target, F&& f) {
 Volume ResampleOnto(const Volume& source, const Grid& target) {
   if (source.grid == target) return source;
   Volume out(target);
-  ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx, const double* w) {
+  ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx,
+                                            const double* w) {
     double v = 0.0;
     for (int k = 0; k < 8; ++k) v += w[k] * source.data[idx[k]];
     out.data[t] = float(v);
@@ -102,7 +103,8 @@ Volume ResampleOnto(const Volume& source, const Grid& target) {
 VectorVolume ResampleOnto(const VectorVolume& source, const Grid& target) {
   if (source.grid == target) return source;
   VectorVolume out(target);
-  ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx, const double* w) {
+  ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx,
+                                            const double* w) {
     for (int c = 0; c < 3; ++c) {
       double v = 0.0;
       for (int k = 0; k < 8; ++k) v += w[k] * source.data[3 * idx[k] + c];

@@ -93,6 +93,16 @@ class YamlMap {
 };
 
 // Loads a YAML file, turning parse errors into one line with the position.
+// `text` parsed; a syntax error is one line naming `source`, line and column.
+inline YAML::Node ParseYamlText(const std::string& text, const std::string& source) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw std::runtime_error(fmt::format("{}: YAML parse error at line {}, column {}: {}", source,
+                                         e.mark.line + 1, e.mark.column + 1, e.msg));
+  }
+}
+
 inline YAML::Node LoadYamlFile(const std::string& path) {
   try {
     return YAML::LoadFile(path);

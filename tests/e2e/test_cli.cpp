@@ -116,7 +116,8 @@ TEST_F(CliTest, EvalResamplesACoarserReconstruction) {
                       " --frames 1 --set volume.voxel_size_m=0.00625 " + box + " --out " + dir);
   };
   const std::string coarse = out.path() + "/coarse", shifted = out.path() + "/shifted";
-  auto r = recon(coarse, "--set volume.min_m=[-0.05,-0.075,-0.05] --set volume.max_m=[0.05,0.075,0.05]");
+  auto r = recon(coarse,
+                 "--set volume.min_m=[-0.05,-0.075,-0.05] --set volume.max_m=[0.05,0.075,0.05]");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = RunCommand(kCli + " eval --truth " + Synth() + "/truth --recon " + coarse + " --name coarse");
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -125,7 +126,8 @@ TEST_F(CliTest, EvalResamplesACoarserReconstruction) {
   std::stringstream text;
   text << eval_yaml.rdbuf();
   EXPECT_NE(text.str().find("resampled_onto_truth_grid: true"), std::string::npos) << text.str();
-  r = recon(shifted, "--set volume.min_m=[-0.03,-0.075,-0.05] --set volume.max_m=[0.07,0.075,0.05]");
+  r = recon(shifted,
+            "--set volume.min_m=[-0.03,-0.075,-0.05] --set volume.max_m=[0.07,0.075,0.05]");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   ExpectOneLineError(RunCommand(kCli + " eval --truth " + Synth() + "/truth --recon " + shifted),
                      "covers another box");
@@ -136,7 +138,8 @@ TEST_F(CliTest, EvalResamplesACoarserReconstruction) {
 TEST_F(CliTest, NovelViewsOnAPerspectiveRig) {
   TempDir out("cli-perspective");
   const std::string synth = out.path() + "/synth", recon = out.path() + "/recon";
-  auto r = RunCommand(kCli + " -q synth --small --rig perspective --frames 1 --skip 12 --out " + synth);
+  auto r = RunCommand(kCli + " -q synth --small --rig perspective --frames 1 --skip 12 --out " +
+                      synth);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
                  "/recording --config " TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml" +

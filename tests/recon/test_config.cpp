@@ -5,22 +5,14 @@
 
 #include <gtest/gtest.h>
 
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/recon/config.hpp"
 
 namespace tomofluid::recon {
 namespace {
 
-// The message of the std::runtime_error that `f` throws ("" if none).
-template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const std::runtime_error& e) {
-    return e.what();
-  }
-  return {};
-}
+using testing::ErrorOf;
 
 TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   testing::TempDir dir("config");
@@ -49,7 +41,8 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   };
   for (const std::string o : {"solver.iterations", "=3", ".iterations=3", "solver..x=1",
                               "solver.=1"})
-    EXPECT_NE(error(o).find("expected SECTION.KEY=VALUE"), std::string::npos) << o << ": " << error(o);
+    EXPECT_NE(error(o).find("expected SECTION.KEY=VALUE"), std::string::npos)
+        << o << ": " << error(o);
   EXPECT_NE(error("solver.iterations.x=1").find("'iterations' is not a section"), std::string::npos)
       << error("solver.iterations.x=1");
   // Unknown keys and bad values are the reader's errors, naming the override.

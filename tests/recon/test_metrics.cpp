@@ -390,7 +390,9 @@ TEST(Metrics, EndpointErrorIsTheMeanVectorNorm) {
 // the same grid is returned unchanged, and voxels outside the source's box are 0.
 TEST(Resample, LinearFieldsAreReproducedAndOutsideIsZero) {
   const Grid coarse = Grid::Centred(10, 15, 10, 0.002), fine = Grid::Centred(20, 30, 20, 0.001);
-  auto linear = [](const Eigen::Vector3d& p) { return 3.0 + 100.0 * p.x() - 40.0 * p.y() + 7.0 * p.z(); };
+  auto linear = [](const Eigen::Vector3d& p) {
+    return 3.0 + 100.0 * p.x() - 40.0 * p.y() + 7.0 * p.z();
+  };
   Volume source(coarse);
   VectorVolume flow(coarse);
   for (int iz = 0; iz < coarse.nz; ++iz)
@@ -415,7 +417,8 @@ TEST(Resample, LinearFieldsAreReproducedAndOutsideIsZero) {
         ++inside;
         const std::size_t i = fine.Index(ix, iy, iz);
         ASSERT_NEAR(out.data[i], linear(p), 1e-4) << ix << " " << iy << " " << iz;
-        for (int c = 0; c < 3; ++c) ASSERT_NEAR(out_flow.data[3 * i + c], (c + 1) * out.data[i], 1e-3);
+        for (int c = 0; c < 3; ++c)
+          ASSERT_NEAR(out_flow.data[3 * i + c], (c + 1) * out.data[i], 1e-3);
       }
   EXPECT_EQ(inside, 18 * 28 * 18);
   // The same grid: unchanged. A target that extends past the source's box: 0 there.

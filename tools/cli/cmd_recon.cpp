@@ -20,7 +20,8 @@ void RegisterRecon(CLI::App& app) {
   cmd->add_option("--config", args->config,
                   "recon config (configs/recon/{fast,balanced,best}.yaml); default: built-in balanced");
   cmd->add_option("--set", args->set,
-                  "change one config key, SECTION.KEY=VALUE (repeatable), e.g. --set velocity.enabled=true");
+                  "change one config key, SECTION.KEY=VALUE (repeatable), e.g. --set "
+                  "velocity.enabled=true");
   cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--first", args->first, "first frame index")->capture_default_str();
   cmd->add_option("--frames", args->count, "number of frames (-1: all)")->capture_default_str();

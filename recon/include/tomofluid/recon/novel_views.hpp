@@ -58,9 +58,12 @@ calib::CameraModel RingCamera(const std::vector<calib::CameraModel>& cameras,
 struct VirtualOrthographicRig {
   std::vector<calib::CameraModel> cameras;  // orthographic, one per captured camera
   OrthographicRingGeometry ring;            // of `cameras` (valid)
-  std::vector<cv::Mat> maps;                // per camera: CV_32FC2, the captured pixel per virtual pixel
-  std::vector<cv::Mat> path_scale;          // per camera: CV_32F, cos(captured ray, virtual ray); 0 off the imager
-  double max_obliquity_deg = 0.0;           // the largest angle between a used captured ray and its virtual ray
+  // Per camera: CV_32FC2, the captured pixel each virtual pixel reads (-1 off the imager).
+  std::vector<cv::Mat> maps;
+  // Per camera: CV_32F, cos(captured ray, virtual ray); 0 off the imager.
+  std::vector<cv::Mat> path_scale;
+  // The largest angle between a used captured ray and its virtual ray.
+  double max_obliquity_deg = 0.0;
 };
 // Throws std::invalid_argument naming the camera when one looks more than 30 degrees off the
 // horizontal, sits on the axis, or shares its angle (mod 180 degrees) with another.
