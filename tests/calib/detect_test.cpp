@@ -265,7 +265,8 @@ std::vector<Reference> ReadReference(const std::string& path) {
 constexpr double kReferenceTolerance_px = 0.5;
 
 TEST(Detect, AprilTagReferencePhotographs) {
-  const std::string dir = std::string(TOMOFLUID_SOURCE_DIR) + "/../shared/data/apriltag-test";
+  // Vendored in tests/data (CC BY-SA 2.0 photographs, see its README), so CI always runs this.
+  const std::string dir = std::string(TOMOFLUID_SOURCE_DIR) + "/tests/data/apriltag-test";
   const char* names[] = {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c",
                          "34139872896_defdb2f8d9_c"};
   for (const char* name : names) {
