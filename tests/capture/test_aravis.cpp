@@ -549,12 +549,26 @@ TEST_F(CaptureAravis, InProcessFakeCamerasRecordTogether) {
   Recorder rec({a.get(), b.get()}, {ra.actual, rb.actual}, o);
   const RecorderStats s = rec.Run();
   ASSERT_TRUE(s.error.empty()) << s.error;
-  for (const CameraRecordStats& c : s.cameras) {
-    EXPECT_EQ(c.frames_written, 10) << c.name;
-    EXPECT_EQ(c.dropped, 0) << c.name;
-  }
+  // Free-running cameras start independently: one whose first frame comes after the first
+  // group's tolerance joins at a later group (logged; ALateCamera... tests that path), so under
+  // load a camera may miss group 0 (seen in CI: joined at group 1, 9 frames). What must hold:
+  // from the group it joined at, every camera has every frame up to group 9, none dropped, and
+  // every group from the last join on is complete.
   const RecordingReader reader(*tmp_ / "rec_fake");
-  EXPECT_EQ(reader.CompleteFrameIndices().size(), 10u);
+  ASSERT_EQ(reader.num_cameras(), 2);
+  int64_t last_join = 0;
+  for (int c = 0; c < 2; ++c) {
+    const std::vector<FrameRecord>& frames = reader.frames(c);
+    ASSERT_FALSE(frames.empty()) << c;
+    const int64_t join = frames.front().frame_index;
+    EXPECT_LE(join, 3) << "camera " << c << " joined very late";
+    last_join = std::max(last_join, join);
+    EXPECT_EQ(int64_t(frames.size()), 10 - join) << c;
+    for (std::size_t k = 0; k < frames.size(); ++k)
+      EXPECT_EQ(frames[k].frame_index, join + int64_t(k)) << c;
+  }
+  for (const CameraRecordStats& c : s.cameras) EXPECT_EQ(c.dropped, 0) << c.name;
+  EXPECT_EQ(int64_t(reader.CompleteFrameIndices().size()), 10 - last_join);
   std::string why;
   EXPECT_GE(RampPhase(reader.ReadFrame(1, 9), &why), 0) << why;
 }
