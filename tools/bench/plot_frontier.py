@@ -29,6 +29,18 @@ def rows(path):
     return out
 
 
+def short(name):
+    """A compact label: the row's overrides without their section names."""
+    for long, brief in (("temporal.enabled=false", "no 4-D solve"),
+                        ("novel_views.enabled=true,", ""), ("novel_views.", "novel "),
+                        ("projector.", ""), ("temporal.", ""), ("solver.", ""),
+                        ("velocity.levels", "flow levels"), ("volume.voxel_size_m", "voxel"),
+                        ("outer_iterations", "rounds"), ("supersample", "ss"),
+                        ("step_voxels", "step")):
+        name = name.replace(long, brief)
+    return name
+
+
 def frontier(points):
     """The points not beaten on both time (lower) and PSNR (higher), fastest first."""
     best = []
@@ -45,12 +57,13 @@ def main():
     if not points:
         sys.exit(f"{sys.argv[2]}: no table rows found")
     front = frontier(points)
-    fig, ax = plt.subplots(figsize=(9, 6), dpi=120)
+    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=120)
     ax.scatter([p[2] for p in points], [p[1] for p in points], s=18, color="0.55", zorder=2)
     ax.plot([p[2] for p in front], [p[1] for p in front], "-o", color="tab:red", ms=5,
             zorder=3, label="frontier")
     for name, psnr, spf in points:
-        ax.annotate(name, (spf, psnr), fontsize=6, xytext=(3, 2), textcoords="offset points")
+        ax.annotate(short(name), (spf, psnr), fontsize=6, xytext=(3, 2), textcoords="offset points",
+                    annotation_clip=True)
     ax.set_xscale("log")
     ax.set_xlabel("CPU seconds per frame (log scale)")
     ax.set_ylabel("Avg. Vol. PSNR (dB)")
