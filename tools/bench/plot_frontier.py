@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Speed against accuracy: CPU seconds per frame (log scale; wall seconds for tables without the
-CPU column) against Avg. Vol. PSNR for the rows of one or more tables printed by
+"""Speed against accuracy: seconds per frame (log scale; CPU seconds, or with --wall the recon's
+own wall seconds per frame from report.yaml, which tables without the CPU column always use)
+against Avg. Vol. PSNR for the rows of one or more tables printed by
 tools/bench/recon_protocol.sh, with the Pareto frontier (the rows that no other row beats on
 both) drawn and listed.
 
-Usage: /usr/bin/python3 tools/bench/plot_frontier.py OUT.png TABLE.txt [TABLE.txt ...]
+Usage: /usr/bin/python3 tools/bench/plot_frontier.py [--wall] OUT.png TABLE.txt [TABLE.txt ...]
 (needs matplotlib: Debian's python3-matplotlib, installed by tools/setup.sh)
 """
 import sys
@@ -15,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def rows(path):
+def rows(path, wall):
     """(name, avg_vol_psnr, seconds_per_frame) of each data row of a protocol table."""
     out = []
     with open(path) as f:
@@ -24,7 +25,7 @@ def rows(path):
             # name, 4 angle columns, avg_proj, avg_vol, vol_supp, epe, s/frame, peak_MB[, cpu]
             if len(cols) not in (11, 12) or cols[0] == "preset" or "/" not in cols[6]:
                 continue
-            seconds = float(cols[11] if len(cols) == 12 else cols[9])
+            seconds = float(cols[11] if len(cols) == 12 and not wall else cols[9])
             out.append((cols[0], float(cols[6].split("/")[0]), seconds))
     return out
 
@@ -51,11 +52,14 @@ def frontier(points):
 
 
 def main():
-    if len(sys.argv) < 3:
+    args = sys.argv[1:]
+    wall = "--wall" in args
+    args = [a for a in args if a != "--wall"]
+    if len(args) < 2:
         sys.exit(__doc__)
-    points = [r for path in sys.argv[2:] for r in rows(path)]
+    points = [r for path in args[1:] for r in rows(path, wall)]
     if not points:
-        sys.exit(f"{sys.argv[2]}: no table rows found")
+        sys.exit(f"{args[1]}: no table rows found")
     front = frontier(points)
     fig, ax = plt.subplots(figsize=(10, 6.5), dpi=120)
     ax.scatter([p[2] for p in points], [p[1] for p in points], s=18, color="0.55", zorder=2)
@@ -65,16 +69,16 @@ def main():
         ax.annotate(short(name), (spf, psnr), fontsize=6, xytext=(3, 2), textcoords="offset points",
                     annotation_clip=True)
     ax.set_xscale("log")
-    ax.set_xlabel("CPU seconds per frame (log scale)")
+    ax.set_xlabel(("wall" if wall else "CPU") + " seconds per frame (log scale)")
     ax.set_ylabel("Avg. Vol. PSNR (dB)")
     ax.set_title("TomoFluid reconstruction: speed against accuracy")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    fig.savefig(sys.argv[1])
-    print(f"wrote {sys.argv[1]}; frontier (fastest first):")
+    fig.savefig(args[0])
+    print(f"wrote {args[0]}; frontier (fastest first):")
     for name, psnr, spf in front:
-        print(f"  {name:<48} {spf:9.3f} s/frame (CPU)  {psnr:.2f} dB")
+        print(f"  {name:<48} {spf:9.3f} s/frame ({'wall' if wall else 'CPU'})  {psnr:.2f} dB")
 
 
 if __name__ == "__main__":
