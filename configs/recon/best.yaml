@@ -1,10 +1,11 @@
-# Best preset: the full TomoFluid solve with more of everything: more split-Bregman iterations,
-# half-voxel ray steps and 2x2 sub-rays per pixel, three rounds of the 4-D solve
-# with the finer flow. Keys not set here take the defaults documented in balanced.yaml.
+# Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
+# sub-rays per pixel), three rounds of the 4-D solve and the finer flow. Keys not set here take
+# the defaults documented in balanced.yaml. 30 split-Bregman iterations, as in balanced: 50 fitted
+# the projections more closely but lost volume accuracy (docs/BENCHMARKS.md, the presets).
 preset: best
 solver:
   method: split_bregman_tv
-  iterations: 50
+  iterations: 30
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: 0.002
