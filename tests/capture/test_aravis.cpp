@@ -394,11 +394,20 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
     off_schedule += (r.flags & kFrameOffSchedule) != 0;
   }
   int64_t early_off_schedule = 0;
-  for (const FrameRecord& r : reader.frames(0))
+  std::set<int64_t> early_groups;
+  for (const FrameRecord& r : reader.frames(0)) {
     early_off_schedule += (r.flags & kFrameOffSchedule) != 0;
+    early_groups.insert(r.frame_index);
+  }
+  // Groups of the late camera that the early one missed (a fake delayed past a slot skips it
+  // without a gap in its ids; CI saw 5 under load): incomplete, not misaligned.
+  int64_t early_missing = 0;
+  for (const FrameRecord& r : reader.frames(1)) early_missing += !early_groups.count(r.frame_index);
   const RecordingSummary sum = SummarizeRecording(reader);
-  EXPECT_LE(sum.complete_groups, late.frames_written - off_schedule) << sum.Format();
-  EXPECT_GE(sum.complete_groups, late.frames_written - off_schedule - early_off_schedule)
+  EXPECT_LE(sum.complete_groups, late.frames_written - off_schedule - early_missing)
+      << sum.Format();
+  EXPECT_GE(sum.complete_groups,
+            late.frames_written - off_schedule - early_off_schedule - early_missing)
       << sum.Format();
   EXPECT_EQ(sum.complete_groups, int64_t(reader.CompleteFrameIndices().size()));
   std::set<int64_t> groups;
