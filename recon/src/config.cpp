@@ -176,21 +176,23 @@ std::string WithOverrides(const std::string& source, const std::vector<std::stri
   return s;
 }
 
+// The parsed document (an empty one as an empty map) with the overrides applied, then read.
+ReconConfig FromYamlWithOverrides(YAML::Node node, const std::string& source,
+                                  const std::vector<std::string>& overrides) {
+  if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
+  ApplyOverrides(node, overrides, source);
+  return ReconConfig::FromYaml(node, WithOverrides(source, overrides));
+}
+
 }  // namespace
 
 ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::string>& overrides) {
-  YAML::Node node = detail::LoadYamlFile(path);
-  if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
-  ApplyOverrides(node, overrides, path);
-  return FromYaml(node, WithOverrides(path, overrides));
+  return FromYamlWithOverrides(detail::LoadYamlFile(path), path, overrides);
 }
 
 ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string& source,
                                       const std::vector<std::string>& overrides) {
-  YAML::Node node = detail::ParseYamlText(text, source);
-  if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
-  ApplyOverrides(node, overrides, source);
-  return FromYaml(node, WithOverrides(source, overrides));
+  return FromYamlWithOverrides(detail::ParseYamlText(text, source), source, overrides);
 }
 
 YAML::Node ReconConfig::ToYaml() const {

@@ -45,8 +45,9 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   const VolumeSequence recon = VolumeSequence::Load(recon_dir);
   // Another grid over the same box (e.g. a coarser voxel size) is resampled onto the truth's;
   // a box that differs by more than one of its voxels is refused.
+  const bool other_grid = !(truth.grid == recon.grid);
   const double box_tolerance_m = std::max(recon.grid.voxel_size_m, truth.grid.voxel_size_m);
-  if (!(truth.grid == recon.grid) &&
+  if (other_grid &&
       ((recon.grid.origin_m - truth.grid.origin_m).cwiseAbs().maxCoeff() > box_tolerance_m ||
        (recon.grid.MaxCorner() - truth.grid.MaxCorner()).cwiseAbs().maxCoeff() > box_tolerance_m))
     throw std::runtime_error(fmt::format(
@@ -62,7 +63,7 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
 
   EvalResult result;
   result.options = options;
-  result.resampled = !(truth.grid == recon.grid);
+  result.resampled = other_grid;
   for (int i = 0; i < options.num_angles; ++i) result.angles_deg.push_back(180.0 * i / options.num_angles);
   const Grid& grid = truth.grid;
   const Projector renderer(grid, OrthographicRing(grid, result.angles_deg, 1.0, true), options.render);

@@ -88,7 +88,7 @@ void ForEachTrilinear(const Grid& source, const Grid& target, F&& f) {
 
 }  // namespace
 
-Volume ResampleOnto(const Volume& source, const Grid& target) {
+Volume ResampleOnto(Volume source, const Grid& target) {
   if (source.grid == target) return source;
   Volume out(target);
   ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx,
@@ -100,7 +100,7 @@ Volume ResampleOnto(const Volume& source, const Grid& target) {
   return out;
 }
 
-VectorVolume ResampleOnto(const VectorVolume& source, const Grid& target) {
+VectorVolume ResampleOnto(VectorVolume source, const Grid& target) {
   if (source.grid == target) return source;
   VectorVolume out(target);
   ForEachTrilinear(source.grid, target, [&](std::size_t t, const std::size_t* idx,

@@ -68,8 +68,9 @@ struct VectorVolume {
 
 // The field sampled at the voxel centres of `target` (world coordinates), trilinearly between
 // the source's voxel centres (clamped to them at its border half-voxel), 0 outside the source's
-// box: how a reconstruction on a coarser (or other) grid is compared with the truth's.
-Volume ResampleOnto(const Volume& source, const Grid& target);
-VectorVolume ResampleOnto(const VectorVolume& source, const Grid& target);
+// box: how a reconstruction on a coarser (or other) grid is compared with the truth's. A source
+// already on `target` is returned as it is (moved, not copied).
+Volume ResampleOnto(Volume source, const Grid& target);
+VectorVolume ResampleOnto(VectorVolume source, const Grid& target);
 
 }  // namespace tomofluid::recon
