@@ -11,8 +11,8 @@ solver:
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
-  tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of the data's density scale
-  tv_softness: 0.0           # psart_tv: > 0 fits the data softly (per-ray accumulator); 0 exact
+  tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md)
+  tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
   bregman_penalty: 0.1       # split_bregman_tv: splitting penalty, times the mean column sum
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration (more fit the noise)
   warm_start: false          # start each frame from the previous frame's volume

@@ -15,9 +15,9 @@
 
 namespace tomofluid::recon {
 
-PrimalDualSteps PsartTvSteps(int anchors) {
+PrimalDualSteps PsartTvSteps(int anchors, double tau) {
   PrimalDualSteps s;
-  s.tau = 1.0;
+  s.tau = tau;
   s.sigma_tv = (anchors > 0 ? 0.5 : 1.0) / (12.0 * s.tau);
   s.sigma_anchor = anchors > 0 ? 0.5 / (anchors * s.tau) : 0.0;
   return s;
@@ -61,17 +61,89 @@ double GradientNormSquared(const Grid& grid, int iterations) {
   return eigenvalue;
 }
 
+namespace {
+
+// The weights of the energy (sart.hpp, TvEnergy) in the data's units: each regulariser's
+// fraction (tv_weight, an anchor's weight) times the mean column sum c over the free voxels, and
+// the L1 terms also times the density scale; M_v = w_v / (A_v 1 + gamma) per ray.
+struct TvTerms {
+  double column_scale = 0.0;  // c
+  double alpha = 0.0;         // of alpha * TV(x)
+  std::vector<double> anchor_weight;
+  std::vector<std::vector<float>> row_weight;  // M_v, 0 on rays that miss the free voxels
+};
+
+TvTerms WeighTerms(const detail::SartSystem& sys, const SartOptions& options,
+                   const std::vector<AnchorTerm>& anchors) {
+  TvTerms t;
+  double free_voxels = 0.0;
+  for (float f : sys.free_padded) free_voxels += f;
+  t.column_scale = free_voxels > 0.0 ? sys.row_total / free_voxels : 0.0;
+  t.alpha = options.tv_weight * sys.density_scale * t.column_scale;
+  for (const AnchorTerm& a : anchors)
+    t.anchor_weight.push_back(a.weight * t.column_scale * (a.l1 ? sys.density_scale : 1.0));
+  const double gamma =
+      sys.rows > 0 ? options.tv_softness * sys.row_total / double(sys.rows) : 0.0;
+  t.row_weight.resize(sys.row_sum.size());
+  for (std::size_t v = 0; v < sys.row_sum.size(); ++v) {
+    t.row_weight[v].resize(sys.row_sum[v].size());
+    for (std::size_t i = 0; i < sys.row_sum[v].size(); ++i)
+      t.row_weight[v][i] =
+          sys.inv_row[v][i] > 0.0f ? float(sys.weight[v] / (sys.row_sum[v][i] + gamma)) : 0.0f;
+  }
+  return t;
+}
+
+void CheckAnchors(const Projector& projector, const std::vector<AnchorTerm>& anchors,
+                  const char* caller) {
+  for (const AnchorTerm& a : anchors)
+    if (!a.target || !(a.target->grid == projector.grid()) || !(a.weight > 0.0) ||
+        !std::isfinite(a.weight))
+      throw std::invalid_argument(fmt::format(
+          "{}: an anchor term needs a target on the projector's grid and a finite weight > 0",
+          caller));
+}
+
+}  // namespace
+
+TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
+                          const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                          const Volume& x, const std::vector<AnchorTerm>& anchors) {
+  CheckAnchors(projector, anchors, "EvaluateTvEnergy");
+  const detail::SartSystem sys =
+      detail::BuildSartSystem(projector, images, free_mask, options, "EvaluateTvEnergy");
+  const TvTerms terms = WeighTerms(sys, options, anchors);
+  const std::vector<float> xp = detail::InitialPadded(projector, sys, &x);
+  TvEnergy e;
+  for (int v = 0; v < projector.num_views(); ++v) {
+    std::vector<float> ray(terms.row_weight[v].size());
+    projector.ForwardPadded(xp, v, ray.data());
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < ray.size(); ++i) {
+      const double r = double(b[i]) - ray[i];
+      e.data += 0.5 * terms.row_weight[v][i] * r * r;
+    }
+  }
+  e.tv = terms.alpha * detail::PaddedGrid(projector.grid()).TotalVariation(xp.data());
+  for (std::size_t k = 0; k < anchors.size(); ++k) {
+    const std::vector<float> c = detail::InitialPadded(projector, sys, anchors[k].target);
+    double sum = 0.0;
+    for (std::size_t i = 0; i < xp.size(); ++i) {
+      if (sys.free_padded[i] == 0.0f) continue;
+      const double d = double(xp[i]) - c[i];
+      sum += anchors[k].l1 ? std::abs(d) : d * d;
+    }
+    e.anchors += terms.anchor_weight[k] * sum;
+  }
+  return e;
+}
+
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
                     const SartOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
                     const std::vector<AnchorTerm>& anchors) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
-  for (const AnchorTerm& a : anchors)
-    if (!a.target || !(a.target->grid == projector.grid()) || !(a.weight > 0.0) ||
-        !std::isfinite(a.weight))
-      throw std::invalid_argument(
-          "SolvePsartTv: an anchor term needs a target on the projector's grid and a finite "
-          "weight > 0");
+  CheckAnchors(projector, anchors, "SolvePsartTv");
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
@@ -86,16 +158,23 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     rep.stop_reason = "zero_data";
     return Volume(grid);
   }
+  const TvTerms terms = WeighTerms(sys, options, anchors);
+  const float alpha = float(terms.alpha);
 
-  // gamma from the mean ray length through the free voxels; alpha from the density scale.
-  const double density_scale = sys.density_scale;
-  const float gamma = sys.rows > 0 ? float(options.tv_softness * sys.row_total / double(sys.rows)) : 0.0f;
-  const float alpha = float(options.tv_weight * density_scale);
-  // Chambolle-Pock steps: |grad|^2 <= 12 for 3-D forward differences and |I|^2 = 1, so with
-  // tau = 1 the condition sigma * 12 + sum of the anchors' sigma_k <= 1 holds.
-  const PrimalDualSteps steps = PsartTvSteps(int(anchors.size()));
-  const float tau = float(steps.tau), sigma = float(steps.sigma_tv),
-              sigma_anchor = float(steps.sigma_anchor);
+  // The primal metric S: the SART sweep steps each voxel by relaxation / (its column sum) per
+  // view, so the regularisers' step K^T y is taken in the same metric (the mean over the views
+  // of the per-view steps); a Euclidean step there would weigh the priors by each voxel's column
+  // sum against the data, and the iteration would minimise no energy.
+  std::vector<float> metric(np, 0.0f);
+  for (const auto& s : sys.step_scale)
+    for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(sys.step_scale.size());
+  const float max_metric = *std::max_element(metric.begin(), metric.end());
+  if (!(max_metric > 0.0f)) {  // no free voxel meets a ray
+    rep.stop_reason = "zero_data";
+    return Volume(grid);
+  }
+  const PrimalDualSteps steps = PsartTvSteps(int(anchors.size()), max_metric);
+  const float sigma = float(steps.sigma_tv), sigma_anchor = float(steps.sigma_anchor);
   struct AnchorState {
     std::vector<float> target, dual;
     float weight;
@@ -106,17 +185,10 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     anchor[k].target = detail::InitialPadded(projector, sys, anchors[k].target);
     anchor[k].dual.assign(np, 0.0f);
     anchor[k].l1 = anchors[k].l1;
-    anchor[k].weight = float(anchors[k].l1 ? anchors[k].weight * density_scale : anchors[k].weight);
+    anchor[k].weight = float(terms.anchor_weight[k]);
   }
-  const float relax = float(options.relaxation);
-  std::vector<std::vector<float>> inv_soft(num_views), accumulator(num_views), ray(num_views);
-  for (int v = 0; v < num_views; ++v) {
-    inv_soft[v] = sys.row_sum[v];
-    for (std::size_t i = 0; i < inv_soft[v].size(); ++i)
-      inv_soft[v][i] = sys.inv_row[v][i] > 0.0f ? sys.weight[v] / (sys.row_sum[v][i] + gamma) : 0.0f;
-    accumulator[v].assign(inv_soft[v].size(), 0.0f);
-    ray[v].resize(inv_soft[v].size());
-  }
+  std::vector<std::vector<float>> ray(num_views);
+  for (int v = 0; v < num_views; ++v) ray[v].resize(terms.row_weight[v].size());
 
   const detail::PaddedGrid pg(grid);
   std::vector<float> p0(np, 0.0f), p1(np, 0.0f), p2(np, 0.0f);
@@ -150,12 +222,13 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
         q[i] = a.l1 ? std::clamp(v, -w, w) : v * l2_scale;
       }
     }
-    // Primal step: z = x - tau K^T y = x + tau (div p - sum q), then one PSART sweep from z.
+    // Primal step: z = x - S K^T y = x + S (div p - sum q), then one SART sweep from z: the
+    // data term's gradient step, view by view, in the same metric.
     x_old = x;
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
       float kt = -pg.Divergence(pc, py, pz, px, i);
       for (const AnchorState& a : anchor) kt += a.dual[i];
-      x[i] = (x_old[i] - tau * kt) * free[i];
+      x[i] = (x_old[i] - metric[i] * kt) * free[i];
     });
     double res2 = 0.0;
     for (int v = 0; v < num_views; ++v) {
@@ -163,15 +236,13 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       float* t = ray[v].data();
       projector.ForwardPadded(x, v, t);
       const float* b = sys.data[v].ptr<float>();
-      float* r = accumulator[v].data();
-      const float* w = inv_soft[v].data();
+      const float* w = terms.row_weight[v].data();
       double view_res2 = 0.0;
 #pragma omp parallel for reduction(+ : view_res2) schedule(static)
       for (std::size_t i = 0; i < n; ++i) {
         const float diff = b[i] - t[i];
         view_res2 += double(diff) * diff;
-        t[i] = (diff - gamma * r[i]) * w[i];
-        r[i] += relax * t[i];
+        t[i] = diff * w[i];
       }
       res2 += view_res2;
       projector.BackwardPadded(t, v, &update);

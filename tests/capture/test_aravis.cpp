@@ -383,6 +383,7 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
 
   const RecordingReader reader(o.out_dir);
   ASSERT_EQ(reader.frames(1).size(), size_t(late.frames_written));
+  ASSERT_GT(late.frames_written, 0) << "camera b joined at group " << late.first_group;
   EXPECT_EQ(reader.frames(1).front().frame_index, late.first_group);
   // Joining late (or moving to a later group) is not a drop: no frame carries the flag. A
   // frame may be flagged off schedule (the fake sends its first frame at once, then the next

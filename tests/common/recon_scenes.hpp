@@ -2,11 +2,15 @@
 #pragma once
 
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
+#include "tomofluid/recon/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon::testing {
@@ -32,5 +36,33 @@ inline double VolumePsnr(const Volume& estimate, const Volume& truth) {
   }
   return 10.0 * std::log10(truth.data.size() / mse);
 }
+
+// A piecewise-constant object (a ball and a box) seen from 3 views with 2 % noise, and its
+// visual hull.
+struct NoisyBallBox {
+  Grid grid = Grid::Centred(32, 32, 32, 0.002);
+  Volume truth;
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  std::vector<cv::Mat> images;
+  std::vector<uint8_t> hull;
+  NoisyBallBox() {
+    const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
+    const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
+                                  Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
+    truth = Volume(grid);
+    for (std::size_t i = 0; i < truth.data.size(); ++i) truth.data[i] = ball.data[i] + box.data[i];
+    images = RenderFine(grid, cameras, truth);
+    std::mt19937 rng(7);
+    for (cv::Mat& im : images) {
+      double max_value;
+      cv::minMaxLoc(im, nullptr, &max_value);
+      std::normal_distribution<float> noise(0.0f, float(0.02 * max_value));
+      for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += noise(rng);
+    }
+    std::vector<cv::Mat> silhouettes;
+    for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+    hull = VisualHull(grid, cameras, silhouettes);
+  }
+};
 
 }  // namespace tomofluid::recon::testing

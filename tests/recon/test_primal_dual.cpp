@@ -1,9 +1,12 @@
-// The step conditions of the primal-dual sub-solvers, checked against the operator: the norm of
+// The primal-dual sub-solvers: their step conditions checked against the operator (the norm of
 // the forward-difference gradient by power iteration, then tau * |Sigma^(1/2) K|^2 <= 1 for
-// PSART-TV with 0-6 anchor terms and tau |grad|^2 <= 1 for the flow's Chambolle projection.
+// PSART-TV with 0-6 anchor terms and tau |grad|^2 <= 1 for the flow's Chambolle projection), and
+// PSART-TV's energy falling to the minimum that split Bregman reaches.
 #include <gtest/gtest.h>
 
+#include "recon_scenes.hpp"
 #include "tomofluid/recon/primal_dual.hpp"
+#include "tomofluid/recon/sart.hpp"
 
 namespace tomofluid::recon {
 namespace {
@@ -33,17 +36,95 @@ TEST(PrimalDual, StepConditionsHoldForTheOperators) {
   ASSERT_GT(norm2, 11.9);
   // |Sigma^(1/2) K|^2 <= sigma_tv |grad|^2 + sum of the anchors' sigma (K = [grad; I; ...]).
   for (int anchors = 0; anchors <= 6; ++anchors) {
-    const PrimalDualSteps s = PsartTvSteps(anchors);
-    EXPECT_GT(s.sigma_tv, 0.0);
-    EXPECT_EQ(s.sigma_anchor > 0.0, anchors > 0);
-    const double bound = s.tau * (s.sigma_tv * 12.0 + anchors * s.sigma_anchor);
-    EXPECT_LE(bound, 1.0 + 1e-12) << anchors << " anchors";
-    EXPECT_LE(s.tau * (s.sigma_tv * norm2 + anchors * s.sigma_anchor), 1.0) << anchors;
-    // Not needlessly small: the budget is used (the measured norm is within 1 % of 12).
-    EXPECT_GE(bound, 0.999) << anchors << " anchors";
+    for (double tau : {1.0, 0.02, 3e-5}) {  // tau: the largest step of PSART-TV's metric
+      const PrimalDualSteps s = PsartTvSteps(anchors, tau);
+      EXPECT_EQ(s.tau, tau);
+      EXPECT_GT(s.sigma_tv, 0.0);
+      EXPECT_EQ(s.sigma_anchor > 0.0, anchors > 0);
+      const double bound = s.tau * (s.sigma_tv * 12.0 + anchors * s.sigma_anchor);
+      EXPECT_LE(bound, 1.0 + 1e-12) << anchors << " anchors";
+      EXPECT_LE(s.tau * (s.sigma_tv * norm2 + anchors * s.sigma_anchor), 1.0) << anchors;
+      // Not needlessly small: the budget is used (the measured norm is within 1 % of 12).
+      EXPECT_GE(bound, 0.999) << anchors << " anchors";
+    }
   }
   EXPECT_LE(kVolumeFlowDualStep * norm2, 1.0);
   EXPECT_LE(kDivergencePenaltyMaxStep * norm2, 1.0);  // |grad div| = |div grad| = |grad|^2
+}
+
+// PSART-TV's energy (TvEnergy) after k iterations, k = 1, 2, 4, ..., 2^(n-1) (each a fresh run
+// from zero: the iteration is deterministic, so these are the iterates of one run).
+std::vector<TvEnergy> PsartTvEnergies(const testing::NoisyBallBox& scene, SartOptions options,
+                                      const std::vector<AnchorTerm>& anchors, int n) {
+  const Projector projector(scene.grid, scene.cameras);
+  options.method = "psart_tv";
+  options.min_relative_change = 0.0;
+  std::vector<TvEnergy> energies;
+  for (int k = 1; k < (1 << n); k *= 2) {
+    options.iterations = k;
+    const Volume x =
+        SolvePsartTv(projector, scene.images, options, &scene.hull, nullptr, nullptr, {}, anchors);
+    energies.push_back(EvaluateTvEnergy(projector, scene.images, options, &scene.hull, x, anchors));
+  }
+  return energies;
+}
+
+void ExpectFalling(const std::vector<TvEnergy>& e, const std::string& what) {
+  for (std::size_t k = 1; k < e.size(); ++k)
+    EXPECT_LE(e[k].Total(), e[k - 1].Total() * (1.0 + 1e-6))
+        << what << ": after " << (1 << k) << " iterations against " << (1 << (k - 1));
+  EXPECT_LT(e.back().Total(), 0.75 * e.front().Total()) << what;  // and not by rounding alone
+}
+
+// On the noisy ball + box (3 views, the hull): the energy falls at every doubling of the
+// iterations, and with relaxation 0.5 it ends at split Bregman's minimum of the same energy or
+// below (measured 660.3 against 661.4 after 100 Bregman iterations). Relaxation 1 (the presets'
+// 4-D x-step) still falls but settles 6 % higher: SART's view-by-view steps are an incremental
+// gradient whose bias grows with the step.
+TEST(PrimalDual, PsartTvLowersItsEnergyToSplitBregmansMinimum) {
+  const testing::NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions options;
+  options.tv_weight = 0.002;
+  options.relaxation = 0.5;
+  const std::vector<TvEnergy> psart = PsartTvEnergies(scene, options, {}, 8);
+  ExpectFalling(psart, "relaxation 0.5");
+  SartOptions bregman = options;
+  bregman.method = "split_bregman_tv";
+  bregman.iterations = 100;
+  bregman.min_relative_change = 0.0;
+  const Volume sb = SolveSart(projector, scene.images, bregman, &scene.hull, nullptr);
+  const double minimum = EvaluateTvEnergy(projector, scene.images, options, &scene.hull, sb).Total();
+  RecordProperty("psart_energy", std::to_string(psart.back().Total()));
+  RecordProperty("split_bregman_energy", std::to_string(minimum));
+  EXPECT_LE(psart.back().Total(), minimum * 1.001);
+  EXPECT_GE(psart.back().Total(), minimum * 0.99);  // the same energy: no term is missing
+  options.relaxation = 1.0;
+  const std::vector<TvEnergy> fast = PsartTvEnergies(scene, options, {}, 8);
+  ExpectFalling(fast, "relaxation 1");
+  EXPECT_LE(fast.back().Total(), minimum * 1.1);
+}
+
+// With the anchors of the 4-D x-step (L1 pulls toward a neighbour, here the truth moved by one
+// voxel, and toward the truth; an L2 pull) the energy with its anchor terms falls too.
+TEST(PrimalDual, PsartTvWithAnchorsLowersItsEnergy) {
+  const testing::NoisyBallBox scene;
+  const Grid& g = scene.grid;
+  Volume moved(g);
+  for (int z = 0; z < g.nz; ++z)
+    for (int y = 0; y < g.ny; ++y)
+      for (int x = 1; x < g.nx; ++x) moved.at(x, y, z) = scene.truth.at(x - 1, y, z);
+  SartOptions options;
+  options.tv_weight = 0.002;
+  for (double relaxation : {1.0, 0.5}) {
+    options.relaxation = relaxation;
+    const std::string what = "relaxation " + std::to_string(relaxation);
+    const auto l1 = PsartTvEnergies(scene, options, {{&moved, 0.003, true}, {&scene.truth, 0.001, true}}, 8);
+    ExpectFalling(l1, what + ", L1 anchors");
+    EXPECT_GT(l1.back().anchors, 0.0);
+    const auto l2 = PsartTvEnergies(scene, options, {{&moved, 0.01, false}, {&scene.truth, 0.001, true}}, 8);
+    ExpectFalling(l2, what + ", L1 and L2 anchors");
+  }
 }
 
 }  // namespace

@@ -3,7 +3,8 @@
 // against the operator itself rather than against the constant the solver assumes.
 //
 // PSART-TV (sart.hpp) stacks K = [grad; I; ...; I] (the TV term and one identity per anchor
-// term), each block with its own dual step: the condition is
+// term), each block with its own dual step, and steps the primal in a diagonal metric S (SART's):
+// with tau = max(S) the condition |Sigma^(1/2) K S^(1/2)|^2 <= 1 holds when
 //   tau * (sigma_tv * |grad|^2 + anchors * sigma_anchor) <= 1,
 // with |grad|^2 <= 12 for 3-D forward differences with a Neumann end (4 per axis).
 #pragma once
@@ -13,7 +14,7 @@
 namespace tomofluid::recon {
 
 struct PrimalDualSteps {
-  double tau = 1.0;           // primal step
+  double tau = 1.0;           // primal step (PSART-TV: the largest of its diagonal metric)
   double sigma_tv = 0.0;      // dual step of the TV block
   double sigma_anchor = 0.0;  // dual step of each anchor block (0 without anchors)
 };
@@ -23,9 +24,10 @@ struct PrimalDualSteps {
 constexpr double kVolumeFlowDualStep = 1.0 / 12.0;
 constexpr double kDivergencePenaltyMaxStep = 1.0 / 12.0;
 
-// PSART-TV's steps with `anchors` anchor terms: tau = 1; without anchors sigma_tv = 1/12; with
-// them half the budget goes to the TV dual and half is shared by the anchors.
-PrimalDualSteps PsartTvSteps(int anchors);
+// PSART-TV's steps with `anchors` anchor terms and the largest primal step tau: without anchors
+// sigma_tv = 1 / (12 tau); with them half the budget goes to the TV dual and half is shared by
+// the anchors.
+PrimalDualSteps PsartTvSteps(int anchors, double tau = 1.0);
 
 // The largest eigenvalue of grad^T grad on `grid` (the forward differences of PSART-TV, Neumann
 // boundary, on the grid's voxels), by `iterations` power iterations from a fixed start: a lower

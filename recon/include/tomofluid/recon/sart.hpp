@@ -35,15 +35,15 @@ struct SartOptions {
   // (Goldstein and Osher's split Bregman for the same energy, the Getreuer baseline,
   // SolveSplitBregmanTv).
   std::string method = "sart";
-  // psart_tv and split_bregman_tv. tv_weight: alpha of alpha * TV(x), as a fraction of the data's density
-  // scale (the largest mean density along a ray, max b / (A 1)), so one value suits any units.
-  // Measured on a ball + box from 3 noisy views with the hull: 0.003-0.01 gave +2.2 dB over
-  // SART (tests/recon/test_projector.cpp, PsartTv); the smooth simulated plume gains less.
+  // psart_tv and split_bregman_tv. tv_weight: alpha of alpha * TV(x), as a fraction of the data's
+  // density scale (the largest mean density along a ray, max b / (A 1)) times the mean column
+  // sum (TvEnergy), so one value suits any units. Measured on a ball + box from 3 noisy views with
+  // the hull (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.6 dB over SART after 40
+  // sweeps (29.15 against 26.58 dB; 0.002 gave split Bregman 29.27); the smooth simulated plume
+  // gains less.
   double tv_weight = 0.005;
-  // psart_tv only. How softly each sweep fits the data, as a fraction of the mean ray length
-  // through the free voxels (gamma below): 0 is plain SART's exact fit, larger trusts the
-  // regularised point more (noisy data). Measured: 0.05 and 0.5 lowered the volume PSNR by 0.7
-  // and 5 dB after 40 sweeps on the test above (the data fit lags), hence 0 by default.
+  // psart_tv only. Softens the SART row weights to 1 / (A 1 + gamma), gamma this fraction of the
+  // mean ray length through the free voxels: short (grazing) rays then pull less. 0: SART's.
   double tv_softness = 0.0;
   // split_bregman_tv only: the splitting penalty lambda as a multiple of the mean column sum
   // (the scale of A^T W A), and the conjugate-gradient steps on the x-subproblem per Bregman
@@ -86,31 +86,42 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SweepCallback& on_sweep = {});
 
 // A pull of the density toward a fixed target volume: the x-problem's temporal terms with the
-// neighbouring frames held fixed (temporal.hpp). L1: weight * |x - target|_1, the weight a
-// fraction of the data's density scale as tv_weight is; L2: weight * |x - target|^2, the weight
-// dimensionless (weight 1 pulls as hard as the unit-weight data term of one voxel's column).
+// neighbouring frames held fixed (temporal.hpp). In the energy (TvEnergy below) an L1 anchor is
+// weight * d * c * |x - target|_1 and an L2 anchor weight * c * |x - target|^2, with d the data's
+// density scale and c the mean column sum: the weight is a fraction, as tv_weight is.
 struct AnchorTerm {
   const Volume* target = nullptr;  // on the projector's grid, finite
   double weight = 0.0;             // > 0
   bool l1 = true;
 };
 
-// Total-variation regularised reconstruction: the x-problem's spatial part (paper 3.1.6),
-//   min_x  data(x) + alpha * TV(x)   subject to x >= 0 and x = 0 outside the free voxels,
-// TV(x) = sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary).
-// Chambolle-Pock on the TV term (dual p, |p| <= alpha per voxel, sigma * tau * 12 <= 1) whose
-// primal step, the prox of the data term, is one proximal SART (PSART) sweep started at
-// z = x + tau div p over the stacked system [A, gamma I] (x, r) = b with a per-ray accumulator
-// r kept across iterations: for each view, e = b - A x - gamma r, t = e / (A 1 + gamma),
-// x += relaxation D^-1 A^T t (D the column sums), r += relaxation t, then the clamp. A sweep to
-// convergence from (z, r = 0) is the prox  argmin_x |x - z|_D^2 + |A x - b|^2 / gamma.
-// gamma = tv_softness * (mean of A 1 over the rays that meet free voxels). Then
-// x_bar = 2 x_new - x. Per sweep the report logs the residual |b - A x| / |b|, the relative
-// change and TV(x). SolveSart dispatches here for method "psart_tv".
-// anchors: further terms of the energy, each with its own dual in the same Chambolle-Pock
-// iteration (K = I; the dual steps are split so that sigma_TV * 12 + sum sigma_k <= 1 with
-// tau = 1: half the budget to the TV dual, half shared by the anchors). tv_weight 0 with
-// anchors given solves data + anchors alone.
+// The energy of the x-problem's spatial part (paper 3.1.6) that PSART-TV minimises,
+//   E(x) = 1/2 sum_v |b_v - A_v x|^2_(M_v) + alpha TV(x) + anchors,  x >= 0, x = 0 off the free
+// voxels, with M_v = w_v / (A_v 1 + gamma) per ray (the SART row weights, w_v the view weight,
+// gamma = tv_softness * the mean ray length through the free voxels), alpha = tv_weight * d * c
+// (d the density scale max b / (A 1), c the mean column sum over the free voxels) and TV(x) the
+// sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary). Split-Bregman
+// TV minimises the same energy with gamma = 0 and no anchors.
+struct TvEnergy {
+  double data = 0.0, tv = 0.0, anchors = 0.0;
+  double Total() const { return data + tv + anchors; }
+};
+TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
+                          const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                          const Volume& x, const std::vector<AnchorTerm>& anchors = {});
+
+// Total-variation regularised reconstruction: TvEnergy minimised by Chambolle-Pock with the
+// regularisers in the dual (p for the TV, |p| <= alpha per voxel; one dual per anchor) and the
+// data term by proximal SART (PSART): per iteration, z = x - S K^T y (K = [grad; I; ...; I]),
+// then one SART sweep from z, for each view e = b - A x, x += S_v A_v^T M_v e and the clamp
+// (the data term's gradient step, view by view), then x_bar = 2 x_new - x. S_v is SART's
+// relaxation / (column sum of view v) and S the mean of the S_v over the views: the priors step
+// in the metric the data steps in (a Euclidean prior step weighs them by each voxel's column sum
+// and minimises no energy). The dual steps keep max(S) * (sigma_TV * 12 + sum sigma_k) <= 1 with
+// half the budget to the TV and half shared by the anchors (primal_dual.hpp). Per sweep the
+// report logs the residual |b - A x| / |b|, the relative change and TV(x). SolveSart dispatches
+// here for method "psart_tv". tv_weight 0 with anchors given solves data + anchors alone; with
+// neither it is SART.
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
                     const SartOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial = nullptr,

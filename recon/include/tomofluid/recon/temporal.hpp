@@ -41,9 +41,12 @@ struct TemporalOptions {
   std::string method = "tomofluid";  // "tomofluid" or "warp_and_project"
   int outer_iterations = 2;          // u-step + x-step rounds at most
   int sweeps = 10;                   // x-step iterations (PSART or SART sweeps) per frame
-  // delta: weight of the L1 density consistency, as a fraction of the data's density scale
-  // (as SartOptions::tv_weight); 0 switches the term off.
-  double consistency_weight = 0.02;
+  // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
+  // the mean column sum (as SartOptions::tv_weight; AnchorTerm); 0 switches the term off. The
+  // balanced preset's value: on the turning cloud of tests/recon/test_temporal.cpp 0.02 / 0.005 /
+  // 0.001 / 0 gave 30.69 / 31.51 / 32.12 / 32.29 dB (SART 30.83): the pull toward neighbours
+  // warped by an estimated flow costs more than it brings.
+  double consistency_weight = 0.001;
   // beta: weight of the plain temporal smoothness |x_t - x_t+-1|^2 (no motion compensation:
   // it blurs moving fluid, so 0 by default); 0 switches the term off.
   double smoothness_weight = 0.0;
