@@ -164,17 +164,25 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   // The primal metric S: the SART sweep steps each voxel by relaxation / (its column sum) per
   // view, so the regularisers' step K^T y is taken in the same metric (the mean over the views
   // of the per-view steps); a Euclidean step there would weigh the priors by each voxel's column
-  // sum against the data, and the iteration would minimise no energy.
+  // sum against the data, and the iteration would minimise no energy. The dual steps are set per
+  // voxel from the metric around it (primal_dual.hpp), so that a voxel with a small column sum
+  // (seen by a sliver of a ray) does not slow every other voxel's dual.
   std::vector<float> metric(np, 0.0f);
   for (const auto& s : sys.step_scale)
     for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(sys.step_scale.size());
-  const float max_metric = *std::max_element(metric.begin(), metric.end());
-  if (!(max_metric > 0.0f)) {  // no free voxel meets a ray
-    rep.stop_reason = "zero_data";
-    return Volume(grid);
-  }
-  const PrimalDualSteps steps = PsartTvSteps(int(anchors.size()), max_metric);
-  const float sigma = float(steps.sigma_tv), sigma_anchor = float(steps.sigma_anchor);
+  const detail::PaddedGrid pg(grid);
+  const int num_anchors = int(anchors.size());
+  std::vector<float> sigma(np, 0.0f), sigma_anchor(num_anchors > 0 ? np : 0, 0.0f);
+  pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+    // tau of the TV rows at voxel i: the largest mean metric of the pairs they difference.
+    float pair = 0.0f;
+    if (px < pg.nx) pair = std::max(pair, metric[i] + metric[i + 1]);
+    if (py < pg.ny) pair = std::max(pair, metric[i] + metric[i + pg.sy]);
+    if (pz < pg.nz) pair = std::max(pair, metric[i] + metric[i + pg.sz]);
+    if (pair > 0.0f) sigma[i] = float(PsartTvSteps(num_anchors, 0.5 * pair).sigma_tv);
+    if (num_anchors > 0 && metric[i] > 0.0f)
+      sigma_anchor[i] = float(PsartTvSteps(num_anchors, metric[i]).sigma_anchor);
+  });
   struct AnchorState {
     std::vector<float> target, dual;
     float weight;
@@ -190,7 +198,6 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   std::vector<std::vector<float>> ray(num_views);
   for (int v = 0; v < num_views; ++v) ray[v].resize(terms.row_weight[v].size());
 
-  const detail::PaddedGrid pg(grid);
   std::vector<float> p0(np, 0.0f), p1(np, 0.0f), p2(np, 0.0f);
   float* const p[3] = {p0.data(), p1.data(), p2.data()};
   const float* const pc[3] = {p0.data(), p1.data(), p2.data()};
@@ -202,8 +209,8 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
       float g[3];
       pg.Gradient(x_bar.data(), py, pz, px, i, g);
-      const float q0 = p[0][i] + sigma * g[0], q1 = p[1][i] + sigma * g[1],
-                  q2 = p[2][i] + sigma * g[2];
+      const float q0 = p[0][i] + sigma[i] * g[0], q1 = p[1][i] + sigma[i] * g[1],
+                  q2 = p[2][i] + sigma[i] * g[2];
       const float norm = std::sqrt(q0 * q0 + q1 * q1 + q2 * q2);
       const float shrink = norm > alpha ? alpha / norm : 1.0f;
       p[0][i] = q0 * shrink;
@@ -213,13 +220,14 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     // Anchors: q <- project_{|q| <= w}(q + s (x_bar - c)) for L1, the prox of the conjugate of
     // w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)).
     for (AnchorState& a : anchor) {
-      const float s = sigma_anchor, w = a.weight, l2_scale = 1.0f / (1.0f + s / (2.0f * w));
+      const float w = a.weight;
       float* q = a.dual.data();
       const float* c = a.target.data();
 #pragma omp parallel for schedule(static)
       for (std::size_t i = 0; i < np; ++i) {
+        const float s = sigma_anchor[i];
         const float v = q[i] + s * (x_bar[i] - c[i]);
-        q[i] = a.l1 ? std::clamp(v, -w, w) : v * l2_scale;
+        q[i] = a.l1 ? std::clamp(v, -w, w) : v / (1.0f + s / (2.0f * w));
       }
     }
     // Primal step: z = x - S K^T y = x + S (div p - sum q), then one SART sweep from z: the

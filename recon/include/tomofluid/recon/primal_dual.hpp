@@ -6,7 +6,11 @@
 // term), each block with its own dual step, and steps the primal in a diagonal metric S (SART's):
 // with tau = max(S) the condition |Sigma^(1/2) K S^(1/2)|^2 <= 1 holds when
 //   tau * (sigma_tv * |grad|^2 + anchors * sigma_anchor) <= 1,
-// with |grad|^2 <= 12 for 3-D forward differences with a Neumann end (4 per axis).
+// with |grad|^2 <= 12 for 3-D forward differences with a Neumann end (4 per axis). The solver
+// sets these steps per voxel instead (PsartTvSteps at the local tau: for the TV rows of voxel i
+// the largest mean of S over the pairs they difference, for its anchor rows S_i), which keeps
+// the condition by the weighted Schur bound |Sigma^(1/2) K S^(1/2)|^2 <= max_j sum_i
+// sigma_i |K_ij| sum_j' |K_ij'| S_j' (each voxel sits in at most 6 TV rows).
 #pragma once
 
 #include "tomofluid/recon/volume.hpp"

@@ -38,8 +38,8 @@ struct SartOptions {
   // psart_tv and split_bregman_tv. tv_weight: alpha of alpha * TV(x), as a fraction of the data's
   // density scale (the largest mean density along a ray, max b / (A 1)) times the mean column
   // sum (TvEnergy), so one value suits any units. Measured on a ball + box from 3 noisy views with
-  // the hull (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.6 dB over SART after 40
-  // sweeps (29.15 against 26.58 dB; 0.002 gave split Bregman 29.27); the smooth simulated plume
+  // the hull (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.5 dB over SART after 40
+  // sweeps (29.12 against 26.58 dB; 0.002 gave split Bregman 29.27); the smooth simulated plume
   // gains less.
   double tv_weight = 0.005;
   // psart_tv only. Softens the SART row weights to 1 / (A 1 + gamma), gamma this fraction of the

@@ -44,7 +44,7 @@ struct TemporalOptions {
   // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
   // the mean column sum (as SartOptions::tv_weight; AnchorTerm); 0 switches the term off. The
   // balanced preset's value: on the turning cloud of tests/recon/test_temporal.cpp 0.02 / 0.005 /
-  // 0.001 / 0 gave 30.69 / 31.51 / 32.12 / 32.29 dB (SART 30.83): the pull toward neighbours
+  // 0.001 / 0 gave 30.69 / 31.51 / 32.11 / 32.29 dB (SART 30.83): the pull toward neighbours
   // warped by an estimated flow costs more than it brings.
   double consistency_weight = 0.001;
   // beta: weight of the plain temporal smoothness |x_t - x_t+-1|^2 (no motion compensation:
