@@ -1,7 +1,8 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
 # visual hull, then two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
 # density-consistency prior); one sample per voxel along rays.
-# Every key is optional; a missing key keeps the default shown here.
+# Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
+# for every key it leaves out (this file is built in: recon without --config runs it).
 preset: balanced
 solver:
   method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)

@@ -1,4 +1,5 @@
-# Fast preset: fewer SART sweeps, a coarser ray step and an early stop. For previews.
+# Fast preset: fewer SART sweeps, a coarser ray step and an early stop, frame by frame (no 4-D
+# solve). For previews. Keys not set here keep the values of balanced.yaml.
 preset: fast
 solver:
   method: sart
@@ -11,3 +12,5 @@ visual_hull:
   enabled: true
   threshold_fraction: 0.02
   dilate_px: 1
+temporal:
+  enabled: false

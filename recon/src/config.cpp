@@ -30,8 +30,10 @@ std::string ReconConfig::Check() const {
   return {};
 }
 
-ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& source) {
-  ReconConfig c;
+ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& source,
+                                  const ReconConfig* base) {
+  ReconConfig c = base ? *base : ReconConfig{};
+  c.preset = ReconConfig{}.preset;  // a file without a preset name is a custom config
   detail::YamlMap root(node, source, "");
   root.Read("preset", &c.preset);
   root.Read("memory_budget_mb", &c.memory_budget_mb);
@@ -178,21 +180,24 @@ std::string WithOverrides(const std::string& source, const std::vector<std::stri
 
 // The parsed document (an empty one as an empty map) with the overrides applied, then read.
 ReconConfig FromYamlWithOverrides(YAML::Node node, const std::string& source,
-                                  const std::vector<std::string>& overrides) {
+                                  const std::vector<std::string>& overrides,
+                                  const ReconConfig* base) {
   if (!node || node.IsNull()) node = YAML::Node(YAML::NodeType::Map);
   ApplyOverrides(node, overrides, source);
-  return ReconConfig::FromYaml(node, WithOverrides(source, overrides));
+  return ReconConfig::FromYaml(node, WithOverrides(source, overrides), base);
 }
 
 }  // namespace
 
-ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::string>& overrides) {
-  return FromYamlWithOverrides(detail::LoadYamlFile(path), path, overrides);
+ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::string>& overrides,
+                              const ReconConfig* base) {
+  return FromYamlWithOverrides(detail::LoadYamlFile(path), path, overrides, base);
 }
 
 ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string& source,
-                                      const std::vector<std::string>& overrides) {
-  return FromYamlWithOverrides(detail::ParseYamlText(text, source), source, overrides);
+                                      const std::vector<std::string>& overrides,
+                                      const ReconConfig* base) {
+  return FromYamlWithOverrides(detail::ParseYamlText(text, source), source, overrides, base);
 }
 
 YAML::Node ReconConfig::ToYaml() const {

@@ -104,6 +104,40 @@ void CheckAnchors(const Projector& projector, const std::vector<AnchorTerm>& anc
           caller));
 }
 
+// The energy of the padded volume xp; targets: the anchors' targets in padded layout.
+TvEnergy EnergyOf(const Projector& projector, const detail::SartSystem& sys, const TvTerms& terms,
+                  const std::vector<float>& xp, const std::vector<const std::vector<float>*>& targets,
+                  const std::vector<AnchorTerm>& anchors) {
+  TvEnergy e;
+  std::vector<float> ray;
+  for (int v = 0; v < projector.num_views(); ++v) {
+    ray.resize(terms.row_weight[v].size());
+    projector.ForwardPadded(xp, v, ray.data());
+    const float* b = sys.data[v].ptr<float>();
+    const float* w = terms.row_weight[v].data();
+    double sum = 0.0;
+#pragma omp parallel for reduction(+ : sum) schedule(static)
+    for (std::size_t i = 0; i < ray.size(); ++i) {
+      const double r = double(b[i]) - ray[i];
+      sum += w[i] * r * r;
+    }
+    e.data += 0.5 * sum;
+  }
+  e.tv = terms.alpha * detail::PaddedGrid(projector.grid()).TotalVariation(xp.data());
+  for (std::size_t k = 0; k < anchors.size(); ++k) {
+    const std::vector<float>& c = *targets[k];
+    const bool l1 = anchors[k].l1;
+    double sum = 0.0;
+#pragma omp parallel for reduction(+ : sum) schedule(static)
+    for (std::size_t i = 0; i < xp.size(); ++i) {
+      const double d = (double(xp[i]) - c[i]) * sys.free_padded[i];
+      sum += l1 ? std::abs(d) : d * d;
+    }
+    e.anchors += terms.anchor_weight[k] * sum;
+  }
+  return e;
+}
+
 }  // namespace
 
 TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
@@ -112,30 +146,12 @@ TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>
   CheckAnchors(projector, anchors, "EvaluateTvEnergy");
   const detail::SartSystem sys =
       detail::BuildSartSystem(projector, images, free_mask, options, "EvaluateTvEnergy");
-  const TvTerms terms = WeighTerms(sys, options, anchors);
-  const std::vector<float> xp = detail::InitialPadded(projector, sys, &x);
-  TvEnergy e;
-  for (int v = 0; v < projector.num_views(); ++v) {
-    std::vector<float> ray(terms.row_weight[v].size());
-    projector.ForwardPadded(xp, v, ray.data());
-    const float* b = sys.data[v].ptr<float>();
-    for (std::size_t i = 0; i < ray.size(); ++i) {
-      const double r = double(b[i]) - ray[i];
-      e.data += 0.5 * terms.row_weight[v][i] * r * r;
-    }
-  }
-  e.tv = terms.alpha * detail::PaddedGrid(projector.grid()).TotalVariation(xp.data());
-  for (std::size_t k = 0; k < anchors.size(); ++k) {
-    const std::vector<float> c = detail::InitialPadded(projector, sys, anchors[k].target);
-    double sum = 0.0;
-    for (std::size_t i = 0; i < xp.size(); ++i) {
-      if (sys.free_padded[i] == 0.0f) continue;
-      const double d = double(xp[i]) - c[i];
-      sum += anchors[k].l1 ? std::abs(d) : d * d;
-    }
-    e.anchors += terms.anchor_weight[k] * sum;
-  }
-  return e;
+  std::vector<std::vector<float>> padded;
+  for (const AnchorTerm& a : anchors) padded.push_back(detail::InitialPadded(projector, sys, a.target));
+  std::vector<const std::vector<float>*> targets;
+  for (const auto& t : padded) targets.push_back(&t);
+  return EnergyOf(projector, sys, WeighTerms(sys, options, anchors),
+                  detail::InitialPadded(projector, sys, &x), targets, anchors);
 }
 
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
@@ -274,6 +290,9 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
     rep.total_variation.push_back(pg.TotalVariation(x.data()));
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
+  std::vector<const std::vector<float>*> targets;
+  for (const AnchorState& a : anchor) targets.push_back(&a.target);
+  rep.energy = EnergyOf(projector, sys, terms, x, targets, anchors);
   return detail::FinishSolve(projector, x, t_start, &rep);
 }
 

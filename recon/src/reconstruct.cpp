@@ -515,6 +515,12 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       out << YAML::Key << "flow_data" << YAML::Value << it.flow_data;
       out << YAML::Key << "flow_tv" << YAML::Value << it.flow_tv;
       out << YAML::Key << "flow_divergence" << YAML::Value << it.flow_divergence;
+      if (cfg.temporal.method == "tomofluid") {
+        out << YAML::Key << "energy_data" << YAML::Value << it.x_energy.data;
+        out << YAML::Key << "energy_tv" << YAML::Value << it.x_energy.tv;
+        out << YAML::Key << "energy_anchors" << YAML::Value << it.x_energy.anchors;
+        out << YAML::Key << "energy" << YAML::Value << it.x_energy.Total();
+      }
       out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
       out << YAML::Key << "seconds_flow" << YAML::Value << it.seconds_flow;
       out << YAML::Key << "seconds_x" << YAML::Value << it.seconds_x;

@@ -153,6 +153,9 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
           if (target && options.smoothness_weight > 0.0)
             anchors.push_back({target, options.smoothness_weight, false});
         next = SolvePsartTv(projector, frames[t].images, xs, hull, &sr, &start, {}, anchors);
+        it.x_energy.data += sr.energy.data;
+        it.x_energy.tv += sr.energy.tv;
+        it.x_energy.anchors += sr.energy.anchors;
       } else {
         next = SolveSart(projector, frames[t].images, xs, hull, &sr, &start);
       }

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
@@ -104,6 +105,17 @@ TEST_F(CliTest, ReconWithVelocity) {
   for (std::size_t i = 0; i < v_est.data.size(); ++i)
     max_diff = std::max(max_diff, double(std::abs(from_vdb.data[i] - v_est.data[i])));
   EXPECT_LE(max_diff, 1e-6);
+  // The 4-D solve (on by default) logs the x-step's energy per round, its terms summing to it.
+  const YAML::Node rounds = YAML::LoadFile(recon + "/report.yaml")["temporal"]["outer_iterations"];
+  ASSERT_TRUE(rounds.IsSequence() && rounds.size() > 0);
+  for (const YAML::Node& round : rounds) {
+    const double data = round["energy_data"].as<double>(), tv = round["energy_tv"].as<double>();
+    const double anchors = round["energy_anchors"].as<double>();
+    EXPECT_GT(data, 0.0);
+    EXPECT_GT(tv, 0.0);
+    EXPECT_GT(anchors, 0.0);  // the density consistency of the preset
+    EXPECT_NEAR(round["energy"].as<double>(), data + tv + anchors, 1e-6 * (data + tv + anchors));
+  }
 }
 
 // A reconstruction on a coarser grid (--set volume...) is evaluated against the truth after

@@ -1,4 +1,5 @@
-// Recon config: --set overrides on top of a file or the built-in text.
+// Recon config: --set overrides on top of a file or the built-in text, and a base config for the
+// keys a file leaves out.
 #include <fstream>
 #include <stdexcept>
 #include <string>
@@ -32,6 +33,28 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
                                                   {"solver.iterations=4", "solver.iterations=5"});
   EXPECT_EQ(t.sart.iterations, 5);
   EXPECT_EQ(ReconConfig::FromYamlText("", "<empty>", {"solver.iterations=6"}).sart.iterations, 6);
+}
+
+// The keys a document leaves out keep the base's values (the CLI's base: the balanced preset);
+// the ones it sets, and --set, win; the preset label is the document's or "custom".
+TEST(ReconConfigOverrides, MissingKeysKeepTheBase) {
+  const ReconConfig base = ReconConfig::FromYamlText(
+      "preset: balanced\nsolver: {method: split_bregman_tv, tv_weight: 0.002}\n"
+      "temporal: {enabled: true, warp_blend: 0.2}\n",
+      "<base>");
+  const ReconConfig c = ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>",
+                                                  {"temporal.sweeps=4"}, &base);
+  EXPECT_EQ(c.sart.iterations, 20);
+  EXPECT_EQ(c.sart.method, "split_bregman_tv");
+  EXPECT_DOUBLE_EQ(c.sart.tv_weight, 0.002);
+  EXPECT_TRUE(c.temporal.enabled);
+  EXPECT_DOUBLE_EQ(c.temporal.warp_blend, 0.2);
+  EXPECT_EQ(c.temporal.sweeps, 4);
+  EXPECT_EQ(c.preset, "custom");
+  EXPECT_EQ(ReconConfig::FromYamlText("preset: mine\n", "<text>", {}, &base).preset, "mine");
+  // Without a base the library's defaults fill in.
+  EXPECT_EQ(ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>").sart.method,
+            ReconConfig{}.sart.method);
 }
 
 TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {

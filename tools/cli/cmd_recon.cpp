@@ -30,8 +30,10 @@ void RegisterRecon(CLI::App& app) {
     in.rig = calib::LoadRig(args->rig);
     in.rig_path = args->rig;
     in.recording_dir = args->recording;
+    // A config file's missing keys keep the built-in balanced preset's values.
+    const recon::ReconConfig balanced = BuiltinBalancedConfig();
     in.config = args->config.empty() ? BuiltinBalancedConfig(args->set)
-                                     : recon::ReconConfig::Load(args->config, args->set);
+                                     : recon::ReconConfig::Load(args->config, args->set, &balanced);
     in.config_path = args->config.empty() ? "<built-in balanced.yaml>" : args->config;
     for (const std::string& o : args->set) in.config_path += " --set " + o;
     in.first_frame = args->first;

@@ -61,13 +61,19 @@ struct ReconConfig {
   std::optional<calib::VolumeBox> volume;
 
   std::string Check() const;
-  static ReconConfig FromYaml(const YAML::Node& node, const std::string& source);
+  // base: the values of the keys the document leaves out (nullptr: the defaults above; the CLI
+  // passes its built-in balanced preset, so a config file need only say what it changes). The
+  // preset name is the document's, or "custom".
+  static ReconConfig FromYaml(const YAML::Node& node, const std::string& source,
+                              const ReconConfig* base = nullptr);
   // `overrides` are "SECTION.KEY=VALUE" (or "KEY=VALUE" for top-level keys) set on the file's
   // YAML before it is read, e.g. "velocity.enabled=true": how the CLI's --set and parameter
   // sweeps change one setting without writing a config. VALUE is read as YAML.
-  static ReconConfig Load(const std::string& path, const std::vector<std::string>& overrides = {});
+  static ReconConfig Load(const std::string& path, const std::vector<std::string>& overrides = {},
+                          const ReconConfig* base = nullptr);
   static ReconConfig FromYamlText(const std::string& text, const std::string& source,
-                                  const std::vector<std::string>& overrides = {});
+                                  const std::vector<std::string>& overrides = {},
+                                  const ReconConfig* base = nullptr);
   YAML::Node ToYaml() const;
 };
 

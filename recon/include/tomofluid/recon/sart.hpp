@@ -64,10 +64,17 @@ struct SartOptions {
   std::string Check() const;
 };
 
+// The terms of the energy that PSART-TV minimises (EvaluateTvEnergy below).
+struct TvEnergy {
+  double data = 0.0, tv = 0.0, anchors = 0.0;
+  double Total() const { return data + tv + anchors; }
+};
+
 struct SolveReport {
   std::vector<double> residual;         // per sweep: ||b - A x|| / ||b|| over all views
   std::vector<double> relative_change;  // per sweep
   std::vector<double> total_variation;  // per sweep, psart_tv only: sum |grad x| (voxel units)
+  TvEnergy energy;                      // psart_tv only: of the result (EvaluateTvEnergy)
   int iterations = 0;
   std::string stop_reason;  // "iterations", "relative_change" or "zero_data"
   double seconds = 0.0;
@@ -86,7 +93,7 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SweepCallback& on_sweep = {});
 
 // A pull of the density toward a fixed target volume: the x-problem's temporal terms with the
-// neighbouring frames held fixed (temporal.hpp). In the energy (TvEnergy below) an L1 anchor is
+// neighbouring frames held fixed (temporal.hpp). In the energy (EvaluateTvEnergy) an L1 anchor is
 // weight * d * c * |x - target|_1 and an L2 anchor weight * c * |x - target|^2, with d the data's
 // density scale and c the mean column sum: the weight is a fraction, as tv_weight is.
 struct AnchorTerm {
@@ -102,10 +109,6 @@ struct AnchorTerm {
 // (d the density scale max b / (A 1), c the mean column sum over the free voxels) and TV(x) the
 // sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary). Split-Bregman
 // TV minimises the same energy with gamma = 0 and no anchors.
-struct TvEnergy {
-  double data = 0.0, tv = 0.0, anchors = 0.0;
-  double Total() const { return data + tv + anchors; }
-};
 TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
                           const SartOptions& options, const std::vector<uint8_t>* free_mask,
                           const Volume& x, const std::vector<AnchorTerm>& anchors = {});

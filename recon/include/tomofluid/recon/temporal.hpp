@@ -71,6 +71,11 @@ struct OuterIterationReport {
   // divergence terms summed over pairs.
   double data_residual = 0.0, total_variation = 0.0, consistency = 0.0, temporal_l2 = 0.0;
   double flow_data = 0.0, flow_tv = 0.0, flow_divergence = 0.0;
+  // method tomofluid: the x-step's energy (EvaluateTvEnergy: data, alpha TV and the anchors,
+  // i.e. the weighted consistency and smoothness terms) summed over frames at the end of the
+  // x-step; its anchors' targets are this iteration's warped neighbours, so it compares
+  // between iterations only roughly.
+  TvEnergy x_energy;
   double relative_change = 0.0;  // of the x-step, as in min_relative_change
   double seconds_flow = 0.0, seconds_x = 0.0;
 };
