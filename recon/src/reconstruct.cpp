@@ -189,9 +189,10 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
   const bool tv = config.sart.method == "psart_tv" || config.temporal.enabled;
   const bool bregman = config.sart.method == "split_bregman_tv";
-  // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old;
-  // split Bregman adds d, e, the gradient (3 each) and 6 CG vectors.
-  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 5.0 : 0.0) +
+  // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old
+  // and its metric and dual steps (3); split Bregman adds d, e, the gradient (3 each) and 6 CG
+  // vectors.
+  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 8.0 : 0.0) +
                        (bregman ? 15.0 : 0.0));
   // The volumes kept for warm start / velocity and the output copy.
   m.solver += 3.0 * double(grid.size()) * 4.0;
