@@ -10,8 +10,10 @@ if(TOMOFLUID_BUILD_BENCH)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE tomofluid::recon spdlog::spdlog fmt::fmt)
-    # The benchmarks render with the tests' example cameras (header-only, no GoogleTest).
-    target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests/calib")
+    # The benchmarks render with the tests' example cameras and scenes (header-only, no
+    # GoogleTest).
+    target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests/calib"
+                                               "${PROJECT_SOURCE_DIR}/tests/common")
   endforeach()
 endif()
 
