@@ -386,8 +386,12 @@ TEST_F(CaptureRobust, VanishingCameraIsAClearErrorAndTheDataIsKept) {
   EXPECT_LT(took_s, 45.0) << error;
 
   const RecordingReader reader(out);
-  EXPECT_GE(reader.frames(0).size(), 20u);
-  EXPECT_EQ(CheckFrames(reader), 0);
+  ASSERT_GE(reader.frames(0).size(), 20u);
+  // Every frame intact, except that the one in flight when the camera died may have arrived in
+  // part: then it is the last one, flagged incomplete (CI saw this once).
+  EXPECT_LE(CheckFrames(reader), 1);
+  for (std::size_t k = 0; k + 1 < reader.frames(0).size(); ++k)
+    EXPECT_EQ(reader.frames(0)[k].flags & kFrameIncomplete, 0u) << "frame " << k;
   // The final report still went out, with what was written.
   EXPECT_NE(log.find("cam0 (127.0.0.1): " + std::to_string(reader.frames(0).size()) + " written"),
             std::string::npos)
