@@ -67,8 +67,7 @@ namespace {
 // fraction (tv_weight, an anchor's weight) times the mean column sum c over the free voxels, and
 // the L1 terms also times the density scale; M_v = w_v / (A_v 1 + gamma) per ray.
 struct TvTerms {
-  double column_scale = 0.0;  // c
-  double alpha = 0.0;         // of alpha * TV(x)
+  double alpha = 0.0;  // of alpha * TV(x)
   std::vector<double> anchor_weight;
   std::vector<std::vector<float>> row_weight;  // M_v, 0 on rays that miss the free voxels
 };
@@ -76,12 +75,9 @@ struct TvTerms {
 TvTerms WeighTerms(const detail::SartSystem& sys, const SartOptions& options,
                    const std::vector<AnchorTerm>& anchors) {
   TvTerms t;
-  double free_voxels = 0.0;
-  for (float f : sys.free_padded) free_voxels += f;
-  t.column_scale = free_voxels > 0.0 ? sys.row_total / free_voxels : 0.0;
-  t.alpha = options.tv_weight * sys.density_scale * t.column_scale;
+  t.alpha = options.tv_weight * sys.density_scale * sys.column_scale;
   for (const AnchorTerm& a : anchors)
-    t.anchor_weight.push_back(a.weight * t.column_scale * (a.l1 ? sys.density_scale : 1.0));
+    t.anchor_weight.push_back(a.weight * sys.column_scale * (a.l1 ? sys.density_scale : 1.0));
   const double gamma =
       sys.rows > 0 ? options.tv_softness * sys.row_total / double(sys.rows) : 0.0;
   t.row_weight.resize(sys.row_sum.size());

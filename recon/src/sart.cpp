@@ -126,6 +126,8 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
       for (std::size_t i = 0; i < np; ++i) sys.step_scale[0][i] += sys.step_scale[v][i];
     sys.step_scale.resize(1);
   }
+  for (float f : sys.free_padded) sys.free_voxels += f;
+  sys.column_scale = sys.free_voxels > 0.0 ? sys.row_total / sys.free_voxels : 0.0;
   for (auto& s : sys.step_scale) {
     const float max_col = *std::max_element(s.begin(), s.end());
     // Column floor: voxels seen by a sliver of one ray only would take huge steps.

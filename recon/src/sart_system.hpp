@@ -29,6 +29,10 @@ struct SartSystem {
   int64_t rows = 0;
   double row_total = 0.0;
   double density_scale = 0.0;
+  // The number of free voxels, and the mean column sum over them (row_total / free_voxels, 0
+  // without free voxels): the scale of A^T W A that the TV solvers' weights are multiples of.
+  double free_voxels = 0.0;
+  double column_scale = 0.0;
 };
 
 // Checks images and mask against the projector (std::invalid_argument naming `caller`), then

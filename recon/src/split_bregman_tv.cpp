@@ -37,14 +37,11 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   SolveReport local;
   SolveReport& rep = report ? *report : local;
   rep = SolveReport{};
-  double free_voxels = 0.0;
-  for (float f : sys.free_padded) free_voxels += f;
-  if (sys.data_norm2 == 0.0 || free_voxels == 0.0) {
+  if (sys.data_norm2 == 0.0 || sys.free_voxels == 0.0) {
     rep.stop_reason = "zero_data";
     return Volume(grid);
   }
-  const double column_scale = sys.row_total / free_voxels;  // mean column sum over free voxels
-  const float lambda = float(options.bregman_penalty * column_scale);
+  const float lambda = float(options.bregman_penalty * sys.column_scale);
   const float threshold = float(options.tv_weight * sys.density_scale / options.bregman_penalty);
   const Field& free = sys.free_padded;
   const detail::PaddedGrid pg(grid);
