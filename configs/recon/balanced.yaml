@@ -35,6 +35,7 @@ velocity:                    # 3-D TV-L1 flow between consecutive frames (the u-
   enabled: false             # writes velocity/frame_XXXXXX.npy in m/s (needs two frames or more)
   lambda: 30.0               # density consistency against the flow's total variation
   zeta: 0.0                  # divergence penalty; > 0 only for incompressible flows
+  still_below: 0.1           # velocity 0 where both frames' density is below this fraction of their peak (0: off)
   project_divergence_free: false  # or: project the flow onto divergence-free fields (one Poisson solve)
   levels: 4                  # pyramid levels (coarse to fine, for motions of several voxels)
   warps: 2                   # re-linearisations per level

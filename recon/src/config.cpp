@@ -82,6 +82,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("enabled", &c.velocity);
     m.Read("lambda", &c.flow.lambda);
     m.Read("zeta", &c.flow.zeta);
+    m.Read("still_below", &c.flow.still_below);
     m.Read("project_divergence_free", &c.flow.project_divergence_free);
     m.Read("levels", &c.flow.levels);
     m.Read("warps", &c.flow.warps);
@@ -229,6 +230,7 @@ YAML::Node ReconConfig::ToYaml() const {
   n["velocity"]["enabled"] = velocity;
   n["velocity"]["lambda"] = flow.lambda;
   n["velocity"]["zeta"] = flow.zeta;
+  n["velocity"]["still_below"] = flow.still_below;
   n["velocity"]["project_divergence_free"] = flow.project_divergence_free;
   n["velocity"]["levels"] = flow.levels;
   n["velocity"]["warps"] = flow.warps;

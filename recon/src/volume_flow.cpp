@@ -21,6 +21,8 @@ std::string VolumeFlowOptions::Check() const {
     return fmt::format("VolumeFlowOptions::theta = {}, expected in (0, 10]", theta);
   if (!(zeta >= 0.0 && zeta <= 1e6))
     return fmt::format("VolumeFlowOptions::zeta = {}, expected in [0, 1e6]", zeta);
+  if (!(still_below >= 0.0 && still_below <= 1.0))
+    return fmt::format("VolumeFlowOptions::still_below = {}, expected in [0, 1]", still_below);
   if (levels < 1 || levels > 16)
     return fmt::format("VolumeFlowOptions::levels = {}, expected in [1, 16]", levels);
   if (min_level_size < 2)
@@ -295,8 +297,11 @@ VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeF
   }
   if (options.project_divergence_free) ProjectDivergenceFree(dims[0], &u);
   VectorVolume out(x0.grid);
-  for (std::size_t i = 0; i < x0.grid.size(); ++i)
-    for (int a = 0; a < 3; ++a) out.data[3 * i + a] = u[a][i];
+  const float still = float(options.still_below);  // p0, p1 are divided by their common peak
+  for (std::size_t i = 0; i < x0.grid.size(); ++i) {
+    const bool empty = still > 0.0f && std::max(p0[0][i], p1[0][i]) < still;
+    for (int a = 0; a < 3; ++a) out.data[3 * i + a] = empty ? 0.0f : u[a][i];
+  }
   return out;
 }
 

@@ -100,6 +100,23 @@ TEST_F(CliTest, ReconWithVelocity) {
   RecordProperty("epe_m_per_s", std::to_string(epe));
   RecordProperty("zero_motion_epe_m_per_s", std::to_string(still));
   EXPECT_LT(epe, 0.85 * still);  // measured 0.072 against 0.093 m/s (0.77x)
+  // The preset's still_below (0.1): no velocity where both frames are nearly empty, the flow
+  // left as it is where there is fluid.
+  const recon::Volume d0 = est.ReadDensity(recon, 0), d1 = est.ReadDensity(recon, 1);
+  const float peak = std::max(d0.Max(), d1.Max());
+  std::size_t still_voxels = 0, moving_voxels = 0;
+  for (std::size_t i = 0; i < d0.data.size(); ++i) {
+    const float m = std::max(d0.data[i], d1.data[i]);
+    const bool moves = v_est.data[3 * i] != 0.0f || v_est.data[3 * i + 1] != 0.0f || v_est.data[3 * i + 2] != 0.0f;
+    if (m < 0.09f * peak) {
+      ++still_voxels;
+      ASSERT_FALSE(moves) << "voxel " << i;
+    } else if (m > 0.11f * peak) {
+      moving_voxels += moves;
+    }
+  }
+  EXPECT_GT(still_voxels, d0.data.size() / 2);
+  EXPECT_GT(moving_voxels, 0u);
   const recon::VectorVolume from_vdb = recon::ReadVdbVelocity(recon + "/density/frame_000000.vdb", v_est.grid);
   double max_diff = 0.0;
   for (std::size_t i = 0; i < v_est.data.size(); ++i)

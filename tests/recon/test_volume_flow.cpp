@@ -1,5 +1,6 @@
 // 3-D TV-L1 flow between density volumes (the u-problem): known rigid and rotational motions of
-// blob phantoms, the divergence penalty, the energy per warp, and degenerate inputs.
+// blob phantoms, the divergence penalty, the still-air mask, the energy per warp, and degenerate
+// inputs.
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -129,6 +130,48 @@ TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
   RecordProperty("div2_penalised", std::to_string(penalised_div));
   EXPECT_LT(penalised_div, 0.25 * free_div);
   EXPECT_LT(SupportEpeVoxels(u, x0, m), 0.3);
+}
+
+// Mean |u| (voxels) over the still air: voxels where both volumes are below 1 % of their peak.
+double StillAirSpeedVoxels(const VectorVolume& u, const Volume& x0, const Volume& x1) {
+  const float threshold = 0.01f * std::max(x0.Max(), x1.Max());
+  double sum = 0.0;
+  int count = 0;
+  for (std::size_t i = 0; i < x0.data.size(); ++i) {
+    if (x0.data[i] >= threshold || x1.data[i] >= threshold) continue;
+    sum += std::sqrt(double(u.data[3 * i]) * u.data[3 * i] + double(u.data[3 * i + 1]) * u.data[3 * i + 1] +
+                     double(u.data[3 * i + 2]) * u.data[3 * i + 2]);
+    ++count;
+  }
+  return sum / std::max(count, 1);
+}
+
+// Where the density has no gradient TV alone carries the blobs' motion on into the empty space
+// (measured: 1.6 voxels per frame there, as fast as the blobs); the mask stills it and leaves
+// the flow inside the fluid exactly as it was.
+TEST(VolumeFlow, StillMaskZeroesTheEmptySpaceOnly) {
+  Motion shift;
+  shift.translation_m = Eigen::Vector3d(1.2, 0.6, -0.9) * 1e-3;
+  const MovedCloud pair(3, shift);
+  VolumeFlowOptions options;
+  const VectorVolume free_flow = ComputeVolumeFlow(pair.x0, pair.x1, options);
+  options.still_below = 0.01;
+  const VectorVolume masked = ComputeVolumeFlow(pair.x0, pair.x1, options);
+  const double air_free = StillAirSpeedVoxels(free_flow, pair.x0, pair.x1);
+  RecordProperty("air_speed_free", std::to_string(air_free));
+  EXPECT_GT(air_free, 0.5);
+  EXPECT_EQ(StillAirSpeedVoxels(masked, pair.x0, pair.x1), 0.0);
+  const float threshold = 0.01f * std::max(pair.x0.Max(), pair.x1.Max());
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < pair.x0.data.size(); ++i) {
+    if (pair.x0.data[i] < threshold && pair.x1.data[i] < threshold) continue;
+    ++kept;
+    for (int a = 0; a < 3; ++a) ASSERT_EQ(masked.data[3 * i + a], free_flow.data[3 * i + a]) << i;
+  }
+  EXPECT_GT(kept, pair.x0.data.size() / 20);
+  EXPECT_EQ(SupportEpeVoxels(masked, pair.x0, pair.motion), SupportEpeVoxels(free_flow, pair.x0, pair.motion));
+  options.still_below = 1.5;
+  EXPECT_FALSE(options.Check().empty());
 }
 
 // The projection removes the divergence up to the open top layer, at one Poisson solve.

@@ -2,12 +2,13 @@
 // estimated one (issue 3, the ablation's open question). A cloud of blobs turns about the
 // vertical axis by 6 degrees per frame in front of 3 orthographic views (0/45/90; rendered
 // finely, so no inverse crime), the case where neighbouring frames show the rig new angles.
-// From per-frame SART + hull, three rounds of the TomoFluid x-step (PSART-TV, 10 sweeps, each
-// frame started from 0.5 of itself and 0.5 of its warped neighbours, L1 anchors toward the warped
-// neighbours with weight cw) are run with the neighbours warped either by the true rotation or by
-// the 3-D TV-L1 flow estimated from the current volumes; the table gives the mean volume PSNR.
+// From per-frame SART + hull, `rounds` rounds of the TomoFluid x-step (PSART-TV, 10 sweeps, each
+// frame started from 0.5 of itself and 0.5 of its warped neighbours, anchors toward the warped
+// neighbours with weight cw: L1 as the paper's density consistency, or L2) are run with the
+// neighbours warped either by the true rotation or by the 3-D TV-L1 flow estimated from the
+// current volumes; the table gives the mean volume PSNR.
 //
-// Usage: bench_consistency_prior [frames=4] [step_deg=6]
+// Usage: bench_consistency_prior [frames=4] [step_deg=6] [rounds=3]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -38,6 +39,7 @@ VectorVolume Negated(VectorVolume u) {
 int main(int argc, char** argv) {
   const int frames = argc > 1 ? std::atoi(argv[1]) : 4;
   const double step = (argc > 2 ? std::atof(argv[2]) : 6.0) * M_PI / 180.0;
+  const int rounds = argc > 3 ? std::atoi(argv[3]) : 3;
   if (frames < 2) {
     std::fprintf(stderr, "bench_consistency_prior: needs 2 frames or more\n");
     return 2;
@@ -92,10 +94,12 @@ int main(int argc, char** argv) {
   xs.method = "psart_tv";
   xs.iterations = 10;
   xs.min_relative_change = 0.0;
+  for (bool l1 : {true, false})
   for (bool oracle : {true, false}) {
     for (double cw : {0.0, 0.001, 0.005, 0.02, 0.05}) {
+      if (!l1 && cw == 0.0) continue;
       std::vector<Volume> x = initial;
-      for (int round = 0; round < 3; ++round) {
+      for (int round = 0; round < rounds; ++round) {
         std::vector<VectorVolume> u;
         for (int t = 0; t + 1 < frames; ++t)
           u.push_back(oracle ? truth_flow : ComputeVolumeFlow(x[t], x[t + 1], flow));
@@ -112,11 +116,11 @@ int main(int argc, char** argv) {
           }
           std::vector<AnchorTerm> anchors;
           if (cw > 0.0)
-            for (const Volume& n : neighbours) anchors.push_back({&n, cw, true});
+            for (const Volume& n : neighbours) anchors.push_back({&n, cw, l1});
           x[t] = SolvePsartTv(projector, images[t], xs, &hulls[t], nullptr, &start, {}, anchors);
         }
       }
-      std::printf("%-10s %8.3f %10.3f\n", oracle ? "true" : "estimated", cw, mean_psnr(x));
+      std::printf("%-10s %4s %8.3f %10.3f\n", oracle ? "true" : "estimated", l1 ? "L1" : "L2", cw, mean_psnr(x));
     }
   }
   return 0;

@@ -19,6 +19,8 @@
 // theta div p_c, tau = 1/12 satisfies the 3-D step condition tau <= 1/12); (3) with zeta > 0,
 // a gradient step on zeta |div u|^2 (u += 2 eta zeta grad div u with eta zeta <= 1/24 keeping
 // it stable, since |grad div| <= 12). The median filter of the 2-D literature is left out.
+// Afterwards, optionally: the projection onto divergence-free fields, then the still-air mask
+// (still_below).
 //
 // Thread safety: pure function; OpenMP inside.
 #pragma once
@@ -33,6 +35,11 @@ struct VolumeFlowOptions {
   double lambda = 30.0;       // data weight against the flow's TV
   double theta = 0.3;         // coupling of u and v (small: close to the true TV-L1 energy)
   double zeta = 0.0;          // divergence penalty (0: off; for incompressible flows)
+  // Where both volumes are below this fraction of their common peak the result is set to 0
+  // (0: off). There the density has no gradient, the data term says nothing, and TV alone
+  // carries the fluid's motion on into still air (PIV software masks such vectors likewise).
+  // Applied after the solve, so the flow inside the fluid is exactly that without the mask.
+  double still_below = 0.0;
   int levels = 4;             // pyramid levels including the finest
   int min_level_size = 8;     // no level with a side below this many voxels
   int warps = 3;              // re-linearisations per level
