@@ -98,6 +98,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("consistency_weight", &c.temporal.consistency_weight);
     m.Read("smoothness_weight", &c.temporal.smoothness_weight);
     m.Read("warp_blend", &c.temporal.warp_blend);
+    m.Read("order", &c.temporal.order);
     m.Read("min_relative_change", &c.temporal.min_relative_change);
     m.RejectUnknown();
   }
@@ -242,6 +243,7 @@ YAML::Node ReconConfig::ToYaml() const {
   n["temporal"]["consistency_weight"] = temporal.consistency_weight;
   n["temporal"]["smoothness_weight"] = temporal.smoothness_weight;
   n["temporal"]["warp_blend"] = temporal.warp_blend;
+  n["temporal"]["order"] = temporal.order;
   n["temporal"]["min_relative_change"] = temporal.min_relative_change;
   n["input"]["dark_level"] = input.dark_level;
   n["input"]["flat_level"] = input.flat_level;

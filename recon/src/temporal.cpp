@@ -22,6 +22,8 @@ std::string TemporalOptions::Check() const {
     return fmt::format("temporal.consistency_weight = {}, expected in [0, 1e6]", consistency_weight);
   if (!(smoothness_weight >= 0.0 && smoothness_weight <= 1e6))
     return fmt::format("temporal.smoothness_weight = {}, expected in [0, 1e6]", smoothness_weight);
+  if (order != "jacobi" && order != "gauss_seidel")
+    return fmt::format("temporal.order = '{}', expected jacobi or gauss_seidel", order);
   if (!(warp_blend >= 0.0 && warp_blend <= 1.0))
     return fmt::format("temporal.warp_blend = {}, expected in [0, 1]", warp_blend);
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
@@ -122,13 +124,16 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     const std::vector<VectorVolume> u = FlowStep(*x, flow, &it);
     it.seconds_flow = seconds_since(t0);
     t0 = Clock::now();
-    // Every frame's targets come from the previous iterate (Jacobi order).
+    // Every frame's targets come from the previous iterate (Jacobi order), or frame t - 1's
+    // from this round's (Gauss-Seidel).
     const std::vector<Volume> prev = *x;
+    const bool gauss_seidel = options.order == "gauss_seidel";
     double change2 = 0.0, norm2 = 0.0, residual_sum = 0.0;
     for (std::size_t t = 0; t < T; ++t) {
+      const Volume* before = t > 0 ? (gauss_seidel ? &(*x)[t - 1] : &prev[t - 1]) : nullptr;
       Volume ahead, behind;  // x_t+1 warped back to frame t, x_t-1 carried forward to it
       if (t + 1 < T) ahead = WarpByFlow(prev[t + 1], u[t]);
-      if (t > 0) behind = WarpByFlow(prev[t - 1], Negated(u[t - 1]));
+      if (before) behind = WarpByFlow(*before, Negated(u[t - 1]));
       const std::vector<uint8_t>* hull = frames[t].hull.empty() ? nullptr : &frames[t].hull;
       // The start: x_t blended with the mean of its warped neighbours.
       Volume start = prev[t];
@@ -149,7 +154,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         for (const Volume* target : {t + 1 < T ? &ahead : nullptr, t > 0 ? &behind : nullptr})
           if (target && options.consistency_weight > 0.0)
             anchors.push_back({target, options.consistency_weight, true});
-        for (const Volume* target : {t + 1 < T ? &prev[t + 1] : nullptr, t > 0 ? &prev[t - 1] : nullptr})
+        for (const Volume* target : {t + 1 < T ? &prev[t + 1] : nullptr, before})
           if (target && options.smoothness_weight > 0.0)
             anchors.push_back({target, options.smoothness_weight, false});
         next = SolvePsartTv(projector, frames[t].images, xs, hull, &sr, &start, {}, anchors);

@@ -138,6 +138,40 @@ TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
   }
 }
 
+// Gauss-Seidel order (frame t - 1 as just updated) on the same cloud: better than Jacobi for
+// both methods, at the same cost (measured: warp-and-project 31.50 -> 31.59 dB, TomoFluid
+// 32.11 -> 32.39 dB; the bar is half the smaller gain).
+TEST(Temporal, GaussSeidelOrderBeatsJacobiOnATurningCloud) {
+  const TurningCloud scene(4, 6.0);
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions sart;
+  sart.iterations = 40;
+  const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+  VolumeFlowOptions flow;
+  flow.levels = 2;
+  flow.warps = 2;
+  flow.iterations = 20;
+  for (const char* method : {"warp_and_project", "tomofluid"}) {
+    double psnr[2];
+    for (int gs = 0; gs < 2; ++gs) {
+      TemporalOptions options;
+      options.enabled = true;
+      options.method = method;
+      options.outer_iterations = 3;
+      options.min_relative_change = 0.0;
+      options.order = gs ? "gauss_seidel" : "jacobi";
+      std::vector<Volume> x = initial;
+      SolveTemporal(projector, scene.frames, sart, options, flow, &x, nullptr, nullptr);
+      psnr[gs] = scene.MeanPsnr(x);
+      RecordProperty(std::string(method) + "_" + options.order + "_psnr_db", std::to_string(psnr[gs]));
+    }
+    EXPECT_GT(psnr[1], psnr[0] + 0.05) << method;
+  }
+  TemporalOptions bad;
+  bad.order = "red_black";
+  EXPECT_FALSE(bad.Check().empty());
+}
+
 // Extremes: all-zero images stay all zero through both methods (the flow of empty volumes
 // included), and an extreme consistency weight (1e6) keeps every volume finite.
 TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {

@@ -6,7 +6,8 @@
 // or outer_iterations is reached:
 //   u-step: u_t = ComputeVolumeFlow(x_t, x_t+1) for every pair (volume_flow.hpp: TV-L1 flow,
 //           gamma |grad u|_1 + delta |x_t+1(p + u) - x_t(p)|_1 + zeta (div u)^2, coarse to fine).
-//   x-step, method "tomofluid", every frame from the previous iterate (Jacobi order):
+//   x-step, method "tomofluid", every frame from the previous iterate (Jacobi order; or frame
+//     t - 1 as just updated, Gauss-Seidel, see TemporalOptions::order):
 //     min_x  data_t(x) + alpha TV(x) + delta (|x - W(x_t+1, u_t)|_1 + |x - W(x_t-1, -u_t-1)|_1)
 //            + beta (|x - x_t-1|^2 + |x - x_t+1|^2)      subject to the hull and x >= 0,
 //     by `sweeps` iterations of PSART inside Chambolle-Pock (SolvePsartTv with anchor terms),
@@ -52,6 +53,12 @@ struct TemporalOptions {
   double smoothness_weight = 0.0;
   // How much of the warped neighbours' mean replaces x_t before its x-step (both methods).
   double warp_blend = 0.5;
+  // Which iterate of the previous frame the x-step of frame t warps (targets and start):
+  // "jacobi", the previous round's (every frame from the same iterate), or "gauss_seidel",
+  // frame t - 1 as just updated in this round (the next frame is always the previous round's).
+  // On the turning cloud (tools/bench/bench_consistency_prior) Gauss-Seidel gained 0.2 dB at
+  // 3 and at 10 rounds, at no cost.
+  std::string order = "jacobi";
   // Stop when sqrt(sum_t |x_t - x_t'|^2 / sum_t |x_t|^2) between outer iterations falls below.
   double min_relative_change = 1e-3;
   std::string Check() const;  // empty if valid
