@@ -101,6 +101,24 @@ TEST(Temporal, AnchorTermsPullTowardTheirTarget) {
                std::invalid_argument);
 }
 
+// The 4-D solve of the turning-cloud tests: a small flow (2 levels, 2 warps x 20 iterations)
+// and exactly three rounds of `method`.
+VolumeFlowOptions SmallFlow() {
+  VolumeFlowOptions flow;
+  flow.levels = 2;
+  flow.warps = 2;
+  flow.iterations = 20;
+  return flow;
+}
+TemporalOptions ThreeRounds(const char* method) {
+  TemporalOptions options;
+  options.enabled = true;
+  options.method = method;
+  options.outer_iterations = 3;
+  options.min_relative_change = 0.0;
+  return options;
+}
+
 // On a cloud turning 6 degrees per frame, both temporal methods beat per-frame SART + hull,
 // log one energy record per outer iteration, and return one flow per frame pair.
 TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
@@ -111,20 +129,11 @@ TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
   const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
   const double sart_psnr = scene.MeanPsnr(initial);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
-  VolumeFlowOptions flow;
-  flow.levels = 2;
-  flow.warps = 2;
-  flow.iterations = 20;
   for (const char* method : {"warp_and_project", "tomofluid"}) {
-    TemporalOptions options;
-    options.enabled = true;
-    options.method = method;
-    options.outer_iterations = 3;
-    options.min_relative_change = 0.0;
     std::vector<Volume> x = initial;
     std::vector<VectorVolume> flows;
     TemporalReport report;
-    SolveTemporal(projector, scene.frames, sart, options, flow, &x, &flows, &report);
+    SolveTemporal(projector, scene.frames, sart, ThreeRounds(method), SmallFlow(), &x, &flows, &report);
     ASSERT_EQ(report.outer.size(), 3u) << method;
     EXPECT_EQ(flows.size(), 3u) << method;
     for (const Volume& v : x) ASSERT_TRUE(AllFinite(v)) << method;
@@ -147,21 +156,13 @@ TEST(Temporal, GaussSeidelOrderBeatsJacobiOnATurningCloud) {
   SartOptions sart;
   sart.iterations = 40;
   const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
-  VolumeFlowOptions flow;
-  flow.levels = 2;
-  flow.warps = 2;
-  flow.iterations = 20;
   for (const char* method : {"warp_and_project", "tomofluid"}) {
     double psnr[2];
     for (int gs = 0; gs < 2; ++gs) {
-      TemporalOptions options;
-      options.enabled = true;
-      options.method = method;
-      options.outer_iterations = 3;
-      options.min_relative_change = 0.0;
+      TemporalOptions options = ThreeRounds(method);
       options.order = gs ? "gauss_seidel" : "jacobi";
       std::vector<Volume> x = initial;
-      SolveTemporal(projector, scene.frames, sart, options, flow, &x, nullptr, nullptr);
+      SolveTemporal(projector, scene.frames, sart, options, SmallFlow(), &x, nullptr, nullptr);
       psnr[gs] = scene.MeanPsnr(x);
       RecordProperty(std::string(method) + "_" + options.order + "_psnr_db", std::to_string(psnr[gs]));
     }
@@ -203,7 +204,8 @@ TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {
 // 0/45/90 deg), the balanced preset (TomoFluid) beats SART + hull (tools/bench/configs/sart.yaml)
 // on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured on this
 // scene (2026-12-16): +0.28 dB Avg. Vol. (32.41 against 32.13) and +0.31 dB at 25 deg (38.10
-// against 37.79); the bars are half of that.
+// against 37.79); the bars are half of that. With the preset's still-air mask on the flow
+// (velocity.still_below 0.1, also in the u-steps) +0.23 dB and +0.23 dB (32.36, 38.02).
 constexpr double kPlumeVolumeMarginDb = 0.14;
 constexpr double kPlume25DegMarginDb = 0.15;
 

@@ -26,8 +26,8 @@ def main():
         still = np.linalg.norm(truth, axis=-1)
         rows.append((err.mean(), err[plume].mean(), still.mean(), still[plume].mean()))
     all_epe, plume_epe, all_still, plume_still = np.mean(rows, axis=0)
-    print(f"{len(rows)} frames  EPE all voxels {all_epe:.4f}  in the plume {plume_epe:.4f}  |  "
-          f"zero motion: all {all_still:.4f}  plume {plume_still:.4f}  (m/s)")
+    print(f"{len(rows)} frames  EPE all voxels {all_epe:.6f}  in the plume {plume_epe:.6f}  |  "
+          f"zero motion: all {all_still:.6f}  plume {plume_still:.6f}  (m/s)")
 
 
 if __name__ == "__main__":
