@@ -25,7 +25,6 @@
 #include <yaml-cpp/yaml.h>
 
 #include "tomofluid/recon/volume_flow.hpp"
-#include "tomofluid/recon/volume_io.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
 using namespace tomofluid::recon;
