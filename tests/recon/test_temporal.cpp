@@ -119,14 +119,26 @@ TemporalOptions ThreeRounds(const char* method) {
   return options;
 }
 
+// The turning cloud of 4 frames turning 6 degrees each, and its per-frame SART + hull (40 sweeps).
+struct TurningCloudStart {
+  TurningCloud scene{4, 6.0};
+  Projector projector{scene.grid, scene.cameras};
+  SartOptions sart = [] {
+    SartOptions o;
+    o.iterations = 40;
+    return o;
+  }();
+  std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+};
+
 // On a cloud turning 6 degrees per frame, both temporal methods beat per-frame SART + hull,
 // log one energy record per outer iteration, and return one flow per frame pair.
 TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
-  const TurningCloud scene(4, 6.0);
-  const Projector projector(scene.grid, scene.cameras);
-  SartOptions sart;
-  sart.iterations = 40;
-  const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+  const TurningCloudStart start;
+  const TurningCloud& scene = start.scene;
+  const Projector& projector = start.projector;
+  const SartOptions& sart = start.sart;
+  const std::vector<Volume>& initial = start.initial;
   const double sart_psnr = scene.MeanPsnr(initial);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
   for (const char* method : {"warp_and_project", "tomofluid"}) {
@@ -151,11 +163,11 @@ TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
 // both methods, at the same cost (measured: warp-and-project 31.50 -> 31.59 dB, TomoFluid
 // 32.11 -> 32.39 dB; the bar is half the smaller gain).
 TEST(Temporal, GaussSeidelOrderBeatsJacobiOnATurningCloud) {
-  const TurningCloud scene(4, 6.0);
-  const Projector projector(scene.grid, scene.cameras);
-  SartOptions sart;
-  sart.iterations = 40;
-  const std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+  const TurningCloudStart start;
+  const TurningCloud& scene = start.scene;
+  const Projector& projector = start.projector;
+  const SartOptions& sart = start.sart;
+  const std::vector<Volume>& initial = start.initial;
   for (const char* method : {"warp_and_project", "tomofluid"}) {
     double psnr[2];
     for (int gs = 0; gs < 2; ++gs) {
