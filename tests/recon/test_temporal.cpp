@@ -135,21 +135,18 @@ struct TurningCloudStart {
 // log one energy record per outer iteration, and return one flow per frame pair.
 TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
   const TurningCloudStart start;
-  const TurningCloud& scene = start.scene;
-  const Projector& projector = start.projector;
-  const SartOptions& sart = start.sart;
-  const std::vector<Volume>& initial = start.initial;
-  const double sart_psnr = scene.MeanPsnr(initial);
+  const double sart_psnr = start.scene.MeanPsnr(start.initial);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
   for (const char* method : {"warp_and_project", "tomofluid"}) {
-    std::vector<Volume> x = initial;
+    std::vector<Volume> x = start.initial;
     std::vector<VectorVolume> flows;
     TemporalReport report;
-    SolveTemporal(projector, scene.frames, sart, ThreeRounds(method), SmallFlow(), &x, &flows, &report);
+    SolveTemporal(start.projector, start.scene.frames, start.sart, ThreeRounds(method), SmallFlow(),
+                  &x, &flows, &report);
     ASSERT_EQ(report.outer.size(), 3u) << method;
     EXPECT_EQ(flows.size(), 3u) << method;
     for (const Volume& v : x) ASSERT_TRUE(AllFinite(v)) << method;
-    const double psnr = scene.MeanPsnr(x);
+    const double psnr = start.scene.MeanPsnr(x);
     RecordProperty(std::string(method) + "_psnr_db", std::to_string(psnr));
     EXPECT_GT(psnr, sart_psnr) << method << ": SART " << sart_psnr;
     for (const OuterIterationReport& it : report.outer) {
@@ -164,18 +161,15 @@ TEST(Temporal, BothMethodsBeatPerFrameSartOnATurningCloud) {
 // 32.11 -> 32.39 dB; the bar is half the smaller gain).
 TEST(Temporal, GaussSeidelOrderBeatsJacobiOnATurningCloud) {
   const TurningCloudStart start;
-  const TurningCloud& scene = start.scene;
-  const Projector& projector = start.projector;
-  const SartOptions& sart = start.sart;
-  const std::vector<Volume>& initial = start.initial;
   for (const char* method : {"warp_and_project", "tomofluid"}) {
     double psnr[2];
     for (int gs = 0; gs < 2; ++gs) {
       TemporalOptions options = ThreeRounds(method);
       options.order = gs ? "gauss_seidel" : "jacobi";
-      std::vector<Volume> x = initial;
-      SolveTemporal(projector, scene.frames, sart, options, SmallFlow(), &x, nullptr, nullptr);
-      psnr[gs] = scene.MeanPsnr(x);
+      std::vector<Volume> x = start.initial;
+      SolveTemporal(start.projector, start.scene.frames, start.sart, options, SmallFlow(), &x,
+                    nullptr, nullptr);
+      psnr[gs] = start.scene.MeanPsnr(x);
       RecordProperty(std::string(method) + "_" + options.order + "_psnr_db", std::to_string(psnr[gs]));
     }
     EXPECT_GT(psnr[1], psnr[0] + 0.05) << method;
