@@ -52,6 +52,32 @@ inline std::string FindInPath(const std::string& name) {
   return {};
 }
 
+// Starts `args` (args[0] the program's path) as a child process with stdout and stderr to
+// `log_path`; its pid, or -1 if fork failed. The child dies with the test process, even one
+// that crashed before its destructors ran: a child left behind (a fake holding its address, a
+// recorder) breaks the tests after it.
+inline pid_t SpawnLogged(std::vector<std::string> args, const std::string& log_path) {
+  // Everything the child needs is built before fork: after fork in a threaded process only
+  // async-signal-safe calls are allowed (no allocation).
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);  // the parent died before prctl
+    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+    }
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
 // Every test here binds GigE Vision's port 3956 on a loopback address: serialize them across
 // processes (ctest -j) with a lock file.
 class CrossProcessLock {
@@ -88,29 +114,10 @@ class FakeGvCamera {
                     const std::vector<std::string>& extra = {}) {
     address_ = address;
     log_path_ = log_path;
-    // Everything the child needs is built before fork: after fork in a threaded process only
-    // async-signal-safe calls are allowed (no allocation).
     std::vector<std::string> args = {program, "-i", address, "-s", serial};
     args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const pid_t parent = ::getpid();
-    pid_ = ::fork();
+    pid_ = SpawnLogged(std::move(args), log_path);
     if (pid_ < 0) return "fork failed";
-    if (pid_ == 0) {
-      // Dies with the test process, even one that crashed before its destructors ran: a fake
-      // left behind holds its address and breaks every later test on it.
-      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-      if (::getppid() != parent) ::_exit(127);  // the parent died before prctl
-      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        ::dup2(fd, 1);
-        ::dup2(fd, 2);
-      }
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
     return {};
   }
 

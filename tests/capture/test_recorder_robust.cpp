@@ -13,7 +13,6 @@
 // right to mount a tmpfs.
 #include <fcntl.h>
 #include <signal.h>
-#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -72,24 +71,7 @@ class CliProcess {
     log_ = log;
     std::vector<std::string> all = {TOMOFLUID_CLI};
     all.insert(all.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (std::string& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const pid_t parent = ::getpid();
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      // Dies with the test process, even one that crashed before its destructors ran: a fake
-      // left behind holds its address and breaks every later test on it.
-      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-      if (::getppid() != parent) ::_exit(127);  // the parent died before prctl
-      const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        ::dup2(fd, 1);
-        ::dup2(fd, 2);
-      }
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
+    pid_ = fake_gv::SpawnLogged(std::move(all), log);
   }
   bool Running() {
     if (pid_ <= 0) return false;
