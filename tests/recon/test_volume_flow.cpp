@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/phantoms.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 
@@ -132,18 +133,12 @@ TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
   EXPECT_LT(SupportEpeVoxels(u, x0, m), 0.3);
 }
 
-// Mean |u| (voxels) over the still air: voxels where both volumes are below 1 % of their peak.
-double StillAirSpeedVoxels(const VectorVolume& u, const Volume& x0, const Volume& x1) {
+// The still air: voxels where both volumes are below 1 % of their peak.
+std::vector<uint8_t> StillAir(const Volume& x0, const Volume& x1) {
   const float threshold = 0.01f * std::max(x0.Max(), x1.Max());
-  double sum = 0.0;
-  int count = 0;
-  for (std::size_t i = 0; i < x0.data.size(); ++i) {
-    if (x0.data[i] >= threshold || x1.data[i] >= threshold) continue;
-    sum += std::sqrt(double(u.data[3 * i]) * u.data[3 * i] + double(u.data[3 * i + 1]) * u.data[3 * i + 1] +
-                     double(u.data[3 * i + 2]) * u.data[3 * i + 2]);
-    ++count;
-  }
-  return sum / std::max(count, 1);
+  std::vector<uint8_t> air(x0.data.size());
+  for (std::size_t i = 0; i < air.size(); ++i) air[i] = x0.data[i] < threshold && x1.data[i] < threshold;
+  return air;
 }
 
 // Where the density has no gradient TV alone carries the blobs' motion on into the empty space
@@ -157,14 +152,16 @@ TEST(VolumeFlow, StillMaskZeroesTheEmptySpaceOnly) {
   const VectorVolume free_flow = ComputeVolumeFlow(pair.x0, pair.x1, options);
   options.still_below = 0.01;
   const VectorVolume masked = ComputeVolumeFlow(pair.x0, pair.x1, options);
-  const double air_free = StillAirSpeedVoxels(free_flow, pair.x0, pair.x1);
+  // Mean |u| in the still air, voxels per frame.
+  const std::vector<uint8_t> air = StillAir(pair.x0, pair.x1);
+  const VectorVolume zero(pair.x0.grid);
+  const double air_free = EndpointError(free_flow, zero, &air);
   RecordProperty("air_speed_free", std::to_string(air_free));
   EXPECT_GT(air_free, 0.5);
-  EXPECT_EQ(StillAirSpeedVoxels(masked, pair.x0, pair.x1), 0.0);
-  const float threshold = 0.01f * std::max(pair.x0.Max(), pair.x1.Max());
+  EXPECT_EQ(EndpointError(masked, zero, &air), 0.0);
   std::size_t kept = 0;
-  for (std::size_t i = 0; i < pair.x0.data.size(); ++i) {
-    if (pair.x0.data[i] < threshold && pair.x1.data[i] < threshold) continue;
+  for (std::size_t i = 0; i < air.size(); ++i) {
+    if (air[i]) continue;
     ++kept;
     for (int a = 0; a < 3; ++a) ASSERT_EQ(masked.data[3 * i + a], free_flow.data[3 * i + a]) << i;
   }

@@ -12,6 +12,7 @@
 //   pairs        the first N frame pairs (0-1, 1-2, ...)
 //   VARIANT      comma-separated KEY=VALUE over lambda, zeta, still (still_below), levels,
 //                warps, iterations, project (0/1); default: the balanced preset's flow
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -24,6 +25,7 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
@@ -80,58 +82,50 @@ int main(int argc, char** argv) {
     std::vector<Volume> x;
     for (int k = 0; k <= pairs; ++k) x.push_back(seq.ReadDensity(volumes_dir, frames[k]));
     const double to_ms = seq.grid.voxel_size_m * rate;  // voxels per frame -> m/s
+    // Per pair: the truth's velocity (m/s) and its regions, plume (> 10 % of the peak), fringe
+    // (1-10 %) and air (below 1 %), as EndpointError masks.
     struct Truth {
-      std::vector<float> velocity;  // (nz, ny, nx, 3), m/s
-      std::vector<uint8_t> region;  // 2: plume (> 10 % of the peak), 1: its fringe (> 1 %), 0: air
+      VectorVolume velocity;
+      std::array<std::vector<uint8_t>, 3> region;  // plume, fringe, air
+    };
+    // The mean EPE over the pairs of `estimate(k)`: over all voxels, then each region.
+    auto mean_epe = [&](const std::vector<Truth>& truth, auto&& estimate) {
+      std::array<double, 4> e{};
+      for (int k = 0; k < pairs; ++k) {
+        const VectorVolume est = estimate(k);
+        e[0] += EndpointError(est, truth[k].velocity) / pairs;
+        for (int r = 0; r < 3; ++r) e[r + 1] += EndpointError(est, truth[k].velocity, &truth[k].region[r]) / pairs;
+      }
+      return e;
     };
     std::vector<Truth> truth(pairs);
-    double zero_all = 0.0, zero[3] = {0, 0, 0};
     for (int k = 0; k < pairs; ++k) {
-      const VectorVolume v = truth_seq.ReadVelocity(truth_dir, frames[k]);
+      truth[k].velocity = truth_seq.ReadVelocity(truth_dir, frames[k]);
       const Volume rho = truth_seq.ReadDensity(truth_dir, frames[k]);
-      truth[k].velocity.assign(v.data.begin(), v.data.end());
-      float peak = 0.0f;
-      for (float r : rho.data) peak = std::max(peak, r);
-      truth[k].region.resize(rho.data.size());
-      double sa = 0.0, sum[3] = {0, 0, 0};
-      std::size_t count[3] = {0, 0, 0};
+      const float peak = rho.Max();
+      for (auto& m : truth[k].region) m.resize(rho.data.size());
       for (std::size_t i = 0; i < rho.data.size(); ++i) {
-        truth[k].region[i] = rho.data[i] > 0.1f * peak ? 2 : rho.data[i] > 0.01f * peak ? 1 : 0;
-        const double s = std::sqrt(double(v.data[3 * i]) * v.data[3 * i] + double(v.data[3 * i + 1]) * v.data[3 * i + 1] +
-                                   double(v.data[3 * i + 2]) * v.data[3 * i + 2]);
-        sa += s;
-        sum[truth[k].region[i]] += s;
-        ++count[truth[k].region[i]];
+        const int r = rho.data[i] > 0.1f * peak ? 0 : rho.data[i] > 0.01f * peak ? 1 : 2;
+        truth[k].region[r][i] = 1;
       }
-      zero_all += sa / double(rho.data.size()) / pairs;
-      for (int r = 0; r < 3; ++r) zero[r] += sum[r] / double(std::max<std::size_t>(count[r], 1)) / pairs;
     }
+    const VectorVolume zero_motion(seq.grid);
+    const auto zero = mean_epe(truth, [&](int) { return zero_motion; });
     std::printf("%d pairs of %s, EPE in m/s\n", pairs, volumes_dir.c_str());
     std::printf("%-34s %10s %10s %10s %10s %8s\n", "variant", "EPE all", "plume", "fringe", "air", "s/pair");
-    std::printf("%-34s %10.6f %10.6f %10.6f %10.6f\n", "zero motion", zero_all, zero[2], zero[1], zero[0]);
+    std::printf("%-34s %10.6f %10.6f %10.6f %10.6f\n", "zero motion", zero[0], zero[1], zero[2], zero[3]);
     for (const std::string& variant : variants) {
       const VolumeFlowOptions options = ParseVariant(variant);
-      double all = 0.0, region[3] = {0, 0, 0}, seconds = 0.0;
-      for (int k = 0; k < pairs; ++k) {
+      double seconds = 0.0;
+      const auto e = mean_epe(truth, [&](int k) {
         const auto t0 = std::chrono::steady_clock::now();
-        const VectorVolume u = ComputeVolumeFlow(x[k], x[k + 1], options);
+        VectorVolume u = ComputeVolumeFlow(x[k], x[k + 1], options);
         seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        double sum[3] = {0, 0, 0};
-        std::size_t count[3] = {0, 0, 0};
-        for (std::size_t i = 0; i < truth[k].region.size(); ++i) {
-          double e2 = 0.0;
-          for (int a = 0; a < 3; ++a) {
-            const double d = to_ms * u.data[3 * i + a] - truth[k].velocity[3 * i + a];
-            e2 += d * d;
-          }
-          sum[truth[k].region[i]] += std::sqrt(e2);
-          ++count[truth[k].region[i]];
-        }
-        all += (sum[0] + sum[1] + sum[2]) / double(truth[k].region.size()) / pairs;
-        for (int r = 0; r < 3; ++r) region[r] += sum[r] / double(std::max<std::size_t>(count[r], 1)) / pairs;
-      }
-      std::printf("%-34s %10.6f %10.6f %10.6f %10.6f %8.2f\n", variant.c_str(), all, region[2],
-                  region[1], region[0], seconds / pairs);
+        for (float& c : u.data) c = float(c * to_ms);
+        return u;
+      });
+      std::printf("%-34s %10.6f %10.6f %10.6f %10.6f %8.2f\n", variant.c_str(), e[0], e[1], e[2], e[3],
+                  seconds / pairs);
       std::fflush(stdout);
     }
   } catch (const std::exception& e) {
