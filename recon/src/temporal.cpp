@@ -117,11 +117,16 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   const bool tomofluid = options.method == "tomofluid";
   if (tomofluid) xs.method = "psart_tv";
   else if (xs.method == "psart_tv") xs.method = "sart";
+  // The still-air mask (still_below) acts on the written velocity only: inside the loop the
+  // warps carry the flow TV spread into the empty voxels, which the two-view and 100-frame
+  // tables show the density prefers (masked u-steps cost it 0.01-0.02 dB).
+  VolumeFlowOptions step_flow = flow;
+  step_flow.still_below = 0.0;
   rep.stop_reason = "iterations";
   for (int k = 0; k < options.outer_iterations; ++k) {
     OuterIterationReport it;
     auto t0 = Clock::now();
-    const std::vector<VectorVolume> u = FlowStep(*x, flow, &it);
+    const std::vector<VectorVolume> u = FlowStep(*x, step_flow, &it);
     it.seconds_flow = seconds_since(t0);
     t0 = Clock::now();
     // Every frame's targets come from the previous iterate (Jacobi order), or frame t - 1's
