@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -34,6 +35,9 @@ std::string VolumeFlowOptions::Check() const {
 }
 
 namespace {
+
+// Explicit sub-steps of the divergence penalty per iteration at most (see SolveLevel).
+constexpr int kDivergenceMaxSubsteps = 16;
 
 // One scalar field on an nx x ny x nz grid, x fastest (Grid::Index order).
 struct Dims {
@@ -94,6 +98,73 @@ Field Divergence(const Vec3Field& u, const Dims& d) {
   return div;
 }
 
+// The divergence penalty's proximal (implicit) step, for weights too large for explicit
+// sub-steps: u <- argmin_w 1/2 |w - u|^2 + s/2 |div w|^2, i.e. (I + s D^T D) u_new = u with
+// D = Divergence (D^T = -grad). By the Woodbury identity u_new = u + grad q, where
+// (I/s - div grad) q = div u: a shifted Neumann Poisson problem on the flow's own difference
+// operators, solved by conjugate gradients warm-started from the previous call's q (the flow
+// changes little between iterations). As s grows, div u_new = q / s -> 0: the projection onto
+// divergence-free fields.
+class DivergenceProx {
+ public:
+  DivergenceProx(const Dims& d, double s) : d_(d), inv_s_(1.0 / s), q_(d.size(), 0.0f) {}
+
+  void Apply(Vec3Field* u) {
+    const Field b = Divergence(*u, d_);
+    const std::size_t n = d_.size();
+    Field r(n), p(n), ap(n);
+    Operator(q_, &ap);
+    for (std::size_t i = 0; i < n; ++i) r[i] = b[i] - ap[i];
+    const double b2 = Dot(b, b), stop2 = kTolerance * kTolerance * b2;
+    double r2 = Dot(r, r);
+    p = r;
+    for (int it = 0; it < kMaxIterations && r2 > stop2 && b2 > 0.0; ++it) {
+      Operator(p, &ap);
+      const double pap = Dot(p, ap);
+      if (!(pap > 0.0)) break;
+      const float alpha = float(r2 / pap);
+      for (std::size_t i = 0; i < n; ++i) {
+        q_[i] += alpha * p[i];
+        r[i] -= alpha * ap[i];
+      }
+      const double r2_new = Dot(r, r);
+      const float beta = float(r2_new / r2);
+      r2 = r2_new;
+      for (std::size_t i = 0; i < n; ++i) p[i] = r[i] + beta * p[i];
+    }
+    ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
+      const int co[3] = {ix, iy, iz};
+      for (int a = 0; a < 3; ++a) (*u)[a][i] += ForwardDiff(q_, d_, co, i, a);
+    });
+  }
+
+ private:
+  static constexpr double kTolerance = 1e-4;  // relative residual
+  static constexpr int kMaxIterations = 500;
+
+  // y = q / s - div grad q.
+  void Operator(const Field& q, Field* y) const {
+    Vec3Field g;
+    for (auto& f : g) f.resize(d_.size());
+    ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
+      const int co[3] = {ix, iy, iz};
+      for (int a = 0; a < 3; ++a) g[a][i] = ForwardDiff(q, d_, co, i, a);
+    });
+    const Field div = Divergence(g, d_);
+    for (std::size_t i = 0; i < d_.size(); ++i) (*y)[i] = float(inv_s_) * q[i] - div[i];
+  }
+  static double Dot(const Field& a, const Field& b) {
+    double s = 0.0;
+#pragma omp parallel for reduction(+ : s) schedule(static)
+    for (std::size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+    return s;
+  }
+
+  Dims d_;
+  double inv_s_;
+  Field q_;
+};
+
 // Halves each side (rounding up) by averaging the voxels of each 2x2x2 block.
 Field Downsample(const Field& f, const Dims& d, Dims* out) {
   for (int a = 0; a < 3; ++a) out->n[a] = (d.n[a] + 1) / 2;
@@ -141,11 +212,17 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
   const std::size_t n = d.size();
   const float lambda_theta = float(o.lambda * o.theta), theta = float(o.theta);
   const float tau = float(kVolumeFlowDualStep), tt = tau / theta;
-  // The penalty's explicit step 2 theta zeta, split into sub-steps of at most 1/12 (stable:
-  // the operator grad div has norm <= 12).
-  const int div_substeps =
-      o.zeta > 0.0 ? int(std::ceil(2.0 * o.theta * o.zeta / kDivergencePenaltyMaxStep)) : 0;
-  const float div_step = div_substeps > 0 ? float(2.0 * o.theta * o.zeta / div_substeps) : 0.0f;
+  // The penalty's step 2 theta zeta: explicit, split into sub-steps of at most 1/12 (stable:
+  // the operator grad div has norm <= 12), up to kDivergenceMaxSubsteps of them. Beyond that
+  // (zeta > 2.2 at theta 0.3), where sub-steps would grow without bound, the full sub-steps
+  // and then the implicit step for the rest: continuous in zeta, and the projection in the limit.
+  const double penalty_step = 2.0 * o.theta * o.zeta;
+  const int explicit_substeps = o.zeta > 0.0 ? int(std::ceil(penalty_step / kDivergencePenaltyMaxStep)) : 0;
+  const int div_substeps = std::min(explicit_substeps, kDivergenceMaxSubsteps);
+  const double explicit_step = std::min(penalty_step, div_substeps * kDivergencePenaltyMaxStep);
+  const float div_step = div_substeps > 0 ? float(explicit_step / div_substeps) : 0.0f;
+  std::optional<DivergenceProx> prox;
+  if (explicit_substeps > kDivergenceMaxSubsteps) prox.emplace(d, penalty_step - explicit_step);
   std::array<Vec3Field, 3> p;  // p[c][a]: dual of component c, axis a
   for (auto& pc : p)
     for (auto& pa : pc) pa.assign(n, 0.0f);
@@ -199,7 +276,7 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
           p[c][2][i] = (p[c][2][i] + tt * gz) / denom;
         });
       }
-      // (3) Divergence penalty: u += 2 eta zeta grad(div u).
+      // (3) Divergence penalty: u += 2 eta zeta grad(div u), the rest by its implicit step.
       for (int k = 0; k < div_substeps; ++k) {
         const Field div = Divergence(u, d);
         ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
@@ -207,6 +284,7 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
           for (int a = 0; a < 3; ++a) u[a][i] += div_step * ForwardDiff(div, d, co, i, a);
         });
       }
+      if (prox) prox->Apply(&u);
     }
     energy = WarpEnergy{};
     const Field div = Divergence(u, d);

@@ -133,6 +133,28 @@ TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
   EXPECT_LT(SupportEpeVoxels(u, x0, m), 0.3);
 }
 
+// Beyond 16 explicit sub-steps per iteration (zeta > 2.2) the penalty's remaining step is
+// implicit (a CG solve), so a huge weight costs a bounded time instead of millions of sub-steps
+// (zeta 1e6 took them 7.2 million per iteration before) and reaches the divergence-free limit.
+// Measured on this pair (mean (div u)^2, support EPE in voxels, 2026-12-16): zeta 2.2 (all
+// explicit) 3.17e-4 / 0.210, 2.3 (implicit rest) 3.01e-4 / 0.210, 3 2.22e-4, 5 1.25e-4,
+// 100 1.27e-6, 1e6 5.6e-13 / 0.198: monotone and continuous across the switch.
+TEST(VolumeFlow, HugeDivergenceWeightsTakeTheImplicitStep) {
+  const MovedCloud pair(7, RotationAboutY(3.0));
+  std::vector<double> div2;
+  for (double zeta : {2.2, 2.3, 1e6}) {
+    VolumeFlowOptions options;
+    options.zeta = zeta;
+    const VectorVolume u = ComputeVolumeFlow(pair.x0, pair.x1, options);
+    for (float c : u.data) ASSERT_TRUE(std::isfinite(c)) << "zeta " << zeta;
+    div2.push_back(MeanSquaredDivergence(u));
+    EXPECT_LT(SupportEpeVoxels(u, pair.x0, pair.motion), 0.3) << "zeta " << zeta;
+  }
+  EXPECT_LT(div2[1], div2[0]);
+  EXPECT_GT(div2[1], 0.8 * div2[0]);  // no jump where the implicit step takes over
+  EXPECT_LT(div2[2], 1e-9);
+}
+
 // The still air: voxels where both volumes are below 1 % of their peak.
 std::vector<uint8_t> StillAir(const Volume& x0, const Volume& x1) {
   const float threshold = 0.01f * std::max(x0.Max(), x1.Max());

@@ -17,8 +17,11 @@
 // ROF denoising of v with weight theta, by one step of Chambolle's dual projection per
 // component (p_c <- (p_c + tau/theta grad u_c) / (1 + tau/theta |grad u_c|), u_c = v_c +
 // theta div p_c, tau = 1/12 satisfies the 3-D step condition tau <= 1/12); (3) with zeta > 0,
-// a gradient step on zeta |div u|^2 (u += 2 eta zeta grad div u with eta zeta <= 1/24 keeping
-// it stable, since |grad div| <= 12). The median filter of the 2-D literature is left out.
+// a step on theta zeta |div u|^2: explicit sub-steps u += eta grad div u, eta <= 1/12 keeping
+// them stable (|grad div| <= 12), at most 16 of them (zeta <= 2.2 at theta 0.3); a larger
+// zeta takes the 16 and then the implicit (proximal) step for the rest, one conjugate-gradient
+// solve of a shifted Poisson problem, so its cost stays bounded and zeta -> infinity reaches
+// the divergence-free limit. The median filter of the 2-D literature is left out.
 // Afterwards, optionally: the projection onto divergence-free fields, then the still-air mask
 // (still_below).
 //
