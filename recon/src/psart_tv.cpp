@@ -75,9 +75,10 @@ struct TvTerms {
 TvTerms WeighTerms(const detail::SartSystem& sys, const SartOptions& options,
                    const std::vector<AnchorTerm>& anchors) {
   TvTerms t;
-  t.alpha = options.tv_weight * sys.density_scale * sys.column_scale;
+  t.alpha = options.tv_weight * sys.density_scale * sys.column_scale * sys.weight_scale;
   for (const AnchorTerm& a : anchors)
-    t.anchor_weight.push_back(a.weight * sys.column_scale * (a.l1 ? sys.density_scale : 1.0));
+    t.anchor_weight.push_back(a.weight * sys.column_scale * sys.weight_scale *
+                              (a.l1 ? sys.density_scale : 1.0));
   const double gamma =
       sys.rows > 0 ? options.tv_softness * sys.row_total / double(sys.rows) : 0.0;
   t.row_weight.resize(sys.row_sum.size());

@@ -116,9 +116,17 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     }
   }
   sys.weight.assign(num_views, 1.0f);
-  for (int v = 0; v < num_views && !options.view_weights.empty(); ++v) {
-    sys.weight[v] = float(options.view_weights[v]);
-    for (float& w : sys.inv_row[v]) w *= sys.weight[v];
+  if (!options.view_weights.empty()) {
+    // A weight above 1 would take its view's step beyond the relaxation's stable range (the
+    // solve diverged at 1e6): the weights are divided by the largest of them (and 1), and
+    // weight_scale carries the factor to the regularisers' weights, so the energy keeps its
+    // minimiser.
+    const double largest = std::max(1.0, *std::max_element(options.view_weights.begin(), options.view_weights.end()));
+    sys.weight_scale = 1.0 / largest;
+    for (int v = 0; v < num_views; ++v) {
+      sys.weight[v] = float(options.view_weights[v] / largest);
+      for (float& w : sys.inv_row[v]) w *= sys.weight[v];
+    }
   }
   if (simultaneous) {
     // SIRT normalises by the column sums of all views together.

@@ -41,7 +41,9 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     rep.stop_reason = "zero_data";
     return Volume(grid);
   }
-  const float lambda = float(options.bregman_penalty * sys.column_scale);
+  // The penalty scales with the data term (view weights above 1: weight_scale); the shrink
+  // threshold, a ratio of the two, does not.
+  const float lambda = float(options.bregman_penalty * sys.column_scale * sys.weight_scale);
   const float threshold = float(options.tv_weight * sys.density_scale / options.bregman_penalty);
   const Field& free = sys.free_padded;
   const detail::PaddedGrid pg(grid);

@@ -59,7 +59,9 @@ struct SartOptions {
   // to float rounding. false forces the whole-volume passes (for comparisons).
   bool plane_by_plane = true;
   // Per projector view, the weight of its term in the fit (multiplies its update; a novel view's
-  // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view.
+  // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view. When
+  // the largest exceeds 1, all are divided by it, and the TV and anchor weights with them (the
+  // same minimiser; steps above the relaxation's would diverge).
   std::vector<double> view_weights;
   std::string Check() const;
 };
