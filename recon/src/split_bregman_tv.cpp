@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "conjugate_gradient.hpp"
 #include "finite_differences.hpp"
 #include "sart_system.hpp"
 #include "tomofluid/recon/sart.hpp"
@@ -13,13 +14,6 @@ namespace tomofluid::recon {
 namespace {
 
 using Field = std::vector<float>;
-
-double Dot(const Field& a, const Field& b) {
-  double s = 0.0;
-#pragma omp parallel for reduction(+ : s) schedule(static)
-  for (std::size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
-  return s;
-}
 
 }  // namespace
 
@@ -85,7 +79,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   Field d0(np, 0.0f), d1(np, 0.0f), d2(np, 0.0f), e0(np, 0.0f), e1(np, 0.0f), e2(np, 0.0f);
   float* const d[3] = {d0.data(), d1.data(), d2.data()};
   float* const e[3] = {e0.data(), e1.data(), e2.data()};
-  Field rhs(np), r(np), p(np), hp(np), x_old(np);
+  Field rhs(np), x_old(np);
   rep.stop_reason = "iterations";
   for (int it = 0; it < options.iterations; ++it) {
     // rhs = A^T W b + lambda grad^T (d - e) = A^T W b - lambda div (d - e).
@@ -96,24 +90,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
       rhs[i] = (rhs_data[i] - lambda * pg.Divergence(gc, py, pz, px, i)) * free[i];
     });
     x_old = x;
-    apply(x, &hp);
-    for (std::size_t i = 0; i < np; ++i) r[i] = rhs[i] - hp[i];
-    p = r;
-    double rr = Dot(r, r);
-    for (int k = 0; k < options.bregman_cg_iterations && rr > 0.0; ++k) {
-      apply(p, &hp);
-      const double php = Dot(p, hp);
-      if (!(php > 0.0)) break;
-      const float step = float(rr / php);
-      for (std::size_t i = 0; i < np; ++i) {
-        x[i] += step * p[i];
-        r[i] -= step * hp[i];
-      }
-      const double rr_new = Dot(r, r);
-      const float beta = float(rr_new / rr);
-      rr = rr_new;
-      for (std::size_t i = 0; i < np; ++i) p[i] = r[i] + beta * p[i];
-    }
+    detail::ConjugateGradient(apply, rhs, &x, options.bregman_cg_iterations);
     if (options.nonnegative)
       for (float& value : x) value = std::max(value, 0.0f);
     // d = shrink(grad x + e, threshold), e += grad x - d (isotropic shrinkage).

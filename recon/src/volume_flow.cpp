@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <omp.h>
 
+#include "conjugate_gradient.hpp"
 #include "finite_differences.hpp"
 #include "smoke_pressure.hpp"
 #include "tomofluid/recon/primal_dual.hpp"
@@ -110,28 +111,8 @@ class DivergenceProx {
   DivergenceProx(const Dims& d, double s) : d_(d), inv_s_(1.0 / s), q_(d.size(), 0.0f) {}
 
   void Apply(Vec3Field* u) {
-    const Field b = Divergence(*u, d_);
-    const std::size_t n = d_.size();
-    Field r(n), p(n), ap(n);
-    Operator(q_, &ap);
-    for (std::size_t i = 0; i < n; ++i) r[i] = b[i] - ap[i];
-    const double b2 = Dot(b, b), stop2 = kTolerance * kTolerance * b2;
-    double r2 = Dot(r, r);
-    p = r;
-    for (int it = 0; it < kMaxIterations && r2 > stop2 && b2 > 0.0; ++it) {
-      Operator(p, &ap);
-      const double pap = Dot(p, ap);
-      if (!(pap > 0.0)) break;
-      const float alpha = float(r2 / pap);
-      for (std::size_t i = 0; i < n; ++i) {
-        q_[i] += alpha * p[i];
-        r[i] -= alpha * ap[i];
-      }
-      const double r2_new = Dot(r, r);
-      const float beta = float(r2_new / r2);
-      r2 = r2_new;
-      for (std::size_t i = 0; i < n; ++i) p[i] = r[i] + beta * p[i];
-    }
+    detail::ConjugateGradient([this](const Field& q, Field* y) { Operator(q, y); }, Divergence(*u, d_),
+                              &q_, kMaxIterations, kTolerance);
     ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
       const int co[3] = {ix, iy, iz};
       for (int a = 0; a < 3; ++a) (*u)[a][i] += ForwardDiff(q_, d_, co, i, a);
@@ -152,12 +133,6 @@ class DivergenceProx {
     });
     const Field div = Divergence(g, d_);
     for (std::size_t i = 0; i < d_.size(); ++i) (*y)[i] = float(inv_s_) * q[i] - div[i];
-  }
-  static double Dot(const Field& a, const Field& b) {
-    double s = 0.0;
-#pragma omp parallel for reduction(+ : s) schedule(static)
-    for (std::size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
-    return s;
   }
 
   Dims d_;
