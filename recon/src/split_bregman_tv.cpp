@@ -35,10 +35,11 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     rep.stop_reason = "zero_data";
     return Volume(grid);
   }
-  // The penalty scales with the data term (view weights above 1: weight_scale); the shrink
-  // threshold, a ratio of the two, does not.
-  const float lambda = float(options.bregman_penalty * sys.column_scale * sys.weight_scale);
-  const float threshold = float(options.tv_weight * sys.density_scale / options.bregman_penalty);
+  // alpha = threshold * lambda = tv_weight * density scale * column scale, times weight_scale
+  // when view weights above 1 were divided by their largest (the data term is then scaled).
+  const float lambda = float(options.bregman_penalty * sys.column_scale);
+  const float threshold =
+      float(options.tv_weight * sys.density_scale * sys.weight_scale / options.bregman_penalty);
   const Field& free = sys.free_padded;
   const detail::PaddedGrid pg(grid);
   std::vector<Field> ray(num_views);

@@ -127,5 +127,37 @@ TEST(PrimalDual, PsartTvWithAnchorsLowersItsEnergy) {
   }
 }
 
+// View weights above 1 would take SART's steps past the relaxation's stable range (1e6 made the
+// 4-D solve diverge), so the system divides every weight by the largest and the TV weight with
+// them. The energy c * data + alpha TV has the minimiser of data + (alpha / c) TV, so weights
+// all c with TV weight alpha must give what weights 1 with alpha / c give; and a weight of 1e6
+// on one view must stay bounded (a fit of that view, not a divergence).
+TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
+  const testing::NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
+  for (const std::string method : {"psart_tv", "split_bregman_tv"}) {
+    SartOptions unit;
+    unit.method = method;
+    unit.tv_weight = 0.001;
+    unit.iterations = 20;
+    unit.min_relative_change = 0.0;
+    SartOptions heavy = unit;
+    heavy.view_weights = {4.0, 4.0, 4.0};
+    heavy.tv_weight = 0.004;
+    const Volume a = SolveSart(projector, scene.images, unit, &scene.hull, nullptr);
+    const Volume b = SolveSart(projector, scene.images, heavy, &scene.hull, nullptr);
+    double diff = 0.0;
+    for (std::size_t i = 0; i < a.data.size(); ++i) diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
+    EXPECT_LT(diff, 1e-4 * a.Max()) << method;
+    SartOptions one_view = unit;
+    one_view.view_weights = {1e6, 1.0, 1.0};
+    SolveReport report;
+    const Volume c = SolveSart(projector, scene.images, one_view, &scene.hull, &report);
+    for (float v : c.data) ASSERT_TRUE(std::isfinite(v)) << method;
+    EXPECT_LT(c.Max(), 10.0f * scene.truth.Max()) << method;
+    EXPECT_LT(report.residual.back(), 1.0) << method;
+  }
+}
+
 }  // namespace
 }  // namespace tomofluid::recon
