@@ -27,7 +27,8 @@ int ConjugateGradient(Apply&& apply, const std::vector<float>& rhs, std::vector<
   apply(x, &ap);
   for (std::size_t i = 0; i < n; ++i) r[i] = rhs[i] - ap[i];
   p = r;
-  const double stop2 = relative_tolerance > 0.0 ? relative_tolerance * relative_tolerance * Dot(rhs, rhs) : 0.0;
+  const double stop2 =
+      relative_tolerance > 0.0 ? relative_tolerance * relative_tolerance * Dot(rhs, rhs) : 0.0;
   double rr = Dot(r, r);
   int k = 0;
   for (; k < max_iterations && rr > stop2; ++k) {

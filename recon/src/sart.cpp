@@ -121,7 +121,8 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     // solve diverged at 1e6): the weights are divided by the largest of them (and 1), and
     // weight_scale carries the factor to the regularisers' weights, so the energy keeps its
     // minimiser.
-    const double largest = std::max(1.0, *std::max_element(options.view_weights.begin(), options.view_weights.end()));
+    const double largest =
+        std::max(1.0, *std::max_element(options.view_weights.begin(), options.view_weights.end()));
     sys.weight_scale = 1.0 / largest;
     for (int v = 0; v < num_views; ++v) {
       sys.weight[v] = float(options.view_weights[v] / largest);

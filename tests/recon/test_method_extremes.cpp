@@ -154,7 +154,8 @@ TEST(MethodExtremes, ZeroSaturatedAndDarkImages) {
 TEST(MethodExtremes, WeightsZeroAndHuge) {
   const testing::TempDir dir("tomofluid-method-weights");
   const std::string synth = SmallPlume(dir, "synth");
-  auto all = [](const std::string& w, const std::string& tv, const std::string& lambda, const std::string& blend) {
+  auto all = [](const std::string& w, const std::string& tv, const std::string& lambda,
+                const std::string& blend) {
     return std::vector<std::string>{"solver.tv_weight=" + tv, "temporal.consistency_weight=" + w,
                                     "temporal.smoothness_weight=" + w, "novel_views.weight=" + w,
                                     "velocity.zeta=" + w, "velocity.lambda=" + lambda,
@@ -164,7 +165,8 @@ TEST(MethodExtremes, WeightsZeroAndHuge) {
     std::string name;
     std::vector<std::string> overrides;
   };
-  for (const Case& c : {Case{"zero", all("0", "0", "1e-6", "0")}, Case{"huge", all("1e6", "100", "1e6", "1")}}) {
+  for (const Case& c :
+       {Case{"zero", all("0", "0", "1e-6", "0")}, Case{"huge", all("1e6", "100", "1e6", "1")}}) {
     ReconSummary summary;
     const Written out = RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / c.name,
                                       c.overrides, &summary);
@@ -176,7 +178,8 @@ TEST(MethodExtremes, WeightsZeroAndHuge) {
     for (const Volume& v : out.density) EXPECT_GT(MaxOf(v.data), 0.0f) << c.name;
   }
   try {
-    ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml", {"velocity.lambda=0"});
+    ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
+                      {"velocity.lambda=0"});
     ADD_FAILURE() << "velocity.lambda 0 was accepted";
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("lambda"), std::string::npos) << e.what();
@@ -198,11 +201,13 @@ TEST(MethodExtremes, OneVoxelThickVolume) {
     const double mid = 0.5 * (lo[axis] + hi[axis]);
     lo[axis] = mid - 0.5 * h;
     hi[axis] = mid + 0.5 * h;
-    const std::string volume = fmt::format("volume={{min_m: [{}, {}, {}], max_m: [{}, {}, {}], voxel_size_m: {}}}",
-                                           lo.x(), lo.y(), lo.z(), hi.x(), hi.y(), hi.z(), h);
+    const std::string volume =
+        fmt::format("volume={{min_m: [{}, {}, {}], max_m: [{}, {}, {}], voxel_size_m: {}}}",
+                    lo.x(), lo.y(), lo.z(), hi.x(), hi.y(), hi.z(), h);
     const std::string name = axis == 2 ? "thin-z" : "thin-y";
     ReconSummary summary;
-    const Written w = RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / name, {volume}, &summary);
+    const Written w =
+        RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / name, {volume}, &summary);
     EXPECT_EQ(axis == 2 ? summary.grid.nz : summary.grid.ny, 1) << name;
     ExpectFiniteAndNonNegative(w, name);
   }

@@ -147,7 +147,8 @@ TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
     const Volume a = SolveSart(projector, scene.images, unit, &scene.hull, nullptr);
     const Volume b = SolveSart(projector, scene.images, heavy, &scene.hull, nullptr);
     double diff = 0.0;
-    for (std::size_t i = 0; i < a.data.size(); ++i) diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
+    for (std::size_t i = 0; i < a.data.size(); ++i)
+      diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
     EXPECT_LT(diff, 1e-4 * a.Max()) << method;
     SartOptions one_view = unit;
     one_view.view_weights = {1e6, 1.0, 1.0};
