@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -19,6 +21,24 @@ std::string InputOptions::Check() const {
   return {};
 }
 
+namespace {
+
+// The option structs name a bad field C++-style (SartOptions::tv_weight = ...); a config's
+// reader knows it by its YAML key (solver.tv_weight), which for every field a config can set is
+// the same name under the section.
+std::string WithConfigKeys(const std::string& e) {
+  static const std::pair<const char*, const char*> kSections[] = {
+      {"SartOptions::", "solver."},
+      {"ProjectorOptions::", "projector."},
+      {"VisualHullOptions::", "visual_hull."},
+      {"VolumeFlowOptions::", "velocity."}};
+  for (const auto& [cpp, yaml] : kSections)
+    if (e.rfind(cpp, 0) == 0) return yaml + e.substr(std::string(cpp).size());
+  return e;
+}
+
+}  // namespace
+
 std::string ReconConfig::Check() const {
   if (!(memory_budget_mb >= 0.0))
     return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
@@ -26,7 +46,7 @@ std::string ReconConfig::Check() const {
   for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
                                novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
-    if (!e.empty()) return e;
+    if (!e.empty()) return WithConfigKeys(e);
   return {};
 }
 

@@ -74,6 +74,12 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   EXPECT_NE(unknown.find("solver.iteratoins: unknown key"), std::string::npos) << unknown;
   EXPECT_NE(error("solver.iterations=abc").find("not a valid integer"), std::string::npos);
   EXPECT_NE(error("solver.relaxation=[1").find("not valid YAML"), std::string::npos);
+  // Out-of-range values name the YAML key, not the C++ field.
+  const std::string range = error("solver.tv_weight=1e6");
+  EXPECT_NE(range.find("solver.tv_weight = 1000000, expected in [0, 100]"), std::string::npos)
+      << range;
+  EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda = 0"), std::string::npos)
+      << error("velocity.lambda=0");
   for (const std::string& e : {unknown, error("solver.iterations")})
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;
 }
