@@ -111,8 +111,8 @@ class DivergenceProx {
   DivergenceProx(const Dims& d, double s) : d_(d), inv_s_(1.0 / s), q_(d.size(), 0.0f) {}
 
   void Apply(Vec3Field* u) {
-    detail::ConjugateGradient([this](const Field& q, Field* y) { Operator(q, y); }, Divergence(*u, d_),
-                              &q_, kMaxIterations, kTolerance);
+    detail::ConjugateGradient([this](const Field& q, Field* y) { Operator(q, y); },
+                              Divergence(*u, d_), &q_, kMaxIterations, kTolerance);
     ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
       const int co[3] = {ix, iy, iz};
       for (int a = 0; a < 3; ++a) (*u)[a][i] += ForwardDiff(q_, d_, co, i, a);
@@ -192,7 +192,8 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
   // (zeta > 2.2 at theta 0.3), where sub-steps would grow without bound, the full sub-steps
   // and then the implicit step for the rest: continuous in zeta, and the projection in the limit.
   const double penalty_step = 2.0 * o.theta * o.zeta;
-  const int explicit_substeps = o.zeta > 0.0 ? int(std::ceil(penalty_step / kDivergencePenaltyMaxStep)) : 0;
+  const int explicit_substeps =
+      o.zeta > 0.0 ? int(std::ceil(penalty_step / kDivergencePenaltyMaxStep)) : 0;
   const int div_substeps = std::min(explicit_substeps, kDivergenceMaxSubsteps);
   const double explicit_step = std::min(penalty_step, div_substeps * kDivergencePenaltyMaxStep);
   const float div_step = div_substeps > 0 ? float(explicit_step / div_substeps) : 0.0f;
