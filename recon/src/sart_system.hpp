@@ -18,7 +18,7 @@ struct SartSystem {
   std::vector<float> free_padded;            // 1 on free voxels, 0 elsewhere (padding included)
   std::vector<std::vector<float>> row_sum;   // per view and pixel: A_v 1_free
   std::vector<std::vector<float>> inv_row;   // weight / row_sum, 0 below the floor (grazing rays)
-  std::vector<float> weight;                 // per view: SartOptions::view_weights * weight_scale, or 1
+  std::vector<float> weight;                 // per view: view_weights * weight_scale, or 1
   // 1 / the largest view weight when that exceeds 1 (else 1): the regularisers' weights are
   // multiplied by it too, so the whole energy is scaled and its minimiser kept.
   double weight_scale = 1.0;

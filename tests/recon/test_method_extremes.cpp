@@ -46,7 +46,8 @@ Written RunFullMethod(const std::string& rig_path, const std::string& recording_
   Written w;
   for (int f = 0; f < kFrames; ++f) {
     w.density.push_back(ReadNpy(VolumeSequence::DensityPath(out_dir, f, "npy")));
-    if (f + 1 < kFrames) w.velocity.push_back(ReadNpyVector(VolumeSequence::VelocityPath(out_dir, f)));
+    if (f + 1 < kFrames)
+      w.velocity.push_back(ReadNpyVector(VolumeSequence::VelocityPath(out_dir, f)));
   }
   return w;
 }
@@ -58,7 +59,8 @@ void ExpectFiniteAndNonNegative(const Written& w, const std::string& what) {
       ASSERT_GE(v, 0.0f) << what << ", density of frame " << f;
     }
   for (std::size_t f = 0; f < w.velocity.size(); ++f)
-    for (float v : w.velocity[f].data) ASSERT_TRUE(std::isfinite(v)) << what << ", velocity of frame " << f;
+    for (float v : w.velocity[f].data)
+      ASSERT_TRUE(std::isfinite(v)) << what << ", velocity of frame " << f;
 }
 
 float MaxOf(const std::vector<float>& data) {
@@ -102,8 +104,8 @@ void WriteUniformIntensityRecording(const calib::Rig& rig, const std::string& di
       capture::FrameRecord record;
       record.frame_index = int64_t(f);
       record.timestamp_ns = int64_t(f) * 10'000'000;
-      writer.WriteFrame(int(c), record,
-                        cv::Mat(rig.cameras[c].height, rig.cameras[c].width, CV_16U, cv::Scalar(counts[f])));
+      const calib::CameraModel& cam = rig.cameras[c];
+      writer.WriteFrame(int(c), record, cv::Mat(cam.height, cam.width, CV_16U, cv::Scalar(counts[f])));
     }
 }
 
@@ -111,7 +113,8 @@ TEST(MethodExtremes, TwoViews) {
   const testing::TempDir dir("tomofluid-method-two-views");
   const std::string synth = SmallPlume(dir, "synth", {0.0, 90.0});
   ReconSummary summary;
-  const Written w = RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out", {}, &summary);
+  const Written w =
+      RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out", {}, &summary);
   ExpectFiniteAndNonNegative(w, "two views");
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
@@ -132,10 +135,12 @@ TEST(MethodExtremes, ZeroSaturatedAndDarkImages) {
     std::vector<uint16_t> counts;
     bool zero;  // the result must be all zero
   };
-  for (const Case& c : {Case{"flat", {4000, 4000, 4000}, true}, Case{"saturated", {4095, 4095, 4095}, true},
+  for (const Case& c : {Case{"flat", {4000, 4000, 4000}, true},
+                        Case{"saturated", {4095, 4095, 4095}, true},
                         Case{"dark", {0, 0, 0}, false}, Case{"mixed", {4095, 0, 4000}, false}}) {
     WriteUniformIntensityRecording(rig, dir / (c.name + "-rec"), c.counts);
-    const Written w = RunFullMethod(synth + "/rig.yaml", dir / (c.name + "-rec"), dir / c.name, levels);
+    const Written w =
+        RunFullMethod(synth + "/rig.yaml", dir / (c.name + "-rec"), dir / c.name, levels);
     ExpectFiniteAndNonNegative(w, c.name);
     if (c.zero) {
       for (const Volume& v : w.density) EXPECT_EQ(MaxOf(v.data), 0.0f) << c.name;
