@@ -122,6 +122,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   // tables show the density prefers (masked u-steps cost it 0.01-0.02 dB).
   VolumeFlowOptions step_flow = flow;
   step_flow.still_below = 0.0;
+  const bool gauss_seidel = options.order == "gauss_seidel";
   rep.stop_reason = "iterations";
   for (int k = 0; k < options.outer_iterations; ++k) {
     OuterIterationReport it;
@@ -132,7 +133,6 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     // Every frame's targets come from the previous iterate (Jacobi order), or frame t - 1's
     // from this round's (Gauss-Seidel).
     const std::vector<Volume> prev = *x;
-    const bool gauss_seidel = options.order == "gauss_seidel";
     double change2 = 0.0, norm2 = 0.0, residual_sum = 0.0;
     for (std::size_t t = 0; t < T; ++t) {
       const Volume* before = t > 0 ? (gauss_seidel ? &(*x)[t - 1] : &prev[t - 1]) : nullptr;

@@ -108,7 +108,9 @@ Field Divergence(const Vec3Field& u, const Dims& d) {
 // divergence-free fields.
 class DivergenceProx {
  public:
-  DivergenceProx(const Dims& d, double s) : d_(d), inv_s_(1.0 / s), q_(d.size(), 0.0f) {}
+  DivergenceProx(const Dims& d, double s) : d_(d), inv_s_(1.0 / s), q_(d.size(), 0.0f) {
+    for (auto& f : grad_q_) f.resize(d.size());
+  }
 
   void Apply(Vec3Field* u) {
     detail::ConjugateGradient([this](const Field& q, Field* y) { Operator(q, y); },
@@ -123,21 +125,25 @@ class DivergenceProx {
   static constexpr double kTolerance = 1e-4;  // relative residual
   static constexpr int kMaxIterations = 500;
 
-  // y = q / s - div grad q.
-  void Operator(const Field& q, Field* y) const {
-    Vec3Field g;
-    for (auto& f : g) f.resize(d_.size());
+  // y = q / s - div grad q (grad q in a buffer kept across the CG iterations).
+  void Operator(const Field& q, Field* y) {
+    Vec3Field& g = grad_q_;
     ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
       const int co[3] = {ix, iy, iz};
       for (int a = 0; a < 3; ++a) g[a][i] = ForwardDiff(q, d_, co, i, a);
     });
-    const Field div = Divergence(g, d_);
-    for (std::size_t i = 0; i < d_.size(); ++i) (*y)[i] = float(inv_s_) * q[i] - div[i];
+    ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
+      const int co[3] = {ix, iy, iz};
+      const float div = BackwardDiv(g[0], d_, co, i, 0) + BackwardDiv(g[1], d_, co, i, 1) +
+                        BackwardDiv(g[2], d_, co, i, 2);
+      (*y)[i] = float(inv_s_) * q[i] - div;
+    });
   }
 
   Dims d_;
   double inv_s_;
   Field q_;
+  Vec3Field grad_q_;
 };
 
 // Halves each side (rounding up) by averaging the voxels of each 2x2x2 block.

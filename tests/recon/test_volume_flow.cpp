@@ -2,6 +2,7 @@
 // blob phantoms, the divergence penalty, the still-air mask, the energy per warp, and degenerate
 // inputs.
 #include <cmath>
+#include <cstdio>
 
 #include <gtest/gtest.h>
 
@@ -148,6 +149,9 @@ TEST(VolumeFlow, HugeDivergenceWeightsTakeTheImplicitStep) {
     const VectorVolume u = ComputeVolumeFlow(pair.x0, pair.x1, options);
     for (float c : u.data) ASSERT_TRUE(std::isfinite(c)) << "zeta " << zeta;
     div2.push_back(MeanSquaredDivergence(u));
+    char value[32];
+    std::snprintf(value, sizeof value, "%.9g", div2.back());
+    RecordProperty("div2_zeta_" + std::to_string(zeta), value);
     EXPECT_LT(SupportEpeVoxels(u, pair.x0, pair.motion), 0.3) << "zeta " << zeta;
   }
   EXPECT_LT(div2[1], div2[0]);
