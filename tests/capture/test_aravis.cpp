@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -389,27 +390,23 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   // frame may be flagged off schedule (the fake sends its first frame at once, then the next
   // on its grid less than a period later; a loaded host delays some): its group is then not
   // complete.
-  int64_t off_schedule = 0;
-  for (const FrameRecord& r : reader.frames(1)) {
+  for (const FrameRecord& r : reader.frames(1))
     EXPECT_EQ(r.flags & ~uint32_t(kFrameOffSchedule), uint32_t(kFrameOk));
-    off_schedule += (r.flags & kFrameOffSchedule) != 0;
+  // A group is complete when both cameras have a frame in it and neither is off schedule. The
+  // early camera may miss a group of the late one (a fake delayed past a slot skips it without a
+  // gap in its ids; CI saw 5 under load), and that group may hold an off-schedule frame too, so
+  // the count is taken per group, not by subtracting the two kinds.
+  std::map<int64_t, bool> early_on_schedule;
+  for (const FrameRecord& r : reader.frames(0))
+    early_on_schedule[r.frame_index] = (r.flags & kFrameOffSchedule) == 0;
+  int64_t both_on_schedule = 0;
+  for (const FrameRecord& r : reader.frames(1)) {
+    const auto it = early_on_schedule.find(r.frame_index);
+    both_on_schedule += !(r.flags & kFrameOffSchedule) && it != early_on_schedule.end() &&
+                        it->second;
   }
-  int64_t early_off_schedule = 0;
-  std::set<int64_t> early_groups;
-  for (const FrameRecord& r : reader.frames(0)) {
-    early_off_schedule += (r.flags & kFrameOffSchedule) != 0;
-    early_groups.insert(r.frame_index);
-  }
-  // Groups of the late camera that the early one missed (a fake delayed past a slot skips it
-  // without a gap in its ids; CI saw 5 under load): incomplete, not misaligned.
-  int64_t early_missing = 0;
-  for (const FrameRecord& r : reader.frames(1)) early_missing += !early_groups.count(r.frame_index);
   const RecordingSummary sum = SummarizeRecording(reader);
-  EXPECT_LE(sum.complete_groups, late.frames_written - off_schedule - early_missing)
-      << sum.Format();
-  EXPECT_GE(sum.complete_groups,
-            late.frames_written - off_schedule - early_off_schedule - early_missing)
-      << sum.Format();
+  EXPECT_EQ(sum.complete_groups, both_on_schedule) << sum.Format();
   EXPECT_EQ(sum.complete_groups, int64_t(reader.CompleteFrameIndices().size()));
   std::set<int64_t> groups;
   for (int cam = 0; cam < 2; ++cam)
