@@ -173,6 +173,15 @@ std::string NovelViewOptions::Check() const {
     return fmt::format("novel_views.count = {}, expected in [1, 3600]", count);
   if (!(weight >= 0.0 && weight <= 1e6))
     return fmt::format("novel_views.weight = {}, expected in [0, 1e6]", weight);
+  // The two synthesis fields a config sets are named by their YAML keys; the sigma is given in
+  // degrees there.
+  if (synthesis.flow.pyramid_levels < 1)
+    return fmt::format("novel_views.flow_levels = {}, expected >= 1",
+                       synthesis.flow.pyramid_levels);
+  const double sigma_deg = synthesis.confidence_sigma_rad * 180.0 / M_PI;
+  if (!(sigma_deg > 0.0 && std::isfinite(sigma_deg)))
+    return fmt::format("novel_views.confidence_sigma_deg = {}, expected finite and > 0",
+                       sigma_deg);
   return synthesis.Check();
 }
 

@@ -80,6 +80,12 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
       << range;
   EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda = 0"), std::string::npos)
       << error("velocity.lambda=0");
+  for (const auto& [set, message] :
+       {std::pair<std::string, std::string>{"novel_views.flow_levels=0",
+                                            "novel_views.flow_levels = 0, expected >= 1"},
+        {"novel_views.confidence_sigma_deg=-2",
+         "novel_views.confidence_sigma_deg = -2, expected finite and > 0"}})
+    EXPECT_NE(error(set).find(message), std::string::npos) << error(set);
   for (const std::string& e : {unknown, error("solver.iterations")})
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;
 }
