@@ -127,6 +127,38 @@ TEST(PrimalDual, PsartTvWithAnchorsLowersItsEnergy) {
   }
 }
 
+// The 4-D x-step takes 10 sweeps per frame and round, started from the frame's volume. That is
+// enough even at a TV weight 25x the presets' (0.05) with an L1 anchor: from a noisy SART
+// result, 10 iterations end within 7.3 % of the energy that 320 reach (measured 8769.7 against
+// 8175.2, from 11445.7); the bar is twice that gap. (Starting the duals at the terms'
+// subgradients at the start volume, not at zero, was tried: it overshoots, 21580 after 10.)
+TEST(PrimalDual, FromAVolumeTenSweepsComeCloseEvenAtALargeWeight) {
+  const testing::NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
+  SartOptions sart;
+  sart.iterations = 10;
+  sart.min_relative_change = 0.0;
+  const Volume start = SolveSart(projector, scene.images, sart, &scene.hull, nullptr);
+  SartOptions options = sart;
+  options.method = "psart_tv";
+  options.tv_weight = 0.05;
+  const std::vector<AnchorTerm> anchors = {{&scene.truth, 0.01, true}};
+  auto energy_after = [&](int iterations) {
+    options.iterations = iterations;
+    const Volume x = SolvePsartTv(projector, scene.images, options, &scene.hull, nullptr, &start,
+                                  {}, anchors);
+    return EvaluateTvEnergy(projector, scene.images, options, &scene.hull, x, anchors).Total();
+  };
+  const double e0 = EvaluateTvEnergy(projector, scene.images, options, &scene.hull, start,
+                                     anchors).Total();
+  const double e10 = energy_after(10), e320 = energy_after(320);
+  RecordProperty("energy_start", std::to_string(e0));
+  RecordProperty("energy_10", std::to_string(e10));
+  RecordProperty("energy_320", std::to_string(e320));
+  EXPECT_LT(e10, e0);
+  EXPECT_LT(e10, 1.15 * e320);
+}
+
 // View weights above 1 would take SART's steps past the relaxation's stable range (1e6 made the
 // 4-D solve diverge), so the system divides every weight by the largest and the TV weight with
 // them. The energy c * data + alpha TV has the minimiser of data + (alpha / c) TV, so weights
