@@ -377,6 +377,11 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   // unless the two free-running fakes drifted and it was re-matched: then a group is skipped,
   // or a frame that found its group taken is left out, and counted).
   ASSERT_GT(late.first_group, 0) << "camera b started 1 s late but joined at group 0";
+  // Camera b joins about 50 groups in. A machine so loaded that the fakes' processes starve
+  // (seen: group 526 with four busy loops beside a test at nice 19) leaves nothing to check.
+  if (late.first_group > kGroups - 10)
+    GTEST_SKIP() << "camera b joined at group " << late.first_group << " of " << kGroups
+                 << ": the machine is too loaded to test the alignment";
   EXPECT_EQ(late.dropped, 0);
   if (late.regroups == 0) {
     EXPECT_EQ(late.frames_written, kGroups - late.first_group);
@@ -417,13 +422,19 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   // independently free-running cameras are some phase apart; the right pairing is off by at
   // most half a period, a pairing one group off by at least half a period. (The median over
   // ~70 groups is immune to a few frames delayed by a loaded machine.)
+  // (The first groups of camera b, for the failure message; on a loaded machine it may have
+  // joined only a frame or two before the end, and camera a may lack one of those groups.)
   std::string times;
-  for (size_t i = 0; i < 4; ++i) {
+  ASSERT_FALSE(reader.frames(0).empty());
+  const int64_t t0 = reader.frames(0).front().timestamp_ns;
+  for (size_t i = 0; i < std::min<size_t>(4, reader.frames(1).size()); ++i) {
     const FrameRecord& rb = reader.frames(1)[i];
-    const FrameRecord& ra = reader.frames(0)[size_t(rb.frame_index)];
-    times += fmt::format("group {}: a {:.3f} ms, b {:.3f} ms\n", rb.frame_index,
-                         (ra.timestamp_ns - reader.frames(0)[0].timestamp_ns) * 1e-6,
-                         (rb.timestamp_ns - reader.frames(0)[0].timestamp_ns) * 1e-6);
+    std::string a = "none";
+    for (const FrameRecord& ra : reader.frames(0))
+      if (ra.frame_index == rb.frame_index)
+        a = fmt::format("{:.3f} ms", (ra.timestamp_ns - t0) * 1e-6);
+    times += fmt::format("group {}: a {}, b {:.3f} ms\n", rb.frame_index, a,
+                         (rb.timestamp_ns - t0) * 1e-6);
   }
   SCOPED_TRACE(times);
   const double half_period_ms = 0.5e3 / kRateHz;
