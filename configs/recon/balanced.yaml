@@ -14,8 +14,8 @@ solver:
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
   tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md)
   tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
-  bregman_penalty: 0.1       # split_bregman_tv: splitting penalty, times the mean column sum
-  bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration (more fit the noise)
+  bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
+  bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration
   warm_start: false          # start each frame from the previous frame's volume
 projector:
   step_voxels: 1.0           # ray sampling step, voxels

@@ -40,6 +40,11 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   const float lambda = float(options.bregman_penalty * sys.column_scale);
   const float threshold =
       float(options.tv_weight * sys.density_scale * sys.weight_scale / options.bregman_penalty);
+  // x >= 0 is split off too (w = x, w >= 0, with its own scaled multiplier f), at the penalty mu:
+  // clamping x itself after the inexact x-solve breaks the splitting's fixed point, and the
+  // iterates then cycle with period two (a 1 dB swing in projection PSNR with the parity of the
+  // iteration count on the simulated plume).
+  const float mu = options.nonnegative ? lambda : 0.0f;
   const Field& free = sys.free_padded;
   const detail::PaddedGrid pg(grid);
   std::vector<Field> ray(num_views);
@@ -67,8 +72,12 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     }
     gradient(in);
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-      (*out)[i] = ((*out)[i] - lambda * pg.Divergence(gc, py, pz, px, i)) * free[i];
+      (*out)[i] = ((*out)[i] - lambda * pg.Divergence(gc, py, pz, px, i) + mu * in[i]) * free[i];
     });
+    // The back-projection also writes the padding layer, which the loop above does not visit;
+    // left there, the next forward projection would read it (it assumes zeros), and CG would
+    // iterate on an operator that is neither symmetric nor the system's.
+    for (std::size_t i = 0; i < np; ++i) (*out)[i] *= free[i];
   };
   // A^T W b, fixed.
   Field rhs_data(np, 0.0f);
@@ -80,20 +89,30 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   Field d0(np, 0.0f), d1(np, 0.0f), d2(np, 0.0f), e0(np, 0.0f), e1(np, 0.0f), e2(np, 0.0f);
   float* const d[3] = {d0.data(), d1.data(), d2.data()};
   float* const e[3] = {e0.data(), e1.data(), e2.data()};
-  Field rhs(np), x_old(np);
+  Field rhs(np), x_old(np), w, f;
+  if (options.nonnegative) {
+    w = x;
+    for (float& value : w) value = std::max(value, 0.0f);
+    f.assign(np, 0.0f);
+  }
   rep.stop_reason = "iterations";
   for (int it = 0; it < options.iterations; ++it) {
-    // rhs = A^T W b + lambda grad^T (d - e) = A^T W b - lambda div (d - e).
+    // rhs = A^T W b + lambda grad^T (d - e) + mu (w - f) = A^T W b - lambda div (d - e) + ...
     pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
       for (int c = 0; c < 3; ++c) g[c][i] = d[c][i] - e[c][i];
     });
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-      rhs[i] = (rhs_data[i] - lambda * pg.Divergence(gc, py, pz, px, i)) * free[i];
+      const float split = mu > 0.0f ? mu * (w[i] - f[i]) : 0.0f;
+      rhs[i] = (rhs_data[i] - lambda * pg.Divergence(gc, py, pz, px, i) + split) * free[i];
     });
-    x_old = x;
+    x_old = options.nonnegative ? w : x;
     detail::ConjugateGradient(apply, rhs, &x, options.bregman_cg_iterations);
+    // w = max(x + f, 0), f += x - w.
     if (options.nonnegative)
-      for (float& value : x) value = std::max(value, 0.0f);
+      for (std::size_t i = 0; i < np; ++i) {
+        w[i] = std::max(x[i] + f[i], 0.0f) * free[i];
+        f[i] += x[i] - w[i];
+      }
     // d = shrink(grad x + e, threshold), e += grad x - d (isotropic shrinkage).
     gradient(x);
     pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
@@ -109,20 +128,22 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
         e[c][i] = s[c] - d[c][i];
       }
     });
+    // The iterate reported (and returned) is the nonnegative one.
+    const Field& out = options.nonnegative ? w : x;
     double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
     for (int v = 0; v < num_views; ++v) {
-      projector.ForwardPadded(x, v, ray[v].data());
+      projector.ForwardPadded(out, v, ray[v].data());
       const float* b = sys.data[v].ptr<float>();
       for (std::size_t i = 0; i < ray[v].size(); ++i) res2 += double(b[i] - ray[v][i]) * (b[i] - ray[v][i]);
     }
     for (std::size_t i = 0; i < np; ++i) {
-      change2 += double(x[i] - x_old[i]) * (x[i] - x_old[i]);
-      norm2 += double(x[i]) * x[i];
+      change2 += double(out[i] - x_old[i]) * (out[i] - x_old[i]);
+      norm2 += double(out[i]) * out[i];
     }
-    rep.total_variation.push_back(pg.TotalVariation(x.data()));
+    rep.total_variation.push_back(pg.TotalVariation(out.data()));
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
-  return detail::FinishSolve(projector, x, t_start, &rep);
+  return detail::FinishSolve(projector, options.nonnegative ? w : x, t_start, &rep);
 }
 
 }  // namespace tomofluid::recon

@@ -1,7 +1,8 @@
 // The primal-dual sub-solvers: their step conditions checked against the operator (the norm of
 // the forward-difference gradient by power iteration, then tau * |Sigma^(1/2) K|^2 <= 1 for
 // PSART-TV with 0-6 anchor terms and tau |grad|^2 <= 1 for the flow's Chambolle projection), and
-// PSART-TV's energy falling to the minimum that split Bregman reaches.
+// split Bregman converging, and PSART-TV's energy falling to near the minimum split Bregman
+// reaches.
 #include <gtest/gtest.h>
 
 #include "recon_scenes.hpp"
@@ -76,33 +77,49 @@ void ExpectFalling(const std::vector<TvEnergy>& e, const std::string& what) {
   EXPECT_LT(e.back().Total(), 0.75 * e.front().Total()) << what;  // and not by rounding alone
 }
 
-// On the noisy ball + box (3 views, the hull): the energy falls at every doubling of the
-// iterations, and with relaxation 0.5 it ends at split Bregman's minimum of the same energy or
-// below (measured 660.3 against 661.4 after 100 Bregman iterations). Relaxation 1 (the presets'
-// 4-D x-step) still falls but settles 6 % higher: SART's view-by-view steps are an incremental
-// gradient whose bias grows with the step.
-TEST(PrimalDual, PsartTvLowersItsEnergyToSplitBregmansMinimum) {
+// Split Bregman (the Getreuer baseline and the presets' first solve) converges to the minimiser
+// of the energy: on the noisy ball + box (3 views, the hull) 40 iterations with 3 and with 10
+// CG steps per iteration, and 40 and 41 iterations, end at the same energy (measured 636.41,
+// 636.40, 636.39). Until 2026-12-16 (evening) the CG operator left the back-projection's padding layer in
+// its output, which the next forward projection read: the iterates cycled with period two (on
+// frame 0 of the simulated plume, Avg. Proj. 38.42 dB after 30 iterations, 37.29 after 31).
+// PSART-TV's energy falls at every doubling of the iterations and ends above that minimum:
+// SART's view-by-view steps are an incremental gradient, biased by the step (measured 3.8 %
+// above at relaxation 0.5, 660.3; 9.9 % at relaxation 1, the 4-D x-step's, 699.2); the bars
+// are 5 % and 12 %.
+TEST(PrimalDual, SplitBregmanConvergesAndPsartTvEndsNearItsMinimum) {
   const testing::NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
   SartOptions options;
   options.tv_weight = 0.002;
   options.relaxation = 0.5;
-  const std::vector<TvEnergy> psart = PsartTvEnergies(scene, options, {}, 8);
-  ExpectFalling(psart, "relaxation 0.5");
   SartOptions bregman = options;
   bregman.method = "split_bregman_tv";
-  bregman.iterations = 100;
   bregman.min_relative_change = 0.0;
-  const Volume sb = SolveSart(projector, scene.images, bregman, &scene.hull, nullptr);
-  const double minimum = EvaluateTvEnergy(projector, scene.images, options, &scene.hull, sb).Total();
-  RecordProperty("psart_energy", std::to_string(psart.back().Total()));
+  bregman.bregman_penalty = 0.1;  // the fastest to converge in energy here (the PSNR prefers 0.01)
+  auto bregman_energy = [&](int iterations, int cg) {
+    bregman.iterations = iterations;
+    bregman.bregman_cg_iterations = cg;
+    const Volume x = SolveSart(projector, scene.images, bregman, &scene.hull, nullptr);
+    return EvaluateTvEnergy(projector, scene.images, options, &scene.hull, x).Total();
+  };
+  const double minimum = bregman_energy(40, 3);
+  const double more_cg = bregman_energy(40, 10), odd = bregman_energy(41, 3);
+  RecordProperty("split_bregman_energy_10_cg", std::to_string(more_cg));
+  RecordProperty("split_bregman_energy_41", std::to_string(odd));
   RecordProperty("split_bregman_energy", std::to_string(minimum));
-  EXPECT_LE(psart.back().Total(), minimum * 1.001);
-  EXPECT_GE(psart.back().Total(), minimum * 0.99);  // the same energy: no term is missing
+  EXPECT_NEAR(more_cg, minimum, 1e-3 * minimum);
+  EXPECT_NEAR(odd, minimum, 1e-4 * minimum);
+  const std::vector<TvEnergy> psart = PsartTvEnergies(scene, options, {}, 8);
+  ExpectFalling(psart, "relaxation 0.5");
+  RecordProperty("psart_energy", std::to_string(psart.back().Total()));
+  EXPECT_GE(psart.back().Total(), minimum * 0.999);  // the same energy: no term is missing
+  EXPECT_LE(psart.back().Total(), minimum * 1.05);
   options.relaxation = 1.0;
   const std::vector<TvEnergy> fast = PsartTvEnergies(scene, options, {}, 8);
   ExpectFalling(fast, "relaxation 1");
-  EXPECT_LE(fast.back().Total(), minimum * 1.1);
+  RecordProperty("psart_relaxation_1_energy", std::to_string(fast.back().Total()));
+  EXPECT_LE(fast.back().Total(), minimum * 1.12);
 }
 
 // With the anchors of the 4-D x-step (L1 pulls toward a neighbour, here the truth moved by one

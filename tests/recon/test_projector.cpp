@@ -384,7 +384,7 @@ TEST(SplitBregmanTv, BeatsSartOnAPiecewiseConstantObject) {
   const Volume sart = SolveSart(projector, scene.images, options, &scene.hull, nullptr);
   options.method = "split_bregman_tv";
   options.iterations = 30;
-  options.tv_weight = 0.002;  // measured best of 0.0005-0.02 here (penalty 0.1, 3 CG steps)
+  options.tv_weight = 0.002;  // measured best of 0.0005-0.005 here (penalty 0.01, 3 CG steps)
   SolveReport report;
   const Volume tv = SolveSart(projector, scene.images, options, &scene.hull, &report);
   const double sart_psnr = VolumePsnr(sart, scene.truth), tv_psnr = VolumePsnr(tv, scene.truth);

@@ -209,9 +209,9 @@ TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {
 // The bar: on a small simulated plume (8 frames of the 32x48x32 preset, 3 views at
 // 0/45/90 deg), the balanced preset (TomoFluid) beats SART + hull (tools/bench/configs/sart.yaml)
 // on the volume PSNR and on the projection PSNR at 25 deg, the hardest angle. Measured on this
-// scene (2026-12-16, the still-air mask on the written velocity only): +0.28 dB Avg. Vol.
-// (32.41 against 32.13) and +0.34 dB at 25 deg (38.13 against 37.79); the bars are half of the
-// smaller margins measured (with the mask also in the u-steps they were +0.23 and +0.23 dB).
+// scene (2026-12-16 evening, split Bregman's CG operator fixed): +0.36 dB Avg. Vol. (32.49 against
+// 32.13) and +0.47 dB at 25 deg (38.26 against 37.79); the bars are about half of the margins
+// before the fix (+0.28 / +0.34 dB), kept.
 constexpr double kPlumeVolumeMarginDb = 0.14;
 constexpr double kPlume25DegMarginDb = 0.15;
 

@@ -47,11 +47,12 @@ struct SartOptions {
   double tv_softness = 0.0;
   // split_bregman_tv only: the splitting penalty lambda as a multiple of the mean column sum
   // (the scale of A^T W A), and the conjugate-gradient steps on the x-subproblem per Bregman
-  // iteration (iterations counts Bregman iterations). Measured on the noisy ball + box of the
-  // tests (tests/recon/test_projector.cpp): penalty 0.1 with 2-3 CG steps and tv_weight 0.002
-  // gave +2.7 dB over SART; more CG steps fit the noise (10 steps: -6 dB), and a penalty of 10
-  // lagged behind after 30 iterations.
-  double bregman_penalty = 0.1;
+  // iteration (iterations counts Bregman iterations). The iteration converges to the energy's
+  // minimiser for any penalty and any number of CG steps (3 and 20 end within 0.1 % of each
+  // other); the penalty sets how fast. Measured after 30 iterations at tv_weight 0.002: on the
+  // noisy ball + box of the tests, penalty 0.01 gave 29.73 dB against 29.56 at 0.1 and 26.50 at
+  // 0.003; on frame 0 of the simulated plume 29.41 against 29.34 at 0.1 and 29.39 at 0.003.
+  double bregman_penalty = 0.01;
   int bregman_cg_iterations = 3;
   // When the projector is plane-separable (Projector::plane_separable), run each sweep plane
   // by plane, every plane through all views while it sits in cache, instead of one pass over
