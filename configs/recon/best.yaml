@@ -1,7 +1,7 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
 # sub-rays per pixel), three rounds of the 4-D solve and the finer flow. Keys not set here keep
-# the values of balanced.yaml. 30 split-Bregman iterations, as in balanced: 50 fitted
-# the projections more closely but lost volume accuracy (docs/BENCHMARKS.md, the presets).
+# the values of balanced.yaml. 30 split-Bregman iterations, as in balanced (50 had lost volume
+# accuracy, measured before split Bregman converged; docs/BENCHMARKS.md, the presets).
 preset: best
 solver:
   method: split_bregman_tv

@@ -40,10 +40,9 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   const float lambda = float(options.bregman_penalty * sys.column_scale);
   const float threshold =
       float(options.tv_weight * sys.density_scale * sys.weight_scale / options.bregman_penalty);
-  // x >= 0 is split off too (w = x, w >= 0, with its own scaled multiplier f), at the penalty mu:
-  // clamping x itself after the inexact x-solve breaks the splitting's fixed point, and the
-  // iterates then cycle with period two (a 1 dB swing in projection PSNR with the parity of the
-  // iteration count on the simulated plume).
+  // x >= 0 is split off too (w = x, w >= 0, with its own scaled multiplier f), at the penalty mu.
+  // Clamping x after the inexact x-solve instead is no step of the splitting: on the noisy ball +
+  // box of the tests it settled 0.1 % higher in energy (636.98 against 636.15, 100 iterations).
   const float mu = options.nonnegative ? lambda : 0.0f;
   const Field& free = sys.free_padded;
   const detail::PaddedGrid pg(grid);

@@ -39,7 +39,7 @@ struct SartOptions {
   // density scale (the largest mean density along a ray, max b / (A 1)) times the mean column
   // sum (TvEnergy), so one value suits any units. Measured on a ball + box from 3 noisy views with
   // the hull (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.5 dB over SART after 40
-  // sweeps (29.12 against 26.58 dB; 0.002 gave split Bregman 29.27); the smooth simulated plume
+  // sweeps (29.12 against 26.58 dB; 0.002 gave split Bregman 29.73); the smooth simulated plume
   // gains less.
   double tv_weight = 0.005;
   // psart_tv only. Softens the SART row weights to 1 / (A 1 + gamma), gamma this fraction of the
@@ -137,10 +137,13 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
 // TV-regularised reconstruction by split Bregman (Goldstein and Osher 2009; Getreuer's
 // formulation), the paper's "Getreuer" baseline:
 //   min_x  1/2 sum_v |b_v - A_v x|^2_W + alpha c TV(x),  W = 1 / (A_v 1), c = mean column sum,
-// with d = grad x split off: per Bregman iteration, `bregman_cg_iterations` conjugate-gradient
-// steps on (A^T W A + lambda grad^T grad) x = A^T W b + lambda grad^T (d - e) restricted to the
-// free voxels (warm-started), then x >= 0 (clamp), d = shrink(grad x + e, alpha c / lambda)
-// (isotropic), e += grad x - d. lambda = bregman_penalty * c; alpha as in psart_tv.
+// with d = grad x split off, and w = x >= 0 when `nonnegative`: per Bregman iteration,
+// `bregman_cg_iterations` conjugate-gradient steps on
+//   (A^T W A + lambda grad^T grad + mu I) x = A^T W b + lambda grad^T (d - e) + mu (w - f)
+// restricted to the free voxels (warm-started), then w = max(x + f, 0), f += x - w,
+// d = shrink(grad x + e, alpha c / lambda) (isotropic), e += grad x - d; the result is w.
+// lambda = mu = bregman_penalty * c; alpha as in psart_tv. It converges to the minimiser for
+// any penalty and number of CG steps (tests/recon/test_primal_dual.cpp).
 Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat>& images,
                            const SartOptions& options, const std::vector<uint8_t>* free_mask,
                            SolveReport* report, const Volume* initial = nullptr,
