@@ -80,9 +80,10 @@ void ExpectFalling(const std::vector<TvEnergy>& e, const std::string& what) {
 // Split Bregman (the Getreuer baseline and the presets' first solve) converges to the minimiser
 // of the energy: on the noisy ball + box (3 views, the hull) 40 iterations with 3 and with 10
 // CG steps per iteration, and 40 and 41 iterations, end at the same energy (measured 636.41,
-// 636.40, 636.39). Until 2026-12-16 (evening) the CG operator left the back-projection's padding layer in
-// its output, which the next forward projection read: the iterates cycled with period two (on
-// frame 0 of the simulated plume, Avg. Proj. 38.42 dB after 30 iterations, 37.29 after 31).
+// 636.40, 636.39). Until the evening of 2026-12-16 the CG operator left the back-projection's
+// padding layer in its output, which the next forward projection read: the iterates cycled with
+// period two (on frame 0 of the simulated plume, Avg. Proj. 38.42 dB after 30 iterations, 37.29
+// after 31).
 // PSART-TV's energy falls at every doubling of the iterations and ends above that minimum:
 // SART's view-by-view steps are an incremental gradient, biased by the step (measured 3.8 %
 // above at relaxation 0.5, 660.3; 9.9 % at relaxation 1, the 4-D x-step's, 699.2); the bars
