@@ -49,7 +49,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
   std::vector<Field> ray(num_views);
   for (int v = 0; v < num_views; ++v) ray[v].resize(sys.inv_row[v].size());
 
-  // out = P (A^T W A + lambda grad^T grad) P in, with grad^T = -div.
+  // out = P (A^T W A + lambda grad^T grad + mu I) P in, with grad^T = -div.
   Field g0(np, 0.0f), g1(np, 0.0f), g2(np, 0.0f);
   float* const g[3] = {g0.data(), g1.data(), g2.data()};
   const float* const gc[3] = {g0.data(), g1.data(), g2.data()};
@@ -71,11 +71,12 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     }
     gradient(in);
     pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-      (*out)[i] = ((*out)[i] - lambda * pg.Divergence(gc, py, pz, px, i) + mu * in[i]) * free[i];
+      (*out)[i] = (*out)[i] - lambda * pg.Divergence(gc, py, pz, px, i) + mu * in[i];
     });
-    // The back-projection also writes the padding layer, which the loop above does not visit;
-    // left there, the next forward projection would read it (it assumes zeros), and CG would
-    // iterate on an operator that is neither symmetric nor the system's.
+    // Restricted to the free voxels over the whole padded layout: the back-projection also
+    // writes the padding layer, which the loop above does not visit; left there, the next
+    // forward projection would read it (it assumes zeros), and CG would iterate on an operator
+    // that is neither symmetric nor the system's.
     for (std::size_t i = 0; i < np; ++i) (*out)[i] *= free[i];
   };
   // A^T W b, fixed.
@@ -94,6 +95,8 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     for (float& value : w) value = std::max(value, 0.0f);
     f.assign(np, 0.0f);
   }
+  // The iterate reported (and returned) is the nonnegative one.
+  const Field& result = options.nonnegative ? w : x;
   rep.stop_reason = "iterations";
   for (int it = 0; it < options.iterations; ++it) {
     // rhs = A^T W b + lambda grad^T (d - e) + mu (w - f) = A^T W b - lambda div (d - e) + ...
@@ -104,7 +107,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
       const float split = mu > 0.0f ? mu * (w[i] - f[i]) : 0.0f;
       rhs[i] = (rhs_data[i] - lambda * pg.Divergence(gc, py, pz, px, i) + split) * free[i];
     });
-    x_old = options.nonnegative ? w : x;
+    x_old = result;
     detail::ConjugateGradient(apply, rhs, &x, options.bregman_cg_iterations);
     // w = max(x + f, 0), f += x - w.
     if (options.nonnegative)
@@ -127,22 +130,20 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
         e[c][i] = s[c] - d[c][i];
       }
     });
-    // The iterate reported (and returned) is the nonnegative one.
-    const Field& out = options.nonnegative ? w : x;
     double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
     for (int v = 0; v < num_views; ++v) {
-      projector.ForwardPadded(out, v, ray[v].data());
+      projector.ForwardPadded(result, v, ray[v].data());
       const float* b = sys.data[v].ptr<float>();
       for (std::size_t i = 0; i < ray[v].size(); ++i) res2 += double(b[i] - ray[v][i]) * (b[i] - ray[v][i]);
     }
     for (std::size_t i = 0; i < np; ++i) {
-      change2 += double(out[i] - x_old[i]) * (out[i] - x_old[i]);
-      norm2 += double(out[i]) * out[i];
+      change2 += double(result[i] - x_old[i]) * (result[i] - x_old[i]);
+      norm2 += double(result[i]) * result[i];
     }
-    rep.total_variation.push_back(pg.TotalVariation(out.data()));
+    rep.total_variation.push_back(pg.TotalVariation(result.data()));
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
-  return detail::FinishSolve(projector, options.nonnegative ? w : x, t_start, &rep);
+  return detail::FinishSolve(projector, result, t_start, &rep);
 }
 
 }  // namespace tomofluid::recon

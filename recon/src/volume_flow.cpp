@@ -89,13 +89,18 @@ inline float BackwardDiv(const Field& p, const Dims& d, const int c[3], std::siz
 
 using Vec3Field = std::array<Field, 3>;
 
-Field Divergence(const Vec3Field& u, const Dims& d) {
-  Field div(d.size());
+void DivergenceInto(const Vec3Field& u, const Dims& d, Field* div) {
+  div->resize(d.size());
   ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
     const int c[3] = {ix, iy, iz};
-    div[i] = BackwardDiv(u[0], d, c, i, 0) + BackwardDiv(u[1], d, c, i, 1) +
-             BackwardDiv(u[2], d, c, i, 2);
+    (*div)[i] = BackwardDiv(u[0], d, c, i, 0) + BackwardDiv(u[1], d, c, i, 1) +
+                BackwardDiv(u[2], d, c, i, 2);
   });
+}
+
+Field Divergence(const Vec3Field& u, const Dims& d) {
+  Field div;
+  DivergenceInto(u, d, &div);
   return div;
 }
 
@@ -132,12 +137,10 @@ class DivergenceProx {
       const int co[3] = {ix, iy, iz};
       for (int a = 0; a < 3; ++a) g[a][i] = ForwardDiff(q, d_, co, i, a);
     });
-    ForEach(d_, [&](int ix, int iy, int iz, std::size_t i) {
-      const int co[3] = {ix, iy, iz};
-      const float div = BackwardDiv(g[0], d_, co, i, 0) + BackwardDiv(g[1], d_, co, i, 1) +
-                        BackwardDiv(g[2], d_, co, i, 2);
-      (*y)[i] = float(inv_s_) * q[i] - div;
-    });
+    DivergenceInto(g, d_, y);
+    const float inv_s = float(inv_s_);
+#pragma omp parallel for schedule(static)
+    for (std::size_t i = 0; i < q.size(); ++i) (*y)[i] = inv_s * q[i] - (*y)[i];
   }
 
   Dims d_;
