@@ -33,6 +33,7 @@ endif()
 add_subdirectory(calib)
 add_subdirectory(capture)
 add_subdirectory(recon)
+add_subdirectory(synth)
 add_subdirectory(tools)
 
 if(TOMOFLUID_BUILD_TESTS)

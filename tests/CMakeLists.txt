@@ -4,7 +4,7 @@ include(GoogleTest)
 file(GLOB common_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/common/*.cpp")
 add_library(tomofluid_testing STATIC ${common_sources})
 target_include_directories(tomofluid_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
-target_link_libraries(tomofluid_testing PUBLIC tomofluid::recon GTest::gtest)
+target_link_libraries(tomofluid_testing PUBLIC tomofluid::synth tomofluid::recon GTest::gtest)
 
 # One GoogleTest executable per folder; each test is registered with CTest by discovery.
 foreach(module calib capture recon e2e)

@@ -2,14 +2,14 @@
 file(GLOB cli_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp")
 add_executable(tomofluid ${cli_sources})
 target_include_directories(tomofluid PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli)
-target_link_libraries(tomofluid PRIVATE tomofluid::recon CLI11::CLI11 spdlog::spdlog fmt::fmt)
+target_link_libraries(tomofluid PRIVATE tomofluid::synth tomofluid::recon CLI11::CLI11 spdlog::spdlog fmt::fmt)
 
 if(TOMOFLUID_BUILD_BENCH)
   file(GLOB bench_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp")
   foreach(src ${bench_sources})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
-    target_link_libraries(${name} PRIVATE tomofluid::recon spdlog::spdlog fmt::fmt)
+    target_link_libraries(${name} PRIVATE tomofluid::synth tomofluid::recon spdlog::spdlog fmt::fmt)
     # The benchmarks render with the tests' example cameras and scenes (header-only, no
     # GoogleTest).
     target_include_directories(${name} PRIVATE "${PROJECT_SOURCE_DIR}/tests/calib"

@@ -7,13 +7,15 @@
 
 #include <opencv2/core.hpp>
 
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon::testing {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 
 // Renders the truth more finely than the solver's projector (supersampled rays, quarter step)
 // so the solver cannot profit from the inverse crime.

@@ -6,12 +6,14 @@
 
 #include "test_helpers.hpp"
 #include "tomofluid/capture/recording.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
 #include "tomofluid/recon/sart.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 Grid CentredGrid(int nx, int ny, int nz, double h) {

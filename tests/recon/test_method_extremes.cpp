@@ -13,11 +13,13 @@
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
-#include "tomofluid/recon/synth.hpp"
+#include "tomofluid/synth/synth.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 constexpr int kFrames = 3;

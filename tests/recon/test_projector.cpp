@@ -6,13 +6,15 @@
 #include <gtest/gtest.h>
 
 #include "recon_scenes.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 using testing::RenderFine;

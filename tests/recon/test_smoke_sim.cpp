@@ -1,4 +1,4 @@
-// Tests of the buoyant smoke simulator (recon/include/tomofluid/recon/smoke_sim.hpp): option
+// Tests of the buoyant smoke simulator (recon/include/tomofluid/synth/smoke_sim.hpp): option
 // checks, the pressure projection against the solver's own tolerance and an analytic gradient
 // field, mass conservation, a rising plume, and reproducibility.
 #include <algorithm>
@@ -11,9 +11,11 @@
 
 #include <gtest/gtest.h>
 
-#include "tomofluid/recon/smoke_sim.hpp"
+#include "tomofluid/synth/smoke_sim.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 // A stored float face velocity is rounded to 2^-24 relative; a cell's divergence sums 6 faces,

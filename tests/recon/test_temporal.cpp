@@ -6,15 +6,17 @@
 
 #include "recon_scenes.hpp"
 #include "test_helpers.hpp"
-#include "tomofluid/recon/eval.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/eval.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
-#include "tomofluid/recon/synth.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synth.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 using testing::RenderFine;

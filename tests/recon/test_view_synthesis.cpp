@@ -11,12 +11,14 @@
 
 #include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/optical_flow.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/view_synthesis.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;

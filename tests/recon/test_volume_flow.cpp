@@ -7,10 +7,12 @@
 #include <gtest/gtest.h>
 
 #include "tomofluid/recon/metrics.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 
 namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
 namespace {
 
 const Grid kGrid = Grid::Centred(40, 40, 40, 0.001);

@@ -15,13 +15,14 @@
 #include <vector>
 
 #include "recon_scenes.hpp"
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/sart.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 
 using namespace tomofluid::recon;
+using namespace tomofluid::synth;
 
 namespace {
 

@@ -8,11 +8,12 @@
 
 #include <omp.h>
 
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 
 using namespace tomofluid::recon;
+using namespace tomofluid::synth;
 
 int main(int argc, char** argv) {
   const int repeats = argc > 1 ? std::atoi(argv[1]) : 5;

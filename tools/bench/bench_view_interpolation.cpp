@@ -1,5 +1,5 @@
 // View interpolation alone (issue 3, experiment "View interpolation alone"): on a simulated
-// plume (recon::SmokeSimulator, stepped `frames` frames), the projections at 5, 15, 22.5, 25 and
+// plume (synth::SmokeSimulator, stepped `frames` frames), the projections at 5, 15, 22.5, 25 and
 // 35 degrees are synthesized from those at 0 and 45 degrees (flow-based warping, eq. 4-6) and
 // compared with the ground-truth projections (fine projector: step 0.25 voxel, 3x3 rays per
 // pixel) by PSNR and SSIM, against plain cross-dissolve; then variants of the method at 22.5.
@@ -19,11 +19,12 @@
 #include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/optical_flow.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/smoke_sim.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/smoke_sim.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/view_synthesis.hpp"
 
 using namespace tomofluid::recon;
+using namespace tomofluid::synth;
 using Clock = std::chrono::steady_clock;
 constexpr double kDeg = M_PI / 180.0;
 

@@ -29,8 +29,8 @@ void RegisterDemo(CLI::App& app) {
       spdlog::info("demo: replacing the previous demo in {}", out);
       fs::remove_all(out);
     }
-    recon::SynthOptions synth;
-    synth.sim = recon::SmokeSimOptions::Small();
+    synth::SynthOptions synth;
+    synth.sim = synth::SmokeSimOptions::Small();
     synth.frames = args->frames;
     synth.skip_frames = 16;  // 0.4 s of plume rise before the first frame
     synth.angles_deg = {0.0, 45.0, 90.0};
@@ -44,13 +44,13 @@ void RegisterDemo(CLI::App& app) {
     in.config_path = "<built-in balanced.yaml>";
     const recon::ReconSummary rs = RunRecon(in, out + "/recon");
 
-    const recon::EvalOptions eval_options;
-    recon::EvalResult ev = RunEval(out + "/synth/truth", out + "/recon", eval_options,
+    const synth::EvalOptions eval_options;
+    synth::EvalResult ev = RunEval(out + "/synth/truth", out + "/recon", eval_options,
                                    "TomoFluid", out + "/recon");
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("\nTable 1 (PSNR dB / SSIM), %d frames, 3 views at 0/45/90 deg, %d evaluation angles:\n%s",
                 ev.row.frames, eval_options.num_angles,
-                recon::FormatTable({ev.row}, eval_options.table_angles_deg).c_str());
+                synth::FormatTable({ev.row}, eval_options.table_angles_deg).c_str());
     std::printf("\nrecon: %.3f s/frame; whole demo: %.1f s\n", rs.total_seconds / rs.frames.size(), seconds);
     std::printf("Look at:\n  %s/recon/png/       slices and measured-vs-reprojected views\n"
                 "  %s/recon/density/   volumes (.npy, .vdb)\n  %s/recon/eval.yaml  metrics per frame\n"

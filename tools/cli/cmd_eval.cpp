@@ -10,7 +10,7 @@ void RegisterEval(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Evaluate a reconstruction against ground truth");
   struct Args {
     std::string truth, recon, out, name = "recon";
-    recon::EvalOptions options;
+    synth::EvalOptions options;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("--truth", args->truth, "ground-truth volume folder (synth's truth/)")->required();
@@ -21,8 +21,8 @@ void RegisterEval(CLI::App& app) {
   cmd->add_option("--table-angles", args->options.table_angles_deg, "table columns, degrees")->delimiter(',');
   cmd->callback([args] {
     const std::string out = args->out.empty() ? args->recon : args->out;
-    const recon::EvalResult r = RunEval(args->truth, args->recon, args->options, args->name, out);
-    std::printf("%s", recon::FormatTable({r.row}, args->options.table_angles_deg).c_str());
+    const synth::EvalResult r = RunEval(args->truth, args->recon, args->options, args->name, out);
+    std::printf("%s", synth::FormatTable({r.row}, args->options.table_angles_deg).c_str());
     std::printf("(PSNR dB / SSIM over %d frames; wrote %s/eval.yaml and eval.csv)\n", r.row.frames,
                 out.c_str());
   });

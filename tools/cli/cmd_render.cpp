@@ -8,8 +8,8 @@
 
 #include "commands.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/reconstruct.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/recon/pictures.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
 namespace tomofluid::cli {
@@ -28,7 +28,7 @@ void RegisterRender(CLI::App& app) {
   cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
   cmd->callback([args] {
     const recon::VolumeSequence seq = recon::VolumeSequence::Load(args->volumes);
-    const recon::Projector renderer(seq.grid, recon::OrthographicRing(seq.grid, args->angles, 1.0, true));
+    const recon::Projector renderer(seq.grid, synth::OrthographicRing(seq.grid, args->angles, 1.0, true));
     std::filesystem::create_directories(args->out);
     int written = 0;
     for (int64_t f : seq.frames) {

@@ -13,7 +13,7 @@ void RegisterSynth(CLI::App& app) {
     std::string out = "synth";
     bool small = false;
     std::vector<int> size;
-    recon::SynthOptions options;
+    synth::SynthOptions options;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("-o,--out", args->out, "output folder (rig.yaml, recording/, truth/)")->capture_default_str();
@@ -28,10 +28,10 @@ void RegisterSynth(CLI::App& app) {
   cmd->add_option("--noise-sigma", args->options.noise_sigma, "Gaussian noise, fraction of the peak optical depth")->capture_default_str();
   cmd->add_option("--photons", args->options.photons, "photon noise: photons per pixel of the bright field (0: off)")->capture_default_str();
   cmd->callback([args] {
-    recon::SynthOptions o = args->options;
+    synth::SynthOptions o = args->options;
     if (args->small) {
       const uint32_t seed = o.sim.seed;
-      o.sim = recon::SmokeSimOptions::Small();
+      o.sim = synth::SmokeSimOptions::Small();
       o.sim.seed = seed;
     }
     if (!args->size.empty()) {

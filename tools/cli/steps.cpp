@@ -8,12 +8,12 @@
 
 namespace tomofluid::cli {
 
-recon::SynthSummary RunSynth(const recon::SynthOptions& options, const std::string& out_dir) {
+synth::SynthSummary RunSynth(const synth::SynthOptions& options, const std::string& out_dir) {
   spdlog::info("synth: {}x{}x{} smoke, {} frames (+{} warm-up), {} rig, {} views -> {}",
                options.sim.nx, options.sim.ny, options.sim.nz, options.frames, options.skip_frames,
                options.rig, options.angles_deg.size(), out_dir);
   ProgressLine progress("synth", "frames");
-  const recon::SynthSummary s = recon::Synthesize(
+  const synth::SynthSummary s = synth::Synthesize(
       options, out_dir, [&](int done, int total) { progress.Update(done, total); });
   spdlog::info("synth: simulated in {:.1f} s, rendered in {:.1f} s; max |div u| {:.3g} 1/s",
                s.simulate_seconds, s.render_seconds, s.max_divergence_per_s);
@@ -30,16 +30,16 @@ recon::ReconSummary RunRecon(const recon::ReconInputs& inputs, const std::string
   return s;
 }
 
-recon::EvalResult RunEval(const std::string& truth_dir, const std::string& recon_dir,
-                          const recon::EvalOptions& options, const std::string& name,
+synth::EvalResult RunEval(const std::string& truth_dir, const std::string& recon_dir,
+                          const synth::EvalOptions& options, const std::string& name,
                           const std::string& out_dir) {
   ProgressLine progress("eval", "steps");
-  recon::EvalResult r = recon::Evaluate(truth_dir, recon_dir, options, name,
+  synth::EvalResult r = synth::Evaluate(truth_dir, recon_dir, options, name,
                                         [&](int done, int total) { progress.Update(done, total); });
   if (r.resampled)
     spdlog::info("eval: {} is on another grid than the truth; resampled onto the truth's grid "
                  "(trilinear) for every metric", recon_dir);
-  recon::WriteEval(r, out_dir);
+  synth::WriteEval(r, out_dir);
   return r;
 }
 

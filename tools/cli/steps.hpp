@@ -4,16 +4,16 @@
 
 #include <string>
 
-#include "tomofluid/recon/eval.hpp"
+#include "tomofluid/synth/eval.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
-#include "tomofluid/recon/synth.hpp"
+#include "tomofluid/synth/synth.hpp"
 
 namespace tomofluid::cli {
 
-recon::SynthSummary RunSynth(const recon::SynthOptions& options, const std::string& out_dir);
+synth::SynthSummary RunSynth(const synth::SynthOptions& options, const std::string& out_dir);
 recon::ReconSummary RunRecon(const recon::ReconInputs& inputs, const std::string& out_dir);
-recon::EvalResult RunEval(const std::string& truth_dir, const std::string& recon_dir,
-                          const recon::EvalOptions& options, const std::string& name,
+synth::EvalResult RunEval(const std::string& truth_dir, const std::string& recon_dir,
+                          const synth::EvalOptions& options, const std::string& name,
                           const std::string& out_dir);
 // The built-in balanced preset (configs/recon/balanced.yaml, compiled in).
 recon::ReconConfig BuiltinBalancedConfig(const std::vector<std::string>& overrides = {});

@@ -1,7 +1,7 @@
 // `tomofluid recon`: a rig, a recording and a config in; per-frame volumes, report and
-// pictures out. Output folder layout (docs/formats.md):
-//   volumes.yaml, density/frame_XXXXXX.{npy,vdb}, png/frame_XXXXXX_{slices,views}.png,
-//   report.yaml (config, inputs, per-frame residual per iteration, timings).
+// pictures out (the folder's layout: recon_output.hpp, docs/formats.md). Reconstruct drives
+// the stages of recon/src/pipeline/stages.hpp: inputs, views, hull, per-frame solve, the 4-D
+// solve, velocity.
 #pragma once
 
 #include <cstdint>
@@ -88,10 +88,5 @@ std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
 
 ReconSummary Reconstruct(const ReconInputs& inputs, const std::string& out_dir,
                          const ReconProgress& progress = {});
-
-// PNG pictures: mid slices (xy, zy, xz), each scaled to the volume's max, side by side.
-cv::Mat SlicesImage(const Volume& volume, float max_value);
-// Colour-mapped 8-bit image of a float image scaled to max_value.
-cv::Mat ToColour(const cv::Mat& image, float max_value);
 
 }  // namespace tomofluid::recon

@@ -1,10 +1,12 @@
-#include "tomofluid/recon/phantoms.hpp"
+#include "tomofluid/synth/phantoms.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <random>
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using namespace tomofluid::recon;
 
 Volume BallPhantom(const Grid& grid, const Eigen::Vector3d& centre_m, double radius_m,
                    double density, int subsamples) {
@@ -105,4 +107,4 @@ double BallChord(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
   return std::max(0.0, t1 - t0);
 }
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

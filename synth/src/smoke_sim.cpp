@@ -1,4 +1,4 @@
-#include "tomofluid/recon/smoke_sim.hpp"
+#include "tomofluid/synth/smoke_sim.hpp"
 
 #include <algorithm>
 #include <array>
@@ -14,9 +14,11 @@
 #include <omp.h>
 #endif
 
-#include "smoke_pressure.hpp"
+#include "tomofluid/recon/poisson_multigrid.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using namespace tomofluid::recon;
 namespace {
 
 // Substeps per frame never exceed this, even if the velocity blows up: a runaway simulation
@@ -316,7 +318,7 @@ struct SmokeSimulator::Impl {
   // Vorticity-confinement buffers (3 floats per cell, interleaved xyz; 1 for |omega|).
   std::vector<float> centre_velocity, omega, omega_norm, force;
   // Pressure.
-  smoke_detail::PoissonMultigrid poisson;
+  PoissonMultigrid poisson;
   std::vector<double> rhs, q;
   double q_dt = 0.0;  // substep dt that the warm-start q belongs to
   Eigen::Vector3d source_centre = Eigen::Vector3d::Zero();  // world m
@@ -334,7 +336,7 @@ struct SmokeSimulator::Impl {
   void AddVorticityConfinement(double dt);
   void ApplyInflowDensity();
   void ApplyInflowVelocity();
-  smoke_detail::PoissonMultigrid::Result ProjectVelocity(double dt, double* div_before_rms);
+  PoissonMultigrid::Result ProjectVelocity(double dt, double* div_before_rms);
   // Max |div| (1/s) and sum of div^2 over the cells.
   std::pair<double, double> Divergence() const;
   double MaxSpeed() const;
@@ -365,7 +367,7 @@ SmokeSimulator::Impl::Impl(const SmokeSimOptions& o) : opt(o) {
   const std::size_t cells = grid.size();
   centre_velocity.assign(3 * cells, 0.0f), omega.assign(3 * cells, 0.0f);
   omega_norm.assign(cells, 0.0f), force.assign(3 * cells, 0.0f);
-  poisson = smoke_detail::PoissonMultigrid(nx, ny, nz, threads);
+  poisson = PoissonMultigrid(nx, ny, nz, threads);
   rhs.assign(poisson.padded_size(), 0.0);
   q.assign(poisson.padded_size(), 0.0);
   source_centre = o.InflowCentre();
@@ -638,7 +640,7 @@ void SmokeSimulator::Impl::ApplyInflowVelocity() {
   visit(w, 2);
 }
 
-smoke_detail::PoissonMultigrid::Result SmokeSimulator::Impl::ProjectVelocity(
+PoissonMultigrid::Result SmokeSimulator::Impl::ProjectVelocity(
     double dt, double* div_before_rms) {
   const int ny_ = ny;
   double* b = rhs.data();
@@ -928,4 +930,4 @@ SmokeStepStats SmokeSimulator::Project() {
   return stats;
 }
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

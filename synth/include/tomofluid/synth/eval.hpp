@@ -15,7 +15,9 @@
 
 #include "tomofluid/recon/projector.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using recon::ProjectorOptions;
 
 struct EvalOptions {
   // Columns of the Table-1 row, degrees (each must be one of the evaluation angles).
@@ -67,4 +69,4 @@ void WriteEval(const EvalResult& result, const std::string& out_dir);
 // The Table-1 style text table of one or more rows, with the paper's column headings.
 std::string FormatTable(const std::vector<EvalRow>& rows, const std::vector<double>& table_angles_deg);
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

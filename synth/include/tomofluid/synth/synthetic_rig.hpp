@@ -11,7 +11,9 @@
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/recon/volume.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using recon::Grid;
 
 // rt_cam_from_world of a camera at angle_rad, centre at distance_m from the grid centre.
 std::array<double, 6> RingPose(const Grid& grid, double angle_rad, double distance_m);
@@ -35,4 +37,4 @@ std::vector<calib::CameraModel> PerspectiveRing(const Grid& grid,
                                                 const std::vector<double>& angles_deg,
                                                 const PerspectiveRingOptions& options = {});
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

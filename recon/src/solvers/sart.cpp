@@ -7,7 +7,7 @@
 
 #include <fmt/format.h>
 
-#include "sart_system.hpp"
+#include "solvers/sart_system.hpp"
 
 namespace tomofluid::recon {
 

@@ -7,7 +7,10 @@
 
 #include "tomofluid/recon/volume.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using recon::Grid;
+using recon::Volume;
 
 // A uniform ball of the given density, voxelized by partial volume (subsamples^3 points per
 // voxel), so its voxel sum equals density * (4/3) pi r^3 to the subsampling accuracy.
@@ -30,4 +33,4 @@ std::vector<Blob> RandomBlobs(const Grid& grid, int count, unsigned seed);
 double BallChord(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
                  const Eigen::Vector3d& centre, double radius, double t_min);
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

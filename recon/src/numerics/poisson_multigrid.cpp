@@ -1,10 +1,10 @@
-#include "smoke_pressure.hpp"
+#include "tomofluid/recon/poisson_multigrid.hpp"
 
 #include <algorithm>
 #include <cassert>
 #include <cmath>
 
-namespace tomofluid::recon::smoke_detail {
+namespace tomofluid::recon {
 namespace {
 
 // Red-black sweeps before and after the coarse correction on every level, and the
@@ -366,4 +366,4 @@ PoissonMultigrid::Result PoissonMultigrid::Solve(const std::vector<double>& b,
   return result;
 }
 
-}  // namespace tomofluid::recon::smoke_detail
+}  // namespace tomofluid::recon

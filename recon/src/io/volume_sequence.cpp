@@ -8,7 +8,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "tomofluid/recon/volume_io.hpp"
-#include "yaml_reader.hpp"
+#include "io/yaml_reader.hpp"
 
 namespace tomofluid::recon {
 

@@ -58,7 +58,11 @@
 
 #include "tomofluid/recon/volume.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using recon::Grid;
+using recon::Volume;
+using recon::VectorVolume;
 
 struct SmokeSimOptions {
   // Voxels along x, y (up), z. The paper's plume is 100 x 150 x 100. At least 8 each, so the
@@ -228,4 +232,4 @@ class SmokeSimulator {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

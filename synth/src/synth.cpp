@@ -1,4 +1,4 @@
-#include "tomofluid/recon/synth.hpp"
+#include "tomofluid/synth/synth.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -11,11 +11,13 @@
 
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/capture/recording.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using namespace tomofluid::recon;
 
 std::string SynthOptions::Check() const {
   if (const std::string e = sim.Check(); !e.empty()) return e;
@@ -139,4 +141,4 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   return summary;
 }
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

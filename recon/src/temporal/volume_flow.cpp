@@ -9,9 +9,9 @@
 #include <fmt/format.h>
 #include <omp.h>
 
-#include "conjugate_gradient.hpp"
-#include "finite_differences.hpp"
-#include "smoke_pressure.hpp"
+#include "numerics/conjugate_gradient.hpp"
+#include "numerics/finite_differences.hpp"
+#include "tomofluid/recon/poisson_multigrid.hpp"
 #include "tomofluid/recon/primal_dual.hpp"
 
 namespace tomofluid::recon {
@@ -298,7 +298,7 @@ Dims DimsOf(const Grid& g) { return Dims{{g.nx, g.ny, g.nz}}; }
 
 // u <- u - grad q, A q = grad^T u = -div u, A = grad^T grad (+ the Dirichlet top).
 void ProjectDivergenceFree(const Dims& d, Vec3Field* u) {
-  smoke_detail::PoissonMultigrid solver(d.n[0], d.n[1], d.n[2], omp_get_max_threads());
+  PoissonMultigrid solver(d.n[0], d.n[1], d.n[2], omp_get_max_threads());
   const Field div = Divergence(*u, d);
   std::vector<double> b(solver.padded_size(), 0.0), q(solver.padded_size(), 0.0);
   ForEach(d, [&](int ix, int iy, int iz, std::size_t i) { b[solver.Index(ix, iy, iz)] = -div[i]; });

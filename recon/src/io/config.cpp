@@ -8,7 +8,7 @@
 
 #include <fmt/format.h>
 
-#include "yaml_reader.hpp"
+#include "io/yaml_reader.hpp"
 
 namespace tomofluid::recon {
 

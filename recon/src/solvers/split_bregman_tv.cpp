@@ -4,9 +4,9 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "conjugate_gradient.hpp"
-#include "finite_differences.hpp"
-#include "sart_system.hpp"
+#include "numerics/conjugate_gradient.hpp"
+#include "numerics/finite_differences.hpp"
+#include "solvers/sart_system.hpp"
 #include "tomofluid/recon/sart.hpp"
 
 namespace tomofluid::recon {

@@ -1,4 +1,5 @@
-// Private to the smoke simulator: the pressure Poisson solver (multigrid-preconditioned CG).
+// The pressure Poisson solver (multigrid-preconditioned CG): the smoke simulator's pressure
+// projection and the velocity's implicit divergence step (volume_flow.cpp).
 #pragma once
 
 #include <cstddef>
@@ -7,7 +8,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
-namespace tomofluid::recon::smoke_detail {
+namespace tomofluid::recon {
 
 // Solves A q = b on an nx x ny x nz cell grid, where A is the 7-point graph Laplacian with unit
 // face weights: (A q)_c = sum over the face neighbours n of (q_c - q_n), plus q_c for each cell
@@ -88,4 +89,4 @@ class PoissonMultigrid {
   std::vector<double> partial_, partial2_;  // per-slice partial sums
 };
 
-}  // namespace tomofluid::recon::smoke_detail
+}  // namespace tomofluid::recon

@@ -8,7 +8,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "finite_differences.hpp"
+#include "numerics/finite_differences.hpp"
 
 namespace tomofluid::recon {
 

@@ -1,11 +1,13 @@
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using namespace tomofluid::recon;
 
 namespace {
 constexpr double kDegToRad = M_PI / 180.0;
@@ -88,4 +90,4 @@ std::vector<calib::CameraModel> PerspectiveRing(const Grid& grid,
   return cameras;
 }
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

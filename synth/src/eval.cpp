@@ -1,4 +1,4 @@
-#include "tomofluid/recon/eval.hpp"
+#include "tomofluid/synth/eval.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -9,10 +9,12 @@
 #include <yaml-cpp/yaml.h>
 
 #include "tomofluid/recon/metrics.hpp"
-#include "tomofluid/recon/synthetic_rig.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using namespace tomofluid::recon;
 
 std::string EvalOptions::Check() const {
   if (num_angles < 1 || num_angles > 3600)
@@ -233,4 +235,4 @@ std::string FormatTable(const std::vector<EvalRow>& rows, const std::vector<doub
   return s;
 }
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

@@ -8,8 +8,8 @@
 
 #include <fmt/format.h>
 
-#include "finite_differences.hpp"
-#include "sart_system.hpp"
+#include "numerics/finite_differences.hpp"
+#include "solvers/sart_system.hpp"
 #include "tomofluid/recon/primal_dual.hpp"
 #include "tomofluid/recon/sart.hpp"
 

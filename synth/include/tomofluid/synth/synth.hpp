@@ -16,9 +16,12 @@
 
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/recon/projector.hpp"
-#include "tomofluid/recon/smoke_sim.hpp"
+#include "tomofluid/synth/smoke_sim.hpp"
 
-namespace tomofluid::recon {
+namespace tomofluid::synth {
+
+using recon::Grid;
+using recon::ProjectorOptions;
 
 struct SynthOptions {
   SmokeSimOptions sim;
@@ -59,4 +62,4 @@ using ProgressCallback = std::function<void(int done, int total)>;
 SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
                         const ProgressCallback& progress = {});
 
-}  // namespace tomofluid::recon
+}  // namespace tomofluid::synth

@@ -1,0 +1,150 @@
+#include "tomofluid/recon/recon_output.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include "tomofluid/recon/pictures.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+
+namespace tomofluid::recon {
+
+ReconWriter::ReconWriter(std::string out_dir, const OutputOptions& output, bool with_velocity)
+    : dir_(std::move(out_dir)), output_(output), with_velocity_(with_velocity) {
+  namespace fs = std::filesystem;
+  fs::create_directories(dir_ + "/density");
+  if (output_.png) fs::create_directories(dir_ + "/png");
+  if (with_velocity_) fs::create_directories(dir_ + "/velocity");
+}
+
+void ReconWriter::WriteDensity(int64_t frame, const Volume& density,
+                               const std::vector<cv::Mat>& images,
+                               const Projector& projector) const {
+  if (output_.npy) WriteNpy(VolumeSequence::DensityPath(dir_, frame), density);
+  if (output_.vdb && !with_velocity_)
+    WriteVdb(VolumeSequence::DensityPath(dir_, frame, "vdb"), density);
+  if (!output_.png) return;
+  WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", dir_, frame),
+           SlicesImage(density, density.Max()));
+  std::vector<cv::Mat> reprojected;
+  for (std::size_t v = 0; v < images.size(); ++v)
+    reprojected.push_back(projector.Forward(density, int(v)));
+  WritePng(fmt::format("{}/png/frame_{:06d}_views.png", dir_, frame),
+           ViewsImage(images, reprojected));
+}
+
+void ReconWriter::WriteVelocity(int64_t frame, const Volume& density,
+                                const VectorVolume& velocity) const {
+  WriteNpy(VolumeSequence::VelocityPath(dir_, frame), velocity);
+  if (output_.vdb) WriteVdb(VolumeSequence::DensityPath(dir_, frame, "vdb"), density, &velocity);
+  if (output_.png)
+    WritePng(fmt::format("{}/png/frame_{:06d}_velocity.png", dir_, frame),
+             VelocityImage(density, velocity));
+}
+
+void ReconWriter::WriteSequence(const VolumeSequence& sequence) const {
+  if (output_.npy) sequence.Save(dir_);
+}
+
+namespace {
+
+// One round of the 4-D solve: the terms of the energy it lowers and its timings.
+void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool tomofluid) {
+  out << YAML::Flow << YAML::BeginMap;
+  out << YAML::Key << "data_residual" << YAML::Value << it.data_residual;
+  out << YAML::Key << "total_variation" << YAML::Value << it.total_variation;
+  out << YAML::Key << "consistency" << YAML::Value << it.consistency;
+  out << YAML::Key << "temporal_l2" << YAML::Value << it.temporal_l2;
+  out << YAML::Key << "flow_data" << YAML::Value << it.flow_data;
+  out << YAML::Key << "flow_tv" << YAML::Value << it.flow_tv;
+  out << YAML::Key << "flow_divergence" << YAML::Value << it.flow_divergence;
+  if (tomofluid) {
+    out << YAML::Key << "energy_data" << YAML::Value << it.x_energy.data;
+    out << YAML::Key << "energy_tv" << YAML::Value << it.x_energy.tv;
+    out << YAML::Key << "energy_anchors" << YAML::Value << it.x_energy.anchors;
+    out << YAML::Key << "energy" << YAML::Value << it.x_energy.Total();
+  }
+  out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
+  out << YAML::Key << "seconds_flow" << YAML::Value << it.seconds_flow;
+  out << YAML::Key << "seconds_x" << YAML::Value << it.seconds_x;
+  out << YAML::EndMap;
+}
+
+// One frame: its timings, the first solve's convergence and the velocity's energies.
+void EmitFrame(YAML::Emitter& out, const FrameReport& fr) {
+  out << YAML::BeginMap;
+  out << YAML::Key << "frame" << YAML::Value << fr.frame_index;
+  out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
+  out << YAML::Key << "seconds_load" << YAML::Value << fr.load_seconds;
+  out << YAML::Key << "seconds_hull" << YAML::Value << fr.hull_seconds;
+  if (fr.flow_seconds > 0.0) out << YAML::Key << "seconds_velocity" << YAML::Value << fr.flow_seconds;
+  if (fr.novel_views > 0) {
+    out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
+    out << YAML::Key << "seconds_novel_views" << YAML::Value << fr.novel_seconds;
+  }
+  out << YAML::Key << "seconds_solve" << YAML::Value << fr.solve.seconds;
+  out << YAML::Key << "seconds_write" << YAML::Value << fr.write_seconds;
+  out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
+  out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
+  out << YAML::Key << "plane_by_plane" << YAML::Value << fr.solve.plane_by_plane;
+  out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
+  out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
+  out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;
+  if (!fr.flow.data_term.empty()) {
+    out << YAML::Key << "velocity_energy" << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "data" << YAML::Value << YAML::Flow << fr.flow.data_term;
+    out << YAML::Key << "tv" << YAML::Value << YAML::Flow << fr.flow.tv_term;
+    out << YAML::Key << "divergence" << YAML::Value << YAML::Flow << fr.flow.divergence_term;
+    out << YAML::EndMap;
+  }
+  if (!fr.solve.total_variation.empty())
+    out << YAML::Key << "total_variation" << YAML::Value << YAML::Flow << fr.solve.total_variation;
+  out << YAML::EndMap;
+}
+
+}  // namespace
+
+void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary) const {
+  const ReconConfig& cfg = in.config;
+  const Grid& grid = summary.grid;
+  YAML::Emitter out;
+  out.SetDoublePrecision(8);
+  out << YAML::BeginMap;
+  out << YAML::Key << "inputs" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "rig" << YAML::Value << in.rig_path;
+  out << YAML::Key << "recording" << YAML::Value << in.recording_dir;
+  out << YAML::Key << "config" << YAML::Value
+      << (in.config_path.empty() ? "<defaults>" : in.config_path);
+  out << YAML::EndMap;
+  out << YAML::Key << "config" << YAML::Value << cfg.ToYaml();
+  out << YAML::Key << "grid" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key << "nx"
+      << YAML::Value << grid.nx << YAML::Key << "ny" << YAML::Value << grid.ny << YAML::Key << "nz"
+      << YAML::Value << grid.nz << YAML::Key << "voxel_size_m" << YAML::Value << grid.voxel_size_m
+      << YAML::EndMap;
+  out << YAML::Key << "total_seconds" << YAML::Value << summary.total_seconds;
+  out << YAML::Key << "seconds_per_frame" << YAML::Value
+      << summary.total_seconds / summary.frames.size();
+  out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
+  out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
+  if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty()) {
+    out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
+    out << YAML::Key << "seconds" << YAML::Value << summary.temporal_seconds;
+    out << YAML::Key << "stop_reason" << YAML::Value << summary.temporal.stop_reason;
+    out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
+    for (const OuterIterationReport& it : summary.temporal.outer)
+      EmitOuterIteration(out, it, cfg.temporal.method == "tomofluid");
+    out << YAML::EndSeq << YAML::EndMap;
+  }
+  out << YAML::Key << "frames" << YAML::Value << YAML::BeginSeq;
+  for (const FrameReport& fr : summary.frames) EmitFrame(out, fr);
+  out << YAML::EndSeq << YAML::EndMap;
+  std::ofstream report(dir_ + "/report.yaml");
+  report << out.c_str() << "\n";
+  if (!report) throw std::runtime_error(dir_ + "/report.yaml: write failed");
+}
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,254 @@
+#include "stages.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "tomofluid/recon/visual_hull.hpp"
+
+namespace tomofluid::recon::pipeline {
+
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+// --- inputs ------------------------------------------------------------------------------------
+
+Grid CheckInputs(const ReconInputs& in) {
+  const ReconConfig& cfg = in.config;
+  if (const std::string e = cfg.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (in.rig.cameras.empty()) throw std::runtime_error(in.rig_path + ": cameras: empty list");
+  if (!cfg.volume && !in.rig.volume)
+    throw std::runtime_error(fmt::format(
+        "{}: volume: missing, and the recon config sets none (expected min_m, max_m, voxel_size_m)",
+        in.rig_path));
+  const Grid grid = Grid::FromBox(cfg.volume ? *cfg.volume : *in.rig.volume);
+  if (const std::string e = grid.Check(); !e.empty())
+    throw std::runtime_error(in.rig_path + ": volume: " + e);
+  return grid;
+}
+
+std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::RecordingReader& recording) {
+  std::vector<int64_t> selected;
+  for (int64_t f : recording.CompleteFrameIndices())
+    if (f >= in.first_frame && (in.max_frames < 0 || int64_t(selected.size()) < in.max_frames))
+      selected.push_back(f);
+  if (selected.empty())
+    throw std::runtime_error(fmt::format("{}: no complete frame group from frame {}",
+                                         in.recording_dir, in.first_frame));
+  return selected;
+}
+
+double CheckMemory(const ReconInputs& in, const Grid& grid, int frames) {
+  const ReconConfig& cfg = in.config;
+  const MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, cfg, frames);
+  const double budget =
+      cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
+  if (budget > 0.0 && memory.total() > budget)
+    throw std::runtime_error(fmt::format(
+        "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
+        "voxel_size_m, a smaller volume or fewer views would fit)",
+        in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
+        cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
+  spdlog::info("recon: estimated memory {}", memory.Summary());
+  return memory.total() / 1e6;
+}
+
+void CheckFrameFiles(const calib::Rig& rig, const capture::RecordingReader& recording,
+                     const std::vector<int64_t>& frames) {
+  for (const calib::CameraModel& cam : rig.cameras) {
+    const int c = recording.CameraIndex(cam.name);
+    if (c < 0)
+      throw std::runtime_error(fmt::format("{}/recording.yaml: no camera '{}' (the rig has it)",
+                                           recording.dir(), cam.name));
+    for (const capture::FrameRecord& record : recording.frames(c)) {
+      if (!std::binary_search(frames.begin(), frames.end(), record.frame_index)) continue;
+      const std::string path = recording.FramePath(c, record);
+      if (!std::filesystem::exists(path))
+        throw std::runtime_error(
+            fmt::format("{}: missing (listed in the index of camera '{}')", path, cam.name));
+    }
+  }
+}
+
+RunSwitches DecideSwitches(const ReconConfig& cfg, std::size_t frames) {
+  RunSwitches on{cfg.velocity, cfg.temporal.enabled};
+  if (on.velocity && frames < 2) {
+    spdlog::warn("recon: velocity off: it needs two frames or more, {} selected", frames);
+    on.velocity = false;
+  }
+  if (on.velocity && !cfg.output.npy) {
+    spdlog::warn("recon: velocity off: it is written as .npy and output.npy is false");
+    on.velocity = false;
+  }
+  if (on.temporal && frames < 2) {
+    spdlog::warn("recon: temporal terms off: they need two frames or more, {} selected", frames);
+    on.temporal = false;
+  }
+  return on;
+}
+
+// --- views -------------------------------------------------------------------------------------
+
+ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
+    : in_(in), grid_(grid), captured_(grid, in.rig.cameras, in.config.projector),
+      novel_(in.config.novel_views.enabled) {
+  if (!novel_) return;
+  ring_ = DetectOrthographicRing(in.rig.cameras);
+  if (ring_.valid) return;
+  try {
+    virtual_rig_ = MakeVirtualOrthographicRig(in.rig.cameras, grid);
+    spdlog::info("recon: novel views from virtual orthographic views ({}; captured rays up to "
+                 "{:.1f} degrees from them)", ring_.why_not, virtual_rig_->max_obliquity_deg);
+    ring_ = virtual_rig_->ring;
+  } catch (const std::invalid_argument& e) {
+    spdlog::warn("recon: novel views off: {}; {}", ring_.why_not, e.what());
+    novel_ = false;
+  }
+}
+
+FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t frame,
+                           FrameReport* report) {
+  const ReconConfig& cfg = in_.config;
+  const auto t0 = std::chrono::steady_clock::now();
+  FrameViews views;
+  views.captured = LoadOpticalDepth(recording, in_.rig.cameras, cfg.input, frame);
+  report->load_seconds = SecondsSince(t0);
+  views.solve_images = views.captured;
+  views.hull_cameras = in_.rig.cameras;
+  if (cfg.use_visual_hull || novel_)
+    for (const cv::Mat& im : views.captured)
+      views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+  if (novel_) AddNovelViews(&views, report);
+  return views;
+}
+
+void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
+  const ReconConfig& cfg = in_.config;
+  const auto t0 = std::chrono::steady_clock::now();
+  NovelViewSet novel;
+  if (virtual_rig_) {
+    std::vector<cv::Mat> virtual_images, virtual_silhouettes;
+    for (std::size_t c = 0; c < views->captured.size(); ++c) {
+      virtual_images.push_back(ToVirtualView(*virtual_rig_, int(c), views->captured[c]));
+      virtual_silhouettes.push_back(Silhouette(virtual_images.back(), cfg.visual_hull));
+    }
+    novel = MakeNovelViews(virtual_rig_->cameras, ring_, virtual_images, virtual_silhouettes,
+                           cfg.novel_views);
+  } else {
+    novel = MakeNovelViews(in_.rig.cameras, ring_, views->captured, views->hull_silhouettes,
+                           cfg.novel_views);
+  }
+  if (!all_) {
+    std::vector<calib::CameraModel> all = in_.rig.cameras;
+    all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
+    all_.emplace(grid_, all, cfg.projector);
+    spdlog::info("recon: {} novel view(s) between the captured ones", novel.cameras.size());
+  }
+  views->view_weights.assign(views->captured.size(), 1.0);
+  views->view_weights.insert(views->view_weights.end(), novel.weights.begin(), novel.weights.end());
+  views->solve_images.insert(views->solve_images.end(), novel.images.begin(), novel.images.end());
+  if (cfg.novel_views.carve_hull) {
+    views->hull_cameras.insert(views->hull_cameras.end(), novel.cameras.begin(), novel.cameras.end());
+    views->hull_silhouettes.insert(views->hull_silhouettes.end(), novel.silhouettes.begin(),
+                                   novel.silhouettes.end());
+  }
+  report->novel_views = int(novel.cameras.size());
+  report->novel_seconds = SecondsSince(t0);
+}
+
+// --- masks / hull ------------------------------------------------------------------------------
+
+std::vector<uint8_t> CarveHull(const Grid& grid, const FrameViews& views, const ReconConfig& cfg,
+                               FrameReport* report) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<uint8_t> hull;
+  if (cfg.use_visual_hull) {
+    hull = VisualHull(grid, views.hull_cameras, views.hull_silhouettes);
+    std::size_t inside = 0;
+    for (uint8_t h : hull) inside += h;
+    report->hull_fraction = double(inside) / double(hull.size());
+  }
+  report->hull_seconds = SecondsSince(t0);
+  return hull;
+}
+
+// --- per-frame solve ---------------------------------------------------------------------------
+
+FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recording, int64_t frame,
+                       const ReconConfig& cfg, const Volume* init, const SweepCallback& on_sweep) {
+  const auto t0 = std::chrono::steady_clock::now();
+  FrameResult r;
+  r.report.frame_index = frame;
+  FrameViews views = stage.Load(recording, frame, &r.report);
+  std::vector<uint8_t> hull = CarveHull(stage.solve().grid(), views, cfg, &r.report);
+  SartOptions sart = cfg.sart;
+  if (!views.view_weights.empty()) sart.view_weights = views.view_weights;
+  r.density = SolveSart(stage.solve(), views.solve_images, sart,
+                        cfg.use_visual_hull ? &hull : nullptr, &r.report.solve, init, on_sweep);
+  r.captured = std::move(views.captured);
+  r.data = {std::move(views.solve_images), std::move(hull)};
+  r.view_weights = std::move(views.view_weights);
+  r.report.seconds = SecondsSince(t0);
+  return r;
+}
+
+// --- 4-D solve ---------------------------------------------------------------------------------
+
+void SolveSequence(const Projector& projector, const ReconConfig& cfg,
+                   std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
+                   ReconSummary* summary) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<FrameData> data;
+  std::vector<Volume> x;
+  for (FrameResult& f : *frames) {
+    data.push_back(std::move(f.data));
+    x.push_back(std::move(f.density));
+  }
+  SartOptions sart = cfg.sart;
+  if (!frames->back().view_weights.empty()) sart.view_weights = frames->back().view_weights;
+  SolveTemporal(projector, data, sart, cfg.temporal, cfg.flow, &x, flows, &summary->temporal);
+  for (std::size_t k = 0; k < frames->size(); ++k) {
+    (*frames)[k].data = std::move(data[k]);
+    (*frames)[k].density = std::move(x[k]);
+  }
+  summary->temporal_seconds = SecondsSince(t0);
+}
+
+// --- velocity ----------------------------------------------------------------------------------
+
+FrameClock::FrameClock(const capture::RecordingReader& recording)
+    : frame_rate_hz_(recording.info().frame_rate_hz), dir_(recording.dir()) {
+  for (const capture::FrameRecord& r : recording.frames(0)) time_ns_[r.frame_index] = r.timestamp_ns;
+}
+
+double FrameClock::IntervalSeconds(int64_t a, int64_t b) const {
+  auto time_of = [&](int64_t f) {
+    const auto it = time_ns_.find(f);
+    return it == time_ns_.end() ? int64_t(0) : it->second;
+  };
+  const double dt = 1e-9 * double(time_of(b) - time_of(a));
+  if (dt > 0.0) return dt;
+  if (frame_rate_hz_ > 0.0) return double(b - a) / frame_rate_hz_;
+  throw std::runtime_error(fmt::format(
+      "{}: frames {} and {} share a timestamp and recording.yaml has no frame_rate_hz: the "
+      "velocity needs the time between frames", dir_, a, b));
+}
+
+VectorVolume ToMetresPerSecond(const VectorVolume& flow_voxels, double voxel_size_m,
+                               double interval_s) {
+  VectorVolume v = flow_voxels;
+  const float scale = float(voxel_size_m / interval_s);
+  for (float& c : v.data) c *= scale;
+  return v;
+}
+
+}  // namespace tomofluid::recon::pipeline

@@ -1,0 +1,138 @@
+// The stages of `Reconstruct` (reconstruct.cpp is the driver over them):
+//   inputs       CheckInputs, SelectFrames, CheckMemory, CheckFrameFiles, DecideSwitches
+//   views        ViewStage: a frame group as optical depth, plus the novel views
+//   masks/hull   CarveHull
+//   per frame    SolveFrame: the three above, then the per-frame solve, into a FrameResult
+//   4-D solve    SolveSequence: a second pass over the frame results
+//   velocity     FrameClock and ToMetresPerSecond (the flows come from ComputeVolumeFlow or
+//                the 4-D solve)
+// Private to the recon library.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/capture/recording.hpp"
+#include "tomofluid/recon/novel_views.hpp"
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/temporal.hpp"
+#include "tomofluid/recon/volume.hpp"
+
+namespace tomofluid::recon::pipeline {
+
+// --- inputs ------------------------------------------------------------------------------------
+
+// The run's grid, after checking the config and the rig (one-line errors naming the file).
+Grid CheckInputs(const ReconInputs& in);
+// The complete frame groups of [first_frame, first_frame + max_frames), in order; throws if none.
+std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::RecordingReader& recording);
+// Refuses a run whose estimated memory is over the budget (memory_budget_mb, else what the
+// system has available), naming the config. Returns the estimate in MB.
+double CheckMemory(const ReconInputs& in, const Grid& grid, int frames);
+// Cheap checks before any work, so that a missing frame is reported in seconds rather than after
+// hours of reconstruction: every camera of the rig is recorded, every selected frame's file
+// exists. (Decoding errors and NaN pixels are caught when each frame loads.)
+void CheckFrameFiles(const calib::Rig& rig, const capture::RecordingReader& recording,
+                     const std::vector<int64_t>& frames);
+
+// What the run does beyond the per-frame solves, once the frame count and outputs are known:
+// the config's wishes less those that cannot run (with a warning saying why).
+struct RunSwitches {
+  bool velocity = false;
+  bool temporal = false;
+};
+RunSwitches DecideSwitches(const ReconConfig& config, std::size_t frames);
+
+// --- views -------------------------------------------------------------------------------------
+
+// One frame group's views, as the solve and the hull see them.
+struct FrameViews {
+  std::vector<cv::Mat> captured;       // optical depth, rig camera order (CV_32F)
+  std::vector<cv::Mat> solve_images;   // captured, then novel
+  std::vector<double> view_weights;    // per solve image (empty: no novel views, the config's)
+  std::vector<calib::CameraModel> hull_cameras;  // captured (+ novel with carve_hull)
+  std::vector<cv::Mat> hull_silhouettes;         // one per hull camera (empty: no hull)
+};
+
+// Loads frame groups and makes their novel views. Novel views need an orthographic ring: the
+// captured cameras' own, or else (perspective rigs) one of virtual orthographic views
+// resampled from the captured images. Rigs where neither works run without them, and say so.
+class ViewStage {
+ public:
+  ViewStage(const ReconInputs& in, const Grid& grid);
+  FrameViews Load(const capture::RecordingReader& recording, int64_t frame, FrameReport* report);
+  // The captured views' projector (pictures, velocity) and the one the solves use (captured +
+  // novel, made with the first frame's novel views: their angles do not change).
+  const Projector& captured() const { return captured_; }
+  const Projector& solve() const { return all_ ? *all_ : captured_; }
+
+ private:
+  void AddNovelViews(FrameViews* views, FrameReport* report);
+
+  const ReconInputs& in_;
+  Grid grid_;
+  Projector captured_;
+  bool novel_ = false;
+  OrthographicRingGeometry ring_;
+  std::optional<VirtualOrthographicRig> virtual_rig_;
+  std::optional<Projector> all_;
+};
+
+// --- masks / hull ------------------------------------------------------------------------------
+
+// The visual hull of the views' silhouettes (free voxels, grid order); empty when the config
+// has no hull. Sets report->hull_fraction and hull_seconds.
+std::vector<uint8_t> CarveHull(const Grid& grid, const FrameViews& views, const ReconConfig& config,
+                               FrameReport* report);
+
+// --- per-frame solve ---------------------------------------------------------------------------
+
+// A frame after its own solve: what the 4-D solve and the writer need of it.
+struct FrameResult {
+  FrameReport report;
+  std::vector<cv::Mat> captured;     // the captured views (pictures)
+  FrameData data;                    // the views solved on and the hull (the 4-D solve)
+  std::vector<double> view_weights;  // of data.images (empty: the config's)
+  Volume density;
+};
+
+// Views, hull and the per-frame solve of one frame, started from init (nullptr: zero).
+FrameResult SolveFrame(ViewStage& views, const capture::RecordingReader& recording, int64_t frame,
+                       const ReconConfig& config, const Volume* init, const SweepCallback& on_sweep);
+
+// --- 4-D solve ---------------------------------------------------------------------------------
+
+// The 4-D solve over the frames' first volumes (replaced by its result), on the solve
+// projector, with the last frame's view weights. flows (optional): the T - 1 flows between
+// consecutive frames, voxels. Fills summary->temporal and temporal_seconds.
+void SolveSequence(const Projector& projector, const ReconConfig& config,
+                   std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
+                   ReconSummary* summary);
+
+// --- velocity ----------------------------------------------------------------------------------
+
+// The time between frames of a recording: the first camera's timestamps, else the frame rate.
+class FrameClock {
+ public:
+  explicit FrameClock(const capture::RecordingReader& recording);
+  // Seconds from frame a to frame b; throws (naming the recording) if neither source knows.
+  double IntervalSeconds(int64_t a, int64_t b) const;
+
+ private:
+  std::map<int64_t, int64_t> time_ns_;
+  double frame_rate_hz_ = 0.0;
+  std::string dir_;
+};
+
+// A flow in voxels per frame interval as m/s.
+VectorVolume ToMetresPerSecond(const VectorVolume& flow_voxels, double voxel_size_m,
+                               double interval_s);
+
+}  // namespace tomofluid::recon::pipeline
