@@ -50,6 +50,8 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   warp_blend: 0.2            # start each x-step from this much of the warped neighbours' mean
   order: jacobi              # jacobi (every frame from the last round) | gauss_seidel (frame t-1 as just updated; better on a turning cloud)
   min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
+  window_frames: 0           # long recordings: solve in windows of this many frames (0: the whole sequence if it fits memory_budget_mb, else the most that fit)
+  halo_frames: -1            # frames solved on either side of a window but not kept (-1: outer_iterations + 1, exact in jacobi order)
 memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
 input:                       # only for recordings of quantity `intensity` (transmitted light)
   dark_level: 0.0            # counts with no light

@@ -120,6 +120,8 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.Read("warp_blend", &c.temporal.warp_blend);
     m.Read("order", &c.temporal.order);
     m.Read("min_relative_change", &c.temporal.min_relative_change);
+    m.Read("window_frames", &c.temporal.window_frames);
+    m.Read("halo_frames", &c.temporal.halo_frames);
     m.RejectUnknown();
   }
   {
@@ -265,6 +267,8 @@ YAML::Node ReconConfig::ToYaml() const {
   n["temporal"]["warp_blend"] = temporal.warp_blend;
   n["temporal"]["order"] = temporal.order;
   n["temporal"]["min_relative_change"] = temporal.min_relative_change;
+  n["temporal"]["window_frames"] = temporal.window_frames;
+  n["temporal"]["halo_frames"] = temporal.halo_frames;
   n["input"]["dark_level"] = input.dark_level;
   n["input"]["flat_level"] = input.flat_level;
   n["input"]["min_transmission"] = input.min_transmission;

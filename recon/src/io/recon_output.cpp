@@ -129,15 +129,37 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
       << summary.total_seconds / summary.frames.size();
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
-  if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty()) {
+  const bool tomofluid = cfg.temporal.method == "tomofluid";
+  auto emit_rounds = [&](const TemporalReport& temporal) {
+    out << YAML::Key << "stop_reason" << YAML::Value << temporal.stop_reason;
+    out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
+    for (const OuterIterationReport& it : temporal.outer) EmitOuterIteration(out, it, tomofluid);
+    out << YAML::EndSeq;
+  };
+  if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
+      !summary.windows.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
     out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
     out << YAML::Key << "seconds" << YAML::Value << summary.temporal_seconds;
-    out << YAML::Key << "stop_reason" << YAML::Value << summary.temporal.stop_reason;
-    out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
-    for (const OuterIterationReport& it : summary.temporal.outer)
-      EmitOuterIteration(out, it, cfg.temporal.method == "tomofluid");
-    out << YAML::EndSeq << YAML::EndMap;
+    out << YAML::Key << "window_frames" << YAML::Value << summary.window_frames;
+    if (summary.windows.empty()) {
+      emit_rounds(summary.temporal);
+    } else {
+      out << YAML::Key << "halo_frames" << YAML::Value << cfg.temporal.Halo();
+      out << YAML::Key << "windows" << YAML::Value << YAML::BeginSeq;
+      for (const WindowReport& w : summary.windows) {
+        out << YAML::BeginMap;
+        out << YAML::Key << "frames" << YAML::Value << YAML::Flow << YAML::BeginSeq
+            << w.first_frame << w.last_frame << YAML::EndSeq;
+        out << YAML::Key << "solved" << YAML::Value << YAML::Flow << YAML::BeginSeq
+            << w.solved_first << w.solved_last << YAML::EndSeq;
+        out << YAML::Key << "seconds" << YAML::Value << w.seconds;
+        emit_rounds(w.temporal);
+        out << YAML::EndMap;
+      }
+      out << YAML::EndSeq;
+    }
+    out << YAML::EndMap;
   }
   out << YAML::Key << "frames" << YAML::Value << YAML::BeginSeq;
   for (const FrameReport& fr : summary.frames) EmitFrame(out, fr);

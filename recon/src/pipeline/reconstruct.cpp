@@ -96,8 +96,16 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   // The 4-D solve keeps per frame: the volume, its previous iterate, the hull (1 byte), the
   // flow to the next frame (3 floats) and the images; its x-step adds two warped targets, and
   // per anchor a padded target and dual (4).
+  // In windows (temporal.window_frames), it holds one window and its halo, and the first
+  // solves of the frames that the next window shares.
   if (config.temporal.enabled && frames > 1) {
-    m.temporal = double(frames) * (double(grid.size()) * (4.0 + 4.0 + 1.0 + 12.0) + 4.0 * pixels);
+    const int window = config.temporal.window_frames;
+    const bool windowed = window > 0 && window < frames;
+    const int halo = config.temporal.Halo();
+    const double held = windowed ? std::min(frames, window + 2 * halo) : frames;
+    const double shared = windowed ? std::min(frames, 2 * halo) : 0;
+    m.temporal = held * (double(grid.size()) * (4.0 + 4.0 + 1.0 + 12.0) + 4.0 * pixels);
+    m.temporal += shared * double(grid.size()) * 4.0;
     m.temporal += 2.0 * double(grid.size()) * 4.0 + 8.0 * padded;
   }
   return m;
@@ -124,15 +132,113 @@ double PeakResidentBytes() { return ProcKilobytes("/proc/self/status", "VmHWM:")
 
 namespace {
 
+using namespace pipeline;
+
 double SecondsSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+// What the driver's two paths share: the run's frames, its solver, writer and summary.
+struct Run {
+  const ReconInputs& in;
+  const std::vector<int64_t>& frames;
+  const RunSwitches on;
+  FrameSolver& solver;
+  const ViewStage& views;
+  const ReconWriter& writer;
+  const FrameClock& clock;
+  const ReconProgress& progress;
+  ReconSummary& summary;
+
+  // Frame k's own solve, its report added to the summary.
+  FrameResult Solve(std::size_t k) {
+    FrameResult r = solver.Solve(frames[k]);
+    summary.frames.push_back(r.report);
+    return r;
+  }
+  void Progress(std::size_t k) const {
+    if (progress.on_frame) progress.on_frame(int(k + 1), int(frames.size()));
+  }
+  // The flow from frame a to frame b (indices; voxels) as frame `as`'s velocity, in m/s.
+  void WriteVelocity(const VectorVolume& flow, std::size_t a, std::size_t b, std::size_t as,
+                     const Volume& density_as) const {
+    const double interval_s = clock.IntervalSeconds(frames[a], frames[b]);
+    writer.WriteVelocity(frames[as], density_as,
+                         ToMetresPerSecond(flow, summary.grid.voxel_size_m, interval_s));
+  }
+};
+
+// Without the 4-D solve: each frame is written as it finishes, with its velocity from the flow
+// to the next frame, and only the previous frame is kept.
+void StreamFrames(Run& run) {
+  const std::size_t T = run.frames.size();
+  Volume previous;
+  for (std::size_t k = 0; k < T; ++k) {
+    FrameResult r = run.solver.Solve(run.frames[k]);
+    const auto t_write = std::chrono::steady_clock::now();
+    run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
+    r.report.write_seconds = SecondsSince(t_write);
+    if (run.on.velocity && k > 0) {
+      // The flow from the previous frame to this one is the previous frame's velocity.
+      const auto t_flow = std::chrono::steady_clock::now();
+      const VectorVolume flow = ComputeVolumeFlow(previous, r.density, run.in.config.flow,
+                                                  &run.summary.frames.back().flow);
+      run.WriteVelocity(flow, k - 1, k, k - 1, previous);
+      if (k + 1 == T) run.WriteVelocity(flow, k - 1, k, k, r.density);
+      r.report.flow_seconds = SecondsSince(t_flow);
+    }
+    r.report.seconds += r.report.write_seconds + r.report.flow_seconds;
+    run.summary.frames.push_back(r.report);
+    if (run.on.velocity) previous = std::move(r.density);
+    run.Progress(k);
+  }
+}
+
+// The 4-D solve in windows of `window` frames (all frames: one window). Each window's frames
+// are solved on their own first, in frame order, then together; its interior frames are
+// written, and the first solves of the frames the next window shares are kept for it.
+void SolveInWindows(Run& run, std::size_t window) {
+  const std::size_t T = run.frames.size();
+  const std::vector<Window> windows =
+      PlanWindows(T, window, std::size_t(run.in.config.temporal.Halo()));
+  std::vector<FrameResult> held;  // frames [held_begin, held_begin + held.size())
+  std::size_t held_begin = 0;
+  for (std::size_t i = 0; i < windows.size(); ++i) {
+    const Window& w = windows[i];
+    for (std::size_t k = held_begin + held.size(); k < w.end; ++k) {
+      held.push_back(run.Solve(k));
+      run.Progress(k);
+    }
+    held.erase(held.begin(), held.begin() + (w.begin - held_begin));
+    held_begin = w.begin;
+    const std::size_t shared = i + 1 < windows.size() ? windows[i + 1].begin : w.end;
+    std::vector<Volume> first_solves;
+    for (std::size_t k = shared; k < w.end; ++k) first_solves.push_back(held[k - w.begin].density);
+
+    std::vector<VectorVolume> flows;
+    WindowReport report{run.frames[w.first], run.frames[w.last - 1], run.frames[w.begin],
+                        run.frames[w.end - 1], {}, 0.0};
+    report.seconds = SolveSequence(run.views.solve(), run.in.config, &held,
+                                   run.on.velocity ? &flows : nullptr, &report.temporal);
+    for (std::size_t k = w.first; k < w.last; ++k) {
+      const FrameResult& f = held[k - w.begin];
+      run.writer.WriteDensity(run.frames[k], f.density, f.captured, run.views.captured());
+      if (!run.on.velocity) continue;
+      const std::size_t pair = std::min(k, T - 2);  // the last frame: the last pair
+      run.WriteVelocity(flows[pair - w.begin], pair, pair + 1, k, f.density);
+    }
+    for (std::size_t k = shared; k < w.end; ++k)
+      held[k - w.begin].density = std::move(first_solves[k - shared]);
+    run.summary.temporal_seconds += report.seconds;
+    if (windows.size() == 1) run.summary.temporal = std::move(report.temporal);
+    else run.summary.windows.push_back(std::move(report));
+  }
 }
 
 }  // namespace
 
 ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
                          const ReconProgress& progress) {
-  using namespace pipeline;
   const auto t_start = std::chrono::steady_clock::now();
   const ReconConfig& cfg = in.config;
   ReconSummary summary;
@@ -140,7 +246,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const Grid& grid = summary.grid;
   const capture::RecordingReader recording(in.recording_dir);
   const std::vector<int64_t> frames = SelectFrames(in, recording);
-  summary.memory_estimate_mb = CheckMemory(in, grid, int(frames.size()));
+  const MemoryPlan memory = PlanMemory(in, grid, int(frames.size()));
+  summary.memory_estimate_mb = memory.estimate_mb;
   CheckFrameFiles(in.rig, recording, frames);
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", frames.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
@@ -148,54 +255,13 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const ReconWriter writer(out_dir, cfg.output, on.velocity);
   const FrameClock clock(recording);
   ViewStage views(in, grid);
-  auto write_velocity = [&](const VectorVolume& flow, int64_t a, int64_t b, int64_t as,
-                            const Volume& density_as) {
-    writer.WriteVelocity(as, density_as,
-                         ToMetresPerSecond(flow, grid.voxel_size_m, clock.IntervalSeconds(a, b)));
-  };
-
-  // Per frame: views, hull, solve. Without the 4-D solve each frame is written as it finishes
-  // (and its velocity from the previous frame); with it, every frame is kept for the second
-  // pass.
-  std::vector<FrameResult> kept;
-  Volume previous;
-  for (std::size_t k = 0; k < frames.size(); ++k) {
-    const Volume* init = cfg.warm_start && !previous.data.empty() ? &previous : nullptr;
-    FrameResult r = SolveFrame(views, recording, frames[k], cfg, init, progress.on_sweep);
-    if (on.temporal) {
-      if (cfg.warm_start) previous = r.density;
-      summary.frames.push_back(r.report);
-      kept.push_back(std::move(r));
-    } else {
-      const auto t_write = std::chrono::steady_clock::now();
-      writer.WriteDensity(frames[k], r.density, r.captured, views.captured());
-      r.report.write_seconds = SecondsSince(t_write);
-      if (on.velocity && k > 0) {
-        // The flow from the previous frame to this one is the previous frame's velocity.
-        const auto t_flow = std::chrono::steady_clock::now();
-        const VectorVolume flow =
-            ComputeVolumeFlow(previous, r.density, cfg.flow, &summary.frames.back().flow);
-        write_velocity(flow, frames[k - 1], frames[k], frames[k - 1], previous);
-        if (k + 1 == frames.size()) write_velocity(flow, frames[k - 1], frames[k], frames[k], r.density);
-        r.report.flow_seconds = SecondsSince(t_flow);
-      }
-      r.report.seconds += r.report.write_seconds + r.report.flow_seconds;
-      summary.frames.push_back(r.report);
-      if (cfg.warm_start || on.velocity) previous = std::move(r.density);
-    }
-    if (progress.on_frame) progress.on_frame(int(k + 1), int(frames.size()));
-  }
-
-  // The 4-D solve: a second pass over the frame results, then every frame written.
+  FrameSolver solver(views, recording, cfg, progress.on_sweep);
+  Run run{in, frames, on, solver, views, writer, clock, progress, summary};
   if (on.temporal) {
-    std::vector<VectorVolume> flows;
-    SolveSequence(views.solve(), cfg, &kept, on.velocity ? &flows : nullptr, &summary);
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      writer.WriteDensity(frames[k], kept[k].density, kept[k].captured, views.captured());
-      if (!on.velocity) continue;
-      const std::size_t pair = std::min(k, flows.size() - 1);  // the last frame: the last pair
-      write_velocity(flows[pair], frames[pair], frames[pair + 1], frames[k], kept[k].density);
-    }
+    summary.window_frames = memory.window_frames;
+    SolveInWindows(run, std::size_t(memory.window_frames));
+  } else {
+    StreamFrames(run);
   }
 
   VolumeSequence sequence;

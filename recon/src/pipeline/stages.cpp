@@ -47,11 +47,27 @@ std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::Recordin
   return selected;
 }
 
-double CheckMemory(const ReconInputs& in, const Grid& grid, int frames) {
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames) {
   const ReconConfig& cfg = in.config;
-  const MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, cfg, frames);
   const double budget =
       cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
+  ReconConfig planned = cfg;
+  const int asked = cfg.temporal.window_frames;
+  planned.temporal.window_frames = asked > 0 ? std::min(asked, frames) : frames;
+  MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, planned, frames);
+  if (budget > 0.0 && memory.total() > budget && cfg.temporal.enabled && asked == 0) {
+    // The most frames per window that fit (the estimate grows with the window).
+    for (int w = planned.temporal.window_frames - 1; w >= 1; --w) {
+      planned.temporal.window_frames = w;
+      memory = EstimateReconMemory(grid, in.rig.cameras, planned, frames);
+      if (memory.total() <= budget) {
+        spdlog::info("recon: the 4-D solve runs in windows of {} frame(s), {} more solved on "
+                     "either side, to fit the {:.0f} MB budget", w, cfg.temporal.Halo(),
+                     budget / 1e6);
+        break;
+      }
+    }
+  }
   if (budget > 0.0 && memory.total() > budget)
     throw std::runtime_error(fmt::format(
         "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
@@ -59,7 +75,7 @@ double CheckMemory(const ReconInputs& in, const Grid& grid, int frames) {
         in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
         cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
   spdlog::info("recon: estimated memory {}", memory.Summary());
-  return memory.total() / 1e6;
+  return {memory.total() / 1e6, planned.temporal.window_frames};
 }
 
 void CheckFrameFiles(const calib::Rig& rig, const capture::RecordingReader& recording,
@@ -201,11 +217,18 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
   return r;
 }
 
+FrameResult FrameSolver::Solve(int64_t frame) {
+  const Volume* init = config_.warm_start && !previous_.data.empty() ? &previous_ : nullptr;
+  FrameResult r = SolveFrame(views_, recording_, frame, config_, init, on_sweep_);
+  if (config_.warm_start) previous_ = r.density;
+  return r;
+}
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
-void SolveSequence(const Projector& projector, const ReconConfig& cfg,
-                   std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
-                   ReconSummary* summary) {
+double SolveSequence(const Projector& projector, const ReconConfig& cfg,
+                     std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
+                     TemporalReport* report) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<FrameData> data;
   std::vector<Volume> x;
@@ -215,12 +238,26 @@ void SolveSequence(const Projector& projector, const ReconConfig& cfg,
   }
   SartOptions sart = cfg.sart;
   if (!frames->back().view_weights.empty()) sart.view_weights = frames->back().view_weights;
-  SolveTemporal(projector, data, sart, cfg.temporal, cfg.flow, &x, flows, &summary->temporal);
+  SolveTemporal(projector, data, sart, cfg.temporal, cfg.flow, &x, flows, report);
   for (std::size_t k = 0; k < frames->size(); ++k) {
     (*frames)[k].data = std::move(data[k]);
     (*frames)[k].density = std::move(x[k]);
   }
-  summary->temporal_seconds = SecondsSince(t0);
+  return SecondsSince(t0);
+}
+
+std::vector<Window> PlanWindows(std::size_t frames, std::size_t window, std::size_t halo) {
+  if (window >= frames) return {{0, frames, 0, frames}};
+  std::vector<Window> windows;
+  for (std::size_t first = 0; first < frames; first += window) {
+    Window w;
+    w.first = first;
+    w.last = std::min(frames, first + window);
+    w.begin = first > halo ? first - halo : 0;
+    w.end = std::min(frames, w.last + halo);
+    windows.push_back(w);
+  }
+  return windows;
 }
 
 // --- velocity ----------------------------------------------------------------------------------

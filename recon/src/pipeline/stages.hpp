@@ -1,5 +1,5 @@
 // The stages of `Reconstruct` (reconstruct.cpp is the driver over them):
-//   inputs       CheckInputs, SelectFrames, CheckMemory, CheckFrameFiles, DecideSwitches
+//   inputs       CheckInputs, SelectFrames, PlanMemory, CheckFrameFiles, DecideSwitches
 //   views        ViewStage: a frame group as optical depth, plus the novel views
 //   masks/hull   CarveHull
 //   per frame    SolveFrame: the three above, then the per-frame solve, into a FrameResult
@@ -33,9 +33,15 @@ namespace tomofluid::recon::pipeline {
 Grid CheckInputs(const ReconInputs& in);
 // The complete frame groups of [first_frame, first_frame + max_frames), in order; throws if none.
 std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::RecordingReader& recording);
+// What a run will hold: its memory estimate, and the frames per window of its 4-D solve.
+struct MemoryPlan {
+  double estimate_mb = 0.0;
+  int window_frames = 0;  // frames kept per window of the 4-D solve (the run's length: one)
+};
 // Refuses a run whose estimated memory is over the budget (memory_budget_mb, else what the
-// system has available), naming the config. Returns the estimate in MB.
-double CheckMemory(const ReconInputs& in, const Grid& grid, int frames);
+// system has available), naming the config. With temporal.window_frames 0 and a 4-D solve over
+// the budget, the window is the most frames whose estimate fits.
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames);
 // Cheap checks before any work, so that a missing frame is reported in seconds rather than after
 // hours of reconstruction: every camera of the rig is recorded, every selected frame's file
 // exists. (Decoding errors and NaN pixels are caught when each frame loads.)
@@ -107,14 +113,40 @@ struct FrameResult {
 FrameResult SolveFrame(ViewStage& views, const capture::RecordingReader& recording, int64_t frame,
                        const ReconConfig& config, const Volume* init, const SweepCallback& on_sweep);
 
+// The per-frame solves of a run, called in frame order: with warm_start each starts from the
+// previous frame's own solve.
+class FrameSolver {
+ public:
+  FrameSolver(ViewStage& views, const capture::RecordingReader& recording,
+              const ReconConfig& config, SweepCallback on_sweep)
+      : views_(views), recording_(recording), config_(config), on_sweep_(std::move(on_sweep)) {}
+  FrameResult Solve(int64_t frame);
+
+ private:
+  ViewStage& views_;
+  const capture::RecordingReader& recording_;
+  const ReconConfig& config_;
+  SweepCallback on_sweep_;
+  Volume previous_;  // the last frame's own solve (warm_start)
+};
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
 // The 4-D solve over the frames' first volumes (replaced by its result), on the solve
 // projector, with the last frame's view weights. flows (optional): the T - 1 flows between
-// consecutive frames, voxels. Fills summary->temporal and temporal_seconds.
-void SolveSequence(const Projector& projector, const ReconConfig& config,
-                   std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
-                   ReconSummary* summary);
+// consecutive frames, voxels. Returns the wall time in seconds.
+double SolveSequence(const Projector& projector, const ReconConfig& config,
+                     std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
+                     TemporalReport* report);
+
+// One window of a 4-D solve in windows, as indices into the run's frames: it keeps
+// [first, last) and solves [begin, end), the halo being the rest.
+struct Window {
+  std::size_t first = 0, last = 0, begin = 0, end = 0;
+};
+// Windows of `window` frames with `halo` more on either side (clipped to the run) covering
+// `frames` frames; window >= frames: one window of all frames, no halo.
+std::vector<Window> PlanWindows(std::size_t frames, std::size_t window, std::size_t halo);
 
 // --- velocity ----------------------------------------------------------------------------------
 

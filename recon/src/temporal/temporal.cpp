@@ -28,6 +28,13 @@ std::string TemporalOptions::Check() const {
     return fmt::format("temporal.warp_blend = {}, expected in [0, 1]", warp_blend);
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
     return fmt::format("temporal.min_relative_change = {}, expected in [0, 1)", min_relative_change);
+  if (window_frames < 0)
+    return fmt::format("temporal.window_frames = {}, expected >= 1, or 0 (the memory budget "
+                       "chooses)", window_frames);
+  // A window's last frame needs the next frame for its velocity and its consistency term.
+  if (halo_frames != -1 && (halo_frames < 1 || halo_frames > 1000))
+    return fmt::format("temporal.halo_frames = {}, expected 1..1000, or -1 (outer_iterations + 1)",
+                       halo_frames);
   return {};
 }
 

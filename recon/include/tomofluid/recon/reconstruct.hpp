@@ -47,10 +47,20 @@ struct FrameReport {
   double write_seconds = 0.0;  // volumes and pictures (solve time: solve.seconds)
 };
 
+// One window of a 4-D solve in windows: the frames it keeps, those it solved, its rounds.
+struct WindowReport {
+  int64_t first_frame = 0, last_frame = 0;    // kept (the interior), frame indices, inclusive
+  int64_t solved_first = 0, solved_last = 0;  // solved (the interior and its halo), inclusive
+  TemporalReport temporal;
+  double seconds = 0.0;
+};
+
 struct ReconSummary {
   Grid grid;
   std::vector<FrameReport> frames;
-  TemporalReport temporal;        // the 4-D solve (temporal: enabled), per outer iteration
+  TemporalReport temporal;        // the 4-D solve (temporal: enabled) in one window, per round
+  std::vector<WindowReport> windows;  // the 4-D solve in several windows (then temporal is empty)
+  int window_frames = 0;          // frames per window of the 4-D solve (0: no 4-D solve)
   double temporal_seconds = 0.0;  // its wall time (frames[].seconds: the first per-frame solves)
   double total_seconds = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
@@ -69,10 +79,11 @@ struct MemoryEstimate {
   double solver = 0.0;          // padded volumes of the solver, per-view column sums included
   double velocity = 0.0;        // the flow's fields at the finest level, plus two volumes
   double images = 0.0;          // one frame group's images, captured and novel
-  double temporal = 0.0;        // the 4-D solve's frames, flows and x-step (temporal: enabled)
+  double temporal = 0.0;        // the 4-D solve's frames (its window's, in windows), flows, x-step
   double total() const { return projector_rays + solver + velocity + images + temporal; }
   std::string Summary() const;  // "1234 MB (projector rays 12 MB, solver ..., ...)"
 };
+// frames: the run's length; with temporal.window_frames the 4-D solve holds only a window.
 MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
                                    const ReconConfig& config, int frames = 1);
 // MemAvailable of /proc/meminfo in bytes, or 0 if unknown.

@@ -61,6 +61,19 @@ struct TemporalOptions {
   std::string order = "jacobi";
   // Stop when sqrt(sum_t |x_t - x_t'|^2 / sum_t |x_t|^2) between outer iterations falls below.
   double min_relative_change = 1e-3;
+  // Long recordings: the 4-D solve runs over windows of window_frames consecutive frames, each
+  // solved together with halo_frames more on either side that are solved but not kept. The
+  // temporal terms couple neighbouring frames only, and in Jacobi order a frame's round-k
+  // iterate depends on frames at most k away, so a halo of outer_iterations + 1 frames gives
+  // the interior frames (and the flow from the last one to the next frame) exactly as the
+  // whole-sequence solve has them when every round runs; Gauss-Seidel order and an early stop
+  // on min_relative_change (decided per window) make the seams approximate. Memory then holds
+  // window_frames + 2 halo_frames frames, whatever the recording's length.
+  // window_frames 0: the whole sequence when its memory estimate fits the budget
+  // (memory_budget_mb), else the most frames that fit. halo_frames -1: outer_iterations + 1.
+  int window_frames = 0;
+  int halo_frames = -1;
+  int Halo() const { return halo_frames >= 0 ? halo_frames : outer_iterations + 1; }
   std::string Check() const;  // empty if valid
 };
 

@@ -1,0 +1,147 @@
+// The 4-D solve in windows (temporal.window_frames): bounded memory for long recordings, and
+// with the default halo the same volumes and velocities as the whole-sequence solve.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <yaml-cpp/yaml.h>
+
+#include "test_helpers.hpp"
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/recon/config.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+#include "tomofluid/synth/synth.hpp"
+
+namespace tomofluid::recon {
+
+using namespace tomofluid::synth;  // the ground truth: phantoms, rigs, simulator
+namespace {
+
+constexpr int kFrames = 7;
+
+// A small simulated plume (32x48x32, three orthographic views), made once for the whole file.
+class Windows : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new tomofluid::testing::TempDir("tomofluid-windows");
+    SynthOptions synth;
+    synth.sim = SmokeSimOptions::Small();
+    synth.frames = kFrames;
+    synth.skip_frames = 12;
+    Synthesize(synth, *dir_ / "synth");
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    dir_ = nullptr;
+  }
+
+  // The balanced preset, lightened so the test is quick, with every round run (an early stop
+  // on min_relative_change is decided per window, so only full rounds compare exactly), the
+  // velocity on, and `overrides`.
+  static ReconSummary Run(const std::string& name, std::vector<std::string> overrides,
+                          int64_t max_frames = -1) {
+    overrides.insert(overrides.begin(),
+                     {"solver.iterations=6", "temporal.sweeps=3", "temporal.min_relative_change=0",
+                      "velocity.enabled=true", "velocity.levels=2", "velocity.iterations=6"});
+    ReconInputs in;
+    in.rig_path = *dir_ / "synth/rig.yaml";
+    in.rig = calib::LoadRig(in.rig_path);
+    in.recording_dir = *dir_ / "synth/recording";
+    in.config_path = std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml";
+    in.config = ReconConfig::Load(in.config_path, overrides);
+    in.config.output = {true, false, false};
+    in.max_frames = max_frames;
+    return Reconstruct(in, *dir_ / name);
+  }
+  static Volume Density(const std::string& name, int frame) {
+    return ReadNpy(VolumeSequence::DensityPath(*dir_ / name, frame));
+  }
+  static VectorVolume Velocity(const std::string& name, int frame) {
+    return ReadNpyVector(VolumeSequence::VelocityPath(*dir_ / name, frame));
+  }
+
+  static tomofluid::testing::TempDir* dir_;
+};
+tomofluid::testing::TempDir* Windows::dir_ = nullptr;
+
+// In Jacobi order a frame's round-k iterate depends on frames at most k away, so a halo of
+// outer_iterations + 1 frames (the default) reproduces the whole-sequence solve exactly: the
+// same arithmetic on the same numbers, so the comparison is bitwise. A halo of one frame cuts
+// the coupling, and then the seams differ (which shows the windows are real).
+TEST_F(Windows, DefaultHaloGivesTheWholeSequenceBitwise) {
+  const ReconSummary whole = Run("whole", {});
+  const ReconSummary windowed = Run("windowed", {"temporal.window_frames=2"});
+  const ReconSummary thin = Run("thin", {"temporal.window_frames=2", "temporal.halo_frames=1"});
+  EXPECT_TRUE(whole.windows.empty());
+  EXPECT_EQ(whole.temporal.outer.size(), 2u);  // balanced: two rounds
+  ASSERT_EQ(windowed.windows.size(), 4u);      // 7 frames: 2 + 2 + 2 + 1
+  EXPECT_EQ(windowed.window_frames, 2);
+  EXPECT_EQ(windowed.windows[1].first_frame, 2);
+  EXPECT_EQ(windowed.windows[1].last_frame, 3);
+  EXPECT_EQ(windowed.windows[1].solved_first, 0);  // halo 3, clipped at the start
+  EXPECT_EQ(windowed.windows[1].solved_last, 6);
+  EXPECT_TRUE(windowed.temporal.outer.empty());
+  bool thin_differs = false;
+  for (int f = 0; f < kFrames; ++f) {
+    const Volume w = Density("whole", f);
+    EXPECT_EQ(Density("windowed", f).data, w.data) << "density of frame " << f;
+    EXPECT_EQ(Velocity("windowed", f).data, Velocity("whole", f).data) << "velocity of frame " << f;
+    thin_differs = thin_differs || Density("thin", f).data != w.data;
+  }
+  EXPECT_TRUE(thin_differs);
+  // report.yaml lists the windows with their rounds.
+  const YAML::Node report = YAML::LoadFile(*dir_ / "windowed/report.yaml");
+  ASSERT_TRUE(report["temporal"]["windows"].IsSequence());
+  EXPECT_EQ(report["temporal"]["windows"].size(), 4u);
+  EXPECT_EQ(report["temporal"]["windows"][3]["frames"][0].as<int>(), 6);
+  EXPECT_EQ(report["temporal"]["windows"][3]["outer_iterations"].size(), 2u);
+}
+
+// With window_frames 0 the memory budget chooses the window: the most frames whose estimate
+// fits. A budget between the estimates of windows of 3 and 4 frames (a halo of one frame) gives
+// 3.
+TEST_F(Windows, TheMemoryBudgetChoosesTheWindow) {
+  ReconConfig config = ReconConfig::Load(
+      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
+      {"velocity.enabled=true", "temporal.halo_frames=1"});
+  const calib::Rig rig = calib::LoadRig(*dir_ / "synth/rig.yaml");
+  const Grid grid = Grid::FromBox(*rig.volume);
+  auto estimate_mb = [&](int window) {
+    config.temporal.window_frames = window;
+    return EstimateReconMemory(grid, rig.cameras, config, kFrames).total() / 1e6;
+  };
+  const double three = estimate_mb(3), four = estimate_mb(4), all = estimate_mb(0);
+  ASSERT_LT(three, four);
+  ASSERT_LT(four, all);
+  const double budget_mb = (three + four) / 2.0;
+  const ReconSummary s =
+      Run("budget", {"temporal.halo_frames=1", "memory_budget_mb=" + std::to_string(budget_mb)});
+  EXPECT_EQ(s.window_frames, 3);
+  EXPECT_EQ(s.windows.size(), 3u);  // 3 + 3 + 1
+  EXPECT_LE(s.memory_estimate_mb, budget_mb);
+  for (int f = 0; f < kFrames; ++f)
+    EXPECT_TRUE(std::filesystem::exists(VolumeSequence::DensityPath(*dir_ / "budget", f)));
+}
+
+TEST(WindowsConfig, AHaloOfNoFrameIsRefusedNamingTheKey) {
+  try {
+    ReconConfig::FromYamlText("temporal: {halo_frames: 0}\n", "w.yaml");
+    FAIL() << "expected an error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("temporal.halo_frames = 0"), std::string::npos) << e.what();
+  }
+  try {
+    ReconConfig::FromYamlText("temporal: {window_frames: -2}\n", "w.yaml");
+    FAIL() << "expected an error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("temporal.window_frames = -2"), std::string::npos)
+        << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace tomofluid::recon
