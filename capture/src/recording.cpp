@@ -27,6 +27,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "durable_file.hpp"
 #include "file_text.hpp"
 #include "yaml_reader.hpp"
 
@@ -34,6 +35,11 @@ namespace tomofluid::capture {
 namespace {
 
 namespace fs = std::filesystem;
+using detail::FsyncDir;
+using detail::SyncFileSystemOf;
+using detail::WriteAll;
+using detail::WriteFileAtomic;
+using detail::WriteFileDurable;
 using detail::YamlReader;
 
 constexpr const char* kIndexHeader = "frame_index,timestamp_ns,flags,file";
@@ -52,69 +58,6 @@ std::string CvTypeName(int type) {
   const char* names[] = {"8U", "8S", "16U", "16S", "32S", "32F", "64F", "16F"};
   const std::string d = depth >= 0 && depth < 8 ? names[depth] : "?";
   return fmt::format("CV_{}C{}", d, CV_MAT_CN(type));
-}
-
-// Writes all n bytes (retrying short writes and EINTR). Returns 0 or an errno value.
-int WriteAll(int fd, const void* data, size_t n) {
-  const char* p = static_cast<const char*>(data);
-  while (n > 0) {
-    const ssize_t w = ::write(fd, p, n);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      return errno;
-    }
-    if (w == 0) return EIO;
-    p += w;
-    n -= size_t(w);
-  }
-  return 0;
-}
-
-// Creates/truncates path, writes the bytes and (sync) fsyncs. Returns 0 or an errno value.
-int WriteFileDurable(const std::string& path, const void* data, size_t n, bool sync = true) {
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return errno;
-  int err = WriteAll(fd, data, n);
-  if (sync && err == 0 && ::fsync(fd) != 0) err = errno;
-  if (::close(fd) != 0 && err == 0) err = errno;
-  return err;
-}
-
-// fsync of a directory makes a rename or file creation in it durable. Returns 0 or errno.
-int FsyncDir(const std::string& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return errno;
-  int err = 0;
-  if (::fsync(fd) != 0) err = errno;
-  ::close(fd);
-  return err;
-}
-
-// Flushes the whole file system that holds `dir` (data and metadata, waiting for it). Returns 0
-// or an errno value (Linux >= 5.8 reports write-back errors such as ENOSPC or EIO here).
-int SyncFileSystemOf(const std::string& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return errno;
-  int err = 0;
-  if (::syncfs(fd) != 0) err = errno;
-  ::close(fd);
-  return err;
-}
-
-// Writes path atomically: a temporary file in the same folder, fsync, rename, fsync folder.
-void WriteFileAtomic(const std::string& path, const std::string& content) {
-  const fs::path p(path);
-  const std::string tmp = (p.parent_path() / ("." + p.filename().string() + ".tmp")).string();
-  int err = WriteFileDurable(tmp, content.data(), content.size());
-  if (err == 0 && ::rename(tmp.c_str(), path.c_str()) != 0) err = errno;
-  if (err != 0) {
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(fmt::format("{}: write failed ({})", path, ErrnoText(err)));
-  }
-  const std::string parent = p.parent_path().empty() ? "." : p.parent_path().string();
-  err = FsyncDir(parent);
-  if (err != 0)
-    throw std::runtime_error(fmt::format("{}: write failed ({})", path, ErrnoText(err)));
 }
 
 // Shortest round-trip text of a double that still reads as a float in YAML ("100.0", "29.97").

@@ -1,20 +1,13 @@
 #include "tomofluid/capture/recover.hpp"
 
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <set>
-#include <sstream>
-#include <stdexcept>
 #include <system_error>
-
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <fmt/format.h>
 
+#include "durable_file.hpp"
 #include "file_text.hpp"
 #include "tomofluid/capture/recording.hpp"
 
@@ -22,41 +15,6 @@ namespace tomofluid::capture {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Writes path atomically (temporary file, fsync, rename, fsync of the folder).
-void ReplaceFile(const std::string& path, const std::string& content) {
-  const fs::path p(path);
-  const std::string tmp = (p.parent_path() / ("." + p.filename().string() + ".tmp")).string();
-  auto fail = [&](const std::string& what) {
-    ::unlink(tmp.c_str());
-    return std::runtime_error(fmt::format("{}: write failed ({})", path, what));
-  };
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw fail(std::strerror(errno));
-  size_t done = 0;
-  while (done < content.size()) {
-    const ssize_t w = ::write(fd, content.data() + done, content.size() - done);
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) {
-      const int err = errno;
-      ::close(fd);
-      throw fail(std::strerror(err));
-    }
-    done += size_t(w);
-  }
-  if (::fsync(fd) != 0) {
-    const int err = errno;
-    ::close(fd);
-    throw fail(std::strerror(err));
-  }
-  ::close(fd);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) throw fail(std::strerror(errno));
-  const int dfd = ::open(p.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
-}
 
 bool IsImageName(const std::string& name) {
   const std::string ext = fs::path(name).extension().string();
@@ -169,8 +127,8 @@ RecoveryReport RecoverRecording(const std::string& dir, const RecoverOptions& op
 
     if (r.index_rewritten && !options.dry_run) {
       const std::string backup = index_path + ".orig";
-      if (!fs::exists(backup, ec)) ReplaceFile(backup, text);
-      ReplaceFile(index_path, rebuilt);
+      if (!fs::exists(backup, ec)) detail::WriteFileAtomic(backup, text);
+      detail::WriteFileAtomic(index_path, rebuilt);
     }
     report.cameras.push_back(std::move(r));
   }
