@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -52,6 +53,13 @@ const char* SettingStatusName(SettingStatus status) {
     case SettingStatus::kInvalid: return "invalid";
   }
   return "?";
+}
+
+void ConfigureResult::Add(SettingResult setting) {
+  if (setting.status == SettingStatus::kInvalid ||
+      (setting.status == SettingStatus::kAdjusted && status == SettingStatus::kValid))
+    status = setting.status;
+  settings.push_back(std::move(setting));
 }
 
 std::string ConfigureResult::Summary() const {

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 
 #include <arpa/inet.h>
@@ -119,6 +120,29 @@ BufferStatus ToStatus(ArvBufferStatus s) {
 bool SameValue(double asked, double got) {
   return std::abs(asked - got) <= 1e-6 * std::max(1.0, std::abs(asked));
 }
+
+// A setting the camera refused, with Aravis's reason (the error is cleared).
+SettingResult Refused(const std::string& name, const std::string& requested, GError*& error) {
+  return {name, requested, "", SettingStatus::kInvalid, TakeError(error)};
+}
+
+// A float feature of ArvCamera's API (exposure, gain, frame rate): its name in
+// CameraSettings and its accessors.
+struct FloatFeature {
+  const char* name;
+  gboolean (*available)(ArvCamera*, GError**);
+  void (*bounds)(ArvCamera*, double*, double*, GError**);
+  void (*set)(ArvCamera*, double, GError**);
+  double (*get)(ArvCamera*, GError**);
+};
+const FloatFeature kExposureFeature{"exposure_us", arv_camera_is_exposure_time_available,
+                                    arv_camera_get_exposure_time_bounds,
+                                    arv_camera_set_exposure_time, arv_camera_get_exposure_time};
+const FloatFeature kGainFeature{"gain", arv_camera_is_gain_available, arv_camera_get_gain_bounds,
+                                arv_camera_set_gain, arv_camera_get_gain};
+const FloatFeature kFrameRateFeature{"frame_rate_hz", arv_camera_is_frame_rate_available,
+                                     arv_camera_get_frame_rate_bounds, arv_camera_set_frame_rate,
+                                     arv_camera_get_frame_rate};
 
 // Aravis's device list is process-global; serialize our updates of it.
 std::mutex& ListMutex() {
@@ -241,6 +265,23 @@ class AravisCamera final : public Camera {
     throw std::runtime_error(fmt::format("{}: {}: {}", Who(), what, TakeError(error)));
   }
 
+  // The steps of Configure, in the order the camera needs them; each adds its settings'
+  // results to *result and fills its part of result->actual.
+  void ConfigurePixelFormat(const CameraSettings& s, ConfigureResult* result);
+  void ConfigureRegion(const CameraSettings& s, ConfigureResult* result);
+  // Sets a float feature if asked (clamped to its bounds); the value it now holds, if any.
+  std::optional<double> ConfigureFloat(const FloatFeature& f, const std::optional<double>& asked,
+                                       ConfigureResult* result);
+  void ConfigureTrigger(const CameraSettings& s, ConfigureResult* result);
+  void ConfigurePacketSize(const CameraSettings& s, ConfigureResult* result);
+  // What the camera allows for its region (px).
+  struct RegionLimits {
+    gint wmin = 0, wmax = 0, hmin = 0, hmax = 0;
+    gint winc = 1, hinc = 1;
+    gint sensor_w = 0, sensor_h = 0;
+  };
+  RegionLimits ReadRegionLimits();
+
   ArvCamera* camera_;
   CameraDescription desc_;
   bool is_gv_;
@@ -259,203 +300,17 @@ ConfigureResult AravisCamera::Configure(const CameraSettings& s) {
   if (stream_) throw std::runtime_error(Who() + ": Configure while acquiring (call Stop first)");
   ConfigureResult result;
   GError* error = nullptr;
-  auto add = [&](SettingResult r) {
-    if (r.status == SettingStatus::kInvalid ||
-        (r.status == SettingStatus::kAdjusted && result.status == SettingStatus::kValid))
-      result.status = r.status;
-    result.settings.push_back(std::move(r));
-  };
-  auto invalid = [&](const std::string& name, const std::string& requested, GError*& err) {
-    add({name, requested, "", SettingStatus::kInvalid, TakeError(err)});
-  };
-
   arv_camera_set_acquisition_mode(camera_, ARV_ACQUISITION_MODE_CONTINUOUS, &error);
   if (error) spdlog::debug("{}: AcquisitionMode: {}", Who(), TakeError(error));
 
   // Pixel format first: it can change the width increment and the payload.
-  {
-    arv_camera_set_pixel_format_from_string(camera_, s.pixel_format.c_str(), &error);
-    if (error) {
-      invalid("pixel_format", s.pixel_format, error);
-    } else {
-      const std::string got = SafeString(arv_camera_get_pixel_format_as_string(camera_, &error));
-      if (error) Fail("read PixelFormat", error);
-      add({"pixel_format", s.pixel_format, got,
-           got == s.pixel_format ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
-    }
-  }
-
-  // Region: clamp to the bounds and round to the increments ourselves, so the answer says why.
-  {
-    gint wmin = 0, wmax = 0, hmin = 0, hmax = 0;
-    arv_camera_get_width_bounds(camera_, &wmin, &wmax, &error);
-    if (!error) arv_camera_get_height_bounds(camera_, &hmin, &hmax, &error);
-    if (error) Fail("read Width/Height bounds", error);
-    gint winc = arv_camera_get_width_increment(camera_, &error);
-    if (error) { TakeError(error); winc = 1; }
-    gint hinc = arv_camera_get_height_increment(camera_, &error);
-    if (error) { TakeError(error); hinc = 1; }
-    winc = std::max(winc, 1);
-    hinc = std::max(hinc, 1);
-    gint sensor_w = 0, sensor_h = 0;
-    arv_camera_get_sensor_size(camera_, &sensor_w, &sensor_h, &error);
-    if (error) { TakeError(error); sensor_w = wmax; sensor_h = hmax; }
-    const int ox = std::min(s.offset_x, std::max(0, sensor_w - wmin));
-    const int oy = std::min(s.offset_y, std::max(0, sensor_h - hmin));
-    int w = s.width > 0 ? s.width : sensor_w - ox;
-    int h = s.height > 0 ? s.height : sensor_h - oy;
-    w = std::clamp(w, wmin, std::min(wmax, std::max(wmin, sensor_w - ox)));
-    h = std::clamp(h, hmin, std::min(hmax, std::max(hmin, sensor_h - oy)));
-    w = wmin + (w - wmin) / winc * winc;
-    h = hmin + (h - hmin) / hinc * hinc;
-    arv_camera_set_region(camera_, ox, oy, w, h, &error);
-    if (error) {
-      invalid("region", fmt::format("{}x{}+{}+{}", s.width, s.height, s.offset_x, s.offset_y),
-              error);
-    }
-    gint gx = 0, gy = 0, gw = 0, gh = 0;
-    arv_camera_get_region(camera_, &gx, &gy, &gw, &gh, &error);
-    if (error) Fail("read region", error);
-    auto region_item = [&](const char* name, int asked, int got, const std::string& why) {
-      if (asked == 0) {  // "as large as allowed": report what that came to, as valid
-        add({name, "max", std::to_string(got), SettingStatus::kValid, ""});
-        return;
-      }
-      add({name, std::to_string(asked), std::to_string(got),
-           asked == got ? SettingStatus::kValid : SettingStatus::kAdjusted,
-           asked == got ? "" : why});
-    };
-    region_item("width", s.width, gw,
-                fmt::format("bounds [{}, {}], increment {}, sensor {}", wmin, wmax, winc, sensor_w));
-    region_item("height", s.height, gh,
-                fmt::format("bounds [{}, {}], increment {}, sensor {}", hmin, hmax, hinc, sensor_h));
-    add({"offset_x", std::to_string(s.offset_x), std::to_string(gx),
-         s.offset_x == gx ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
-    add({"offset_y", std::to_string(s.offset_y), std::to_string(gy),
-         s.offset_y == gy ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
-    result.actual.offset_x = gx;
-    result.actual.offset_y = gy;
-    result.actual.width = gw;
-    result.actual.height = gh;
-  }
-
-  // Float features: exposure, gain, frame rate.
-  using Avail = gboolean (*)(ArvCamera*, GError**);
-  using Bounds = void (*)(ArvCamera*, double*, double*, GError**);
-  using Setter = void (*)(ArvCamera*, double, GError**);
-  using Getter = double (*)(ArvCamera*, GError**);
-  auto float_setting = [&](const char* name, const std::optional<double>& asked, Avail avail,
-                           Bounds bounds, Setter set, Getter get) -> std::optional<double> {
-    if (!asked) {
-      if (!avail(camera_, &error) || error) {
-        g_clear_error(&error);
-        return std::nullopt;
-      }
-      const double v = get(camera_, &error);
-      if (error) { g_clear_error(&error); return std::nullopt; }
-      return v;
-    }
-    const std::string req = fmt::format("{}", *asked);
-    if (!avail(camera_, &error) || error) {
-      if (!error) {
-        add({name, req, "", SettingStatus::kInvalid, "the camera has no such feature"});
-        return std::nullopt;
-      }
-      invalid(name, req, error);
-      return std::nullopt;
-    }
-    double lo = 0, hi = 0;
-    bounds(camera_, &lo, &hi, &error);
-    double v = *asked;
-    std::string why;
-    if (!error && hi >= lo) {
-      if (v < lo || v > hi) why = fmt::format("bounds [{}, {}]", lo, hi);
-      v = std::clamp(v, lo, hi);
-    }
-    g_clear_error(&error);
-    set(camera_, v, &error);
-    if (error) {
-      invalid(name, req, error);
-      return std::nullopt;
-    }
-    const double got = get(camera_, &error);
-    if (error) Fail(fmt::format("read back {}", name), error);
-    const bool same = SameValue(*asked, got);
-    add({name, req, fmt::format("{}", got), same ? SettingStatus::kValid : SettingStatus::kAdjusted,
-         same ? "" : (why.empty() ? "rounded by the camera" : why)});
-    return got;
-  };
-  result.actual.exposure_us =
-      float_setting("exposure_us", s.exposure_us, arv_camera_is_exposure_time_available,
-                    arv_camera_get_exposure_time_bounds, arv_camera_set_exposure_time,
-                    arv_camera_get_exposure_time);
-  result.actual.gain = float_setting("gain", s.gain, arv_camera_is_gain_available,
-                                     arv_camera_get_gain_bounds, arv_camera_set_gain,
-                                     arv_camera_get_gain);
-  result.actual.frame_rate_hz =
-      float_setting("frame_rate_hz", s.frame_rate_hz, arv_camera_is_frame_rate_available,
-                    arv_camera_get_frame_rate_bounds, arv_camera_set_frame_rate,
-                    arv_camera_get_frame_rate);
-
-  // Trigger.
-  {
-    const char* mode = TriggerModeName(s.trigger);
-    if (s.trigger == TriggerMode::kSoftware) {
-      const gboolean ok = arv_camera_is_software_trigger_supported(camera_, &error);
-      if (error) {
-        invalid("trigger", mode, error);
-      } else if (!ok) {
-        add({"trigger", mode, "", SettingStatus::kInvalid, "no software trigger"});
-      } else {
-        arv_camera_set_trigger(camera_, "Software", &error);
-        if (error)
-          invalid("trigger", mode, error);
-        else
-          add({"trigger", mode, mode, SettingStatus::kValid, ""});
-      }
-    } else if (s.trigger == TriggerMode::kHardware) {
-      const std::string source = s.trigger_source.empty() ? "Line1" : s.trigger_source;
-      const std::string asked = fmt::format("hardware ({})", source);
-      // arv_camera_set_trigger sets TriggerSelector=FrameStart, TriggerMode=On and the source;
-      // a camera without that line refuses it here rather than never delivering.
-      arv_camera_set_trigger(camera_, source.c_str(), &error);
-      if (error)
-        invalid("trigger", asked, error);
-      else
-        add({"trigger", asked, asked, SettingStatus::kValid, ""});
-      result.actual.trigger_source = source;
-    } else {
-      arv_camera_clear_triggers(camera_, &error);
-      if (error)
-        invalid("trigger", mode, error);
-      else
-        add({"trigger", mode, mode, SettingStatus::kValid, ""});
-    }
-    result.actual.trigger = s.trigger;
-  }
-
-  // GigE packet size.
-  if (s.packet_size > 0) {
-    const std::string req = std::to_string(s.packet_size);
-    if (!is_gv_) {
-      add({"packet_size", req, "", SettingStatus::kInvalid, "not a GigE Vision camera"});
-    } else {
-      arv_camera_gv_set_packet_size(camera_, s.packet_size, &error);
-      if (error) {
-        invalid("packet_size", req, error);
-      } else {
-        const int got = int(arv_camera_gv_get_packet_size(camera_, &error));
-        if (error) Fail("read GevSCPSPacketSize", error);
-        add({"packet_size", req, std::to_string(got),
-             got == s.packet_size ? SettingStatus::kValid : SettingStatus::kAdjusted,
-             got == s.packet_size ? "" : "rounded by the camera"});
-        result.actual.packet_size = got;
-      }
-    }
-  } else if (is_gv_) {
-    result.actual.packet_size = int(arv_camera_gv_get_packet_size(camera_, &error));
-    g_clear_error(&error);
-  }
+  ConfigurePixelFormat(s, &result);
+  ConfigureRegion(s, &result);
+  result.actual.exposure_us = ConfigureFloat(kExposureFeature, s.exposure_us, &result);
+  result.actual.gain = ConfigureFloat(kGainFeature, s.gain, &result);
+  result.actual.frame_rate_hz = ConfigureFloat(kFrameRateFeature, s.frame_rate_hz, &result);
+  ConfigureTrigger(s, &result);
+  ConfigurePacketSize(s, &result);
 
   result.actual.pixel_format = SafeString(arv_camera_get_pixel_format_as_string(camera_, &error));
   g_clear_error(&error);
@@ -463,6 +318,189 @@ ConfigureResult AravisCamera::Configure(const CameraSettings& s) {
   num_buffers_ = s.num_buffers;
   configured_ = result.actual;
   return result;
+}
+
+void AravisCamera::ConfigurePixelFormat(const CameraSettings& s, ConfigureResult* result) {
+  GError* error = nullptr;
+  arv_camera_set_pixel_format_from_string(camera_, s.pixel_format.c_str(), &error);
+  if (error) {
+    result->Add(Refused("pixel_format", s.pixel_format, error));
+    return;
+  }
+  const std::string got = SafeString(arv_camera_get_pixel_format_as_string(camera_, &error));
+  if (error) Fail("read PixelFormat", error);
+  result->Add({"pixel_format", s.pixel_format, got,
+               got == s.pixel_format ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
+}
+
+AravisCamera::RegionLimits AravisCamera::ReadRegionLimits() {
+  GError* error = nullptr;
+  RegionLimits l;
+  arv_camera_get_width_bounds(camera_, &l.wmin, &l.wmax, &error);
+  if (!error) arv_camera_get_height_bounds(camera_, &l.hmin, &l.hmax, &error);
+  if (error) Fail("read Width/Height bounds", error);
+  l.winc = arv_camera_get_width_increment(camera_, &error);
+  if (error) { TakeError(error); l.winc = 1; }
+  l.hinc = arv_camera_get_height_increment(camera_, &error);
+  if (error) { TakeError(error); l.hinc = 1; }
+  l.winc = std::max(l.winc, 1);
+  l.hinc = std::max(l.hinc, 1);
+  arv_camera_get_sensor_size(camera_, &l.sensor_w, &l.sensor_h, &error);
+  if (error) { TakeError(error); l.sensor_w = l.wmax; l.sensor_h = l.hmax; }
+  return l;
+}
+
+// Region: clamp to the bounds and round to the increments ourselves, so the answer says why.
+void AravisCamera::ConfigureRegion(const CameraSettings& s, ConfigureResult* result) {
+  const RegionLimits l = ReadRegionLimits();
+  const int ox = std::min(s.offset_x, std::max(0, l.sensor_w - l.wmin));
+  const int oy = std::min(s.offset_y, std::max(0, l.sensor_h - l.hmin));
+  int w = s.width > 0 ? s.width : l.sensor_w - ox;
+  int h = s.height > 0 ? s.height : l.sensor_h - oy;
+  w = std::clamp(w, l.wmin, std::min(l.wmax, std::max(l.wmin, l.sensor_w - ox)));
+  h = std::clamp(h, l.hmin, std::min(l.hmax, std::max(l.hmin, l.sensor_h - oy)));
+  w = l.wmin + (w - l.wmin) / l.winc * l.winc;
+  h = l.hmin + (h - l.hmin) / l.hinc * l.hinc;
+  GError* error = nullptr;
+  arv_camera_set_region(camera_, ox, oy, w, h, &error);
+  if (error) {
+    result->Add(Refused("region",
+                        fmt::format("{}x{}+{}+{}", s.width, s.height, s.offset_x, s.offset_y),
+                        error));
+  }
+  gint gx = 0, gy = 0, gw = 0, gh = 0;
+  arv_camera_get_region(camera_, &gx, &gy, &gw, &gh, &error);
+  if (error) Fail("read region", error);
+  auto region_item = [&](const char* name, int asked, int got, const std::string& why) {
+    if (asked == 0) {  // "as large as allowed": report what that came to, as valid
+      result->Add({name, "max", std::to_string(got), SettingStatus::kValid, ""});
+      return;
+    }
+    result->Add({name, std::to_string(asked), std::to_string(got),
+                 asked == got ? SettingStatus::kValid : SettingStatus::kAdjusted,
+                 asked == got ? "" : why});
+  };
+  region_item("width", s.width, gw,
+              fmt::format("bounds [{}, {}], increment {}, sensor {}", l.wmin, l.wmax, l.winc,
+                          l.sensor_w));
+  region_item("height", s.height, gh,
+              fmt::format("bounds [{}, {}], increment {}, sensor {}", l.hmin, l.hmax, l.hinc,
+                          l.sensor_h));
+  result->Add({"offset_x", std::to_string(s.offset_x), std::to_string(gx),
+               s.offset_x == gx ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
+  result->Add({"offset_y", std::to_string(s.offset_y), std::to_string(gy),
+               s.offset_y == gy ? SettingStatus::kValid : SettingStatus::kAdjusted, ""});
+  result->actual.offset_x = gx;
+  result->actual.offset_y = gy;
+  result->actual.width = gw;
+  result->actual.height = gh;
+}
+
+std::optional<double> AravisCamera::ConfigureFloat(const FloatFeature& f,
+                                                   const std::optional<double>& asked,
+                                                   ConfigureResult* result) {
+  GError* error = nullptr;
+  if (!asked) {  // not asked for: report what the camera holds, if it has the feature
+    if (!f.available(camera_, &error) || error) {
+      g_clear_error(&error);
+      return std::nullopt;
+    }
+    const double v = f.get(camera_, &error);
+    if (error) { g_clear_error(&error); return std::nullopt; }
+    return v;
+  }
+  const std::string req = fmt::format("{}", *asked);
+  if (!f.available(camera_, &error) || error) {
+    if (!error) {
+      result->Add({f.name, req, "", SettingStatus::kInvalid, "the camera has no such feature"});
+      return std::nullopt;
+    }
+    result->Add(Refused(f.name, req, error));
+    return std::nullopt;
+  }
+  double lo = 0, hi = 0;
+  f.bounds(camera_, &lo, &hi, &error);
+  double v = *asked;
+  std::string why;
+  if (!error && hi >= lo) {
+    if (v < lo || v > hi) why = fmt::format("bounds [{}, {}]", lo, hi);
+    v = std::clamp(v, lo, hi);
+  }
+  g_clear_error(&error);
+  f.set(camera_, v, &error);
+  if (error) {
+    result->Add(Refused(f.name, req, error));
+    return std::nullopt;
+  }
+  const double got = f.get(camera_, &error);
+  if (error) Fail(fmt::format("read back {}", f.name), error);
+  const bool same = SameValue(*asked, got);
+  result->Add({f.name, req, fmt::format("{}", got),
+               same ? SettingStatus::kValid : SettingStatus::kAdjusted,
+               same ? "" : (why.empty() ? "rounded by the camera" : why)});
+  return got;
+}
+
+void AravisCamera::ConfigureTrigger(const CameraSettings& s, ConfigureResult* result) {
+  GError* error = nullptr;
+  const char* mode = TriggerModeName(s.trigger);
+  // Reports the outcome of the call that just set the trigger.
+  auto report = [&](const std::string& asked) {
+    if (error)
+      result->Add(Refused("trigger", asked, error));
+    else
+      result->Add({"trigger", asked, asked, SettingStatus::kValid, ""});
+  };
+  if (s.trigger == TriggerMode::kSoftware) {
+    const gboolean ok = arv_camera_is_software_trigger_supported(camera_, &error);
+    if (error) {
+      result->Add(Refused("trigger", mode, error));
+    } else if (!ok) {
+      result->Add({"trigger", mode, "", SettingStatus::kInvalid, "no software trigger"});
+    } else {
+      arv_camera_set_trigger(camera_, "Software", &error);
+      report(mode);
+    }
+  } else if (s.trigger == TriggerMode::kHardware) {
+    const std::string source = s.trigger_source.empty() ? "Line1" : s.trigger_source;
+    // arv_camera_set_trigger sets TriggerSelector=FrameStart, TriggerMode=On and the source;
+    // a camera without that line refuses it here rather than never delivering.
+    arv_camera_set_trigger(camera_, source.c_str(), &error);
+    report(fmt::format("hardware ({})", source));
+    result->actual.trigger_source = source;
+  } else {
+    arv_camera_clear_triggers(camera_, &error);
+    report(mode);
+  }
+  result->actual.trigger = s.trigger;
+}
+
+// GigE packet size: set when asked, else reported as the camera holds it.
+void AravisCamera::ConfigurePacketSize(const CameraSettings& s, ConfigureResult* result) {
+  GError* error = nullptr;
+  if (s.packet_size <= 0) {
+    if (is_gv_) {
+      result->actual.packet_size = int(arv_camera_gv_get_packet_size(camera_, &error));
+      g_clear_error(&error);
+    }
+    return;
+  }
+  const std::string req = std::to_string(s.packet_size);
+  if (!is_gv_) {
+    result->Add({"packet_size", req, "", SettingStatus::kInvalid, "not a GigE Vision camera"});
+    return;
+  }
+  arv_camera_gv_set_packet_size(camera_, s.packet_size, &error);
+  if (error) {
+    result->Add(Refused("packet_size", req, error));
+    return;
+  }
+  const int got = int(arv_camera_gv_get_packet_size(camera_, &error));
+  if (error) Fail("read GevSCPSPacketSize", error);
+  result->Add({"packet_size", req, std::to_string(got),
+               got == s.packet_size ? SettingStatus::kValid : SettingStatus::kAdjusted,
+               got == s.packet_size ? "" : "rounded by the camera"});
+  result->actual.packet_size = got;
 }
 
 void AravisCamera::Start() {

@@ -84,12 +84,7 @@ ConfigureResult ReplayCamera::Configure(const CameraSettings& wanted) {
                                                      description_.id));
   ConfigureResult r;
   const CameraSettings native = NativeSettings();
-  const auto add = [&](SettingResult s) {
-    if (s.status == SettingStatus::kInvalid) r.status = SettingStatus::kInvalid;
-    else if (s.status == SettingStatus::kAdjusted && r.status == SettingStatus::kValid)
-      r.status = SettingStatus::kAdjusted;
-    r.settings.push_back(std::move(s));
-  };
+  const auto add = [&](SettingResult s) { r.Add(std::move(s)); };
   const char* fixed = "a replay delivers the recorded images unchanged";
   add(Result("pixel_format", wanted.pixel_format, native.pixel_format,
              wanted.pixel_format == native.pixel_format ? SettingStatus::kValid

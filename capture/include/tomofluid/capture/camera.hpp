@@ -74,6 +74,8 @@ struct ConfigureResult {
   SettingStatus status = SettingStatus::kValid;  // the worst of `settings`
   std::vector<SettingResult> settings;
   CameraSettings actual;  // the settings as the camera now holds them
+  // Appends one setting's result and lowers `status` to it if it is worse.
+  void Add(SettingResult setting);
   // One line per adjusted/invalid setting, e.g. "width: asked 1001, got 1000 (increment 8)".
   std::string Summary() const;
 };
