@@ -160,6 +160,21 @@ class V4l2Camera final : public Camera {
   }
   // Unmaps and frees the driver's buffers, ignoring errors (device gone, or unwinding a failure).
   void ReleaseBuffers();
+  // The steps of Configure; each adds its settings' results to *result and fills its part of
+  // result->actual.
+  void ConfigureFormat(const CameraSettings& s, ConfigureResult* result);
+  // The first candidate driver format the device takes (S_FMT) with its size; nullopt if none,
+  // and *answers then says what each answered.
+  std::optional<v4l2_format> NegotiateFormat(const CameraSettings& s,
+                                             const std::vector<uint32_t>& candidates,
+                                             std::string* answers);
+  void ConfigureFrameRate(const CameraSettings& s, ConfigureResult* result);
+  void ConfigureControls(const CameraSettings& s, ConfigureResult* result);
+  // Sets an integer control to asked_value (in the setting's unit; `unit` is what one count of
+  // the control is worth: exposure 100 µs, gain 1), clamped and rounded to its step; the value
+  // it now holds, nullopt if refused.
+  std::optional<double> SetControl(const char* name, uint32_t id, double asked_value,
+                                   double unit, ConfigureResult* result);
 
   std::unique_ptr<V4l2Device> dev_;
   int fd_;
@@ -187,18 +202,36 @@ ConfigureResult V4l2Camera::Configure(const CameraSettings& s) {
   if (!problem.empty()) throw std::invalid_argument(fmt::format("{}: {}", Who(), problem));
   if (streaming_) throw std::runtime_error(Who() + ": Configure while acquiring (call Stop first)");
   ConfigureResult result;
-  auto add = [&](SettingResult r) {
-    if (r.status == SettingStatus::kInvalid ||
-        (r.status == SettingStatus::kAdjusted && result.status == SettingStatus::kValid))
-      result.status = r.status;
-    result.settings.push_back(std::move(r));
-  };
+  ConfigureFormat(s, &result);
+  for (const auto& [name, value] : {std::pair<const char*, int>{"offset_x", s.offset_x},
+                                    std::pair<const char*, int>{"offset_y", s.offset_y}}) {
+    if (value != 0)
+      result.Add({name, std::to_string(value), "0", SettingStatus::kInvalid,
+                  "ROI offsets need the V4L2 selection API, which this backend does not use"});
+    else
+      result.Add({name, "0", "0", SettingStatus::kValid, ""});
+  }
+  ConfigureFrameRate(s, &result);
+  ConfigureControls(s, &result);
 
-  // Format and size in one S_FMT per candidate driver format.
-  const std::vector<uint32_t> candidates = SourceFormats(s.pixel_format);
-  v4l2_format chosen{};
-  bool have_format = false;
-  std::string answers;
+  if (s.trigger != TriggerMode::kFreeRun)
+    result.Add({"trigger", TriggerModeName(s.trigger), "free_run", SettingStatus::kInvalid,
+                "V4L2 devices free-run; there is no software or hardware trigger"});
+  else
+    result.Add({"trigger", "free_run", "free_run", SettingStatus::kValid, ""});
+  result.actual.trigger = TriggerMode::kFreeRun;
+  if (s.packet_size > 0)
+    result.Add({"packet_size", std::to_string(s.packet_size), "", SettingStatus::kInvalid,
+                "not a GigE Vision camera"});
+  result.actual.packet_size = 0;
+  num_buffers_ = s.num_buffers;
+  result.actual.num_buffers = s.num_buffers;
+  return result;
+}
+
+std::optional<v4l2_format> V4l2Camera::NegotiateFormat(const CameraSettings& s,
+                                                       const std::vector<uint32_t>& candidates,
+                                                       std::string* answers) {
   for (uint32_t fourcc : candidates) {
     v4l2_format f{};
     f.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -209,24 +242,28 @@ ConfigureResult V4l2Camera::Configure(const CameraSettings& s) {
     const int err = Xioctl(*dev_, fd_, VIDIOC_S_FMT, &f);
     if (err == ENODEV || err == EBUSY) Fail("set format (VIDIOC_S_FMT)", err);
     if (err != 0) {
-      answers += fmt::format("{}{}: {}", answers.empty() ? "" : ", ", FourccText(fourcc),
-                             std::strerror(err));
+      *answers += fmt::format("{}{}: {}", answers->empty() ? "" : ", ", FourccText(fourcc),
+                              std::strerror(err));
       continue;
     }
-    if (f.fmt.pix.pixelformat == fourcc && f.fmt.pix.width > 0 && f.fmt.pix.height > 0) {
-      chosen = f;
-      have_format = true;
-      break;
-    }
-    answers += fmt::format("{}{} -> {}", answers.empty() ? "" : ", ", FourccText(fourcc),
-                           FourccText(f.fmt.pix.pixelformat));
+    if (f.fmt.pix.pixelformat == fourcc && f.fmt.pix.width > 0 && f.fmt.pix.height > 0) return f;
+    *answers += fmt::format("{}{} -> {}", answers->empty() ? "" : ", ", FourccText(fourcc),
+                            FourccText(f.fmt.pix.pixelformat));
   }
-  if (!have_format) {
+  return std::nullopt;
+}
+
+// Format and size in one S_FMT per candidate driver format.
+void V4l2Camera::ConfigureFormat(const CameraSettings& s, ConfigureResult* result) {
+  const std::vector<uint32_t> candidates = SourceFormats(s.pixel_format);
+  std::string answers;
+  const std::optional<v4l2_format> chosen = NegotiateFormat(s, candidates, &answers);
+  if (!chosen) {
     std::string why = candidates.empty()
                           ? "the V4L2 backend records Mono8, Mono10, Mono12 or Mono16"
                           : fmt::format("the device offers none of the formats it maps from ({})",
                                         answers);
-    add({"pixel_format", s.pixel_format, "", SettingStatus::kInvalid, why});
+    result->Add({"pixel_format", s.pixel_format, "", SettingStatus::kInvalid, why});
     fourcc_ = 0;
     // Report the size the device holds now, so the caller sees something true.
     v4l2_format f{};
@@ -234,123 +271,80 @@ ConfigureResult V4l2Camera::Configure(const CameraSettings& s) {
     const int err = Xioctl(*dev_, fd_, VIDIOC_G_FMT, &f);
     if (err == ENODEV) Fail("read format (VIDIOC_G_FMT)", err);
     if (err == 0) {
-      result.actual.width = int(f.fmt.pix.width);
-      result.actual.height = int(f.fmt.pix.height);
+      result->actual.width = int(f.fmt.pix.width);
+      result->actual.height = int(f.fmt.pix.height);
     }
-  } else {
-    fourcc_ = chosen.fmt.pix.pixelformat;
-    width_ = int(chosen.fmt.pix.width);
-    height_ = int(chosen.fmt.pix.height);
-    bytesperline_ = chosen.fmt.pix.bytesperline;
-    if (bytesperline_ < uint32_t(width_) * uint32_t(SourceBytesPerPixel(fourcc_)))
-      bytesperline_ = uint32_t(width_) * uint32_t(SourceBytesPerPixel(fourcc_));
-    pixel_format_ = s.pixel_format;
-    if (fourcc_ == V4L2_PIX_FMT_YUYV)
-      spdlog::info("{}: no GREY format; recording the luma of YUYV as Mono8", Who());
-    add({"pixel_format", s.pixel_format, s.pixel_format, SettingStatus::kValid, ""});
-    auto size_item = [&](const char* name, int asked, int got) {
-      if (asked == 0) {
-        add({name, "max", std::to_string(got), SettingStatus::kValid, ""});
-        return;
-      }
-      add({name, std::to_string(asked), std::to_string(got),
-           asked == got ? SettingStatus::kValid : SettingStatus::kAdjusted,
-           asked == got ? "" : "the driver's nearest size"});
-    };
-    size_item("width", s.width, width_);
-    size_item("height", s.height, height_);
-    result.actual.width = width_;
-    result.actual.height = height_;
-    result.actual.pixel_format = pixel_format_;
+    return;
   }
-  for (const auto& [name, value] : {std::pair<const char*, int>{"offset_x", s.offset_x},
-                                    std::pair<const char*, int>{"offset_y", s.offset_y}}) {
-    if (value != 0)
-      add({name, std::to_string(value), "0", SettingStatus::kInvalid,
-           "ROI offsets need the V4L2 selection API, which this backend does not use"});
-    else
-      add({name, "0", "0", SettingStatus::kValid, ""});
-  }
+  fourcc_ = chosen->fmt.pix.pixelformat;
+  width_ = int(chosen->fmt.pix.width);
+  height_ = int(chosen->fmt.pix.height);
+  bytesperline_ = chosen->fmt.pix.bytesperline;
+  if (bytesperline_ < uint32_t(width_) * uint32_t(SourceBytesPerPixel(fourcc_)))
+    bytesperline_ = uint32_t(width_) * uint32_t(SourceBytesPerPixel(fourcc_));
+  pixel_format_ = s.pixel_format;
+  if (fourcc_ == V4L2_PIX_FMT_YUYV)
+    spdlog::info("{}: no GREY format; recording the luma of YUYV as Mono8", Who());
+  result->Add({"pixel_format", s.pixel_format, s.pixel_format, SettingStatus::kValid, ""});
+  auto size_item = [&](const char* name, int asked, int got) {
+    if (asked == 0) {
+      result->Add({name, "max", std::to_string(got), SettingStatus::kValid, ""});
+      return;
+    }
+    result->Add({name, std::to_string(asked), std::to_string(got),
+                 asked == got ? SettingStatus::kValid : SettingStatus::kAdjusted,
+                 asked == got ? "" : "the driver's nearest size"});
+  };
+  size_item("width", s.width, width_);
+  size_item("height", s.height, height_);
+  result->actual.width = width_;
+  result->actual.height = height_;
+  result->actual.pixel_format = pixel_format_;
+}
 
-  // Frame rate: the frame interval, if the driver lets us set it.
-  {
-    v4l2_streamparm p{};
-    p.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    int err = Xioctl(*dev_, fd_, VIDIOC_G_PARM, &p);
-    if (err == ENODEV) Fail("read stream parameters (VIDIOC_G_PARM)", err);
-    const bool settable = err == 0 && (p.parm.capture.capability & V4L2_CAP_TIMEPERFRAME);
-    auto rate_of = [](const v4l2_fract& t) -> std::optional<double> {
-      if (t.numerator == 0 || t.denominator == 0) return std::nullopt;
-      return double(t.denominator) / double(t.numerator);
-    };
-    if (s.frame_rate_hz) {
-      const std::string req = fmt::format("{}", *s.frame_rate_hz);
-      if (!settable) {
-        add({"frame_rate_hz", req, "", SettingStatus::kInvalid,
-             err ? ErrnoProblem("VIDIOC_G_PARM", err)
-                 : "the driver does not let the frame interval be set"});
-      } else {
-        p.parm.capture.timeperframe.numerator = 1000;
-        p.parm.capture.timeperframe.denominator =
-            uint32_t(std::lround(std::min(*s.frame_rate_hz, 4.0e6) * 1000.0));
-        err = Xioctl(*dev_, fd_, VIDIOC_S_PARM, &p);
-        if (err == ENODEV) Fail("set frame interval (VIDIOC_S_PARM)", err);
-        const std::optional<double> got = err == 0 ? rate_of(p.parm.capture.timeperframe)
-                                                   : std::nullopt;
-        if (!got) {
-          add({"frame_rate_hz", req, "", SettingStatus::kInvalid,
-               err ? ErrnoProblem("VIDIOC_S_PARM", err) : "the driver returned no interval"});
-        } else {
-          const bool same = SameValue(*s.frame_rate_hz, *got);
-          add({"frame_rate_hz", req, fmt::format("{}", *got),
+// Frame rate: the frame interval, if the driver lets us set it.
+void V4l2Camera::ConfigureFrameRate(const CameraSettings& s, ConfigureResult* result) {
+  v4l2_streamparm p{};
+  p.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  int err = Xioctl(*dev_, fd_, VIDIOC_G_PARM, &p);
+  if (err == ENODEV) Fail("read stream parameters (VIDIOC_G_PARM)", err);
+  const bool settable = err == 0 && (p.parm.capture.capability & V4L2_CAP_TIMEPERFRAME);
+  auto rate_of = [](const v4l2_fract& t) -> std::optional<double> {
+    if (t.numerator == 0 || t.denominator == 0) return std::nullopt;
+    return double(t.denominator) / double(t.numerator);
+  };
+  if (!s.frame_rate_hz) {
+    if (err == 0) result->actual.frame_rate_hz = rate_of(p.parm.capture.timeperframe);
+    return;
+  }
+  const std::string req = fmt::format("{}", *s.frame_rate_hz);
+  if (!settable) {
+    result->Add({"frame_rate_hz", req, "", SettingStatus::kInvalid,
+                 err ? ErrnoProblem("VIDIOC_G_PARM", err)
+                     : "the driver does not let the frame interval be set"});
+    return;
+  }
+  p.parm.capture.timeperframe.numerator = 1000;
+  p.parm.capture.timeperframe.denominator =
+      uint32_t(std::lround(std::min(*s.frame_rate_hz, 4.0e6) * 1000.0));
+  err = Xioctl(*dev_, fd_, VIDIOC_S_PARM, &p);
+  if (err == ENODEV) Fail("set frame interval (VIDIOC_S_PARM)", err);
+  const std::optional<double> got = err == 0 ? rate_of(p.parm.capture.timeperframe)
+                                             : std::nullopt;
+  if (!got) {
+    result->Add({"frame_rate_hz", req, "", SettingStatus::kInvalid,
+                 err ? ErrnoProblem("VIDIOC_S_PARM", err) : "the driver returned no interval"});
+    return;
+  }
+  const bool same = SameValue(*s.frame_rate_hz, *got);
+  result->Add({"frame_rate_hz", req, fmt::format("{}", *got),
                same ? SettingStatus::kValid : SettingStatus::kAdjusted,
                same ? "" : "the driver's nearest frame interval"});
-          result.actual.frame_rate_hz = *got;
-        }
-      }
-    } else if (err == 0) {
-      result.actual.frame_rate_hz = rate_of(p.parm.capture.timeperframe);
-    }
-  }
+  result->actual.frame_rate_hz = *got;
+}
 
-  // Integer controls (exposure in 100 µs units, gain in driver units).
-  auto set_control = [&](const char* name, uint32_t id, double asked_value, double unit,
-                         const std::string& req) -> std::optional<double> {
-    v4l2_queryctrl q{};
-    q.id = id;
-    int err = Xioctl(*dev_, fd_, VIDIOC_QUERYCTRL, &q);
-    if (err == ENODEV) Fail(fmt::format("query control {}", name), err);
-    if (err != 0 || (q.flags & V4L2_CTRL_FLAG_DISABLED)) {
-      add({name, req, "", SettingStatus::kInvalid, "the device has no such control"});
-      return std::nullopt;
-    }
-    const double raw = asked_value / unit;
-    int64_t v = std::llround(raw);
-    std::string why;
-    if (v < q.minimum || v > q.maximum)
-      why = fmt::format("bounds [{}, {}]", double(q.minimum) * unit, double(q.maximum) * unit);
-    v = std::clamp<int64_t>(v, q.minimum, q.maximum);
-    if (q.step > 1) v = q.minimum + (v - q.minimum) / q.step * q.step;
-    v4l2_control c{};
-    c.id = id;
-    c.value = int32_t(v);
-    err = Xioctl(*dev_, fd_, VIDIOC_S_CTRL, &c);
-    if (err == ENODEV) Fail(fmt::format("set control {}", name), err);
-    if (err != 0) {
-      add({name, req, "", SettingStatus::kInvalid, ErrnoProblem("VIDIOC_S_CTRL", err)});
-      return std::nullopt;
-    }
-    c = v4l2_control{};
-    c.id = id;
-    err = Xioctl(*dev_, fd_, VIDIOC_G_CTRL, &c);
-    if (err != 0) Fail(fmt::format("read back control {}", name), err);
-    const double got = double(c.value) * unit;
-    const bool same = SameValue(asked_value, got);
-    add({name, req, fmt::format("{}", got), same ? SettingStatus::kValid : SettingStatus::kAdjusted,
-         same ? "" : (why.empty() ? fmt::format("the control's step is {}", double(q.step) * unit)
-                                  : why)});
-    return got;
-  };
+// Exposure and gain, when asked for.
+void V4l2Camera::ConfigureControls(const CameraSettings& s, ConfigureResult* result) {
   if (s.exposure_us) {
     // Manual exposure first, or the absolute exposure is ignored (or refused) by UVC cameras.
     v4l2_control c{};
@@ -358,26 +352,51 @@ ConfigureResult V4l2Camera::Configure(const CameraSettings& s) {
     c.value = V4L2_EXPOSURE_MANUAL;
     const int err = Xioctl(*dev_, fd_, VIDIOC_S_CTRL, &c);
     if (err != 0) spdlog::debug("{}: exposure_auto = manual: {}", Who(), std::strerror(err));
-    result.actual.exposure_us = set_control("exposure_us", V4L2_CID_EXPOSURE_ABSOLUTE,
-                                            *s.exposure_us, 100.0,
-                                            fmt::format("{}", *s.exposure_us));
+    result->actual.exposure_us = SetControl("exposure_us", V4L2_CID_EXPOSURE_ABSOLUTE,
+                                            *s.exposure_us, 100.0, result);
   }
-  if (s.gain)
-    result.actual.gain = set_control("gain", V4L2_CID_GAIN, *s.gain, 1.0, fmt::format("{}", *s.gain));
+  if (s.gain) result->actual.gain = SetControl("gain", V4L2_CID_GAIN, *s.gain, 1.0, result);
+}
 
-  if (s.trigger != TriggerMode::kFreeRun)
-    add({"trigger", TriggerModeName(s.trigger), "free_run", SettingStatus::kInvalid,
-         "V4L2 devices free-run; there is no software or hardware trigger"});
-  else
-    add({"trigger", "free_run", "free_run", SettingStatus::kValid, ""});
-  result.actual.trigger = TriggerMode::kFreeRun;
-  if (s.packet_size > 0)
-    add({"packet_size", std::to_string(s.packet_size), "", SettingStatus::kInvalid,
-         "not a GigE Vision camera"});
-  result.actual.packet_size = 0;
-  num_buffers_ = s.num_buffers;
-  result.actual.num_buffers = s.num_buffers;
-  return result;
+std::optional<double> V4l2Camera::SetControl(const char* name, uint32_t id, double asked_value,
+                                             double unit, ConfigureResult* result) {
+  const std::string req = fmt::format("{}", asked_value);
+  v4l2_queryctrl q{};
+  q.id = id;
+  int err = Xioctl(*dev_, fd_, VIDIOC_QUERYCTRL, &q);
+  if (err == ENODEV) Fail(fmt::format("query control {}", name), err);
+  if (err != 0 || (q.flags & V4L2_CTRL_FLAG_DISABLED)) {
+    result->Add({name, req, "", SettingStatus::kInvalid, "the device has no such control"});
+    return std::nullopt;
+  }
+  const double raw = asked_value / unit;
+  int64_t v = std::llround(raw);
+  std::string why;
+  if (v < q.minimum || v > q.maximum)
+    why = fmt::format("bounds [{}, {}]", double(q.minimum) * unit, double(q.maximum) * unit);
+  v = std::clamp<int64_t>(v, q.minimum, q.maximum);
+  if (q.step > 1) v = q.minimum + (v - q.minimum) / q.step * q.step;
+  v4l2_control c{};
+  c.id = id;
+  c.value = int32_t(v);
+  err = Xioctl(*dev_, fd_, VIDIOC_S_CTRL, &c);
+  if (err == ENODEV) Fail(fmt::format("set control {}", name), err);
+  if (err != 0) {
+    result->Add({name, req, "", SettingStatus::kInvalid, ErrnoProblem("VIDIOC_S_CTRL", err)});
+    return std::nullopt;
+  }
+  c = v4l2_control{};
+  c.id = id;
+  err = Xioctl(*dev_, fd_, VIDIOC_G_CTRL, &c);
+  if (err != 0) Fail(fmt::format("read back control {}", name), err);
+  const double got = double(c.value) * unit;
+  const bool same = SameValue(asked_value, got);
+  result->Add({name, req, fmt::format("{}", got),
+               same ? SettingStatus::kValid : SettingStatus::kAdjusted,
+               same ? ""
+                    : (why.empty() ? fmt::format("the control's step is {}", double(q.step) * unit)
+                                   : why)});
+  return got;
 }
 
 void V4l2Camera::ReleaseBuffers() {
