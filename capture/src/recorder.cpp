@@ -569,10 +569,7 @@ RecorderStats Recorder::Snapshot(double interval_s) {
   return s;
 }
 
-RecorderStats Recorder::Run() {
-  // The recording first: refusing an existing one must happen before a camera starts.
-  RecordingInfo info;
-  info.trigger_mode = TriggerModeName(options_.trigger);
+double Recorder::GroupRate() const {
   double rate = 0.0;
   if (options_.trigger == TriggerMode::kSoftware && options_.trigger_rate_hz > 0)
     rate = options_.trigger_rate_hz;
@@ -582,6 +579,13 @@ RecorderStats Recorder::Run() {
     rate = *cams_[0]->settings.frame_rate_hz;
   if (!(rate > 0)) rate = options_.nominal_frame_rate_hz;
   if (!(rate > 0) && cams_[0]->settings.frame_rate_hz) rate = *cams_[0]->settings.frame_rate_hz;
+  return rate;
+}
+
+RecordingInfo Recorder::PlanRecording() {
+  RecordingInfo info;
+  info.trigger_mode = TriggerModeName(options_.trigger);
+  double rate = GroupRate();
   // Free run / hardware: the period that late cameras' first frames are matched with (none
   // when no rate is known).
   group_period_ns_ = rate > 0 ? 1e9 / rate : 0.0;
@@ -617,45 +621,45 @@ RecorderStats Recorder::Run() {
                                : "device clock");
     info.cameras.push_back(rc);
   }
-  writer_ = std::make_unique<RecordingWriter>(options_.out_dir, info, options_.storage);
+  return info;
+}
 
-  // Preallocate every ring before any camera starts.
-  for (auto& cam : cams_) {
-    double fps = 100.0;
-    // Software / hardware trigger: the camera's free-run rate says nothing about the group rate.
-    if (options_.trigger != TriggerMode::kFreeRun) {
-      if (options_.trigger_rate_hz > 0)
-        fps = options_.trigger_rate_hz;
-      else if (options_.nominal_frame_rate_hz > 0)
-        fps = options_.nominal_frame_rate_hz;
-    } else if (cam->settings.frame_rate_hz && *cam->settings.frame_rate_hz > 0) {
-      fps = *cam->settings.frame_rate_hz;
-    }
-    int slots = options_.ring_slots > 0
-                    ? options_.ring_slots
-                    : std::max(16, int(std::ceil(options_.ring_seconds * fps)));
-    if (options_.ring_slots == 0) {
-      const size_t fit = std::max<size_t>(4, options_.ring_max_bytes / cam->frame_bytes);
-      slots = int(std::min<size_t>(size_t(slots), fit));
-    }
-    cam->slots.resize(size_t(slots));
-    const size_t slot_bytes =
-        options_.storage == FrameStorage::kRawContainer
-            ? writer_->raw_stride(cam->index)
-            : (cam->frame_bytes + kRawAlignment - 1) / kRawAlignment * kRawAlignment;
-    for (auto& slot : cam->slots) {
-      slot.data.reset(static_cast<uint8_t*>(std::aligned_alloc(kRawAlignment, slot_bytes)));
-      if (!slot.data) throw std::bad_alloc();
-      std::memset(slot.data.get(), 0, slot_bytes);  // touch: no page faults later; zero padding
-    }
-    cam->stats.ring_capacity = slots;
-    cam->write_batch = std::clamp(int(kWriterWakeSeconds * fps), 1, std::max(1, slots / 4));
-    if (MatchByTime()) {
-      cam->held_data.assign(kAlignFrames + 1, std::vector<uint8_t>(cam->frame_bytes));
-      for (int b = 0; b <= kAlignFrames; ++b) cam->free_buffers.push_back(b);
-    }
+void Recorder::AllocateRing(CameraState& cam) {
+  double fps = 100.0;
+  // Software / hardware trigger: the camera's free-run rate says nothing about the group rate.
+  if (options_.trigger != TriggerMode::kFreeRun) {
+    if (options_.trigger_rate_hz > 0)
+      fps = options_.trigger_rate_hz;
+    else if (options_.nominal_frame_rate_hz > 0)
+      fps = options_.nominal_frame_rate_hz;
+  } else if (cam.settings.frame_rate_hz && *cam.settings.frame_rate_hz > 0) {
+    fps = *cam.settings.frame_rate_hz;
   }
+  int slots = options_.ring_slots > 0 ? options_.ring_slots
+                                      : std::max(16, int(std::ceil(options_.ring_seconds * fps)));
+  if (options_.ring_slots == 0) {
+    const size_t fit = std::max<size_t>(4, options_.ring_max_bytes / cam.frame_bytes);
+    slots = int(std::min<size_t>(size_t(slots), fit));
+  }
+  cam.slots.resize(size_t(slots));
+  const size_t slot_bytes =
+      options_.storage == FrameStorage::kRawContainer
+          ? writer_->raw_stride(cam.index)
+          : (cam.frame_bytes + kRawAlignment - 1) / kRawAlignment * kRawAlignment;
+  for (auto& slot : cam.slots) {
+    slot.data.reset(static_cast<uint8_t*>(std::aligned_alloc(kRawAlignment, slot_bytes)));
+    if (!slot.data) throw std::bad_alloc();
+    std::memset(slot.data.get(), 0, slot_bytes);  // touch: no page faults later; zero padding
+  }
+  cam.stats.ring_capacity = slots;
+  cam.write_batch = std::clamp(int(kWriterWakeSeconds * fps), 1, std::max(1, slots / 4));
+  if (MatchByTime()) {
+    cam.held_data.assign(kAlignFrames + 1, std::vector<uint8_t>(cam.frame_bytes));
+    for (int b = 0; b <= kAlignFrames; ++b) cam.free_buffers.push_back(b);
+  }
+}
 
+void Recorder::StartCameras() {
   size_t started = 0;
   try {
     for (; started < cams_.size(); ++started) cams_[started]->camera->Start();
@@ -669,13 +673,21 @@ RecorderStats Recorder::Run() {
     }
     throw;
   }
+}
 
-  std::vector<std::thread> threads;
-  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { WriteLoop(*c); });
-  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { GrabLoop(*c); });
-  std::thread trigger;
-  if (options_.trigger == TriggerMode::kSoftware) trigger = std::thread([this] { TriggerLoop(); });
+void Recorder::EndAtDuration() {
+  duration_reached_ = true;
+  if (options_.trigger == TriggerMode::kSoftware) return;  // the trigger thread stops firing
+  // End on a common group: every camera records up to the highest group any reached.
+  int64_t highest = -1;
+  for (auto& cam : cams_) highest = std::max<int64_t>(highest, cam->last_index);
+  if (highest < 0)
+    stop_requested_ = true;  // nothing arrived at all
+  else
+    frames_limit_ = std::min<int64_t>(frames_limit_, highest + 1);
+}
 
+void Recorder::Supervise() {
   const auto started_at = Clock::now();
   auto last_stats = started_at;
   while (true) {
@@ -684,18 +696,8 @@ RecorderStats Recorder::Run() {
     if (all_done) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     if (options_.duration_s > 0 && !duration_reached_ &&
-        std::chrono::duration<double>(Clock::now() - started_at).count() >= options_.duration_s) {
-      duration_reached_ = true;
-      if (options_.trigger != TriggerMode::kSoftware) {
-        // End on a common group: every camera records up to the highest group any reached.
-        int64_t highest = -1;
-        for (auto& cam : cams_) highest = std::max<int64_t>(highest, cam->last_index);
-        if (highest < 0)
-          stop_requested_ = true;  // nothing arrived at all
-        else
-          frames_limit_ = std::min<int64_t>(frames_limit_, highest + 1);
-      }
-    }
+        std::chrono::duration<double>(Clock::now() - started_at).count() >= options_.duration_s)
+      EndAtDuration();
     const double since = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (since >= options_.stats_interval_s) {
       last_stats = Clock::now();
@@ -703,6 +705,21 @@ RecorderStats Recorder::Run() {
       if (options_.on_stats) options_.on_stats(s);
     }
   }
+}
+
+RecorderStats Recorder::Run() {
+  // The recording first: refusing an existing one must happen before a camera starts.
+  writer_ = std::make_unique<RecordingWriter>(options_.out_dir, PlanRecording(), options_.storage);
+  // Preallocate every ring before any camera starts.
+  for (auto& cam : cams_) AllocateRing(*cam);
+  StartCameras();
+
+  std::vector<std::thread> threads;
+  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { WriteLoop(*c); });
+  for (auto& cam : cams_) threads.emplace_back([this, c = cam.get()] { GrabLoop(*c); });
+  std::thread trigger;
+  if (options_.trigger == TriggerMode::kSoftware) trigger = std::thread([this] { TriggerLoop(); });
+  Supervise();
   if (trigger.joinable()) {
     groups_triggered_ = frames_limit_.load();
     stop_requested_ = true;  // every camera is done: stop firing

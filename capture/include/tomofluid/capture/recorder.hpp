@@ -193,6 +193,17 @@ class Recorder {
                     const std::vector<GroupDecision>& decisions, int64_t regroups);
   RecorderStats Snapshot(double interval_s);
   void SetError(CameraState* cam, const std::string& message);
+  // The steps of Run. The group rate (Hz) the options and the first camera give, 0 if none.
+  double GroupRate() const;
+  // Sets the group period, the grouper and the frame limit; what recording.yaml will say.
+  RecordingInfo PlanRecording();
+  // Preallocates a camera's ring (and the buffers of frames held for matching).
+  void AllocateRing(CameraState& cam);
+  // Starts every camera; if one fails, stops those started and rethrows.
+  void StartCameras();
+  // Waits until every camera is done, ending the recording at duration_s and reporting stats.
+  void Supervise();
+  void EndAtDuration();
 
   std::vector<std::unique_ptr<CameraState>> cams_;
   RecorderOptions options_;
