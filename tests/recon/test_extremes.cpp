@@ -62,7 +62,12 @@ TEST(Extremes, SingleVoxelGrid) {
   for (int v = 0; v < 3; ++v) images.push_back(projector.Forward(Volume(grid, 2.0f), v));
   const Volume estimate = SolveSart(projector, images, {}, nullptr, nullptr);
   EXPECT_TRUE(AllFinite(estimate));
-  EXPECT_GT(estimate.data[0], 0.0f);
+  // One unknown and consistent data: the solution is the density itself, 2. SART's error
+  // shrinks by a constant factor per sweep and it stops once a sweep changes the volume by less
+  // than min_relative_change (1e-4): what is left of the error is of that order (measured
+  // 4e-6).
+  const double kSartStopTolerance = SartOptions{}.min_relative_change;
+  EXPECT_NEAR(estimate.data[0], 2.0, 2.0 * kSartStopTolerance);
 }
 
 // Absorption images: pixels at or below the dark level (no light reached the sensor) and above

@@ -189,7 +189,10 @@ TEST(Projector, RaysMissingTheBoxGiveZero) {
   const Projector projector(grid, cameras);
   const cv::Mat image = projector.Forward(Volume(grid, 1.0f), 0);
   EXPECT_EQ(image.at<float>(5, 0), 0.0f);
-  EXPECT_GT(image.at<float>(5, 20), 0.0f);
+  // A ray that hits crosses the 10 voxels of density 1 (1/m): its line integral is 10 h
+  // (float accumulation over 10 voxels: 1e-5 relative, as in test_extremes.cpp).
+  constexpr double kLineIntegralTolerance = 1e-5;
+  EXPECT_NEAR(image.at<float>(5, 20) / (10 * grid.voxel_size_m), 1.0, kLineIntegralTolerance);
 }
 
 // The bar for a well-posed case: 60 views of a smooth phantom reach 35 dB.
