@@ -63,6 +63,30 @@ void ExpectFiniteAndNonNegative(const Written& w, const std::string& what) {
       ASSERT_TRUE(std::isfinite(v)) << what << ", velocity of frame " << f;
 }
 
+// The volume integral of a density (its unit times m^3).
+double Mass(const Volume& v) {
+  double sum = 0.0;
+  for (float x : v.data) sum += x;
+  return sum * std::pow(v.grid.voxel_size_m, 3);
+}
+
+// The relative tolerance on a reconstruction's mass (TruthMasses). The data fix the mass, but
+// the solvers fit them only so far: TV (at 100 in WeightsZeroAndHuge) pulls toward flatter
+// volumes at some cost in the data, and the hull, the non-negativity and the novel views bend
+// the fit. Measured: within 0.9 %; a solve that diverged, stalled at zero or lost a frame is off
+// by far more.
+constexpr double kMassTolerance = 0.02;
+
+// The truth's mass of every frame that SmallPlume rendered into `synth_dir`. The synthetic rig is
+// orthographic and each view covers the box (its diagonal included): the sum of a view's pixels
+// times the pixel area is this mass, so a reconstruction that fits the images has it too.
+std::vector<double> TruthMasses(const std::string& synth_dir) {
+  std::vector<double> masses;
+  for (int f = 0; f < kFrames; ++f)
+    masses.push_back(Mass(ReadNpy(VolumeSequence::DensityPath(synth_dir + "/truth", f, "npy"))));
+  return masses;
+}
+
 float MaxOf(const std::vector<float>& data) {
   float m = 0.0f;
   for (float v : data) m = std::max(m, std::abs(v));
@@ -118,7 +142,11 @@ TEST(MethodExtremes, TwoViews) {
   ExpectFiniteAndNonNegative(w, "two views");
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
-  for (const Volume& v : w.density) EXPECT_GT(MaxOf(v.data), 0.0f);
+  // Not merely non-zero: each frame has the truth's mass (measured within 0.3 %).
+  const std::vector<double> truth = TruthMasses(synth);
+  for (int f = 0; f < kFrames; ++f)
+    EXPECT_NEAR(Mass(w.density[size_t(f)]) / truth[size_t(f)], 1.0, kMassTolerance)
+        << "frame " << f;
 }
 
 // Intensity images from a 12-bit camera, with dark 100 and flat 4000 counts: frames at the flat
@@ -180,7 +208,12 @@ TEST(MethodExtremes, WeightsZeroAndHuge) {
     // the empty volume (1). Novel views weighted 1e6 once took it to 2e5 with densities of 5e6.
     ASSERT_FALSE(summary.temporal.outer.empty()) << c.name;
     EXPECT_LE(summary.temporal.outer.back().data_residual, 1.0 + 1e-6) << c.name;
-    for (const Volume& v : out.density) EXPECT_GT(MaxOf(v.data), 0.0f) << c.name;
+    // And each frame has the truth's mass (measured within 0.03 % with every weight 0, 0.9 %
+    // with every weight huge).
+    const std::vector<double> truth = TruthMasses(synth);
+    for (int f = 0; f < kFrames; ++f)
+      EXPECT_NEAR(Mass(out.density[size_t(f)]) / truth[size_t(f)], 1.0, kMassTolerance)
+          << c.name << ", frame " << f;
   }
   try {
     ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
