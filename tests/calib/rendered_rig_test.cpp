@@ -179,7 +179,12 @@ TEST(RenderedRig, OursIsAtLeastAsCloseAsMrcalCalibrateCameras) {
 
   // mrcal's Python reads our .cameramodel files and projects with them as we do: a tank point
   // through each camera, by mrcal.project after mrcal's own extrinsics transform.
-  if (RunCommand("/usr/bin/python3 -c 'import mrcal' 2>&1").exit_code != 0) return;
+  // (The comparisons above have run; the skip says that this part did not.)
+  const auto probe = RunCommand("/usr/bin/python3 -c 'import mrcal' 2>&1");
+  if (probe.exit_code != 0)
+    GTEST_SKIP() << "/usr/bin/python3 cannot import mrcal (python3-mrcal not installed), so "
+                    "mrcal's reading of the written .cameramodel files is not checked: "
+                 << probe.output;
   const Eigen::Vector3d p = TankCentre() + Eigen::Vector3d(0.05, -0.04, 0.03);
   for (const CameraModel& camera : rig.cameras) {
     const auto read = RunCommand(fmt::format(
