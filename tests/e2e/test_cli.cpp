@@ -1,5 +1,6 @@
 // The CLI end to end: synth -> recon -> eval on a small plume, and bad input giving one-line
 // errors that name the file and a non-zero exit.
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -122,17 +123,40 @@ TEST_F(CliTest, ReconWithVelocity) {
   for (std::size_t i = 0; i < v_est.data.size(); ++i)
     max_diff = std::max(max_diff, double(std::abs(from_vdb.data[i] - v_est.data[i])));
   EXPECT_LE(max_diff, 1e-6);
-  // The 4-D solve (on by default) logs the x-step's energy per round, its terms summing to it.
+  // The 4-D solve (on by default) logs its terms per round; the last round's total variation is
+  // that of the volumes it wrote. Recomputed here from the .npy files by its definition (the
+  // sum over voxels of the length of the forward-difference gradient, 0 past the last voxel of
+  // an axis), not by the library's function: a report of other volumes (the round's start, the
+  // per-frame solve's) or a writer of other volumes fails it. (Reporting the round's start
+  // volumes, tried: off by 3e-4 relative, 300 times the tolerance.)
   const YAML::Node rounds = YAML::LoadFile(recon + "/report.yaml")["temporal"]["outer_iterations"];
   ASSERT_TRUE(rounds.IsSequence() && rounds.size() > 0);
   for (const YAML::Node& round : rounds) {
-    const double data = round["energy_data"].as<double>(), tv = round["energy_tv"].as<double>();
-    const double anchors = round["energy_anchors"].as<double>();
-    EXPECT_GT(data, 0.0);
-    EXPECT_GT(tv, 0.0);
-    EXPECT_GT(anchors, 0.0);  // the density consistency of the preset
-    EXPECT_NEAR(round["energy"].as<double>(), data + tv + anchors, 1e-6 * (data + tv + anchors));
+    EXPECT_GT(round["energy_data"].as<double>(), 0.0);
+    EXPECT_GT(round["energy_tv"].as<double>(), 0.0);
+    EXPECT_GT(round["energy_anchors"].as<double>(), 0.0);  // the density consistency of the preset
   }
+  double written_tv = 0.0;
+  ASSERT_EQ(est.frames.size(), 3u);
+  for (const int64_t frame : est.frames) {
+    const recon::Volume d = est.ReadDensity(recon, frame);
+    const recon::Grid& g = d.grid;
+    auto at = [&](int ix, int iy, int iz) { return double(d.data[g.Index(ix, iy, iz)]); };
+    for (int iz = 0; iz < g.nz; ++iz)
+      for (int iy = 0; iy < g.ny; ++iy)
+        for (int ix = 0; ix < g.nx; ++ix) {
+          const double c = at(ix, iy, iz);
+          const double dx = ix + 1 < g.nx ? at(ix + 1, iy, iz) - c : 0.0;
+          const double dy = iy + 1 < g.ny ? at(ix, iy + 1, iz) - c : 0.0;
+          const double dz = iz + 1 < g.nz ? at(ix, iy, iz + 1) - c : 0.0;
+          written_tv += std::sqrt(dx * dx + dy * dy + dz * dz);
+        }
+  }
+  // The library takes the differences in float (each rounded by at most 6e-8 relative) and sums
+  // in another order (OpenMP reduction); the report keeps a double's 17 digits.
+  constexpr double kFloatDifferenceTolerance = 1e-6;
+  const double reported_tv = rounds[rounds.size() - 1]["total_variation"].as<double>();
+  EXPECT_NEAR(reported_tv, written_tv, kFloatDifferenceTolerance * written_tv);
 }
 
 // A reconstruction on a coarser grid (--set volume...) is evaluated against the truth after
