@@ -36,23 +36,23 @@ int WriteFileDurable(const std::string& path, const void* data, size_t n, bool s
   return err;
 }
 
-int FsyncDir(const std::string& dir) {
+namespace {
+
+// Opens the folder `dir`, applies `call` (fsync, syncfs) to it and closes it; 0 or an errno value.
+int CallOnDir(const std::string& dir, int (*call)(int)) {
   const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd < 0) return errno;
   int err = 0;
-  if (::fsync(fd) != 0) err = errno;
+  if (call(fd) != 0) err = errno;
   ::close(fd);
   return err;
 }
 
-int SyncFileSystemOf(const std::string& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return errno;
-  int err = 0;
-  if (::syncfs(fd) != 0) err = errno;
-  ::close(fd);
-  return err;
-}
+}  // namespace
+
+int FsyncDir(const std::string& dir) { return CallOnDir(dir, ::fsync); }
+
+int SyncFileSystemOf(const std::string& dir) { return CallOnDir(dir, ::syncfs); }
 
 void WriteFileAtomic(const std::string& path, const std::string& content) {
   namespace fs = std::filesystem;
