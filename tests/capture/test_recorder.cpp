@@ -121,7 +121,11 @@ RecorderOptions Options(const std::string& out, int64_t frames, TriggerMode trig
   o.out_dir = out;
   o.frames = frames;
   o.trigger = trigger;
-  o.group_timeout_ms = 200;  // scripted frames come at once; only planted gaps wait
+  // Scripted frames come at once (free run) or on the trigger (software); no test here waits
+  // for a group to time out, so a timeout could only be a grab thread that a loaded machine did
+  // not run in time (with 200 ms, as before, a trigger_timeouts the tests expect to be 0). Far
+  // above any scheduling delay, the counts do not depend on the machine's load.
+  o.group_timeout_ms = 60'000;
   o.nominal_frame_rate_hz = 50.0;
   return o;
 }

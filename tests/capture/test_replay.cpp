@@ -303,16 +303,18 @@ TEST(ReplayCamera, AsFastAsPossibleIgnoresTheRateAndRangeIsHonoured) {
   ro.as_fast_as_possible = true;
   ro.first = 2;
   ro.count = 4;
-  auto cam = MrawCamera(tmp, 8, 1.0, ro, &frames);  // paced, 4 frames would take 3 s
+  // At the source's 1 Hz a paced replay holds the second frame until 1 s after Start; asked
+  // with a timeout of 1 ms it returns no frame (PopFrame only waits for a frame due within its
+  // timeout; tried: it fails here). Unpaced, every frame is there at once, however loaded the
+  // machine: no clock is read to tell the two apart.
+  auto cam = MrawCamera(tmp, 8, 1.0, ro, &frames);
   cam->Start();
-  const auto t0 = std::chrono::steady_clock::now();
   for (int i = 2; i < 6; ++i) {
     Frame f;
-    ASSERT_TRUE(cam->PopFrame(&f, 100000));
+    ASSERT_TRUE(cam->PopFrame(&f, 1000)) << "source position " << i;
     EXPECT_EQ(f.frame_id, uint64_t(i));
     cam->Requeue(&f);
   }
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
   EXPECT_TRUE(cam->finished());
 }
 

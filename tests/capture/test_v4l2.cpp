@@ -626,7 +626,10 @@ TEST(CaptureV4l2, RecorderFlagsDriverDropsAndErrorFramesThroughTheSequenceWrap) 
   o.out_dir = tmp / "rec";
   o.frames = 9;
   o.trigger = TriggerMode::kFreeRun;
-  o.stall_timeout_ms = 500;
+  // The scripted driver answers at once (its EAGAIN included) and the recording ends at index 8:
+  // nothing here waits for a stall, so the timeout only has to be far above a thread's
+  // scheduling delay on a loaded machine.
+  o.stall_timeout_ms = 60'000;
   o.nominal_frame_rate_hz = 30.0;
   Recorder rec({cam.get()}, {r.actual}, o);
   const RecorderStats st = rec.Run();
