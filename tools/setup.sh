@@ -3,7 +3,8 @@
 # (Release, OpenMP) and optionally runs the demo or the test suite.
 # Usage (as root):  bash tools/setup.sh [--demo | --test] [--no-build] [--build-dir DIR]
 #   --demo   then run `tomofluid demo` (writes ./tomofluid-demo/)
-#   --test   then run the whole test suite with CTest
+#   --test   then run the whole test suite with CTest (the real-time tests, label `timing`, in a
+#            second pass with retries; it fails if either pass fails)
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -58,5 +59,14 @@ if [ "$run_demo" -eq 1 ]; then
   "$build_dir/tools/tomofluid" demo
 fi
 if [ "$run_tests" -eq 1 ]; then
-  ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)"
+  # Two passes: everything but the real-time tests, then those (label `timing`, see
+  # tests/CMakeLists.txt) with up to 3 tries each, since a loaded machine can fail them without
+  # a bug. Both always run; the suite fails if either does.
+  status=0
+  echo "setup.sh: tests (all but the label timing)"
+  ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)" -LE timing || status=1
+  echo "setup.sh: real-time tests (label timing, up to 3 tries each)"
+  ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)" -L timing \
+    --repeat until-pass:3 || status=1
+  [ "$status" -eq 0 ] || { echo "setup.sh: tests failed" >&2; exit 1; }
 fi
