@@ -195,9 +195,11 @@ class Recorder {
   void SetError(CameraState* cam, const std::string& message);
   // The steps of Run. The group rate (Hz) the options and the first camera give, 0 if none.
   double GroupRate() const;
-  // Sets the group period, the grouper and the frame limit; what recording.yaml will say.
+  // Sets the group period, the grouper, the frame limit and the start time; what
+  // recording.yaml will say.
   RecordingInfo PlanRecording();
-  // Preallocates a camera's ring (and the buffers of frames held for matching).
+  // Preallocates a camera's ring (and the buffers of frames held for matching). Needs writer_:
+  // with the raw container the writer fixes the slot size.
   void AllocateRing(CameraState& cam);
   // Starts every camera; if one fails, stops those started and rethrows.
   void StartCameras();
