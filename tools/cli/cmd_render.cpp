@@ -1,5 +1,5 @@
-// tomofluid render: projections of a reconstructed (or true) volume at chosen angles, as PNG
-// and 32-bit float TIFF.
+// tomofluid render: projections of a reconstructed (or true) volume at chosen angles, as a
+// labelled PNG (title, colour bar) and the values as 32-bit float TIFF.
 #include <filesystem>
 
 #include <fmt/format.h>
@@ -36,12 +36,10 @@ void RegisterRender(CLI::App& app) {
       const recon::Volume vol = seq.ReadDensity(args->volumes, f);
       for (int v = 0; v < renderer.num_views(); ++v) {
         const cv::Mat image = renderer.Forward(vol, v);
-        double mx;
-        cv::minMaxLoc(image, nullptr, &mx);
         const std::string base = fmt::format("{}/frame_{:06d}_angle_{:05.1f}", args->out, f, args->angles[v]);
         if (!cv::imwrite(base + ".tiff", image)) throw std::runtime_error(base + ".tiff: write failed");
-        if (!cv::imwrite(base + ".png", recon::ToColour(image, float(mx))))
-          throw std::runtime_error(base + ".png: write failed");
+        recon::WritePng(base + ".png",
+                        recon::ViewImage(image, fmt::format("projection at {:.1f} deg", args->angles[v]), f).image);
         ++written;
       }
     }

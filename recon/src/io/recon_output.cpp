@@ -1,5 +1,6 @@
 #include "tomofluid/recon/recon_output.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -12,8 +13,12 @@
 
 namespace tomofluid::recon {
 
-ReconWriter::ReconWriter(std::string out_dir, const OutputOptions& output, bool with_velocity)
-    : dir_(std::move(out_dir)), output_(output), with_velocity_(with_velocity) {
+ReconWriter::ReconWriter(std::string out_dir, const OutputOptions& output, bool with_velocity,
+                         const std::vector<calib::CameraModel>& cameras)
+    : dir_(std::move(out_dir)),
+      output_(output),
+      with_velocity_(with_velocity),
+      view_titles_(ViewTitles(cameras)) {
   namespace fs = std::filesystem;
   fs::create_directories(dir_ + "/density");
   if (output_.png) fs::create_directories(dir_ + "/png");
@@ -28,12 +33,12 @@ void ReconWriter::WriteDensity(int64_t frame, const Volume& density,
     WriteVdb(VolumeSequence::DensityPath(dir_, frame, "vdb"), density);
   if (!output_.png) return;
   WritePng(fmt::format("{}/png/frame_{:06d}_slices.png", dir_, frame),
-           SlicesImage(density, density.Max()));
+           SlicesImage(density, density.Max(), frame).image);
   std::vector<cv::Mat> reprojected;
   for (std::size_t v = 0; v < images.size(); ++v)
     reprojected.push_back(projector.Forward(density, int(v)));
   WritePng(fmt::format("{}/png/frame_{:06d}_views.png", dir_, frame),
-           ViewsImage(images, reprojected));
+           ViewsImage(images, reprojected, view_titles_, frame).image);
 }
 
 void ReconWriter::WriteVelocity(int64_t frame, const Volume& density,
@@ -42,7 +47,7 @@ void ReconWriter::WriteVelocity(int64_t frame, const Volume& density,
   if (output_.vdb) WriteVdb(VolumeSequence::DensityPath(dir_, frame, "vdb"), density, &velocity);
   if (output_.png)
     WritePng(fmt::format("{}/png/frame_{:06d}_velocity.png", dir_, frame),
-             VelocityImage(density, velocity));
+             VelocityImage(density, velocity, frame).image);
 }
 
 void ReconWriter::WriteSequence(const VolumeSequence& sequence) const {
@@ -145,6 +150,55 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   std::ofstream report(dir_ + "/report.yaml");
   report << out.c_str() << "\n";
   if (!report) throw std::runtime_error(dir_ + "/report.yaml: write failed");
+  if (output_.png) WritePng(dir_ + "/png/convergence.png", ConvergenceImage(summary));
+}
+
+cv::Mat ConvergenceImage(const ReconSummary& summary) {
+  std::vector<cv::Mat> plots;
+  auto rounds = [](std::size_t n) {
+    std::vector<double> x;
+    for (std::size_t i = 1; i <= n; ++i) x.push_back(double(i));
+    return x;
+  };
+  // Every frame's line; a legend of more than 10 frames names only the first and the last.
+  std::vector<PlotSeries> frames;
+  const int n = int(summary.frames.size());
+  for (int i = 0; i < n; ++i) {
+    const FrameReport& fr = summary.frames[i];
+    const bool named = n <= 10 || i == 0 || i == n - 1;
+    frames.push_back({named ? fmt::format("frame {}", fr.frame_index) : "",
+                      rounds(fr.solve.residual.size()), fr.solve.residual, SeriesColour(i, n)});
+  }
+  plots.push_back(PlotLines({summary.temporal.outer.empty() ? "per-frame solve: residual per sweep"
+                                                             : "first per-frame solve: residual per sweep",
+                             "sweep", "||b - Ax|| / ||b||", true, true},
+                            frames));
+  const std::vector<OuterIterationReport>& outer = summary.temporal.outer;
+  if (!outer.empty()) {
+    std::vector<double> data, change, energy, e_data, e_tv, e_anchors;
+    for (const OuterIterationReport& it : outer) {
+      data.push_back(it.data_residual);
+      change.push_back(it.relative_change);
+      energy.push_back(it.x_energy.Total());
+      e_data.push_back(it.x_energy.data);
+      e_tv.push_back(it.x_energy.tv);
+      e_anchors.push_back(it.x_energy.anchors);
+    }
+    const std::vector<double> x = rounds(outer.size());
+    plots.push_back(PlotLines({"4-D solve: residual and change per round", "round", "value", true, true},
+                              {{"data residual (mean ||b - Ax|| / ||b||)", x, data, SeriesColour(0, 2)},
+                               {"relative change of the volumes", x, change, SeriesColour(1, 2)}}));
+    if (std::any_of(energy.begin(), energy.end(), [](double e) { return e > 0.0; }))
+      plots.push_back(PlotLines({"4-D solve: x-step energy per round (sum over frames)", "round",
+                                 "energy", true, true},
+                                {{"energy (total)", x, energy, SeriesColour(0, 4)},
+                                 {"data term", x, e_data, SeriesColour(1, 4)},
+                                 {"total variation term", x, e_tv, SeriesColour(2, 4)},
+                                 {"anchor terms", x, e_anchors, SeriesColour(3, 4)}}));
+  }
+  cv::Mat out;
+  cv::hconcat(plots, out);
+  return out;
 }
 
 }  // namespace tomofluid::recon

@@ -145,7 +145,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", frames.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
   const RunSwitches on = DecideSwitches(cfg, frames.size());
-  const ReconWriter writer(out_dir, cfg.output, on.velocity);
+  const ReconWriter writer(out_dir, cfg.output, on.velocity, in.rig.cameras);
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   auto write_velocity = [&](const VectorVolume& flow, int64_t a, int64_t b, int64_t as,
