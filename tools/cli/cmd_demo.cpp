@@ -52,10 +52,14 @@ void RegisterDemo(CLI::App& app) {
                 ev.row.frames, eval_options.num_angles,
                 synth::FormatTable({ev.row}, eval_options.table_angles_deg).c_str());
     std::printf("\nrecon: %.3f s/frame; whole demo: %.1f s\n", rs.total_seconds / rs.frames.size(), seconds);
-    std::printf("Look at:\n  %s/recon/png/       slices and measured-vs-reprojected views\n"
-                "  %s/recon/density/   volumes (.npy, .vdb)\n  %s/recon/eval.yaml  metrics per frame\n"
-                "  %s/synth/           rig.yaml, recording/, truth/\n",
-                out.c_str(), out.c_str(), out.c_str(), out.c_str());
+    const char* o = out.c_str();
+    std::printf("Look at:\n"
+                "  %s/recon/eval-png/   truth | reconstruction | difference, slices and a projection\n"
+                "  %s/recon/eval-psnr.png  PSNR per frame\n"
+                "  %s/recon/png/        slices, measured-vs-reprojected views, convergence.png\n"
+                "  %s/recon/density/    volumes (.npy, .vdb)\n  %s/recon/eval.yaml   metrics per frame\n"
+                "  %s/synth/            rig.yaml, recording/, truth/\n",
+                o, o, o, o, o, o);
   });
 }
 

@@ -5,6 +5,7 @@
 #include "builtin_configs.hpp"
 #include "progress.hpp"
 #include "tomofluid/recon/config.hpp"
+#include "tomofluid/synth/eval_pictures.hpp"
 
 namespace tomofluid::cli {
 
@@ -40,6 +41,7 @@ synth::EvalResult RunEval(const std::string& truth_dir, const std::string& recon
     spdlog::info("eval: {} is on another grid than the truth; resampled onto the truth's grid "
                  "(trilinear) for every metric", recon_dir);
   synth::WriteEval(r, out_dir);
+  synth::WriteEvalPictures(r, truth_dir, recon_dir, out_dir);
   return r;
 }
 
