@@ -263,5 +263,29 @@ TEST_F(CliTest, MissingRecording) {
                      "nothing");
 }
 
+// The pictures of a run: recon's convergence plot, and eval's truth-beside-reconstruction
+// comparisons (one per frame, into --out) and PSNR plot, all readable PNGs of a legible size.
+TEST_F(CliTest, ReconAndEvalWritePictures) {
+  TempDir out("cli-pictures");
+  const std::string recon = out.path() + "/recon", eval = out.path() + "/eval";
+  auto r = RunCommand(kCli + " -q recon --rig " + Synth() + "/rig.yaml --recording " + Synth() +
+                      "/recording --config " + TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml --out " + recon);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::filesystem::create_directories(eval);
+  r = RunCommand(kCli + " -q eval --truth " + Synth() + "/truth --recon " + recon + " --angles 18 --table-angles 0,10 --out " + eval);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string pictures[] = {recon + "/png/convergence.png", recon + "/png/frame_000001_slices.png",
+                                  eval + "/eval-png/frame_000000_compare.png",
+                                  eval + "/eval-png/frame_000002_compare.png", eval + "/eval-psnr.png"};
+  for (const std::string& path : pictures) {
+    const cv::Mat image = cv::imread(path);
+    ASSERT_FALSE(image.empty()) << path;
+    EXPECT_GE(image.rows, 300) << path;
+  }
+  // The comparison has three rows of panels at least 300 pixels high each.
+  EXPECT_GE(cv::imread(eval + "/eval-png/frame_000000_compare.png").rows, 3 * 300);
+  EXPECT_FALSE(std::filesystem::exists(eval + "/eval-png/frame_000003_compare.png"));
+}
+
 }  // namespace
 }  // namespace tomofluid
