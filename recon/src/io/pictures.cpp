@@ -251,7 +251,7 @@ Figure SlicesImage(const Volume& volume, float max_value, int64_t frame,
                    const std::string& quantity) {
   const Grid& g = volume.grid;
   return ComposeFigure(
-      fmt::format("frame {}: density, slices through its centre ({}x{}x{} grid, {} mm voxels)", frame, g.nx,
+      fmt::format("frame {}: density, slices through its centre of density ({}x{}x{} grid, {} mm voxels)", frame, g.nx,
                   g.ny, g.nz, g.voxel_size_m * 1e3),
       {{"", {{SlicePanels(volume, CentreOfDensity(volume)), {ColourMap::kInferno, 0.0, std::max(0.0f, max_value), quantity}}}}});
 }
