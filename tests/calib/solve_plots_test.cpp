@@ -19,6 +19,7 @@
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/solve_plots.hpp"
+#include "tomofluid/calib/solve_report.hpp"
 #include "tomofluid/calib/synthetic_views.hpp"
 
 namespace tomofluid::calib {

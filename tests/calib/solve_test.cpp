@@ -22,6 +22,7 @@
 #include "tomofluid/calib/rendered_rig.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
+#include "tomofluid/calib/solve_report.hpp"
 #include "tomofluid/calib/synthetic_views.hpp"
 
 namespace tomofluid::calib {

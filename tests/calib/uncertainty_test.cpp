@@ -23,6 +23,7 @@
 #include "tomofluid/calib/board_render.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
+#include "tomofluid/calib/solve_report.hpp"
 #include "tomofluid/calib/synthetic_views.hpp"
 
 namespace tomofluid::calib {

@@ -21,6 +21,7 @@
 #include "tomofluid/calib/init.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
+#include "tomofluid/calib/solve_report.hpp"
 
 namespace tomofluid::cli {
 namespace {

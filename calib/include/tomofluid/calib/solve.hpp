@@ -1,7 +1,8 @@
 // The rig solve: every camera's intrinsics, every camera pose and every board pose, jointly, by
 // Ceres from board corners seen by several cameras. Initialization needs no user hints
 // (init.hpp seeds each camera; a camera graph of simultaneous board views chains the camera
-// poses). A robust loss and iterated outlier rejection name every observation they drop.
+// poses). A robust loss and iterated outlier rejection name every observation they drop. The
+// files a solve leaves behind (calib-report.yaml, SaveRigSolve) are solve_report.hpp's.
 //
 // Frames and units (docs/conventions.md): the world is the reference camera's frame
 // (RigSolveOptions::reference_camera, camera 0 by default); poses are mrcal's rt_a_from_b
@@ -216,21 +217,5 @@ RayUncertainty RayErrorInBox(const CameraModel& camera, const Eigen::MatrixXd& c
 // cameras are joined when they saw the same board pose (each view >= 4 corners).
 std::vector<std::vector<int>> CameraIslands(int num_cameras, const std::vector<RigView>& views,
                                             int reference_camera = 0);
-
-// calib-report.yaml: per camera the model, views, corners, RMS, robust sigma, the uncertainties,
-// worst residuals, and every dropped corner. `notes` (may be empty) are added as a `notes:` list,
-// e.g. how the model was chosen; `plots` (file names, may be empty) as a `plots:` list. Throws
-// std::runtime_error naming the file if it cannot be written.
-void WriteCalibReport(const RigSolveResult& result, const std::vector<std::string>& notes,
-                      const std::string& path, const std::vector<std::string>& plots = {});
-
-// Everything a solve leaves behind, in `out_dir` (created if needed): rig.yaml (SaveRig, read
-// by `tomofluid recon`), <camera name>.cameramodel for every camera mrcal can model (all but
-// orthographic ones; full precision, for mrcal's tools), with `plots` the PNG plots of every
-// camera (solve_plots.hpp; named in the report), and calib-report.yaml. Returns the paths
-// written. Throws std::runtime_error naming the file that could not be written.
-std::vector<std::string> SaveRigSolve(const RigSolveResult& result,
-                                      const std::vector<std::string>& notes,
-                                      const std::string& out_dir, bool plots = false);
 
 }  // namespace tomofluid::calib
