@@ -20,7 +20,6 @@
 #include "rig_scene.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
-#include "tomofluid/calib/board_render.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/solve_report.hpp"

@@ -31,6 +31,14 @@ enum class BoardType {
   kAprilGrid,
 };
 
+// One corner of one tag in an image: pixel in mrcal's convention (centre of the top-left pixel
+// is (0, 0)).
+struct TagCorner {
+  int tag_id = 0;
+  int corner = 0;  // 0..3, Board's corner order
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+};
+
 struct Board {
   BoardType type = BoardType::kAprilTagGrid;
   int tag_cols = 6;  // tags per row

@@ -33,14 +33,6 @@ struct BoardRenderOptions {
   std::string Check() const;
 };
 
-// One corner of one tag in an image: pixel in mrcal's convention (centre of the top-left pixel
-// is (0, 0)).
-struct TagCorner {
-  int tag_id = 0;
-  int corner = 0;  // 0..3, Board's corner order
-  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
-};
-
 struct RenderedBoard {
   cv::Mat image;  // CV_8UC1, camera.width x camera.height
   // The true projection (CameraModel::Project) of every corner that lands inside the imager,

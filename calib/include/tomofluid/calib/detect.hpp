@@ -9,7 +9,6 @@
 #include <opencv2/core.hpp>
 
 #include "tomofluid/calib/board.hpp"
-#include "tomofluid/calib/board_render.hpp"  // TagCorner
 
 namespace tomofluid::calib {
 

@@ -19,7 +19,6 @@
 #include <Eigen/Core>
 
 #include "tomofluid/calib/board.hpp"
-#include "tomofluid/calib/board_render.hpp"  // TagCorner
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/calib/rig.hpp"
 
