@@ -406,6 +406,13 @@ std::string CheckSolveModel(const RigCameraSpec& spec) {
 
 double CornerResidual::norm_px() const { return std::hypot(dx_px, dy_px); }
 
+std::optional<RobustLoss> RobustLossFromName(const std::string& name) {
+  if (name == "huber") return RobustLoss::kHuber;
+  if (name == "cauchy") return RobustLoss::kCauchy;
+  if (name == "none") return RobustLoss::kNone;
+  return std::nullopt;
+}
+
 std::string RigSolveOptions::Check() const {
   if (reference_camera < 0) {
     return fmt::format("RigSolveOptions::reference_camera = {}, expected >= 0", reference_camera);

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <glob.h>
+#include <optional>
 #include <set>
 #include <stdexcept>
 
@@ -18,7 +18,8 @@
 #include "progress.hpp"
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/detect.hpp"
-#include "tomofluid/calib/init.hpp"
+#include "tomofluid/calib/detect_summary.hpp"
+#include "tomofluid/calib/image_pairing.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/solve_report.hpp"
@@ -109,27 +110,20 @@ void ImageSize(const std::vector<calib::ImageCorners>& detected, int* width, int
   *height = first.rows;
 }
 
-void RegisterSolve(CLI::App& calib_cmd) {
-  auto* cmd = calib_cmd.add_subcommand(
-      "solve",
-      "Calibrate a rig: detect the board in every camera's images (cached in OUT/NAME/corners.vnl), "
-      "then solve all intrinsics, camera poses and board poses jointly; write OUT/rig.yaml, "
-      "OUT/NAME.cameramodel, OUT/calib-report.yaml (residuals, outliers, the chosen models, the "
-      "uncertainty of projections, poses and rays) and per camera the plots "
-      "OUT/NAME-residuals.png (residual vectors over the imager), "
-      "OUT/NAME-residual-histogram.png and OUT/NAME-coverage.png (where the board was seen)");
-  struct Args {
-    std::string board, out = "calib", reference, loss = "huber";
-    std::vector<std::string> cameras, models;
-    calib::DetectOptions detect;
-    calib::RigSolveOptions solve;
-    bool no_refine = false;
-    int orthographic_radial = 0;
-    std::vector<double> volume;
-    double voxel_size_m = 0;
-    std::string volume_from;
-  };
-  auto args = std::make_shared<Args>();
+// The arguments of `calib solve`.
+struct SolveArgs {
+  std::string board, out = "calib", reference, loss = "huber";
+  std::vector<std::string> cameras, models;
+  calib::DetectOptions detect;
+  calib::RigSolveOptions solve;
+  bool no_refine = false;
+  int orthographic_radial = 0;
+  std::vector<double> volume;
+  double voxel_size_m = 0;
+  std::string volume_from;
+};
+
+void AddSolveFlags(CLI::App* cmd, SolveArgs* args) {
   cmd->add_option("--board", args->board, "board file (configs/boards/*.yaml)")->required();
   cmd->add_option("--camera", args->cameras,
                   "NAME=PATH, once per camera: PATH is a folder of images or a quoted glob. Images "
@@ -181,157 +175,182 @@ void RegisterSolve(CLI::App& calib_cmd) {
                   "take the reconstruction box and voxel size from this rig file's volume: key "
                   "(instead of --volume)");
   AddDetectFlags(cmd, &args->detect, &args->no_refine);
+}
+
+// The cameras of --camera NAME=PATH (their image PATHs into *paths) with the models of --model
+// MODEL / NAME=MODEL; refuses a model the solve cannot fit before anything is detected.
+std::vector<calib::RigCameraSpec> CameraSpecs(const SolveArgs& args, std::vector<std::string>* paths) {
+  std::vector<calib::RigCameraSpec> specs;
+  for (const std::string& text : args.cameras) {
+    const auto [name, path] = SplitAssignment("--camera", text);
+    for (const calib::RigCameraSpec& spec : specs) {
+      if (spec.name == name) throw std::runtime_error(fmt::format("--camera {}: named twice", name));
+    }
+    specs.push_back({name, 0, 0, "LENSMODEL_OPENCV8", args.orthographic_radial});
+    paths->push_back(path);
+  }
+  for (const std::string& text : args.models) {
+    if (text.find('=') == std::string::npos) {
+      for (calib::RigCameraSpec& spec : specs) spec.lensmodel = text;
+      continue;
+    }
+    const auto [name, model] = SplitAssignment("--model", text);
+    auto it = std::find_if(specs.begin(), specs.end(),
+                           [&name = name](const calib::RigCameraSpec& s) { return s.name == name; });
+    if (it == specs.end()) {
+      throw std::runtime_error(fmt::format("--model {}: no --camera named '{}'", text, name));
+    }
+    it->lensmodel = model;
+  }
+  for (const calib::RigCameraSpec& spec : specs) {
+    if (const std::string error = calib::CheckSolveModel(spec); !error.empty()) {
+      throw std::runtime_error(error);
+    }
+  }
+  return specs;
+}
+
+// --reference, --volume with --voxel-size, or --volume-from into args->solve.
+void SetReferenceAndVolume(const std::vector<calib::RigCameraSpec>& specs, SolveArgs* args) {
+  if (!args->reference.empty()) {
+    auto it = std::find_if(specs.begin(), specs.end(),
+                           [&](const calib::RigCameraSpec& s) { return s.name == args->reference; });
+    if (it == specs.end()) {
+      throw std::runtime_error(fmt::format("--reference {}: no --camera of that name", args->reference));
+    }
+    args->solve.reference_camera = static_cast<int>(it - specs.begin());
+  }
+  if (!args->volume.empty() && !args->volume_from.empty()) {
+    throw std::runtime_error("--volume and --volume-from: give one of them");
+  }
+  if (!args->volume.empty()) {
+    if (!(args->voxel_size_m > 0)) {
+      throw std::runtime_error("--volume needs --voxel-size (metres, > 0)");
+    }
+    calib::VolumeBox box;
+    box.min_m = Eigen::Vector3d(args->volume[0], args->volume[1], args->volume[2]);
+    box.max_m = Eigen::Vector3d(args->volume[3], args->volume[4], args->volume[5]);
+    box.voxel_size_m = args->voxel_size_m;
+    if (const std::string error = box.Check(); !error.empty()) {
+      throw std::runtime_error("--volume: " + error);
+    }
+    args->solve.volume = box;
+  } else if (args->voxel_size_m != 0) {
+    throw std::runtime_error("--voxel-size: given without --volume");
+  }
+  if (!args->volume_from.empty()) {
+    const calib::Rig rig = calib::LoadRig(args->volume_from);
+    if (!rig.volume) {
+      throw std::runtime_error(
+          fmt::format("{}: volume: missing (--volume-from needs a rig file with a volume box)",
+                      args->volume_from));
+    }
+    args->solve.volume = rig.volume;
+  }
+}
+
+// Detection, cached per camera in OUT/NAME/corners.vnl; sets each spec's imager size.
+std::vector<std::vector<calib::ImageCorners>> DetectCameras(const calib::Board& board,
+                                                            const SolveArgs& args,
+                                                            const std::vector<std::string>& paths,
+                                                            std::vector<calib::RigCameraSpec>* specs) {
+  std::vector<std::vector<calib::ImageCorners>> detected(specs->size());
+  for (size_t c = 0; c < specs->size(); ++c) {
+    calib::RigCameraSpec& spec = (*specs)[c];
+    const std::vector<std::string> images = CameraImages(spec.name, paths[c]);
+    const std::string folder = args.out + "/" + spec.name;
+    std::filesystem::create_directories(folder);
+    ProgressLine progress("detect " + spec.name, "images");
+    calib::DetectRunSummary summary;
+    detected[c] = calib::DetectImages(
+        board, images, folder + "/corners.vnl", args.detect,
+        [&](int done, int total, const std::string&) { progress.Update(done, total); }, &summary);
+    if (summary.with_board == 0) {
+      throw std::runtime_error(fmt::format("{}: no board tag found in any of the {} images of camera '{}'",
+                                           paths[c], summary.images, spec.name));
+    }
+    spdlog::info("calib solve: camera '{}': board in {} of {} images ({} cached), {} corners",
+                 spec.name, summary.with_board, summary.images, summary.cached, summary.corners);
+    ImageSize(detected[c], &spec.width, &spec.height);
+  }
+  return detected;
+}
+
+// The notes of calib-report.yaml: the board, the world frame, each camera's model and why, and
+// a solve that stopped before converging (also warned about).
+std::vector<std::string> SolveNotes(const calib::Board& board,
+                                    const std::vector<calib::RigCameraSpec>& specs,
+                                    int reference_camera, const calib::RigSolveResult& result) {
+  std::vector<std::string> notes;
+  notes.push_back(fmt::format("board: {}", board.Summary()));
+  notes.push_back(fmt::format("world frame: camera '{}'", specs[reference_camera].name));
+  for (size_t c = 0; c < specs.size(); ++c) {
+    notes.push_back(fmt::format("camera '{}': {} ({})", specs[c].name,
+                                result.rig.cameras[c].lensmodel, result.model_reasons[c]));
+  }
+  if (!result.converged) {
+    notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
+    spdlog::warn("calib solve: the last solve stopped before converging: {}", result.ceres_summary);
+  }
+  return notes;
+}
+
+// Each camera's RMS, pose and ray uncertainty, then what was written.
+void LogSolve(const std::vector<calib::RigCameraSpec>& specs, const calib::RigSolveResult& result,
+              const std::string& out) {
+  for (size_t c = 0; c < specs.size(); ++c) {
+    const calib::CameraSolveStats& s = result.stats[c];
+    spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
+                 specs[c].name, result.rig.cameras[c].lensmodel, s.rms_px, s.corners, s.views,
+                 s.dropped);
+    const calib::RayUncertainty& ray = s.ray_uncertainty;
+    spdlog::info("calib solve: camera '{}': 1 sigma rotation {:.4f} deg, translation {:.3f} mm; "
+                 "rays in the {} box {:.4f} mm mean, {:.4f} mm worst{}",
+                 specs[c].name, s.pose_uncertainty.rotation_deg,
+                 s.pose_uncertainty.translation_mm, ray.box, ray.mean_mm, ray.worst_mm,
+                 std::isfinite(ray.mean_voxels)
+                     ? fmt::format(" ({:.3f} / {:.3f} voxels)", ray.mean_voxels, ray.worst_voxels)
+                     : std::string());
+  }
+  spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files, calib-report.yaml and "
+               "the plots (NAME-residuals.png, NAME-residual-histogram.png, NAME-coverage.png)",
+               out);
+}
+
+void RegisterSolve(CLI::App& calib_cmd) {
+  auto* cmd = calib_cmd.add_subcommand(
+      "solve",
+      "Calibrate a rig: detect the board in every camera's images (cached in OUT/NAME/corners.vnl), "
+      "then solve all intrinsics, camera poses and board poses jointly; write OUT/rig.yaml, "
+      "OUT/NAME.cameramodel, OUT/calib-report.yaml (residuals, outliers, the chosen models, the "
+      "uncertainty of projections, poses and rays) and per camera the plots "
+      "OUT/NAME-residuals.png (residual vectors over the imager), "
+      "OUT/NAME-residual-histogram.png and OUT/NAME-coverage.png (where the board was seen)");
+  auto args = std::make_shared<SolveArgs>();
+  AddSolveFlags(cmd, args.get());
   cmd->callback([args] {
     const calib::Board board = calib::LoadBoard(args->board);
     args->detect.refine_corners = !args->no_refine;
     if (const std::string check = args->detect.Check(); !check.empty()) throw std::runtime_error(check);
-    if (args->loss == "huber") {
-      args->solve.loss = calib::RobustLoss::kHuber;
-    } else if (args->loss == "cauchy") {
-      args->solve.loss = calib::RobustLoss::kCauchy;
-    } else if (args->loss == "none") {
-      args->solve.loss = calib::RobustLoss::kNone;
-    } else {
+    const std::optional<calib::RobustLoss> loss = calib::RobustLossFromName(args->loss);
+    if (!loss) {
       throw std::runtime_error(fmt::format("--loss '{}': expected huber, cauchy or none", args->loss));
     }
-
-    // Cameras and their models.
-    std::vector<calib::RigCameraSpec> specs;
+    args->solve.loss = *loss;
     std::vector<std::string> paths;
-    for (const std::string& text : args->cameras) {
-      const auto [name, path] = SplitAssignment("--camera", text);
-      for (const calib::RigCameraSpec& spec : specs) {
-        if (spec.name == name) throw std::runtime_error(fmt::format("--camera {}: named twice", name));
-      }
-      specs.push_back({name, 0, 0, "LENSMODEL_OPENCV8", args->orthographic_radial});
-      paths.push_back(path);
-    }
-    for (const std::string& text : args->models) {
-      if (text.find('=') == std::string::npos) {
-        for (calib::RigCameraSpec& spec : specs) spec.lensmodel = text;
-        continue;
-      }
-      const auto [name, model] = SplitAssignment("--model", text);
-      auto it = std::find_if(specs.begin(), specs.end(),
-                             [&name = name](const calib::RigCameraSpec& s) { return s.name == name; });
-      if (it == specs.end()) {
-        throw std::runtime_error(fmt::format("--model {}: no --camera named '{}'", text, name));
-      }
-      it->lensmodel = model;
-    }
-    // Refuse a model the solve cannot fit before detecting anything.
-    for (const calib::RigCameraSpec& spec : specs) {
-      if (const std::string error = calib::CheckSolveModel(spec); !error.empty()) {
-        throw std::runtime_error(error);
-      }
-    }
-    if (!args->reference.empty()) {
-      auto it = std::find_if(specs.begin(), specs.end(),
-                             [&](const calib::RigCameraSpec& s) { return s.name == args->reference; });
-      if (it == specs.end()) {
-        throw std::runtime_error(fmt::format("--reference {}: no --camera of that name", args->reference));
-      }
-      args->solve.reference_camera = static_cast<int>(it - specs.begin());
-    }
-    if (!args->volume.empty() && !args->volume_from.empty()) {
-      throw std::runtime_error("--volume and --volume-from: give one of them");
-    }
-    if (!args->volume.empty()) {
-      if (!(args->voxel_size_m > 0)) {
-        throw std::runtime_error("--volume needs --voxel-size (metres, > 0)");
-      }
-      calib::VolumeBox box;
-      box.min_m = Eigen::Vector3d(args->volume[0], args->volume[1], args->volume[2]);
-      box.max_m = Eigen::Vector3d(args->volume[3], args->volume[4], args->volume[5]);
-      box.voxel_size_m = args->voxel_size_m;
-      if (const std::string error = box.Check(); !error.empty()) {
-        throw std::runtime_error("--volume: " + error);
-      }
-      args->solve.volume = box;
-    } else if (args->voxel_size_m != 0) {
-      throw std::runtime_error("--voxel-size: given without --volume");
-    }
-    if (!args->volume_from.empty()) {
-      const calib::Rig rig = calib::LoadRig(args->volume_from);
-      if (!rig.volume) {
-        throw std::runtime_error(
-            fmt::format("{}: volume: missing (--volume-from needs a rig file with a volume box)",
-                        args->volume_from));
-      }
-      args->solve.volume = rig.volume;
-    }
+    std::vector<calib::RigCameraSpec> specs = CameraSpecs(*args, &paths);
+    SetReferenceAndVolume(specs, args.get());
     if (const std::string check = args->solve.Check(); !check.empty()) throw std::runtime_error(check);
 
-    // Detection, cached per camera. Instants: the image file names without extension.
-    std::vector<std::vector<calib::ImageCorners>> detected(specs.size());
-    std::set<std::string> stems;
-    for (size_t c = 0; c < specs.size(); ++c) {
-      const std::vector<std::string> images = CameraImages(specs[c].name, paths[c]);
-      const std::string folder = args->out + "/" + specs[c].name;
-      std::filesystem::create_directories(folder);
-      ProgressLine progress("detect " + specs[c].name, "images");
-      calib::DetectRunSummary summary;
-      detected[c] = calib::DetectImages(
-          board, images, folder + "/corners.vnl", args->detect,
-          [&](int done, int total, const std::string&) { progress.Update(done, total); }, &summary);
-      if (summary.with_board == 0) {
-        throw std::runtime_error(fmt::format("{}: no board tag found in any of the {} images of camera '{}'",
-                                             paths[c], summary.images, specs[c].name));
-      }
-      spdlog::info("calib solve: camera '{}': board in {} of {} images ({} cached), {} corners",
-                   specs[c].name, summary.with_board, summary.images, summary.cached, summary.corners);
-      ImageSize(detected[c], &specs[c].width, &specs[c].height);
-      for (const calib::ImageCorners& image : detected[c]) {
-        stems.insert(std::filesystem::path(image.filename).stem().string());
-      }
-    }
-    const std::vector<std::string> instants(stems.begin(), stems.end());
-    std::vector<calib::RigView> views;
-    for (size_t c = 0; c < specs.size(); ++c) {
-      for (const calib::ImageCorners& image : detected[c]) {
-        if (image.detection.corners.empty()) continue;
-        calib::RigView view;
-        view.camera = static_cast<int>(c);
-        const std::string stem = std::filesystem::path(image.filename).stem().string();
-        view.time = static_cast<int>(std::lower_bound(instants.begin(), instants.end(), stem) -
-                                     instants.begin());
-        view.image = image.filename;
-        view.corners = image.detection.corners;
-        views.push_back(std::move(view));
-      }
-    }
-
-    spdlog::info("calib solve: solving {} cameras over {} instants", specs.size(), instants.size());
-    const calib::RigSolveResult result = calib::SolveRig(board, specs, views, args->solve);
-    std::vector<std::string> notes;
-    notes.push_back(fmt::format("board: {}", board.Summary()));
-    notes.push_back(fmt::format("world frame: camera '{}'", specs[args->solve.reference_camera].name));
-    for (size_t c = 0; c < specs.size(); ++c) {
-      notes.push_back(fmt::format("camera '{}': {} ({})", specs[c].name,
-                                  result.rig.cameras[c].lensmodel, result.model_reasons[c]));
-    }
-    if (!result.converged) {
-      notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
-      spdlog::warn("calib solve: the last solve stopped before converging: {}", result.ceres_summary);
-    }
+    // Instants: the image file names without extension.
+    const calib::PairedViews paired = calib::PairImagesByName(DetectCameras(board, *args, paths, &specs));
+    spdlog::info("calib solve: solving {} cameras over {} instants", specs.size(),
+                 paired.instants.size());
+    const calib::RigSolveResult result = calib::SolveRig(board, specs, paired.views, args->solve);
+    const std::vector<std::string> notes =
+        SolveNotes(board, specs, args->solve.reference_camera, result);
     calib::SaveRigSolve(result, notes, args->out, /*plots=*/true);
-    for (size_t c = 0; c < specs.size(); ++c) {
-      const calib::CameraSolveStats& s = result.stats[c];
-      spdlog::info("calib solve: camera '{}' ({}): RMS {:.4f} px over {} corners in {} views, {} dropped",
-                   specs[c].name, result.rig.cameras[c].lensmodel, s.rms_px, s.corners, s.views,
-                   s.dropped);
-      const calib::RayUncertainty& ray = s.ray_uncertainty;
-      spdlog::info("calib solve: camera '{}': 1 sigma rotation {:.4f} deg, translation {:.3f} mm; "
-                   "rays in the {} box {:.4f} mm mean, {:.4f} mm worst{}",
-                   specs[c].name, s.pose_uncertainty.rotation_deg,
-                   s.pose_uncertainty.translation_mm, ray.box, ray.mean_mm, ray.worst_mm,
-                   std::isfinite(ray.mean_voxels)
-                       ? fmt::format(" ({:.3f} / {:.3f} voxels)", ray.mean_voxels, ray.worst_voxels)
-                       : std::string());
-    }
-    spdlog::info("calib solve: wrote {}/rig.yaml, the .cameramodel files, calib-report.yaml and "
-                 "the plots (NAME-residuals.png, NAME-residual-histogram.png, NAME-coverage.png)",
-                 args->out);
+    LogSolve(specs, result, args->out);
   });
 }
 
@@ -371,47 +390,14 @@ void RegisterCalib(CLI::App& app) {
                         [&](int done, int total, const std::string&) { progress.Update(done, total); },
                         &summary);
     // The rig solve's first stage, per camera: a pinhole seed from these views.
-    std::vector<calib::BoardView> views;
-    int width = 0, height = 0;
-    for (const calib::ImageCorners& image : detected) {
-      if (image.detection.corners.size() < 8) continue;
-      views.push_back(calib::MakeBoardView(board, image.detection));
-      if (width == 0 && image.detection.width > 0) {
-        width = image.detection.width;
-        height = image.detection.height;
-      }
-      if (width == 0) {  // every view came from the cache: read one image for its size
-        const cv::Mat first = cv::imread(image.filename, cv::IMREAD_UNCHANGED);
-        width = first.cols;
-        height = first.rows;
-      }
-    }
-    std::string seed_yaml;
-    try {
-      if (width <= 0) throw std::runtime_error("no image size known");
-      const calib::PinholeSeed seed = calib::SeedPinhole(views, width, height);
-      seed_yaml = fmt::format(
-          "pinhole_seed:   # first stage of the rig solve: no distortion, principal point at the centre\n"
-          "  imagersize: [{}, {}]\n  fx: {:.3f}\n  fy: {:.3f}\n  cx: {:.3f}\n  cy: {:.3f}\n"
-          "  views: {}\n  rms_reprojection_px: {:.4f}\n",
-          width, height, seed.fx, seed.fy, seed.cx, seed.cy, views.size(), seed.rms_reprojection_px);
+    const calib::DetectSeed seed = calib::SeedFromDetections(board, detected);
+    if (seed.valid) {
       spdlog::info("calib detect: pinhole seed fx {:.1f} fy {:.1f} px from {} views (RMS {:.3f} px)",
-                   seed.fx, seed.fy, views.size(), seed.rms_reprojection_px);
-    } catch (const std::runtime_error& e) {
-      seed_yaml = fmt::format("pinhole_seed: null   # {}\n", e.what());
-      spdlog::warn("calib detect: no pinhole seed: {}", e.what());
+                   seed.seed.fx, seed.seed.fy, seed.views, seed.seed.rms_reprojection_px);
+    } else {
+      spdlog::warn("calib detect: no pinhole seed: {}", seed.error);
     }
-    const std::string summary_path = args->out + "/detect-summary.yaml";
-    std::ofstream out(summary_path, std::ios::binary | std::ios::trunc);
-    out << "board: \"" << board.Summary() << "\"\n"
-        << "images: " << summary.images << "\n"
-        << "cached_images: " << summary.cached << "   # reused from corners.vnl\n"
-        << "images_with_board: " << summary.with_board << "\n"
-        << "corners: " << summary.corners << "\n"
-        << "tags_dropped_at_edge: " << summary.dropped_at_edge << "   # newly detected images only\n"
-        << seed_yaml;
-    out.close();
-    if (!out) throw std::runtime_error(fmt::format("{}: cannot write", summary_path));
+    calib::WriteDetectSummary(args->out + "/detect-summary.yaml", board, summary, seed);
     spdlog::info("calib detect: {} images ({} cached), board in {}, {} corners; wrote {}",
                  summary.images, summary.cached, summary.with_board, summary.corners, vnl);
     if (summary.with_board == 0) {

@@ -49,6 +49,10 @@ struct RigView {
 
 enum class RobustLoss { kNone, kHuber, kCauchy };
 
+// The loss of a name as `tomofluid calib solve --loss` spells it: "huber", "cauchy" or "none";
+// nullopt for any other name.
+std::optional<RobustLoss> RobustLossFromName(const std::string& name);
+
 struct RigSolveOptions {
   // The camera whose frame is the world (rt_cam_from_world = 0).
   int reference_camera = 0;
