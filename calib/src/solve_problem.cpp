@@ -21,6 +21,7 @@ namespace {
 // 1 / Phi^-1(3/4): the median absolute deviation of a Gaussian is 0.6745 sigma.
 constexpr double kMadToSigma = 1.4826;
 
+// The robust loss the options name (nullptr for least squares); the caller owns it.
 ceres::LossFunction* MakeLoss(const RigSolveOptions& options) {
   // Ceres' losses act on the squared norm s = |r|^2; their scale is in s units.
   const double a = options.loss_scale_px;
