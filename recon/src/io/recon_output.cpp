@@ -218,6 +218,33 @@ cv::Mat ConvergenceImage(const ReconSummary& summary) {
                                  {"total variation term", x, e_tv, SeriesColour(2, 4)},
                                  {"anchor terms", x, e_anchors, SeriesColour(3, 4)}}));
   }
+  // In windows: each window's rounds, one line per window (named as the frames it keeps).
+  if (!summary.windows.empty()) {
+    std::vector<PlotSeries> residual, energy;
+    const int w = int(summary.windows.size());
+    for (int i = 0; i < w; ++i) {
+      const WindowReport& window = summary.windows[i];
+      const bool named = w <= 10 || i == 0 || i == w - 1;
+      const std::string name =
+          named ? fmt::format("frames {}-{}", window.first_frame, window.last_frame) : "";
+      std::vector<double> r, e;
+      for (const OuterIterationReport& it : window.temporal.outer) {
+        r.push_back(it.data_residual);
+        e.push_back(it.x_energy.Total());
+      }
+      const std::vector<double> x = rounds(r.size());
+      residual.push_back({name, x, r, SeriesColour(i, w)});
+      energy.push_back({name, x, e, SeriesColour(i, w)});
+    }
+    plots.push_back(PlotLines({"4-D solve in windows: data residual per round", "round",
+                               "||b - Ax|| / ||b||", true, true},
+                              residual));
+    const std::vector<OuterIterationReport>& first = summary.windows.front().temporal.outer;
+    if (!first.empty() && first.front().x_energy.Total() > 0.0)
+      plots.push_back(PlotLines({"4-D solve in windows: x-step energy per round", "round",
+                                 "energy", true, true},
+                                energy));
+  }
   cv::Mat out;
   cv::hconcat(plots, out);
   return out;
