@@ -113,7 +113,7 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
     auto t0 = std::chrono::steady_clock::now();
     const SmokeStepStats stats = sim.StepFrame();
     auto t1 = std::chrono::steady_clock::now();
-    summary.simulate_seconds += std::chrono::duration<double>(t1 - t0).count();
+    summary.simulate_s += std::chrono::duration<double>(t1 - t0).count();
     if (f >= options.skip_frames) {
       const int64_t index = f - options.skip_frames;
       Volume extinction = sim.density();
@@ -131,7 +131,7 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
         record.timestamp_ns = int64_t(std::llround(index * frame_period_ns));
         writer.WriteFrame(v, record, image);
       }
-      summary.render_seconds +=
+      summary.render_s +=
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
       ++summary.frames;
     }

@@ -145,7 +145,7 @@ def main():
                             "--first", str(args.frame), "--frames", "1", "--out", out], check=True)
             with open(os.path.join(out, "report.yaml")) as f:
                 # The solve alone, as ASTRA's time covers its solve alone (no file I/O).
-                seconds = yaml.safe_load(f)["frames"][0]["seconds_solve"]
+                seconds = yaml.safe_load(f)["frames"][0]["solve_s"]
             est = np.load(os.path.join(out, "density", f"frame_{args.frame:06d}.npy"))
             results.append((label + f" ({os.environ.get('OMP_NUM_THREADS', 'all')} threads)", seconds, psnr(est)))
 

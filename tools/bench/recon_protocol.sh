@@ -74,11 +74,11 @@ for row in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
     { cat "$dir.time"; exit 1; }
   "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$row" > "$dir.eval"
   peak_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$dir.time")
-  spf=$(awk '/^seconds_per_frame:/ {print $2}' "$dir/report.yaml")
+  spf=$(awk '/^per_frame_s:/ {print $2}' "$dir/report.yaml")
   # CPU seconds per frame (user + system of the whole run over its frames): less sensitive than
   # the wall time to other work on a shared machine.
   cpu=$(awk -F: '/User time|System time/ {s += $2} END {print s}' "$dir.time")
-  nframes=$(awk '/^total_seconds:/ {t = $2} /^seconds_per_frame:/ {f = $2} END {print t / f}' \
+  nframes=$(awk '/^total_s:/ {t = $2} /^per_frame_s:/ {f = $2} END {print t / f}' \
     "$dir/report.yaml")
   line=$(awk -v p="$row" '$1 == p' "$dir.eval")
   printf '%s %9.3f %9.0f %9.3f\n' "$line" "$spf" "$((peak_kb / 1024))" "$(awk -v c="$cpu" \

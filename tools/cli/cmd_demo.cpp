@@ -51,7 +51,7 @@ void RegisterDemo(CLI::App& app) {
     std::printf("\nTable 1 (PSNR dB / SSIM), %d frames, 3 views at 0/45/90 deg, %d evaluation angles:\n%s",
                 ev.row.frames, eval_options.num_angles,
                 synth::FormatTable({ev.row}, eval_options.table_angles_deg).c_str());
-    std::printf("\nrecon: %.3f s/frame; whole demo: %.1f s\n", rs.total_seconds / rs.frames.size(), seconds);
+    std::printf("\nrecon: %.3f s/frame; whole demo: %.1f s\n", rs.total_s / rs.frames.size(), seconds);
     const char* o = out.c_str();
     std::printf("Look at:\n"
                 "  %s/recon/eval-png/   truth | reconstruction | difference, slices and a projection\n"

@@ -17,7 +17,7 @@ synth::SynthSummary RunSynth(const synth::SynthOptions& options, const std::stri
   const synth::SynthSummary s = synth::Synthesize(
       options, out_dir, [&](int done, int total) { progress.Update(done, total); });
   spdlog::info("synth: simulated in {:.1f} s, rendered in {:.1f} s; max |div u| {:.3g} 1/s",
-               s.simulate_seconds, s.render_seconds, s.max_divergence_per_s);
+               s.simulate_s, s.render_s, s.max_divergence_per_s);
   return s;
 }
 
@@ -27,7 +27,7 @@ recon::ReconSummary RunRecon(const recon::ReconInputs& inputs, const std::string
   callbacks.on_frame = [&](int done, int total) { progress.Update(done, total); };
   const recon::ReconSummary s = recon::Reconstruct(inputs, out_dir, callbacks);
   spdlog::info("recon: {} frame(s) in {:.2f} s ({:.3f} s/frame) -> {}", s.frames.size(),
-               s.total_seconds, s.total_seconds / s.frames.size(), out_dir);
+               s.total_s, s.total_s / s.frames.size(), out_dir);
   return s;
 }
 

@@ -73,8 +73,8 @@ void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool
     out << YAML::Key << "energy" << YAML::Value << it.x_energy.Total();
   }
   out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
-  out << YAML::Key << "seconds_flow" << YAML::Value << it.seconds_flow;
-  out << YAML::Key << "seconds_x" << YAML::Value << it.seconds_x;
+  out << YAML::Key << "flow_s" << YAML::Value << it.seconds_flow;
+  out << YAML::Key << "x_step_s" << YAML::Value << it.seconds_x;
   out << YAML::EndMap;
 }
 
@@ -82,16 +82,16 @@ void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool
 void EmitFrame(YAML::Emitter& out, const FrameReport& fr) {
   out << YAML::BeginMap;
   out << YAML::Key << "frame" << YAML::Value << fr.frame_index;
-  out << YAML::Key << "seconds" << YAML::Value << fr.seconds;
-  out << YAML::Key << "seconds_load" << YAML::Value << fr.load_seconds;
-  out << YAML::Key << "seconds_hull" << YAML::Value << fr.hull_seconds;
-  if (fr.flow_seconds > 0.0) out << YAML::Key << "seconds_velocity" << YAML::Value << fr.flow_seconds;
+  out << YAML::Key << "total_s" << YAML::Value << fr.total_s;
+  out << YAML::Key << "load_s" << YAML::Value << fr.load_s;
+  out << YAML::Key << "hull_s" << YAML::Value << fr.hull_s;
+  if (fr.velocity_s > 0.0) out << YAML::Key << "velocity_s" << YAML::Value << fr.velocity_s;
   if (fr.novel_views > 0) {
     out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
-    out << YAML::Key << "seconds_novel_views" << YAML::Value << fr.novel_seconds;
+    out << YAML::Key << "novel_views_s" << YAML::Value << fr.novel_views_s;
   }
-  out << YAML::Key << "seconds_solve" << YAML::Value << fr.solve.seconds;
-  out << YAML::Key << "seconds_write" << YAML::Value << fr.write_seconds;
+  out << YAML::Key << "solve_s" << YAML::Value << fr.solve.seconds;
+  out << YAML::Key << "write_s" << YAML::Value << fr.write_s;
   out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
   out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
   out << YAML::Key << "plane_by_plane" << YAML::Value << fr.solve.plane_by_plane;
@@ -129,9 +129,9 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
       << YAML::Value << grid.nx << YAML::Key << "ny" << YAML::Value << grid.ny << YAML::Key << "nz"
       << YAML::Value << grid.nz << YAML::Key << "voxel_size_m" << YAML::Value << grid.voxel_size_m
       << YAML::EndMap;
-  out << YAML::Key << "total_seconds" << YAML::Value << summary.total_seconds;
-  out << YAML::Key << "seconds_per_frame" << YAML::Value
-      << summary.total_seconds / summary.frames.size();
+  out << YAML::Key << "total_s" << YAML::Value << summary.total_s;
+  out << YAML::Key << "per_frame_s" << YAML::Value
+      << summary.total_s / summary.frames.size();
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   const bool tomofluid = cfg.temporal.method == "tomofluid";
@@ -145,7 +145,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
       !summary.windows.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
     out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
-    out << YAML::Key << "seconds" << YAML::Value << summary.temporal_seconds;
+    out << YAML::Key << "total_s" << YAML::Value << summary.temporal_s;
     out << YAML::Key << "window_frames" << YAML::Value << summary.window_frames;
     if (summary.windows.empty()) {
       emit_rounds(summary.temporal);
@@ -158,7 +158,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
             << w.first_frame << w.last_frame << YAML::EndSeq;
         out << YAML::Key << "solved" << YAML::Value << YAML::Flow << YAML::BeginSeq
             << w.solved_first << w.solved_last << YAML::EndSeq;
-        out << YAML::Key << "seconds" << YAML::Value << w.seconds;
+        out << YAML::Key << "total_s" << YAML::Value << w.solve_s;
         emit_rounds(w.temporal);
         out << YAML::EndMap;
       }

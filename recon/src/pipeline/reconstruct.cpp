@@ -177,7 +177,7 @@ void StreamFrames(Run& run) {
     FrameResult r = run.solver.Solve(run.frames[k]);
     const auto t_write = std::chrono::steady_clock::now();
     run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
-    r.report.write_seconds = SecondsSince(t_write);
+    r.report.write_s = SecondsSince(t_write);
     if (run.on.velocity && k > 0) {
       // The flow from the previous frame to this one is the previous frame's velocity.
       const auto t_flow = std::chrono::steady_clock::now();
@@ -185,9 +185,9 @@ void StreamFrames(Run& run) {
                                                   &run.summary.frames.back().flow);
       run.WriteVelocity(flow, k - 1, k, k - 1, previous);
       if (k + 1 == T) run.WriteVelocity(flow, k - 1, k, k, r.density);
-      r.report.flow_seconds = SecondsSince(t_flow);
+      r.report.velocity_s = SecondsSince(t_flow);
     }
-    r.report.seconds += r.report.write_seconds + r.report.flow_seconds;
+    r.report.total_s += r.report.write_s + r.report.velocity_s;
     run.summary.frames.push_back(r.report);
     if (run.on.velocity) previous = std::move(r.density);
     run.Progress(k);
@@ -218,7 +218,7 @@ void SolveInWindows(Run& run, std::size_t window) {
     std::vector<VectorVolume> flows;
     WindowReport report{run.frames[w.first], run.frames[w.last - 1], run.frames[w.begin],
                         run.frames[w.end - 1], {}, 0.0};
-    report.seconds = SolveSequence(run.views.solve(), run.in.config, &held,
+    report.solve_s = SolveSequence(run.views.solve(), run.in.config, &held,
                                    run.on.velocity ? &flows : nullptr, &report.temporal);
     for (std::size_t k = w.first; k < w.last; ++k) {
       const FrameResult& f = held[k - w.begin];
@@ -229,7 +229,7 @@ void SolveInWindows(Run& run, std::size_t window) {
     }
     for (std::size_t k = shared; k < w.end; ++k)
       held[k - w.begin].density = std::move(first_solves[k - shared]);
-    run.summary.temporal_seconds += report.seconds;
+    run.summary.temporal_s += report.solve_s;
     if (windows.size() == 1) run.summary.temporal = std::move(report.temporal);
     else run.summary.windows.push_back(std::move(report));
   }
@@ -269,7 +269,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   sequence.frames = frames;
   sequence.has_velocity = on.velocity;
   writer.WriteSequence(sequence);
-  summary.total_seconds = SecondsSince(t_start);
+  summary.total_s = SecondsSince(t_start);
   writer.WriteReport(in, summary);
   return summary;
 }

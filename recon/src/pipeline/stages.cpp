@@ -137,7 +137,7 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   const auto t0 = std::chrono::steady_clock::now();
   FrameViews views;
   views.captured = LoadOpticalDepth(recording, in_.rig.cameras, cfg.input, frame);
-  report->load_seconds = SecondsSince(t0);
+  report->load_s = SecondsSince(t0);
   views.solve_images = views.captured;
   views.hull_cameras = in_.rig.cameras;
   if (cfg.use_visual_hull || novel_)
@@ -178,7 +178,7 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
                                    novel.silhouettes.end());
   }
   report->novel_views = int(novel.cameras.size());
-  report->novel_seconds = SecondsSince(t0);
+  report->novel_views_s = SecondsSince(t0);
 }
 
 // --- masks / hull ------------------------------------------------------------------------------
@@ -193,7 +193,7 @@ std::vector<uint8_t> CarveHull(const Grid& grid, const FrameViews& views, const 
     for (uint8_t h : hull) inside += h;
     report->hull_fraction = double(inside) / double(hull.size());
   }
-  report->hull_seconds = SecondsSince(t0);
+  report->hull_s = SecondsSince(t0);
   return hull;
 }
 
@@ -213,7 +213,7 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
   r.captured = std::move(views.captured);
   r.data = {std::move(views.solve_images), std::move(hull)};
   r.view_weights = std::move(views.view_weights);
-  r.report.seconds = SecondsSince(t0);
+  r.report.total_s = SecondsSince(t0);
   return r;
 }
 

@@ -94,7 +94,7 @@ class ViewStage {
 // --- masks / hull ------------------------------------------------------------------------------
 
 // The visual hull of the views' silhouettes (free voxels, grid order); empty when the config
-// has no hull. Sets report->hull_fraction and hull_seconds.
+// has no hull. Sets report->hull_fraction and hull_s.
 std::vector<uint8_t> CarveHull(const Grid& grid, const FrameViews& views, const ReconConfig& config,
                                FrameReport* report);
 

@@ -32,19 +32,20 @@ struct ReconInputs {
   int64_t max_frames = -1;  // -1: all
 };
 
+// Times are wall seconds (`_s`).
 struct FrameReport {
   int64_t frame_index = 0;
   SolveReport solve;
   double hull_fraction = 1.0;  // fraction of voxels inside the visual hull
-  double seconds = 0.0;        // the whole frame: load, hull, solve, write
-  double load_seconds = 0.0;
-  double hull_seconds = 0.0;
+  double total_s = 0.0;        // the whole frame: load, hull, solve, write
+  double load_s = 0.0;
+  double hull_s = 0.0;
   int novel_views = 0;         // novel views solved on (0: none)
-  double novel_seconds = 0.0;  // their flow and synthesis
+  double novel_views_s = 0.0;  // their flow and synthesis
   // The flow from this frame to the next (velocity: enabled), energies per finest-level warp.
   VolumeFlowReport flow;
-  double flow_seconds = 0.0;   // reported on the later frame of each pair
-  double write_seconds = 0.0;  // volumes and pictures (solve time: solve.seconds)
+  double velocity_s = 0.0;  // reported on the later frame of each pair
+  double write_s = 0.0;     // volumes and pictures (the solve's time: solve.seconds)
 };
 
 // One window of a 4-D solve in windows: the frames it keeps, those it solved, its rounds.
@@ -52,17 +53,17 @@ struct WindowReport {
   int64_t first_frame = 0, last_frame = 0;    // kept (the interior), frame indices, inclusive
   int64_t solved_first = 0, solved_last = 0;  // solved (the interior and its halo), inclusive
   TemporalReport temporal;
-  double seconds = 0.0;
+  double solve_s = 0.0;
 };
 
 struct ReconSummary {
   Grid grid;
   std::vector<FrameReport> frames;
-  TemporalReport temporal;        // the 4-D solve (temporal: enabled) in one window, per round
+  TemporalReport temporal;            // the 4-D solve (temporal: enabled) in one window, per round
   std::vector<WindowReport> windows;  // the 4-D solve in several windows (then temporal is empty)
-  int window_frames = 0;          // frames per window of the 4-D solve (0: no 4-D solve)
-  double temporal_seconds = 0.0;  // its wall time (frames[].seconds: the first per-frame solves)
-  double total_seconds = 0.0;
+  int window_frames = 0;              // frames per window of the 4-D solve (0: no 4-D solve)
+  double temporal_s = 0.0;  // the 4-D solve's wall time (frames[]: the first per-frame solves)
+  double total_s = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
 };
 

@@ -52,8 +52,8 @@ struct SynthSummary {
   Grid grid;
   std::vector<calib::CameraModel> cameras;
   int frames = 0;
-  double simulate_seconds = 0.0;
-  double render_seconds = 0.0;
+  double simulate_s = 0.0;
+  double render_s = 0.0;
   double max_divergence_per_s = 0.0;  // worst over written frames
 };
 
