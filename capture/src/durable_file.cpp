@@ -1,4 +1,4 @@
-#include "durable_file.hpp"
+#include "tomofluid/capture/durable_file.hpp"
 
 #include <cerrno>
 #include <cstring>

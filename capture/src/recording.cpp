@@ -27,7 +27,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "durable_file.hpp"
+#include "tomofluid/capture/durable_file.hpp"
 #include "file_text.hpp"
 #include "yaml_reader.hpp"
 

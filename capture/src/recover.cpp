@@ -7,7 +7,7 @@
 
 #include <fmt/format.h>
 
-#include "durable_file.hpp"
+#include "tomofluid/capture/durable_file.hpp"
 #include "file_text.hpp"
 #include "tomofluid/capture/recording.hpp"
 

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -42,8 +43,7 @@ class Windows : public ::testing::Test {
   // The balanced preset, lightened so the test is quick, with every round run (an early stop
   // on min_relative_change is decided per window, so only full rounds compare exactly), the
   // velocity on, and `overrides`.
-  static ReconSummary Run(const std::string& name, std::vector<std::string> overrides,
-                          int64_t max_frames = -1) {
+  static ReconInputs Inputs(std::vector<std::string> overrides) {
     overrides.insert(overrides.begin(),
                      {"solver.iterations=6", "temporal.sweeps=3", "temporal.min_relative_change=0",
                       "velocity.enabled=true", "velocity.levels=2", "velocity.iterations=6"});
@@ -54,8 +54,32 @@ class Windows : public ::testing::Test {
     in.config_path = std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml";
     in.config = ReconConfig::Load(in.config_path, overrides);
     in.config.output = {true, false, false};
-    in.max_frames = max_frames;
-    return Reconstruct(in, *dir_ / name);
+    return in;
+  }
+  static ReconSummary Run(const std::string& name, std::vector<std::string> overrides) {
+    return Reconstruct(Inputs(std::move(overrides)), *dir_ / name);
+  }
+  // A run that dies after its `frames`-th frame's own solve (a progress callback that throws,
+  // as a crash would stop it: after some units of work are recorded, inside another), then is
+  // resumed.
+  static void CrashThenResume(const std::string& name, const std::vector<std::string>& overrides,
+                              int frames) {
+    ReconProgress crash;
+    crash.on_frame = [frames](int done, int) {
+      if (done == frames) throw std::runtime_error("simulated crash");
+    };
+    EXPECT_THROW(Reconstruct(Inputs(overrides), *dir_ / name, crash), std::runtime_error);
+    ReconInputs again = Inputs(overrides);
+    again.resume = true;
+    Reconstruct(again, *dir_ / name);
+  }
+  static void ExpectSameOutput(const std::string& a, const std::string& b, bool velocity) {
+    for (int f = 0; f < kFrames; ++f) {
+      EXPECT_EQ(Density(a, f).data, Density(b, f).data) << b << ": density of frame " << f;
+      if (velocity) {
+        EXPECT_EQ(Velocity(a, f).data, Velocity(b, f).data) << b << ": velocity of frame " << f;
+      }
+    }
   }
   static Volume Density(const std::string& name, int frame) {
     return ReadNpy(VolumeSequence::DensityPath(*dir_ / name, frame));
@@ -120,11 +144,61 @@ TEST_F(Windows, TheMemoryBudgetChoosesTheWindow) {
   const double budget_mb = (three + four) / 2.0;
   const ReconSummary s =
       Run("budget", {"temporal.halo_frames=1", "memory_budget_mb=" + std::to_string(budget_mb)});
+  ASSERT_EQ(s.frames.size(), std::size_t(kFrames));
   EXPECT_EQ(s.window_frames, 3);
   EXPECT_EQ(s.windows.size(), 3u);  // 3 + 3 + 1
   EXPECT_LE(s.memory_estimate_mb, budget_mb);
   for (int f = 0; f < kFrames; ++f)
     EXPECT_TRUE(std::filesystem::exists(VolumeSequence::DensityPath(*dir_ / "budget", f)));
+}
+
+// A run that dies part-way and is resumed writes what an uninterrupted run writes, bit for bit:
+// recorded windows are not redone, the next one starts from the kept solves of the frames it
+// shares. The same for frame-by-frame runs (no 4-D solve) with warm start and velocity, which
+// go on from the last recorded frame's solve.
+TEST_F(Windows, AResumedRunEqualsAnUninterruptedOne) {
+  const std::vector<std::string> windowed = {"temporal.window_frames=2"};
+  Run("windowed-whole", windowed);
+  CrashThenResume("windowed-resumed", windowed, 5);  // windows 0 and 1 recorded, 2 begun
+  ExpectSameOutput("windowed-whole", "windowed-resumed", true);
+  const YAML::Node report = YAML::LoadFile(*dir_ / "windowed-resumed/report.yaml");
+  EXPECT_EQ(report["frames"].size(), std::size_t(kFrames));
+  EXPECT_EQ(report["temporal"]["windows"].size(), 4u);
+
+  const std::vector<std::string> frame_by_frame = {"temporal.enabled=false", "solver.warm_start=true"};
+  Run("frames-whole", frame_by_frame);
+  CrashThenResume("frames-resumed", frame_by_frame, 4);
+  ExpectSameOutput("frames-whole", "frames-resumed", true);
+}
+
+// An output folder with an earlier run is refused, naming it, unless the run is resumed or
+// overwritten; a resume with another config is refused, naming the plan it differs from.
+TEST_F(Windows, AnEarlierRunIsRefusedResumedOrOverwritten) {
+  const std::vector<std::string> quick = {"temporal.enabled=false", "velocity.enabled=false"};
+  Run("again", quick);
+  const std::string out = *dir_ / "again";
+  try {
+    Run("again", quick);
+    FAIL() << "expected the second run to be refused";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(out + ": holds an earlier reconstruction", 0), 0u)
+        << e.what();
+  }
+  ReconInputs other = Inputs({"temporal.enabled=false", "velocity.enabled=false",
+                              "solver.iterations=7"});
+  other.resume = true;
+  try {
+    Reconstruct(other, out);
+    FAIL() << "expected a resume with another config to be refused";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(out + "/progress/run.yaml: the run there had another", 0),
+              0u) << e.what();
+  }
+  other.resume = false;
+  other.overwrite = true;
+  const ReconSummary s = Reconstruct(other, out);
+  EXPECT_EQ(s.frames.size(), std::size_t(kFrames));
+  EXPECT_EQ(YAML::LoadFile(out + "/report.yaml")["config"]["solver"]["iterations"].as<int>(), 7);
 }
 
 TEST(WindowsConfig, AHaloOfNoFrameIsRefusedNamingTheKey) {

@@ -42,6 +42,7 @@ void RegisterDemo(CLI::App& app) {
     in.recording_dir = out + "/synth/recording";
     in.config = BuiltinBalancedConfig();
     in.config_path = "<built-in balanced.yaml>";
+    in.overwrite = true;  // the demo's own folder: a second demo replaces the first
     const recon::ReconSummary rs = RunRecon(in, out + "/recon");
 
     const synth::EvalOptions eval_options;

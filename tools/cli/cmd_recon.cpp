@@ -12,6 +12,7 @@ void RegisterRecon(CLI::App& app) {
   struct Args {
     std::string rig, recording, config, out = "recon-out";
     int64_t first = 0, count = -1;
+    bool resume = false, overwrite = false;
     std::vector<std::string> set;
   };
   auto args = std::make_shared<Args>();
@@ -25,6 +26,10 @@ void RegisterRecon(CLI::App& app) {
   cmd->add_option("-o,--out", args->out, "output folder")->capture_default_str();
   cmd->add_option("--first", args->first, "first frame index")->capture_default_str();
   cmd->add_option("--frames", args->count, "number of frames (-1: all)")->capture_default_str();
+  cmd->add_flag("--resume", args->resume,
+                "finish an interrupted run in --out: redo only the frames or windows its "
+                "progress/ records lack (same rig, recording, config and frames)");
+  cmd->add_flag("--overwrite", args->overwrite, "replace an earlier run in --out");
   cmd->callback([args] {
     recon::ReconInputs in;
     in.rig = calib::LoadRig(args->rig);
@@ -38,6 +43,8 @@ void RegisterRecon(CLI::App& app) {
     for (const std::string& o : args->set) in.config_path += " --set " + o;
     in.first_frame = args->first;
     in.max_frames = args->count;
+    in.resume = args->resume;
+    in.overwrite = args->overwrite;
     RunRecon(in, args->out);
     spdlog::info("recon: wrote {0}/report.yaml, {0}/density/, {0}/png/", args->out);
   });

@@ -8,10 +8,15 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include "io/report_yaml.hpp"
 #include "tomofluid/recon/pictures.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 
 namespace tomofluid::recon {
+
+using detail::EmitFrame;
+using detail::EmitRounds;
+using detail::EmitWindow;
 
 ReconWriter::ReconWriter(std::string out_dir, const OutputOptions& output, bool with_velocity,
                          const std::vector<calib::CameraModel>& cameras)
@@ -54,64 +59,6 @@ void ReconWriter::WriteSequence(const VolumeSequence& sequence) const {
   if (output_.npy) sequence.Save(dir_);
 }
 
-namespace {
-
-// One round of the 4-D solve: the terms of the energy it lowers and its timings.
-void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool tomofluid) {
-  out << YAML::Flow << YAML::BeginMap;
-  out << YAML::Key << "data_residual" << YAML::Value << it.data_residual;
-  out << YAML::Key << "total_variation" << YAML::Value << it.total_variation;
-  out << YAML::Key << "consistency" << YAML::Value << it.consistency;
-  out << YAML::Key << "temporal_l2" << YAML::Value << it.temporal_l2;
-  out << YAML::Key << "flow_data" << YAML::Value << it.flow_data;
-  out << YAML::Key << "flow_tv" << YAML::Value << it.flow_tv;
-  out << YAML::Key << "flow_divergence" << YAML::Value << it.flow_divergence;
-  if (tomofluid) {
-    out << YAML::Key << "energy_data" << YAML::Value << it.x_energy.data;
-    out << YAML::Key << "energy_tv" << YAML::Value << it.x_energy.tv;
-    out << YAML::Key << "energy_anchors" << YAML::Value << it.x_energy.anchors;
-    out << YAML::Key << "energy" << YAML::Value << it.x_energy.Total();
-  }
-  out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
-  out << YAML::Key << "flow_s" << YAML::Value << it.seconds_flow;
-  out << YAML::Key << "x_step_s" << YAML::Value << it.seconds_x;
-  out << YAML::EndMap;
-}
-
-// One frame: its timings, the first solve's convergence and the velocity's energies.
-void EmitFrame(YAML::Emitter& out, const FrameReport& fr) {
-  out << YAML::BeginMap;
-  out << YAML::Key << "frame" << YAML::Value << fr.frame_index;
-  out << YAML::Key << "total_s" << YAML::Value << fr.total_s;
-  out << YAML::Key << "load_s" << YAML::Value << fr.load_s;
-  out << YAML::Key << "hull_s" << YAML::Value << fr.hull_s;
-  if (fr.velocity_s > 0.0) out << YAML::Key << "velocity_s" << YAML::Value << fr.velocity_s;
-  if (fr.novel_views > 0) {
-    out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
-    out << YAML::Key << "novel_views_s" << YAML::Value << fr.novel_views_s;
-  }
-  out << YAML::Key << "solve_s" << YAML::Value << fr.solve.seconds;
-  out << YAML::Key << "write_s" << YAML::Value << fr.write_s;
-  out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
-  out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
-  out << YAML::Key << "plane_by_plane" << YAML::Value << fr.solve.plane_by_plane;
-  out << YAML::Key << "hull_fraction" << YAML::Value << fr.hull_fraction;
-  out << YAML::Key << "residual" << YAML::Value << YAML::Flow << fr.solve.residual;
-  out << YAML::Key << "relative_change" << YAML::Value << YAML::Flow << fr.solve.relative_change;
-  if (!fr.flow.data_term.empty()) {
-    out << YAML::Key << "velocity_energy" << YAML::Value << YAML::BeginMap;
-    out << YAML::Key << "data" << YAML::Value << YAML::Flow << fr.flow.data_term;
-    out << YAML::Key << "tv" << YAML::Value << YAML::Flow << fr.flow.tv_term;
-    out << YAML::Key << "divergence" << YAML::Value << YAML::Flow << fr.flow.divergence_term;
-    out << YAML::EndMap;
-  }
-  if (!fr.solve.total_variation.empty())
-    out << YAML::Key << "total_variation" << YAML::Value << YAML::Flow << fr.solve.total_variation;
-  out << YAML::EndMap;
-}
-
-}  // namespace
-
 void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary) const {
   const ReconConfig& cfg = in.config;
   const Grid& grid = summary.grid;
@@ -135,12 +82,6 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   const bool tomofluid = cfg.temporal.method == "tomofluid";
-  auto emit_rounds = [&](const TemporalReport& temporal) {
-    out << YAML::Key << "stop_reason" << YAML::Value << temporal.stop_reason;
-    out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
-    for (const OuterIterationReport& it : temporal.outer) EmitOuterIteration(out, it, tomofluid);
-    out << YAML::EndSeq;
-  };
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
@@ -148,20 +89,11 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
     out << YAML::Key << "total_s" << YAML::Value << summary.temporal_s;
     out << YAML::Key << "window_frames" << YAML::Value << summary.window_frames;
     if (summary.windows.empty()) {
-      emit_rounds(summary.temporal);
+      EmitRounds(out, summary.temporal, tomofluid);
     } else {
       out << YAML::Key << "halo_frames" << YAML::Value << cfg.temporal.Halo();
       out << YAML::Key << "windows" << YAML::Value << YAML::BeginSeq;
-      for (const WindowReport& w : summary.windows) {
-        out << YAML::BeginMap;
-        out << YAML::Key << "frames" << YAML::Value << YAML::Flow << YAML::BeginSeq
-            << w.first_frame << w.last_frame << YAML::EndSeq;
-        out << YAML::Key << "solved" << YAML::Value << YAML::Flow << YAML::BeginSeq
-            << w.solved_first << w.solved_last << YAML::EndSeq;
-        out << YAML::Key << "total_s" << YAML::Value << w.solve_s;
-        emit_rounds(w.temporal);
-        out << YAML::EndMap;
-      }
+      for (const WindowReport& w : summary.windows) EmitWindow(out, w, tomofluid);
       out << YAML::EndSeq;
     }
     out << YAML::EndMap;

@@ -12,7 +12,9 @@
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
+#include <yaml-cpp/yaml.h>
 
+#include "pipeline/progress.hpp"
 #include "pipeline/stages.hpp"
 #include "tomofluid/recon/recon_output.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
@@ -138,14 +140,35 @@ double SecondsSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
-// What the driver's two paths share: the run's frames, its solver, writer and summary.
+// What a resumed run must share with the run it finishes: the config as used, the inputs, the
+// frames and the windows.
+std::string RunPlan(const ReconInputs& in, const std::vector<int64_t>& frames, RunSwitches on,
+                    int window_frames) {
+  YAML::Emitter out;
+  out.SetDoublePrecision(17);
+  out << YAML::BeginMap;
+  out << YAML::Key << "rig" << YAML::Value << in.rig_path;
+  out << YAML::Key << "recording" << YAML::Value << in.recording_dir;
+  out << YAML::Key << "frames" << YAML::Value << YAML::Flow << frames;
+  out << YAML::Key << "velocity" << YAML::Value << on.velocity;
+  out << YAML::Key << "temporal" << YAML::Value << on.temporal;
+  out << YAML::Key << "window_frames" << YAML::Value << window_frames;
+  out << YAML::Key << "config" << YAML::Value << in.config.ToYaml();
+  out << YAML::EndMap;
+  return std::string(out.c_str()) + "\n";
+}
+
+// What the driver's two paths share: the run's frames, its solver, writer, progress records
+// and summary.
 struct Run {
   const ReconInputs& in;
+  const capture::RecordingReader& recording;
   const std::vector<int64_t>& frames;
   const RunSwitches on;
   FrameSolver& solver;
-  const ViewStage& views;
+  ViewStage& views;
   const ReconWriter& writer;
+  RunProgress& records;
   const FrameClock& clock;
   const ReconProgress& progress;
   ReconSummary& summary;
@@ -169,11 +192,18 @@ struct Run {
 };
 
 // Without the 4-D solve: each frame is written as it finishes, with its velocity from the flow
-// to the next frame, and only the previous frame is kept.
+// to the next frame, and only the previous frame is kept. A frame is one unit of the progress
+// records; a resumed run starts after the last recorded frame, from its kept solve.
 void StreamFrames(Run& run) {
   const std::size_t T = run.frames.size();
+  const bool keep_previous = run.on.velocity || run.in.config.warm_start;
   Volume previous;
-  for (std::size_t k = 0; k < T; ++k) {
+  const std::size_t start = run.records.units_done();
+  if (start > 0 && keep_previous) {
+    previous = run.records.FirstSolve(run.frames[start - 1], run.summary.grid);
+    run.solver.Resume(previous);
+  }
+  for (std::size_t k = start; k < T; ++k) {
     FrameResult r = run.solver.Solve(run.frames[k]);
     const auto t_write = std::chrono::steady_clock::now();
     run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
@@ -189,23 +219,40 @@ void StreamFrames(Run& run) {
     }
     r.report.total_s += r.report.write_s + r.report.velocity_s;
     run.summary.frames.push_back(r.report);
-    if (run.on.velocity) previous = std::move(r.density);
+    std::vector<FrameReport> reports{r.report};
+    if (k > 0) reports.insert(reports.begin(), run.summary.frames[k - 1]);  // its flow, now
+    std::vector<std::pair<int64_t, const Volume*>> kept;
+    if (keep_previous) kept.emplace_back(run.frames[k], &r.density);
+    run.records.Record(reports, nullptr, kept);
+    if (keep_previous) previous = std::move(r.density);
     run.Progress(k);
   }
 }
 
 // The 4-D solve in windows of `window` frames (all frames: one window). Each window's frames
 // are solved on their own first, in frame order, then together; its interior frames are
-// written, and the first solves of the frames the next window shares are kept for it.
+// written, and the first solves of the frames the next window shares are kept for it. A window
+// is one unit of the progress records; a resumed run rebuilds the shared frames of the last
+// recorded window (their views and hulls again, their kept solves) and goes on from there.
 void SolveInWindows(Run& run, std::size_t window) {
   const std::size_t T = run.frames.size();
   const std::vector<Window> windows =
       PlanWindows(T, window, std::size_t(run.in.config.temporal.Halo()));
   std::vector<FrameResult> held;  // frames [held_begin, held_begin + held.size())
   std::size_t held_begin = 0;
-  for (std::size_t i = 0; i < windows.size(); ++i) {
+  const std::size_t start = run.records.units_done();
+  if (start > 0 && start < windows.size()) {
+    held_begin = windows[start].begin;
+    for (std::size_t k = held_begin; k < windows[start - 1].end; ++k) {
+      held.push_back(LoadFrame(run.views, run.recording, run.frames[k], run.in.config));
+      held.back().density = run.records.FirstSolve(run.frames[k], run.summary.grid);
+    }
+    run.solver.Resume(held.back().density);
+  }
+  for (std::size_t i = start; i < windows.size(); ++i) {
     const Window& w = windows[i];
-    for (std::size_t k = held_begin + held.size(); k < w.end; ++k) {
+    const std::size_t solved_before = held_begin + held.size();
+    for (std::size_t k = solved_before; k < w.end; ++k) {
       held.push_back(run.Solve(k));
       run.Progress(k);
     }
@@ -227,11 +274,16 @@ void SolveInWindows(Run& run, std::size_t window) {
       const std::size_t pair = std::min(k, T - 2);  // the last frame: the last pair
       run.WriteVelocity(flows[pair - w.begin], pair, pair + 1, k, f.density);
     }
+    std::vector<std::pair<int64_t, const Volume*>> kept;
+    for (std::size_t k = shared; k < w.end; ++k)
+      kept.emplace_back(run.frames[k], &first_solves[k - shared]);
+    const std::vector<FrameReport> reports(run.summary.frames.begin() + solved_before,
+                                           run.summary.frames.begin() + w.end);
+    run.records.Record(reports, &report, kept);
     for (std::size_t k = shared; k < w.end; ++k)
       held[k - w.begin].density = std::move(first_solves[k - shared]);
     run.summary.temporal_s += report.solve_s;
-    if (windows.size() == 1) run.summary.temporal = std::move(report.temporal);
-    else run.summary.windows.push_back(std::move(report));
+    run.summary.windows.push_back(std::move(report));
   }
 }
 
@@ -252,14 +304,23 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", frames.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
   const RunSwitches on = DecideSwitches(cfg, frames.size());
+  RunProgress records(out_dir, RunPlan(in, frames, on, memory.window_frames), in.resume,
+                      in.overwrite);
+  summary.frames = records.frames();
+  summary.windows = records.windows();
+  for (const WindowReport& w : summary.windows) summary.temporal_s += w.solve_s;
   const ReconWriter writer(out_dir, cfg.output, on.velocity, in.rig.cameras);
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   FrameSolver solver(views, recording, cfg, progress.on_sweep);
-  Run run{in, frames, on, solver, views, writer, clock, progress, summary};
+  Run run{in, recording, frames, on, solver, views, writer, records, clock, progress, summary};
   if (on.temporal) {
     summary.window_frames = memory.window_frames;
     SolveInWindows(run, std::size_t(memory.window_frames));
+    if (summary.windows.size() == 1) {  // the whole sequence in one window
+      summary.temporal = std::move(summary.windows.front().temporal);
+      summary.windows.clear();
+    }
   } else {
     StreamFrames(run);
   }

@@ -199,20 +199,27 @@ std::vector<uint8_t> CarveHull(const Grid& grid, const FrameViews& views, const 
 
 // --- per-frame solve ---------------------------------------------------------------------------
 
-FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recording, int64_t frame,
-                       const ReconConfig& cfg, const Volume* init, const SweepCallback& on_sweep) {
-  const auto t0 = std::chrono::steady_clock::now();
+FrameResult LoadFrame(ViewStage& stage, const capture::RecordingReader& recording, int64_t frame,
+                      const ReconConfig& cfg) {
   FrameResult r;
   r.report.frame_index = frame;
   FrameViews views = stage.Load(recording, frame, &r.report);
-  std::vector<uint8_t> hull = CarveHull(stage.solve().grid(), views, cfg, &r.report);
-  SartOptions sart = cfg.sart;
-  if (!views.view_weights.empty()) sart.view_weights = views.view_weights;
-  r.density = SolveSart(stage.solve(), views.solve_images, sart,
-                        cfg.use_visual_hull ? &hull : nullptr, &r.report.solve, init, on_sweep);
+  r.data.hull = CarveHull(stage.solve().grid(), views, cfg, &r.report);
   r.captured = std::move(views.captured);
-  r.data = {std::move(views.solve_images), std::move(hull)};
+  r.data.images = std::move(views.solve_images);
   r.view_weights = std::move(views.view_weights);
+  return r;
+}
+
+FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recording, int64_t frame,
+                       const ReconConfig& cfg, const Volume* init, const SweepCallback& on_sweep) {
+  const auto t0 = std::chrono::steady_clock::now();
+  FrameResult r = LoadFrame(stage, recording, frame, cfg);
+  SartOptions sart = cfg.sart;
+  if (!r.view_weights.empty()) sart.view_weights = r.view_weights;
+  r.density = SolveSart(stage.solve(), r.data.images, sart,
+                        cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init,
+                        on_sweep);
   r.report.total_s = SecondsSince(t0);
   return r;
 }

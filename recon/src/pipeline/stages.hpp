@@ -109,6 +109,9 @@ struct FrameResult {
   Volume density;
 };
 
+// Views and hull of one frame, not solved yet (density empty).
+FrameResult LoadFrame(ViewStage& views, const capture::RecordingReader& recording, int64_t frame,
+                      const ReconConfig& config);
 // Views, hull and the per-frame solve of one frame, started from init (nullptr: zero).
 FrameResult SolveFrame(ViewStage& views, const capture::RecordingReader& recording, int64_t frame,
                        const ReconConfig& config, const Volume* init, const SweepCallback& on_sweep);
@@ -121,6 +124,10 @@ class FrameSolver {
               const ReconConfig& config, SweepCallback on_sweep)
       : views_(views), recording_(recording), config_(config), on_sweep_(std::move(on_sweep)) {}
   FrameResult Solve(int64_t frame);
+  // A resumed run: `previous` is the own solve of the frame before the next one to solve.
+  void Resume(Volume previous) {
+    if (config_.warm_start) previous_ = std::move(previous);
+  }
 
  private:
   ViewStage& views_;

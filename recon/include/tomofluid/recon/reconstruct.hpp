@@ -30,6 +30,10 @@ struct ReconInputs {
   // Frames to reconstruct: [first_frame, first_frame + max_frames) of the complete groups.
   int64_t first_frame = 0;
   int64_t max_frames = -1;  // -1: all
+  // An output folder that holds an earlier run is refused, unless `resume` (finish it: only the
+  // frames or windows that its progress/ records lack are redone) or `overwrite` (replace it).
+  bool resume = false;
+  bool overwrite = false;
 };
 
 // Times are wall seconds (`_s`).

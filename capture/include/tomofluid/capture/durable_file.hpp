@@ -1,6 +1,6 @@
-// Internal: writing files so that they survive a crash (fsync, rename, fsync of the folder).
-// The recording writer and `capture recover` both replace files this way; one implementation
-// keeps their guarantees the same. The int-returning helpers give 0 or an errno value, for
+// Writing files so that they survive a crash (fsync, rename, fsync of the folder): the recording
+// writer, `capture recover` and the reconstruction's progress records all replace files this way,
+// so their guarantees are the same. The int-returning helpers give 0 or an errno value, for
 // callers that name the file in their own message; WriteFileAtomic throws.
 #pragma once
 
