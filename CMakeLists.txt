@@ -30,6 +30,7 @@ if(TOMOFLUID_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+add_subdirectory(base)
 add_subdirectory(calib)
 add_subdirectory(capture)
 add_subdirectory(recon)
