@@ -6,7 +6,7 @@ target_include_directories(tomofluid_capture
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(tomofluid_capture
   PUBLIC yaml-cpp ${OpenCV_LIBS}
-  PRIVATE spdlog::spdlog fmt::fmt)
+  PRIVATE tomofluid::base spdlog::spdlog fmt::fmt)
 if(TOMOFLUID_WITH_ARAVIS)
   target_link_libraries(tomofluid_capture PRIVATE PkgConfig::aravis)
   target_compile_definitions(tomofluid_capture PUBLIC TOMOFLUID_WITH_ARAVIS=1)

@@ -4,7 +4,6 @@
 #include <cassert>
 #include <cmath>
 #include <fstream>
-#include <map>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -19,6 +18,7 @@ extern "C" {
 }
 
 #include "calib_internal.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::calib {
 
@@ -197,61 +197,9 @@ std::string Board::Summary() const {
 // ---------------------------------------------------------------------------------------------
 // Board file
 
-namespace {
-
-[[noreturn]] void Fail(const std::string& path, const std::string& key, const std::string& what) {
-  throw std::runtime_error(fmt::format("{}: {}: {}", path, key, what));
-}
-
-std::string Found(const YAML::Node& node) {
-  if (node.IsScalar()) return fmt::format("'{}'", node.Scalar());
-  if (node.IsSequence()) return fmt::format("a list of {}", node.size());
-  if (node.IsMap()) return "a map";
-  return "nothing";
-}
-
-double ReadNumber(const std::string& path, const YAML::Node& node, const char* key,
-                  const char* expected) {
-  double value;
-  // A quoted scalar ("0.03") is a string in YAML.
-  if (!node.IsScalar() || node.Tag() == "!" || !YAML::convert<double>::decode(node, value) ||
-      !std::isfinite(value)) {
-    Fail(path, key, fmt::format("found {} (expected {})", Found(node), expected));
-  }
-  return value;
-}
-
-int ReadInt(const std::string& path, const YAML::Node& node, const char* key, int min,
-            const char* expected) {
-  int value;
-  if (!node.IsScalar() || node.Tag() == "!" || !YAML::convert<int>::decode(node, value) ||
-      value < min) {
-    Fail(path, key, fmt::format("found {} (expected {})", Found(node), expected));
-  }
-  return value;
-}
-
-}  // namespace
-
 Board LoadBoard(const std::string& path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw std::runtime_error(fmt::format("{}: cannot open", path));
-  } catch (const YAML::Exception& e) {
-    throw std::runtime_error(fmt::format("{}: line {}: {}", path, e.mark.line + 1, e.msg));
-  }
-  if (!root.IsMap()) {
-    throw std::runtime_error(fmt::format("{}: found {} (expected a map of board keys)", path,
-                                         Found(root)));
-  }
-  struct Spec {
-    const char* key;
-    bool required;
-    const char* expected;
-  };
-  static const Spec kSpecs[] = {
+  base::YamlMap root(base::LoadYamlFile(path, "a board file"), path, "", "a map of board keys");
+  root.Expect({
       {"target_type", true, "apriltag_grid or aprilgrid"},
       {"tagCols", true, "the number of tags per row, > 0"},
       {"tagRows", true, "the number of tags per column, > 0"},
@@ -259,59 +207,41 @@ Board LoadBoard(const std::string& path) {
       {"tagSpacing", false, "the gap between tags / tagSize, > 0 (1.0 for apriltag_grid)"},
       {"family", false, "tag36h11"},
       {"first_id", false, "the id of the bottom-left tag, >= 0"},
+  });
+  // An integer at least `min` (the YAML reader checks it is an integer).
+  auto read_int = [&root](const char* key, int min, const char* expected) {
+    const int value = root.Required<int>(key, expected);
+    if (value < min) root.Fail(key, "found " + base::DescribeYaml(root.Get(key)), expected);
+    return value;
   };
-  std::string names;
-  for (const Spec& spec : kSpecs) names += std::string(names.empty() ? "" : ", ") + spec.key;
-  std::map<std::string, int> seen;
-  for (const auto& entry : root) {
-    const std::string key = entry.first.IsScalar() ? entry.first.Scalar() : Found(entry.first);
-    bool known = false;
-    for (const Spec& spec : kSpecs) known = known || key == spec.key;
-    if (!known) Fail(path, key, fmt::format("unknown key (expected one of: {})", names));
-    // yaml-cpp keeps duplicate keys silently; the second value would be ignored.
-    if (++seen[key] > 1) Fail(path, key, "duplicate key");
-  }
-  for (const Spec& spec : kSpecs) {
-    if (spec.required && !seen.count(spec.key)) {
-      Fail(path, spec.key, fmt::format("missing (expected {})", spec.expected));
-    }
-  }
 
   Board board;
-  const YAML::Node type = root["target_type"];
-  if (type.IsScalar() && type.Scalar() == "apriltag_grid") {
+  const char* kType = "apriltag_grid or aprilgrid";
+  const std::string type = root.Required<std::string>("target_type", kType);
+  if (type == "apriltag_grid") {
     board.type = BoardType::kAprilTagGrid;
-  } else if (type.IsScalar() && type.Scalar() == "aprilgrid") {
+  } else if (type == "aprilgrid") {
     board.type = BoardType::kAprilGrid;
   } else {
-    Fail(path, "target_type", fmt::format("found {} (expected apriltag_grid or aprilgrid)", Found(type)));
+    root.Fail("target_type", "found " + base::DescribeYaml(root.Get("target_type")), kType);
   }
-  board.tag_cols = ReadInt(path, root["tagCols"], "tagCols", 1, "a number of tags > 0");
-  board.tag_rows = ReadInt(path, root["tagRows"], "tagRows", 1, "a number of tags > 0");
-  board.tag_size_m = ReadNumber(path, root["tagSize"], "tagSize", "a size in metres > 0");
-  if (!(board.tag_size_m > 0)) {
-    Fail(path, "tagSize", fmt::format("found {} (expected a size in metres > 0)", Found(root["tagSize"])));
+  board.tag_cols = read_int("tagCols", 1, "a number of tags > 0");
+  board.tag_rows = read_int("tagRows", 1, "a number of tags > 0");
+  const char* kSize = "a size in metres > 0";
+  board.tag_size_m = root.Required<double>("tagSize", kSize);
+  if (!(board.tag_size_m > 0))
+    root.Fail("tagSize", "found " + base::DescribeYaml(root.Get("tagSize")), kSize);
+  if (!root.Read("tagSpacing", &board.tag_spacing, "a ratio > 0") &&
+      board.type == BoardType::kAprilGrid) {
+    root.Fail("tagSpacing", "missing", "the gap between tags / tagSize, > 0");
   }
-  if (root["tagSpacing"]) {
-    board.tag_spacing = ReadNumber(path, root["tagSpacing"], "tagSpacing", "a ratio > 0");
-  } else if (board.type == BoardType::kAprilGrid) {
-    Fail(path, "tagSpacing", "missing (expected the gap between tags / tagSize, > 0)");
-  }
-  if (root["family"]) {
-    const YAML::Node family = root["family"];
-    if (!family.IsScalar() || family.Scalar() != "tag36h11") {
-      Fail(path, "family", fmt::format("found {} (expected tag36h11)", Found(family)));
-    }
-  }
-  if (root["first_id"]) {
-    board.first_id = ReadInt(path, root["first_id"], "first_id", 0, "a tag id >= 0");
-  }
+  std::string family;
+  if (root.Read("family", &family, "tag36h11") && family != "tag36h11")
+    root.Fail("family", "found " + base::DescribeYaml(root.Get("family")), "tag36h11");
+  if (root.Has("first_id")) board.first_id = read_int("first_id", 0, "a tag id >= 0");
   const std::string error = board.Check();
-  if (!error.empty()) {
-    // Check() starts with the key's name ("tagSpacing = ..."): name it as the file spells it.
-    const std::string key = error.substr(0, error.find_first_of(" ="));
-    Fail(path, key == "tagCols" ? "tagCols/tagRows" : key, error);
-  }
+  // Check() starts with the key's name ("tagSpacing = ..."), as the file spells it.
+  if (!error.empty()) base::ThrowCheckError(path, "", error);
   return board;
 }
 

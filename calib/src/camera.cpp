@@ -110,7 +110,7 @@ std::string ParseLensModel(const std::string& name, mrcal_lensmodel_t* lensmodel
   }
   if (!mrcal_lensmodel_metadata(lensmodel).has_gradients) {
     // mrcal_unproject() needs the gradients; today only CAHVORE lacks them.
-    return fmt::format("'{}': not supported (mrcal cannot unproject this model)", name);
+    return fmt::format("'{}': not supported (expected a model that mrcal can unproject)", name);
   }
   if (lensmodel->type == MRCAL_LENSMODEL_SPLINED_STEREOGRAPHIC) {
     const auto& config = lensmodel->LENSMODEL_SPLINED_STEREOGRAPHIC__config;
@@ -142,8 +142,8 @@ std::optional<FieldError> CheckCameraFields(const CameraModel& camera) {
     // 4 to 6: the optional radial terms k1, k2.
     if (camera.intrinsics.size() < 4 || camera.intrinsics.size() > 6) {
       return FieldError{"intrinsics",
-                        fmt::format("{} values, orthographic needs 4 (px_per_m_x, px_per_m_y, cx, "
-                                    "cy), 5 (+ k1) or 6 (+ k1, k2)",
+                        fmt::format("{} values (expected 4 to 6 for orthographic: px_per_m_x, "
+                                    "px_per_m_y, cx, cy, then optional k1, k2)",
                                     camera.intrinsics.size())};
     }
     num_params = camera.intrinsics.size();
@@ -155,8 +155,9 @@ std::optional<FieldError> CheckCameraFields(const CameraModel& camera) {
     has_core = mrcal_lensmodel_metadata(&lensmodel).has_core;
   }
   if (camera.intrinsics.size() != num_params) {
-    return FieldError{"intrinsics", fmt::format("{} values, {} needs {}", camera.intrinsics.size(),
-                                                camera.lensmodel, num_params)};
+    return FieldError{"intrinsics", fmt::format("{} values (expected {} for {})",
+                                                camera.intrinsics.size(), num_params,
+                                                camera.lensmodel)};
   }
   for (size_t i = 0; i < camera.intrinsics.size(); ++i) {
     if (!std::isfinite(camera.intrinsics[i])) {

@@ -6,7 +6,6 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <memory>
 #include <stdexcept>
 
@@ -14,6 +13,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "calib_internal.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 #include "mrcal_c.hpp"
 
 namespace tomofluid::calib {
@@ -78,195 +78,90 @@ void WriteFile(const std::string& path, const std::string& content) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Reading YAML: every failure names the file and the key path.
+// Reading YAML (tomofluid/base/yaml_reader.hpp): every failure names the file and the key path.
 
-// What a node holds, for "found ..." in messages.
-std::string Describe(const YAML::Node& node) {
-  switch (node.Type()) {
-    case YAML::NodeType::Null:
-      return "nothing";
-    case YAML::NodeType::Scalar:
-      return fmt::format("'{}'", node.Scalar());
-    case YAML::NodeType::Sequence:
-      return fmt::format("a list of {}", node.size());
-    case YAML::NodeType::Map:
-      return "a map";
-    default:
-      return "an undefined node";
-  }
+using base::YamlMap;
+
+std::string ReadName(YamlMap& m, const std::string& key) {
+  const std::string value = m.Required<std::string>(key, "a non-empty string");
+  if (value.empty()) m.Fail(key, "found ''", "a non-empty string");
+  return value;
 }
 
-// One key a map may hold, and what its value should be (for "missing (expected ...)").
-struct KeySpec {
-  const char* key;
-  bool required;
-  const char* expected;
-};
+int ReadPositiveInt(const YAML::Node& node, const std::string& file, const std::string& key) {
+  const char* kExpected = "a positive integer";
+  const int value = base::ReadYamlValue<int>(node, file, key, kExpected);
+  if (value <= 0) base::ThrowYamlError(file, key, "found " + base::DescribeYaml(node), kExpected);
+  return value;
+}
 
-class YamlReader {
- public:
-  explicit YamlReader(std::string file) : file_(std::move(file)) {}
-
-  [[noreturn]] void Fail(const std::string& key_path, const std::string& message) const {
-    throw std::runtime_error(fmt::format("{}: {}: {}", file_, key_path, message));
-  }
-
-  // Checks that `node` is a map whose keys are all in `specs` (once each) and that the required
-  // ones are there.
-  void CheckMap(const YAML::Node& node, const std::string& path, const std::vector<KeySpec>& specs,
-                const std::string& expected) const {
-    if (!node.IsMap()) Fail(path, fmt::format("found {} (expected {})", Describe(node), expected));
-    std::string names;
-    for (const KeySpec& spec : specs) names += std::string(names.empty() ? "" : ", ") + spec.key;
-    std::map<std::string, int> seen;
-    for (const auto& entry : node) {
-      if (!entry.first.IsScalar()) {
-        Fail(path, fmt::format("found a key that is {} (expected one of: {})",
-                               Describe(entry.first), names));
-      }
-      const std::string& key = entry.first.Scalar();
-      bool known = false;
-      for (const KeySpec& spec : specs) known = known || key == spec.key;
-      if (!known) Fail(Join(path, key), fmt::format("unknown key (expected one of: {})", names));
-      // yaml-cpp keeps duplicate keys silently; a second value would be ignored.
-      if (++seen[key] > 1) Fail(Join(path, key), "duplicate key");
-    }
-    for (const KeySpec& spec : specs) {
-      if (spec.required && !seen.count(spec.key)) {
-        Fail(Join(path, spec.key), fmt::format("missing (expected {})", spec.expected));
-      }
-    }
-  }
-
-  std::string ReadString(const YAML::Node& node, const std::string& path) const {
-    if (!node.IsScalar() || node.Scalar().empty()) {
-      Fail(path, fmt::format("found {} (expected a non-empty string)", Describe(node)));
-    }
-    return node.Scalar();
-  }
-
-  double ReadDouble(const YAML::Node& node, const std::string& path) const {
-    CheckNumberScalar(node, path, "a number");
-    double value;
-    if (!YAML::convert<double>::decode(node, value)) {
-      Fail(path, fmt::format("found {} (expected a number)", Describe(node)));
-    }
-    if (!std::isfinite(value)) {
-      Fail(path, fmt::format("found {} (expected a finite number)", Describe(node)));
-    }
-    return value;
-  }
-
-  int ReadPositiveInt(const YAML::Node& node, const std::string& path) const {
-    CheckNumberScalar(node, path, "a positive integer");
-    int value;
-    if (!YAML::convert<int>::decode(node, value) || value <= 0) {
-      Fail(path, fmt::format("found {} (expected a positive integer)", Describe(node)));
-    }
-    return value;
-  }
-
-  // A list of doubles; `length` < 0 accepts any length.
-  std::vector<double> ReadDoubles(const YAML::Node& node, const std::string& path, int length,
-                                  const std::string& expected) const {
-    if (!node.IsSequence() || (length >= 0 && static_cast<int>(node.size()) != length)) {
-      Fail(path, fmt::format("found {} (expected {})", Describe(node), expected));
-    }
-    std::vector<double> values;
-    for (size_t i = 0; i < node.size(); ++i) {
-      values.push_back(ReadDouble(node[i], fmt::format("{}[{}]", path, i)));
-    }
-    return values;
-  }
-
-  static std::string Join(const std::string& path, const std::string& key) {
-    return path.empty() ? key : path + "." + key;
-  }
-
- private:
-  // A quoted scalar ("1.0") is a string in YAML, even if yaml-cpp would convert it.
-  void CheckNumberScalar(const YAML::Node& node, const std::string& path,
-                         const char* expected) const {
-    if (!node.IsScalar()) {
-      Fail(path, fmt::format("found {} (expected {})", Describe(node), expected));
-    }
-    if (node.Tag() == "!") {
-      Fail(path, fmt::format("found the quoted string {} (expected {})", Describe(node), expected));
-    }
-  }
-
-  std::string file_;
-};
+// A list of numbers; `length` < 0 accepts any length.
+std::vector<double> ReadDoubles(YamlMap& m, const std::string& key, int length,
+                                const std::string& expected) {
+  const YAML::Node node = m.Get(key);
+  if (!node.IsSequence() || (length >= 0 && static_cast<int>(node.size()) != length))
+    m.Fail(key, "found " + base::DescribeYaml(node), expected);
+  return base::ReadYamlValue<std::vector<double>>(node, m.file(), m.Key(key), expected);
+}
 
 constexpr const char* kCameraKeysHelp = "a map with name, imagersize, model, intrinsics, "
                                         "rt_cam_from_world, or with cameramodel (and name)";
 
-CameraModel ReadCamera(const YamlReader& reader, const YAML::Node& node, const std::string& path,
+CameraModel ReadCamera(const YAML::Node& node, const std::string& file, const std::string& path,
                        const std::filesystem::path& rig_folder) {
   CameraModel camera;
-  if (node.IsMap() && node["cameramodel"]) {
-    reader.CheckMap(node, path,
-                    {{"name", false, "a camera name"},
-                     {"cameramodel", true, "a .cameramodel file"}},
-                    kCameraKeysHelp);
-    const std::string file = reader.ReadString(node["cameramodel"], path + ".cameramodel");
-    std::filesystem::path model_path(file);
+  YamlMap m(node, file, path, kCameraKeysHelp);
+  if (node["cameramodel"].IsDefined()) {
+    m.Expect({{"name", false, "a camera name"}, {"cameramodel", true, "a .cameramodel file"}});
+    std::filesystem::path model_path(ReadName(m, "cameramodel"));
     if (model_path.is_relative()) model_path = rig_folder / model_path;
     try {
       camera = LoadCameraModel(model_path.string());
     } catch (const std::runtime_error& e) {
       // The inner message names the .cameramodel file; prefix where the reference is.
-      reader.Fail(path + ".cameramodel", e.what());
+      m.Fail("cameramodel", e.what(), "a readable mrcal .cameramodel file");
     }
-    if (node["name"]) camera.name = reader.ReadString(node["name"], path + ".name");
+    if (m.Has("name")) camera.name = ReadName(m, "name");
     return camera;
   }
 
-  reader.CheckMap(node, path,
-                  {{"name", true, "a camera name"},
-                   {"imagersize", true, "[width, height]"},
-                   {"model", true, "orthographic or an mrcal lens model name"},
-                   {"intrinsics", true, "a list of the model's parameters"},
-                   {"rt_cam_from_world", true, "[rx, ry, rz, tx, ty, tz]"}},
-                  kCameraKeysHelp);
-  camera.name = reader.ReadString(node["name"], path + ".name");
+  m.Expect({{"name", true, "a camera name"},
+            {"imagersize", true, "[width, height]"},
+            {"model", true, "orthographic or an mrcal lens model name"},
+            {"intrinsics", true, "a list of the model's parameters"},
+            {"rt_cam_from_world", true, "[rx, ry, rz, tx, ty, tz]"}});
+  camera.name = ReadName(m, "name");
 
-  const YAML::Node size = node["imagersize"];
-  if (!size.IsSequence() || size.size() != 2) {
-    reader.Fail(path + ".imagersize",
-                fmt::format("found {} (expected [width, height])", Describe(size)));
-  }
-  camera.width = reader.ReadPositiveInt(size[0], path + ".imagersize[0]");
-  camera.height = reader.ReadPositiveInt(size[1], path + ".imagersize[1]");
+  const YAML::Node size = m.Get("imagersize");
+  if (!size.IsSequence() || size.size() != 2)
+    m.Fail("imagersize", "found " + base::DescribeYaml(size), "[width, height]");
+  camera.width = ReadPositiveInt(size[0], file, m.Key("imagersize[0]"));
+  camera.height = ReadPositiveInt(size[1], file, m.Key("imagersize[1]"));
 
-  camera.lensmodel = reader.ReadString(node["model"], path + ".model");
-  camera.intrinsics = reader.ReadDoubles(node["intrinsics"], path + ".intrinsics", -1,
-                                         "a list of the model's parameters");
-  const std::vector<double> rt = reader.ReadDoubles(
-      node["rt_cam_from_world"], path + ".rt_cam_from_world", 6, "[rx, ry, rz, tx, ty, tz]");
+  camera.lensmodel = ReadName(m, "model");
+  camera.intrinsics = ReadDoubles(m, "intrinsics", -1, "a list of the model's parameters");
+  const std::vector<double> rt = ReadDoubles(m, "rt_cam_from_world", 6, "[rx, ry, rz, tx, ty, tz]");
   std::copy(rt.begin(), rt.end(), camera.rt_cam_from_world.begin());
 
   // What the readers above cannot see alone: the model name, and the intrinsics count it implies.
-  if (const auto error = internal::CheckCameraFields(camera)) {
-    reader.Fail(YamlReader::Join(path, error->key), error->message);
-  }
+  if (const auto error = internal::CheckCameraFields(camera))
+    base::ThrowCheckError(file, path, error->key + ": " + error->message);
   return camera;
 }
 
-VolumeBox ReadVolume(const YamlReader& reader, const YAML::Node& node) {
-  reader.CheckMap(node, "volume",
-                  {{"min_m", true, "[x, y, z] in metres"},
-                   {"max_m", true, "[x, y, z] in metres"},
-                   {"voxel_size_m", true, "a voxel edge length in metres"}},
-                  "a map with min_m, max_m, voxel_size_m");
+VolumeBox ReadVolume(YamlMap m) {
+  const char* kPoint = "[x, y, z] in metres";
+  m.Expect({{"min_m", true, kPoint},
+            {"max_m", true, kPoint},
+            {"voxel_size_m", true, "a voxel edge length in metres"}});
   VolumeBox volume;
-  const auto min_m = reader.ReadDoubles(node["min_m"], "volume.min_m", 3, "[x, y, z] in metres");
-  const auto max_m = reader.ReadDoubles(node["max_m"], "volume.max_m", 3, "[x, y, z] in metres");
+  const auto min_m = ReadDoubles(m, "min_m", 3, kPoint);
+  const auto max_m = ReadDoubles(m, "max_m", 3, kPoint);
   volume.min_m = Eigen::Vector3d(min_m[0], min_m[1], min_m[2]);
   volume.max_m = Eigen::Vector3d(max_m[0], max_m[1], max_m[2]);
-  volume.voxel_size_m = reader.ReadDouble(node["voxel_size_m"], "volume.voxel_size_m");
+  volume.voxel_size_m = m.Required<double>("voxel_size_m", "a number");
   const std::string error = volume.Check();
-  if (!error.empty()) reader.Fail("volume", error);
+  if (!error.empty()) m.FailCheck(error);
   return volume;
 }
 
@@ -318,44 +213,30 @@ std::string FlowList(const Container& values) {
 // rig.yaml
 
 Rig LoadRig(const std::string& path) {
-  const std::string content = ReadFile(path);
-  YAML::Node parsed;
-  try {
-    parsed = YAML::Load(content);
-  } catch (const YAML::Exception& e) {
-    // yaml-cpp counts lines and columns from 0.
-    throw std::runtime_error(fmt::format("{}: YAML parse error at line {}, column {}: {}", path,
-                                         e.mark.line + 1, e.mark.column + 1, e.msg));
-  }
-
-  // Only const access: yaml-cpp's non-const operator[] inserts the keys it looks up.
-  const YAML::Node& root = parsed;
-  const YamlReader reader(path);
-  reader.CheckMap(root, "top level",
-                  {{"cameras", true, "a list of cameras"},
-                   {"volume", false, "a map with min_m, max_m, voxel_size_m"}},
-                  "a map with cameras and, optionally, volume");
+  const YAML::Node parsed = base::ParseYamlText(ReadFile(path), path);
+  YamlMap root(parsed, path, "", "a map with cameras and, optionally, volume");
+  root.Expect({{"cameras", true, "a list of cameras"},
+               {"volume", false, "a map with min_m, max_m, voxel_size_m"}});
   // Key paths below are relative to the top level, as in "cameras[2].imagersize".
-  const YAML::Node cameras = root["cameras"];
-  if (!cameras.IsSequence() || cameras.size() == 0) {
-    reader.Fail("cameras", fmt::format("found {} (expected a list of at least one camera)",
-                                       Describe(cameras)));
-  }
+  const YAML::Node cameras = root.Get("cameras");
+  if (!cameras.IsSequence() || cameras.size() == 0)
+    root.Fail("cameras", "found " + base::DescribeYaml(cameras), "a list of at least one camera");
 
   const std::filesystem::path rig_folder = std::filesystem::path(path).parent_path();
   Rig rig;
   for (size_t i = 0; i < cameras.size(); ++i) {
     const std::string key = fmt::format("cameras[{}]", i);
-    rig.cameras.push_back(ReadCamera(reader, cameras[i], key, rig_folder));
+    rig.cameras.push_back(ReadCamera(cameras[i], path, key, rig_folder));
     for (size_t j = 0; j < i; ++j) {
       if (rig.cameras[j].name == rig.cameras[i].name) {
-        reader.Fail(key + ".name", fmt::format("'{}' repeats cameras[{}].name (expected unique "
-                                               "names)",
-                                               rig.cameras[i].name, j));
+        base::ThrowYamlError(path, key + ".name",
+                             fmt::format("'{}' repeats cameras[{}].name", rig.cameras[i].name, j),
+                             "unique names");
       }
     }
   }
-  if (root["volume"]) rig.volume = ReadVolume(reader, root["volume"]);
+  if (root.Has("volume"))
+    rig.volume = ReadVolume(root.Map("volume", "a map with min_m, max_m, voxel_size_m", true));
   return rig;
 }
 

@@ -5,88 +5,79 @@
 
 #include <fmt/format.h>
 
-#include "yaml_reader.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::capture {
 namespace {
 
-using detail::YamlReader;
+using base::YamlMap;
 
-constexpr const char* kRecordingKeys[] = {
+const std::vector<std::string> kRecordingKeys = {
     "trigger",     "trigger_rate_hz", "frames",          "seconds",
     "ring_slots",  "ring_seconds",    "ring_max_mb",     "timestamps",
     "skip_incomplete", "group_timeout_ms", "stall_timeout_ms", "storage"};
-constexpr const char* kCameraKeys[] = {
+const std::vector<std::string> kCameraKeys = {
     "id",     "name",        "pixel_format", "offset_x",      "offset_y",
     "width",  "height",      "exposure_us",  "gain",          "frame_rate_hz",
     "trigger_source", "packet_size", "buffers"};
 
-template <size_t N>
-std::vector<std::string> Keys(const char* const (&keys)[N]) {
-  return std::vector<std::string>(keys, keys + N);
-}
-
-void ReadRecording(const YamlReader& r, const YAML::Node& m, CaptureConfig* c) {
-  const std::string k = "recording.";
-  if (!m.IsMap()) r.Fail("recording", "not a map (expected trigger, frames or seconds, ...)");
-  r.CheckKeys(m, k, Keys(kRecordingKeys));
+void ReadRecording(YamlMap m, CaptureConfig* c) {
+  m.Declare(kRecordingKeys);
+  m.RejectUnknown();
   RecorderOptions& o = c->recorder;
-  const std::string trigger = r.Scalar<std::string>(
-      r.Required(m, k, "trigger", "software, free_run or hardware"), k + "trigger", "a string");
+  const std::string trigger = m.Required<std::string>("trigger", "software, free_run or hardware");
   const auto mode = ParseTriggerMode(trigger);
-  if (!mode) r.Fail(k + "trigger", fmt::format("'{}' (expected software, free_run or hardware)", trigger));
+  if (!mode)
+    m.Fail("trigger", fmt::format("found '{}'", trigger), "software, free_run or hardware");
   o.trigger = *mode;
-  r.Optional(m, k, "trigger_rate_hz", "a rate in Hz", &o.trigger_rate_hz);
-  const bool have_frames = r.Optional(m, k, "frames", "an integer number of frame groups", &o.frames);
-  const bool have_seconds = r.Optional(m, k, "seconds", "a duration in s", &o.duration_s);
+  m.Read("trigger_rate_hz", &o.trigger_rate_hz, "a rate in Hz");
+  const bool have_frames = m.Read("frames", &o.frames, "an integer number of frame groups");
+  const bool have_seconds = m.Read("seconds", &o.duration_s, "a duration in s");
   if (have_frames && have_seconds)
-    r.Fail(k + "seconds", "given with recording.frames (expected one of them: the length of the "
-                          "recording in frame groups or in seconds)");
+    m.Fail("seconds", "given with recording.frames",
+           "one of them: the length of the recording in frame groups or in seconds");
   if (have_seconds) o.frames = RecorderOptions::kUnlimitedFrames;
-  r.Optional(m, k, "ring_slots", "an integer (0 = from ring_seconds)", &o.ring_slots);
-  r.Optional(m, k, "ring_seconds", "a duration in s", &o.ring_seconds);
+  m.Read("ring_slots", &o.ring_slots, "an integer (0 = from ring_seconds)");
+  m.Read("ring_seconds", &o.ring_seconds, "a duration in s");
   double ring_max_mb = double(o.ring_max_bytes) / double(1 << 20);
-  if (r.Optional(m, k, "ring_max_mb", "a size in MiB", &ring_max_mb)) {
+  if (m.Read("ring_max_mb", &ring_max_mb, "a size in MiB")) {
     if (!(ring_max_mb > 0.0) || ring_max_mb > 1e6)
-      r.Fail(k + "ring_max_mb", fmt::format("{} (expected a size in MiB in (0, 1e6])", ring_max_mb));
+      m.Fail("ring_max_mb", fmt::format("found {}", ring_max_mb), "a size in MiB in (0, 1e6]");
     o.ring_max_bytes = size_t(ring_max_mb * double(1 << 20));
   }
-  r.Optional(m, k, "timestamps", "host or device", &o.timestamp_source);
+  m.Read("timestamps", &o.timestamp_source, "host or device");
   bool skip = !o.write_incomplete;
-  r.Optional(m, k, "skip_incomplete", "true or false", &skip);
+  m.Read("skip_incomplete", &skip, "true or false");
   o.write_incomplete = !skip;
-  r.Optional(m, k, "group_timeout_ms", "an integer in ms", &o.group_timeout_ms);
-  r.Optional(m, k, "stall_timeout_ms", "an integer in ms", &o.stall_timeout_ms);
+  m.Read("group_timeout_ms", &o.group_timeout_ms, "an integer in ms");
+  m.Read("stall_timeout_ms", &o.stall_timeout_ms, "an integer in ms");
   std::string storage;
-  if (r.Optional(m, k, "storage", "raw or tiff", &storage)) {
+  if (m.Read("storage", &storage, "raw or tiff")) {
     const auto parsed = ParseFrameStorage(storage);
-    if (!parsed) r.Fail(k + "storage", fmt::format("'{}' (expected raw or tiff)", storage));
+    if (!parsed) m.Fail("storage", fmt::format("found '{}'", storage), "raw or tiff");
     o.storage = *parsed;
   }
 }
 
-CaptureCameraConfig ReadCamera(const YamlReader& r, const YAML::Node& m, const std::string& k,
-                               TriggerMode trigger) {
-  r.CheckKeys(m, k, Keys(kCameraKeys));
+CaptureCameraConfig ReadCamera(YamlMap m, TriggerMode trigger) {
+  m.Declare(kCameraKeys);
+  m.RejectUnknown();
   CaptureCameraConfig c;
-  c.id = r.Scalar<std::string>(r.Required(m, k, "id", "a camera id as `tomofluid capture list` shows it"),
-                               k + "id", "a string");
-  r.Optional(m, k, "name", "a folder name", &c.name);
+  c.id = m.Required<std::string>("id", "a camera id as `tomofluid capture list` shows it");
+  m.Read("name", &c.name, "a folder name");
   CameraSettings& s = c.settings;
-  s.pixel_format = r.Scalar<std::string>(
-      r.Required(m, k, "pixel_format", "a GenICam pixel format, e.g. Mono8"), k + "pixel_format",
-      "a string");
-  r.Optional(m, k, "offset_x", "an integer in pixels", &s.offset_x);
-  r.Optional(m, k, "offset_y", "an integer in pixels", &s.offset_y);
-  r.Optional(m, k, "width", "an integer in pixels (0 = sensor)", &s.width);
-  r.Optional(m, k, "height", "an integer in pixels (0 = sensor)", &s.height);
+  s.pixel_format = m.Required<std::string>("pixel_format", "a GenICam pixel format, e.g. Mono8");
+  m.Read("offset_x", &s.offset_x, "an integer in pixels");
+  m.Read("offset_y", &s.offset_y, "an integer in pixels");
+  m.Read("width", &s.width, "an integer in pixels (0 = sensor)");
+  m.Read("height", &s.height, "an integer in pixels (0 = sensor)");
   double v = 0.0;
-  if (r.Optional(m, k, "exposure_us", "a number in us", &v)) s.exposure_us = v;
-  if (r.Optional(m, k, "gain", "a number in the camera's gain unit", &v)) s.gain = v;
-  if (r.Optional(m, k, "frame_rate_hz", "a rate in Hz", &v)) s.frame_rate_hz = v;
-  r.Optional(m, k, "trigger_source", "a GenICam TriggerSource, e.g. Line1", &s.trigger_source);
-  r.Optional(m, k, "packet_size", "an integer in bytes (0 = negotiated)", &s.packet_size);
-  r.Optional(m, k, "buffers", "an integer number of buffers", &s.num_buffers);
+  if (m.Read("exposure_us", &v, "a number in us")) s.exposure_us = v;
+  if (m.Read("gain", &v, "a number in the camera's gain unit")) s.gain = v;
+  if (m.Read("frame_rate_hz", &v, "a rate in Hz")) s.frame_rate_hz = v;
+  m.Read("trigger_source", &s.trigger_source, "a GenICam TriggerSource, e.g. Line1");
+  m.Read("packet_size", &s.packet_size, "an integer in bytes (0 = negotiated)");
+  m.Read("buffers", &s.num_buffers, "an integer number of buffers");
   s.trigger = trigger;
   return c;
 }
@@ -100,7 +91,8 @@ std::string CaptureConfig::Check() const {
     const CaptureCameraConfig& c = cameras[i];
     const std::string k = fmt::format("cameras[{}].", i);
     if (c.id.empty()) return k + "id: empty (expected a camera id)";
-    if (!ids.insert(c.id).second) return fmt::format("{}id: '{}' is listed twice", k, c.id);
+    if (!ids.insert(c.id).second)
+      return fmt::format("{}id: '{}' is listed twice (expected unique ids)", k, c.id);
     if (!c.name.empty() && !names.insert(c.name).second)
       return fmt::format("{}name: '{}' is used twice (expected unique folder names)", k, c.name);
     const CameraSettings& s = c.settings;
@@ -139,28 +131,24 @@ std::string CaptureConfig::Check() const {
 }
 
 CaptureConfig CaptureConfig::FromYaml(const YAML::Node& root, const std::string& source) {
-  const YamlReader r(source);
-  if (!root.IsMap()) r.Fail("", "not a YAML map (expected the keys recording and cameras)");
-  r.CheckKeys(root, "", {"recording", "cameras"});
+  YamlMap top(root, source, "", "a map with the keys recording and cameras",
+              base::YamlRules::Lenient());
+  top.Declare({"recording", "cameras"});
+  top.RejectUnknown();
   CaptureConfig c;
-  ReadRecording(r, r.Required(root, "", "recording", "a map with at least trigger"), &c);
-  const YAML::Node cams = r.Required(root, "", "cameras", "a list of cameras");
-  if (!cams.IsSequence() || cams.size() == 0)
-    r.Fail("cameras", "not a list of cameras (expected at least one `- id: ...` entry)");
-  for (size_t i = 0; i < cams.size(); ++i) {
-    const std::string k = fmt::format("cameras[{}]", i);
-    if (!cams[i].IsMap()) r.Fail(k, "not a map (expected a camera with id and pixel_format)");
-    c.cameras.push_back(ReadCamera(r, cams[i], k + ".", c.recorder.trigger));
-  }
-  if (const std::string p = c.Check(); !p.empty()) r.Fail("", p);
+  ReadRecording(top.Map("recording", "a map with at least trigger", /*required=*/true), &c);
+  const base::YamlList cams = top.List("cameras", "a list of cameras");
+  if (cams.size() == 0) cams.Fail("found an empty list", "at least one `- id: ...` entry");
+  for (size_t i = 0; i < cams.size(); ++i)
+    c.cameras.push_back(
+        ReadCamera(cams.Map(i, "a camera with id and pixel_format"), c.recorder.trigger));
+  if (const std::string p = c.Check(); !p.empty()) base::ThrowCheckError(source, "", p);
   return c;
 }
 
 CaptureConfig LoadCaptureConfig(const std::string& path) {
-  const YamlReader r(path);
-  return CaptureConfig::FromYaml(r.LoadFile(" (expected a capture rig file, e.g. "
-                                            "configs/capture/fake_gige.yaml)"),
-                                 path);
+  return CaptureConfig::FromYaml(
+      base::LoadYamlFile(path, "a capture rig file, e.g. configs/capture/fake_gige.yaml"), path);
 }
 
 }  // namespace tomofluid::capture

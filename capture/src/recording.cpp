@@ -28,13 +28,13 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "file_text.hpp"
-#include "yaml_reader.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::capture {
 namespace {
 
 namespace fs = std::filesystem;
-using detail::YamlReader;
+using base::YamlMap;
 
 constexpr const char* kIndexHeader = "frame_index,timestamp_ns,flags,file";
 constexpr const char* kContainerIndexHeader = "frame_index,timestamp_ns,flags,file,offset";
@@ -207,60 +207,46 @@ std::string RecordingInfo::Check() const {
 }
 
 RecordingInfo LoadRecordingInfo(const std::string& path) {
-  const YamlReader r(path);
   std::error_code ec;
-  if (!fs::exists(path, ec)) r.Fail("", "missing (not a recording folder?)");
-  const YAML::Node root = r.LoadFile("");
-  if (!root.IsMap())
-    r.Fail("", "not a YAML map (expected format_version, frame_rate_hz, trigger_mode, "
-               "start_time_ns, quantity, cameras)");
-  r.CheckKeys(root, "",
-              {"format_version", "frame_rate_hz", "trigger_mode", "start_time_ns", "quantity",
-               "cameras"});
+  if (!fs::exists(path, ec))
+    base::ThrowYamlError(path, "", "missing", "a recording folder with a recording.yaml");
+  YamlMap root(base::LoadYamlFile(path), path, "",
+               "a map with format_version, frame_rate_hz, trigger_mode, start_time_ns, quantity, "
+               "cameras",
+               base::YamlRules::Lenient());
+  root.Declare({"format_version", "frame_rate_hz", "trigger_mode", "start_time_ns", "quantity",
+                "cameras"});
+  root.RejectUnknown();
 
-  const int version = r.Scalar<int>(r.Required(root, "", "format_version", "1"),
-                                    "format_version", "an integer");
+  const int version = root.Required<int>("format_version", "an integer, 1");
   if (version != kRecordingFormatVersion)
-    r.Fail("format_version", fmt::format("{} (expected {})", version, kRecordingFormatVersion));
+    root.Fail("format_version", fmt::format("found {}", version),
+              fmt::format("{}", kRecordingFormatVersion));
 
   RecordingInfo info;
-  info.frame_rate_hz = r.Scalar<double>(r.Required(root, "", "frame_rate_hz", "a rate in Hz"),
-                                        "frame_rate_hz", "a number in Hz");
-  info.trigger_mode = r.Scalar<std::string>(
-      r.Required(root, "", "trigger_mode", "free_run, software, hardware or synthetic"),
-      "trigger_mode", "a string");
-  info.start_time_ns = r.Scalar<int64_t>(
-      r.Required(root, "", "start_time_ns", "an integer in ns"), "start_time_ns",
-      "an integer in ns");
-  info.quantity = r.Scalar<std::string>(
-      r.Required(root, "", "quantity", "intensity or optical_depth"), "quantity", "a string");
+  info.frame_rate_hz = root.Required<double>("frame_rate_hz", "a number in Hz");
+  info.trigger_mode =
+      root.Required<std::string>("trigger_mode", "free_run, software, hardware or synthetic");
+  info.start_time_ns = root.Required<int64_t>("start_time_ns", "an integer in ns");
+  info.quantity = root.Required<std::string>("quantity", "intensity or optical_depth");
 
-  const YAML::Node cams = r.Required(root, "", "cameras", "a list of cameras");
-  if (!cams.IsSequence()) r.Fail("cameras", "not a list (expected a list of cameras)");
+  const base::YamlList cams = root.List("cameras", "a list of cameras");
   for (size_t i = 0; i < cams.size(); ++i) {
-    const YAML::Node c = cams[i];
-    const std::string k = fmt::format("cameras[{}].", i);
-    if (!c.IsMap()) r.Fail(fmt::format("cameras[{}]", i), "not a map (expected a camera)");
-    r.CheckKeys(c, k, {"name", "width", "height", "pixel_format", "bit_depth", "notes"});
+    YamlMap c = cams.Map(i, "a camera");
+    c.Declare({"name", "width", "height", "pixel_format", "bit_depth", "notes"});
+    c.RejectUnknown();
     RecordingCamera cam;
-    cam.name = r.Scalar<std::string>(r.Required(c, k, "name", "a folder name"), k + "name",
-                                     "a string");
-    cam.width = r.Scalar<int>(r.Required(c, k, "width", "pixels"), k + "width", "an integer");
-    cam.height =
-        r.Scalar<int>(r.Required(c, k, "height", "pixels"), k + "height", "an integer");
-    cam.pixel_format = r.Scalar<std::string>(
-        r.Required(c, k, "pixel_format", "Mono8, Mono16 or Mono32f"), k + "pixel_format",
-        "a string");
-    cam.bit_depth = r.Scalar<int>(r.Required(c, k, "bit_depth", "significant bits"),
-                                  k + "bit_depth", "an integer");
+    cam.name = c.Required<std::string>("name", "a folder name");
+    cam.width = c.Required<int>("width", "an integer in pixels");
+    cam.height = c.Required<int>("height", "an integer in pixels");
+    cam.pixel_format = c.Required<std::string>("pixel_format", "Mono8, Mono16 or Mono32f");
+    cam.bit_depth = c.Required<int>("bit_depth", "an integer number of significant bits");
     // notes is the one optional key: hand-written recordings (converted exports) omit it.
-    const YAML::Node notes = c["notes"];
-    if (notes.IsDefined() && !notes.IsNull())
-      cam.notes = r.Scalar<std::string>(notes, k + "notes", "a string");
+    c.Read("notes", &cam.notes, "a string");
     info.cameras.push_back(cam);
   }
   const std::string problem = info.Check();
-  if (!problem.empty()) r.Fail("", problem);
+  if (!problem.empty()) base::ThrowCheckError(path, "", problem);
   return info;
 }
 

@@ -8,7 +8,7 @@
 
 #include <fmt/format.h>
 
-#include "yaml_reader.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::recon {
 
@@ -54,11 +54,12 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
                                   const ReconConfig* base) {
   ReconConfig c = base ? *base : ReconConfig{};
   c.preset = ReconConfig{}.preset;  // a file without a preset name is a custom config
-  detail::YamlMap root(node, source, "");
+  base::YamlMap root(node, source, "", "a map of config sections",
+                     base::YamlRules::Lenient(), /*absent_ok=*/true);
   root.Read("preset", &c.preset);
   root.Read("memory_budget_mb", &c.memory_budget_mb);
   {
-    auto m = root.Sub("solver");
+    auto m = root.Map("solver", "a map of solver keys");
     m.Read("method", &c.sart.method);
     m.Read("iterations", &c.sart.iterations);
     m.Read("relaxation", &c.sart.relaxation);
@@ -73,20 +74,20 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("projector");
+    auto m = root.Map("projector", "a map of projector keys");
     m.Read("step_voxels", &c.projector.step_voxels);
     m.Read("supersample", &c.projector.supersample);
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("visual_hull");
+    auto m = root.Map("visual_hull", "a map of visual_hull keys");
     m.Read("enabled", &c.use_visual_hull);
     m.Read("threshold_fraction", &c.visual_hull.threshold_fraction);
     m.Read("dilate_px", &c.visual_hull.dilate_px);
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("novel_views");
+    auto m = root.Map("novel_views", "a map of novel_views keys");
     m.Read("enabled", &c.novel_views.enabled);
     m.Read("count", &c.novel_views.count);
     m.Read("weight", &c.novel_views.weight);
@@ -98,7 +99,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("velocity");
+    auto m = root.Map("velocity", "a map of velocity keys");
     m.Read("enabled", &c.velocity);
     m.Read("lambda", &c.flow.lambda);
     m.Read("zeta", &c.flow.zeta);
@@ -110,7 +111,7 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("temporal");
+    auto m = root.Map("temporal", "a map of temporal keys");
     m.Read("enabled", &c.temporal.enabled);
     m.Read("method", &c.temporal.method);
     m.Read("outer_iterations", &c.temporal.outer_iterations);
@@ -123,32 +124,34 @@ ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& sou
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("input");
+    auto m = root.Map("input", "a map of input keys");
     m.Read("dark_level", &c.input.dark_level);
     m.Read("flat_level", &c.input.flat_level);
     m.Read("min_transmission", &c.input.min_transmission);
     m.RejectUnknown();
   }
   {
-    auto m = root.Sub("output");
+    auto m = root.Map("output", "a map of output keys");
     m.Read("npy", &c.output.npy);
     m.Read("vdb", &c.output.vdb);
     m.Read("png", &c.output.png);
     m.RejectUnknown();
   }
   if (root.Has("volume")) {
-    auto m = root.Sub("volume");
+    auto m = root.Map("volume", "a map with min_m, max_m, voxel_size_m", /*required=*/true);
     calib::VolumeBox box;
-    if (!m.Has("min_m") || !m.Has("max_m") || !m.Has("voxel_size_m"))
-      m.Fail(m.Key("min_m/max_m/voxel_size_m"), "missing (a volume needs all three)");
-    m.ReadVector3("min_m", box.min_m.data());
-    m.ReadVector3("max_m", box.max_m.data());
-    m.Read("voxel_size_m", &box.voxel_size_m);
+    const char* kPoint = "[x, y, z] in metres (a volume needs min_m, max_m and voxel_size_m)";
+    for (auto [key, point] : {std::pair{"min_m", &box.min_m}, std::pair{"max_m", &box.max_m}}) {
+      const auto v = m.Required<std::vector<double>>(key, kPoint);
+      if (v.size() != 3) m.Fail(key, fmt::format("found a list of {}", v.size()), "[x, y, z]");
+      *point = Eigen::Vector3d(v[0], v[1], v[2]);
+    }
+    box.voxel_size_m = m.Required<double>("voxel_size_m", "a voxel edge length in metres");
     m.RejectUnknown();
     c.volume = box;
   }
   root.RejectUnknown();
-  if (const std::string e = c.Check(); !e.empty()) root.Fail("config", e);
+  if (const std::string e = c.Check(); !e.empty()) root.FailCheck(e);
   return c;
 }
 
@@ -213,13 +216,13 @@ ReconConfig FromYamlWithOverrides(YAML::Node node, const std::string& source,
 
 ReconConfig ReconConfig::Load(const std::string& path, const std::vector<std::string>& overrides,
                               const ReconConfig* base) {
-  return FromYamlWithOverrides(detail::LoadYamlFile(path), path, overrides, base);
+  return FromYamlWithOverrides(base::LoadYamlFile(path), path, overrides, base);
 }
 
 ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string& source,
                                       const std::vector<std::string>& overrides,
                                       const ReconConfig* base) {
-  return FromYamlWithOverrides(detail::ParseYamlText(text, source), source, overrides, base);
+  return FromYamlWithOverrides(base::ParseYamlText(text, source), source, overrides, base);
 }
 
 YAML::Node ReconConfig::ToYaml() const {

@@ -8,7 +8,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "tomofluid/recon/volume_io.hpp"
-#include "yaml_reader.hpp"
+#include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::recon {
 
@@ -35,24 +35,25 @@ void VolumeSequence::Save(const std::string& dir) const {
 
 VolumeSequence VolumeSequence::Load(const std::string& dir) {
   const std::string path = dir + "/volumes.yaml";
-  detail::YamlMap root(detail::LoadYamlFile(path), path, "");
+  base::YamlMap root(base::LoadYamlFile(path), path, "", "a map with grid, frames, velocity",
+                     base::YamlRules::Lenient());
   VolumeSequence s;
   {
-    auto g = root.Sub("grid");
-    for (const char* k : {"nx", "ny", "nz", "voxel_size_m", "origin_m"})
-      if (!g.Has(k)) g.Fail(g.Key(k), "missing");
-    g.Read("nx", &s.grid.nx);
-    g.Read("ny", &s.grid.ny);
-    g.Read("nz", &s.grid.nz);
-    g.Read("voxel_size_m", &s.grid.voxel_size_m);
-    g.ReadVector3("origin_m", s.grid.origin_m.data());
+    auto g = root.Map("grid", "a map with nx, ny, nz, voxel_size_m, origin_m", /*required=*/true);
+    s.grid.nx = g.Required<int>("nx", "voxels along x");
+    s.grid.ny = g.Required<int>("ny", "voxels along y");
+    s.grid.nz = g.Required<int>("nz", "voxels along z");
+    s.grid.voxel_size_m = g.Required<double>("voxel_size_m", "a voxel edge length in metres");
+    const auto origin = g.Required<std::vector<double>>("origin_m", "[x, y, z] in metres");
+    if (origin.size() != 3)
+      g.Fail("origin_m", fmt::format("found a list of {}", origin.size()), "[x, y, z] in metres");
+    s.grid.origin_m = Eigen::Vector3d(origin[0], origin[1], origin[2]);
     g.RejectUnknown();
   }
-  if (!root.Has("frames")) root.Fail("frames", "missing (expected a list of frame indices)");
-  root.Read("frames", &s.frames);
+  s.frames = root.Required<std::vector<int64_t>>("frames", "a list of frame indices");
   root.Read("velocity", &s.has_velocity);
   root.RejectUnknown();
-  if (const std::string e = s.grid.Check(); !e.empty()) root.Fail("grid", e);
+  if (const std::string e = s.grid.Check(); !e.empty()) base::ThrowCheckError(path, "grid", e);
   return s;
 }
 

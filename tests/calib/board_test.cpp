@@ -145,14 +145,14 @@ TEST(Board, FileErrorsNameFileAndKey) {
       {std::regex_replace(good, std::regex("0.088"), "-1"),
        path + ": tagSize: found '-1' (expected a size in metres > 0)"},
       {std::regex_replace(good, std::regex("0.088"), "\"0.088\""),
-       path + ": tagSize: found '0.088' (expected a size in metres > 0)"},
+       path + ": tagSize: found the quoted string '0.088' (expected a size in metres > 0)"},
       {std::regex_replace(good, std::regex("aprilgrid"), "checkerboard"),
        path + ": target_type: found 'checkerboard' (expected apriltag_grid or aprilgrid)"},
       {std::regex_replace(good, std::regex("aprilgrid"), "apriltag_grid"),
-       path + ": tagSpacing: tagSpacing = 0.3 (expected 1.0 for apriltag_grid: only then do all "
+       path + ": tagSpacing: found 0.3 (expected 1.0 for apriltag_grid: only then do all "
               "tag corners lie on one uniform grid)"},
       {good + "family: tag25h9\n", path + ": family: found 'tag25h9' (expected tag36h11)"},
-      {good + "tagCols: 5\n", path + ": tagCols: duplicate key"},
+      {good + "tagCols: 5\n", path + ": tagCols: duplicate key (expected each key once per map)"},
   };
   for (const Case& c : cases) {
     WriteText(path, c.text);
@@ -160,7 +160,8 @@ TEST(Board, FileErrorsNameFileAndKey) {
     EXPECT_EQ(error, c.expected);
     EXPECT_EQ(error.find('\n'), std::string::npos);
   }
-  EXPECT_EQ(ErrorOf([&] { LoadBoard(dir / "none.yaml"); }), dir / "none.yaml" + ": cannot open");
+  EXPECT_EQ(ErrorOf([&] { LoadBoard(dir / "none.yaml"); }),
+            dir / "none.yaml" + ": missing or unreadable (expected a board file)");
 }
 
 // `tomofluid board` writes the SVG at scale and a PNG that detects back: every tag, with the

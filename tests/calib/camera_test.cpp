@@ -193,7 +193,8 @@ TEST(CameraModel, CheckNamesTheProblem) {
   EXPECT_EQ(camera.Check(), "");
 
   camera.intrinsics.push_back(0.1);
-  EXPECT_EQ(camera.Check(), "camera 'cam0': intrinsics: 5 values, LENSMODEL_PINHOLE needs 4");
+  EXPECT_EQ(camera.Check(),
+            "camera 'cam0': intrinsics: 5 values (expected 4 for LENSMODEL_PINHOLE)");
 
   camera = Pinhole();
   camera.intrinsics[2] = NAN;

@@ -173,7 +173,7 @@ std::vector<BadRig> BadRigs() {
   const std::string volume = "volume:\n  min_m: [0, 0.2, 0]\n  max_m: [1, 0.1, 1]\n";
   return {
       {"MalformedYaml", "cameras:\n  - name: cam0\n    imagersize: [160, 240\n",
-       {"YAML parse error at line "}},
+       {"rig.yaml: line ", "(expected valid YAML)"}},
       {"MissingKey", edit("    imagersize: [160, 240]\n", ""),
        {"cameras[0].imagersize: missing (expected [width, height])"}},
       {"UnknownKey", edit("    model:", "    lens: x\n    model:"),
@@ -192,13 +192,13 @@ std::vector<BadRig> BadRigs() {
       {"UnknownKeyAfterModel", edit("orthographic", "LENSMODEL_PINHOLE\n    intrinsics_typo: 1"),
        {"cameras[0].intrinsics_typo: unknown key"}},
       {"WrongIntrinsicsCount", edit("[2000.0, 2000.0, 79.5, 119.5]", "[2000.0, 2000.0, 79.5]"),
-       {"cameras[0].intrinsics: 3 values, orthographic needs 4"}},
+       {"cameras[0].intrinsics: 3 values (expected 4 to 6 for orthographic"}},
       {"WrongIntrinsicsCountForMrcalModel", edit("orthographic", "LENSMODEL_OPENCV8"),
-       {"cameras[0].intrinsics: 4 values, LENSMODEL_OPENCV8 needs 12"}},
+       {"cameras[0].intrinsics: 4 values (expected 12 for LENSMODEL_OPENCV8)"}},
       {"QuotedNumber", edit("[2000.0, 2000.0", "[\"2000.0\", 2000.0"),
-       {"cameras[0].intrinsics[0]: found the quoted string '2000.0' (expected a number)"}},
+       {"cameras[0].intrinsics[0]: found the quoted string '2000.0' (expected a finite number)"}},
       {"WordForNumber", edit("[0, 0, 0, 0, 0, 0.5]", "[0, 0, 0, 0, 0, half]"),
-       {"cameras[0].rt_cam_from_world[5]: found 'half' (expected a number)"}},
+       {"cameras[0].rt_cam_from_world[5]: found 'half' (expected a finite number)"}},
       {"ZeroHeight", edit("[160, 240]", "[160, 0]"),
        {"cameras[0].imagersize[1]: found '0' (expected a positive integer)"}},
       {"FractionalWidth", edit("[160, 240]", "[160.5, 240]"),
@@ -208,7 +208,7 @@ std::vector<BadRig> BadRigs() {
       {"DuplicateKey", edit("name: cam0", "name: cam0\n    name: cam1"),
        {"cameras[0].name: duplicate key"}},
       {"InvertedVolume", "cameras:\n" + good + volume + "  voxel_size_m: 0.01\n",
-       {"volume: max_m.y = 0.1 is not above min_m.y = 0.2"}},
+       {"volume.max_m.y: 0.1 is not above min_m.y = 0.2 (expected max_m > min_m on each axis)"}},
       {"VolumeMissingVoxelSize", "cameras:\n" + good + volume,
        {"volume.voxel_size_m: missing (expected a voxel edge length in metres)"}},
       {"UnknownTopLevelKey", "cameras:\n" + good + "extra: 1\n",
@@ -219,7 +219,7 @@ std::vector<BadRig> BadRigs() {
       {"CameraModelWithIntrinsics",
        "cameras:\n  - name: cam1\n    cameramodel: x.cameramodel\n    intrinsics: []\n",
        {"cameras[0].intrinsics: unknown key (expected one of: name, cameramodel)"}},
-      {"EmptyFile", "", {"top level: found nothing (expected a map"}},
+      {"EmptyFile", "", {"document: found nothing (expected a map"}},
       {"NoCameras", "cameras: []\n",
        {"cameras: found a list of 0 (expected a list of at least one camera)"}},
   };
@@ -260,9 +260,9 @@ TEST(Rig, MalformedYamlReportsLineAndColumn) {
     FAIL();
   } catch (const std::runtime_error& e) {
     const std::string message = e.what();
-    EXPECT_NE(message.find(dir / "rig.yaml" + ": YAML parse error at line "), std::string::npos)
+    EXPECT_NE(message.find(dir / "rig.yaml" + ": line 4, column "), std::string::npos)
         << message;
-    EXPECT_NE(message.find(", column "), std::string::npos) << message;
+    EXPECT_NE(message.find("(expected valid YAML)"), std::string::npos) << message;
   }
 }
 

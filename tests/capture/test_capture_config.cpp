@@ -82,7 +82,7 @@ std::string ParseError(const std::string& text) {
 
 TEST(CaptureConfig, BadInputNamesTheFileAndTheKey) {
   EXPECT_EQ(ParseError(std::string(kMinimal) + "    exposure: 100\n"),
-            "rig.yaml: cameras[0].exposure: unknown key (expected one of id, name, pixel_format, "
+            "rig.yaml: cameras[0].exposure: unknown key (expected one of: id, name, pixel_format, "
             "offset_x, offset_y, width, height, exposure_us, gain, frame_rate_hz, "
             "trigger_source, packet_size, buffers)");
   EXPECT_EQ(ParseError("recording: {trigger: free_run, triger_rate_hz: 3}\n"
@@ -95,25 +95,26 @@ TEST(CaptureConfig, BadInputNamesTheFileAndTheKey) {
   EXPECT_EQ(ParseError("cameras: [{id: a, pixel_format: Mono8}]"),
             "rig.yaml: recording: missing (expected a map with at least trigger)");
   EXPECT_EQ(ParseError("recording: {trigger: sometimes}\ncameras: [{id: a, pixel_format: Mono8}]"),
-            "rig.yaml: recording.trigger: 'sometimes' (expected software, free_run or hardware)");
+            "rig.yaml: recording.trigger: found 'sometimes' (expected software, free_run or "
+            "hardware)");
   EXPECT_EQ(ParseError(std::string(kMinimal) + "    exposure_us: fast\n"),
-            "rig.yaml: cameras[0].exposure_us: 'fast' (expected a number in us)");
+            "rig.yaml: cameras[0].exposure_us: found 'fast' (expected a number in us)");
   EXPECT_EQ(ParseError(std::string(kMinimal) + "    exposure_us: -5\n"),
-            "rig.yaml: cameras[0].exposure_us = -5, expected > 0");
+            "rig.yaml: cameras[0].exposure_us: found -5 (expected > 0)");
   EXPECT_EQ(ParseError(std::string(kMinimal) + "    buffers: 1\n"),
-            "rig.yaml: cameras[0].buffers = 1, expected >= 2");
+            "rig.yaml: cameras[0].buffers: found 1 (expected >= 2)");
   EXPECT_EQ(ParseError("recording: {trigger: free_run, frames: 10, seconds: 1}\n"
                        "cameras: [{id: a, pixel_format: Mono8}]")
                 .rfind("rig.yaml: recording.seconds: given with recording.frames", 0),
             0u);
   EXPECT_EQ(ParseError("recording: {trigger: free_run, frames: 0}\n"
                        "cameras: [{id: a, pixel_format: Mono8}]"),
-            "rig.yaml: recording.frames = 0, expected >= 1");
+            "rig.yaml: recording.frames: found 0 (expected >= 1)");
   EXPECT_EQ(ParseError("recording: {trigger: free_run}\n"
                        "cameras: [{id: a, pixel_format: Mono8}, {id: a, pixel_format: Mono8}]"),
-            "rig.yaml: cameras[1].id: 'a' is listed twice");
+            "rig.yaml: cameras[1].id: 'a' is listed twice (expected unique ids)");
   EXPECT_EQ(ParseError("recording: {trigger: free_run}\ncameras: []"),
-            "rig.yaml: cameras: not a list of cameras (expected at least one `- id: ...` entry)");
+            "rig.yaml: cameras: found an empty list (expected at least one `- id: ...` entry)");
 }
 
 TEST(CaptureConfig, CliRejectsAMalformedConfigWithOneLine) {
@@ -125,8 +126,8 @@ TEST(CaptureConfig, CliRejectsAMalformedConfigWithOneLine) {
   };
   const Case cases[] = {
       {std::string(kMinimal) + "    colour: red\n", "cameras[0].colour: unknown key"},
-      {std::string(kMinimal) + "    width: wide\n", "cameras[0].width: 'wide'"},
-      {"recording: {trigger: free_run}\ncameras:\n  - id: [1\n", "malformed YAML at line"},
+      {std::string(kMinimal) + "    width: wide\n", "cameras[0].width: found 'wide'"},
+      {"recording: {trigger: free_run}\ncameras:\n  - id: [1\n", "line 4, column 1: "},
   };
   int n = 0;
   for (const Case& c : cases) {

@@ -266,7 +266,8 @@ TEST(Recording, MalformedYamlAndUnknownKeyErrors) {
   const std::string good = ReadText(yaml);
 
   WriteText(yaml, "format_version: 1\ncameras: [unclosed\n");
-  ExpectErrorContaining([&] { RecordingReader r(dir); }, {yaml, "malformed YAML", "line"});
+  ExpectErrorContaining([&] { RecordingReader r(dir); },
+                        {yaml + ": line ", "(expected valid YAML)"});
 
   WriteText(yaml, good + "exposure_us: 100\n");
   ExpectErrorContaining([&] { RecordingReader r(dir); }, {yaml + ": exposure_us: unknown key"});
@@ -294,7 +295,8 @@ TEST(Recording, MalformedYamlAndUnknownKeyErrors) {
   bad_width.replace(bad_width.find("width: 20"), 9, "width: wide");
   WriteText(yaml, bad_width);
   ExpectErrorContaining([&] { RecordingReader r(dir); },
-                        {yaml + ": cameras[0].width: 'wide' (expected an integer)"});
+                        {yaml + ": cameras[0].width: found 'wide' (expected an integer in "
+                                "pixels)"});
 
   fs::remove(yaml);
   ExpectErrorContaining([&] { RecordingReader r(dir); }, {yaml, "missing"});

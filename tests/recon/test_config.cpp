@@ -72,19 +72,22 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   const std::string unknown = error("solver.iteratoins=5");
   EXPECT_NE(unknown.find("--set solver.iteratoins=5"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find("solver.iteratoins: unknown key"), std::string::npos) << unknown;
-  EXPECT_NE(error("solver.iterations=abc").find("not a valid integer"), std::string::npos);
+  EXPECT_NE(error("solver.iterations=abc")
+                .find("solver.iterations: found 'abc' (expected an integer)"),
+            std::string::npos);
   EXPECT_NE(error("solver.relaxation=[1").find("not valid YAML"), std::string::npos);
   // Out-of-range values name the YAML key, not the C++ field.
   const std::string range = error("solver.tv_weight=1e6");
-  EXPECT_NE(range.find("solver.tv_weight = 1000000, expected in [0, 100]"), std::string::npos)
+  EXPECT_NE(range.find("solver.tv_weight: found 1000000 (expected in [0, 100])"), std::string::npos)
       << range;
-  EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda = 0"), std::string::npos)
+  EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda: found 0 (expected"),
+            std::string::npos)
       << error("velocity.lambda=0");
   for (const auto& [set, message] :
        {std::pair<std::string, std::string>{"novel_views.flow_levels=0",
-                                            "novel_views.flow_levels = 0, expected >= 1"},
+                                            "novel_views.flow_levels: found 0 (expected >= 1)"},
         {"novel_views.confidence_sigma_deg=-2",
-         "novel_views.confidence_sigma_deg = -2, expected finite and > 0"}})
+         "novel_views.confidence_sigma_deg: found -2 (expected finite and > 0)"}})
     EXPECT_NE(error(set).find(message), std::string::npos) << error(set);
   for (const std::string& e : {unknown, error("solver.iterations")})
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;

@@ -31,8 +31,8 @@
 //       buffers: 32               # backend buffers
 //
 // Every reader error is one line naming the file and the key:
-//   "rig.yaml: cameras[1].exposure_us: 'fast' (expected a number in us)",
-//   "rig.yaml: recording.triger: unknown key (expected one of trigger, ...)".
+//   "rig.yaml: cameras[1].exposure_us: found 'fast' (expected a number in us)",
+//   "rig.yaml: recording.triger: unknown key (expected one of: trigger, ...)".
 #pragma once
 
 #include <cstdint>
