@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -29,6 +30,9 @@ namespace {
 std::string WithConfigKeys(const std::string& e) {
   static const std::pair<const char*, const char*> kSections[] = {
       {"SartOptions::", "solver."},
+      {"SirtOptions::", "solver."},
+      {"PsartTvOptions::", "solver."},
+      {"SplitBregmanTvOptions::", "solver."},
       {"ProjectorOptions::", "projector."},
       {"VisualHullOptions::", "visual_hull."},
       {"VolumeFlowOptions::", "velocity."}};
@@ -50,93 +54,170 @@ std::string ReconConfig::Check() const {
   return {};
 }
 
+namespace {
+
+// An angle kept in radians, written in degrees in the file.
+template <typename D>
+struct Degrees {
+  D* rad;
+};
+template <typename D>
+Degrees<D> InDegrees(D& rad) {
+  return {&rad};
+}
+
+// The config's schema, written once: every section and key in file order. V is a visitor
+// (ConfigReader or ConfigWriter) with Section(name), Key(name, field) and EndSection(); C is
+// ReconConfig or const ReconConfig. The volume (optional, all or none of its keys) is apart.
+template <typename C, typename V>
+void VisitConfig(C& c, V& v) {
+  v.Key("preset", c.preset);
+  v.Key("memory_budget_mb", c.memory_budget_mb);
+  v.Section("solver");
+  v.Key("method", c.sart.method);
+  v.Key("iterations", c.sart.iterations);
+  v.Key("relaxation", c.sart.relaxation);
+  v.Key("min_relative_change", c.sart.min_relative_change);
+  v.Key("nonnegative", c.sart.nonnegative);
+  v.Key("plane_by_plane", c.sart.plane_by_plane);
+  v.Key("tv_weight", c.sart.tv_weight);
+  v.Key("tv_softness", c.sart.tv_softness);
+  v.Key("bregman_penalty", c.sart.bregman_penalty);
+  v.Key("bregman_cg_iterations", c.sart.bregman_cg_iterations);
+  v.Key("warm_start", c.warm_start);
+  v.EndSection();
+  v.Section("projector");
+  v.Key("step_voxels", c.projector.step_voxels);
+  v.Key("supersample", c.projector.supersample);
+  v.EndSection();
+  v.Section("visual_hull");
+  v.Key("enabled", c.use_visual_hull);
+  v.Key("threshold_fraction", c.visual_hull.threshold_fraction);
+  v.Key("dilate_px", c.visual_hull.dilate_px);
+  v.EndSection();
+  v.Section("novel_views");
+  v.Key("enabled", c.novel_views.enabled);
+  v.Key("count", c.novel_views.count);
+  v.Key("weight", c.novel_views.weight);
+  v.Key("carve_hull", c.novel_views.carve_hull);
+  v.Key("confidence_sigma_deg", InDegrees(c.novel_views.synthesis.confidence_sigma_rad));
+  v.Key("flow_levels", c.novel_views.synthesis.flow.pyramid_levels);
+  v.EndSection();
+  v.Section("velocity");
+  v.Key("enabled", c.velocity);
+  v.Key("lambda", c.flow.lambda);
+  v.Key("zeta", c.flow.zeta);
+  v.Key("still_below", c.flow.still_below);
+  v.Key("project_divergence_free", c.flow.project_divergence_free);
+  v.Key("levels", c.flow.levels);
+  v.Key("warps", c.flow.warps);
+  v.Key("iterations", c.flow.iterations);
+  v.EndSection();
+  v.Section("temporal");
+  v.Key("enabled", c.temporal.enabled);
+  v.Key("method", c.temporal.method);
+  v.Key("outer_iterations", c.temporal.outer_iterations);
+  v.Key("sweeps", c.temporal.sweeps);
+  v.Key("consistency_weight", c.temporal.consistency_weight);
+  v.Key("smoothness_weight", c.temporal.smoothness_weight);
+  v.Key("warp_blend", c.temporal.warp_blend);
+  v.Key("order", c.temporal.order);
+  v.Key("min_relative_change", c.temporal.min_relative_change);
+  v.EndSection();
+  v.Section("input");
+  v.Key("dark_level", c.input.dark_level);
+  v.Key("flat_level", c.input.flat_level);
+  v.Key("min_transmission", c.input.min_transmission);
+  v.EndSection();
+  v.Section("output");
+  v.Key("npy", c.output.npy);
+  v.Key("vdb", c.output.vdb);
+  v.Key("png", c.output.png);
+  v.EndSection();
+}
+
+// Reads the keys a document has into a config (the others keep their values).
+class ConfigReader {
+ public:
+  explicit ConfigReader(base::YamlMap* root) : root_(root) {}
+  void Section(const char* name) {
+    section_.emplace(root_->Map(name, fmt::format("a map of {} keys", name)));
+  }
+  void EndSection() {
+    section_->RejectUnknown();
+    section_.reset();
+  }
+  template <typename T>
+  void Key(const char* key, T& field) {
+    Map().Read(key, &field);
+  }
+  void Key(const char* key, Degrees<double> field) {
+    // Through degrees even when absent, as before: the round trip is part of the value.
+    double deg = *field.rad * 180.0 / M_PI;
+    Map().Read(key, &deg);
+    *field.rad = deg * M_PI / 180.0;
+  }
+  void Key(const char* key, SolverMethod& field) {
+    ReadName(key, &field, ParseSolverMethod, "sart, sirt, psart_tv or split_bregman_tv");
+  }
+  void Key(const char* key, TemporalMethod& field) {
+    ReadName(key, &field, ParseTemporalMethod, "tomofluid or warp_and_project");
+  }
+
+ private:
+  base::YamlMap& Map() { return section_ ? *section_ : *root_; }
+  template <typename E, typename Parse>
+  void ReadName(const char* key, E* field, Parse parse, const char* expected) {
+    std::string name;
+    if (!Map().Read(key, &name, expected)) return;
+    const std::optional<E> value = parse(name);
+    if (!value) Map().Fail(key, fmt::format("found '{}'", name), expected);
+    *field = *value;
+  }
+  base::YamlMap* root_;
+  std::optional<base::YamlMap> section_;
+};
+
+// Writes every key of a config.
+class ConfigWriter {
+ public:
+  explicit ConfigWriter(YAML::Node* root) : root_(root) {}
+  void Section(const char* name) { section_ = (*root_)[name]; }
+  void EndSection() { section_.reset(); }
+  template <typename T>
+  void Key(const char* key, const T& field) {
+    Set(key, field);
+  }
+  void Key(const char* key, Degrees<const double> field) { Set(key, *field.rad * 180.0 / M_PI); }
+  void Key(const char* key, SolverMethod field) { Set(key, std::string(SolverMethodName(field))); }
+  void Key(const char* key, TemporalMethod field) {
+    Set(key, std::string(TemporalMethodName(field)));
+  }
+
+ private:
+  // Through the root itself at the top level: a copy of an empty YAML::Node handle is not
+  // bound to the same node.
+  template <typename T>
+  void Set(const char* key, const T& value) {
+    if (section_)
+      (*section_)[key] = value;
+    else
+      (*root_)[key] = value;
+  }
+  YAML::Node* root_;
+  std::optional<YAML::Node> section_;
+};
+
+}  // namespace
+
 ReconConfig ReconConfig::FromYaml(const YAML::Node& node, const std::string& source,
                                   const ReconConfig* base) {
   ReconConfig c = base ? *base : ReconConfig{};
   c.preset = ReconConfig{}.preset;  // a file without a preset name is a custom config
   base::YamlMap root(node, source, "", "a map of config sections",
                      base::YamlRules::Lenient(), /*absent_ok=*/true);
-  root.Read("preset", &c.preset);
-  root.Read("memory_budget_mb", &c.memory_budget_mb);
-  {
-    auto m = root.Map("solver", "a map of solver keys");
-    m.Read("method", &c.sart.method);
-    m.Read("iterations", &c.sart.iterations);
-    m.Read("relaxation", &c.sart.relaxation);
-    m.Read("min_relative_change", &c.sart.min_relative_change);
-    m.Read("nonnegative", &c.sart.nonnegative);
-    m.Read("plane_by_plane", &c.sart.plane_by_plane);
-    m.Read("tv_weight", &c.sart.tv_weight);
-    m.Read("tv_softness", &c.sart.tv_softness);
-    m.Read("bregman_penalty", &c.sart.bregman_penalty);
-    m.Read("bregman_cg_iterations", &c.sart.bregman_cg_iterations);
-    m.Read("warm_start", &c.warm_start);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("projector", "a map of projector keys");
-    m.Read("step_voxels", &c.projector.step_voxels);
-    m.Read("supersample", &c.projector.supersample);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("visual_hull", "a map of visual_hull keys");
-    m.Read("enabled", &c.use_visual_hull);
-    m.Read("threshold_fraction", &c.visual_hull.threshold_fraction);
-    m.Read("dilate_px", &c.visual_hull.dilate_px);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("novel_views", "a map of novel_views keys");
-    m.Read("enabled", &c.novel_views.enabled);
-    m.Read("count", &c.novel_views.count);
-    m.Read("weight", &c.novel_views.weight);
-    m.Read("carve_hull", &c.novel_views.carve_hull);
-    double sigma_deg = c.novel_views.synthesis.confidence_sigma_rad * 180.0 / M_PI;
-    m.Read("confidence_sigma_deg", &sigma_deg);
-    c.novel_views.synthesis.confidence_sigma_rad = sigma_deg * M_PI / 180.0;
-    m.Read("flow_levels", &c.novel_views.synthesis.flow.pyramid_levels);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("velocity", "a map of velocity keys");
-    m.Read("enabled", &c.velocity);
-    m.Read("lambda", &c.flow.lambda);
-    m.Read("zeta", &c.flow.zeta);
-    m.Read("still_below", &c.flow.still_below);
-    m.Read("project_divergence_free", &c.flow.project_divergence_free);
-    m.Read("levels", &c.flow.levels);
-    m.Read("warps", &c.flow.warps);
-    m.Read("iterations", &c.flow.iterations);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("temporal", "a map of temporal keys");
-    m.Read("enabled", &c.temporal.enabled);
-    m.Read("method", &c.temporal.method);
-    m.Read("outer_iterations", &c.temporal.outer_iterations);
-    m.Read("sweeps", &c.temporal.sweeps);
-    m.Read("consistency_weight", &c.temporal.consistency_weight);
-    m.Read("smoothness_weight", &c.temporal.smoothness_weight);
-    m.Read("warp_blend", &c.temporal.warp_blend);
-    m.Read("order", &c.temporal.order);
-    m.Read("min_relative_change", &c.temporal.min_relative_change);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("input", "a map of input keys");
-    m.Read("dark_level", &c.input.dark_level);
-    m.Read("flat_level", &c.input.flat_level);
-    m.Read("min_transmission", &c.input.min_transmission);
-    m.RejectUnknown();
-  }
-  {
-    auto m = root.Map("output", "a map of output keys");
-    m.Read("npy", &c.output.npy);
-    m.Read("vdb", &c.output.vdb);
-    m.Read("png", &c.output.png);
-    m.RejectUnknown();
-  }
+  ConfigReader reader(&root);
+  VisitConfig(c, reader);
   if (root.Has("volume")) {
     auto m = root.Map("volume", "a map with min_m, max_m, voxel_size_m", /*required=*/true);
     calib::VolumeBox box;
@@ -227,53 +308,8 @@ ReconConfig ReconConfig::FromYamlText(const std::string& text, const std::string
 
 YAML::Node ReconConfig::ToYaml() const {
   YAML::Node n;
-  n["preset"] = preset;
-  n["memory_budget_mb"] = memory_budget_mb;
-  n["solver"]["method"] = sart.method;
-  n["solver"]["iterations"] = sart.iterations;
-  n["solver"]["relaxation"] = sart.relaxation;
-  n["solver"]["min_relative_change"] = sart.min_relative_change;
-  n["solver"]["nonnegative"] = sart.nonnegative;
-  n["solver"]["plane_by_plane"] = sart.plane_by_plane;
-  n["solver"]["tv_weight"] = sart.tv_weight;
-  n["solver"]["tv_softness"] = sart.tv_softness;
-  n["solver"]["bregman_penalty"] = sart.bregman_penalty;
-  n["solver"]["bregman_cg_iterations"] = sart.bregman_cg_iterations;
-  n["solver"]["warm_start"] = warm_start;
-  n["projector"]["step_voxels"] = projector.step_voxels;
-  n["projector"]["supersample"] = projector.supersample;
-  n["visual_hull"]["enabled"] = use_visual_hull;
-  n["visual_hull"]["threshold_fraction"] = visual_hull.threshold_fraction;
-  n["visual_hull"]["dilate_px"] = visual_hull.dilate_px;
-  n["novel_views"]["enabled"] = novel_views.enabled;
-  n["novel_views"]["count"] = novel_views.count;
-  n["novel_views"]["weight"] = novel_views.weight;
-  n["novel_views"]["carve_hull"] = novel_views.carve_hull;
-  n["novel_views"]["confidence_sigma_deg"] = novel_views.synthesis.confidence_sigma_rad * 180.0 / M_PI;
-  n["novel_views"]["flow_levels"] = novel_views.synthesis.flow.pyramid_levels;
-  n["velocity"]["enabled"] = velocity;
-  n["velocity"]["lambda"] = flow.lambda;
-  n["velocity"]["zeta"] = flow.zeta;
-  n["velocity"]["still_below"] = flow.still_below;
-  n["velocity"]["project_divergence_free"] = flow.project_divergence_free;
-  n["velocity"]["levels"] = flow.levels;
-  n["velocity"]["warps"] = flow.warps;
-  n["velocity"]["iterations"] = flow.iterations;
-  n["temporal"]["enabled"] = temporal.enabled;
-  n["temporal"]["method"] = temporal.method;
-  n["temporal"]["outer_iterations"] = temporal.outer_iterations;
-  n["temporal"]["sweeps"] = temporal.sweeps;
-  n["temporal"]["consistency_weight"] = temporal.consistency_weight;
-  n["temporal"]["smoothness_weight"] = temporal.smoothness_weight;
-  n["temporal"]["warp_blend"] = temporal.warp_blend;
-  n["temporal"]["order"] = temporal.order;
-  n["temporal"]["min_relative_change"] = temporal.min_relative_change;
-  n["input"]["dark_level"] = input.dark_level;
-  n["input"]["flat_level"] = input.flat_level;
-  n["input"]["min_transmission"] = input.min_transmission;
-  n["output"]["npy"] = output.npy;
-  n["output"]["vdb"] = output.vdb;
-  n["output"]["png"] = output.png;
+  ConfigWriter writer(&n);
+  VisitConfig(*this, writer);
   if (volume) {
     for (int i = 0; i < 3; ++i) {
       n["volume"]["min_m"].push_back(volume->min_m[i]);

@@ -72,7 +72,7 @@ struct TvTerms {
   std::vector<std::vector<float>> row_weight;  // M_v, 0 on rays that miss the free voxels
 };
 
-TvTerms WeighTerms(const detail::SartSystem& sys, const SartOptions& options,
+TvTerms WeighTerms(const detail::SartSystem& sys, const PsartTvOptions& options,
                    const std::vector<AnchorTerm>& anchors) {
   TvTerms t;
   t.alpha = options.tv_weight * sys.density_scale * sys.column_scale * sys.weight_scale;
@@ -138,11 +138,11 @@ TvEnergy EnergyOf(const Projector& projector, const detail::SartSystem& sys, con
 }  // namespace
 
 TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
-                          const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                          const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                           const Volume& x, const std::vector<AnchorTerm>& anchors) {
   CheckAnchors(projector, anchors, "EvaluateTvEnergy");
-  const detail::SartSystem sys =
-      detail::BuildSartSystem(projector, images, free_mask, options, "EvaluateTvEnergy");
+  const detail::SartSystem sys = detail::BuildSartSystem(
+      projector, images, free_mask, options, options.relaxation, false, "EvaluateTvEnergy");
   std::vector<std::vector<float>> padded;
   for (const AnchorTerm& a : anchors) padded.push_back(detail::InitialPadded(projector, sys, a.target));
   std::vector<const std::vector<float>*> targets;
@@ -151,8 +151,119 @@ TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>
                   detail::InitialPadded(projector, sys, &x), targets, anchors);
 }
 
+namespace {
+
+// The primal metric S and the dual steps. The SART sweep steps each voxel by relaxation / (its
+// column sum) per view, so the regularisers' step K^T y is taken in the same metric (the mean
+// over the views of the per-view steps); a Euclidean step there would weigh the priors by each
+// voxel's column sum against the data, and the iteration would minimise no energy. The dual
+// steps are set per voxel from the metric around it (primal_dual.hpp), so that a voxel with a
+// small column sum (seen by a sliver of a ray) does not slow every other voxel's dual.
+struct LocalSteps {
+  std::vector<float> metric, sigma, sigma_anchor;
+};
+
+LocalSteps StepsOf(const detail::SartSystem& sys, const detail::PaddedGrid& pg,
+                     int num_anchors) {
+  const std::size_t np = sys.np;
+  LocalSteps st;
+  std::vector<float>& metric = st.metric;
+  metric.assign(np, 0.0f);
+  for (const auto& s : sys.step_scale)
+    for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(sys.step_scale.size());
+  st.sigma.assign(np, 0.0f);
+  st.sigma_anchor.assign(num_anchors > 0 ? np : 0, 0.0f);
+  pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+    // tau of the TV rows at voxel i: the largest mean metric of the pairs they difference.
+    float pair = 0.0f;
+    if (px < pg.nx) pair = std::max(pair, metric[i] + metric[i + 1]);
+    if (py < pg.ny) pair = std::max(pair, metric[i] + metric[i + pg.sy]);
+    if (pz < pg.nz) pair = std::max(pair, metric[i] + metric[i + pg.sz]);
+    if (pair > 0.0f) st.sigma[i] = float(PsartTvSteps(num_anchors, 0.5 * pair).sigma_tv);
+    if (num_anchors > 0 && metric[i] > 0.0f)
+      st.sigma_anchor[i] = float(PsartTvSteps(num_anchors, metric[i]).sigma_anchor);
+  });
+  return st;
+}
+
+// An anchor's target in padded layout, its dual variable and its weight in the data's units.
+struct AnchorState {
+  std::vector<float> target, dual;
+  float weight;
+  bool l1;
+};
+
+std::vector<AnchorState> AnchorStates(const Projector& projector, const detail::SartSystem& sys,
+                                      const TvTerms& terms,
+                                      const std::vector<AnchorTerm>& anchors) {
+  std::vector<AnchorState> anchor(anchors.size());
+  for (std::size_t k = 0; k < anchors.size(); ++k) {
+    anchor[k].target = detail::InitialPadded(projector, sys, anchors[k].target);
+    anchor[k].dual.assign(sys.np, 0.0f);
+    anchor[k].l1 = anchors[k].l1;
+    anchor[k].weight = float(terms.anchor_weight[k]);
+  }
+  return anchor;
+}
+
+// Anchors: q <- project_{|q| <= w}(q + s (x_bar - c)) for L1, the prox of the conjugate of
+// w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)).
+void AnchorDualStep(const std::vector<float>& sigma_anchor, const std::vector<float>& x_bar,
+                    std::vector<AnchorState>* anchor) {
+  const std::size_t np = x_bar.size();
+  for (AnchorState& a : *anchor) {
+    const float w = a.weight;
+    float* q = a.dual.data();
+    const float* c = a.target.data();
+#pragma omp parallel for schedule(static)
+    for (std::size_t i = 0; i < np; ++i) {
+      const float s = sigma_anchor[i];
+      const float v = q[i] + s * (x_bar[i] - c[i]);
+      q[i] = a.l1 ? std::clamp(v, -w, w) : v / (1.0f + s / (2.0f * w));
+    }
+  }
+}
+
+// One SART sweep from x with the row weights M_v (the data term's gradient step, view by view,
+// in the metric S); returns the squared residual. ray: per view, scratch of the view's size;
+// update: zero, and left zero.
+double DataSweep(const Projector& projector, const detail::SartSystem& sys, const TvTerms& terms,
+                 bool clamp, std::vector<std::vector<float>>* ray, std::vector<float>* x,
+                 std::vector<float>* update) {
+  const std::size_t np = sys.np;
+  double res2 = 0.0;
+  for (int v = 0; v < projector.num_views(); ++v) {
+    const std::size_t n = (*ray)[v].size();
+    float* t = (*ray)[v].data();
+    projector.ForwardPadded(*x, v, t);
+    const float* b = sys.data[v].ptr<float>();
+    const float* w = terms.row_weight[v].data();
+    double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+    for (std::size_t i = 0; i < n; ++i) {
+      const float diff = b[i] - t[i];
+      view_res2 += double(diff) * diff;
+      t[i] = diff * w[i];
+    }
+    res2 += view_res2;
+    projector.BackwardPadded(t, v, update);
+    const float* scale = sys.step_scale[v].data();
+    float* xv = x->data();
+    float* upd = update->data();
+#pragma omp parallel for schedule(static)
+    for (std::size_t i = 0; i < np; ++i) {
+      float value = xv[i] + scale[i] * upd[i];
+      upd[i] = 0.0f;
+      xv[i] = clamp ? std::max(value, 0.0f) : value;
+    }
+  }
+  return res2;
+}
+
+}  // namespace
+
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
-                    const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                    const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
                     const std::vector<AnchorTerm>& anchors) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
@@ -160,8 +271,8 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
-  const detail::SartSystem sys =
-      detail::BuildSartSystem(projector, images, free_mask, options, "SolvePsartTv");
+  const detail::SartSystem sys = detail::BuildSartSystem(
+      projector, images, free_mask, options, options.relaxation, false, "SolvePsartTv");
   const std::size_t np = sys.np;
   std::vector<float> x = detail::InitialPadded(projector, sys, initial);
   SolveReport local;
@@ -173,41 +284,11 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
   }
   const TvTerms terms = WeighTerms(sys, options, anchors);
   const float alpha = float(terms.alpha);
-
-  // The primal metric S: the SART sweep steps each voxel by relaxation / (its column sum) per
-  // view, so the regularisers' step K^T y is taken in the same metric (the mean over the views
-  // of the per-view steps); a Euclidean step there would weigh the priors by each voxel's column
-  // sum against the data, and the iteration would minimise no energy. The dual steps are set per
-  // voxel from the metric around it (primal_dual.hpp), so that a voxel with a small column sum
-  // (seen by a sliver of a ray) does not slow every other voxel's dual.
-  std::vector<float> metric(np, 0.0f);
-  for (const auto& s : sys.step_scale)
-    for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(sys.step_scale.size());
   const detail::PaddedGrid pg(grid);
-  const int num_anchors = int(anchors.size());
-  std::vector<float> sigma(np, 0.0f), sigma_anchor(num_anchors > 0 ? np : 0, 0.0f);
-  pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-    // tau of the TV rows at voxel i: the largest mean metric of the pairs they difference.
-    float pair = 0.0f;
-    if (px < pg.nx) pair = std::max(pair, metric[i] + metric[i + 1]);
-    if (py < pg.ny) pair = std::max(pair, metric[i] + metric[i + pg.sy]);
-    if (pz < pg.nz) pair = std::max(pair, metric[i] + metric[i + pg.sz]);
-    if (pair > 0.0f) sigma[i] = float(PsartTvSteps(num_anchors, 0.5 * pair).sigma_tv);
-    if (num_anchors > 0 && metric[i] > 0.0f)
-      sigma_anchor[i] = float(PsartTvSteps(num_anchors, metric[i]).sigma_anchor);
-  });
-  struct AnchorState {
-    std::vector<float> target, dual;
-    float weight;
-    bool l1;
-  };
-  std::vector<AnchorState> anchor(anchors.size());
-  for (std::size_t k = 0; k < anchors.size(); ++k) {
-    anchor[k].target = detail::InitialPadded(projector, sys, anchors[k].target);
-    anchor[k].dual.assign(np, 0.0f);
-    anchor[k].l1 = anchors[k].l1;
-    anchor[k].weight = float(terms.anchor_weight[k]);
-  }
+  const LocalSteps steps = StepsOf(sys, pg, int(anchors.size()));
+  const std::vector<float>& metric = steps.metric;
+  const std::vector<float>& sigma = steps.sigma;
+  std::vector<AnchorState> anchor = AnchorStates(projector, sys, terms, anchors);
   std::vector<std::vector<float>> ray(num_views);
   for (int v = 0; v < num_views; ++v) ray[v].resize(terms.row_weight[v].size());
 
@@ -230,19 +311,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       p[1][i] = q1 * shrink;
       p[2][i] = q2 * shrink;
     });
-    // Anchors: q <- project_{|q| <= w}(q + s (x_bar - c)) for L1, the prox of the conjugate of
-    // w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)).
-    for (AnchorState& a : anchor) {
-      const float w = a.weight;
-      float* q = a.dual.data();
-      const float* c = a.target.data();
-#pragma omp parallel for schedule(static)
-      for (std::size_t i = 0; i < np; ++i) {
-        const float s = sigma_anchor[i];
-        const float v = q[i] + s * (x_bar[i] - c[i]);
-        q[i] = a.l1 ? std::clamp(v, -w, w) : v / (1.0f + s / (2.0f * w));
-      }
-    }
+    AnchorDualStep(steps.sigma_anchor, x_bar, &anchor);
     // Primal step: z = x - S K^T y = x + S (div p - sum q), then one SART sweep from z: the
     // data term's gradient step, view by view, in the same metric.
     x_old = x;
@@ -251,31 +320,7 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
       for (const AnchorState& a : anchor) kt += a.dual[i];
       x[i] = (x_old[i] - metric[i] * kt) * free[i];
     });
-    double res2 = 0.0;
-    for (int v = 0; v < num_views; ++v) {
-      const std::size_t n = ray[v].size();
-      float* t = ray[v].data();
-      projector.ForwardPadded(x, v, t);
-      const float* b = sys.data[v].ptr<float>();
-      const float* w = terms.row_weight[v].data();
-      double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-      for (std::size_t i = 0; i < n; ++i) {
-        const float diff = b[i] - t[i];
-        view_res2 += double(diff) * diff;
-        t[i] = diff * w[i];
-      }
-      res2 += view_res2;
-      projector.BackwardPadded(t, v, &update);
-      const float* scale = sys.step_scale[v].data();
-      const bool clamp = options.nonnegative;
-#pragma omp parallel for schedule(static)
-      for (std::size_t i = 0; i < np; ++i) {
-        float value = x[i] + scale[i] * update[i];
-        update[i] = 0.0f;
-        x[i] = clamp ? std::max(value, 0.0f) : value;
-      }
-    }
+    const double res2 = DataSweep(projector, sys, terms, options.nonnegative, &ray, &x, &update);
     double change2 = 0.0, norm2 = 0.0;
 #pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
     for (std::size_t i = 0; i < np; ++i) {

@@ -187,13 +187,13 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   m.projector_rays = 32.0 * pixels * sub * (novel > 0 ? 2.0 : 1.0);  // captured-only + all
   m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
   const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
-  const bool tv = config.sart.method == "psart_tv" || config.temporal.enabled;
-  const bool bregman = config.sart.method == "split_bregman_tv";
+  const bool tv = config.sart.method == SolverMethod::kPsartTv || config.temporal.enabled;
+  const bool bregman = config.sart.method == SolverMethod::kSplitBregmanTv;
   // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old
   // and its metric and dual steps (3); split Bregman adds d, e, the gradient (3 each) and 6 CG
   // vectors.
-  m.solver = padded * (4.0 + (config.sart.method == "sirt" ? 2.0 : views) + (tv ? 8.0 : 0.0) +
-                       (bregman ? 15.0 : 0.0));
+  m.solver = padded * (4.0 + (config.sart.method == SolverMethod::kSirt ? 2.0 : views) +
+                       (tv ? 8.0 : 0.0) + (bregman ? 15.0 : 0.0));
   // The volumes kept for warm start / velocity and the output copy.
   m.solver += 3.0 * double(grid.size()) * 4.0;
   // The flow: u, v, u0, g (3 each), p (9), x0, x1, x1w, div: ~25 fields, and the pyramid (1/7).
@@ -355,7 +355,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   std::vector<FrameData> temporal_data;
   std::vector<Volume> temporal_x;
   std::vector<std::vector<cv::Mat>> temporal_images;
-  SartOptions temporal_sart = cfg.sart;
+  SolverOptions temporal_sart = cfg.sart;
   // Writes a frame's density: .npy, the .vdb unless it waits for the velocity, the pictures.
   auto write_density = [&](int64_t frame, const Volume& density, const std::vector<cv::Mat>& images) {
     if (cfg.output.npy) WriteNpy(VolumeSequence::DensityPath(out_dir, frame), density);
@@ -387,7 +387,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     // Views to solve on: the captured ones, then the novel ones with weights omega_j.
     std::vector<calib::CameraModel> hull_cameras = in.rig.cameras;
     std::vector<cv::Mat> solve_images = images, hull_silhouettes = silhouettes;
-    SartOptions sart = cfg.sart;
+    SolverOptions sart = cfg.sart;
     const Projector* solve_projector = &projector;
     if (use_novel) {
       const auto t_novel = std::chrono::steady_clock::now();
@@ -431,9 +431,9 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
     }
     fr.hull_seconds = since(t_hull);
     const Volume* init = cfg.warm_start && !previous.data.empty() ? &previous : nullptr;
-    Volume density = SolveSart(*solve_projector, solve_images, sart,
-                               cfg.use_visual_hull ? &hull : nullptr, &fr.solve, init,
-                               progress.on_sweep);
+    Volume density = Solve(*solve_projector, solve_images, sart,
+                           cfg.use_visual_hull ? &hull : nullptr, &fr.solve, init,
+                           progress.on_sweep);
     sequence.frames.push_back(frame);
     if (use_temporal) {
       if (cfg.warm_start) previous = density;
@@ -503,7 +503,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
-    out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
+    out << YAML::Key << "method" << YAML::Value << TemporalMethodName(cfg.temporal.method);
     out << YAML::Key << "seconds" << YAML::Value << summary.temporal_seconds;
     out << YAML::Key << "stop_reason" << YAML::Value << summary.temporal.stop_reason;
     out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
@@ -516,7 +516,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
       out << YAML::Key << "flow_data" << YAML::Value << it.flow_data;
       out << YAML::Key << "flow_tv" << YAML::Value << it.flow_tv;
       out << YAML::Key << "flow_divergence" << YAML::Value << it.flow_divergence;
-      if (cfg.temporal.method == "tomofluid") {
+      if (cfg.temporal.method == TemporalMethod::kTomofluid) {
         out << YAML::Key << "energy_data" << YAML::Value << it.x_energy.data;
         out << YAML::Key << "energy_tv" << YAML::Value << it.x_energy.tv;
         out << YAML::Key << "energy_anchors" << YAML::Value << it.x_energy.anchors;

@@ -11,31 +11,138 @@
 
 namespace tomofluid::recon {
 
-std::string SartOptions::Check() const {
+const char* SolverMethodName(SolverMethod method) {
+  switch (method) {
+    case SolverMethod::kSart:
+      return "sart";
+    case SolverMethod::kSirt:
+      return "sirt";
+    case SolverMethod::kPsartTv:
+      return "psart_tv";
+    case SolverMethod::kSplitBregmanTv:
+      return "split_bregman_tv";
+  }
+  return "?";
+}
+
+std::optional<SolverMethod> ParseSolverMethod(const std::string& name) {
+  for (SolverMethod m : {SolverMethod::kSart, SolverMethod::kSirt, SolverMethod::kPsartTv,
+                         SolverMethod::kSplitBregmanTv})
+    if (name == SolverMethodName(m)) return m;
+  return std::nullopt;
+}
+
+std::string SweepOptions::Check(const char* owner) const {
   if (iterations < 1 || iterations > 100000)
-    return fmt::format("SartOptions::iterations = {}, expected in [1, 100000]", iterations);
-  if (!(relaxation > 0.0 && relaxation < 2.0))
-    return fmt::format("SartOptions::relaxation = {}, expected in (0, 2)", relaxation);
+    return fmt::format("{}::iterations = {}, expected in [1, 100000]", owner, iterations);
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
-    return fmt::format("SartOptions::min_relative_change = {}, expected in [0, 1)",
+    return fmt::format("{}::min_relative_change = {}, expected in [0, 1)", owner,
                        min_relative_change);
-  if (method != "sart" && method != "sirt" && method != "psart_tv" && method != "split_bregman_tv")
-    return fmt::format(
-        "SartOptions::method = '{}', expected sart, sirt, psart_tv or split_bregman_tv", method);
-  if (!(bregman_penalty > 0.0 && bregman_penalty <= 1e6))
-    return fmt::format("SartOptions::bregman_penalty = {}, expected in (0, 1e6]", bregman_penalty);
-  if (bregman_cg_iterations < 1 || bregman_cg_iterations > 1000)
-    return fmt::format("SartOptions::bregman_cg_iterations = {}, expected in [1, 1000]",
-                       bregman_cg_iterations);
-  if (!(tv_weight >= 0.0 && tv_weight <= 100.0))
-    return fmt::format("SartOptions::tv_weight = {}, expected in [0, 100]", tv_weight);
-  if (!(tv_softness >= 0.0 && tv_softness <= 1e6))
-    return fmt::format("SartOptions::tv_softness = {}, expected in [0, 1e6]", tv_softness);
   for (std::size_t v = 0; v < view_weights.size(); ++v)
     if (!(view_weights[v] >= 0.0 && view_weights[v] <= 1e6))
-      return fmt::format("SartOptions::view_weights[{}] = {}, expected in [0, 1e6]", v,
+      return fmt::format("{}::view_weights[{}] = {}, expected in [0, 1e6]", owner, v,
                          view_weights[v]);
   return {};
+}
+
+namespace {
+
+std::string CheckRelaxation(const char* owner, double relaxation) {
+  if (!(relaxation > 0.0 && relaxation < 2.0))
+    return fmt::format("{}::relaxation = {}, expected in (0, 2)", owner, relaxation);
+  return {};
+}
+
+std::string CheckTvWeight(const char* owner, double tv_weight) {
+  if (!(tv_weight >= 0.0 && tv_weight <= 100.0))
+    return fmt::format("{}::tv_weight = {}, expected in [0, 100]", owner, tv_weight);
+  return {};
+}
+
+// The first non-empty message.
+std::string FirstOf(std::initializer_list<std::string> messages) {
+  for (const std::string& m : messages)
+    if (!m.empty()) return m;
+  return {};
+}
+
+}  // namespace
+
+std::string SartOptions::Check() const {
+  return FirstOf({SweepOptions::Check("SartOptions"), CheckRelaxation("SartOptions", relaxation)});
+}
+
+std::string SirtOptions::Check() const {
+  return FirstOf({SweepOptions::Check("SirtOptions"), CheckRelaxation("SirtOptions", relaxation)});
+}
+
+std::string PsartTvOptions::Check() const {
+  if (!(tv_softness >= 0.0 && tv_softness <= 1e6))
+    return fmt::format("PsartTvOptions::tv_softness = {}, expected in [0, 1e6]", tv_softness);
+  return FirstOf({SweepOptions::Check("PsartTvOptions"),
+                  CheckRelaxation("PsartTvOptions", relaxation),
+                  CheckTvWeight("PsartTvOptions", tv_weight)});
+}
+
+std::string SplitBregmanTvOptions::Check() const {
+  if (!(bregman_penalty > 0.0 && bregman_penalty <= 1e6))
+    return fmt::format("SplitBregmanTvOptions::bregman_penalty = {}, expected in (0, 1e6]",
+                       bregman_penalty);
+  if (bregman_cg_iterations < 1 || bregman_cg_iterations > 1000)
+    return fmt::format("SplitBregmanTvOptions::bregman_cg_iterations = {}, expected in [1, 1000]",
+                       bregman_cg_iterations);
+  return FirstOf({SweepOptions::Check("SplitBregmanTvOptions"),
+                  CheckTvWeight("SplitBregmanTvOptions", tv_weight)});
+}
+
+namespace {
+
+SweepOptions SweepOf(const SolverOptions& o) {
+  SweepOptions s;
+  s.iterations = o.iterations;
+  s.min_relative_change = o.min_relative_change;
+  s.nonnegative = o.nonnegative;
+  s.view_weights = o.view_weights;
+  return s;
+}
+
+}  // namespace
+
+SartOptions SolverOptions::Sart() const {
+  SartOptions s;
+  static_cast<SweepOptions&>(s) = SweepOf(*this);
+  s.relaxation = relaxation;
+  s.plane_by_plane = plane_by_plane;
+  return s;
+}
+
+SirtOptions SolverOptions::Sirt() const {
+  SirtOptions s;
+  static_cast<SartOptions&>(s) = Sart();
+  return s;
+}
+
+PsartTvOptions SolverOptions::PsartTv() const {
+  PsartTvOptions s;
+  static_cast<SweepOptions&>(s) = SweepOf(*this);
+  s.relaxation = relaxation;
+  s.tv_weight = tv_weight;
+  s.tv_softness = tv_softness;
+  return s;
+}
+
+SplitBregmanTvOptions SolverOptions::SplitBregmanTv() const {
+  SplitBregmanTvOptions s;
+  static_cast<SweepOptions&>(s) = SweepOf(*this);
+  s.tv_weight = tv_weight;
+  s.bregman_penalty = bregman_penalty;
+  s.bregman_cg_iterations = bregman_cg_iterations;
+  return s;
+}
+
+std::string SolverOptions::Check() const {
+  // SIRT's options are SART's; PSART-TV and split Bregman add theirs.
+  return FirstOf({Sart().Check(), PsartTv().Check(), SplitBregmanTv().Check()});
 }
 
 namespace {
@@ -54,10 +161,8 @@ void SafeReciprocal(std::vector<float>* values, float floor) {
 namespace detail {
 
 SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const std::vector<uint8_t>* free_mask, const SartOptions& options,
-                           const char* caller) {
-  const double relaxation = options.relaxation;
-  const bool simultaneous = options.method == "sirt";
+                           const std::vector<uint8_t>* free_mask, const SweepOptions& options,
+                           double relaxation, bool simultaneous, const char* caller) {
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
   if (int(images.size()) != num_views)
@@ -157,7 +262,7 @@ std::vector<float> InitialPadded(const Projector& projector, const SartSystem& s
 }
 
 bool RecordSweep(int it, double res2, double change2, double norm2, const SartSystem& sys,
-                 const SartOptions& options, const SweepCallback& on_sweep, SolveReport* rep) {
+                 const SweepOptions& options, const SweepCallback& on_sweep, SolveReport* rep) {
   rep->residual.push_back(std::sqrt(res2 / sys.data_norm2));
   const double change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
   rep->relative_change.push_back(change);
@@ -180,149 +285,218 @@ Volume FinishSolve(const Projector& projector, const std::vector<float>& x,
 
 }  // namespace detail
 
+namespace {
+
+// x <- max(x + scale * update, 0) over [0, count), clearing update for the next view.
+inline void ApplyUpdate(bool clamp, const float* scale, float* xs, float* upd, std::size_t count) {
+  for (std::size_t i = 0; i < count; ++i) {
+    float value = xs[i] + scale[i] * upd[i];
+    upd[i] = 0.0f;
+    if (clamp) value = std::max(value, 0.0f);
+    xs[i] = value;
+  }
+}
+
+// Plane by plane, pixels whose rays miss the box are in no plane; their residual is b.
+double UnseenResidual2(const Projector& projector, const detail::SartSystem& sys) {
+  double unseen_res2 = 0.0;
+  for (int v = 0; v < projector.num_views(); ++v) {
+    const float* b = sys.data[v].ptr<float>();
+    std::vector<uint8_t> seen(sys.inv_row[v].size(), 0);
+    for (int py = 1; py <= projector.grid().ny; ++py) {
+      const Projector::PixelList list = projector.PlanePixels(v, py);
+      for (const int32_t* p = list.begin; p != list.end; ++p) seen[*p] = 1;
+    }
+    for (std::size_t i = 0; i < seen.size(); ++i)
+      if (!seen[i]) unseen_res2 += double(b[i]) * b[i];
+  }
+  return unseen_res2;
+}
+
+// The squared residual, change and norm of one sweep, for RecordSweep.
+struct SweepSums {
+  double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
+};
+
+// The SART/SIRT iterate, padded: x, the sweep's start x_prev, and the back-projected update
+// (zero between views).
+struct SartIterate {
+  std::vector<float> x, x_prev, update;
+};
+
+// One sweep plane by plane: each plane is an independent 2-D problem, taken through every view
+// of the sweep while its unknowns, update and scales stay in cache.
+SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys,
+                       bool simultaneous, bool clamp, double unseen_res2, SartIterate* state) {
+  const int num_views = projector.num_views();
+  const std::size_t plane_size = projector.PlaneSize();
+  std::vector<float>& x = state->x;
+  std::vector<float>& update = state->update;
+  double res2 = unseen_res2, change2 = 0.0, norm2 = 0.0;
+#pragma omp parallel reduction(+ : res2, change2, norm2)
+  {
+    std::vector<float> corrections;  // per pixel of a plane: W (b - A x), then scattered
+#pragma omp for schedule(dynamic, 1)
+    for (int py = 1; py <= projector.grid().ny; ++py) {
+      const std::size_t base = std::size_t(py) * plane_size;
+      float* xs = x.data() + base;
+      float* upd = update.data() + base;
+      float* prev = state->x_prev.data() + base;
+      std::copy(xs, xs + plane_size, prev);
+      for (int v = 0; v < num_views; ++v) {
+        const float* b = sys.data[v].ptr<float>();
+        const float* w = sys.inv_row[v].data();
+        const Projector::PixelList list = projector.PlanePixels(v, py);
+        corrections.resize(list.end - list.begin);
+        for (const int32_t* p = list.begin; p != list.end; ++p) {
+          const float diff = b[*p] - projector.ForwardPixel(x.data(), v, *p);
+          res2 += double(diff) * diff;
+          corrections[p - list.begin] = diff * w[*p];
+        }
+        projector.BackwardPixels(corrections.data(), v, list, update.data());
+        if (!simultaneous) ApplyUpdate(clamp, sys.step_scale[v].data() + base, xs, upd, plane_size);
+      }
+      if (simultaneous) ApplyUpdate(clamp, sys.step_scale[0].data() + base, xs, upd, plane_size);
+      for (std::size_t i = 0; i < plane_size; ++i) {
+        const double d = double(xs[i]) - prev[i];
+        change2 += d * d;
+        norm2 += double(xs[i]) * xs[i];
+      }
+    }
+  }  // omp parallel
+  return {res2, change2, norm2};
+}
+
+// One sweep as whole-volume passes, one per view (SART) or one for all views (SIRT).
+// residual: per view, scratch of the view's size.
+SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem& sys,
+                           bool simultaneous, bool clamp, SartIterate* state,
+                           std::vector<std::vector<float>>* residual) {
+  const int num_views = projector.num_views();
+  const std::size_t np = sys.np;
+  std::vector<float>& x = state->x;
+  std::vector<float>& x_prev = state->x_prev;
+  std::vector<float>& update = state->update;
+  double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
+  if (simultaneous) x_prev = x;
+  for (int v = 0; v < num_views; ++v) {
+    const std::vector<float>& inv_row = sys.inv_row[v];
+    const std::size_t n = inv_row.size();
+    (*residual)[v].resize(n);
+    float* r = (*residual)[v].data();
+    projector.ForwardPadded(x, v, r);
+    const float* b = sys.data[v].ptr<float>();
+    double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+    for (std::size_t i = 0; i < n; ++i) {
+      const float diff = b[i] - r[i];
+      view_res2 += double(diff) * diff;
+      r[i] = diff * inv_row[i];
+    }
+    res2 += view_res2;
+    projector.BackwardPadded(r, v, &update);  // update is all zero here
+    if (simultaneous) continue;
+    // One pass over the volume per view: apply the update, clear it for the next view,
+    // and (first view) keep the sweep's starting point or (last view) measure the change.
+    const float* scale = sys.step_scale[v].data();
+    const bool first = v == 0, last = v == num_views - 1;
+#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
+    for (std::size_t i = 0; i < np; ++i) {
+      if (first) x_prev[i] = x[i];
+      ApplyUpdate(clamp, scale + i, &x[i], &update[i], 1);
+      if (last) {
+        const double d = double(x[i]) - x_prev[i];
+        change2 += d * d;
+        norm2 += double(x[i]) * x[i];
+      }
+    }
+  }
+  if (simultaneous) {
+    const float* scale = sys.step_scale[0].data();
+#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
+    for (std::size_t i = 0; i < np; ++i) {
+      ApplyUpdate(clamp, scale + i, &x[i], &update[i], 1);
+      const double d = double(x[i]) - x_prev[i];
+      change2 += d * d;
+      norm2 += double(x[i]) * x[i];
+    }
+  }
+  return {res2, change2, norm2};
+}
+
+// SART, or SIRT when `simultaneous`.
+Volume SolveAlgebraic(const Projector& projector, const std::vector<cv::Mat>& images,
+                      const SartOptions& options, bool simultaneous,
+                      const std::vector<uint8_t>* free_mask, SolveReport* report,
+                      const Volume* initial, const SweepCallback& on_sweep, const char* caller) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const detail::SartSystem sys = detail::BuildSartSystem(
+      projector, images, free_mask, options, options.relaxation, simultaneous, caller);
+  SartIterate state;
+  state.x = detail::InitialPadded(projector, sys, initial);
+  SolveReport local;
+  SolveReport& rep = report ? *report : local;
+  rep = SolveReport{};
+  if (sys.data_norm2 == 0.0) {
+    rep.stop_reason = "zero_data";
+    Volume out(projector.grid());
+    return out;  // every view is empty: the non-negative least-squares solution is zero
+  }
+
+  state.x_prev.resize(sys.np);
+  state.update.assign(sys.np, 0.0f);
+  rep.stop_reason = "iterations";
+  const bool by_plane = options.plane_by_plane && projector.plane_separable();
+  rep.plane_by_plane = by_plane;
+  const double unseen_res2 = by_plane ? UnseenResidual2(projector, sys) : 0.0;
+  std::vector<std::vector<float>> residual(projector.num_views());
+  for (int it = 0; it < options.iterations; ++it) {
+    const SweepSums sums =
+        by_plane ? SweepByPlane(projector, sys, simultaneous, options.nonnegative, unseen_res2,
+                                &state)
+                 : SweepWholeVolume(projector, sys, simultaneous, options.nonnegative, &state,
+                                    &residual);
+    if (detail::RecordSweep(it, sums.res2, sums.change2, sums.norm2, sys, options, on_sweep,
+                            &rep))
+      break;
+  }
+  return detail::FinishSolve(projector, state.x, t_start, &rep);
+}
+
+}  // namespace
+
 Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
-  if (options.method == "psart_tv")
-    return SolvePsartTv(projector, images, options, free_mask, report, initial, on_sweep);
-  if (options.method == "split_bregman_tv")
-    return SolveSplitBregmanTv(projector, images, options, free_mask, report, initial, on_sweep);
-  const auto t_start = std::chrono::steady_clock::now();
-  const Grid& grid = projector.grid();
-  const int num_views = projector.num_views();
-  const bool simultaneous = options.method == "sirt";
-  detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask, options,
-                                                   "SolveSart");
-  const std::size_t np = sys.np;
-  const std::vector<std::vector<float>>& inv_row = sys.inv_row;
-  const std::vector<std::vector<float>>& step_scale = sys.step_scale;
-  const std::vector<cv::Mat>& data = sys.data;
-  const double data_norm2 = sys.data_norm2;
-  std::vector<float> x = detail::InitialPadded(projector, sys, initial);
-  SolveReport local;
-  SolveReport& rep = report ? *report : local;
-  rep = SolveReport{};
-  if (data_norm2 == 0.0) {
-    rep.stop_reason = "zero_data";
-    Volume out(grid);
-    return out;  // every view is empty: the non-negative least-squares solution is zero
-  }
+  return SolveAlgebraic(projector, images, options, /*simultaneous=*/false, free_mask, report,
+                        initial, on_sweep, "SolveSart");
+}
 
-  std::vector<float> x_prev(np), update(np, 0.0f);
-  rep.stop_reason = "iterations";
-  const bool clamp = options.nonnegative;
-  // x <- max(x + scale * update, 0) over [begin, end), clearing update for the next view.
-  auto apply = [clamp](const float* scale, float* xs, float* upd, std::size_t count) {
-    for (std::size_t i = 0; i < count; ++i) {
-      float value = xs[i] + scale[i] * upd[i];
-      upd[i] = 0.0f;
-      if (clamp) value = std::max(value, 0.0f);
-      xs[i] = value;
-    }
-  };
-  const bool by_plane = options.plane_by_plane && projector.plane_separable();
-  rep.plane_by_plane = by_plane;
-  // Plane by plane, pixels whose rays miss the box are in no plane; their residual is b.
-  double unseen_res2 = 0.0;
-  if (by_plane) {
-    for (int v = 0; v < num_views; ++v) {
-      const float* b = data[v].ptr<float>();
-      std::vector<uint8_t> seen(inv_row[v].size(), 0);
-      for (int py = 1; py <= grid.ny; ++py) {
-        const Projector::PixelList list = projector.PlanePixels(v, py);
-        for (const int32_t* p = list.begin; p != list.end; ++p) seen[*p] = 1;
-      }
-      for (std::size_t i = 0; i < seen.size(); ++i)
-        if (!seen[i]) unseen_res2 += double(b[i]) * b[i];
-    }
+Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SirtOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  return SolveAlgebraic(projector, images, options, /*simultaneous=*/true, free_mask, report,
+                        initial, on_sweep, "SolveSirt");
+}
+
+Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
+             const SolverOptions& options, const std::vector<uint8_t>* free_mask,
+             SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  switch (options.method) {
+    case SolverMethod::kSart:
+      return SolveSart(projector, images, options.Sart(), free_mask, report, initial, on_sweep);
+    case SolverMethod::kSirt:
+      return SolveSirt(projector, images, options.Sirt(), free_mask, report, initial, on_sweep);
+    case SolverMethod::kPsartTv:
+      return SolvePsartTv(projector, images, options.PsartTv(), free_mask, report, initial,
+                          on_sweep);
+    case SolverMethod::kSplitBregmanTv:
+      return SolveSplitBregmanTv(projector, images, options.SplitBregmanTv(), free_mask, report,
+                                 initial, on_sweep);
   }
-  const std::size_t plane_size = projector.PlaneSize();
-  std::vector<std::vector<float>> residual(num_views);
-  for (int it = 0; it < options.iterations; ++it) {
-    double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
-    if (by_plane) {
-      // Each plane is an independent 2-D problem: take it through every view of the sweep
-      // while its unknowns, update and scales stay in cache.
-      res2 = unseen_res2;
-#pragma omp parallel reduction(+ : res2, change2, norm2)
-      {
-        std::vector<float> corrections;  // per pixel of a plane: W (b - A x), then scattered
-#pragma omp for schedule(dynamic, 1)
-        for (int py = 1; py <= grid.ny; ++py) {
-          const std::size_t base = std::size_t(py) * plane_size;
-          float* xs = x.data() + base;
-          float* upd = update.data() + base;
-          float* prev = x_prev.data() + base;
-          std::copy(xs, xs + plane_size, prev);
-          for (int v = 0; v < num_views; ++v) {
-            const float* b = data[v].ptr<float>();
-            const float* w = inv_row[v].data();
-            const Projector::PixelList list = projector.PlanePixels(v, py);
-            corrections.resize(list.end - list.begin);
-            for (const int32_t* p = list.begin; p != list.end; ++p) {
-              const float diff = b[*p] - projector.ForwardPixel(x.data(), v, *p);
-              res2 += double(diff) * diff;
-              corrections[p - list.begin] = diff * w[*p];
-            }
-            projector.BackwardPixels(corrections.data(), v, list, update.data());
-            if (!simultaneous) apply(step_scale[v].data() + base, xs, upd, plane_size);
-          }
-          if (simultaneous) apply(step_scale[0].data() + base, xs, upd, plane_size);
-          for (std::size_t i = 0; i < plane_size; ++i) {
-            const double d = double(xs[i]) - prev[i];
-            change2 += d * d;
-            norm2 += double(xs[i]) * xs[i];
-          }
-        }
-      }  // omp parallel
-    } else {
-      if (simultaneous) x_prev = x;
-      for (int v = 0; v < num_views; ++v) {
-        const std::size_t n = inv_row[v].size();
-        residual[v].resize(n);
-        float* r = residual[v].data();
-        projector.ForwardPadded(x, v, r);
-        const float* b = data[v].ptr<float>();
-        double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-        for (std::size_t i = 0; i < n; ++i) {
-          const float diff = b[i] - r[i];
-          view_res2 += double(diff) * diff;
-          r[i] = diff * inv_row[v][i];
-        }
-        res2 += view_res2;
-        projector.BackwardPadded(r, v, &update);  // update is all zero here
-        if (simultaneous) continue;
-        // One pass over the volume per view: apply the update, clear it for the next view,
-        // and (first view) keep the sweep's starting point or (last view) measure the change.
-        const float* scale = step_scale[v].data();
-        const bool first = v == 0, last = v == num_views - 1;
-#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-        for (std::size_t i = 0; i < np; ++i) {
-          if (first) x_prev[i] = x[i];
-          apply(scale + i, &x[i], &update[i], 1);
-          if (last) {
-            const double d = double(x[i]) - x_prev[i];
-            change2 += d * d;
-            norm2 += double(x[i]) * x[i];
-          }
-        }
-      }
-      if (simultaneous) {
-        const float* scale = step_scale[0].data();
-#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-        for (std::size_t i = 0; i < np; ++i) {
-          apply(scale + i, &x[i], &update[i], 1);
-          const double d = double(x[i]) - x_prev[i];
-          change2 += d * d;
-          norm2 += double(x[i]) * x[i];
-        }
-      }
-    }
-    if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
-  }
-  return detail::FinishSolve(projector, x, t_start, &rep);
+  throw std::invalid_argument("Solve: unknown SolverMethod");
 }
 
 }  // namespace tomofluid::recon

@@ -38,11 +38,12 @@ struct SartSystem {
   double column_scale = 0.0;
 };
 
-// Checks images and mask against the projector (std::invalid_argument naming `caller`), then
-// computes the sums.
+// Checks images, mask and options.view_weights against the projector (std::invalid_argument
+// naming `caller`), then computes the sums; step_scale with `relaxation`, for all views at once
+// when `simultaneous` (SIRT).
 SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const std::vector<uint8_t>* free_mask, const SartOptions& options,
-                           const char* caller);
+                           const std::vector<uint8_t>* free_mask, const SweepOptions& options,
+                           double relaxation, bool simultaneous, const char* caller);
 
 // The starting point in padded layout: initial restricted to the free voxels, or zeros.
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
@@ -52,7 +53,7 @@ std::vector<float> InitialPadded(const Projector& projector, const SartSystem& s
 // and norm), calls on_sweep, and returns true when the relative-change test says stop (then
 // stop_reason is set).
 bool RecordSweep(int it, double res2, double change2, double norm2, const SartSystem& sys,
-                 const SartOptions& options, const SweepCallback& on_sweep, SolveReport* rep);
+                 const SweepOptions& options, const SweepCallback& on_sweep, SolveReport* rep);
 
 // The padded solution back on the grid, with the solve's wall time since t_start.
 Volume FinishSolve(const Projector& projector, const std::vector<float>& x,

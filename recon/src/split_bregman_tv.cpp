@@ -15,17 +15,66 @@ namespace {
 
 using Field = std::vector<float>;
 
+// A^T W b, the data's part of every right-hand side. ray: per view, scratch of the view's size.
+Field DataRhs(const Projector& projector, const detail::SartSystem& sys,
+              std::vector<Field>* ray) {
+  Field rhs_data(sys.np, 0.0f);
+  for (int v = 0; v < projector.num_views(); ++v) {
+    Field& r = (*ray)[v];
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < r.size(); ++i) r[i] = b[i] * sys.inv_row[v][i];
+    projector.BackwardPadded(r.data(), v, &rhs_data);
+  }
+  return rhs_data;
+}
+
+// d = shrink(g + e, threshold), e += g - d (isotropic shrinkage), g = grad x.
+void ShrinkStep(const detail::PaddedGrid& pg, const float* const g[3], float threshold,
+                float* const d[3], float* const e[3]) {
+  pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
+    float s[3], norm2 = 0.0f;
+    for (int c = 0; c < 3; ++c) {
+      s[c] = g[c][i] + e[c][i];
+      norm2 += s[c] * s[c];
+    }
+    const float norm = std::sqrt(norm2);
+    const float shrink = norm > threshold ? (norm - threshold) / norm : 0.0f;
+    for (int c = 0; c < 3; ++c) {
+      d[c][i] = s[c] * shrink;
+      e[c][i] = s[c] - d[c][i];
+    }
+  });
+}
+
+// The squared residual of `result`, and its squared change from x_old and squared norm.
+void MeasureSweep(const Projector& projector, const detail::SartSystem& sys, const Field& result,
+                  const Field& x_old, std::vector<Field>* ray, double* res2, double* change2,
+                  double* norm2) {
+  for (int v = 0; v < projector.num_views(); ++v) {
+    Field& r = (*ray)[v];
+    projector.ForwardPadded(result, v, r.data());
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < r.size(); ++i) *res2 += double(b[i] - r[i]) * (b[i] - r[i]);
+  }
+  for (std::size_t i = 0; i < sys.np; ++i) {
+    *change2 += double(result[i] - x_old[i]) * (result[i] - x_old[i]);
+    *norm2 += double(result[i]) * result[i];
+  }
+}
+
 }  // namespace
 
 Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const SartOptions& options, const std::vector<uint8_t>* free_mask,
-                           SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+                           const SplitBregmanTvOptions& options,
+                           const std::vector<uint8_t>* free_mask, SolveReport* report,
+                           const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t_start = std::chrono::steady_clock::now();
   const Grid& grid = projector.grid();
   const int num_views = projector.num_views();
-  const detail::SartSystem sys =
-      detail::BuildSartSystem(projector, images, free_mask, options, "SolveSplitBregmanTv");
+  // Split Bregman takes no SART steps: the relaxation (of step_scale, unused here) is moot.
+  const detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask, options,
+                                                         1.0, false, "SolveSplitBregmanTv");
   const std::size_t np = sys.np;
   Field x = detail::InitialPadded(projector, sys, initial);
   SolveReport local;
@@ -80,12 +129,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
     for (std::size_t i = 0; i < np; ++i) (*out)[i] *= free[i];
   };
   // A^T W b, fixed.
-  Field rhs_data(np, 0.0f);
-  for (int v = 0; v < num_views; ++v) {
-    const float* b = sys.data[v].ptr<float>();
-    for (std::size_t i = 0; i < ray[v].size(); ++i) ray[v][i] = b[i] * sys.inv_row[v][i];
-    projector.BackwardPadded(ray[v].data(), v, &rhs_data);
-  }
+  const Field rhs_data = DataRhs(projector, sys, &ray);
   Field d0(np, 0.0f), d1(np, 0.0f), d2(np, 0.0f), e0(np, 0.0f), e1(np, 0.0f), e2(np, 0.0f);
   float* const d[3] = {d0.data(), d1.data(), d2.data()};
   float* const e[3] = {e0.data(), e1.data(), e2.data()};
@@ -117,29 +161,9 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
       }
     // d = shrink(grad x + e, threshold), e += grad x - d (isotropic shrinkage).
     gradient(x);
-    pg.ForEachVoxel([&](int, int, int, std::ptrdiff_t i) {
-      float s[3], norm2 = 0.0f;
-      for (int c = 0; c < 3; ++c) {
-        s[c] = g[c][i] + e[c][i];
-        norm2 += s[c] * s[c];
-      }
-      const float norm = std::sqrt(norm2);
-      const float shrink = norm > threshold ? (norm - threshold) / norm : 0.0f;
-      for (int c = 0; c < 3; ++c) {
-        d[c][i] = s[c] * shrink;
-        e[c][i] = s[c] - d[c][i];
-      }
-    });
+    ShrinkStep(pg, gc, threshold, d, e);
     double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
-    for (int v = 0; v < num_views; ++v) {
-      projector.ForwardPadded(result, v, ray[v].data());
-      const float* b = sys.data[v].ptr<float>();
-      for (std::size_t i = 0; i < ray[v].size(); ++i) res2 += double(b[i] - ray[v][i]) * (b[i] - ray[v][i]);
-    }
-    for (std::size_t i = 0; i < np; ++i) {
-      change2 += double(result[i] - x_old[i]) * (result[i] - x_old[i]);
-      norm2 += double(result[i]) * result[i];
-    }
+    MeasureSweep(projector, sys, result, x_old, &ray, &res2, &change2, &norm2);
     rep.total_variation.push_back(pg.TotalVariation(result.data()));
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }

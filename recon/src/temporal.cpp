@@ -12,9 +12,17 @@
 
 namespace tomofluid::recon {
 
+const char* TemporalMethodName(TemporalMethod method) {
+  return method == TemporalMethod::kTomofluid ? "tomofluid" : "warp_and_project";
+}
+
+std::optional<TemporalMethod> ParseTemporalMethod(const std::string& name) {
+  for (TemporalMethod m : {TemporalMethod::kTomofluid, TemporalMethod::kWarpAndProject})
+    if (name == TemporalMethodName(m)) return m;
+  return std::nullopt;
+}
+
 std::string TemporalOptions::Check() const {
-  if (method != "tomofluid" && method != "warp_and_project")
-    return fmt::format("temporal.method = '{}', expected tomofluid or warp_and_project", method);
   if (outer_iterations < 1 || outer_iterations > 100)
     return fmt::format("temporal.outer_iterations = {}, expected 1..100", outer_iterations);
   if (sweeps < 1 || sweeps > 10000) return fmt::format("temporal.sweeps = {}, expected 1..10000", sweeps);
@@ -88,7 +96,7 @@ std::vector<VectorVolume> FlowStep(const std::vector<Volume>& x, const VolumeFlo
 }  // namespace
 
 void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
-                   const SartOptions& sart, const TemporalOptions& options,
+                   const SolverOptions& sart, const TemporalOptions& options,
                    const VolumeFlowOptions& flow, std::vector<Volume>* x,
                    std::vector<VectorVolume>* flows_out, TemporalReport* report) {
   using Clock = std::chrono::steady_clock;
@@ -111,12 +119,15 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   auto seconds_since = [](Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
   };
-  SartOptions xs = sart;
+  SolverOptions xs = sart;
   xs.iterations = options.sweeps;
   xs.min_relative_change = 0.0;  // a fixed number of sweeps per outer iteration
-  const bool tomofluid = options.method == "tomofluid";
-  if (tomofluid) xs.method = "psart_tv";
-  else if (xs.method == "psart_tv") xs.method = "sart";
+  const bool tomofluid = options.method == TemporalMethod::kTomofluid;
+  // The tomofluid x-step is PSART-TV; warp-and-project takes the config's method, with
+  // PSART-TV's TV left out (its x-step is the plain reconstruction).
+  if (tomofluid) xs.method = SolverMethod::kPsartTv;
+  else if (xs.method == SolverMethod::kPsartTv) xs.method = SolverMethod::kSart;
+  const PsartTvOptions psart_tv = xs.PsartTv();
   // The still-air mask (still_below) acts on the written velocity only: inside the loop the
   // warps carry the flow TV spread into the empty voxels, which the two-view and 100-frame
   // tables show the density prefers (masked u-steps cost it 0.01-0.02 dB).
@@ -162,12 +173,12 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         for (const Volume* target : {t + 1 < T ? &prev[t + 1] : nullptr, before})
           if (target && options.smoothness_weight > 0.0)
             anchors.push_back({target, options.smoothness_weight, false});
-        next = SolvePsartTv(projector, frames[t].images, xs, hull, &sr, &start, {}, anchors);
+        next = SolvePsartTv(projector, frames[t].images, psart_tv, hull, &sr, &start, {}, anchors);
         it.x_energy.data += sr.energy.data;
         it.x_energy.tv += sr.energy.tv;
         it.x_energy.anchors += sr.energy.anchors;
       } else {
-        next = SolveSart(projector, frames[t].images, xs, hull, &sr, &start);
+        next = Solve(projector, frames[t].images, xs, hull, &sr, &start);
       }
       if (!sr.residual.empty()) residual_sum += sr.residual.back();
       double l1 = 0.0;
@@ -187,8 +198,8 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     spdlog::info(
         "recon: temporal {} iteration {}: residual {:.4g}, TV {:.4g}, consistency {:.4g}, "
         "change {:.3g} ({:.1f} s flow, {:.1f} s x-step)",
-        options.method, k + 1, it.data_residual, it.total_variation, it.consistency,
-        it.relative_change, it.seconds_flow, it.seconds_x);
+        TemporalMethodName(options.method), k + 1, it.data_residual, it.total_variation,
+        it.consistency, it.relative_change, it.seconds_flow, it.seconds_x);
     rep.outer.push_back(it);
     if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
       rep.stop_reason = "relative_change";

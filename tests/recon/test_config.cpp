@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "test_checks.hpp"
@@ -22,7 +23,7 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   const ReconConfig c = ReconConfig::Load(
       path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
              "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
-  EXPECT_EQ(c.sart.method, "sart");
+  EXPECT_EQ(c.sart.method, SolverMethod::kSart);
   EXPECT_EQ(c.sart.iterations, 25);
   EXPECT_TRUE(c.velocity);
   EXPECT_EQ(c.temporal.sweeps, 7);
@@ -45,7 +46,7 @@ TEST(ReconConfigOverrides, MissingKeysKeepTheBase) {
   const ReconConfig c = ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>",
                                                   {"temporal.sweeps=4"}, &base);
   EXPECT_EQ(c.sart.iterations, 20);
-  EXPECT_EQ(c.sart.method, "split_bregman_tv");
+  EXPECT_EQ(c.sart.method, SolverMethod::kSplitBregmanTv);
   EXPECT_DOUBLE_EQ(c.sart.tv_weight, 0.002);
   EXPECT_TRUE(c.temporal.enabled);
   EXPECT_DOUBLE_EQ(c.temporal.warp_blend, 0.2);
@@ -91,6 +92,41 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
     EXPECT_NE(error(set).find(message), std::string::npos) << error(set);
   for (const std::string& e : {unknown, error("solver.iterations")})
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+}
+
+// Methods are enums in code and names only in the file: each name reads into its enum and is
+// written back as it was; a misspelt one is the reader's one-line error.
+TEST(ReconConfigSchema, MethodNamesReadAndWriteBack) {
+  for (const char* name : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
+    const ReconConfig c =
+        ReconConfig::FromYamlText(fmt::format("solver: {{method: {}}}\n", name), "<text>");
+    EXPECT_STREQ(SolverMethodName(c.sart.method), name);
+    EXPECT_EQ(c.ToYaml()["solver"]["method"].as<std::string>(), name);
+  }
+  for (const char* name : {"tomofluid", "warp_and_project"}) {
+    const ReconConfig c =
+        ReconConfig::FromYamlText(fmt::format("temporal: {{method: {}}}\n", name), "<text>");
+    EXPECT_STREQ(TemporalMethodName(c.temporal.method), name);
+    EXPECT_EQ(c.ToYaml()["temporal"]["method"].as<std::string>(), name);
+  }
+  EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("solver: {method: art}\n", "<text>"); }),
+            "<text>: solver.method: found 'art' (expected sart, sirt, psart_tv or "
+            "split_bregman_tv)");
+  EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("temporal: {method: tf}\n", "<text>"); }),
+            "<text>: temporal.method: found 'tf' (expected tomofluid or warp_and_project)");
+}
+
+// ToYaml writes what FromYaml reads: a preset read back from its own ToYaml is the same config.
+TEST(ReconConfigSchema, ToYamlReadsBackToTheSameConfig) {
+  for (const char* preset : {"fast", "balanced", "best"}) {
+    const ReconConfig c = ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) +
+                                            "/configs/recon/" + preset + ".yaml");
+    const ReconConfig back = ReconConfig::FromYaml(c.ToYaml(), "<ToYaml>");
+    YAML::Emitter a, b;
+    a << c.ToYaml();
+    b << back.ToYaml();
+    EXPECT_EQ(std::string(a.c_str()), std::string(b.c_str())) << preset;
+  }
 }
 
 }  // namespace

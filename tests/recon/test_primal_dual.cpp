@@ -55,10 +55,9 @@ TEST(PrimalDual, StepConditionsHoldForTheOperators) {
 
 // PSART-TV's energy (TvEnergy) after k iterations, k = 1, 2, 4, ..., 2^(n-1) (each a fresh run
 // from zero: the iteration is deterministic, so these are the iterates of one run).
-std::vector<TvEnergy> PsartTvEnergies(const testing::NoisyBallBox& scene, SartOptions options,
+std::vector<TvEnergy> PsartTvEnergies(const testing::NoisyBallBox& scene, PsartTvOptions options,
                                       const std::vector<AnchorTerm>& anchors, int n) {
   const Projector projector(scene.grid, scene.cameras);
-  options.method = "psart_tv";
   options.min_relative_change = 0.0;
   std::vector<TvEnergy> energies;
   for (int k = 1; k < (1 << n); k *= 2) {
@@ -91,17 +90,17 @@ void ExpectFalling(const std::vector<TvEnergy>& e, const std::string& what) {
 TEST(PrimalDual, SplitBregmanConvergesAndPsartTvEndsNearItsMinimum) {
   const testing::NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
-  SartOptions options;
+  PsartTvOptions options;
   options.tv_weight = 0.002;
   options.relaxation = 0.5;
-  SartOptions bregman = options;
-  bregman.method = "split_bregman_tv";
+  SplitBregmanTvOptions bregman;
+  bregman.tv_weight = options.tv_weight;
   bregman.min_relative_change = 0.0;
   bregman.bregman_penalty = 0.1;  // the fastest to converge in energy here (the PSNR prefers 0.01)
   auto bregman_energy = [&](int iterations, int cg) {
     bregman.iterations = iterations;
     bregman.bregman_cg_iterations = cg;
-    const Volume x = SolveSart(projector, scene.images, bregman, &scene.hull, nullptr);
+    const Volume x = SolveSplitBregmanTv(projector, scene.images, bregman, &scene.hull, nullptr);
     return EvaluateTvEnergy(projector, scene.images, options, &scene.hull, x).Total();
   };
   const double minimum = bregman_energy(40, 3);
@@ -132,7 +131,7 @@ TEST(PrimalDual, PsartTvWithAnchorsLowersItsEnergy) {
   for (int z = 0; z < g.nz; ++z)
     for (int y = 0; y < g.ny; ++y)
       for (int x = 1; x < g.nx; ++x) moved.at(x, y, z) = scene.truth.at(x - 1, y, z);
-  SartOptions options;
+  PsartTvOptions options;
   options.tv_weight = 0.002;
   for (double relaxation : {1.0, 0.5}) {
     options.relaxation = relaxation;
@@ -157,8 +156,9 @@ TEST(PrimalDual, FromAVolumeTenSweepsComeCloseEvenAtALargeWeight) {
   sart.iterations = 10;
   sart.min_relative_change = 0.0;
   const Volume start = SolveSart(projector, scene.images, sart, &scene.hull, nullptr);
-  SartOptions options = sart;
-  options.method = "psart_tv";
+  PsartTvOptions options;
+  options.iterations = sart.iterations;
+  options.min_relative_change = sart.min_relative_change;
   options.tv_weight = 0.05;
   const std::vector<AnchorTerm> anchors = {{&scene.truth, 0.01, true}};
   auto energy_after = [&](int iterations) {
@@ -186,24 +186,24 @@ TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
   const testing::NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
   for (const std::string method : {"psart_tv", "split_bregman_tv"}) {
-    SartOptions unit;
-    unit.method = method;
+    SolverOptions unit;
+    unit.method = *ParseSolverMethod(method);
     unit.tv_weight = 0.001;
     unit.iterations = 20;
     unit.min_relative_change = 0.0;
-    SartOptions heavy = unit;
+    SolverOptions heavy = unit;
     heavy.view_weights = {4.0, 4.0, 4.0};
     heavy.tv_weight = 0.004;
-    const Volume a = SolveSart(projector, scene.images, unit, &scene.hull, nullptr);
-    const Volume b = SolveSart(projector, scene.images, heavy, &scene.hull, nullptr);
+    const Volume a = Solve(projector, scene.images, unit, &scene.hull, nullptr);
+    const Volume b = Solve(projector, scene.images, heavy, &scene.hull, nullptr);
     double diff = 0.0;
     for (std::size_t i = 0; i < a.data.size(); ++i)
       diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
     EXPECT_LT(diff, 1e-4 * a.Max()) << method;
-    SartOptions one_view = unit;
+    SolverOptions one_view = unit;
     one_view.view_weights = {1e6, 1.0, 1.0};
     SolveReport report;
-    const Volume c = SolveSart(projector, scene.images, one_view, &scene.hull, &report);
+    const Volume c = Solve(projector, scene.images, one_view, &scene.hull, &report);
     for (float v : c.data) ASSERT_TRUE(std::isfinite(v)) << method;
     EXPECT_LT(c.Max(), 10.0f * scene.truth.Max()) << method;
     EXPECT_LT(report.residual.back(), 1.0) << method;

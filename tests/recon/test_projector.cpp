@@ -206,11 +206,11 @@ TEST(Sart, WellPosedSixtyViewsReaches35dB) {
   const auto cameras = OrthographicRing(grid, angles, 1.0, true);
   const auto images = RenderFine(grid, cameras, truth);
   const Projector projector(grid, cameras);
-  SartOptions options;
+  SolverOptions options;
   options.iterations = 30;
   options.relaxation = 0.8;
   SolveReport report;
-  const Volume estimate = SolveSart(projector, images, options, nullptr, &report);
+  const Volume estimate = Solve(projector, images, options, nullptr, &report);
   const double psnr = VolumePsnr(estimate, truth);
   RecordProperty("psnr_db", std::to_string(psnr));
   EXPECT_GE(psnr, kWellPosedPsnrDb);
@@ -226,13 +226,13 @@ TEST(Sart, SirtBaselineConverges) {
   const auto cameras = OrthographicRing(grid, angles, 1.0, true);
   const auto images = RenderFine(grid, cameras, truth);
   const Projector projector(grid, cameras);
-  SartOptions options;
-  options.method = "sirt";
+  SolverOptions options;
+  options.method = SolverMethod::kSirt;
   options.iterations = 200;
   options.relaxation = 1.5;
   options.min_relative_change = 0.0;
   SolveReport report;
-  const Volume estimate = SolveSart(projector, images, options, nullptr, &report);
+  const Volume estimate = Solve(projector, images, options, nullptr, &report);
   EXPECT_GE(VolumePsnr(estimate, truth), 30.0);
   EXPECT_LT(report.residual.back(), 0.1 * report.residual.front());
 }
@@ -249,13 +249,13 @@ TEST(Sart, VisualHullNeverIncreasesErrorWithThreeViews) {
       const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 5, seed));
       const auto images = RenderFine(grid, cameras, truth);
       const Projector projector(grid, cameras);
-      SartOptions options;
+      SolverOptions options;
       options.iterations = 20;
       std::vector<cv::Mat> silhouettes;
       for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
       const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
-      const Volume plain = SolveSart(projector, images, options, nullptr, nullptr);
-      const Volume hulled = SolveSart(projector, images, options, &hull, nullptr);
+      const Volume plain = Solve(projector, images, options, nullptr, nullptr);
+      const Volume hulled = Solve(projector, images, options, &hull, nullptr);
       EXPECT_GE(VolumePsnr(hulled, truth), VolumePsnr(plain, truth))
           << "rig " << rig << " seed " << seed;
     }
@@ -301,14 +301,14 @@ TEST(Sart, PlaneByPlaneMatchesWholeVolumePasses) {
   const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
   for (const std::string method : {"sart", "sirt"}) {
     for (const bool use_hull : {false, true}) {
-      SartOptions options;
-      options.method = method;
+      SolverOptions options;
+      options.method = *ParseSolverMethod(method);
       options.iterations = 25;
       options.min_relative_change = 1e-3;
       SolveReport by_plane, whole;
-      const Volume a = SolveSart(projector, images, options, use_hull ? &hull : nullptr, &by_plane);
+      const Volume a = Solve(projector, images, options, use_hull ? &hull : nullptr, &by_plane);
       options.plane_by_plane = false;
-      const Volume b = SolveSart(projector, images, options, use_hull ? &hull : nullptr, &whole);
+      const Volume b = Solve(projector, images, options, use_hull ? &hull : nullptr, &whole);
       EXPECT_TRUE(by_plane.plane_by_plane);
       EXPECT_FALSE(whole.plane_by_plane);
       EXPECT_EQ(by_plane.iterations, whole.iterations) << method << " hull " << use_hull;
@@ -331,16 +331,16 @@ TEST(PsartTv, WithoutRegularisationItIsSart) {
   const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 4, 31));
   const auto images = RenderFine(grid, cameras, truth);
   const Projector projector(grid, cameras);
-  SartOptions options;
+  SolverOptions options;
   options.iterations = 15;
   options.min_relative_change = 0.0;
   options.plane_by_plane = false;
-  const Volume sart = SolveSart(projector, images, options, nullptr, nullptr);
-  options.method = "psart_tv";
+  const Volume sart = Solve(projector, images, options, nullptr, nullptr);
+  options.method = SolverMethod::kPsartTv;
   options.tv_weight = 0.0;
   options.tv_softness = 0.0;
   SolveReport report;
-  const Volume tv = SolveSart(projector, images, options, nullptr, &report);
+  const Volume tv = Solve(projector, images, options, nullptr, &report);
   double max_diff = 0.0;
   for (std::size_t i = 0; i < tv.data.size(); ++i)
     max_diff = std::max(max_diff, double(std::abs(tv.data[i] - sart.data[i])));
@@ -353,15 +353,15 @@ TEST(PsartTv, WithoutRegularisationItIsSart) {
 TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
   const NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
-  SartOptions options;
+  SolverOptions options;
   options.iterations = 40;
   options.min_relative_change = 0.0;
   SolveReport sart_report, tv_report;
-  const Volume sart = SolveSart(projector, scene.images, options, &scene.hull, &sart_report);
-  options.method = "psart_tv";
+  const Volume sart = Solve(projector, scene.images, options, &scene.hull, &sart_report);
+  options.method = SolverMethod::kPsartTv;
   options.tv_weight = 0.005;
   options.tv_softness = 0.0;
-  const Volume tv = SolveSart(projector, scene.images, options, &scene.hull, &tv_report);
+  const Volume tv = Solve(projector, scene.images, options, &scene.hull, &tv_report);
   const double sart_psnr = VolumePsnr(sart, scene.truth), tv_psnr = VolumePsnr(tv, scene.truth);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
   RecordProperty("tv_psnr_db", std::to_string(tv_psnr));
@@ -378,15 +378,15 @@ TEST(PsartTv, BeatsSartOnAPiecewiseConstantObject) {
 TEST(SplitBregmanTv, BeatsSartOnAPiecewiseConstantObject) {
   const NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
-  SartOptions options;
+  SolverOptions options;
   options.iterations = 40;
   options.min_relative_change = 0.0;
-  const Volume sart = SolveSart(projector, scene.images, options, &scene.hull, nullptr);
-  options.method = "split_bregman_tv";
+  const Volume sart = Solve(projector, scene.images, options, &scene.hull, nullptr);
+  options.method = SolverMethod::kSplitBregmanTv;
   options.iterations = 30;
   options.tv_weight = 0.002;  // measured best of 0.0005-0.005 here (penalty 0.01, 3 CG steps)
   SolveReport report;
-  const Volume tv = SolveSart(projector, scene.images, options, &scene.hull, &report);
+  const Volume tv = Solve(projector, scene.images, options, &scene.hull, &report);
   const double sart_psnr = VolumePsnr(sart, scene.truth), tv_psnr = VolumePsnr(tv, scene.truth);
   RecordProperty("sart_psnr_db", std::to_string(sart_psnr));
   RecordProperty("split_bregman_psnr_db", std::to_string(tv_psnr));
@@ -404,7 +404,7 @@ TEST(Sart, ZeroImagesGiveZeroVolume) {
   const Projector projector(grid, cameras);
   std::vector<cv::Mat> images(2, cv::Mat::zeros(cameras[0].height, cameras[0].width, CV_32F));
   SolveReport report;
-  const Volume estimate = SolveSart(projector, images, {}, nullptr, &report);
+  const Volume estimate = Solve(projector, images, {}, nullptr, &report);
   EXPECT_EQ(estimate.Max(), 0.0f);
   EXPECT_EQ(report.stop_reason, "zero_data");
 }

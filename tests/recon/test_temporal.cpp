@@ -82,8 +82,7 @@ TEST(Temporal, ASingleFrameIsLeftAsItIs) {
 TEST(Temporal, AnchorTermsPullTowardTheirTarget) {
   const TurningCloud scene(1, 0.0);
   const Projector projector(scene.grid, scene.cameras);
-  SartOptions options;
-  options.method = "psart_tv";
+  PsartTvOptions options;
   options.tv_weight = 0.0;
   options.iterations = 30;
   options.min_relative_change = 0.0;
@@ -113,7 +112,7 @@ VolumeFlowOptions SmallFlow() {
 TemporalOptions ThreeRounds(const char* method) {
   TemporalOptions options;
   options.enabled = true;
-  options.method = method;
+  options.method = *ParseTemporalMethod(method);
   options.outer_iterations = 3;
   options.min_relative_change = 0.0;
   return options;
@@ -123,12 +122,12 @@ TemporalOptions ThreeRounds(const char* method) {
 struct TurningCloudStart {
   TurningCloud scene{4, 6.0};
   Projector projector{scene.grid, scene.cameras};
-  SartOptions sart = [] {
-    SartOptions o;
+  SolverOptions sart = [] {
+    SolverOptions o;
     o.iterations = 40;
     return o;
   }();
-  std::vector<Volume> initial = scene.PerFrameSart(projector, sart);
+  std::vector<Volume> initial = scene.PerFrameSart(projector, sart.Sart());
 };
 
 // On a cloud turning 6 degrees per frame, both temporal methods beat per-frame SART + hull,
@@ -192,7 +191,7 @@ TEST(Temporal, ZeroImagesAndExtremeWeightsStayFinite) {
     for (cv::Mat& im : f.images) im.setTo(0.0f);
   for (const char* method : {"warp_and_project", "tomofluid"}) {
     TemporalOptions options;
-    options.method = method;
+    options.method = *ParseTemporalMethod(method);
     std::vector<Volume> x(3, Volume(scene.grid));
     SolveTemporal(projector, empty.frames, {}, options, flow, &x, nullptr, nullptr);
     for (const Volume& v : x)

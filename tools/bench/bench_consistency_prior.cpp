@@ -90,8 +90,8 @@ int main(int argc, char** argv) {
   flow.levels = 2;
   flow.warps = 2;
   flow.iterations = 20;
-  SartOptions xs = sart;
-  xs.method = "psart_tv";
+  PsartTvOptions xs;
+  xs.relaxation = sart.relaxation;
   xs.iterations = 10;
   xs.min_relative_change = 0.0;
   for (bool l1 : {true, false})

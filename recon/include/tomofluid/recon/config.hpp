@@ -37,7 +37,8 @@ struct OutputOptions {
 
 struct ReconConfig {
   std::string preset = "custom";  // a label only, copied into report.yaml
-  SartOptions sart;
+  // The `solver` section (the name predates SolverOptions; Solve() runs it).
+  SolverOptions sart;
   ProjectorOptions projector;
   bool use_visual_hull = true;
   VisualHullOptions visual_hull;

@@ -1,5 +1,5 @@
-// Algebraic reconstruction on a Projector: SART (ordered by view) and SIRT (all views at once,
-// the plain baseline).
+// Algebraic reconstruction on a Projector: SART (ordered by view), SIRT (all views at once,
+// the plain baseline), and the two TV-regularised solvers; Solve() picks one by SolverMethod.
 //
 //   SART, for each view v in turn:
 //     x <- P( x + relaxation * (A_v^T W_v (b_v - A_v x)) / (A_v^T 1) ),  W_v = 1 / (A_v 1)
@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,49 +22,108 @@
 
 namespace tomofluid::recon {
 
-struct SartOptions {
-  // Upper bound on sweeps over all views.
+// The reconstruction methods (config key solver.method). The names are spelt out only where
+// YAML is read and written (SolverMethodName, ParseSolverMethod).
+enum class SolverMethod {
+  kSart,            // "sart": SART, ordered by view (SolveSart)
+  kSirt,            // "sirt": simultaneous; slower to converge, the plain baseline (SolveSirt)
+  kPsartTv,         // "psart_tv": SART with total-variation regularisation (SolvePsartTv)
+  kSplitBregmanTv,  // "split_bregman_tv": Goldstein and Osher's split Bregman for the same
+                    // energy, the Getreuer baseline (SolveSplitBregmanTv)
+};
+const char* SolverMethodName(SolverMethod method);
+// "sart", "sirt", "psart_tv" or "split_bregman_tv"; nullopt for anything else.
+std::optional<SolverMethod> ParseSolverMethod(const std::string& name);
+
+// What the sweep loop of every method shares.
+struct SweepOptions {
+  // Upper bound on sweeps over all views (split Bregman: Bregman iterations).
   int iterations = 40;
-  // Relaxation in (0, 2); below 1 trades speed for stability on noisy, sparse views.
-  double relaxation = 0.5;
   // Stop when ||x_k - x_{k-1}|| / ||x_k|| falls below this (0 disables the test).
   double min_relative_change = 1e-4;
-  // Clamp densities to >= 0 after every view update (density cannot be negative).
+  // Keep densities >= 0 (density cannot be negative): SART clamps after every view update,
+  // split Bregman splits the constraint off.
   bool nonnegative = true;
-  // "sart" (ordered by view), "sirt" (simultaneous; slower to converge, the plain baseline) or
-  // "psart_tv" (SART with total-variation regularisation, SolvePsartTv) or "split_bregman_tv"
-  // (Goldstein and Osher's split Bregman for the same energy, the Getreuer baseline,
-  // SolveSplitBregmanTv).
-  std::string method = "sart";
-  // psart_tv and split_bregman_tv. tv_weight: alpha of alpha * TV(x), as a fraction of the data's
-  // density scale (the largest mean density along a ray, max b / (A 1)) times the mean column
-  // sum (TvEnergy), so one value suits any units. Measured on a ball + box from 3 noisy views with
-  // the hull (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.5 dB over SART after 40
-  // sweeps (29.12 against 26.58 dB; 0.002 gave split Bregman 29.73); the smooth simulated plume
-  // gains less.
-  double tv_weight = 0.005;
-  // psart_tv only. Softens the SART row weights to 1 / (A 1 + gamma), gamma this fraction of the
-  // mean ray length through the free voxels: short (grazing) rays then pull less. 0: SART's.
-  double tv_softness = 0.0;
-  // split_bregman_tv only: the splitting penalty lambda as a multiple of the mean column sum
-  // (the scale of A^T W A), and the conjugate-gradient steps on the x-subproblem per Bregman
-  // iteration (iterations counts Bregman iterations). The iteration converges to the energy's
-  // minimiser for any penalty and any number of CG steps (3 and 20 end within 0.1 % of each
-  // other); the penalty sets how fast. Measured after 30 iterations at tv_weight 0.002: on the
-  // noisy ball + box of the tests, penalty 0.01 gave 29.73 dB against 29.56 at 0.1 and 26.50 at
-  // 0.003; on frame 0 of the simulated plume 29.41 against 29.34 at 0.1 and 29.39 at 0.003.
-  double bregman_penalty = 0.01;
-  int bregman_cg_iterations = 3;
-  // When the projector is plane-separable (Projector::plane_separable), run each sweep plane
-  // by plane, every plane through all views while it sits in cache, instead of one pass over
-  // the whole volume per view. The same arithmetic in the same order per voxel: results agree
-  // to float rounding. false forces the whole-volume passes (for comparisons).
-  bool plane_by_plane = true;
   // Per projector view, the weight of its term in the fit (multiplies its update; a novel view's
   // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view. When
   // the largest exceeds 1, all are divided by it, and the TV and anchor weights with them (the
   // same minimiser; steps above the relaxation's would diverge).
   std::vector<double> view_weights;
+  // Empty if valid, else e.g. "SartOptions::iterations = 0, expected in [1, 100000]", the field
+  // named after `owner`.
+  std::string Check(const char* owner) const;
+};
+
+// SART (SolveSart) and SIRT (SolveSirt, the same options).
+struct SartOptions : SweepOptions {
+  // Relaxation in (0, 2); below 1 trades speed for stability on noisy, sparse views.
+  double relaxation = 0.5;
+  // When the projector is plane-separable (Projector::plane_separable), run each sweep plane
+  // by plane, every plane through all views while it sits in cache, instead of one pass over
+  // the whole volume per view. The same arithmetic in the same order per voxel: results agree
+  // to float rounding. false forces the whole-volume passes (for comparisons).
+  bool plane_by_plane = true;
+  std::string Check() const;
+};
+struct SirtOptions : SartOptions {
+  std::string Check() const;
+};
+
+// PSART-TV (SolvePsartTv; EvaluateTvEnergy).
+struct PsartTvOptions : SweepOptions {
+  // The relaxation of its SART sweeps, in (0, 2).
+  double relaxation = 0.5;
+  // alpha of alpha * TV(x), as a fraction of the data's density scale (the largest mean density
+  // along a ray, max b / (A 1)) times the mean column sum (TvEnergy), so one value suits any
+  // units. Measured on a ball + box from 3 noisy views with the hull
+  // (tests/recon/test_projector.cpp): 0.005 gave PSART-TV +2.5 dB over SART after 40 sweeps
+  // (29.12 against 26.58 dB; 0.002 gave split Bregman 29.73); the smooth simulated plume gains
+  // less.
+  double tv_weight = 0.005;
+  // Softens the SART row weights to 1 / (A 1 + gamma), gamma this fraction of the mean ray
+  // length through the free voxels: short (grazing) rays then pull less. 0: SART's.
+  double tv_softness = 0.0;
+  std::string Check() const;
+};
+
+// Split-Bregman TV (SolveSplitBregmanTv): iterations counts Bregman iterations.
+struct SplitBregmanTvOptions : SweepOptions {
+  // As PsartTvOptions::tv_weight (the same energy, with gamma = 0).
+  double tv_weight = 0.005;
+  // The splitting penalty lambda as a multiple of the mean column sum (the scale of A^T W A),
+  // and the conjugate-gradient steps on the x-subproblem per Bregman iteration. The iteration
+  // converges to the energy's minimiser for any penalty and any number of CG steps (3 and 20
+  // end within 0.1 % of each other); the penalty sets how fast. Measured after 30 iterations at
+  // tv_weight 0.002: on the noisy ball + box of the tests, penalty 0.01 gave 29.73 dB against
+  // 29.56 at 0.1 and 26.50 at 0.003; on frame 0 of the simulated plume 29.41 against 29.34 at
+  // 0.1 and 29.39 at 0.003.
+  double bregman_penalty = 0.01;
+  int bregman_cg_iterations = 3;
+  std::string Check() const;
+};
+
+// A config's solver section (config key `solver`): the method, and the values of every
+// method's options. One set of values serves all methods (a key the method does not use keeps
+// its value, so that changing solver.method alone keeps e.g. tv_weight); the methods' option
+// structs are cut from it (Sart(), PsartTv(), ...) and Solve() dispatches on the method.
+struct SolverOptions {
+  SolverMethod method = SolverMethod::kSart;
+  int iterations = 40;
+  double relaxation = 0.5;
+  double min_relative_change = 1e-4;
+  bool nonnegative = true;
+  bool plane_by_plane = true;
+  double tv_weight = 0.005;
+  double tv_softness = 0.0;
+  double bregman_penalty = 0.01;
+  int bregman_cg_iterations = 3;
+  std::vector<double> view_weights;  // SweepOptions::view_weights; set by code, not by YAML
+
+  SartOptions Sart() const;
+  SirtOptions Sirt() const;
+  PsartTvOptions PsartTv() const;
+  SplitBregmanTvOptions SplitBregmanTv() const;
+  // Every method's Check(): the values must suit any method they may be switched to.
   std::string Check() const;
 };
 
@@ -94,6 +154,15 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial = nullptr,
                  const SweepCallback& on_sweep = {});
+Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SirtOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial = nullptr,
+                 const SweepCallback& on_sweep = {});
+// The method options.method names, with its options cut from `options`; arguments as above.
+Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
+             const SolverOptions& options, const std::vector<uint8_t>* free_mask,
+             SolveReport* report, const Volume* initial = nullptr,
+             const SweepCallback& on_sweep = {});
 
 // A pull of the density toward a fixed target volume: the x-problem's temporal terms with the
 // neighbouring frames held fixed (temporal.hpp). In the energy (EvaluateTvEnergy) an L1 anchor is
@@ -113,7 +182,7 @@ struct AnchorTerm {
 // sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary). Split-Bregman
 // TV minimises the same energy with gamma = 0 and no anchors.
 TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
-                          const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                          const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                           const Volume& x, const std::vector<AnchorTerm>& anchors = {});
 
 // Total-variation regularised reconstruction: TvEnergy minimised by Chambolle-Pock with the
@@ -125,11 +194,11 @@ TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>
 // in the metric the data steps in (a Euclidean prior step weighs them by each voxel's column sum
 // and minimises no energy). The dual steps keep max(S) * (sigma_TV * 12 + sum sigma_k) <= 1 with
 // half the budget to the TV and half shared by the anchors (primal_dual.hpp). Per sweep the
-// report logs the residual |b - A x| / |b|, the relative change and TV(x). SolveSart dispatches
-// here for method "psart_tv". tv_weight 0 with anchors given solves data + anchors alone; with
+// report logs the residual |b - A x| / |b|, the relative change and TV(x). Solve() dispatches
+// here for SolverMethod::kPsartTv. tv_weight 0 with anchors given solves data + anchors alone; with
 // neither it is SART.
 Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& images,
-                    const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                    const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial = nullptr,
                     const SweepCallback& on_sweep = {},
                     const std::vector<AnchorTerm>& anchors = {});
@@ -145,7 +214,8 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
 // lambda = mu = bregman_penalty * c; alpha as in psart_tv. It converges to the minimiser for
 // any penalty and number of CG steps (tests/recon/test_primal_dual.cpp).
 Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat>& images,
-                           const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                           const SplitBregmanTvOptions& options,
+                           const std::vector<uint8_t>* free_mask,
                            SolveReport* report, const Volume* initial = nullptr,
                            const SweepCallback& on_sweep = {});
 

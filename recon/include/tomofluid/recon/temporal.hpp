@@ -25,6 +25,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,13 +38,22 @@
 
 namespace tomofluid::recon {
 
+// The 4-D solve's x-step (config key temporal.method; the names only at the YAML boundary).
+enum class TemporalMethod {
+  kTomofluid,       // "tomofluid": PSART-TV with the temporal anchors
+  kWarpAndProject,  // "warp_and_project": the config's own solver from the warped start
+};
+const char* TemporalMethodName(TemporalMethod method);
+// "tomofluid" or "warp_and_project"; nullopt for anything else.
+std::optional<TemporalMethod> ParseTemporalMethod(const std::string& name);
+
 struct TemporalOptions {
   bool enabled = false;
-  std::string method = "tomofluid";  // "tomofluid" or "warp_and_project"
+  TemporalMethod method = TemporalMethod::kTomofluid;
   int outer_iterations = 2;          // u-step + x-step rounds at most
   int sweeps = 10;                   // x-step iterations (PSART or SART sweeps) per frame
   // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
-  // the mean column sum (as SartOptions::tv_weight; AnchorTerm); 0 switches the term off. The
+  // the mean column sum (as PsartTvOptions::tv_weight; AnchorTerm); 0 switches the term off. The
   // balanced preset's value: on the turning cloud of tests/recon/test_temporal.cpp 0.02 / 0.005 /
   // 0.001 / 0 gave 30.69 / 31.51 / 32.11 / 32.29 dB (SART 30.83): the pull toward neighbours
   // warped by an estimated flow costs more than it brings.
@@ -98,7 +108,7 @@ struct TemporalReport {
 // frame, u_t from x_t to x_t+1) recomputed on the final volumes. A single frame has no temporal
 // terms: x is left as it is (stop_reason "single_frame").
 void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
-                   const SartOptions& sart, const TemporalOptions& options,
+                   const SolverOptions& sart, const TemporalOptions& options,
                    const VolumeFlowOptions& flow, std::vector<Volume>* x,
                    std::vector<VectorVolume>* flows_out, TemporalReport* report);
 
