@@ -233,19 +233,8 @@ double DataSweep(const Projector& projector, const detail::SartSystem& sys, cons
   const std::size_t np = sys.np;
   double res2 = 0.0;
   for (int v = 0; v < projector.num_views(); ++v) {
-    const std::size_t n = (*ray)[v].size();
     float* t = (*ray)[v].data();
-    projector.ForwardPadded(*x, v, t);
-    const float* b = sys.data[v].ptr<float>();
-    const float* w = terms.row_weight[v].data();
-    double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-    for (std::size_t i = 0; i < n; ++i) {
-      const float diff = b[i] - t[i];
-      view_res2 += double(diff) * diff;
-      t[i] = diff * w[i];
-    }
-    res2 += view_res2;
+    res2 += detail::WeightedResidual(projector, sys, v, *x, terms.row_weight[v].data(), t);
     projector.BackwardPadded(t, v, update);
     const float* scale = sys.step_scale[v].data();
     float* xv = x->data();

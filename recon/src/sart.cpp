@@ -251,6 +251,21 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
   return sys;
 }
 
+double WeightedResidual(const Projector& projector, const SartSystem& sys, int v,
+                        const std::vector<float>& x, const float* w, float* r) {
+  const std::size_t n = sys.inv_row[v].size();
+  projector.ForwardPadded(x, v, r);
+  const float* b = sys.data[v].ptr<float>();
+  double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    const float diff = b[i] - r[i];
+    view_res2 += double(diff) * diff;
+    r[i] = diff * w[i];
+  }
+  return view_res2;
+}
+
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
                                  const Volume* initial) {
   std::vector<float> x(sys.np, 0.0f);
@@ -380,20 +395,9 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
   double res2 = 0.0, change2 = 0.0, norm2 = 0.0;
   if (simultaneous) x_prev = x;
   for (int v = 0; v < num_views; ++v) {
-    const std::vector<float>& inv_row = sys.inv_row[v];
-    const std::size_t n = inv_row.size();
-    (*residual)[v].resize(n);
+    (*residual)[v].resize(sys.inv_row[v].size());
     float* r = (*residual)[v].data();
-    projector.ForwardPadded(x, v, r);
-    const float* b = sys.data[v].ptr<float>();
-    double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-    for (std::size_t i = 0; i < n; ++i) {
-      const float diff = b[i] - r[i];
-      view_res2 += double(diff) * diff;
-      r[i] = diff * inv_row[i];
-    }
-    res2 += view_res2;
+    res2 += detail::WeightedResidual(projector, sys, v, x, sys.inv_row[v].data(), r);
     projector.BackwardPadded(r, v, &update);  // update is all zero here
     if (simultaneous) continue;
     // One pass over the volume per view: apply the update, clear it for the next view,

@@ -45,6 +45,11 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
                            const std::vector<uint8_t>* free_mask, const SweepOptions& options,
                            double relaxation, bool simultaneous, const char* caller);
 
+// The data step's residual of view v: r = w * (b_v - A_v x) per pixel (r of the view's size,
+// w its row weights), and the sum of (b_v - A_v x)^2 returned.
+double WeightedResidual(const Projector& projector, const SartSystem& sys, int v,
+                        const std::vector<float>& x, const float* w, float* r);
+
 // The starting point in padded layout: initial restricted to the free voxels, or zeros.
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
                                  const Volume* initial);
