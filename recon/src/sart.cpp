@@ -118,7 +118,9 @@ SartOptions SolverOptions::Sart() const {
 
 SirtOptions SolverOptions::Sirt() const {
   SirtOptions s;
-  static_cast<SartOptions&>(s) = Sart();
+  static_cast<SweepOptions&>(s) = SweepOf(*this);
+  s.relaxation = relaxation;
+  s.plane_by_plane = plane_by_plane;
   return s;
 }
 
@@ -430,12 +432,13 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
 
 // SART, or SIRT when `simultaneous`.
 Volume SolveAlgebraic(const Projector& projector, const std::vector<cv::Mat>& images,
-                      const SartOptions& options, bool simultaneous,
-                      const std::vector<uint8_t>* free_mask, SolveReport* report,
-                      const Volume* initial, const SweepCallback& on_sweep, const char* caller) {
+                      const SweepOptions& options, double relaxation, bool plane_by_plane,
+                      bool simultaneous, const std::vector<uint8_t>* free_mask,
+                      SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
+                      const char* caller) {
   const auto t_start = std::chrono::steady_clock::now();
-  const detail::SartSystem sys = detail::BuildSartSystem(
-      projector, images, free_mask, options, options.relaxation, simultaneous, caller);
+  const detail::SartSystem sys = detail::BuildSartSystem(projector, images, free_mask, options,
+                                                         relaxation, simultaneous, caller);
   SartIterate state;
   state.x = detail::InitialPadded(projector, sys, initial);
   SolveReport local;
@@ -450,7 +453,7 @@ Volume SolveAlgebraic(const Projector& projector, const std::vector<cv::Mat>& im
   state.x_prev.resize(sys.np);
   state.update.assign(sys.np, 0.0f);
   rep.stop_reason = "iterations";
-  const bool by_plane = options.plane_by_plane && projector.plane_separable();
+  const bool by_plane = plane_by_plane && projector.plane_separable();
   rep.plane_by_plane = by_plane;
   const double unseen_res2 = by_plane ? UnseenResidual2(projector, sys) : 0.0;
   std::vector<std::vector<float>> residual(projector.num_views());
@@ -473,16 +476,18 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
-  return SolveAlgebraic(projector, images, options, /*simultaneous=*/false, free_mask, report,
-                        initial, on_sweep, "SolveSart");
+  return SolveAlgebraic(projector, images, options, options.relaxation, options.plane_by_plane,
+                        /*simultaneous=*/false, free_mask, report, initial, on_sweep,
+                        "SolveSart");
 }
 
 Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SirtOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
-  return SolveAlgebraic(projector, images, options, /*simultaneous=*/true, free_mask, report,
-                        initial, on_sweep, "SolveSirt");
+  return SolveAlgebraic(projector, images, options, options.relaxation, options.plane_by_plane,
+                        /*simultaneous=*/true, free_mask, report, initial, on_sweep,
+                        "SolveSirt");
 }
 
 Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,

@@ -65,7 +65,10 @@ struct SartOptions : SweepOptions {
   bool plane_by_plane = true;
   std::string Check() const;
 };
-struct SirtOptions : SartOptions {
+// Not derived from SartOptions, so that SIRT's options cannot be passed to SolveSart.
+struct SirtOptions : SweepOptions {
+  double relaxation = 0.5;      // as SartOptions::relaxation
+  bool plane_by_plane = true;   // as SartOptions::plane_by_plane
   std::string Check() const;
 };
 
