@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "test_checks.hpp"
@@ -22,7 +23,7 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   const ReconConfig c = ReconConfig::Load(
       path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
              "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
-  EXPECT_EQ(c.sart.method, "sart");
+  EXPECT_EQ(c.sart.method, SolverMethod::kSart);
   EXPECT_EQ(c.sart.iterations, 25);
   EXPECT_TRUE(c.velocity);
   EXPECT_EQ(c.temporal.sweeps, 7);
@@ -45,7 +46,7 @@ TEST(ReconConfigOverrides, MissingKeysKeepTheBase) {
   const ReconConfig c = ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>",
                                                   {"temporal.sweeps=4"}, &base);
   EXPECT_EQ(c.sart.iterations, 20);
-  EXPECT_EQ(c.sart.method, "split_bregman_tv");
+  EXPECT_EQ(c.sart.method, SolverMethod::kSplitBregmanTv);
   EXPECT_DOUBLE_EQ(c.sart.tv_weight, 0.002);
   EXPECT_TRUE(c.temporal.enabled);
   EXPECT_DOUBLE_EQ(c.temporal.warp_blend, 0.2);
@@ -72,22 +73,60 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   const std::string unknown = error("solver.iteratoins=5");
   EXPECT_NE(unknown.find("--set solver.iteratoins=5"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find("solver.iteratoins: unknown key"), std::string::npos) << unknown;
-  EXPECT_NE(error("solver.iterations=abc").find("not a valid integer"), std::string::npos);
+  EXPECT_NE(error("solver.iterations=abc")
+                .find("solver.iterations: found 'abc' (expected an integer)"),
+            std::string::npos);
   EXPECT_NE(error("solver.relaxation=[1").find("not valid YAML"), std::string::npos);
   // Out-of-range values name the YAML key, not the C++ field.
   const std::string range = error("solver.tv_weight=1e6");
-  EXPECT_NE(range.find("solver.tv_weight = 1000000, expected in [0, 100]"), std::string::npos)
+  EXPECT_NE(range.find("solver.tv_weight: found 1000000 (expected in [0, 100])"), std::string::npos)
       << range;
-  EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda = 0"), std::string::npos)
+  EXPECT_NE(error("velocity.lambda=0").find("velocity.lambda: found 0 (expected"),
+            std::string::npos)
       << error("velocity.lambda=0");
   for (const auto& [set, message] :
        {std::pair<std::string, std::string>{"novel_views.flow_levels=0",
-                                            "novel_views.flow_levels = 0, expected >= 1"},
+                                            "novel_views.flow_levels: found 0 (expected >= 1)"},
         {"novel_views.confidence_sigma_deg=-2",
-         "novel_views.confidence_sigma_deg = -2, expected finite and > 0"}})
+         "novel_views.confidence_sigma_deg: found -2 (expected finite and > 0)"}})
     EXPECT_NE(error(set).find(message), std::string::npos) << error(set);
   for (const std::string& e : {unknown, error("solver.iterations")})
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+}
+
+// Methods are enums in code and names only in the file: each name reads into its enum and is
+// written back as it was; a misspelt one is the reader's one-line error.
+TEST(ReconConfigSchema, MethodNamesReadAndWriteBack) {
+  for (const char* name : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
+    const ReconConfig c =
+        ReconConfig::FromYamlText(fmt::format("solver: {{method: {}}}\n", name), "<text>");
+    EXPECT_STREQ(SolverMethodName(c.sart.method), name);
+    EXPECT_EQ(c.ToYaml()["solver"]["method"].as<std::string>(), name);
+  }
+  for (const char* name : {"tomofluid", "warp_and_project"}) {
+    const ReconConfig c =
+        ReconConfig::FromYamlText(fmt::format("temporal: {{method: {}}}\n", name), "<text>");
+    EXPECT_STREQ(TemporalMethodName(c.temporal.method), name);
+    EXPECT_EQ(c.ToYaml()["temporal"]["method"].as<std::string>(), name);
+  }
+  EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("solver: {method: art}\n", "<text>"); }),
+            "<text>: solver.method: found 'art' (expected sart, sirt, psart_tv or "
+            "split_bregman_tv)");
+  EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("temporal: {method: tf}\n", "<text>"); }),
+            "<text>: temporal.method: found 'tf' (expected tomofluid or warp_and_project)");
+}
+
+// ToYaml writes what FromYaml reads: a preset read back from its own ToYaml is the same config.
+TEST(ReconConfigSchema, ToYamlReadsBackToTheSameConfig) {
+  for (const char* preset : {"fast", "balanced", "best"}) {
+    const ReconConfig c = ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) +
+                                            "/configs/recon/" + preset + ".yaml");
+    const ReconConfig back = ReconConfig::FromYaml(c.ToYaml(), "<ToYaml>");
+    YAML::Emitter a, b;
+    a << c.ToYaml();
+    b << back.ToYaml();
+    EXPECT_EQ(std::string(a.c_str()), std::string(b.c_str())) << preset;
+  }
 }
 
 }  // namespace

@@ -81,11 +81,11 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
       << summary.total_s / summary.frames.size();
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
-  const bool tomofluid = cfg.temporal.method == "tomofluid";
+  const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {
     out << YAML::Key << "temporal" << YAML::Value << YAML::BeginMap;
-    out << YAML::Key << "method" << YAML::Value << cfg.temporal.method;
+    out << YAML::Key << "method" << YAML::Value << TemporalMethodName(cfg.temporal.method);
     out << YAML::Key << "total_s" << YAML::Value << summary.temporal_s;
     out << YAML::Key << "window_frames" << YAML::Value << summary.window_frames;
     if (summary.windows.empty()) {

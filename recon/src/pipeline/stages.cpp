@@ -215,11 +215,10 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
                        const ReconConfig& cfg, const Volume* init, const SweepCallback& on_sweep) {
   const auto t0 = std::chrono::steady_clock::now();
   FrameResult r = LoadFrame(stage, recording, frame, cfg);
-  SartOptions sart = cfg.sart;
-  if (!r.view_weights.empty()) sart.view_weights = r.view_weights;
-  r.density = SolveSart(stage.solve(), r.data.images, sart,
-                        cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init,
-                        on_sweep);
+  SolverOptions solver = cfg.sart;
+  if (!r.view_weights.empty()) solver.view_weights = r.view_weights;
+  r.density = Solve(stage.solve(), r.data.images, solver,
+                    cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init, on_sweep);
   r.report.total_s = SecondsSince(t0);
   return r;
 }
@@ -243,9 +242,9 @@ double SolveSequence(const Projector& projector, const ReconConfig& cfg,
     data.push_back(std::move(f.data));
     x.push_back(std::move(f.density));
   }
-  SartOptions sart = cfg.sart;
-  if (!frames->back().view_weights.empty()) sart.view_weights = frames->back().view_weights;
-  SolveTemporal(projector, data, sart, cfg.temporal, cfg.flow, &x, flows, report);
+  SolverOptions solver = cfg.sart;
+  if (!frames->back().view_weights.empty()) solver.view_weights = frames->back().view_weights;
+  SolveTemporal(projector, data, solver, cfg.temporal, cfg.flow, &x, flows, report);
   for (std::size_t k = 0; k < frames->size(); ++k) {
     (*frames)[k].data = std::move(data[k]);
     (*frames)[k].density = std::move(x[k]);
