@@ -23,8 +23,8 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   const ReconConfig c = ReconConfig::Load(
       path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
              "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
-  EXPECT_EQ(c.sart.method, SolverMethod::kSart);
-  EXPECT_EQ(c.sart.iterations, 25);
+  EXPECT_EQ(c.solver.method, SolverMethod::kSart);
+  EXPECT_EQ(c.solver.iterations, 25);
   EXPECT_TRUE(c.velocity);
   EXPECT_EQ(c.temporal.sweeps, 7);
   EXPECT_DOUBLE_EQ(c.memory_budget_mb, 512.0);
@@ -32,8 +32,8 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   // The last of two overrides of one key wins; text configs take them too.
   const ReconConfig t = ReconConfig::FromYamlText("solver: {iterations: 3}\n", "<text>",
                                                   {"solver.iterations=4", "solver.iterations=5"});
-  EXPECT_EQ(t.sart.iterations, 5);
-  EXPECT_EQ(ReconConfig::FromYamlText("", "<empty>", {"solver.iterations=6"}).sart.iterations, 6);
+  EXPECT_EQ(t.solver.iterations, 5);
+  EXPECT_EQ(ReconConfig::FromYamlText("", "<empty>", {"solver.iterations=6"}).solver.iterations, 6);
 }
 
 // The keys a document leaves out keep the base's values (the CLI's base: the balanced preset);
@@ -45,17 +45,17 @@ TEST(ReconConfigOverrides, MissingKeysKeepTheBase) {
       "<base>");
   const ReconConfig c = ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>",
                                                   {"temporal.sweeps=4"}, &base);
-  EXPECT_EQ(c.sart.iterations, 20);
-  EXPECT_EQ(c.sart.method, SolverMethod::kSplitBregmanTv);
-  EXPECT_DOUBLE_EQ(c.sart.tv_weight, 0.002);
+  EXPECT_EQ(c.solver.iterations, 20);
+  EXPECT_EQ(c.solver.method, SolverMethod::kSplitBregmanTv);
+  EXPECT_DOUBLE_EQ(c.solver.tv_weight, 0.002);
   EXPECT_TRUE(c.temporal.enabled);
   EXPECT_DOUBLE_EQ(c.temporal.warp_blend, 0.2);
   EXPECT_EQ(c.temporal.sweeps, 4);
   EXPECT_EQ(c.preset, "custom");
   EXPECT_EQ(ReconConfig::FromYamlText("preset: mine\n", "<text>", {}, &base).preset, "mine");
   // Without a base the library's defaults fill in.
-  EXPECT_EQ(ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>").sart.method,
-            ReconConfig{}.sart.method);
+  EXPECT_EQ(ReconConfig::FromYamlText("solver: {iterations: 20}\n", "<text>").solver.method,
+            ReconConfig{}.solver.method);
 }
 
 TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
@@ -100,7 +100,7 @@ TEST(ReconConfigSchema, MethodNamesReadAndWriteBack) {
   for (const char* name : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
     const ReconConfig c =
         ReconConfig::FromYamlText(fmt::format("solver: {{method: {}}}\n", name), "<text>");
-    EXPECT_STREQ(SolverMethodName(c.sart.method), name);
+    EXPECT_STREQ(SolverMethodName(c.solver.method), name);
     EXPECT_EQ(c.ToYaml()["solver"]["method"].as<std::string>(), name);
   }
   for (const char* name : {"tomofluid", "warp_and_project"}) {

@@ -47,7 +47,7 @@ std::string ReconConfig::Check() const {
   if (!(memory_budget_mb >= 0.0))
     return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
                        memory_budget_mb);
-  for (const std::string& e : {sart.Check(), projector.Check(), visual_hull.Check(),
+  for (const std::string& e : {solver.Check(), projector.Check(), visual_hull.Check(),
                                novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return WithConfigKeys(e);
@@ -74,16 +74,16 @@ void VisitConfig(C& c, V& v) {
   v.Key("preset", c.preset);
   v.Key("memory_budget_mb", c.memory_budget_mb);
   v.Section("solver");
-  v.Key("method", c.sart.method);
-  v.Key("iterations", c.sart.iterations);
-  v.Key("relaxation", c.sart.relaxation);
-  v.Key("min_relative_change", c.sart.min_relative_change);
-  v.Key("nonnegative", c.sart.nonnegative);
-  v.Key("plane_by_plane", c.sart.plane_by_plane);
-  v.Key("tv_weight", c.sart.tv_weight);
-  v.Key("tv_softness", c.sart.tv_softness);
-  v.Key("bregman_penalty", c.sart.bregman_penalty);
-  v.Key("bregman_cg_iterations", c.sart.bregman_cg_iterations);
+  v.Key("method", c.solver.method);
+  v.Key("iterations", c.solver.iterations);
+  v.Key("relaxation", c.solver.relaxation);
+  v.Key("min_relative_change", c.solver.min_relative_change);
+  v.Key("nonnegative", c.solver.nonnegative);
+  v.Key("plane_by_plane", c.solver.plane_by_plane);
+  v.Key("tv_weight", c.solver.tv_weight);
+  v.Key("tv_softness", c.solver.tv_softness);
+  v.Key("bregman_penalty", c.solver.bregman_penalty);
+  v.Key("bregman_cg_iterations", c.solver.bregman_cg_iterations);
   v.Key("warm_start", c.warm_start);
   v.EndSection();
   v.Section("projector");

@@ -83,12 +83,12 @@ MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::Ca
   m.projector_rays = 32.0 * pixels * sub * (novel > 0 ? 2.0 : 1.0);  // captured-only + all
   m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
   const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
-  const bool tv = config.sart.method == SolverMethod::kPsartTv || config.temporal.enabled;
-  const bool bregman = config.sart.method == SolverMethod::kSplitBregmanTv;
+  const bool tv = config.solver.method == SolverMethod::kPsartTv || config.temporal.enabled;
+  const bool bregman = config.solver.method == SolverMethod::kSplitBregmanTv;
   // x, x_prev, update, free, one column-sum volume per view; PSART-TV adds p (3), x_bar, x_old
   // and its metric and dual steps (3); split Bregman adds d, e, the gradient (3 each) and 6 CG
   // vectors.
-  m.solver = padded * (4.0 + (config.sart.method == SolverMethod::kSirt ? 2.0 : views) +
+  m.solver = padded * (4.0 + (config.solver.method == SolverMethod::kSirt ? 2.0 : views) +
                        (tv ? 8.0 : 0.0) + (bregman ? 15.0 : 0.0));
   // The volumes kept for warm start / velocity and the output copy.
   m.solver += 3.0 * double(grid.size()) * 4.0;

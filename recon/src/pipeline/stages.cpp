@@ -215,7 +215,7 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
                        const ReconConfig& cfg, const Volume* init, const SweepCallback& on_sweep) {
   const auto t0 = std::chrono::steady_clock::now();
   FrameResult r = LoadFrame(stage, recording, frame, cfg);
-  SolverOptions solver = cfg.sart;
+  SolverOptions solver = cfg.solver;
   if (!r.view_weights.empty()) solver.view_weights = r.view_weights;
   r.density = Solve(stage.solve(), r.data.images, solver,
                     cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init, on_sweep);
@@ -242,7 +242,7 @@ double SolveSequence(const Projector& projector, const ReconConfig& cfg,
     data.push_back(std::move(f.data));
     x.push_back(std::move(f.density));
   }
-  SolverOptions solver = cfg.sart;
+  SolverOptions solver = cfg.solver;
   if (!frames->back().view_weights.empty()) solver.view_weights = frames->back().view_weights;
   SolveTemporal(projector, data, solver, cfg.temporal, cfg.flow, &x, flows, report);
   for (std::size_t k = 0; k < frames->size(); ++k) {

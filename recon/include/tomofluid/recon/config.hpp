@@ -38,7 +38,7 @@ struct OutputOptions {
 struct ReconConfig {
   std::string preset = "custom";  // a label only, copied into report.yaml
   // The `solver` section (the name predates SolverOptions; Solve() runs it).
-  SolverOptions sart;
+  SolverOptions solver;  // the `solver` section: one value per key, cut per method (Sart(), ...)
   ProjectorOptions projector;
   bool use_visual_hull = true;
   VisualHullOptions visual_hull;
