@@ -1,0 +1,61 @@
+// `tomofluid recon --resume` after the process was killed with SIGKILL part-way through a
+// windowed 4-D solve: the resumed output equals an uninterrupted run's, bit for bit.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "test_helpers.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+
+namespace {
+
+using tomofluid::testing::RunCommand;
+namespace recon = tomofluid::recon;
+
+const std::string kCli = TOMOFLUID_CLI;
+constexpr int kFrames = 6;
+// Lightened balanced preset, every round run, in windows of two frames: three units of work.
+const std::string kSettings =
+    " --set output.png=false --set output.vdb=false --set velocity.enabled=true"
+    " --set solver.iterations=6 --set temporal.sweeps=3 --set temporal.min_relative_change=0"
+    " --set velocity.levels=2 --set velocity.iterations=6 --set temporal.window_frames=2";
+
+TEST(ResumeCli, AKilledRunResumedEqualsAnUninterruptedOne) {
+  const tomofluid::testing::TempDir dir("tomofluid-resume-cli");
+  const std::string synth = dir / "synth";
+  ASSERT_EQ(RunCommand(kCli + " -q synth --small --frames " + std::to_string(kFrames) +
+                       " --skip 12 --out " + synth).exit_code, 0);
+  const std::string inputs =
+      " -q recon --rig " + synth + "/rig.yaml --recording " + synth + "/recording" + kSettings;
+  ASSERT_EQ(RunCommand(kCli + inputs + " --out " + (dir / "whole")).exit_code, 0);
+
+  // Start the run, wait (at most 10 minutes) until its first window is recorded, then SIGKILL
+  // it: it dies inside the second window (or, on a very fast machine, after it finished, which
+  // the resume must handle as well).
+  const std::string killed = dir / "killed";
+  const std::string script = kCli + inputs + " --out " + killed + " & pid=$!; n=0; " +
+                             "until [ -f " + killed + "/progress/unit_000000.yaml ] || " +
+                             "[ $n -ge 3000 ]; do sleep 0.2; n=$((n+1)); done; kill -9 $pid; " +
+                             "wait $pid; exit 0";
+  ASSERT_EQ(RunCommand(script).exit_code, 0);
+  ASSERT_TRUE(std::filesystem::exists(killed + "/progress/unit_000000.yaml"));
+
+  const auto refused = RunCommand(kCli + inputs + " --out " + killed);
+  EXPECT_NE(refused.exit_code, 0);
+  EXPECT_NE(refused.output.find(killed + ": holds an earlier reconstruction"), std::string::npos)
+      << refused.output;
+  const auto resumed = RunCommand(kCli + inputs + " --out " + killed + " --resume");
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  for (int f = 0; f < kFrames; ++f) {
+    EXPECT_EQ(recon::ReadNpy(recon::VolumeSequence::DensityPath(dir / "whole", f)).data,
+              recon::ReadNpy(recon::VolumeSequence::DensityPath(killed, f)).data)
+        << "density of frame " << f;
+    EXPECT_EQ(recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(dir / "whole", f)).data,
+              recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(killed, f)).data)
+        << "velocity of frame " << f;
+  }
+}
+
+}  // namespace
