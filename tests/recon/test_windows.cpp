@@ -2,9 +2,11 @@
 // with the default halo the same volumes and velocities as the whole-sequence solve.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <yaml-cpp/yaml.h>
@@ -65,10 +67,15 @@ class Windows : public ::testing::Test {
   static void CrashThenResume(const std::string& name, const std::vector<std::string>& overrides,
                               int frames) {
     ReconProgress crash;
+    // The pause one frame before the crash makes the frame-by-frame path record what it wrote
+    // (it records at most every 2 s), so the resume starts part-way on any machine.
     crash.on_frame = [frames](int done, int) {
+      if (done == frames - 1) std::this_thread::sleep_for(std::chrono::milliseconds(2100));
       if (done == frames) throw std::runtime_error("simulated crash");
     };
     EXPECT_THROW(Reconstruct(Inputs(overrides), *dir_ / name, crash), std::runtime_error);
+    // Something was recorded before the crash, so the resume starts part-way.
+    EXPECT_TRUE(std::filesystem::exists(*dir_ / (name + "/progress/unit_000000.yaml")));
     ReconInputs again = Inputs(overrides);
     again.resume = true;
     Reconstruct(again, *dir_ / name);
@@ -159,7 +166,8 @@ TEST_F(Windows, TheMemoryBudgetChoosesTheWindow) {
 TEST_F(Windows, AResumedRunEqualsAnUninterruptedOne) {
   const std::vector<std::string> windowed = {"temporal.window_frames=2"};
   Run("windowed-whole", windowed);
-  CrashThenResume("windowed-resumed", windowed, 5);  // windows 0 and 1 recorded, 2 begun
+  // Window 0 (frames 0-1, halo to frame 4) is recorded; the crash comes in window 1's solves.
+  CrashThenResume("windowed-resumed", windowed, 6);
   ExpectSameOutput("windowed-whole", "windowed-resumed", true);
   const YAML::Node report = YAML::LoadFile(*dir_ / "windowed-resumed/report.yaml");
   EXPECT_EQ(report["frames"].size(), std::size_t(kFrames));
@@ -206,14 +214,16 @@ TEST(WindowsConfig, AHaloOfNoFrameIsRefusedNamingTheKey) {
     ReconConfig::FromYamlText("temporal: {halo_frames: 0}\n", "w.yaml");
     FAIL() << "expected an error";
   } catch (const std::exception& e) {
-    EXPECT_NE(std::string(e.what()).find("temporal.halo_frames = 0"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()),
+              "w.yaml: temporal.halo_frames: found 0 (expected 1..1000, or -1 (outer_iterations + 1))");
   }
   try {
     ReconConfig::FromYamlText("temporal: {window_frames: -2}\n", "w.yaml");
     FAIL() << "expected an error";
   } catch (const std::exception& e) {
-    EXPECT_NE(std::string(e.what()).find("temporal.window_frames = -2"), std::string::npos)
-        << e.what();
+    EXPECT_EQ(std::string(e.what()),
+              "w.yaml: temporal.window_frames: found -2 (expected >= 1, or 0 (the memory budget "
+              "chooses))");
   }
 }
 

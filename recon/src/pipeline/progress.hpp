@@ -1,9 +1,9 @@
-// Resumable runs: `out/progress/` records each finished unit of work (a frame without the 4-D
-// solve, a window with it) once its files are written, so that `recon --resume` after a crash,
+// Resumable runs: `out/progress/` records each finished unit of work (some frames without the
+// 4-D solve, a window with it) once its files are written, so that `recon --resume` after a crash,
 // a kill or a power loss redoes only the units that are not recorded, and ends with the output
 // of an uninterrupted run.
 //   progress/run.yaml               the run's plan (config, frames, window); a resume must match
-//   progress/unit_XXXXXX.yaml       unit k: its frames' reports (and its window's), written
+//   progress/unit_XXXXXX.yaml       record k: its frames' reports (and its window's), written
 //                                   atomically after the unit's files
 //   progress/first_solve_XXXXXX.npy the per-frame solves that the next window shares, kept only
 //                                   for the last recorded window

@@ -192,17 +192,25 @@ struct Run {
 };
 
 // Without the 4-D solve: each frame is written as it finishes, with its velocity from the flow
-// to the next frame, and only the previous frame is kept. A frame is one unit of the progress
-// records; a resumed run starts after the last recorded frame, from its kept solve.
+// to the next frame, and only the previous frame is kept. The progress records take the
+// frames written so far at most every kRecordInterval_s, since each record syncs the disk: a
+// slow disk (a network share) then does not set the pace. (On a local disk here a record per
+// frame cost nothing measurable: the fast preset with velocity on 10 frames of 100x150x100 ran
+// 10.8 and 11.5 s with one, 12.0 and 12.7 s with this bound.) A resumed run redoes at most those
+// seconds; it starts after the last recorded frame, from that frame's kept solve.
+constexpr double kRecordInterval_s = 2.0;
+
 void StreamFrames(Run& run) {
   const std::size_t T = run.frames.size();
   const bool keep_previous = run.on.velocity || run.in.config.warm_start;
   Volume previous;
-  const std::size_t start = run.records.units_done();
+  const std::size_t start = run.records.frames().size();
   if (start > 0 && keep_previous) {
     previous = run.records.FirstSolve(run.frames[start - 1], run.summary.grid);
     run.solver.Resume(previous);
   }
+  std::size_t recorded = start;  // frames [0, recorded) are in the records
+  auto last_record = std::chrono::steady_clock::now();
   for (std::size_t k = start; k < T; ++k) {
     FrameResult r = run.solver.Solve(run.frames[k]);
     const auto t_write = std::chrono::steady_clock::now();
@@ -219,11 +227,17 @@ void StreamFrames(Run& run) {
     }
     r.report.total_s += r.report.write_s + r.report.velocity_s;
     run.summary.frames.push_back(r.report);
-    std::vector<FrameReport> reports{r.report};
-    if (k > 0) reports.insert(reports.begin(), run.summary.frames[k - 1]);  // its flow, now
-    std::vector<std::pair<int64_t, const Volume*>> kept;
-    if (keep_previous) kept.emplace_back(run.frames[k], &r.density);
-    run.records.Record(reports, nullptr, kept);
+    if (k + 1 == T || SecondsSince(last_record) >= kRecordInterval_s) {
+      // The frame before the first new one is recorded again: its velocity's energies came now.
+      const std::size_t from = recorded > 0 ? recorded - 1 : 0;
+      const std::vector<FrameReport> reports(run.summary.frames.begin() + from,
+                                             run.summary.frames.end());
+      std::vector<std::pair<int64_t, const Volume*>> kept;
+      if (keep_previous) kept.emplace_back(run.frames[k], &r.density);
+      run.records.Record(reports, nullptr, kept);
+      recorded = k + 1;
+      last_record = std::chrono::steady_clock::now();
+    }
     if (keep_previous) previous = std::move(r.density);
     run.Progress(k);
   }
