@@ -19,8 +19,8 @@ void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool
     out << YAML::Key << "energy" << YAML::Value << it.x_energy.Total();
   }
   out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
-  out << YAML::Key << "flow_s" << YAML::Value << it.seconds_flow;
-  out << YAML::Key << "x_step_s" << YAML::Value << it.seconds_x;
+  out << YAML::Key << "flow_s" << YAML::Value << it.flow_s;
+  out << YAML::Key << "x_step_s" << YAML::Value << it.x_step_s;
   out << YAML::EndMap;
 }
 
@@ -36,7 +36,7 @@ void EmitFrame(YAML::Emitter& out, const FrameReport& fr) {
     out << YAML::Key << "novel_views" << YAML::Value << fr.novel_views;
     out << YAML::Key << "novel_views_s" << YAML::Value << fr.novel_views_s;
   }
-  out << YAML::Key << "solve_s" << YAML::Value << fr.solve.seconds;
+  out << YAML::Key << "solve_s" << YAML::Value << fr.solve.solve_s;
   out << YAML::Key << "write_s" << YAML::Value << fr.write_s;
   out << YAML::Key << "iterations" << YAML::Value << fr.solve.iterations;
   out << YAML::Key << "stop_reason" << YAML::Value << fr.solve.stop_reason;
@@ -95,8 +95,8 @@ OuterIterationReport OuterIterationFromYaml(const YAML::Node& n) {
   ReadIf(n, "energy_tv", &it.x_energy.tv);
   ReadIf(n, "energy_anchors", &it.x_energy.anchors);
   ReadIf(n, "relative_change", &it.relative_change);
-  ReadIf(n, "flow_s", &it.seconds_flow);
-  ReadIf(n, "x_step_s", &it.seconds_x);
+  ReadIf(n, "flow_s", &it.flow_s);
+  ReadIf(n, "x_step_s", &it.x_step_s);
   return it;
 }
 
@@ -111,7 +111,7 @@ FrameReport FrameFromYaml(const YAML::Node& n) {
   ReadIf(n, "velocity_s", &fr.velocity_s);
   ReadIf(n, "novel_views", &fr.novel_views);
   ReadIf(n, "novel_views_s", &fr.novel_views_s);
-  ReadIf(n, "solve_s", &fr.solve.seconds);
+  ReadIf(n, "solve_s", &fr.solve.solve_s);
   ReadIf(n, "write_s", &fr.write_s);
   ReadIf(n, "iterations", &fr.solve.iterations);
   ReadIf(n, "stop_reason", &fr.solve.stop_reason);

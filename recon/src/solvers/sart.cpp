@@ -296,7 +296,7 @@ Volume FinishSolve(const Projector& projector, const std::vector<float>& x,
                    std::chrono::steady_clock::time_point t_start, SolveReport* rep) {
   Volume out(projector.grid());
   projector.Unpad(x, &out);
-  rep->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  rep->solve_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return out;
 }
 

@@ -146,7 +146,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     OuterIterationReport it;
     auto t0 = Clock::now();
     const std::vector<VectorVolume> u = FlowStep(*x, step_flow, &it);
-    it.seconds_flow = seconds_since(t0);
+    it.flow_s = seconds_since(t0);
     t0 = Clock::now();
     // Every frame's targets come from the previous iterate (Jacobi order), or frame t - 1's
     // from this round's (Gauss-Seidel).
@@ -193,7 +193,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       for (float v : next.data) norm2 += double(v) * v;
       (*x)[t] = std::move(next);
     }
-    it.seconds_x = seconds_since(t0);
+    it.x_step_s = seconds_since(t0);
     it.relative_change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
     it.data_residual = residual_sum / double(T);
     for (std::size_t t = 0; t < T; ++t) it.total_variation += TotalVariation((*x)[t]);
@@ -206,7 +206,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         "recon: temporal {} iteration {}: residual {:.4g}, TV {:.4g}, consistency {:.4g}, "
         "change {:.3g} ({:.1f} s flow, {:.1f} s x-step)",
         TemporalMethodName(options.method), k + 1, it.data_residual, it.total_variation,
-        it.consistency, it.relative_change, it.seconds_flow, it.seconds_x);
+        it.consistency, it.relative_change, it.flow_s, it.x_step_s);
     rep.outer.push_back(it);
     if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
       rep.stop_reason = "relative_change";

@@ -49,7 +49,7 @@ struct FrameReport {
   // The flow from this frame to the next (velocity: enabled), energies per finest-level warp.
   VolumeFlowReport flow;
   double velocity_s = 0.0;  // reported on the later frame of each pair
-  double write_s = 0.0;     // volumes and pictures (the solve's time: solve.seconds)
+  double write_s = 0.0;     // volumes and pictures (the solve's time: solve.solve_s)
 };
 
 // One window of a 4-D solve in windows: the frames it keeps, those it solved, its rounds.

@@ -143,7 +143,7 @@ struct SolveReport {
   TvEnergy energy;                      // psart_tv only: of the result (EvaluateTvEnergy)
   int iterations = 0;
   std::string stop_reason;  // "iterations", "relative_change" or "zero_data"
-  double seconds = 0.0;
+  double solve_s = 0.0;  // wall time
   bool plane_by_plane = false;  // whether the sweeps ran plane by plane
 };
 

@@ -107,7 +107,7 @@ struct OuterIterationReport {
   // between iterations only roughly.
   TvEnergy x_energy;
   double relative_change = 0.0;  // of the x-step, as in min_relative_change
-  double seconds_flow = 0.0, seconds_x = 0.0;
+  double flow_s = 0.0, x_step_s = 0.0;
 };
 
 struct TemporalReport {
