@@ -140,7 +140,7 @@ def main():
                         f"plane_by_plane: {str(plane).lower()}}}\n"
                         f"visual_hull: {{enabled: {str(hull).lower()}}}\noutput: {{vdb: false, png: false}}\n")
             out = os.path.join(tmp, "out")
-            subprocess.run([args.tomofluid, "-q", "recon", "--rig", os.path.join(args.synth, "rig.yaml"),
+            subprocess.run([args.tomofluid, "-q", "recon", "--overwrite", "--rig", os.path.join(args.synth, "rig.yaml"),
                             "--recording", os.path.join(args.synth, "recording"), "--config", cfg,
                             "--first", str(args.frame), "--frames", "1", "--out", out], check=True)
             with open(os.path.join(out, "report.yaml")) as f:

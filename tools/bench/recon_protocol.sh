@@ -69,7 +69,7 @@ for row in ${PRESETS:-fast balanced best balanced-nohull sirt}; do
     *) cfg="$root/tools/bench/configs/$preset.yaml" ;;
   esac
   dir="$out/recon-$(tr ':=,' '_~+' <<< "$row")"
-  /usr/bin/time -v "$tf" -q recon --rig "$out/synth/rig.yaml" --recording "$out/synth/recording" \
+  /usr/bin/time -v "$tf" -q recon --overwrite --rig "$out/synth/rig.yaml" --recording "$out/synth/recording" \
     --config "$cfg" --out "$dir" "${limit[@]}" "${row_set[@]}" 2> "$dir.time" ||
     { cat "$dir.time"; exit 1; }
   "$tf" -q eval --truth "$out/synth/truth" --recon "$dir" --name "$row" > "$dir.eval"

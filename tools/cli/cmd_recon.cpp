@@ -29,7 +29,8 @@ void RegisterRecon(CLI::App& app) {
   cmd->add_flag("--resume", args->resume,
                 "finish an interrupted run in --out: redo only the frames or windows its "
                 "progress/ records lack (same rig, recording, config and frames)");
-  cmd->add_flag("--overwrite", args->overwrite, "replace an earlier run in --out");
+  cmd->add_flag("--overwrite", args->overwrite, "replace an earlier run in --out")
+      ->excludes("--resume");
   cmd->callback([args] {
     recon::ReconInputs in;
     in.rig = calib::LoadRig(args->rig);

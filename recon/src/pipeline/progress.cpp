@@ -38,9 +38,10 @@ const char* const kOutputs[] = {"density", "velocity", "png", "progress", "repor
 RunProgress::RunProgress(std::string out_dir, const std::string& plan, bool resume,
                          bool overwrite)
     : dir_(out_dir + "/progress") {
-  const bool earlier = fs::exists(out_dir + "/report.yaml") || fs::exists(dir_);
-  if (earlier && overwrite) {
+  bool earlier = fs::exists(out_dir + "/report.yaml") || fs::exists(dir_);
+  if (earlier && overwrite) {  // then a fresh run, even with resume
     for (const char* name : kOutputs) fs::remove_all(out_dir + "/" + name);
+    earlier = false;
   } else if (earlier && !resume) {
     throw std::runtime_error(fmt::format(
         "{}: holds an earlier reconstruction (report.yaml or progress/); --resume finishes it, "
