@@ -136,8 +136,12 @@ def main():
                                           ("tomofluid SART 0.5 + hull", 0.5, True, True)):
             cfg = os.path.join(tmp, "cfg.yaml")
             with open(cfg, "w") as f:
-                f.write(f"solver: {{iterations: {args.sweeps}, relaxation: {relax}, min_relative_change: 0.0, "
-                        f"plane_by_plane: {str(plane).lower()}}}\n"
+                # Every key that makes this SART: a config inherits the built-in balanced preset's
+                # keys it leaves out, and balanced solves by split Bregman, then the 4-D solve.
+                f.write(f"solver: {{method: sart, iterations: {args.sweeps}, relaxation: {relax}, "
+                        f"min_relative_change: 0.0, plane_by_plane: {str(plane).lower()}}}\n"
+                        f"temporal: {{enabled: false}}\nvelocity: {{enabled: false}}\n"
+                        f"novel_views: {{enabled: false}}\n"
                         f"visual_hull: {{enabled: {str(hull).lower()}}}\noutput: {{vdb: false, png: false}}\n")
             out = os.path.join(tmp, "out")
             subprocess.run([args.tomofluid, "-q", "recon", "--overwrite", "--rig", os.path.join(args.synth, "rig.yaml"),
