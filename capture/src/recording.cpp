@@ -28,7 +28,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "tomofluid/capture/durable_file.hpp"
-#include "file_text.hpp"
+#include "tomofluid/capture/file_text.hpp"
 #include "tomofluid/base/yaml_reader.hpp"
 
 namespace tomofluid::capture {

@@ -8,7 +8,7 @@
 #include <fmt/format.h>
 
 #include "tomofluid/capture/durable_file.hpp"
-#include "file_text.hpp"
+#include "tomofluid/capture/file_text.hpp"
 #include "tomofluid/capture/recording.hpp"
 
 namespace tomofluid::capture {

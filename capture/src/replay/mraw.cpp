@@ -19,7 +19,7 @@
 
 #include <fmt/format.h>
 
-#include "file_text.hpp"
+#include "tomofluid/capture/file_text.hpp"
 
 namespace tomofluid::capture {
 namespace {

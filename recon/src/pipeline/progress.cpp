@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -13,6 +11,7 @@
 
 #include "io/report_yaml.hpp"
 #include "tomofluid/capture/durable_file.hpp"
+#include "tomofluid/capture/file_text.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 
 namespace tomofluid::recon::pipeline {
@@ -20,14 +19,6 @@ namespace tomofluid::recon::pipeline {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open (missing or unreadable)");
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
 
 // Outputs of a run in out_dir (what --overwrite removes).
 const char* const kOutputs[] = {"density", "velocity", "png", "progress", "report.yaml",
@@ -58,7 +49,7 @@ RunProgress::RunProgress(std::string out_dir, const std::string& plan, bool resu
     throw std::runtime_error(fmt::format(
         "{}: missing: the run there kept no progress records to resume (--overwrite replaces it)",
         plan_path));
-  if (ReadText(plan_path) != plan)
+  if (capture::detail::ReadFileText(plan_path) != plan)
     throw std::runtime_error(fmt::format(
         "{}: the run there had another config, rig, recording or frame range; resume it with the "
         "same ones, or --overwrite", plan_path));

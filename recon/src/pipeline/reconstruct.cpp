@@ -136,10 +136,6 @@ namespace {
 
 using namespace pipeline;
 
-double SecondsSince(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
 // What a resumed run must share with the run it finishes: the config as used, the inputs, the
 // frames and the windows.
 std::string RunPlan(const ReconInputs& in, const std::vector<int64_t>& frames, RunSwitches on,

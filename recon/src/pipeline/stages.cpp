@@ -12,13 +12,9 @@
 
 namespace tomofluid::recon::pipeline {
 
-namespace {
-
 double SecondsSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
-
-}  // namespace
 
 // --- inputs ------------------------------------------------------------------------------------
 
@@ -115,7 +111,7 @@ RunSwitches DecideSwitches(const ReconConfig& cfg, std::size_t frames) {
 // --- views -------------------------------------------------------------------------------------
 
 ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
-    : in_(in), grid_(grid), captured_(grid, in.rig.cameras, in.config.projector),
+    : in_(in), captured_(grid, in.rig.cameras, in.config.projector),
       novel_(in.config.novel_views.enabled) {
   if (!novel_) return;
   ring_ = DetectOrthographicRing(in.rig.cameras);
@@ -166,7 +162,7 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
   if (!all_) {
     std::vector<calib::CameraModel> all = in_.rig.cameras;
     all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
-    all_.emplace(grid_, all, cfg.projector);
+    all_.emplace(captured_.grid(), all, cfg.projector);
     spdlog::info("recon: {} novel view(s) between the captured ones", novel.cameras.size());
   }
   views->view_weights.assign(views->captured.size(), 1.0);

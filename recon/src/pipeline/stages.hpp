@@ -9,6 +9,7 @@
 // Private to the recon library.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <optional>
@@ -26,6 +27,9 @@
 #include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon::pipeline {
+
+// Wall seconds since t (the stages' and the driver's timings).
+double SecondsSince(std::chrono::steady_clock::time_point t);
 
 // --- inputs ------------------------------------------------------------------------------------
 
@@ -83,7 +87,6 @@ class ViewStage {
   void AddNovelViews(FrameViews* views, FrameReport* report);
 
   const ReconInputs& in_;
-  Grid grid_;
   Projector captured_;
   bool novel_ = false;
   OrthographicRingGeometry ring_;

@@ -1,4 +1,5 @@
-// Internal: a whole file as text, with the one-line error the capture module gives.
+// A whole file as text, with the one-line error the capture module gives (also read by recon's
+// progress records).
 #pragma once
 
 #include <cerrno>
