@@ -40,6 +40,16 @@ std::string DetectOptions::Check() const {
   return {};
 }
 
+std::string DetectOptions::CacheKey() const {
+  static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",
+                                          "x_junction"};
+  return fmt::format("decimate {} refine_edges {} quad_sigma {} edge_margin {} refine {} sides {} "
+                     "aruco_subpix {}",
+                     quad_decimate, int(refine_edges), quad_sigma, edge_margin_px,
+                     refine_corners ? kRefiners[static_cast<int>(corner_refiner)] : "none",
+                     curved_sides ? "curved" : "straight", int(aruco_subpix));
+}
+
 namespace {
 
 using RawTag = TagDetection;
@@ -872,13 +882,15 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
 namespace {
 
 constexpr const char* kBoardComment = "## board: ";
+constexpr const char* kDetectorComment = "## detector: ";
 
 }  // namespace
 
 void WriteCornersVnl(const Board& board, const std::vector<ImageCorners>& images,
-                     const std::string& path) {
+                     const std::string& path, const std::string& detector) {
   std::ostringstream out;
   out << "# filename x y level\n" << kBoardComment << board.Summary() << "\n";
+  if (!detector.empty()) out << kDetectorComment << detector << "\n";
   for (const ImageCorners& image : images) {
     if (image.detection.corners.empty()) {
       out << image.filename << " - - -\n";
@@ -912,7 +924,9 @@ void WriteCornersVnl(const Board& board, const std::vector<ImageCorners>& images
   if (ec) throw std::runtime_error(fmt::format("{}: cannot write ({})", path, ec.message()));
 }
 
-std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& path) {
+std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& path,
+                                         std::string* detector) {
+  if (detector) detector->clear();
   std::ifstream file(path, std::ios::binary);
   if (!file) throw std::runtime_error(fmt::format("{}: cannot open", path));
   std::string line;
@@ -933,6 +947,10 @@ std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& 
         fail(fmt::format("written for board '{}' (expected '{}')", summary, board.Summary()));
       }
       board_seen = true;
+      continue;
+    }
+    if (line.rfind(kDetectorComment, 0) == 0) {
+      if (detector) *detector = line.substr(std::string(kDetectorComment).size());
       continue;
     }
     if (line[0] == '#') {
@@ -1001,10 +1019,17 @@ std::vector<ImageCorners> DetectImages(
     const DetectOptions& options,
     const std::function<void(int, int, const std::string&)>& progress, DetectRunSummary* summary) {
   std::map<std::string, BoardDetection> cache;
+  const std::string detector = options.CacheKey();
   if (std::filesystem::exists(corners_vnl)) {
     try {
-      for (ImageCorners& image : ReadCornersVnl(board, corners_vnl)) {
-        cache[image.filename] = std::move(image.detection);
+      std::string cached_detector;
+      std::vector<ImageCorners> cached = ReadCornersVnl(board, corners_vnl, &cached_detector);
+      if (cached_detector == detector) {
+        for (ImageCorners& image : cached) cache[image.filename] = std::move(image.detection);
+      } else {
+        spdlog::info("{}: detected with other options ('{}', now '{}'): detecting again",
+                     corners_vnl, cached_detector.empty() ? "not recorded" : cached_detector,
+                     detector);
       }
     } catch (const std::runtime_error& e) {
       spdlog::warn("not reusing the cached corners: {}", e.what());
@@ -1029,7 +1054,7 @@ std::vector<ImageCorners> DetectImages(
             result.push_back({name, detection});
           }
         }
-        WriteCornersVnl(board, result, corners_vnl);
+        WriteCornersVnl(board, result, corners_vnl, detector);
         throw std::runtime_error(fmt::format("{}: cannot read the image", path));
       }
       image.detection = DetectBoard(board, gray, options);
@@ -1041,7 +1066,7 @@ std::vector<ImageCorners> DetectImages(
     result.push_back(std::move(image));
     if (progress) progress(local.images, static_cast<int>(image_paths.size()), path);
   }
-  WriteCornersVnl(board, result, corners_vnl);
+  WriteCornersVnl(board, result, corners_vnl, detector);
   if (summary) *summary = local;
   return result;
 }

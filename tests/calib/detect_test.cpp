@@ -382,6 +382,20 @@ TEST(CornersVnl, DetectImagesReusesTheCache) {
   const auto detected = DetectImages(board, paths, dir / "corners.vnl", {}, {}, &first);
   EXPECT_EQ(first.cached, 0);
   EXPECT_EQ(first.with_board, 2);
+  std::string key;
+  ReadCornersVnl(board, dir / "corners.vnl", &key);
+  EXPECT_EQ(key, DetectOptions{}.CacheKey());
+  // Corners found with other options are not reused: curved sides detect every image again,
+  // and the default options after them again too.
+  DetectOptions curved;
+  curved.curved_sides = true;
+  DetectRunSummary other;
+  DetectImages(board, paths, dir / "corners.vnl", curved, {}, &other);
+  EXPECT_EQ(other.cached, 0);
+  ReadCornersVnl(board, dir / "corners.vnl", &key);
+  EXPECT_EQ(key, curved.CacheKey());
+  DetectImages(board, paths, dir / "corners.vnl", {}, {}, &other);
+  EXPECT_EQ(other.cached, 0);
   for (const std::string& p : paths) std::remove(p.c_str());
   const auto cached = DetectImages(board, paths, dir / "corners.vnl", {}, {}, &second);
   EXPECT_EQ(second.cached, 2);

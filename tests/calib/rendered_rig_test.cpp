@@ -17,6 +17,7 @@
 
 #include "calib_targets.hpp"
 #include "rendered_tank_scene.hpp"
+#include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/calib/rig_compare.hpp"
@@ -144,11 +145,19 @@ TEST(RenderedRig, OursIsAtLeastAsCloseAsMrcalCalibrateCameras) {
   const auto start = std::chrono::steady_clock::now();
   const auto run = RunCommand(fmt::format(
       "{} calib solve --board {}/configs/boards/apriltag_grid_7x5_25mm.yaml{} --model "
-      "LENSMODEL_OPENCV8 --decimate {} --curved-sides --out {} 2>&1",
+      "LENSMODEL_OPENCV8 --decimate {} --out {} 2>&1",
       TOMOFLUID_CLI, TOMOFLUID_SOURCE_DIR, cameras, test::TankSceneDetect().quad_decimate,
       dir / "out"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   std::printf("tomofluid calib solve: %.1f s (detection included)\n", test::SecondsSince(start));
+  // --sides auto: this lens bends the tag sides by ~0.01 px RMS, where curved sides pay
+  // (docs/calibration.md); the report says so for every camera.
+  const std::string report = testing::ReadText(dir / "out/calib-report.yaml");
+  for (const CameraModel& c : scene.truth) {
+    EXPECT_NE(report.find("camera '" + c.name + "': sides curved: the lens bends them by "),
+              std::string::npos)
+        << report;
+  }
   const Rig rig = LoadRig(dir / "out/rig.yaml");
   ASSERT_EQ(rig.cameras.size(), scene.truth.size());
 

@@ -140,6 +140,15 @@ TEST_F(CalibSolveCli, RenderedRigEndToEnd) {
   const std::string report = testing::ReadText(out + "/calib-report.yaml");
   EXPECT_NE(report.find("rms_px: "), std::string::npos) << report;
   EXPECT_NE(report.find("model: LENSMODEL_OPENCV4"), std::string::npos) << report;
+  // --sides auto measured how much each lens bends the tag sides and says what it chose.
+  for (const std::string camera : {"cam0", "cam1"}) {
+    const size_t at = report.find("camera '" + camera + "': sides ");
+    ASSERT_NE(at, std::string::npos) << report;
+    const std::string line = report.substr(at, report.find('\n', at) - at);
+    std::printf("%s\n", line.c_str());
+    EXPECT_NE(line.find("px RMS"), std::string::npos) << line;
+    EXPECT_NE(line.find("(--sides auto)"), std::string::npos) << line;
+  }
   // The detections were cached where the help says.
   EXPECT_TRUE(fs::exists(out + "/cam0/corners.vnl"));
 

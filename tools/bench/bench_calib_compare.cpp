@@ -8,8 +8,10 @@
 // pixel difference of 0.2 m tank-cube points projected through the recovered and the true
 // cameras after one rigid alignment, then focal length, principal point, and each camera's
 // pose relative to camera 0.
+// With each of our OPENCV8 solves it prints how much the solved lens bends the tag sides
+// (calib::MeasureSideBend, what `calib solve --sides auto` decides by).
 // Usage: bench_calib_compare [poses=24] [our solver threads=1] [--no-distortion]
-//        [--straight-sides]
+//        [--straight-sides] [--ours-opencv8]   (the last: only our OPENCV8 solve)
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -27,6 +29,7 @@
 
 #include "rendered_tank_scene.hpp"
 #include "tomofluid/calib/rig_compare.hpp"
+#include "tomofluid/calib/side_bend.hpp"
 #include "tomofluid/calib/solve.hpp"
 
 using namespace tomofluid::calib;
@@ -163,13 +166,15 @@ void Row(const std::string& model, const std::string& tool, double wall_s,
 
 int main(int argc, char** argv) {
   int poses = test::kTankScenePoses, threads = 1;
-  bool distorted = true, curved_sides = true;
+  bool distorted = true, curved_sides = true, ours_opencv8 = false;
   std::vector<int> positional;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--no-distortion") {
       distorted = false;
     } else if (std::string(argv[i]) == "--straight-sides") {
       curved_sides = false;
+    } else if (std::string(argv[i]) == "--ours-opencv8") {
+      ours_opencv8 = true;
     } else {
       positional.push_back(std::atoi(argv[i]));
     }
@@ -198,6 +203,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> notes;
   for (const std::string model :
        {"LENSMODEL_PINHOLE", "LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8", kOrthographic}) {
+    if (ours_opencv8 && model != "LENSMODEL_OPENCV8") continue;
     std::vector<RigCameraSpec> specs;
     for (const CameraModel& c : scene.truth) specs.push_back({c.name, c.width, c.height, model});
     const std::string short_name = model.rfind("LENSMODEL_", 0) == 0 ? model.substr(10) : model;
@@ -216,10 +222,18 @@ int main(int argc, char** argv) {
                                     noise.rms_px, 100 * (ours.stats[c].rms_px / noise.rms_px - 1),
                                     ours.stats[c].dropped));
       }
+      if (model == "LENSMODEL_OPENCV8") {
+        const std::vector<SideBend> bends = MeasureSideBend(scene.board, ours, scene.detected.views);
+        for (size_t c = 0; c < bends.size(); ++c) {
+          std::string reason;
+          CurvedSidesPay(bends[c], &reason);
+          notes.push_back(fmt::format("OPENCV8 ours {}: {}", scene.truth[c].name, reason));
+        }
+      }
     } catch (const std::exception& e) {
       std::printf("| %s | ours | failed: %s |\n", short_name.c_str(), e.what());
     }
-    if (model == kOrthographic) continue;
+    if (model == kOrthographic || ours_opencv8) continue;
     if (!mrcal_tool.empty()) {
       try {
         const test::MrcalRun mrcal =

@@ -21,6 +21,7 @@
 #include "tomofluid/calib/detect_summary.hpp"
 #include "tomofluid/calib/image_pairing.hpp"
 #include "tomofluid/calib/rig.hpp"
+#include "tomofluid/calib/side_bend.hpp"
 #include "tomofluid/calib/solve.hpp"
 #include "tomofluid/calib/solve_report.hpp"
 
@@ -53,7 +54,7 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
                 "keep the detector's corners (skip the sub-pixel side refinement)");
   cmd->add_flag("--curved-sides", options->curved_sides,
                 "refinement: fit tag sides as parabolas (removes the bias that lens distortion "
-                "leaves; 1.7x the corner noise)");
+                "leaves, at ~1.5x the corner noise). calib solve: the same as --sides curved");
 }
 
 // The images of one --camera NAME=PATH: PATH is a folder (its image files, sorted) or a quoted
@@ -112,7 +113,7 @@ void ImageSize(const std::vector<calib::ImageCorners>& detected, int* width, int
 
 // The arguments of `calib solve`.
 struct SolveArgs {
-  std::string board, out = "calib", reference, loss = "huber";
+  std::string board, out = "calib", reference, loss = "huber", sides = "auto";
   std::vector<std::string> cameras, models;
   calib::DetectOptions detect;
   calib::RigSolveOptions solve;
@@ -175,6 +176,13 @@ void AddSolveFlags(CLI::App* cmd, SolveArgs* args) {
                   "take the reconstruction box and voxel size from this rig file's volume: key "
                   "(instead of --volume)");
   AddDetectFlags(cmd, &args->detect, &args->no_refine);
+  cmd->add_option("--sides", args->sides,
+                  "tag sides in the corner refinement: straight, curved (parabolas) or auto (a "
+                  "first solve measures how much each camera's lens bends the sides; the cameras "
+                  "where it pays are detected again with curved sides and the rig solved again; "
+                  "the report says why)")
+      ->check(CLI::IsMember({"auto", "straight", "curved"}))
+      ->capture_default_str();
 }
 
 // The cameras of --camera NAME=PATH (their image PATHs into *paths) with the models of --model
@@ -249,21 +257,29 @@ void SetReferenceAndVolume(const std::vector<calib::RigCameraSpec>& specs, Solve
   }
 }
 
-// Detection, cached per camera in OUT/NAME/corners.vnl; sets each spec's imager size.
+// A camera's corner cache, OUT/NAME/corners.vnl.
+std::string CornersVnl(const SolveArgs& args, const calib::RigCameraSpec& spec) {
+  return args.out + "/" + spec.name + "/corners.vnl";
+}
+
+// Detection, cached per camera in OUT/NAME/corners.vnl, with curved sides for the cameras whose
+// `curved` is set; sets each spec's imager size.
 std::vector<std::vector<calib::ImageCorners>> DetectCameras(const calib::Board& board,
                                                             const SolveArgs& args,
                                                             const std::vector<std::string>& paths,
+                                                            const std::vector<bool>& curved,
                                                             std::vector<calib::RigCameraSpec>* specs) {
   std::vector<std::vector<calib::ImageCorners>> detected(specs->size());
   for (size_t c = 0; c < specs->size(); ++c) {
     calib::RigCameraSpec& spec = (*specs)[c];
     const std::vector<std::string> images = CameraImages(spec.name, paths[c]);
-    const std::string folder = args.out + "/" + spec.name;
-    std::filesystem::create_directories(folder);
+    std::filesystem::create_directories(args.out + "/" + spec.name);
     ProgressLine progress("detect " + spec.name, "images");
     calib::DetectRunSummary summary;
+    calib::DetectOptions options = args.detect;
+    options.curved_sides = curved[c];
     detected[c] = calib::DetectImages(
-        board, images, folder + "/corners.vnl", args.detect,
+        board, images, CornersVnl(args, spec), options,
         [&](int done, int total, const std::string&) { progress.Update(done, total); }, &summary);
     if (summary.with_board == 0) {
       throw std::runtime_error(fmt::format("{}: no board tag found in any of the {} images of camera '{}'",
@@ -276,17 +292,40 @@ std::vector<std::vector<calib::ImageCorners>> DetectCameras(const calib::Board& 
   return detected;
 }
 
-// The notes of calib-report.yaml: the board, the world frame, each camera's model and why, and
-// a solve that stopped before converging (also warned about).
+// --sides auto's first guess per camera: curved where the camera's cache holds curved-side
+// corners of otherwise the same options (a re-run of a solve that chose them), else straight.
+std::vector<bool> CachedSides(const calib::Board& board, const SolveArgs& args,
+                              const std::vector<calib::RigCameraSpec>& specs) {
+  calib::DetectOptions curved = args.detect;
+  curved.curved_sides = true;
+  std::vector<bool> sides(specs.size(), false);
+  for (size_t c = 0; c < specs.size(); ++c) {
+    std::string key;
+    try {
+      if (std::filesystem::exists(CornersVnl(args, specs[c]))) {
+        calib::ReadCornersVnl(board, CornersVnl(args, specs[c]), &key);
+      }
+    } catch (const std::runtime_error&) {
+      // DetectImages says why it does not reuse the file.
+    }
+    sides[c] = key == curved.CacheKey();
+  }
+  return sides;
+}
+
+// The notes of calib-report.yaml: the board, the world frame, each camera's model and why, its
+// tag sides and why, and a solve that stopped before converging (also warned about).
 std::vector<std::string> SolveNotes(const calib::Board& board,
                                     const std::vector<calib::RigCameraSpec>& specs,
-                                    int reference_camera, const calib::RigSolveResult& result) {
+                                    int reference_camera, const calib::RigSolveResult& result,
+                                    const std::vector<std::string>& sides) {
   std::vector<std::string> notes;
   notes.push_back(fmt::format("board: {}", board.Summary()));
   notes.push_back(fmt::format("world frame: camera '{}'", specs[reference_camera].name));
   for (size_t c = 0; c < specs.size(); ++c) {
     notes.push_back(fmt::format("camera '{}': {} ({})", specs[c].name,
                                 result.rig.cameras[c].lensmodel, result.model_reasons[c]));
+    notes.push_back(fmt::format("camera '{}': {}", specs[c].name, sides[c]));
   }
   if (!result.converged) {
     notes.push_back("the last solve stopped before converging: " + result.ceres_summary);
@@ -332,6 +371,10 @@ void RegisterSolve(CLI::App& calib_cmd) {
     const calib::Board board = calib::LoadBoard(args->board);
     args->detect.refine_corners = !args->no_refine;
     if (const std::string check = args->detect.Check(); !check.empty()) throw std::runtime_error(check);
+    if (args->detect.curved_sides) {
+      if (args->sides == "straight") throw std::runtime_error("--curved-sides and --sides straight: give one");
+      args->sides = "curved";
+    }
     const std::optional<calib::RobustLoss> loss = calib::RobustLossFromName(args->loss);
     if (!loss) {
       throw std::runtime_error(fmt::format("--loss '{}': expected huber, cauchy or none", args->loss));
@@ -343,12 +386,38 @@ void RegisterSolve(CLI::App& calib_cmd) {
     if (const std::string check = args->solve.Check(); !check.empty()) throw std::runtime_error(check);
 
     // Instants: the image file names without extension.
-    const calib::PairedViews paired = calib::PairImagesByName(DetectCameras(board, *args, paths, &specs));
+    const bool auto_sides = args->sides == "auto" && args->detect.refine_corners && !board.IsChessboard();
+    std::vector<bool> curved = auto_sides ? CachedSides(board, *args, specs)
+                                          : std::vector<bool>(specs.size(), args->sides == "curved");
+    calib::PairedViews paired =
+        calib::PairImagesByName(DetectCameras(board, *args, paths, curved, &specs));
     spdlog::info("calib solve: solving {} cameras over {} instants", specs.size(),
                  paired.instants.size());
-    const calib::RigSolveResult result = calib::SolveRig(board, specs, paired.views, args->solve);
+    calib::RigSolveResult result = calib::SolveRig(board, specs, paired.views, args->solve);
+    std::vector<std::string> sides(specs.size(), args->detect.refine_corners
+                                                     ? fmt::format("sides {} (--sides {})",
+                                                                   args->sides, args->sides)
+                                                     : std::string("sides not refined (--no-refine)"));
+    if (board.IsChessboard()) sides.assign(specs.size(), "chessboard: no tag sides");
+    if (auto_sides) {
+      // The solved lenses say how much they bend the tag sides in each camera's views.
+      const std::vector<calib::SideBend> bends = calib::MeasureSideBend(board, result, paired.views);
+      bool again = false;
+      for (size_t c = 0; c < specs.size(); ++c) {
+        const bool pay = calib::CurvedSidesPay(bends[c], &sides[c]);
+        sides[c] += " (--sides auto)";
+        spdlog::info("calib solve: camera '{}': {}", specs[c].name, sides[c]);
+        if (pay != curved[c]) again = true;
+        curved[c] = pay;
+      }
+      if (again) {
+        spdlog::info("calib solve: detecting again with the chosen sides, then solving again");
+        paired = calib::PairImagesByName(DetectCameras(board, *args, paths, curved, &specs));
+        result = calib::SolveRig(board, specs, paired.views, args->solve);
+      }
+    }
     const std::vector<std::string> notes =
-        SolveNotes(board, specs, args->solve.reference_camera, result);
+        SolveNotes(board, specs, args->solve.reference_camera, result, sides);
     calib::SaveRigSolve(result, notes, args->out, /*plots=*/true);
     LogSolve(specs, result, args->out);
   });

@@ -68,18 +68,22 @@ struct DetectOptions {
   CornerRefiner corner_refiner = CornerRefiner::kXJunction;
   // With refine_corners: fit each side as a parabola across its chord instead of a straight
   // line, and put the corners where neighbouring parabolas meet. Lens distortion bends a tag's
-  // sides (a ~0.02 px sagitta over a 48 px side 400 px off-centre with ~25 px of distortion at
-  // the imager corners); straight lines then leave a smooth corner bias in every view that the
-  // board poses absorb and no solver removes. Measured on the rendered tank rig
-  // (docs/calibration.md): the volume reprojection error of the solved rig 0.0025 px instead
-  // of 0.0076, at 1.7x the per-corner noise (0.028 against 0.016 px RMS). Off by default: on a
-  // lens without distortion it only adds that noise.
+  // sides (0.010-0.011 px RMS on the rendered tank rig); straight lines then leave a smooth
+  // corner bias in every view that the board poses absorb and no solver removes. Measured on
+  // that rig (docs/BENCHMARKS.md, "Tag sides chosen by the lens"): the solved rig's volume
+  // reprojection error 0.0017 px instead of 0.0075, at ~1.5x the per-corner noise; without
+  // distortion 0.0029 instead of 0.0005. Off here; `calib solve --sides auto` sets it per
+  // camera from the solved lens's bend (side_bend.hpp).
   bool curved_sides = false;
   // OpenCV aruco (aprilgrid boards): sub-pixel corner refinement (cv::aruco
   // CORNER_REFINE_SUBPIX). Without it aruco's corners are fits to integer contour pixels.
   bool aruco_subpix = true;
   // Empty if valid, else e.g. "DetectOptions::quad_decimate = 0.5, expected >= 1".
   std::string Check() const;
+  // The options that change the corners, as one line ("decimate 2 refine_edges 1 ... sides
+  // curved ..."; threads left out): corners.vnl records it, and DetectImages reuses a cache
+  // only when it matches.
+  std::string CacheKey() const;
 };
 
 // The board seen in one image. `corners` holds the four corners of every accepted tag, pixel
@@ -145,18 +149,23 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
 // either board.NumCorners() rows in Board::CornerIndex order (mrcal's object-point order) or one
 // row "filename - - -" when no tag was found. Corners not seen are written "nan nan -" (mrcal's
 // tools seed partial boards wrongly from "- - -" rows, issue 4); seen corners have level 0
-// (weight 1). A comment "## board: <Board::Summary()>" names the board the rows belong to.
+// (weight 1). A comment "## board: <Board::Summary()>" names the board the rows belong to, and
+// "## detector: <DetectOptions::CacheKey()>" the options that found them (absent in files that
+// mrcal's tools or older versions wrote).
 
 struct ImageCorners {
   std::string filename;  // as given to DetectImages, also mrcal's key
   BoardDetection detection;  // width/height 0 when read back from a file
 };
 
+// `detector`: the "## detector:" line's text (none if empty).
 void WriteCornersVnl(const Board& board, const std::vector<ImageCorners>& images,
-                     const std::string& path);
+                     const std::string& path, const std::string& detector = "");
 // Reads a corners.vnl written for `board`. Throws std::runtime_error naming the file and line
 // for a file of another board, a malformed row, or an image with the wrong number of rows.
-std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& path);
+// `detector` (if given) gets the "## detector:" line's text, empty without one.
+std::vector<ImageCorners> ReadCornersVnl(const Board& board, const std::string& path,
+                                         std::string* detector = nullptr);
 
 struct DetectRunSummary {
   int images = 0;
@@ -167,7 +176,8 @@ struct DetectRunSummary {
 };
 
 // Detects the board in every image, reusing the rows of `corners_vnl` if it exists and was
-// written for the same board (a file for another board is ignored with a warning), then writes
+// written for the same board (a file for another board is ignored with a warning) by the same
+// options (DetectOptions::CacheKey; other options detect every image again), then writes
 // `corners_vnl` with all images in the given order. `progress(done, total, filename)` is called
 // after each image (may be empty). Throws std::runtime_error naming an image that cannot be
 // read; images detected before it are saved first.
