@@ -65,4 +65,8 @@ endif()
 # The end-to-end tests compare what the CLI wrote with the library's readers and metrics.
 if(TARGET test_e2e)
   target_link_libraries(test_e2e PRIVATE tomofluid_recon)
+  # test_mpi_cli.cpp runs the CLI under mpirun (skipped without MPI).
+  if(TOMOFLUID_WITH_MPI AND MPIEXEC_EXECUTABLE)
+    target_compile_definitions(test_e2e PRIVATE TOMOFLUID_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+  endif()
 endif()

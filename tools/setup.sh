@@ -36,6 +36,7 @@ packages=(
   libopenvdb-dev libtbb-dev libboost-iostreams-dev libblosc-dev libimath-dev
   libfftw3-dev
   libhwy-dev
+  libopenmpi-dev openmpi-bin
   libgtest-dev libgmock-dev
 )
 

@@ -4,6 +4,7 @@
 #include "commands.hpp"
 #include "steps.hpp"
 #include "tomofluid/calib/rig.hpp"
+#include "tomofluid/recon/ranks.hpp"
 
 namespace tomofluid::cli {
 
@@ -47,7 +48,8 @@ void RegisterRecon(CLI::App& app) {
     in.resume = args->resume;
     in.overwrite = args->overwrite;
     RunRecon(in, args->out);
-    spdlog::info("recon: wrote {0}/report.yaml, {0}/density/, {0}/png/", args->out);
+    if (recon::StartRanks().rank == 0)  // the first rank writes the report
+      spdlog::info("recon: wrote {0}/report.yaml, {0}/density/, {0}/png/", args->out);
   });
 }
 

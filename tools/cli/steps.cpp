@@ -1,5 +1,7 @@
 #include "steps.hpp"
 
+#include <algorithm>
+
 #include <spdlog/spdlog.h>
 
 #include "builtin_configs.hpp"
@@ -26,8 +28,9 @@ recon::ReconSummary RunRecon(const recon::ReconInputs& inputs, const std::string
   recon::ReconProgress callbacks;
   callbacks.on_frame = [&](int done, int total) { progress.Update(done, total); };
   const recon::ReconSummary s = recon::Reconstruct(inputs, out_dir, callbacks);
+  // Under MPI a rank counts the frames it solved (the first rank: the run's).
   spdlog::info("recon: {} frame(s) in {:.2f} s ({:.3f} s/frame) -> {}", s.frames.size(),
-               s.total_s, s.total_s / s.frames.size(), out_dir);
+               s.total_s, s.total_s / double(std::max<std::size_t>(s.frames.size(), 1)), out_dir);
   return s;
 }
 

@@ -53,9 +53,32 @@ RunProgress::RunProgress(std::string out_dir, const std::string& plan, bool resu
     throw std::runtime_error(fmt::format(
         "{}: the run there had another config, rig, recording or frame range; resume it with the "
         "same ones, or --overwrite", plan_path));
-  for (;; ++units_done_) {
-    const std::string path = Path("unit", units_done_, "yaml");
-    if (!fs::exists(path)) break;
+  Reload();
+  spdlog::info("recon: resuming {}: {} unit(s) of work done, {} frame(s)", out_dir,
+               std::count(recorded_.begin(), recorded_.end(), true), frames_.size());
+}
+
+RunProgress::RunProgress(std::string out_dir, Follower) : dir_(out_dir + "/progress") { Reload(); }
+
+void RunProgress::Reload() {
+  units_done_ = 0;
+  recorded_.clear();
+  frames_.clear();
+  windows_.clear();
+  kept_first_solves_.clear();
+  std::size_t units = 0;  // one past the highest recorded unit
+  for (const fs::directory_entry& e : fs::directory_iterator(dir_)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() == 16 && name.compare(0, 5, "unit_") == 0 &&
+        name.compare(11, 5, ".yaml") == 0)
+      units = std::max(units, std::size_t(std::stoul(name.substr(5, 6))) + 1);
+  }
+  recorded_.assign(units, false);
+  for (std::size_t k = 0; k < units; ++k) {
+    const std::string path = Path("unit", k, "yaml");
+    if (!fs::exists(path)) continue;
+    recorded_[k] = true;
+    if (units_done_ == k) ++units_done_;
     const YAML::Node unit = YAML::LoadFile(path);
     for (const YAML::Node& f : unit["frames"]) {
       FrameReport fr = detail::FrameFromYaml(f);
@@ -66,8 +89,6 @@ RunProgress::RunProgress(std::string out_dir, const std::string& plan, bool resu
     kept_first_solves_.clear();
     for (const YAML::Node& f : unit["first_solves"]) kept_first_solves_.push_back(f.as<int64_t>());
   }
-  spdlog::info("recon: resuming {}: {} unit(s) of work done, {} frame(s)", out_dir, units_done_,
-               frames_.size());
 }
 
 std::string RunProgress::Path(const char* kind, std::size_t n, const char* ext) const {
@@ -82,7 +103,30 @@ Volume RunProgress::FirstSolve(int64_t frame, const Grid& grid) const {
   return ReadNpy(Path("first_solve", std::size_t(frame), "npy"), grid);
 }
 
-void RunProgress::Record(const std::vector<FrameReport>& frames, const WindowReport* window,
+std::string RunProgress::SharedDir(std::size_t window) const {
+  return fmt::format("{}/shared_{:06d}", dir_, window);
+}
+
+void RunProgress::WriteShared(std::size_t window, int64_t frame, const Volume& volume) const {
+  const std::string path = fmt::format("{}/frame_{:06d}.npy", SharedDir(window), frame);
+  fs::create_directories(SharedDir(window));
+  WriteNpy(path + ".tmp", volume);
+  fs::rename(path + ".tmp", path);
+}
+
+Volume RunProgress::ReadShared(std::size_t window, int64_t frame, const Grid& grid) const {
+  const std::string path = fmt::format("{}/frame_{:06d}.npy", SharedDir(window), frame);
+  if (!fs::exists(path))
+    throw std::runtime_error(fmt::format(
+        "{}: missing: the per-frame solve that window {} shares with the window before it "
+        "(the progress records were changed by hand?)", path, window));
+  return ReadNpy(path, grid);
+}
+
+void RunProgress::RemoveShared(std::size_t window) const { fs::remove_all(SharedDir(window)); }
+
+void RunProgress::Record(std::size_t unit, const std::vector<FrameReport>& frames,
+                         const WindowReport* window,
                          const std::vector<std::pair<int64_t, const Volume*>>& first_solves) {
   // The shared solves first, then the record that points at them: a crash between the two
   // leaves the unit unrecorded, and the old record's solves are kept until the new one exists.
@@ -107,8 +151,10 @@ void RunProgress::Record(const std::vector<FrameReport>& frames, const WindowRep
     detail::EmitWindow(out, *window, true);
   }
   out << YAML::Key << "first_solves" << YAML::Value << YAML::Flow << kept << YAML::EndMap;
-  capture::detail::WriteFileAtomic(Path("unit", units_done_, "yaml"), std::string(out.c_str()) + "\n");
-  ++units_done_;
+  capture::detail::WriteFileAtomic(Path("unit", unit, "yaml"), std::string(out.c_str()) + "\n");
+  if (recorded_.size() <= unit) recorded_.resize(unit + 1, false);
+  recorded_[unit] = true;
+  while (units_done_ < recorded_.size() && recorded_[units_done_]) ++units_done_;
   for (int64_t f : kept_first_solves_)
     if (std::find(kept.begin(), kept.end(), f) == kept.end())
       fs::remove(Path("first_solve", std::size_t(f), "npy"));

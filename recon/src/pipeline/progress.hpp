@@ -3,11 +3,18 @@
 // a kill or a power loss redoes only the units that are not recorded, and ends with the output
 // of an uninterrupted run.
 //   progress/run.yaml               the run's plan (config, frames, window); a resume must match
-//   progress/unit_XXXXXX.yaml       record k: its frames' reports (and its window's), written
+//   progress/unit_XXXXXX.yaml       record k: its frames' reports (and window k's), written
 //                                   atomically after the unit's files
-//   progress/first_solve_XXXXXX.npy the per-frame solves that the next window shares, kept only
-//                                   for the last recorded window
-// Private to the recon library. Not thread safe.
+//   progress/first_solve_XXXXXX.npy without the 4-D solve: the last recorded frame's own solve
+//                                   (warm start, velocity)
+//   progress/shared_WWWWWW/frame_XXXXXX.npy
+//                                   the per-frame solves of the frames that window W shares with
+//                                   window W - 1, written by W - 1's rank, removed once W is
+//                                   recorded
+// Frame-by-frame runs record their units in order. Windows are recorded in any order (MPI ranks
+// finish them so): a resume redoes every window without a record.
+// Several ranks share one folder: the first creates it (and refuses or replaces an earlier
+// run), the others follow; each rank records its own windows. Not thread safe.
 #pragma once
 
 #include <cstddef>
@@ -27,25 +34,45 @@ class RunProgress {
   // folder, unless `resume` (then its plan must equal `plan`, and its units are loaded) or
   // `overwrite` (then its outputs are removed first). A fresh run records `plan`.
   RunProgress(std::string out_dir, const std::string& plan, bool resume, bool overwrite);
+  // A rank other than the first, once the first has constructed its RunProgress: reads the
+  // records.
+  struct Follower {};
+  RunProgress(std::string out_dir, Follower);
 
+  // The units recorded without a gap from the first (frame-by-frame runs), and whether unit k
+  // is recorded (windows).
   std::size_t units_done() const { return units_done_; }
+  bool Recorded(std::size_t unit) const {
+    return unit < recorded_.size() && recorded_[unit];
+  }
+  // Reads the records again (what the other ranks recorded meanwhile).
+  void Reload();
   // The reports of the recorded units: frames in order (the last record of a frame wins), and
   // windows.
   const std::vector<FrameReport>& frames() const { return frames_; }
   const std::vector<WindowReport>& windows() const { return windows_; }
-  // The kept per-frame solve of `frame` from the last recorded window. Throws naming the file.
+  // The kept per-frame solve of `frame` from the last recorded unit (frame-by-frame runs).
+  // Throws naming the file.
   Volume FirstSolve(int64_t frame, const Grid& grid) const;
 
-  // Records unit `unit` (units_done() before the call): the frames' reports, the window's
-  // (nullptr: none), and the per-frame solves the next unit needs.
-  void Record(const std::vector<FrameReport>& frames, const WindowReport* window,
+  // Records unit `unit`: the frames' reports, the window's (nullptr: none), and the per-frame
+  // solves the next unit needs (frame-by-frame runs; they record unit units_done()).
+  void Record(std::size_t unit, const std::vector<FrameReport>& frames, const WindowReport* window,
               const std::vector<std::pair<int64_t, const Volume*>>& first_solves);
+
+  // The per-frame solve of `frame` that window `window` shares with the window before it:
+  // written atomically, read back (throws naming the file), removed with the window's others.
+  void WriteShared(std::size_t window, int64_t frame, const Volume& volume) const;
+  Volume ReadShared(std::size_t window, int64_t frame, const Grid& grid) const;
+  void RemoveShared(std::size_t window) const;
 
  private:
   std::string Path(const char* kind, std::size_t n, const char* ext) const;
+  std::string SharedDir(std::size_t window) const;
 
   std::string dir_;  // out_dir/progress
   std::size_t units_done_ = 0;
+  std::vector<bool> recorded_;  // per unit
   std::vector<FrameReport> frames_;
   std::vector<WindowReport> windows_;
   std::vector<int64_t> kept_first_solves_;

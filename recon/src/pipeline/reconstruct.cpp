@@ -8,14 +8,17 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 #include <yaml-cpp/yaml.h>
 
+#include "pipeline/mpi_ranks.hpp"
 #include "pipeline/progress.hpp"
 #include "pipeline/stages.hpp"
+#include "tomofluid/recon/ranks.hpp"
 #include "tomofluid/recon/recon_output.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
@@ -174,12 +177,6 @@ struct Run {
   const ReconProgress& progress;
   ReconSummary& summary;
 
-  // Frame k's own solve, its report added to the summary.
-  FrameResult Solve(std::size_t k) {
-    FrameResult r = solver.Solve(frames[k]);
-    summary.frames.push_back(r.report);
-    return r;
-  }
   void Progress(std::size_t k) const {
     if (progress.on_frame) progress.on_frame(int(k + 1), int(frames.size()));
   }
@@ -235,7 +232,7 @@ void StreamFrames(Run& run) {
                                              run.summary.frames.end());
       std::vector<std::pair<int64_t, const Volume*>> kept;
       if (keep_previous) kept.emplace_back(run.frames[k], &r.density);
-      run.records.Record(reports, nullptr, kept);
+      run.records.Record(run.records.units_done(), reports, nullptr, kept);
       recorded = k + 1;
       last_record = std::chrono::steady_clock::now();
     }
@@ -244,38 +241,72 @@ void StreamFrames(Run& run) {
   }
 }
 
-// The 4-D solve in windows of `window` frames (all frames: one window). Each window's frames
-// are solved on their own first, in frame order, then together; its interior frames are
-// written, and the first solves of the frames the next window shares are kept for it. A window
-// is one unit of the progress records; a resumed run rebuilds the shared frames of the last
-// recorded window (their views and hulls again, their kept solves) and goes on from there.
-void SolveInWindows(Run& run, std::size_t window) {
+// The 4-D solve in windows of `window` frames (all frames: one window), dealt out to the ranks
+// round robin (those without a record: a resumed run redoes only these).
+//
+// Each window's frames are solved on their own first, in frame order, then together; its
+// interior frames are written. Windows depend on each other through their first solves alone:
+// the 4-D solve of each starts from its frames' own solves, never from another window's result,
+// so they can run in any order, at once, on any rank (in Jacobi and in Gauss-Seidel order, which
+// act inside a window). What a window shares with the one before it, the own solves of its
+// first 2 halo frames, it takes from that window: from memory when the same process solved it
+// just before, else from progress/shared_W/ once the rank that solves it says they are written
+// (WaitForNotice), or, when that window is recorded already, from there at once. So every frame
+// is solved on its own once, and with warm_start each starts from the solve of the frame before
+// it, as in one process: the results are the same on any number of ranks, bit for bit. With
+// warm_start the own solves are a chain through the whole recording, so the ranks take their
+// turns at them (the 4-D solves, most of the time, run side by side); without it only the 2 halo
+// shared frames wait.
+void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks) {
   const std::size_t T = run.frames.size();
   const std::vector<Window> windows =
       PlanWindows(T, window, std::size_t(run.in.config.temporal.Halo()));
+  std::vector<int> owner(windows.size(), -1);  // the rank that solves each window in this run
+  int to_do = 0;
+  for (std::size_t i = 0; i < windows.size(); ++i)
+    if (!run.records.Recorded(i)) owner[i] = to_do++ % ranks.size;
   std::vector<FrameResult> held;  // frames [held_begin, held_begin + held.size())
   std::size_t held_begin = 0;
-  const std::size_t start = run.records.units_done();
-  if (start > 0 && start < windows.size()) {
-    held_begin = windows[start].begin;
-    for (std::size_t k = held_begin; k < windows[start - 1].end; ++k) {
-      held.push_back(LoadFrame(run.views, run.recording, run.frames[k], run.in.config));
-      held.back().density = run.records.FirstSolve(run.frames[k], run.summary.grid);
+  bool held_for_next = false;  // held has the frames the next window shares, as first solves
+  for (std::size_t i = 0; i < windows.size(); ++i) {
+    if (owner[i] != ranks.rank) {
+      held_for_next = false;
+      continue;
     }
-    run.solver.Resume(held.back().density);
-  }
-  for (std::size_t i = start; i < windows.size(); ++i) {
     const Window& w = windows[i];
-    const std::size_t solved_before = held_begin + held.size();
-    for (std::size_t k = solved_before; k < w.end; ++k) {
-      held.push_back(run.Solve(k));
+    if (!held_for_next) {
+      held.clear();
+      held_begin = w.begin;
+      if (i > 0) {
+        if (owner[i - 1] >= 0 && WaitForNotice(owner[i - 1]) != int64_t(i))
+          throw std::logic_error("SolveInWindows: a notice for another window");
+        for (std::size_t k = w.begin; k < windows[i - 1].end; ++k) {
+          held.push_back(LoadFrame(run.views, run.recording, run.frames[k], run.in.config));
+          held.back().density = run.records.ReadShared(i, run.frames[k], run.summary.grid);
+        }
+        if (!held.empty()) run.solver.Resume(held.back().density);
+      }
+    }
+    std::vector<FrameReport> reports;  // the frames this window solves on their own
+    for (std::size_t k = held_begin + held.size(); k < w.end; ++k) {
+      held.push_back(run.solver.Solve(run.frames[k]));
+      reports.push_back(held.back().report);
       run.Progress(k);
     }
     held.erase(held.begin(), held.begin() + (w.begin - held_begin));
     held_begin = w.begin;
+    // The next window's shared frames: for its rank, and for a resume if this one dies.
+    const bool next_to_do = i + 1 < windows.size() && owner[i + 1] >= 0;
     const std::size_t shared = i + 1 < windows.size() ? windows[i + 1].begin : w.end;
+    held_for_next = next_to_do && owner[i + 1] == ranks.rank;
     std::vector<Volume> first_solves;
-    for (std::size_t k = shared; k < w.end; ++k) first_solves.push_back(held[k - w.begin].density);
+    if (next_to_do) {
+      for (std::size_t k = shared; k < w.end; ++k) {
+        run.records.WriteShared(i + 1, run.frames[k], held[k - w.begin].density);
+        if (held_for_next) first_solves.push_back(held[k - w.begin].density);
+      }
+      if (!held_for_next) Notify(owner[i + 1], int64_t(i + 1));
+    }
 
     std::vector<VectorVolume> flows;
     WindowReport report{run.frames[w.first], run.frames[w.last - 1], run.frames[w.begin],
@@ -289,14 +320,12 @@ void SolveInWindows(Run& run, std::size_t window) {
       const std::size_t pair = std::min(k, T - 2);  // the last frame: the last pair
       run.WriteVelocity(flows[pair - w.begin], pair, pair + 1, k, f.density);
     }
-    std::vector<std::pair<int64_t, const Volume*>> kept;
-    for (std::size_t k = shared; k < w.end; ++k)
-      kept.emplace_back(run.frames[k], &first_solves[k - shared]);
-    const std::vector<FrameReport> reports(run.summary.frames.begin() + solved_before,
-                                           run.summary.frames.begin() + w.end);
-    run.records.Record(reports, &report, kept);
-    for (std::size_t k = shared; k < w.end; ++k)
-      held[k - w.begin].density = std::move(first_solves[k - shared]);
+    run.records.Record(i, reports, &report, {});
+    run.records.RemoveShared(i);
+    if (held_for_next)
+      for (std::size_t k = shared; k < w.end; ++k)
+        held[k - w.begin].density = std::move(first_solves[k - shared]);
+    run.summary.frames.insert(run.summary.frames.end(), reports.begin(), reports.end());
     run.summary.temporal_s += report.solve_s;
     run.summary.windows.push_back(std::move(report));
   }
@@ -307,47 +336,75 @@ void SolveInWindows(Run& run, std::size_t window) {
 ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
                          const ReconProgress& progress) {
   const auto t_start = std::chrono::steady_clock::now();
+  const Ranks& ranks = StartRanks();
+  const bool first_rank = ranks.rank == 0;
   const ReconConfig& cfg = in.config;
   ReconSummary summary;
   summary.grid = CheckInputs(in);
   const Grid& grid = summary.grid;
   const capture::RecordingReader recording(in.recording_dir);
   const std::vector<int64_t> frames = SelectFrames(in, recording);
-  const MemoryPlan memory = PlanMemory(in, grid, int(frames.size()));
+  MemoryPlan memory = PlanMemory(in, grid, int(frames.size()), ranks.local_size);
+  // Every rank solves windows of one size: the smallest that some rank's memory chose.
+  memory.window_frames = int(MinOverRanks(memory.window_frames));
   summary.memory_estimate_mb = memory.estimate_mb;
-  CheckFrameFiles(in.rig, recording, frames);
-  spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm", frames.size(),
-               in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3);
+  if (first_rank) CheckFrameFiles(in.rig, recording, frames);
+  spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm{}", frames.size(),
+               in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3,
+               ranks.size > 1 ? fmt::format(", rank {} of {}", ranks.rank, ranks.size) : "");
   const RunSwitches on = DecideSwitches(cfg, frames.size());
-  RunProgress records(out_dir, RunPlan(in, frames, on, memory.window_frames), in.resume,
-                      in.overwrite);
-  summary.frames = records.frames();
-  summary.windows = records.windows();
-  for (const WindowReport& w : summary.windows) summary.temporal_s += w.solve_s;
-  const ReconWriter writer(out_dir, cfg.output, on.velocity, in.rig.cameras);
+  // The first rank creates the folder (or refuses an earlier run, or replaces it); the others
+  // read its records once it did, and all have read them before any rank records a window.
+  const std::string plan = RunPlan(in, frames, on, memory.window_frames);
+  std::optional<RunProgress> records;
+  if (first_rank) records.emplace(out_dir, plan, in.resume, in.overwrite);
+  std::optional<ReconWriter> writer;
+  if (first_rank) writer.emplace(out_dir, cfg.output, on.velocity, in.rig.cameras);
+  Barrier();
+  if (!first_rank) records.emplace(out_dir, RunProgress::Follower{});
+  if (!first_rank) writer.emplace(out_dir, cfg.output, on.velocity, in.rig.cameras);
+  Barrier();
+  if (first_rank) {  // the others report what they solve
+    summary.frames = records->frames();
+    summary.windows = records->windows();
+    for (const WindowReport& w : summary.windows) summary.temporal_s += w.solve_s;
+  }
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   summary.projector_kernel = views.solve().KernelName();
   FrameSolver solver(views, recording, cfg, progress.on_sweep);
-  Run run{in, recording, frames, on, solver, views, writer, records, clock, progress, summary};
+  Run run{in, recording, frames, on, solver, views, *writer, *records, clock, progress, summary};
   if (on.temporal) {
     summary.window_frames = memory.window_frames;
-    SolveInWindows(run, std::size_t(memory.window_frames));
+    SolveInWindows(run, std::size_t(memory.window_frames), ranks);
+  } else if (first_rank) {
+    StreamFrames(run);
+  } else {
+    spdlog::warn("recon: rank {}: nothing to do: without the 4-D solve (temporal.enabled false) "
+                 "the frames are solved on the first rank", ranks.rank);
+  }
+  // The first rank writes what covers the whole run, once every window is recorded.
+  Barrier();
+  summary.total_s = SecondsSince(t_start);
+  if (!first_rank) return summary;  // its frames and windows only
+  if (on.temporal) {
+    records->Reload();
+    summary.frames = records->frames();
+    summary.windows = records->windows();
+    summary.temporal_s = 0.0;
+    for (const WindowReport& w : summary.windows) summary.temporal_s += w.solve_s;
     if (summary.windows.size() == 1) {  // the whole sequence in one window
       summary.temporal = std::move(summary.windows.front().temporal);
       summary.windows.clear();
     }
-  } else {
-    StreamFrames(run);
   }
-
   VolumeSequence sequence;
   sequence.grid = grid;
   sequence.frames = frames;
   sequence.has_velocity = on.velocity;
-  writer.WriteSequence(sequence);
+  writer->WriteSequence(sequence);
   summary.total_s = SecondsSince(t_start);
-  writer.WriteReport(in, summary);
+  writer->WriteReport(in, summary);
   return summary;
 }
 

@@ -43,10 +43,10 @@ std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::Recordin
   return selected;
 }
 
-MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames) {
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here) {
   const ReconConfig& cfg = in.config;
-  const double budget =
-      cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6 : AvailableMemoryBytes();
+  const double budget = cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6
+                                                   : AvailableMemoryBytes() / processes_here;
   ReconConfig planned = cfg;
   const int asked = cfg.temporal.window_frames;
   planned.temporal.window_frames = asked > 0 ? std::min(asked, frames) : frames;
@@ -69,7 +69,10 @@ MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames) {
         "{}: this reconstruction needs an estimated {}, over the {:.0f} MB {} (a coarser "
         "voxel_size_m, a smaller volume or fewer views would fit)",
         in.config_path.empty() ? in.rig_path : in.config_path, memory.Summary(), budget / 1e6,
-        cfg.memory_budget_mb > 0.0 ? "memory_budget_mb" : "the system has available"));
+        cfg.memory_budget_mb > 0.0          ? "memory_budget_mb"
+        : processes_here > 1 ? fmt::format("share of {} ranks in what the system has available",
+                                           processes_here)
+                             : std::string("the system has available")));
   spdlog::info("recon: estimated memory {}", memory.Summary());
   return {memory.total() / 1e6, planned.temporal.window_frames};
 }

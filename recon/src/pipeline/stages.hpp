@@ -43,9 +43,10 @@ struct MemoryPlan {
   int window_frames = 0;  // frames kept per window of the 4-D solve (the run's length: one)
 };
 // Refuses a run whose estimated memory is over the budget (memory_budget_mb, else what the
-// system has available), naming the config. With temporal.window_frames 0 and a 4-D solve over
-// the budget, the window is the most frames whose estimate fits.
-MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames);
+// system has available, shared by `processes_here` ranks of the run), naming the config. With
+// temporal.window_frames 0 and a 4-D solve over the budget, the window is the most frames whose
+// estimate fits.
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here = 1);
 // Cheap checks before any work, so that a missing frame is reported in seconds rather than after
 // hours of reconstruction: every camera of the rig is recorded, every selected frame's file
 // exists. (Decoding errors and NaN pixels are caught when each frame loads.)
