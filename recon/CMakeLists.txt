@@ -13,9 +13,11 @@ if(TOMOFLUID_WITH_OPENVDB)
   target_compile_definitions(tomofluid_recon PUBLIC TOMOFLUID_WITH_OPENVDB=1)
 endif()
 if(TOMOFLUID_WITH_MPI)
-  # MPI is called from this one file only; the rest of the library has no MPI in it.
-  target_link_libraries(tomofluid_recon PRIVATE MPI::MPI_C)
+  # MPI is called from this one file only: its headers and definitions are that file's, so the
+  # rest of the library compiles the same with and without MPI.
+  target_link_libraries(tomofluid_recon PRIVATE ${MPI_C_LIBRARIES})
   set_source_files_properties(src/pipeline/mpi_ranks.cpp PROPERTIES
-                              # mpi.h in C++ pulls in the C++ bindings (removed in MPI 3)
-                              COMPILE_DEFINITIONS "TOMOFLUID_WITH_MPI=1;OMPI_SKIP_MPICXX=1;MPICH_SKIP_MPICXX=1")
+    INCLUDE_DIRECTORIES "${MPI_C_INCLUDE_DIRS}"
+    # mpi.h in C++ would pull in the C++ bindings (deprecated since MPI 2.2, removed in 3.0)
+    COMPILE_DEFINITIONS "TOMOFLUID_WITH_MPI=1;OMPI_SKIP_MPICXX=1;MPICH_SKIP_MPICXX=1")
 endif()

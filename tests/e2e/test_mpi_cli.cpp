@@ -119,4 +119,14 @@ TEST_F(MpiCli, ARankKilledThenResumedEqualsAnUninterruptedRun) {
   ExpectSameVolumes("killed");
 }
 
+// srun without an MPI plugin starts N copies that do not know of each other: each would write
+// the whole output, so recon refuses (in builds with and without MPI) before reading anything.
+TEST(MpiLaunch, TasksThatCannotTalkAreRefused) {
+  const auto r = RunCommand("SLURM_STEP_NUM_TASKS=3 " + kCli +
+                            " recon --rig none.yaml --recording none --out none");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("tomofluid was started as one of 3 processes (mpirun or srun)"),
+            std::string::npos) << r.output;
+}
+
 }  // namespace

@@ -1,4 +1,5 @@
 // tomofluid recon: reconstruct per-frame density volumes from a recording and a rig.
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
@@ -33,6 +34,10 @@ void RegisterRecon(CLI::App& app) {
   cmd->add_flag("--overwrite", args->overwrite, "replace an earlier run in --out")
       ->excludes("--resume");
   cmd->callback([args] {
+    // Under mpirun or srun: the ranks of the run, whose log lines name them.
+    const recon::Ranks& ranks = recon::StartRanks();
+    if (ranks.size > 1)
+      spdlog::set_pattern(fmt::format("[%H:%M:%S] rank {} %^%l%$ %v", ranks.rank));
     recon::ReconInputs in;
     in.rig = calib::LoadRig(args->rig);
     in.rig_path = args->rig;
@@ -48,7 +53,7 @@ void RegisterRecon(CLI::App& app) {
     in.resume = args->resume;
     in.overwrite = args->overwrite;
     RunRecon(in, args->out);
-    if (recon::StartRanks().rank == 0)  // the first rank writes the report
+    if (ranks.rank == 0)  // the first rank writes the report
       spdlog::info("recon: wrote {0}/report.yaml, {0}/density/, {0}/png/", args->out);
   });
 }

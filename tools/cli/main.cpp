@@ -4,7 +4,6 @@
 #include <exception>
 
 #include <CLI/CLI.hpp>
-#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
@@ -31,25 +30,23 @@ int main(int argc, char** argv) {
   tomofluid::cli::RegisterCapture(app);
   tomofluid::cli::RegisterBoard(app);
   tomofluid::cli::RegisterCalib(app);
-  // Under mpirun or srun each rank's lines name it.
-  int rank = 0, ranks = 1;
   app.parse_complete_callback([&] {
-    spdlog::set_pattern(ranks > 1 ? fmt::format("[%H:%M:%S] rank {} %^%l%$ %v", rank)
-                                  : std::string("[%H:%M:%S] %^%l%$ %v"));
+    spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
     spdlog::set_level(verbose ? spdlog::level::debug : quiet ? spdlog::level::warn : spdlog::level::info);
   });
   try {
-    const tomofluid::recon::Ranks& started = tomofluid::recon::StartRanks();
-    rank = started.rank;
-    ranks = started.size;
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     tomofluid::recon::StopRanks(false);
     return app.exit(e);
   } catch (const std::exception& e) {
-    if (ranks > 1) std::fprintf(stderr, "tomofluid: rank %d: error: %s\n", rank, e.what());
-    else std::fprintf(stderr, "tomofluid: error: %s\n", e.what());
-    // The other ranks may wait for this one: MPI_Abort stops them.
+    // Under mpirun or srun (`recon`) the line names the rank, and MPI_Abort stops the other
+    // ranks, which may wait for this one.
+    const tomofluid::recon::Ranks* ranks = tomofluid::recon::StartedRanks();
+    if (ranks && ranks->size > 1)
+      std::fprintf(stderr, "tomofluid: rank %d: error: %s\n", ranks->rank, e.what());
+    else
+      std::fprintf(stderr, "tomofluid: error: %s\n", e.what());
     tomofluid::recon::StopRanks(true);
     return 1;
   }

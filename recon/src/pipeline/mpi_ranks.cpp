@@ -40,7 +40,7 @@ int LauncherSize() {
 }
 
 Ranks ranks;
-bool started = false, stopped = false;
+bool started = false;
 
 [[noreturn]] void ThrowUnconnected(int processes) {
   throw std::runtime_error(fmt::format(
@@ -53,6 +53,8 @@ bool started = false, stopped = false;
 }
 
 }  // namespace
+
+const Ranks* StartedRanks() { return started ? &ranks : nullptr; }
 
 #if TOMOFLUID_WITH_MPI
 
@@ -84,6 +86,7 @@ void CompleteSends() {
 }
 
 constexpr int kNoticeTag = 1501;
+bool stopped = false;  // MPI_Finalize or MPI_Abort called
 
 }  // namespace
 

@@ -1,6 +1,6 @@
 // The processes of one run: the ranks that mpirun or srun started (MPI), or this process
-// alone. `Reconstruct` deals a run's windows out to them (docs/reconstruction.md, "Long
-// recordings"); the other subcommands run on every rank as they would alone.
+// alone. `Reconstruct` starts them and deals a run's windows out to them (docs/reconstruction.md,
+// "Long recordings"); the other subcommands do not look for ranks.
 //
 // MPI is optional (TOMOFLUID_WITH_MPI, on where CMake finds it). Everything that calls MPI is in
 // recon/src/pipeline/mpi_ranks.cpp; without MPI, or when no launcher started the process, there
@@ -21,6 +21,9 @@ struct Ranks {
 // that cannot talk to each other (a build without MPI, or srun without an MPI plugin): each
 // would write the whole output. Call from the main thread; MPI is then used from it alone.
 const Ranks& StartRanks();
+
+// What StartRanks returned; nullptr before it did (or when it threw).
+const Ranks* StartedRanks();
 
 // Ends what StartRanks started, once: after every rank arrived, MPI_Finalize; after a failure
 // on this rank (`failed`), MPI_Abort, which stops the other ranks too, since they may be
