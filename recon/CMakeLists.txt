@@ -12,3 +12,12 @@ if(TOMOFLUID_WITH_OPENVDB)
   target_link_libraries(tomofluid_recon PRIVATE OpenVDB::openvdb)
   target_compile_definitions(tomofluid_recon PUBLIC TOMOFLUID_WITH_OPENVDB=1)
 endif()
+if(TOMOFLUID_WITH_MPI)
+  # MPI is called from this one file only: its headers and definitions are that file's, so the
+  # rest of the library compiles the same with and without MPI.
+  target_link_libraries(tomofluid_recon PRIVATE ${MPI_C_LIBRARIES})
+  set_source_files_properties(src/pipeline/mpi_ranks.cpp PROPERTIES
+    INCLUDE_DIRECTORIES "${MPI_C_INCLUDE_DIRS}"
+    # mpi.h in C++ would pull in the C++ bindings (deprecated since MPI 2.2, removed in 3.0)
+    COMPILE_DEFINITIONS "TOMOFLUID_WITH_MPI=1;OMPI_SKIP_MPICXX=1;MPICH_SKIP_MPICXX=1")
+endif()

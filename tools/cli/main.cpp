@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "commands.hpp"
+#include "tomofluid/recon/ranks.hpp"
 
 namespace tomofluid::cli {
 // Calibration subcommands (cmd_board.cpp, cmd_calib.cpp).
@@ -36,10 +37,19 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
+    tomofluid::recon::StopRanks(false);
     return app.exit(e);
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "tomofluid: error: %s\n", e.what());
+    // Under mpirun or srun (`recon`) the line names the rank, and MPI_Abort stops the other
+    // ranks, which may wait for this one.
+    const tomofluid::recon::Ranks* ranks = tomofluid::recon::StartedRanks();
+    if (ranks && ranks->size > 1)
+      std::fprintf(stderr, "tomofluid: rank %d: error: %s\n", ranks->rank, e.what());
+    else
+      std::fprintf(stderr, "tomofluid: error: %s\n", e.what());
+    tomofluid::recon::StopRanks(true);
     return 1;
   }
+  tomofluid::recon::StopRanks(false);
   return 0;
 }
