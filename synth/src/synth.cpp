@@ -30,6 +30,9 @@ std::string SynthOptions::Check() const {
     if (!std::isfinite(a)) return "SynthOptions::angles_deg has a non-finite angle";
   if (!(pixels_per_voxel > 0.0 && pixels_per_voxel <= 8.0))
     return fmt::format("SynthOptions::pixels_per_voxel = {}, expected in (0, 8]", pixels_per_voxel);
+  if ((width > 0) != (height > 0) || width < 0 || height < 0 || (width > 0 && rig != "perspective"))
+    return fmt::format("SynthOptions: imager {}x{}, expected both > 0 (perspective rigs) or both 0",
+                       width, height);
   if (!(density_to_extinction_per_m > 0.0))
     return "SynthOptions::density_to_extinction_per_m must be > 0";
   if (!(noise_sigma >= 0.0) || !(photons >= 0.0)) return "SynthOptions: noise levels must be >= 0";
@@ -73,6 +76,8 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   } else {
     PerspectiveRingOptions p;
     p.lensmodel = options.lensmodel;
+    p.width = options.width;
+    p.height = options.height;
     summary.cameras = PerspectiveRing(grid, options.angles_deg, p);
   }
   calib::Rig rig;

@@ -59,10 +59,17 @@ std::vector<calib::CameraModel> PerspectiveRing(const Grid& grid,
   const double distance = options.distance_in_box_sizes * side_m;
   // Pixel pitch ~ one voxel at the grid centre; the imager covers the box's silhouette from the
   // nearest point with a margin, so rays of the near corners still land on the imager.
-  const double focal_px = distance / grid.voxel_size_m;
+  // A given imager size scales the focal length so that the silhouette still fits it.
+  if ((options.width > 0) != (options.height > 0) || options.width < 0 || options.height < 0)
+    throw std::invalid_argument(fmt::format("PerspectiveRing: imager {}x{}, expected both > 0 "
+                                            "or both 0", options.width, options.height));
   const double near = distance - 0.5 * std::hypot(grid.nx, grid.nz) * grid.voxel_size_m;
   const double half_w_m = 0.5 * std::hypot(grid.nx, grid.nz) * grid.voxel_size_m;
   const double half_h_m = 0.5 * grid.ny * grid.voxel_size_m;
+  double focal_px = distance / grid.voxel_size_m;
+  if (options.width > 0)
+    focal_px *= std::min((options.width - 2) * near / (2.0 * focal_px * half_w_m),
+                         (options.height - 2) * near / (2.0 * focal_px * half_h_m));
   const int width = options.width > 0 ? options.width
                                       : int(std::ceil(2.0 * focal_px * half_w_m / near)) + 2;
   const int height = options.height > 0 ? options.height

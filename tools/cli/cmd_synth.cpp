@@ -13,6 +13,7 @@ void RegisterSynth(CLI::App& app) {
     std::string out = "synth";
     bool small = false;
     std::vector<int> size;
+    std::vector<int> imagersize;
     synth::SynthOptions options;
   };
   auto args = std::make_shared<Args>();
@@ -24,6 +25,9 @@ void RegisterSynth(CLI::App& app) {
   cmd->add_option("--rig", args->options.rig, "orthographic | perspective")->capture_default_str();
   cmd->add_option("--angles", args->options.angles_deg, "view angles about y, degrees")->delimiter(',');
   cmd->add_option("--lensmodel", args->options.lensmodel, "perspective rigs: LENSMODEL_PINHOLE | LENSMODEL_OPENCV8")->capture_default_str();
+  cmd->add_option("--imagersize", args->imagersize,
+                  "perspective rigs: imager width,height (default: one pixel per voxel at the box centre)")
+      ->delimiter(',')->expected(2);
   cmd->add_option("--seed", args->options.sim.seed, "inflow noise seed")->capture_default_str();
   cmd->add_option("--noise-sigma", args->options.noise_sigma, "Gaussian noise, fraction of the peak optical depth")->capture_default_str();
   cmd->add_option("--photons", args->options.photons, "photon noise: photons per pixel of the bright field (0: off)")->capture_default_str();
@@ -39,6 +43,10 @@ void RegisterSynth(CLI::App& app) {
       const double box_x = o.sim.nx * o.sim.voxel_size_m;
       o.sim.nx = args->size[0], o.sim.ny = args->size[1], o.sim.nz = args->size[2];
       o.sim.voxel_size_m = box_x / o.sim.nx;
+    }
+    if (!args->imagersize.empty()) {
+      o.width = args->imagersize[0];
+      o.height = args->imagersize[1];
     }
     RunSynth(o, args->out);
     spdlog::info("synth: wrote {0}/rig.yaml, {0}/recording/, {0}/truth/", args->out);

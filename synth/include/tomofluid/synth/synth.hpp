@@ -32,6 +32,9 @@ struct SynthOptions {
   std::string rig = "orthographic";
   std::vector<double> angles_deg = {0.0, 45.0, 90.0};
   std::string lensmodel = "LENSMODEL_OPENCV8";  // perspective rigs only
+  // Perspective rigs: imager width and height, pixels (0, 0: one pixel per voxel at the box
+  // centre; see PerspectiveRingOptions).
+  int width = 0, height = 0;
   // Orthographic rigs: pixels per voxel edge (1: one pixel per voxel, as in the paper).
   double pixels_per_voxel = 1.0;
   // Fine renderer: sub-rays per pixel side and step in voxels.

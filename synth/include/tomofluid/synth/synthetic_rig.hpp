@@ -29,7 +29,10 @@ struct PerspectiveRingOptions {
   std::string lensmodel = "LENSMODEL_OPENCV8";  // or LENSMODEL_PINHOLE
   // Centre distance in units of the grid's largest side; 3 gives a ~20° field of view.
   double distance_in_box_sizes = 3.0;
-  int width = 0, height = 0;  // 0: from the grid (one pixel per voxel at the centre)
+  // Imager size, pixels. 0, 0: from the grid (one pixel per voxel at the centre); else this
+  // size, with the focal length scaled so that the box's silhouette still fits it (e.g. 1024 x
+  // 1024: several pixels per voxel, as a real camera has).
+  int width = 0, height = 0;
   // OPENCV8 distortion (k1, k2, p1, p2, k3, k4, k5, k6); mild barrel by default.
   std::vector<double> distortion = {-0.08, 0.02, 0.0005, -0.0003, 0.0, 0.0, 0.0, 0.0};
 };
