@@ -90,6 +90,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("step_voxels", c.projector.step_voxels);
   v.Key("supersample", c.projector.supersample);
   v.Key("simd", c.projector.simd);
+  v.Key("pixel_binning", c.projector.pixel_binning);
   v.EndSection();
   v.Section("visual_hull");
   v.Key("enabled", c.use_visual_hull);

@@ -82,6 +82,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   out << YAML::Key << "projector_kernel" << YAML::Value << summary.projector_kernel;
+  out << YAML::Key << "pixel_binning" << YAML::Value << YAML::Flow << summary.pixel_binning;
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {

@@ -16,6 +16,7 @@
 
 #include "pipeline/progress.hpp"
 #include "pipeline/stages.hpp"
+#include "tomofluid/recon/pixel_binning.hpp"
 #include "tomofluid/recon/recon_output.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
@@ -66,9 +67,13 @@ std::string MemoryEstimate::Summary() const {
                      mb(temporal));
 }
 
-MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
+MemoryEstimate EstimateReconMemory(const Grid& grid,
+                                   const std::vector<calib::CameraModel>& rig_cameras,
                                    const ReconConfig& config, int frames) {
   MemoryEstimate m;
+  // The solve sees the binned cameras (the full-size images are binned one at a time).
+  const std::vector<calib::CameraModel> cameras = BinnedCameras(
+      rig_cameras, PixelBinning(grid, rig_cameras, config.projector.pixel_binning));
   const double sub = double(config.projector.supersample) * config.projector.supersample;
   double pixels = 0.0;
   for (const calib::CameraModel& c : cameras) pixels += double(c.width) * c.height;
@@ -328,6 +333,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   summary.projector_kernel = views.solve().KernelName();
+  summary.pixel_binning = views.binning();
   FrameSolver solver(views, recording, cfg, progress.on_sweep);
   Run run{in, recording, frames, on, solver, views, writer, records, clock, progress, summary};
   if (on.temporal) {

@@ -6,8 +6,10 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
+#include "tomofluid/recon/pixel_binning.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
 namespace tomofluid::recon::pipeline {
@@ -110,14 +112,27 @@ RunSwitches DecideSwitches(const ReconConfig& cfg, std::size_t frames) {
 
 // --- views -------------------------------------------------------------------------------------
 
+namespace {
+bool AnyBinned(const std::vector<int>& binning) {
+  return std::any_of(binning.begin(), binning.end(), [](int b) { return b > 1; });
+}
+}  // namespace
+
 ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
-    : in_(in), captured_(grid, in.rig.cameras, in.config.projector),
+    : in_(in),
+      binning_(PixelBinning(grid, in.rig.cameras, in.config.projector.pixel_binning)),
+      cameras_(BinnedCameras(in.rig.cameras, binning_)),
+      captured_(grid, cameras_, in.config.projector),
       novel_(in.config.novel_views.enabled) {
+  if (AnyBinned(binning_))
+    spdlog::info("recon: pixels binned {} per side (projector.pixel_binning {}), cameras {}x{}",
+                 fmt::join(binning_, "/"), in.config.projector.pixel_binning, cameras_[0].width,
+                 cameras_[0].height);
   if (!novel_) return;
-  ring_ = DetectOrthographicRing(in.rig.cameras);
+  ring_ = DetectOrthographicRing(cameras_);
   if (ring_.valid) return;
   try {
-    virtual_rig_ = MakeVirtualOrthographicRig(in.rig.cameras, grid);
+    virtual_rig_ = MakeVirtualOrthographicRig(cameras_, grid);
     spdlog::info("recon: novel views from virtual orthographic views ({}; captured rays up to "
                  "{:.1f} degrees from them)", ring_.why_not, virtual_rig_->max_obliquity_deg);
     ring_ = virtual_rig_->ring;
@@ -132,13 +147,17 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   const ReconConfig& cfg = in_.config;
   const auto t0 = std::chrono::steady_clock::now();
   FrameViews views;
-  views.captured = LoadOpticalDepth(recording, in_.rig.cameras, cfg.input, frame);
+  const std::vector<cv::Mat> full = LoadOpticalDepth(recording, in_.rig.cameras, cfg.input, frame);
+  for (std::size_t c = 0; c < full.size(); ++c)
+    views.captured.push_back(BinImage(full[c], binning_[c]));
   report->load_s = SecondsSince(t0);
   views.solve_images = views.captured;
+  // The hull from the full-resolution silhouettes: binned ones, dilated by dilate_px binned
+  // pixels, carve a looser hull (measured: 1.74 % of the volume against 1.54 % with blocks of
+  // 4-5 pixels, and 0.3 dB lower Avg. Proj. PSNR with the fast preset).
   views.hull_cameras = in_.rig.cameras;
   if (cfg.use_visual_hull || novel_)
-    for (const cv::Mat& im : views.captured)
-      views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+    for (const cv::Mat& im : full) views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
   if (novel_) AddNovelViews(&views, report);
   return views;
 }
@@ -156,11 +175,17 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
     novel = MakeNovelViews(virtual_rig_->cameras, ring_, virtual_images, virtual_silhouettes,
                            cfg.novel_views);
   } else {
-    novel = MakeNovelViews(in_.rig.cameras, ring_, views->captured, views->hull_silhouettes,
+    // The ring's own images are the binned ones, and so must be their silhouettes.
+    std::vector<cv::Mat> binned_silhouettes;
+    if (AnyBinned(binning_))
+      for (const cv::Mat& im : views->captured)
+        binned_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+    novel = MakeNovelViews(cameras_, ring_, views->captured,
+                           binned_silhouettes.empty() ? views->hull_silhouettes : binned_silhouettes,
                            cfg.novel_views);
   }
   if (!all_) {
-    std::vector<calib::CameraModel> all = in_.rig.cameras;
+    std::vector<calib::CameraModel> all = cameras_;
     all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
     all_.emplace(captured_.grid(), all, cfg.projector);
     spdlog::info("recon: {} novel view(s) between the captured ones", novel.cameras.size());

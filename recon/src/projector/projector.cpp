@@ -17,6 +17,9 @@ std::string ProjectorOptions::Check() const {
     return fmt::format("ProjectorOptions::step_voxels = {}, expected in (0, 4]", step_voxels);
   if (supersample < 1 || supersample > 16)
     return fmt::format("ProjectorOptions::supersample = {}, expected in [1, 16]", supersample);
+  if (pixel_binning < 0 || pixel_binning > 64)
+    return fmt::format("ProjectorOptions::pixel_binning = {}, expected in [0, 64] (0: automatic)",
+                       pixel_binning);
   return {};
 }
 

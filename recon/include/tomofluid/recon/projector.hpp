@@ -43,6 +43,12 @@ struct ProjectorOptions {
   // false: the scalar reference kernels (for benchmarks and tests). Results agree with the SIMD
   // kernels to float rounding (the same samples, summed in another order).
   bool simd = true;
+  // Read by `tomofluid recon`, not by Projector: the pixels per side of the blocks that one ray
+  // stands for (pixel_binning.hpp: the images are averaged over b x b blocks and the cameras
+  // binned to match). 0: chosen per camera from the geometry (AutoPixelBinning: the largest
+  // block whose rays stay at most one voxel apart in the volume; 1 on one-pixel-per-voxel rigs);
+  // 1: one ray per pixel.
+  int pixel_binning = 0;
   std::string Check() const;
 };
 

@@ -70,6 +70,7 @@ struct ReconSummary {
   double total_s = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
   std::string projector_kernel;     // Projector::KernelName: the instruction set that ran
+  std::vector<int> pixel_binning;   // per rig camera: pixels per side of one ray's block (1: none)
 };
 
 // Called after every frame (done, total) and after every sweep inside a frame.
@@ -90,6 +91,7 @@ struct MemoryEstimate {
   std::string Summary() const;  // "1234 MB (projector rays 12 MB, solver ..., ...)"
 };
 // frames: the run's length; with temporal.window_frames the 4-D solve holds only a window.
+// cameras: the rig's, counted as the solve sees them (binned by config.projector.pixel_binning).
 MemoryEstimate EstimateReconMemory(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
                                    const ReconConfig& config, int frames = 1);
 // MemAvailable of /proc/meminfo in bytes, or 0 if unknown.
