@@ -206,6 +206,41 @@ TEST_F(CliTest, NovelViewsOnAPerspectiveRig) {
   EXPECT_NE(text.str().find("novel_views: 5"), std::string::npos) << text.str();
 }
 
+// A perspective rig with several pixels per voxel: recon bins the pixels by itself (the block
+// size in report.yaml), with novel views through the binned cameras, and the volume it gets is
+// as good as one ray per pixel gives. The bound: measured -0.08 dB Avg. Vol. PSNR with blocks of
+// 4-5 pixels on the 1024² rig of docs/BENCHMARKS.md (fast preset); this small plume's 3 views
+// are noisier, so 0.5 dB.
+constexpr double kBinningPsnrLossDb = 0.5;
+
+TEST_F(CliTest, FineCamerasAreBinned) {
+  TempDir out("cli-binning");
+  const std::string synth = out.path() + "/synth";
+  auto r = RunCommand(kCli + " -q synth --small --rig perspective --imagersize 160,224 --frames 1 "
+                      "--skip 12 --out " + synth);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  double psnr[2] = {0.0, 0.0};
+  for (int run = 0; run < 2; ++run) {
+    const std::string recon = out.path() + (run == 0 ? "/auto" : "/unbinned");
+    r = RunCommand(kCli + " recon --rig " + synth + "/rig.yaml --recording " + synth +
+                   "/recording --config " TOMOFLUID_SOURCE_DIR "/configs/recon/fast.yaml" +
+                   " --set output.vdb=false --set novel_views.enabled=true" +
+                   (run == 0 ? "" : " --set projector.pixel_binning=1") + " --out " + recon);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const YAML::Node binning = YAML::LoadFile(recon + "/report.yaml")["pixel_binning"];
+    ASSERT_EQ(binning.size(), 3u);
+    for (const YAML::Node& b : binning) {
+      if (run == 0) EXPECT_GE(b.as<int>(), 2);
+      else EXPECT_EQ(b.as<int>(), 1);
+    }
+    r = RunCommand(kCli + " -q eval --truth " + synth + "/truth --recon " + recon);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    psnr[run] = YAML::LoadFile(recon + "/eval.yaml")["average"]["avg_vol"]["psnr_db"].as<double>();
+  }
+  EXPECT_GT(psnr[0], psnr[1] - kBinningPsnrLossDb) << "binned " << psnr[0] << " dB, unbinned "
+                                                    << psnr[1] << " dB";
+}
+
 // A reconstruction that cannot fit is refused before any work, with the estimate.
 TEST_F(CliTest, OverMemoryBudgetFailsUpFront) {
   TempDir out("cli-memory");

@@ -3,10 +3,13 @@
 // for the scalar reference kernels and the SIMD kernels (the instruction set the dispatch picks)
 // in the same run, with the ratio SIMD / scalar. Each instruction set this CPU has among AVX-512,
 // AVX2 and SSE4 runs in turn (Highway's dispatch restricted to it), then the dispatch's own pick.
-// Usage: bench_projector [repeats=5] [--cpu-time] [--views3]
+// Usage: bench_projector [repeats=5] [--cpu-time] [--views3] [--fine]
 //   --cpu-time: time by the process's CPU time instead of the wall clock (for a loaded machine;
 //     then Msample/s is per thread, and the 2-thread rows measure the threading overhead);
-//   --views3: only the 3-view rigs.
+//   --views3: only the 3-view rigs;
+//   --fine: instead, the 3-view OPENCV8 rig at 1024 x 1024 px (issue 16), one ray per pixel
+//     against one per block of AutoPixelBinning's size (pixel_binning.hpp), SIMD, 1 thread.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -14,10 +17,12 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <hwy/targets.h>
 #include <omp.h>
 
 #include "tomofluid/synth/phantoms.hpp"
+#include "tomofluid/recon/pixel_binning.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/synth/synthetic_rig.hpp"
 
@@ -26,11 +31,12 @@ using namespace tomofluid::synth;
 
 int main(int argc, char** argv) {
   int repeats = 5;
-  bool cpu_time = false, views3 = false;
+  bool cpu_time = false, views3 = false, fine = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--cpu-time") cpu_time = true;
     else if (arg == "--views3") views3 = true;
+    else if (arg == "--fine") fine = true;
     else repeats = std::atoi(argv[i]);
   }
   // Seconds now, by the wall clock or by the CPU time of the whole process.
@@ -47,6 +53,53 @@ int main(int argc, char** argv) {
   grid.voxel_size_m = 1e-3;
   grid.origin_m = -0.5e-3 * Eigen::Vector3d(100, 150, 100);
   const Volume volume = BlobPhantom(grid, RandomBlobs(grid, 8, 1));
+  // Forward and back projection of every view, best of `repeats`, seconds.
+  auto time_views = [&](const Projector& projector, double* forward_s, double* back_s) {
+    std::vector<float> padded;
+    projector.Pad(volume, &padded);
+    std::vector<std::vector<float>> images(projector.num_views());
+    for (int v = 0; v < projector.num_views(); ++v)
+      images[v].resize(std::size_t(projector.width(v)) * projector.height(v));
+    std::vector<float> back(projector.PaddedSize());
+    *forward_s = *back_s = 1e30;
+    for (int r = 0; r < repeats; ++r) {
+      const double t0 = now();
+      for (int v = 0; v < projector.num_views(); ++v)
+        projector.ForwardPadded(padded, v, images[v].data());
+      const double t1 = now();
+      std::fill(back.begin(), back.end(), 0.0f);
+      for (int v = 0; v < projector.num_views(); ++v)
+        projector.BackwardPadded(images[v].data(), v, &back);
+      const double t2 = now();
+      *forward_s = std::min(*forward_s, t1 - t0);
+      *back_s = std::min(*back_s, t2 - t1);
+    }
+  };
+  if (fine) {
+    PerspectiveRingOptions o;
+    o.width = o.height = 1024;
+    const auto cameras = PerspectiveRing(grid, {0.0, 45.0, 90.0}, o);
+    const std::vector<int> automatic = PixelBinning(grid, cameras, 0);
+    std::printf("%-10s %-12s %10s %8s %8s %10s %10s\n", "binning", "imager", "rays", "samples",
+                "kernel", "fwd ms", "back ms");
+    omp_set_num_threads(1);
+    for (const bool binned : {false, true}) {
+      const std::vector<int> b = binned ? automatic : std::vector<int>(cameras.size(), 1);
+      const Projector projector(grid, BinnedCameras(cameras, b));
+      int64_t samples = 0, rays = 0;
+      for (int v = 0; v < projector.num_views(); ++v) {
+        samples += projector.SamplesPerView(v);
+        rays += int64_t(projector.width(v)) * projector.height(v);
+      }
+      double forward_s, back_s;
+      time_views(projector, &forward_s, &back_s);
+      std::printf("%-10s %4dx%-7d %10lld %8.2e %8s %10.2f %10.2f\n",
+                  binned ? fmt::format("{}/{}/{}", b[0], b[1], b[2]).c_str() : "1",
+                  projector.width(0), projector.height(0), (long long)rays, double(samples),
+                  projector.KernelName().c_str(), forward_s * 1e3, back_s * 1e3);
+    }
+    return 0;
+  }
   const int64_t all = hwy::SupportedTargets();
   std::printf("%-12s %5s %7s %8s %-16s %14s %14s %10s %10s %9s %9s\n", "camera", "views",
               "threads", "samples", "kernel", "fwd Msample/s", "back Msample/s", "fwd ms",
@@ -73,24 +126,9 @@ int main(int argc, char** argv) {
           const Projector projector(grid, cameras, options);
           int64_t samples = 0;
           for (int v = 0; v < projector.num_views(); ++v) samples += projector.SamplesPerView(v);
-          std::vector<float> padded;
-          projector.Pad(volume, &padded);
-          std::vector<std::vector<float>> images(n_views);
-          for (int v = 0; v < n_views; ++v)
-            images[v].resize(std::size_t(projector.width(v)) * projector.height(v));
-          std::vector<float> back(projector.PaddedSize());
           omp_set_num_threads(threads);
-          double best_f = 1e30, best_b = 1e30;
-          for (int r = 0; r < repeats; ++r) {
-            const double t0 = now();
-            for (int v = 0; v < n_views; ++v) projector.ForwardPadded(padded, v, images[v].data());
-            const double t1 = now();
-            std::fill(back.begin(), back.end(), 0.0f);
-            for (int v = 0; v < n_views; ++v) projector.BackwardPadded(images[v].data(), v, &back);
-            const double t2 = now();
-            best_f = std::min(best_f, t1 - t0);
-            best_b = std::min(best_b, t2 - t1);
-          }
+          double best_f, best_b;
+          time_views(projector, &best_f, &best_b);
           if (!simd) scalar_f = best_f, scalar_b = best_b;
           if (!simd && threads == 1) {
             double use = 0.0;
