@@ -54,10 +54,18 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   window_frames: 0           # long recordings: solve in windows of this many frames (0: the whole sequence if it fits memory_budget_mb, else the most that fit)
   halo_frames: -1            # frames solved on either side of a window but not kept (-1: outer_iterations + 1, exact in jacobi order)
 memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
-input:                       # only for recordings of quantity `intensity` (transmitted light)
-  dark_level: 0.0            # counts with no light
-  flat_level: 0.0            # counts with light and no fluid (required for intensity)
-  min_transmission: 1.0e-4   # floor of I/I0, keeps -ln finite
+input:                       # only for recordings of quantity `intensity` (transmitted light): tau = -ln((I - D) / (F - D)) per pixel
+  dark_level: 0.0            # D, counts with no light (when dark_frame is empty)
+  flat_level: 0.0            # F, counts with light and no fluid (required for intensity when flat_field is empty)
+  flat_field: ""             # per-pixel F: an image per camera, {camera} = its name, relative to the recording folder (tomofluid synth writes flat_field/{camera}.tiff)
+  dark_frame: ""             # per-pixel D, likewise (dark_frame/{camera}.tiff)
+  min_transmission: 1.0e-4   # floor of (I - D) / (F - D), keeps -ln finite (tau <= 9.2)
+  max_transmission: 1.0      # its ceiling (1: tau >= 0; noisy recordings: 1.5, so empty pixels' noise is not clipped into a positive bias)
+  saturation_level: 0        # counts at or above which a pixel is saturated (0: the recording's full scale, 2^bit_depth - 1)
+  mask_bad_pixels: true      # saturated, hot (dark frame) and dead (flat field) pixels left out of the data term, reported in report.yaml
+  weighting: auto            # data term weighted by 1 / var(tau) per pixel: auto (on for intensity) | on | off
+  gain_counts_per_e: 0.0     # noise model var(I - D) = read_noise_counts^2 + gain * (I - D); 0: estimated from the images
+  read_noise_counts: 0.0     # read noise, rms counts (with gain_counts_per_e > 0)
 output:
   npy: true                  # density/frame_XXXXXX.npy, float32 (nz, ny, nx)
   vdb: true                  # density/frame_XXXXXX.vdb, grid "density"

@@ -3,11 +3,14 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/capture/recording.hpp"
@@ -33,6 +36,10 @@ std::string SynthOptions::Check() const {
   if (!(density_to_extinction_per_m > 0.0))
     return "SynthOptions::density_to_extinction_per_m must be > 0";
   if (!(noise_sigma >= 0.0) || !(photons >= 0.0)) return "SynthOptions: noise levels must be >= 0";
+  if (const std::string e = sensor.Check(); !e.empty()) return e;
+  if (sensor.photons > 0.0 && (noise_sigma > 0.0 || photons > 0.0))
+    return "SynthOptions: sensor.photons (intensity frames) excludes noise_sigma and photons "
+           "(noise on optical depth)";
   return render.Check();
 }
 
@@ -54,6 +61,29 @@ void AddNoise(const SynthOptions& options, std::mt19937* rng, cv::Mat* image) {
       if (options.noise_sigma > 0.0) tau += options.noise_sigma * peak * gauss(*rng);
       image->at<float>(r, c) = float(tau);
     }
+}
+
+// truth/bad_pixels.yaml: per camera, the planted pixels of each kind as [x, y].
+void WriteBadPixels(const std::vector<calib::CameraModel>& cameras,
+                    const std::vector<SensorModel>& sensors, const std::string& path) {
+  YAML::Emitter out;
+  out << YAML::Comment("Bad pixels planted by tomofluid synth: [x, y] (column, row) per camera");
+  out << YAML::BeginMap;
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    out << YAML::Key << cameras[c].name << YAML::Value << YAML::BeginMap;
+    for (const auto& [kind, points] :
+         {std::pair{"hot", &sensors[c].hot()}, std::pair{"dead", &sensors[c].dead()},
+          std::pair{"saturated", &sensors[c].saturated()}}) {
+      out << YAML::Key << kind << YAML::Value << YAML::BeginSeq;
+      for (const cv::Point& p : *points) out << YAML::Flow << std::vector<int>{p.x, p.y};
+      out << YAML::EndSeq;
+    }
+    out << YAML::EndMap;
+  }
+  out << YAML::EndMap;
+  std::ofstream f(path);
+  f << out.c_str() << "\n";
+  if (!f) throw std::runtime_error(path + ": write failed");
 }
 
 }  // namespace
@@ -80,23 +110,47 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   rig.volume = grid.ToBox();
   calib::SaveRig(rig, out_dir + "/rig.yaml");
 
+  const bool sensor = options.sensor.photons > 0.0;
+  std::mt19937 rng(options.noise_seed);
+  std::vector<SensorModel> sensors;
+  if (sensor)
+    for (const calib::CameraModel& cam : summary.cameras)
+      sensors.emplace_back(options.sensor, cam.width, cam.height, &rng);
+
   capture::RecordingInfo info;
   info.frame_rate_hz = 1.0 / options.sim.frame_dt_s;
   info.trigger_mode = "synthetic";
-  info.quantity = "optical_depth";
+  info.quantity = sensor ? "intensity" : "optical_depth";
   for (const calib::CameraModel& cam : summary.cameras) {
     capture::RecordingCamera rc;
     rc.name = cam.name;
     rc.width = cam.width;
     rc.height = cam.height;
-    rc.pixel_format = "Mono32f";
-    rc.bit_depth = 32;
+    rc.pixel_format = sensor ? "Mono16" : "Mono32f";
+    rc.bit_depth = sensor ? options.sensor.bit_depth : 32;
     rc.notes = fmt::format("synthetic {} view, rendered with {}x{} sub-rays, step {} voxels",
                            cam.lensmodel, options.render.supersample, options.render.supersample,
                            options.render.step_voxels);
+    if (sensor)
+      rc.notes += fmt::format(
+          "; camera model: {} photo-electrons in the brightest flat pixel, {} counts/e-, read "
+          "noise {} e-, flat_field/{}.tiff and dark_frame/{}.tiff",
+          options.sensor.photons, options.sensor.gain_counts_per_e, options.sensor.read_noise_e,
+          cam.name, cam.name);
     info.cameras.push_back(rc);
   }
   capture::RecordingWriter writer(out_dir + "/recording", info);
+  if (sensor) {
+    for (const char* sub : {"/recording/flat_field", "/recording/dark_frame"})
+      fs::create_directories(out_dir + sub);
+    for (std::size_t c = 0; c < sensors.size(); ++c) {
+      const std::string name = summary.cameras[c].name;
+      for (const auto& [path, image] :
+           {std::pair{out_dir + "/recording/flat_field/" + name + ".tiff", &sensors[c].recorded_flat()},
+            std::pair{out_dir + "/recording/dark_frame/" + name + ".tiff", &sensors[c].recorded_dark()}})
+        if (!cv::imwrite(path, *image)) throw std::runtime_error(path + ": write failed");
+    }
+  }
 
   const std::string truth_dir = out_dir + "/truth";
   fs::create_directories(truth_dir + "/density");
@@ -105,8 +159,9 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   truth.grid = grid;
   truth.has_velocity = true;
 
+  if (sensor) WriteBadPixels(summary.cameras, sensors, truth_dir + "/bad_pixels.yaml");
+
   const Projector renderer(grid, summary.cameras, options.render);
-  std::mt19937 rng(options.noise_seed);
   const int total = options.skip_frames + options.frames;
   const double frame_period_ns = 1e9 * options.sim.frame_dt_s;
   for (int f = 0; f < total; ++f) {
@@ -125,7 +180,10 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
       summary.max_divergence_per_s = std::max(summary.max_divergence_per_s, stats.max_divergence_per_s);
       for (int v = 0; v < renderer.num_views(); ++v) {
         cv::Mat image = renderer.Forward(extinction, v);
-        AddNoise(options, &rng, &image);
+        if (sensor)
+          image = sensors[v].Expose(image, &rng);
+        else
+          AddNoise(options, &rng, &image);
         capture::FrameRecord record;
         record.frame_index = index;
         record.timestamp_ns = int64_t(std::llround(index * frame_period_ns));

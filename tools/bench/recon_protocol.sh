@@ -15,6 +15,12 @@
 #   RECON_FRAMES=5           reconstructs and evaluates only the first 5 frames
 #   SET="velocity.enabled=true"  config overrides for every row (recon --set, space-separated);
 #                            with velocity on, the velocity endpoint error is measured too
+#   PHOTONS=300              photon-limited recordings (issue 14): synth's camera model with this
+#                            many photo-electrons in the brightest flat pixel, 12-bit intensity
+#                            frames, a vignetted flat and a dark frame per camera, BAD_PIXELS (5)
+#                            hot, dead and saturated pixels each; every row reads them with
+#                            input.flat_field/dark_frame and input.max_transmission=1.5
+#   SYNTH="--size 50,75,50"  more synth options (a smaller plume when time is short)
 # Needs a Release build in ./build (BUILD=... to override) and GNU time (/usr/bin/time).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -26,7 +32,11 @@ tf="$build/tools/tomofluid"
 mkdir -p "$out"
 
 if [ ! -f "$out/synth/truth/volumes.yaml" ]; then
-  "$tf" -q synth --frames "$frames" --skip 40 --angles "$angles" --out "$out/synth"
+  sensor=()
+  [ -n "${PHOTONS:-}" ] && sensor=(--sensor-photons "$PHOTONS" --bad-pixels "${BAD_PIXELS:-5}")
+  # shellcheck disable=SC2086
+  "$tf" -q synth --frames "$frames" --skip 40 --angles "$angles" "${sensor[@]}" ${SYNTH:-} \
+    --out "$out/synth"
 fi
 
 # Variants of the balanced preset written next to the results, so the table says exactly what
@@ -51,6 +61,10 @@ printf '%-13s %12s %12s %12s %12s %12s %12s %10s %12s %9s %9s %9s\n' preset 05 1
 limit=()
 [ -n "${RECON_FRAMES:-}" ] && limit=(--frames "$RECON_FRAMES")
 for o in ${SET:-}; do limit+=(--set "$o"); done
+if [ -n "${PHOTONS:-}" ]; then
+  limit+=(--set "input.flat_field=flat_field/{camera}.tiff" --set "input.dark_frame=dark_frame/{camera}.tiff"
+          --set input.max_transmission=1.5)
+fi
 # The rig's volume box, for rows that change only the voxel size.
 box_min=$(awk '/^  min_m:/ {sub(/^  min_m: */, ""); print; exit}' "$out/synth/rig.yaml")
 box_max=$(awk '/^  max_m:/ {sub(/^  max_m: */, ""); print; exit}' "$out/synth/rig.yaml")

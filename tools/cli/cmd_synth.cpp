@@ -13,6 +13,7 @@ void RegisterSynth(CLI::App& app) {
     std::string out = "synth";
     bool small = false;
     std::vector<int> size;
+    int bad_pixels = 0;
     synth::SynthOptions options;
   };
   auto args = std::make_shared<Args>();
@@ -27,8 +28,19 @@ void RegisterSynth(CLI::App& app) {
   cmd->add_option("--seed", args->options.sim.seed, "inflow noise seed")->capture_default_str();
   cmd->add_option("--noise-sigma", args->options.noise_sigma, "Gaussian noise, fraction of the peak optical depth")->capture_default_str();
   cmd->add_option("--photons", args->options.photons, "photon noise: photons per pixel of the bright field (0: off)")->capture_default_str();
+  cmd->add_option("--noise-seed", args->options.noise_seed, "seed of the noise and the camera model")->capture_default_str();
+  auto& sensor = args->options.sensor;
+  cmd->add_option("--sensor-photons", sensor.photons,
+                  "camera model: photo-electrons in the brightest flat pixel (e.g. 1e4, 1e3, 300); "
+                  "writes 12-bit intensity frames, recording/flat_field/ and recording/dark_frame/ "
+                  "(0: optical depth)")->capture_default_str();
+  cmd->add_option("--sensor-gain", sensor.gain_counts_per_e, "camera model: counts per photo-electron")->capture_default_str();
+  cmd->add_option("--sensor-read-noise", sensor.read_noise_e, "camera model: read noise, rms photo-electrons")->capture_default_str();
+  cmd->add_option("--bad-pixels", args->bad_pixels,
+                  "camera model: hot, dead and saturated pixels planted per camera (this many of each)")->capture_default_str();
   cmd->callback([args] {
     synth::SynthOptions o = args->options;
+    o.sensor.hot_pixels = o.sensor.dead_pixels = o.sensor.saturated_pixels = args->bad_pixels;
     if (args->small) {
       const uint32_t seed = o.sim.seed;
       o.sim = synth::SmokeSimOptions::Small();
@@ -42,6 +54,10 @@ void RegisterSynth(CLI::App& app) {
     }
     RunSynth(o, args->out);
     spdlog::info("synth: wrote {0}/rig.yaml, {0}/recording/, {0}/truth/", args->out);
+    if (o.sensor.photons > 0.0)
+      spdlog::info("synth: intensity frames; reconstruct with --set "
+                   "input.flat_field=flat_field/{{camera}}.tiff --set "
+                   "input.dark_frame=dark_frame/{{camera}}.tiff");
   });
 }
 

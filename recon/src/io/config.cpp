@@ -19,6 +19,17 @@ std::string InputOptions::Check() const {
   if (flat_level != 0.0 && !(flat_level > dark_level))
     return fmt::format("input.flat_level = {} must exceed input.dark_level = {}", flat_level,
                        dark_level);
+  if (!(max_transmission >= 1.0 && max_transmission <= 100.0))
+    return fmt::format("input.max_transmission = {}, expected in [1, 100]", max_transmission);
+  if (!(saturation_level >= 0.0))
+    return fmt::format("input.saturation_level = {}, expected >= 0 (0: full scale)",
+                       saturation_level);
+  if (weighting != "auto" && weighting != "on" && weighting != "off")
+    return fmt::format("input.weighting = '{}', expected auto, on or off", weighting);
+  if (!(gain_counts_per_e >= 0.0) || !(read_noise_counts >= 0.0))
+    return fmt::format("input.gain_counts_per_e = {}, input.read_noise_counts = {}: expected "
+                       ">= 0 (gain 0: estimated from the images)", gain_counts_per_e,
+                       read_noise_counts);
   return {};
 }
 
@@ -131,6 +142,15 @@ void VisitConfig(C& c, V& v) {
   v.Key("dark_level", c.input.dark_level);
   v.Key("flat_level", c.input.flat_level);
   v.Key("min_transmission", c.input.min_transmission);
+  v.Key("max_transmission", c.input.max_transmission);
+  v.Key("flat_field", c.input.flat_field);
+  v.Key("dark_frame", c.input.dark_frame);
+  v.Key("saturation_level", c.input.saturation_level);
+  v.Key("mask_bad_pixels", c.input.mask_bad_pixels);
+  v.Key("fill_bad_pixels", c.input.fill_bad_pixels);
+  v.Key("weighting", c.input.weighting);
+  v.Key("gain_counts_per_e", c.input.gain_counts_per_e);
+  v.Key("read_noise_counts", c.input.read_noise_counts);
   v.EndSection();
   v.Section("output");
   v.Key("npy", c.output.npy);

@@ -59,6 +59,42 @@ void ReconWriter::WriteSequence(const VolumeSequence& sequence) const {
   if (output_.npy) sequence.Save(dir_);
 }
 
+namespace {
+
+// The input conversion (input.hpp): `input_conversion` (quantity, flat and dark, the weighting
+// and its noise model) and, for intensity recordings, `bad_pixels` per camera.
+void EmitInput(YAML::Emitter& out, const InputReport& input) {
+  if (input.quantity.empty()) return;
+  out << YAML::Key << "input_conversion" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "quantity" << YAML::Value << input.quantity;
+  if (input.quantity == "intensity") {
+    out << YAML::Key << "flat_field" << YAML::Value << (input.per_pixel_flat ? "images" : "flat_level");
+    out << YAML::Key << "dark_frame" << YAML::Value << (input.per_pixel_dark ? "images" : "dark_level");
+  }
+  out << YAML::Key << "weighted" << YAML::Value << input.weighted;
+  if (input.weighted) {
+    out << YAML::Key << "noise_model" << YAML::Value << YAML::BeginMap;
+    for (const CameraInputReport& c : input.cameras)
+      out << YAML::Key << c.camera << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key
+          << "gain_counts_per_e" << YAML::Value << c.gain_counts_per_e << YAML::Key
+          << "read_noise_counts" << YAML::Value << c.read_noise_counts << YAML::Key << "source"
+          << YAML::Value << c.noise_model << YAML::EndMap;
+    out << YAML::EndMap;
+  }
+  out << YAML::EndMap;
+  if (input.quantity != "intensity") return;
+  out << YAML::Key << "bad_pixels" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "masked" << YAML::Value << input.masked;
+  out << YAML::Key << "total" << YAML::Value << input.Bad();
+  for (const CameraInputReport& c : input.cameras)
+    out << YAML::Key << c.camera << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key
+        << "hot" << YAML::Value << c.hot << YAML::Key << "dead" << YAML::Value << c.dead
+        << YAML::Key << "saturated" << YAML::Value << c.saturated << YAML::EndMap;
+  out << YAML::EndMap;
+}
+
+}  // namespace
+
 void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary) const {
   const ReconConfig& cfg = in.config;
   const Grid& grid = summary.grid;
@@ -82,6 +118,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   out << YAML::Key << "projector_kernel" << YAML::Value << summary.projector_kernel;
+  EmitInput(out, summary.input);
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {

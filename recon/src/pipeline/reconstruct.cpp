@@ -16,6 +16,7 @@
 
 #include "pipeline/progress.hpp"
 #include "pipeline/stages.hpp"
+#include "tomofluid/recon/input.hpp"
 #include "tomofluid/recon/recon_output.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
@@ -25,38 +26,8 @@ namespace tomofluid::recon {
 std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
                                       const std::vector<calib::CameraModel>& cameras,
                                       const InputOptions& input, int64_t frame_index) {
-  const capture::RecordingInfo& info = recording.info();
-  const bool intensity = info.quantity == "intensity";
-  if (intensity && input.flat_level <= input.dark_level)
-    throw std::runtime_error(fmt::format(
-        "{}/recording.yaml: quantity: intensity needs input.flat_level > input.dark_level in the "
-        "recon config (the light level with no fluid)",
-        recording.dir()));
-  std::vector<cv::Mat> images;
-  for (const calib::CameraModel& cam : cameras) {
-    const int c = recording.CameraIndex(cam.name);
-    if (c < 0)
-      throw std::runtime_error(fmt::format("{}/recording.yaml: no camera '{}' (the rig has it)",
-                                           recording.dir(), cam.name));
-    const capture::RecordingCamera& rc = info.cameras[c];
-    if (rc.width != cam.width || rc.height != cam.height)
-      throw std::runtime_error(fmt::format(
-          "{}/recording.yaml: camera '{}' is {}x{}, but the rig's imagersize is {}x{}",
-          recording.dir(), cam.name, rc.width, rc.height, cam.width, cam.height));
-    cv::Mat raw = recording.ReadFrame(c, frame_index);
-    cv::Mat value;
-    raw.convertTo(value, CV_32F);
-    if (intensity) {
-      const float dark = float(input.dark_level), span = float(input.flat_level - input.dark_level);
-      const float floor_t = float(input.min_transmission);
-      value.forEach<float>([&](float& p, const int*) {
-        const float t = std::max((p - dark) / span, floor_t);
-        p = -std::log(std::min(t, 1.0f));
-      });
-    }
-    images.push_back(value);
-  }
-  return images;
+  InputConverter converter(recording, cameras, input);
+  return converter.Load(recording, frame_index).optical_depth;
 }
 
 std::string MemoryEstimate::Summary() const {
@@ -347,6 +318,7 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   sequence.has_velocity = on.velocity;
   writer.WriteSequence(sequence);
   summary.total_s = SecondsSince(t_start);
+  if (const InputReport* input = views.input_report()) summary.input = *input;
   writer.WriteReport(in, summary);
   return summary;
 }

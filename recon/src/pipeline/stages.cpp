@@ -132,7 +132,10 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   const ReconConfig& cfg = in_.config;
   const auto t0 = std::chrono::steady_clock::now();
   FrameViews views;
-  views.captured = LoadOpticalDepth(recording, in_.rig.cameras, cfg.input, frame);
+  if (!input_) input_.emplace(recording, in_.rig.cameras, cfg.input);
+  InputFrame input = input_->Load(recording, frame);
+  views.captured = std::move(input.optical_depth);
+  views.pixel_weights = std::move(input.weights);
   report->load_s = SecondsSince(t0);
   views.solve_images = views.captured;
   views.hull_cameras = in_.rig.cameras;
@@ -168,6 +171,7 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
   views->view_weights.assign(views->captured.size(), 1.0);
   views->view_weights.insert(views->view_weights.end(), novel.weights.begin(), novel.weights.end());
   views->solve_images.insert(views->solve_images.end(), novel.images.begin(), novel.images.end());
+  if (!views->pixel_weights.empty()) views->pixel_weights.resize(views->solve_images.size());
   if (cfg.novel_views.carve_hull) {
     views->hull_cameras.insert(views->hull_cameras.end(), novel.cameras.begin(), novel.cameras.end());
     views->hull_silhouettes.insert(views->hull_silhouettes.end(), novel.silhouettes.begin(),
@@ -203,6 +207,7 @@ FrameResult LoadFrame(ViewStage& stage, const capture::RecordingReader& recordin
   r.data.hull = CarveHull(stage.solve().grid(), views, cfg, &r.report);
   r.captured = std::move(views.captured);
   r.data.images = std::move(views.solve_images);
+  r.data.pixel_weights = std::move(views.pixel_weights);
   r.view_weights = std::move(views.view_weights);
   return r;
 }
@@ -213,6 +218,7 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
   FrameResult r = LoadFrame(stage, recording, frame, cfg);
   SolverOptions solver = cfg.solver;
   if (!r.view_weights.empty()) solver.view_weights = r.view_weights;
+  solver.pixel_weights = r.data.pixel_weights;
   r.density = Solve(stage.solve(), r.data.images, solver,
                     cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init, on_sweep);
   r.report.total_s = SecondsSince(t0);

@@ -20,6 +20,7 @@
 
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/capture/recording.hpp"
+#include "tomofluid/recon/input.hpp"
 #include "tomofluid/recon/novel_views.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
@@ -65,6 +66,9 @@ RunSwitches DecideSwitches(const ReconConfig& config, std::size_t frames);
 // One frame group's views, as the solve and the hull see them.
 struct FrameViews {
   std::vector<cv::Mat> captured;       // optical depth, rig camera order (CV_32F)
+  // Per solve image, the data term's pixel weights (InputFrame::weights, then empty Mats for the
+  // novel views); empty: unweighted.
+  std::vector<cv::Mat> pixel_weights;
   std::vector<cv::Mat> solve_images;   // captured, then novel
   std::vector<double> view_weights;    // per solve image (empty: no novel views, the config's)
   std::vector<calib::CameraModel> hull_cameras;  // captured (+ novel with carve_hull)
@@ -82,6 +86,8 @@ class ViewStage {
   // novel, made with the first frame's novel views: their angles do not change).
   const Projector& captured() const { return captured_; }
   const Projector& solve() const { return all_ ? *all_ : captured_; }
+  // The input conversion's findings (nullptr before the first frame is loaded).
+  const InputReport* input_report() const { return input_ ? &input_->report() : nullptr; }
 
  private:
   void AddNovelViews(FrameViews* views, FrameReport* report);
@@ -92,6 +98,7 @@ class ViewStage {
   OrthographicRingGeometry ring_;
   std::optional<VirtualOrthographicRig> virtual_rig_;
   std::optional<Projector> all_;
+  std::optional<InputConverter> input_;  // made with the first frame's recording
 };
 
 // --- masks / hull ------------------------------------------------------------------------------

@@ -86,7 +86,10 @@ TvTerms WeighTerms(const detail::SartSystem& sys, const PsartTvOptions& options,
     t.row_weight[v].resize(sys.row_sum[v].size());
     for (std::size_t i = 0; i < sys.row_sum[v].size(); ++i)
       t.row_weight[v][i] =
-          sys.inv_row[v][i] > 0.0f ? float(sys.weight[v] / (sys.row_sum[v][i] + gamma)) : 0.0f;
+          sys.inv_row[v][i] > 0.0f
+              ? float(sys.weight[v] * (sys.pixel_weight[v].empty() ? 1.0f : sys.pixel_weight[v][i]) /
+                      (sys.row_sum[v][i] + gamma))
+              : 0.0f;
   }
   return t;
 }

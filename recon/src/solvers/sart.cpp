@@ -103,6 +103,7 @@ SweepOptions SweepOf(const SolverOptions& o) {
   s.min_relative_change = o.min_relative_change;
   s.nonnegative = o.nonnegative;
   s.view_weights = o.view_weights;
+  s.pixel_weights = o.pixel_weights;
   return s;
 }
 
@@ -182,6 +183,17 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
   if (!options.view_weights.empty() && int(options.view_weights.size()) != num_views)
     throw std::invalid_argument(fmt::format("{}: {} view weights for {} views", caller,
                                             options.view_weights.size(), num_views));
+  if (int(options.pixel_weights.size()) > num_views)
+    throw std::invalid_argument(fmt::format("{}: pixel weights for {} views, the projector has {}",
+                                            caller, options.pixel_weights.size(), num_views));
+  for (std::size_t v = 0; v < options.pixel_weights.size(); ++v) {
+    const cv::Mat& w = options.pixel_weights[v];
+    if (!w.empty() && (w.type() != CV_32F || w.cols != projector.width(int(v)) ||
+                       w.rows != projector.height(int(v))))
+      throw std::invalid_argument(fmt::format("{}: pixel weights of view {} are {}x{}, expected "
+                                              "{}x{} CV_32F", caller, v, w.cols, w.rows,
+                                              projector.width(int(v)), projector.height(int(v))));
+  }
 
   SartSystem sys;
   const std::size_t np = projector.PaddedSize();
@@ -199,6 +211,7 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
   sys.inv_row.resize(num_views);
   sys.step_scale.resize(num_views);
   sys.data.resize(num_views);
+  sys.pixel_weight.resize(num_views);
   for (int v = 0; v < num_views; ++v) {
     sys.data[v] = images[v].isContinuous() ? images[v] : images[v].clone();
     const std::size_t n = std::size_t(projector.width(v)) * projector.height(v);
@@ -207,6 +220,13 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     sys.inv_row[v] = sys.row_sum[v];
     const float max_row = *std::max_element(sys.inv_row[v].begin(), sys.inv_row[v].end());
     SafeReciprocal(&sys.inv_row[v], kMinRowSumFraction * max_row);
+    if (std::size_t(v) < options.pixel_weights.size() && !options.pixel_weights[v].empty()) {
+      // A pixel of weight 0 drops out of the column sums below too, as if it were not there.
+      const cv::Mat w = options.pixel_weights[v].isContinuous() ? options.pixel_weights[v]
+                                                                 : options.pixel_weights[v].clone();
+      sys.pixel_weight[v].assign(w.ptr<float>(), w.ptr<float>() + n);
+      for (std::size_t i = 0; i < n; ++i) sys.inv_row[v][i] *= std::clamp(sys.pixel_weight[v][i], 0.0f, 1.0f);
+    }
     std::vector<float> ones(n, 1.0f);
     // Rays of a view with weight 0 still count as meeting the volume (for the column sums).
     for (std::size_t i = 0; i < n; ++i) ones[i] = sys.inv_row[v][i] > 0.0f ? 1.0f : 0.0f;

@@ -20,6 +20,9 @@ struct SartSystem {
   std::vector<std::vector<float>> row_sum;   // per view and pixel: A_v 1_free
   std::vector<std::vector<float>> inv_row;   // weight / row_sum, 0 below the floor (grazing rays)
   std::vector<float> weight;                 // per view: view_weights * weight_scale, or 1
+  // Per view and pixel: SweepOptions::pixel_weights (empty for a view: all 1). inv_row has it
+  // multiplied in already.
+  std::vector<std::vector<float>> pixel_weight;
   // 1 / the largest view weight when that exceeds 1 (else 1): the regularisers' weights are
   // multiplied by it too, so the whole energy is scaled and its minimiser kept.
   double weight_scale = 1.0;

@@ -180,12 +180,17 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         for (const Volume* target : {t + 1 < T ? &prev[t + 1] : nullptr, before})
           if (target && options.smoothness_weight > 0.0)
             anchors.push_back({target, options.smoothness_weight, false});
-        next = SolvePsartTv(projector, frames[t].images, psart_tv, hull, &sr, &start, {}, anchors);
+        PsartTvOptions frame_options = psart_tv;
+        frame_options.pixel_weights = frames[t].pixel_weights;
+        next = SolvePsartTv(projector, frames[t].images, frame_options, hull, &sr, &start, {},
+                            anchors);
         it.x_energy.data += sr.energy.data;
         it.x_energy.tv += sr.energy.tv;
         it.x_energy.anchors += sr.energy.anchors;
       } else {
-        next = Solve(projector, frames[t].images, xs, hull, &sr, &start);
+        SolverOptions frame_options = xs;
+        frame_options.pixel_weights = frames[t].pixel_weights;
+        next = Solve(projector, frames[t].images, frame_options, hull, &sr, &start);
       }
       if (!sr.residual.empty()) residual_sum += sr.residual.back();
       double l1 = 0.0;

@@ -18,14 +18,49 @@
 
 namespace tomofluid::recon {
 
-// How camera pixels become line integrals. Recordings of quantity `optical_depth` are used as
-// they are. For `intensity` (transmitted light, absorption imaging) the optical depth is
-// tau = -ln((I - dark) / (flat - dark)), with (I - dark) clamped to >= min_transmission *
-// (flat - dark) so saturated-dark pixels stay finite.
+// How camera pixels become line integrals (input.hpp: InputConverter). Recordings of quantity
+// `optical_depth` are used as they are. For `intensity` (transmitted light, absorption imaging)
+// the optical depth per pixel is tau = -ln((I - D) / (F - D)) with D the dark frame and F the
+// flat field: per-pixel images (flat_field, dark_frame) or the scalar levels. The transmission
+// (I - D) / (F - D) is clamped to [min_transmission, max_transmission], so no pixel gives NaN
+// or inf. Bad pixels (saturated, hot, dead) are found and masked out of the data term; the data
+// term is weighted by each pixel's noise variance (weighting).
 struct InputOptions {
   double dark_level = 0.0;          // camera counts with no light (sensor offset)
-  double flat_level = 0.0;          // counts with light and no fluid; required for intensity
+  double flat_level = 0.0;          // counts with light and no fluid; intensity without flat_field
   double min_transmission = 1e-4;   // floor of I/I0; tau <= -ln(1e-4) = 9.2
+  // Ceiling of I/I0. 1 keeps tau >= 0; noisy recordings do better with 1.5 or 2 (tau down to
+  // -0.4 or -0.7): clipping the noise of empty pixels at tau = 0 biases them positive.
+  double max_transmission = 1.0;
+  // Per-pixel flat field and dark frame: an image path per camera, "{camera}" standing for the
+  // camera's name (e.g. flat_field/{camera}.tiff), relative to the recording folder unless
+  // absolute. Any single-channel TIFF/PNG of the camera's size, in camera counts (a mean of
+  // frames: float TIFF). Empty: flat_level / dark_level everywhere.
+  std::string flat_field;
+  std::string dark_frame;
+  // Counts at or above which a pixel is saturated; 0: the recording's full scale,
+  // 2^bit_depth - 1 (Mono8/Mono16), none for float frames.
+  double saturation_level = 0.0;
+  // Find saturated (this frame), hot (dark frame) and dead (flat field) pixels and leave them
+  // out of the data term; in the images the hull and the novel views see, they take the median
+  // of their good neighbours. They are reported (a warning, report.yaml: input.bad_pixels).
+  bool mask_bad_pixels = true;
+  // Masked pixels in the data term: true, fitted at the median of their good neighbours (the
+  // value the hull sees; sinogram inpainting) with the weight of a pixel of that level; false,
+  // weight 0 (no data along their rays: the unregularised solvers then leave those rays' line
+  // integrals free).
+  bool fill_bad_pixels = true;
+  // The data term's weights, 1 / var(tau) per pixel: "auto" (on for intensity recordings, off
+  // for optical depth, which carries no noise model), "on" or "off" (bad pixels still masked).
+  std::string weighting = "auto";
+  // The noise model var(I - D) = read_noise_counts^2 + gain_counts_per_e * (I - D), counts^2.
+  // gain_counts_per_e 0: both estimated from each camera's first frame (second differences of
+  // the dark-subtracted image, binned by level, a line fitted to their robust variances).
+  double gain_counts_per_e = 0.0;
+  double read_noise_counts = 0.0;
+  bool Weighted(const std::string& quantity) const {
+    return weighting == "on" || (weighting == "auto" && quantity == "intensity");
+  }
   std::string Check() const;
 };
 

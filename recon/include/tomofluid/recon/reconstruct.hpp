@@ -14,6 +14,7 @@
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/recon/config.hpp"
+#include "tomofluid/recon/input.hpp"
 #include "tomofluid/recon/sart.hpp"
 #include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume.hpp"
@@ -70,6 +71,7 @@ struct ReconSummary {
   double total_s = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
   std::string projector_kernel;     // Projector::KernelName: the instruction set that ran
+  InputReport input;                // the input conversion: bad pixels, noise model, weighting
 };
 
 // Called after every frame (done, total) and after every sweep inside a frame.
@@ -97,8 +99,9 @@ double AvailableMemoryBytes();
 // The process's peak resident set (VmHWM of /proc/self/status) in bytes, or 0 if unknown.
 double PeakResidentBytes();
 
-// The recording's images of one frame group, in rig camera order, as optical depth (CV_32F).
-// Errors (missing camera, wrong size, NaN) name the file.
+// The recording's images of one frame group, in rig camera order, as optical depth (CV_32F):
+// InputConverter (input.hpp) made for this one frame. Errors (missing camera, wrong size, NaN)
+// name the file.
 std::vector<cv::Mat> LoadOpticalDepth(const capture::RecordingReader& recording,
                                       const std::vector<calib::CameraModel>& cameras,
                                       const InputOptions& input, int64_t frame_index);

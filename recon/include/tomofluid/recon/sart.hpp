@@ -49,6 +49,12 @@ struct SweepOptions {
   // the largest exceeds 1, all are divided by it, and the TV and anchor weights with them (the
   // same minimiser; steps above the relaxation's would diverge).
   std::vector<double> view_weights;
+  // Per projector view, a weight per pixel of its image (CV_32F, the view's size, values in
+  // [0, 1]): the data term's weighted least squares, 1 / each pixel's noise variance scaled so
+  // the best-measured pixel has 1 (InputConverter, input.hpp). 0 leaves the pixel out of the fit
+  // altogether (a bad pixel): out of the row and column sums too. Empty, or an empty Mat for a
+  // view (novel views): every pixel 1. Multiplies the view weight.
+  std::vector<cv::Mat> pixel_weights;
   // Empty if valid, else e.g. "SartOptions::iterations = 0, expected in [1, 100000]", the field
   // named after `owner`.
   std::string Check(const char* owner) const;
@@ -121,6 +127,7 @@ struct SolverOptions {
   double bregman_penalty = 0.01;
   int bregman_cg_iterations = 3;
   std::vector<double> view_weights;  // SweepOptions::view_weights; set by code, not by YAML
+  std::vector<cv::Mat> pixel_weights;  // SweepOptions::pixel_weights; set by code (the input)
 
   SartOptions Sart() const;
   SirtOptions Sirt() const;

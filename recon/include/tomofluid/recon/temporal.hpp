@@ -91,6 +91,9 @@ struct TemporalOptions {
 struct FrameData {
   std::vector<cv::Mat> images;  // per projector view, CV_32F
   std::vector<uint8_t> hull;    // free voxels (grid order); empty: every voxel is free
+  // Per projector view, the data term's pixel weights (SweepOptions::pixel_weights); empty:
+  // unweighted.
+  std::vector<cv::Mat> pixel_weights;
 };
 
 struct OuterIterationReport {

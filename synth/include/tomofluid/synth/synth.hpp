@@ -2,8 +2,13 @@
 //
 // Writes into out_dir:
 //   rig.yaml        the cameras (orthographic ring or distorted perspective ring) and the volume
-//   recording/      one Mono32f TIFF per camera and frame: optical depth (line integrals)
-//   truth/          volumes.yaml, density/ and velocity/ per frame (volume_sequence.hpp)
+//   recording/      one Mono32f TIFF per camera and frame: optical depth (line integrals); or,
+//                   with a camera model (SensorOptions::photons > 0), `quantity: intensity`:
+//                   Mono16 frames of transmitted light and, per camera, the frames the recon
+//                   converts them with, recording/flat_field/<camera>.tiff and
+//                   recording/dark_frame/<camera>.tiff (Mono32f, camera counts)
+//   truth/          volumes.yaml, density/ and velocity/ per frame (volume_sequence.hpp); with
+//                   planted bad pixels also bad_pixels.yaml (per camera: [x, y] of each kind)
 //
 // The images are rendered more finely than the reconstruction projector (supersampled rays and
 // a quarter-voxel step by default), so reconstructions are not rewarded for the inverse crime.
@@ -16,6 +21,7 @@
 
 #include "tomofluid/calib/camera.hpp"
 #include "tomofluid/recon/projector.hpp"
+#include "tomofluid/synth/sensor.hpp"
 #include "tomofluid/synth/smoke_sim.hpp"
 
 namespace tomofluid::synth {
@@ -44,7 +50,10 @@ struct SynthOptions {
   // 0 turns each off.
   double noise_sigma = 0.0;
   double photons = 0.0;
-  uint32_t noise_seed = 1;
+  uint32_t noise_seed = 1;  // noise of either kind, and the camera model's (flat, bad pixels)
+  // The camera model (sensor.photons > 0): intensity frames instead of optical depth. Exclusive
+  // with noise_sigma and photons above.
+  SensorOptions sensor;
   std::string Check() const;
 };
 

@@ -1,0 +1,99 @@
+// Recording pixels -> what the solve fits: optical depth per pixel, the data term's weights
+// and the bad pixels left out (the `input` section of the recon config, InputOptions).
+//
+// For `quantity: intensity`, per camera with dark frame D and flat field F (per-pixel images or
+// the scalar levels) and counts I:
+//   tau = -ln(t),  t = (I - D) / (F - D) clamped to [min_transmission, max_transmission]
+// (F - D <= 0: no response, a dead pixel). Bad pixels: saturated where I >= the saturation
+// level (per frame) or F or D is (stuck), hot where D stands out of its 5x5 median by more than
+// kHotSigmas robust sigmas (dark frame given), dead where F - D is below half its 5x5 median
+// (flat field given). With mask_bad_pixels they get weight 0, and in the optical depth the
+// median of their good 5x5 neighbours (the hull and the novel views see no hole or spike).
+// The weights (weighting on): var(tau) ~= var(I - D) / (I - D)^2 with the noise model
+// var(I - D) = read^2 + gain (I - D), (I - D) smoothed over 3x3 so the weight does not follow
+// the pixel's own noise, each divided into the smallest var(tau) of the run's best-lit pixels
+// (the flat's brightest good pixel over all cameras): weights in (0, 1], 1 where the light is
+// brightest, as for an unweighted fit.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/calib/camera.hpp"
+#include "tomofluid/capture/recording.hpp"
+#include "tomofluid/recon/config.hpp"
+
+namespace tomofluid::recon {
+
+// What the conversion found for one camera.
+struct CameraInputReport {
+  std::string camera;
+  int hot = 0, dead = 0;  // from the dark frame and the flat field (the same in every frame)
+  int saturated = 0;      // the most in one frame (stuck ones included), hot and dead excluded
+  // The noise model in use (weighting on): counts per photo-electron and rms read noise in
+  // counts, "given" (the config) or "estimated" (from the first frame); "" when unweighted.
+  double gain_counts_per_e = 0.0;
+  double read_noise_counts = 0.0;
+  std::string noise_model;
+  int Bad() const { return hot + dead + saturated; }
+};
+
+struct InputReport {
+  std::string quantity;        // the recording's
+  bool per_pixel_flat = false;  // flat_field images (else flat_level)
+  bool per_pixel_dark = false;  // dark_frame images (else dark_level)
+  bool weighted = false;
+  bool masked = false;          // mask_bad_pixels
+  std::vector<CameraInputReport> cameras;  // rig order
+  int Bad() const;
+  // "cam0 3 hot, 2 dead, 1 saturated; cam1 ..." (the warning line's body).
+  std::string BadPixelSummary() const;
+};
+
+// One frame group as the solve takes it.
+struct InputFrame {
+  std::vector<cv::Mat> optical_depth;  // per camera (rig order), CV_32F, finite
+  // Per camera, CV_32F in [0, 1] (0: masked); empty: unweighted and nothing masked.
+  std::vector<cv::Mat> weights;
+};
+
+// Converts a recording's frames for a rig's cameras. Reads the flat and dark images and finds
+// the hot and dead pixels once, at construction; std::runtime_error naming the file (and the
+// key) for a flat or dark image that is missing, unreadable, of the wrong size or not finite,
+// and naming recording.yaml for an intensity recording without flat_field or flat_level.
+class InputConverter {
+ public:
+  InputConverter(const capture::RecordingReader& recording,
+                 const std::vector<calib::CameraModel>& cameras, const InputOptions& input);
+  // Errors as RecordingReader::ReadFrame. Not thread-safe (the first call estimates the noise
+  // model and the calls update report()).
+  InputFrame Load(const capture::RecordingReader& recording, int64_t frame_index);
+  const InputReport& report() const { return report_; }
+
+ private:
+  struct Camera {
+    int index = 0;                // in the recording
+    cv::Mat dark, response;       // CV_32F: D and F - D per pixel
+    cv::Mat stuck;                // CV_8U: 1 hot, 2 dead, 3 saturated in F or D
+    bool noise_known = false;
+    double gain = 0.0, read_var = 0.0;  // var(I - D) = read_var + gain (I - D)
+  };
+  InputOptions o_;
+  const std::vector<calib::CameraModel>& cameras_;
+  bool intensity_ = false;
+  double saturation_ = 0.0;  // counts; 0: none
+  std::vector<Camera> cams_;
+  double reference_var_ = 0.0;  // var(tau) of the best-lit pixel, the weights' unit
+  InputReport report_;
+};
+
+// The noise model of a dark-subtracted image j (CV_32F counts, smooth apart from noise):
+// var(j) = read_var + gain * j fitted to the robust variances of second differences along rows,
+// binned by level; pixels where `bad` (CV_8U, may be empty) is nonzero are left out. Returns
+// false (gain, read_var unset) when too few pixels or levels are left to fit a line.
+bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, double* read_var);
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,365 @@
+#include "tomofluid/recon/input.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+namespace tomofluid::recon {
+
+namespace {
+
+// A hot pixel's dark level stands out of its 5x5 median by more than this many robust sigmas
+// of the dark frame's fixed pattern (and at least kHotMinCounts): at 10 sigmas a Gaussian
+// pattern of a megapixel sensor flags none by chance.
+constexpr double kHotSigmas = 10.0;
+constexpr double kHotMinCounts = 4.0;
+// A dead pixel responds to light with less than this fraction of its neighbours' median.
+constexpr double kDeadFraction = 0.5;
+// The noise fit: at least this many second differences, in this many bins of level.
+constexpr int kNoiseMinSamples = 200;
+constexpr int kNoiseBins = 16;
+
+enum : uint8_t { kGood = 0, kHot = 1, kDead = 2, kSaturated = 3 };
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + std::ptrdiff_t(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+// The robust sigma (1.4826 MAD) of a CV_32F image's values.
+double RobustSigma(const cv::Mat& m) {
+  std::vector<double> v(m.begin<float>(), m.end<float>());
+  const double med = Median(v);
+  for (double& x : v) x = std::abs(x - med);
+  return 1.4826 * Median(v);
+}
+
+// pattern with {camera} replaced, relative to the recording folder unless absolute.
+std::string CameraPath(const std::string& pattern, const std::string& camera,
+                       const std::string& recording_dir) {
+  std::string path = pattern;
+  for (std::size_t at; (at = path.find("{camera}")) != std::string::npos;)
+    path.replace(at, 8, camera);
+  if (std::filesystem::path(path).is_relative()) path = recording_dir + "/" + path;
+  return path;
+}
+
+// A flat or dark image: single-channel, the camera's size, finite, as CV_32F counts.
+cv::Mat ReadCalibrationImage(const std::string& path, const char* key,
+                             const calib::CameraModel& cam) {
+  const std::string what = fmt::format("input.{} of camera '{}'", key, cam.name);
+  if (!std::filesystem::exists(path))
+    throw std::runtime_error(fmt::format("{}: missing ({})", path, what));
+  cv::Mat raw;
+  try {
+    // haveImageReader first: imread on a file of no known format logs a warning of its own.
+    if (cv::haveImageReader(path)) raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {
+    raw.release();
+  }
+  if (raw.empty())
+    throw std::runtime_error(fmt::format("{}: not a readable image ({}; expected a "
+                                         "single-channel TIFF or PNG)", path, what));
+  if (raw.channels() != 1)
+    throw std::runtime_error(fmt::format("{}: {} channels ({}; expected one)", path,
+                                         raw.channels(), what));
+  if (raw.cols != cam.width || raw.rows != cam.height)
+    throw std::runtime_error(fmt::format("{}: {}x{} pixels ({}; the camera is {}x{})", path,
+                                         raw.cols, raw.rows, what, cam.width, cam.height));
+  cv::Mat value;
+  raw.convertTo(value, CV_32F);
+  for (int y = 0; y < value.rows; ++y)
+    for (int x = 0; x < value.cols; ++x)
+      if (!std::isfinite(value.at<float>(y, x)))
+        throw std::runtime_error(fmt::format("{}: pixel ({}, {}) is not finite ({})", path, x, y,
+                                             what));
+  return value;
+}
+
+// The median of the good pixels within `radius` of (x, y) (growing to 4 when none), else 0.
+float GoodNeighbourMedian(const cv::Mat& tau, const cv::Mat& bad, int x, int y) {
+  std::vector<double> good;
+  for (int radius = 2; radius <= 4 && good.empty(); radius += 2)
+    for (int yy = std::max(0, y - radius); yy <= std::min(tau.rows - 1, y + radius); ++yy)
+      for (int xx = std::max(0, x - radius); xx <= std::min(tau.cols - 1, x + radius); ++xx)
+        if (!bad.at<uint8_t>(yy, xx)) good.push_back(tau.at<float>(yy, xx));
+  return float(Median(good));
+}
+
+}  // namespace
+
+int InputReport::Bad() const {
+  int n = 0;
+  for (const CameraInputReport& c : cameras) n += c.Bad();
+  return n;
+}
+
+std::string InputReport::BadPixelSummary() const {
+  std::string s;
+  for (const CameraInputReport& c : cameras)
+    s += fmt::format("{}{} {} hot, {} dead, {} saturated", s.empty() ? "" : "; ", c.camera, c.hot,
+                     c.dead, c.saturated);
+  return s;
+}
+
+bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, double* read_var) {
+  CV_Assert(j.type() == CV_32F);
+  std::vector<std::pair<double, double>> samples;  // (level, second difference)
+  for (int y = 0; y < j.rows; ++y)
+    for (int x = 1; x + 1 < j.cols; ++x) {
+      if (!bad.empty() && (bad.at<uint8_t>(y, x - 1) || bad.at<uint8_t>(y, x) ||
+                           bad.at<uint8_t>(y, x + 1)))
+        continue;
+      const double a = j.at<float>(y, x - 1), b = j.at<float>(y, x), c = j.at<float>(y, x + 1);
+      samples.emplace_back(b, a - 2.0 * b + c);
+    }
+  if (int(samples.size()) < kNoiseMinSamples) return false;
+  std::sort(samples.begin(), samples.end());
+  // Per bin of equal count: the median level and the robust variance of one pixel (a second
+  // difference of three independent pixels of equal variance has 6 times it).
+  std::vector<double> level, var;
+  const std::size_t per_bin = samples.size() / kNoiseBins;
+  for (int k = 0; k < kNoiseBins; ++k) {
+    const std::size_t begin = k * per_bin, end = k + 1 == kNoiseBins ? samples.size() : begin + per_bin;
+    std::vector<double> l, d;
+    for (std::size_t i = begin; i < end; ++i) {
+      l.push_back(samples[i].first);
+      d.push_back(samples[i].second);
+    }
+    const double med = Median(d);
+    for (double& x : d) x = std::abs(x - med);
+    const double sigma = 1.4826 * Median(d);
+    level.push_back(Median(l));
+    var.push_back(sigma * sigma / 6.0);
+  }
+  // var = a + b level, least squares over the bins.
+  double ml = 0.0, mv = 0.0;
+  for (int k = 0; k < kNoiseBins; ++k) ml += level[k] / kNoiseBins, mv += var[k] / kNoiseBins;
+  double sll = 0.0, slv = 0.0;
+  for (int k = 0; k < kNoiseBins; ++k) {
+    sll += (level[k] - ml) * (level[k] - ml);
+    slv += (level[k] - ml) * (var[k] - mv);
+  }
+  if (!(sll > 0.0)) return false;
+  double b = slv / sll, a = mv - b * ml;
+  if (b < 0.0) b = 0.0, a = mv;
+  // A variance floor of the quantisation's 1/12 count^2: no pixel is better measured than that.
+  a = std::max(a, 1.0 / 12.0);
+  if (!std::isfinite(a) || !std::isfinite(b)) return false;
+  *gain = b;
+  *read_var = a;
+  return true;
+}
+
+InputConverter::InputConverter(const capture::RecordingReader& recording,
+                               const std::vector<calib::CameraModel>& cameras,
+                               const InputOptions& input)
+    : o_(input), cameras_(cameras) {
+  const capture::RecordingInfo& info = recording.info();
+  intensity_ = info.quantity == "intensity";
+  report_.quantity = info.quantity;
+  report_.per_pixel_flat = intensity_ && !o_.flat_field.empty();
+  report_.per_pixel_dark = intensity_ && !o_.dark_frame.empty();
+  report_.masked = intensity_ && o_.mask_bad_pixels;
+  report_.weighted = intensity_ && o_.Weighted(info.quantity);
+  if (!intensity_ && (!o_.flat_field.empty() || !o_.dark_frame.empty() || o_.weighting == "on"))
+    spdlog::warn("recon: input.flat_field, input.dark_frame and input.weighting: on apply to "
+                 "intensity recordings only; {} holds optical depth, used as it is",
+                 recording.dir());
+  if (intensity_ && o_.flat_field.empty() && !(o_.flat_level > o_.dark_level))
+    throw std::runtime_error(fmt::format(
+        "{}/recording.yaml: quantity: intensity needs input.flat_field (per-pixel images) or "
+        "input.flat_level > input.dark_level in the recon config (the light level with no fluid)",
+        recording.dir()));
+  for (const calib::CameraModel& cam : cameras) {
+    Camera c;
+    c.index = recording.CameraIndex(cam.name);
+    if (c.index < 0)
+      throw std::runtime_error(fmt::format("{}/recording.yaml: no camera '{}' (the rig has it)",
+                                           recording.dir(), cam.name));
+    const capture::RecordingCamera& rc = info.cameras[c.index];
+    if (rc.width != cam.width || rc.height != cam.height)
+      throw std::runtime_error(fmt::format(
+          "{}/recording.yaml: camera '{}' is {}x{}, but the rig's imagersize is {}x{}",
+          recording.dir(), cam.name, rc.width, rc.height, cam.width, cam.height));
+    CameraInputReport cr;
+    cr.camera = cam.name;
+    if (intensity_) {
+      if (o_.saturation_level > 0.0)
+        saturation_ = o_.saturation_level;
+      else if (rc.pixel_format == "Mono8" || rc.pixel_format == "Mono16")
+        saturation_ = std::ldexp(1.0, rc.bit_depth) - 1.0;
+      c.dark = report_.per_pixel_dark
+                   ? ReadCalibrationImage(CameraPath(o_.dark_frame, cam.name, recording.dir()),
+                                          "dark_frame", cam)
+                   : cv::Mat(cam.height, cam.width, CV_32F, cv::Scalar(o_.dark_level));
+      const cv::Mat flat =
+          report_.per_pixel_flat
+              ? ReadCalibrationImage(CameraPath(o_.flat_field, cam.name, recording.dir()),
+                                     "flat_field", cam)
+              : cv::Mat(cam.height, cam.width, CV_32F, cv::Scalar(o_.flat_level));
+      c.response = flat - c.dark;
+      c.stuck = cv::Mat::zeros(cam.height, cam.width, CV_8U);
+      if (o_.mask_bad_pixels) {
+        cv::Mat dark_median, response_median;
+        cv::medianBlur(c.dark, dark_median, 5);
+        cv::medianBlur(c.response, response_median, 5);
+        const cv::Mat dark_excess = c.dark - dark_median;
+        const double hot_above =
+            std::max(kHotSigmas * RobustSigma(dark_excess), kHotMinCounts);
+        for (int y = 0; y < cam.height; ++y)
+          for (int x = 0; x < cam.width; ++x) {
+            uint8_t& kind = c.stuck.at<uint8_t>(y, x);
+            if (saturation_ > 0.0 &&
+                (flat.at<float>(y, x) >= saturation_ || c.dark.at<float>(y, x) >= saturation_))
+              kind = kSaturated;
+            else if (report_.per_pixel_dark && dark_excess.at<float>(y, x) > hot_above)
+              kind = kHot;
+            else if (c.response.at<float>(y, x) <= 0.0f ||
+                     (report_.per_pixel_flat &&
+                      c.response.at<float>(y, x) < kDeadFraction * response_median.at<float>(y, x)))
+              kind = kDead;
+            cr.hot += kind == kHot;
+            cr.dead += kind == kDead;
+          }
+      }
+      if (report_.weighted && o_.gain_counts_per_e > 0.0) {
+        c.noise_known = true;
+        c.gain = o_.gain_counts_per_e;
+        c.read_var = std::max(o_.read_noise_counts * o_.read_noise_counts, 1.0 / 12.0);
+        cr.noise_model = "given";
+      }
+    }
+    cams_.push_back(std::move(c));
+    report_.cameras.push_back(cr);
+  }
+}
+
+InputFrame InputConverter::Load(const capture::RecordingReader& recording, int64_t frame_index) {
+  InputFrame out;
+  const bool first = reference_var_ == 0.0;
+  std::vector<cv::Mat> bad_of(cams_.size()), j_of(cams_.size());
+  bool any_bad = false;
+  for (std::size_t k = 0; k < cams_.size(); ++k) {
+    Camera& c = cams_[k];
+    cv::Mat value;
+    recording.ReadFrame(c.index, frame_index).convertTo(value, CV_32F);
+    if (!intensity_) {
+      out.optical_depth.push_back(value);
+      continue;
+    }
+    cv::Mat bad = c.stuck.clone();
+    int saturated = 0;
+    if (o_.mask_bad_pixels && saturation_ > 0.0)
+      for (int y = 0; y < value.rows; ++y)
+        for (int x = 0; x < value.cols; ++x) {
+          uint8_t& kind = bad.at<uint8_t>(y, x);
+          if (kind == kGood && value.at<float>(y, x) >= saturation_) kind = kSaturated;
+          saturated += kind == kSaturated;
+        }
+    CameraInputReport& cr = report_.cameras[k];
+    cr.saturated = std::max(cr.saturated, saturated);
+    any_bad = any_bad || cr.Bad() > 0;
+    const cv::Mat j = value - c.dark;
+    cv::Mat tau(value.size(), CV_32F);
+    const float t_min = float(o_.min_transmission), t_max = float(o_.max_transmission);
+    for (int y = 0; y < value.rows; ++y)
+      for (int x = 0; x < value.cols; ++x) {
+        const float response = c.response.at<float>(y, x);
+        // No response (F <= D) is a dead pixel: no attenuation can be read from it.
+        const float t = response > 0.0f ? j.at<float>(y, x) / response : 1.0f;
+        tau.at<float>(y, x) = -std::log(std::clamp(t, t_min, t_max));
+      }
+    if (o_.mask_bad_pixels) {
+      const cv::Mat measured = tau.clone();
+      for (int y = 0; y < value.rows; ++y)
+        for (int x = 0; x < value.cols; ++x)
+          if (bad.at<uint8_t>(y, x)) tau.at<float>(y, x) = GoodNeighbourMedian(measured, bad, x, y);
+    }
+    out.optical_depth.push_back(tau);
+    bad_of[k] = o_.mask_bad_pixels ? bad : cv::Mat::zeros(value.size(), CV_8U);
+    j_of[k] = j;
+  }
+  if (!intensity_) return out;
+
+  if (first) {
+    if (any_bad)
+      spdlog::warn("recon: bad pixels left out of the data term: {}", report_.BadPixelSummary());
+    // The noise model (estimated from this first frame where not given), then the weights' unit.
+    bool known = true;
+    for (std::size_t k = 0; k < cams_.size() && report_.weighted; ++k) {
+      Camera& c = cams_[k];
+      if (!c.noise_known) {
+        c.noise_known = EstimateNoiseModel(j_of[k], bad_of[k], &c.gain, &c.read_var);
+        if (c.noise_known) report_.cameras[k].noise_model = "estimated";
+      }
+      known = known && c.noise_known;
+      report_.cameras[k].gain_counts_per_e = c.gain;
+      report_.cameras[k].read_noise_counts = std::sqrt(c.read_var);
+    }
+    if (report_.weighted && !known) {
+      spdlog::warn("recon: input.weighting off: the noise model could not be estimated from "
+                   "the images (set input.gain_counts_per_e and input.read_noise_counts)");
+      report_.weighted = false;
+    }
+    reference_var_ = std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < cams_.size() && report_.weighted; ++k) {
+      const Camera& c = cams_[k];
+      double brightest = 0.0;
+      for (int y = 0; y < c.response.rows; ++y)
+        for (int x = 0; x < c.response.cols; ++x)
+          if (!c.stuck.at<uint8_t>(y, x))
+            brightest = std::max(brightest, double(c.response.at<float>(y, x)));
+      if (brightest > 0.0)
+        reference_var_ =
+            std::min(reference_var_, (c.read_var + c.gain * brightest) / (brightest * brightest));
+    }
+    if (report_.weighted) {
+      std::string models;
+      for (const CameraInputReport& cr : report_.cameras)
+        models += fmt::format("{}{} gain {:.3g} counts/e-, read noise {:.3g} counts ({})",
+                              models.empty() ? "" : "; ", cr.camera, cr.gain_counts_per_e,
+                              cr.read_noise_counts, cr.noise_model);
+      spdlog::info("recon: data term weighted by 1/var(tau): {}", models);
+    }
+  }
+  if (!report_.weighted && !(report_.masked && any_bad && !o_.fill_bad_pixels)) return out;
+  for (std::size_t k = 0; k < cams_.size(); ++k) {
+    const Camera& c = cams_[k];
+    const cv::Mat& bad = bad_of[k];
+    cv::Mat w(bad.size(), CV_32F, cv::Scalar(1.0f));
+    if (report_.weighted) {
+      // (I - D) from the filled optical depth (bad pixels take their neighbours'), smoothed.
+      cv::Mat level(bad.size(), CV_32F);
+      for (int y = 0; y < level.rows; ++y)
+        for (int x = 0; x < level.cols; ++x)
+          level.at<float>(y, x) = std::max(c.response.at<float>(y, x), 0.0f) *
+                                  std::exp(-out.optical_depth[k].at<float>(y, x));
+      cv::blur(level, level, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE);
+      const double floor = std::sqrt(c.read_var + c.gain);  // about one noise sigma of one e-
+      for (int y = 0; y < level.rows; ++y)
+        for (int x = 0; x < level.cols; ++x) {
+          const double j = std::max(double(level.at<float>(y, x)), floor);
+          const double var_tau = (c.read_var + c.gain * j) / (j * j);
+          w.at<float>(y, x) = float(std::min(1.0, reference_var_ / var_tau));
+        }
+    }
+    // Dropped from the data term, or (fill) fitted at their neighbours' median like a pixel of
+    // that level: without data along one ray the unregularised solvers leave its line integral
+    // free (SART's error there reached 10x its neighbours' on the test plume).
+    if (!o_.fill_bad_pixels) w.setTo(0.0f, bad);
+    out.weights.push_back(w);
+  }
+  return out;
+}
+
+}  // namespace tomofluid::recon

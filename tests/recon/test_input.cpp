@@ -1,0 +1,313 @@
+// Real input (issue 14): intensity recordings with per-pixel flat fields and dark frames, bad
+// pixels found, masked and reported, and the noise-weighted data term. The photon-limited
+// scene is the synth's camera model at 300 photo-electrons in the brightest flat pixel.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <fstream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include "test_helpers.hpp"
+#include "tomofluid/calib/rig.hpp"
+#include "tomofluid/recon/input.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+#include "tomofluid/synth/synth.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
+
+namespace tomofluid::recon {
+namespace {
+
+using tomofluid::testing::RunCommand;
+using tomofluid::testing::TempDir;
+
+const std::string kCli = TOMOFLUID_CLI;
+const std::string kSource = TOMOFLUID_SOURCE_DIR;
+
+// A one-camera Mono16 intensity recording of one frame.
+void WriteIntensityRecording(const std::string& dir, const calib::CameraModel& cam,
+                             const cv::Mat& frame) {
+  capture::RecordingInfo info;
+  info.frame_rate_hz = 100;
+  info.quantity = "intensity";
+  capture::RecordingCamera rc;
+  rc.name = cam.name;
+  rc.width = cam.width;
+  rc.height = cam.height;
+  rc.pixel_format = "Mono16";
+  rc.bit_depth = 12;
+  info.cameras.push_back(rc);
+  capture::RecordingWriter writer(dir, info);
+  writer.WriteFrame(0, capture::FrameRecord{}, frame);
+}
+
+// tau = -ln((I - D) / (F - D)) per pixel, on hand-made flat and dark images.
+TEST(Input, PerPixelFlatAndDarkConvertExactly) {
+  TempDir dir("input_exact");
+  const Grid grid = Grid::Centred(6, 4, 6, 1e-3);
+  const calib::CameraModel cam = synth::OrthographicRing(grid, {0})[0];
+  cv::Mat frame(cam.height, cam.width, CV_16U), flat(cam.height, cam.width, CV_32F),
+      dark(cam.height, cam.width, CV_32F);
+  for (int y = 0; y < cam.height; ++y)
+    for (int x = 0; x < cam.width; ++x) {
+      dark.at<float>(y, x) = 90.0f + 3.0f * x + 2.0f * y;       // offset + a gradient
+      flat.at<float>(y, x) = 2000.0f + 150.0f * x - 40.0f * y;  // a vignette-like slope
+      frame.at<uint16_t>(y, x) = uint16_t(400 + 97 * x + 13 * y);
+    }
+  WriteIntensityRecording(dir / "rec", cam, frame);
+  cv::imwrite(dir / "rec/flat.tiff", flat);
+  cv::imwrite(dir / "rec/dark.tiff", dark);
+  InputOptions input;
+  input.flat_field = "flat.tiff";  // relative to the recording folder
+  input.dark_frame = dir / "rec/dark.tiff";  // absolute
+  input.weighting = "off";
+  const capture::RecordingReader reader(dir / "rec");
+  InputConverter converter(reader, {cam}, input);
+  const InputFrame f = converter.Load(reader, 0);
+  ASSERT_EQ(f.optical_depth.size(), 1u);
+  EXPECT_TRUE(f.weights.empty());  // unweighted, nothing masked
+  EXPECT_EQ(converter.report().Bad(), 0);
+  // float arithmetic on counts of order 1e3: relative rounding ~1e-7 of the transmission.
+  constexpr double kTauTolerance = 1e-5;
+  for (int y = 0; y < cam.height; ++y)
+    for (int x = 0; x < cam.width; ++x) {
+      const double i = frame.at<uint16_t>(y, x), d = dark.at<float>(y, x), fl = flat.at<float>(y, x);
+      EXPECT_NEAR(f.optical_depth[0].at<float>(y, x), -std::log((i - d) / (fl - d)), kTauTolerance)
+          << "pixel (" << x << ", " << y << ")";
+    }
+}
+
+// Scalar levels keep working, and every pixel is finite whatever its value.
+TEST(Input, ScalarLevelsClampToFiniteOpticalDepth) {
+  TempDir dir("input_levels");
+  const Grid grid = Grid::Centred(4, 4, 4, 1e-3);
+  const calib::CameraModel cam = synth::OrthographicRing(grid, {0})[0];
+  cv::Mat frame(cam.height, cam.width, CV_16U, cv::Scalar(3000));
+  frame.at<uint16_t>(0, 0) = 0;     // below dark
+  frame.at<uint16_t>(0, 1) = 3900;  // above flat: transmission > 1
+  WriteIntensityRecording(dir / "rec", cam, frame);
+  InputOptions input;
+  input.dark_level = 100;
+  input.flat_level = 3100;
+  input.max_transmission = 1.5;
+  input.weighting = "off";
+  const capture::RecordingReader reader(dir / "rec");
+  const cv::Mat tau = InputConverter(reader, {cam}, input).Load(reader, 0).optical_depth[0];
+  EXPECT_NEAR(tau.at<float>(0, 0), -std::log(input.min_transmission), 1e-4);
+  EXPECT_NEAR(tau.at<float>(0, 1), -std::log(3800.0 / 3000.0), 1e-5);  // below 1.5: kept
+  EXPECT_NEAR(tau.at<float>(1, 1), -std::log(2900.0 / 3000.0), 1e-5);
+}
+
+// The noise model fitted to a flat-lit image of known gain and read noise.
+TEST(Input, NoiseModelEstimatedFromOneImage) {
+  std::mt19937 rng(3);
+  constexpr double kGain = 0.5, kRead = 2.0;
+  cv::Mat j(200, 200, CV_32F);
+  for (int y = 0; y < j.rows; ++y)
+    for (int x = 0; x < j.cols; ++x) {
+      // A smooth ramp of levels, 100..2000 counts.
+      const double level = 100.0 + 1900.0 * (x + y) / 400.0;
+      std::poisson_distribution<long> shot(level / kGain);
+      std::normal_distribution<double> read(0.0, kRead);
+      j.at<float>(y, x) = float(kGain * double(shot(rng)) + read(rng));
+    }
+  double gain = 0.0, read_var = 0.0;
+  ASSERT_TRUE(EstimateNoiseModel(j, cv::Mat(), &gain, &read_var));
+  // 40000 samples in 16 bins: each bin's robust variance is good to ~3 %; the slope to ~5 %.
+  EXPECT_NEAR(gain, kGain, 0.05 * kGain);
+  // The read variance (4) is small against the shot variance of the levels (50..1000): the
+  // intercept is only loosely pinned.
+  EXPECT_LT(read_var, 40.0);
+}
+
+// --- the photon-limited plume ------------------------------------------------------------------
+
+constexpr int kBadPerKind = 8;
+
+// The synth's small plume through the camera model at 300 photo-electrons, bad pixels planted.
+class PhotonLimited : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    data_ = new TempDir("photon300");
+    synth::SynthOptions o;
+    o.sim = synth::SmokeSimOptions::Small();
+    o.frames = 2;
+    o.skip_frames = 24;
+    o.sensor.photons = 300;
+    o.sensor.hot_pixels = o.sensor.dead_pixels = o.sensor.saturated_pixels = kBadPerKind;
+    o.noise_seed = 5;
+    synth::Synthesize(o, data_->path());
+  }
+  static void TearDownTestSuite() {
+    delete data_;
+    data_ = nullptr;
+  }
+  static std::string Path(const std::string& name) { return data_->path() + "/" + name; }
+  static Volume Truth() { return VolumeSequence::Load(Path("truth")).ReadDensity(Path("truth"), 0); }
+
+  // The reconstruction of frame 0 with a config's overrides (on balanced.yaml).
+  static Volume Reconstruct(const std::string& config, std::vector<std::string> overrides,
+                            const std::string& out, ReconSummary* summary) {
+    const std::string base_path = kSource + "/configs/recon/balanced.yaml";
+    const ReconConfig base = ReconConfig::Load(base_path);
+    overrides.insert(overrides.end(), {"input.flat_field=flat_field/{camera}.tiff",
+                                       "input.dark_frame=dark_frame/{camera}.tiff",
+                                       "input.max_transmission=1.5", "output.vdb=false",
+                                       "output.png=false"});
+    ReconInputs in;
+    in.rig_path = Path("rig.yaml");
+    in.rig = calib::LoadRig(in.rig_path);
+    in.recording_dir = Path("recording");
+    in.config_path = kSource + "/configs/recon/" + config + ".yaml";
+    in.config = ReconConfig::Load(in.config_path, overrides, &base);
+    in.overwrite = true;
+    *summary = recon::Reconstruct(in, out);
+    return VolumeSequence::Load(out).ReadDensity(out, 0);
+  }
+
+  // Per planted bad pixel whose ray crosses the plume: the streak ratio, the error of the
+  // volume's line integral along the pixel's ray, |A_p (x - truth)|, over the rms of the same
+  // for the good pixels around it (1: no worse than the rays beside it). A streak
+  // is density put along one ray: its line integral is what it changes.
+  static std::vector<double> StreakRatios(const Volume& estimate, const Volume& truth) {
+    const YAML::Node planted = YAML::LoadFile(Path("truth/bad_pixels.yaml"));
+    const calib::Rig rig = calib::LoadRig(Path("rig.yaml"));
+    const Projector projector(truth.grid, rig.cameras, {});
+    Volume error(truth.grid);
+    for (std::size_t i = 0; i < error.data.size(); ++i)
+      error.data[i] = estimate.data[i] - truth.data[i];
+    std::vector<double> ratios;
+    for (int v = 0; v < projector.num_views(); ++v) {
+      const cv::Mat seen = projector.Forward(truth, v);
+      const cv::Mat off = projector.Forward(error, v);
+      double peak = 0.0;
+      cv::minMaxLoc(seen, nullptr, &peak);
+      EXPECT_GT(peak, 0.0) << "the truth is not in the rig's view";
+      std::vector<cv::Point> bad;
+      for (const char* kind : {"hot", "dead", "saturated"})
+        for (const auto& p : planted[rig.cameras[v].name][kind])
+          bad.emplace_back(p[0].as<int>(), p[1].as<int>());
+      auto is_bad = [&](cv::Point q) { return std::find(bad.begin(), bad.end(), q) != bad.end(); };
+      for (const cv::Point& p : bad) {
+        // Rays through the plume only: off it the hull leaves no voxel to streak.
+        if (seen.at<float>(p) < kOnPlume * peak) continue;
+        // The rms of the same error over the good pixels of its 7x7 neighbourhood, floored at
+        // 1 % of the peak line integral (an exact fit beside a ray would make any error a
+        // streak).
+        double sum2 = 0.0;
+        int n = 0;
+        for (int dy = -3; dy <= 3; ++dy)
+          for (int dx = -3; dx <= 3; ++dx) {
+            const cv::Point q = p + cv::Point(dx, dy);
+            if ((dx == 0 && dy == 0) || q.x < 0 || q.y < 0 || q.x >= seen.cols ||
+                q.y >= seen.rows || is_bad(q))
+              continue;
+            sum2 += double(off.at<float>(q)) * off.at<float>(q);
+            ++n;
+          }
+        if (n == 0) continue;
+        ratios.push_back(std::abs(off.at<float>(p)) / std::max(std::sqrt(sum2 / n), 0.01 * peak));
+      }
+    }
+    return ratios;
+  }
+
+  // A ray is on the plume where the truth's line integral is above this fraction of its peak.
+  static constexpr double kOnPlume = 0.02;
+  static TempDir* data_;
+};
+TempDir* PhotonLimited::data_ = nullptr;
+
+// A streak: the error of a bad pixel's line integral more than this many times the rms of its
+// neighbours' (for Gaussian errors a 4-sigma outlier, 1 in 16000; unmasked dead pixels reach
+// 20-250).
+constexpr double kStreakRatio = 4.0;
+
+// At 300 photons every method gives finite output, the planted bad pixels are all found and
+// reported, and none of them leaves a streak.
+TEST_F(PhotonLimited, EveryMethodFiniteBadPixelsReportedNoStreak) {
+  const Volume truth = Truth();
+  const std::vector<std::pair<std::string, std::vector<std::string>>> rows = {
+      {"balanced", {"temporal.sweeps=4", "temporal.outer_iterations=2"}},  // split Bregman + 4-D
+      {"fast", {}},
+      {"balanced", {"solver.method=sart", "temporal.enabled=false"}},
+      {"balanced", {"solver.method=sirt", "temporal.enabled=false"}},
+      {"balanced", {"solver.method=psart_tv", "temporal.enabled=false"}},
+      {"balanced", {"solver.method=split_bregman_tv", "temporal.enabled=false"}},
+  };
+  int streak_checked = 0;
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    const auto& [config, overrides] = rows[k];
+    std::string name = config;
+    for (const std::string& o : overrides) name += " " + o;
+    SCOPED_TRACE(name);
+    ReconSummary summary;
+    const std::string out = Path("recon" + std::to_string(k));
+    const Volume x = Reconstruct(config, overrides, out, &summary);
+    for (float v : x.data) ASSERT_TRUE(std::isfinite(v));
+    // Every planted bad pixel found, none more.
+    ASSERT_EQ(summary.input.cameras.size(), 3u);
+    EXPECT_TRUE(summary.input.weighted);
+    for (const CameraInputReport& c : summary.input.cameras) {
+      EXPECT_EQ(c.hot, kBadPerKind) << c.camera;
+      EXPECT_EQ(c.dead, kBadPerKind) << c.camera;
+      EXPECT_EQ(c.saturated, kBadPerKind) << c.camera;
+      EXPECT_EQ(c.noise_model, "estimated") << c.camera;
+    }
+    const YAML::Node report = YAML::LoadFile(out + "/report.yaml");
+    EXPECT_EQ(report["bad_pixels"]["total"].as<int>(), 3 * 3 * kBadPerKind);
+    EXPECT_EQ(report["bad_pixels"]["cam0"]["dead"].as<int>(), kBadPerKind);
+    const std::vector<double> ratios = StreakRatios(x, truth);
+    streak_checked = int(ratios.size());
+    for (double r : ratios) EXPECT_LT(r, kStreakRatio);
+
+  }
+  // Enough bad pixels on the plume's rays for the check to mean something.
+  EXPECT_GE(streak_checked, 4);
+}
+
+// The streak check is not vacuous: with the bad pixels used as if good, SART streaks.
+TEST_F(PhotonLimited, UnmaskedBadPixelsStreak) {
+  const Volume truth = Truth();
+  ReconSummary summary;
+  const Volume x = Reconstruct(
+      "balanced", {"solver.method=sart", "temporal.enabled=false", "input.mask_bad_pixels=false"},
+      Path("recon-unmasked"), &summary);
+  EXPECT_EQ(summary.input.Bad(), 0);  // none looked for
+  const std::vector<double> ratios = StreakRatios(x, truth);
+  ASSERT_FALSE(ratios.empty());
+  EXPECT_GT(*std::max_element(ratios.begin(), ratios.end()), kStreakRatio);
+}
+
+// A flat field that is missing or not an image: one line naming the file, non-zero exit.
+TEST_F(PhotonLimited, BadFlatFieldFileIsOneLineError) {
+  const std::string recon = kCli + " -q recon --overwrite --rig " + Path("rig.yaml") +
+                            " --recording " + Path("recording") + " --out " + Path("recon-bad") +
+                            " --set input.dark_frame=dark_frame/{camera}.tiff";
+  {
+    const auto r = RunCommand(recon + " --set 'input.flat_field=nowhere/{camera}.tiff' 2>&1");
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.output.find(Path("recording") + "/nowhere/cam0.tiff: missing (input.flat_field"),
+              std::string::npos)
+        << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
+  {
+    std::ofstream(Path("recording/flat_field/broken.tiff")) << "not a TIFF\n";
+    const auto r = RunCommand(recon + " --set 'input.flat_field=flat_field/broken.tiff' 2>&1");
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_NE(r.output.find("flat_field/broken.tiff: not a readable image"), std::string::npos)
+        << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
+}
+
+}  // namespace
+}  // namespace tomofluid::recon
