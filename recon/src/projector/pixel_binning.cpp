@@ -77,6 +77,40 @@ cv::Mat BinImage(const cv::Mat& image, int b) {
   return out;
 }
 
+void BinWeighted(const cv::Mat& image, const cv::Mat& weights, int b, cv::Mat* binned_image,
+                 cv::Mat* binned_weights) {
+  if (weights.type() != CV_32F || weights.size() != image.size())
+    throw std::invalid_argument(fmt::format("BinWeighted: weights {}x{} of type {} for a {}x{} image",
+                                            weights.cols, weights.rows, weights.type(), image.cols,
+                                            image.rows));
+  const cv::Mat plain = BinImage(image, b);  // checks the image and b
+  if (b == 1) {
+    *binned_image = image;
+    *binned_weights = weights;
+    return;
+  }
+  cv::Mat out = plain.clone(), sum_w(plain.size(), CV_32F, cv::Scalar(0.0f));
+  for (int v = 0; v < out.rows; ++v) {
+    float* dst = out.ptr<float>(v);
+    float* w_out = sum_w.ptr<float>(v);
+    for (int u = 0; u < out.cols; ++u) {
+      double wt = 0.0, wsum = 0.0;
+      for (int r = 0; r < b; ++r) {
+        const float* src = image.ptr<float>(v * b + r) + u * b;
+        const float* w = weights.ptr<float>(v * b + r) + u * b;
+        for (int c = 0; c < b; ++c) {
+          wt += double(w[c]) * src[c];
+          wsum += w[c];
+        }
+      }
+      if (wsum > 0.0) dst[u] = float(wt / wsum);
+      w_out[u] = float(wsum);
+    }
+  }
+  *binned_image = out;
+  *binned_weights = sum_w;
+}
+
 std::vector<calib::CameraModel> BinnedCameras(const std::vector<calib::CameraModel>& cameras,
                                               const std::vector<int>& binning) {
   if (binning.size() != cameras.size())

@@ -36,6 +36,14 @@ calib::CameraModel BinnedCamera(const calib::CameraModel& camera, int b);
 // The b x b block means of image (CV_32F) on BinnedCamera's pixel grid; b = 1 returns image.
 cv::Mat BinImage(const cv::Mat& image, int b);
 
+// The blocks of image weighted by weights (both CV_32F, the data term's inverse noise
+// variances, 0 for masked pixels): *binned_image the weighted block means, *binned_weights the
+// blocks' summed weights (the inverse variance of the weighted mean, so weighted least squares on
+// the blocks is weighted least squares on the pixels up to the variation within a block). A
+// block without weight gets its plain mean and weight 0. b = 1 returns the inputs.
+void BinWeighted(const cv::Mat& image, const cv::Mat& weights, int b, cv::Mat* binned_image,
+                 cv::Mat* binned_weights);
+
 // BinnedCamera of each camera with its block size binning[c].
 std::vector<calib::CameraModel> BinnedCameras(const std::vector<calib::CameraModel>& cameras,
                                               const std::vector<int>& binning);
