@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <random>
 #include <stdexcept>
 
@@ -96,9 +97,22 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   namespace fs = std::filesystem;
   fs::create_directories(out_dir);
-  SmokeSimulator sim(options.sim);
+  // The density source: our simulator, or the frames of an external one.
+  std::optional<SmokeSimulator> sim;
+  VolumeSequence external;
   SynthSummary summary;
-  summary.grid = sim.grid();
+  if (options.truth_from.empty()) {
+    sim.emplace(options.sim);
+    summary.grid = sim->grid();
+  } else {
+    external = VolumeSequence::Load(options.truth_from);
+    const std::size_t needed = std::size_t(options.skip_frames) + std::size_t(options.frames);
+    if (external.frames.size() < needed)
+      throw std::runtime_error(fmt::format(
+          "{}/volumes.yaml: {} frames, fewer than --skip {} + --frames {}", options.truth_from,
+          external.frames.size(), options.skip_frames, options.frames));
+    summary.grid = external.grid;
+  }
   const Grid& grid = summary.grid;
 
   if (options.rig == "orthographic") {
@@ -162,7 +176,7 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   fs::create_directories(truth_dir + "/velocity");
   VolumeSequence truth;
   truth.grid = grid;
-  truth.has_velocity = true;
+  truth.has_velocity = sim || external.has_velocity;
 
   if (sensor) WriteBadPixels(summary.cameras, sensors, truth_dir + "/bad_pixels.yaml");
 
@@ -171,16 +185,29 @@ SynthSummary Synthesize(const SynthOptions& options, const std::string& out_dir,
   const double frame_period_ns = 1e9 * options.sim.frame_dt_s;
   for (int f = 0; f < total; ++f) {
     auto t0 = std::chrono::steady_clock::now();
-    const SmokeStepStats stats = sim.StepFrame();
+    const SmokeStepStats stats = sim ? sim->StepFrame() : SmokeStepStats{};
     auto t1 = std::chrono::steady_clock::now();
     summary.simulate_s += std::chrono::duration<double>(t1 - t0).count();
     if (f >= options.skip_frames) {
       const int64_t index = f - options.skip_frames;
-      Volume extinction = sim.density();
-      for (float& v : extinction.data) v *= float(options.density_to_extinction_per_m);
-      // Velocity scaled likewise is not needed: it is in m/s already.
+      Volume extinction;
+      if (sim) {
+        extinction = sim->density();
+        for (float& v : extinction.data) v *= float(options.density_to_extinction_per_m);
+        // Velocity scaled likewise is not needed: it is in m/s already.
+        WriteNpy(VolumeSequence::VelocityPath(truth_dir, index), sim->Velocity());
+      } else {
+        const int64_t source = external.frames[std::size_t(f)];
+        extinction = external.ReadDensity(options.truth_from, source);
+        for (float v : extinction.data)
+          if (!std::isfinite(v) || v < 0.0f)
+            throw std::runtime_error(fmt::format("{}: density {} (expected finite and >= 0)",
+                                                 VolumeSequence::DensityPath(options.truth_from, source), v));
+        if (external.has_velocity)
+          WriteNpy(VolumeSequence::VelocityPath(truth_dir, index),
+                   external.ReadVelocity(options.truth_from, source));
+      }
       WriteNpy(VolumeSequence::DensityPath(truth_dir, index), extinction);
-      WriteNpy(VolumeSequence::VelocityPath(truth_dir, index), sim.Velocity());
       truth.frames.push_back(index);
       summary.max_divergence_per_s = std::max(summary.max_divergence_per_s, stats.max_divergence_per_s);
       for (int v = 0; v < renderer.num_views(); ++v) {

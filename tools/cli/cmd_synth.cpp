@@ -30,6 +30,10 @@ void RegisterSynth(CLI::App& app) {
                   "perspective rigs: imager width,height (default: one pixel per voxel at the box centre)")
       ->delimiter(',')->expected(2);
   cmd->add_option("--seed", args->options.sim.seed, "inflow noise seed")->capture_default_str();
+  cmd->add_option("--truth-from", args->options.truth_from,
+                  "render another simulator's frames instead of ours: a folder with volumes.yaml "
+                  "and density/frame_N.npy (extinction per metre; tools/bench/phiflow_smoke.py "
+                  "writes one); its grid replaces --small/--size");
   cmd->add_option("--noise-sigma", args->options.noise_sigma, "Gaussian noise, fraction of the peak optical depth")->capture_default_str();
   cmd->add_option("--photons", args->options.photons, "photon noise: photons per pixel of the bright field (0: off)")->capture_default_str();
   cmd->add_option("--noise-seed", args->options.noise_seed, "seed of the noise and the camera model")->capture_default_str();

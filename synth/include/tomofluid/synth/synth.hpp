@@ -7,7 +7,8 @@
 //                   Mono16 frames of transmitted light and, per camera, the frames the recon
 //                   converts them with, recording/flat_field/<camera>.tiff and
 //                   recording/dark_frame/<camera>.tiff (Mono32f, camera counts)
-//   truth/          volumes.yaml, density/ and velocity/ per frame (volume_sequence.hpp); with
+//   truth/          volumes.yaml, density/ and velocity/ per frame (volume_sequence.hpp): our
+//                   simulation's, or copied from SynthOptions::truth_from; with
 //                   planted bad pixels also bad_pixels.yaml (per camera: [x, y] of each kind)
 //
 // The images are rendered more finely than the reconstruction projector (supersampled rays and
@@ -31,6 +32,11 @@ using recon::ProjectorOptions;
 
 struct SynthOptions {
   SmokeSimOptions sim;
+  // A simulation of someone else's instead of ours: a folder in the truth/ layout
+  // (volumes.yaml, density/frame_N.npy as extinction per metre, velocity/ if it has one, see
+  // volume_sequence.hpp), e.g. written by tools/bench/phiflow_smoke.py. Its grid replaces sim's
+  // (sim.frame_dt_s still sets the frame rate); skip_frames and frames select its frames in order.
+  std::string truth_from;
   // Frames written, after skip_frames simulated but not written (the plume needs time to rise).
   int frames = 100;
   int skip_frames = 20;
