@@ -153,8 +153,8 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   report->load_s = SecondsSince(t0);
   views.solve_images = views.captured;
   // The hull from the full-resolution silhouettes: binned ones, dilated by dilate_px binned
-  // pixels, carve a looser hull (measured: 1.74 % of the volume against 1.54 % with blocks of
-  // 4-5 pixels, and 0.3 dB lower Avg. Proj. PSNR with the fast preset).
+  // pixels, carve a looser hull (measured on the 1024² rig of docs/BENCHMARKS.md, blocks of 4-5
+  // pixels: 1.74 % of the volume against 1.54 %, and 0.22 dB lower Avg. Proj. PSNR with fast).
   views.hull_cameras = in_.rig.cameras;
   if (cfg.use_visual_hull || novel_)
     for (const cv::Mat& im : full) views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));

@@ -72,8 +72,9 @@ struct FrameViews {
 };
 
 // Loads frame groups and makes their novel views. The captured images are binned
-// (ProjectorOptions::pixel_binning, pixel_binning.hpp) as they load, and every view, hull and
-// projector of the run sees the binned cameras. Novel views need an orthographic ring: the
+// (ProjectorOptions::pixel_binning, pixel_binning.hpp) as they load, and every view and
+// projector of the run sees the binned cameras (the hull is carved from the full-resolution
+// silhouettes through the rig's cameras). Novel views need an orthographic ring: the
 // captured cameras' own, or else (perspective rigs) one of virtual orthographic views
 // resampled from the captured images. Rigs where neither works run without them, and say so.
 class ViewStage {
@@ -84,9 +85,8 @@ class ViewStage {
   // novel, made with the first frame's novel views: their angles do not change).
   const Projector& captured() const { return captured_; }
   const Projector& solve() const { return all_ ? *all_ : captured_; }
-  // Pixels per side of each rig camera's blocks (1: unbinned), and the cameras the run solves on.
+  // Pixels per side of each rig camera's blocks (1: unbinned).
   const std::vector<int>& binning() const { return binning_; }
-  const std::vector<calib::CameraModel>& cameras() const { return cameras_; }
 
  private:
   void AddNovelViews(FrameViews* views, FrameReport* report);
