@@ -47,7 +47,7 @@ for n in $counts; do
       start=$(date +%s)
       while kill -0 "$timer" 2>/dev/null; do
         sleep "$SAMPLE_S"
-        pid=$(ps -o pid= --ppid "$timer" | head -n 1 | tr -d ' ')
+        pid=$(ps -o pid= --ppid "$timer" | head -n 1 | tr -d ' ' || true)  # none: it ended
         [ -n "$pid" ] && [ -r "/proc/$pid/status" ] || continue
         units=$(ls "$dir/progress" 2>/dev/null | grep -c '^unit_.*yaml$' || true)
         awk -v t=$(($(date +%s) - start)) -v u="$units" '/^VmHWM:/ {h = $2} /^VmRSS:/ {r = $2}

@@ -249,14 +249,14 @@ void StreamFrames(Run& run) {
 // the 4-D solve of each starts from its frames' own solves, never from another window's result,
 // so they can run in any order, at once, on any rank (in Jacobi and in Gauss-Seidel order, which
 // act inside a window). What a window shares with the one before it, the own solves of its
-// first 2 halo frames, it takes from that window: from memory when the same process solved it
+// first 2 x halo frames, it takes from that window: from memory when the same process solved it
 // just before, else from progress/shared_W/ once the rank that solves it says they are written
 // (WaitForNotice), or, when that window is recorded already, from there at once. So every frame
 // is solved on its own once, and with warm_start each starts from the solve of the frame before
 // it, as in one process: the results are the same on any number of ranks, bit for bit. With
 // warm_start the own solves are a chain through the whole recording, so the ranks take their
-// turns at them (the 4-D solves, most of the time, run side by side); without it only the 2 halo
-// shared frames wait.
+// turns at them (the 4-D solves, most of the time, run side by side); without it a window
+// solves its own frames first and then waits, if at all, for the 2 x halo shared ones.
 void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks) {
   const std::size_t T = run.frames.size();
   const std::vector<Window> windows =
@@ -274,24 +274,36 @@ void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks) {
       continue;
     }
     const Window& w = windows[i];
-    if (!held_for_next) {
+    std::vector<FrameReport> reports;  // the frames this window solves on their own
+    auto solve_own = [&](std::size_t from, std::vector<FrameResult>* into) {
+      for (std::size_t k = from; k < w.end; ++k) {
+        into->push_back(run.solver.Solve(run.frames[k]));
+        reports.push_back(into->back().report);
+        run.Progress(k);
+      }
+    };
+    if (held_for_next) {
+      solve_own(held_begin + held.size(), &held);
+    } else {
       held.clear();
       held_begin = w.begin;
+      const std::size_t shared_end = i > 0 ? windows[i - 1].end : w.begin;
+      // Without warm start the own solves do not depend on each other: this window's own
+      // frames first, while the rank before may still be at the shared ones.
+      const bool chain = run.in.config.warm_start;
+      std::vector<FrameResult> own;
+      if (!chain) solve_own(shared_end, &own);
       if (i > 0) {
         if (owner[i - 1] >= 0 && WaitForNotice(owner[i - 1]) != int64_t(i))
           throw std::logic_error("SolveInWindows: a notice for another window");
-        for (std::size_t k = w.begin; k < windows[i - 1].end; ++k) {
+        for (std::size_t k = w.begin; k < shared_end; ++k) {
           held.push_back(LoadFrame(run.views, run.recording, run.frames[k], run.in.config));
           held.back().density = run.records.ReadShared(i, run.frames[k], run.summary.grid);
         }
         if (!held.empty()) run.solver.Resume(held.back().density);
       }
-    }
-    std::vector<FrameReport> reports;  // the frames this window solves on their own
-    for (std::size_t k = held_begin + held.size(); k < w.end; ++k) {
-      held.push_back(run.solver.Solve(run.frames[k]));
-      reports.push_back(held.back().report);
-      run.Progress(k);
+      if (chain) solve_own(shared_end, &held);
+      for (FrameResult& f : own) held.push_back(std::move(f));
     }
     held.erase(held.begin(), held.begin() + (w.begin - held_begin));
     held_begin = w.begin;
