@@ -51,7 +51,8 @@ for n in $counts; do
         [ -n "$pid" ] && [ -r "/proc/$pid/status" ] || continue
         units=$(ls "$dir/progress" 2>/dev/null | grep -c '^unit_.*yaml$' || true)
         awk -v t=$(($(date +%s) - start)) -v u="$units" '/^VmHWM:/ {h = $2} /^VmRSS:/ {r = $2}
-          END { if (h) print t, u, h, r }' "/proc/$pid/status" >>"$dir.samples"
+          END { if (h) print t, u, h, r }' "/proc/$pid/status" >>"$dir.samples" 2>/dev/null ||
+          true  # it ended between the test and the read
       done
     fi
     wait "$timer"
