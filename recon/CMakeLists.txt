@@ -12,3 +12,7 @@ if(TOMOFLUID_WITH_OPENVDB)
   target_link_libraries(tomofluid_recon PRIVATE OpenVDB::openvdb)
   target_compile_definitions(tomofluid_recon PUBLIC TOMOFLUID_WITH_OPENVDB=1)
 endif()
+# The SIMD kernels of the solvers' per-voxel steps do every lane's arithmetic in the scalar
+# formula's order: no fused multiply-adds on the targets that have them, so that every CPU and
+# the scalar reference give the same floats.
+set_source_files_properties(src/temporal/volume_flow_simd.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -11,6 +11,7 @@
 
 #include "numerics/conjugate_gradient.hpp"
 #include "numerics/finite_differences.hpp"
+#include "temporal/volume_flow_simd.hpp"
 #include "tomofluid/recon/poisson_multigrid.hpp"
 #include "tomofluid/recon/primal_dual.hpp"
 
@@ -185,6 +186,67 @@ Vec3Field Upsample(const Vec3Field& u, const Dims& coarse, const Dims& fine) {
   return out;
 }
 
+// Runs f(iy, iz, row) over the grid's x rows (row: the index of the row's first voxel), z slices
+// in parallel.
+template <typename F>
+void ForEachRow(const Dims& d, F&& f) {
+#pragma omp parallel for schedule(static)
+  for (int iz = 0; iz < d.n[2]; ++iz)
+    for (int iy = 0; iy < d.n[1]; ++iy) f(iy, iz, std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz));
+}
+
+using DualField = std::array<Vec3Field, 3>;  // p[c][a]: dual of flow component c, axis a
+
+// SolveLevel's steps (1) and (2a) on one x row (simd::FlowPrimal): the thresholding of rho
+// (linearised at u0, with the gradient g of the warped x1w) from u, and u_c = v_c + theta div p_c
+// for every component, u updated in place (each voxel reads only its own u). The divergence's y
+// and z terms are hi - lo with hi the dual's own row (zeros at the axis' last row) and lo the
+// row before (zeros at the first): BackwardDivergence's value exactly (x - 0 = x, 0 - x = -x).
+void PrimalRow(const Dims& d, int iy, int iz, std::size_t row, float lambda_theta, float theta,
+               const Field& x0, const Field& x1w, const Vec3Field& g, const Vec3Field& u0,
+               const DualField& p, const float* zeros, Vec3Field* u_io) {
+  const std::ptrdiff_t sy = d.stride(1), sz = d.stride(2);
+  const bool y_hi = iy + 1 < d.n[1], y_lo = iy > 0, z_hi = iz + 1 < d.n[2], z_lo = iz > 0;
+  simd::FlowPrimalRow a;
+  a.n = d.n[0];
+  a.lambda_theta = lambda_theta;
+  a.theta = theta;
+  a.x0 = x0.data() + row;
+  a.x1w = x1w.data() + row;
+  for (int c = 0; c < 3; ++c) {
+    a.u[c] = (*u_io)[c].data() + row;
+    a.g[c] = g[c].data() + row;
+    a.u0[c] = u0[c].data() + row;
+    a.px[c] = p[c][0].data() + row;
+    const float* py = p[c][1].data() + row;
+    const float* pz = p[c][2].data() + row;
+    a.yh[c] = y_hi ? py : zeros;
+    a.yl[c] = y_lo ? py - sy : zeros;
+    a.zh[c] = z_hi ? pz : zeros;
+    a.zl[c] = z_lo ? pz - sz : zeros;
+  }
+  simd::FlowPrimal(a);
+}
+
+// SolveLevel's step (2b) on one x row (simd::FlowDual): the dual projection
+// p_c <- (p_c + tt grad u_c) / (1 + tt |grad u_c|) of every component (forward differences, 0
+// across the last voxel).
+void DualRow(const Dims& d, int iy, int iz, std::size_t row, float tt, const Vec3Field& u,
+             DualField* p_io) {
+  simd::FlowDualRow a;
+  a.n = d.n[0];
+  a.tt = tt;
+  a.y_hi = iy + 1 < d.n[1];
+  a.z_hi = iz + 1 < d.n[2];
+  for (int c = 0; c < 3; ++c) {
+    a.u = u[c].data() + row;
+    a.uy = a.y_hi ? a.u + d.stride(1) : a.u;  // read only when y_hi
+    a.uz = a.z_hi ? a.u + d.stride(2) : a.u;
+    for (int k = 0; k < 3; ++k) a.p[k] = (*p_io)[c][k].data() + row;
+    simd::FlowDual(a);
+  }
+}
+
 struct WarpEnergy {
   double data = 0.0, tv = 0.0, divergence = 0.0;
 };
@@ -208,10 +270,11 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
   const float div_step = div_substeps > 0 ? float(explicit_step / div_substeps) : 0.0f;
   std::optional<DivergenceProx> prox;
   if (explicit_substeps > kDivergenceMaxSubsteps) prox.emplace(d, penalty_step - explicit_step);
-  std::array<Vec3Field, 3> p;  // p[c][a]: dual of component c, axis a
+  DualField p;
   for (auto& pc : p)
     for (auto& pa : pc) pa.assign(n, 0.0f);
-  Vec3Field v = u, g, u0;
+  Vec3Field g, u0;
+  const Field zeros(std::size_t(d.n[0]), 0.0f);
   for (auto& f : g) f.resize(n);
   Field x1w(n);
   WarpEnergy energy;
@@ -229,38 +292,17 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
              g[2][i] * (f[2][i] - u0[2][i]);
     };
     for (int it = 0; it < o.iterations; ++it) {
-      // (1) Thresholding: v = argmin 1/(2 theta) |v - u|^2 + lambda |rho(v)|.
-      ForEach(d, [&](int, int, int, std::size_t i) {
-        const float r = rho(i, u);
-        const float gg = g[0][i] * g[0][i] + g[1][i] * g[1][i] + g[2][i] * g[2][i];
-        float step[3] = {0, 0, 0};
-        if (r < -lambda_theta * gg) {
-          for (int a = 0; a < 3; ++a) step[a] = lambda_theta * g[a][i];
-        } else if (r > lambda_theta * gg) {
-          for (int a = 0; a < 3; ++a) step[a] = -lambda_theta * g[a][i];
-        } else if (gg > 1e-12f) {
-          for (int a = 0; a < 3; ++a) step[a] = -r * g[a][i] / gg;
-        }
-        for (int a = 0; a < 3; ++a) v[a][i] = u[a][i] + step[a];
+      // (1) + (2) in two passes over memory: the thresholding v = argmin 1/(2 theta) |v - u|^2 +
+      // lambda |rho(v)| is pointwise and feeds only u_c = v_c + theta div p_c (the ROF primal
+      // step of each component), so v is never stored; then the dual projection of every
+      // component from grad u_c. The same arithmetic, in the same order, as the textbook's
+      // seven passes (v, then u_c and p_c component by component).
+      ForEachRow(d, [&](int iy, int iz, std::size_t row) {
+        PrimalRow(d, iy, iz, row, lambda_theta, theta, x0, x1w, g, u0, p, zeros.data(), &u);
       });
-      // (2) ROF of each component: u_c = v_c + theta div p_c, then the dual projection.
-      for (int c = 0; c < 3; ++c) {
-        ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
-          const int co[3] = {ix, iy, iz};
-          u[c][i] = v[c][i] + theta * (BackwardDiv(p[c][0], d, co, i, 0) +
-                                       BackwardDiv(p[c][1], d, co, i, 1) +
-                                       BackwardDiv(p[c][2], d, co, i, 2));
-        });
-        ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
-          const int co[3] = {ix, iy, iz};
-          const float gx = ForwardDiff(u[c], d, co, i, 0), gy = ForwardDiff(u[c], d, co, i, 1),
-                      gz = ForwardDiff(u[c], d, co, i, 2);
-          const float denom = 1.0f + tt * std::sqrt(gx * gx + gy * gy + gz * gz);
-          p[c][0][i] = (p[c][0][i] + tt * gx) / denom;
-          p[c][1][i] = (p[c][1][i] + tt * gy) / denom;
-          p[c][2][i] = (p[c][2][i] + tt * gz) / denom;
-        });
-      }
+      ForEachRow(d, [&](int iy, int iz, std::size_t row) {
+        DualRow(d, iy, iz, row, tt, u, &p);
+      });
       // (3) Divergence penalty: u += 2 eta zeta grad(div u), the rest by its implicit step.
       for (int k = 0; k < div_substeps; ++k) {
         const Field div = Divergence(u, d);

@@ -1,0 +1,47 @@
+// Internal: the 3-D flow's per-voxel steps (volume_flow.cpp, SolveLevel) on one x row, as SIMD
+// kernels (volume_flow_simd.cpp) compiled for every instruction set Highway targets and
+// dispatched at run time. Every lane does the scalar formula's operations in its order, without
+// fused multiply-adds (the file is compiled with -ffp-contract=off): the same floats on every
+// CPU and as the scalar reference.
+#pragma once
+
+#include <cstddef>
+
+namespace tomofluid::recon::simd {
+
+// Steps (1) and (2a) of one TV-L1 iteration on a row of n voxels: the thresholding of
+// rho = x1w - x0 + g . (u - u0) from u (v = u + step), then u_c = v_c + theta div p_c, in place.
+// The divergence of dual c: its x term from px[c] (the row of p[c][0]; BackwardDivergence with
+// Neumann ends), its y and z terms as yh[c] - yl[c] and zh[c] - zl[c] (the row itself, or zeros
+// past the axis' last row; the row before, or zeros at the first).
+struct FlowPrimalRow {
+  int n;
+  float lambda_theta, theta;
+  const float* x0;
+  const float* x1w;
+  const float* g[3];
+  const float* u0[3];
+  const float* px[3];
+  const float* yh[3];
+  const float* yl[3];
+  const float* zh[3];
+  const float* zl[3];
+  float* u[3];
+};
+void FlowPrimal(const FlowPrimalRow& row);
+
+// Step (2b) on a row of n voxels for one component: p <- (p + tt grad u) / (1 + tt |grad u|)
+// with forward differences (0 across the last voxel of an axis). uy, uz: the rows after u's
+// along y and z (read only where y_hi, z_hi).
+struct FlowDualRow {
+  int n;
+  float tt;
+  bool y_hi, z_hi;
+  const float* u;
+  const float* uy;
+  const float* uz;
+  float* p[3];
+};
+void FlowDual(const FlowDualRow& row);
+
+}  // namespace tomofluid::recon::simd
