@@ -207,30 +207,30 @@ std::vector<AnchorState> AnchorStates(const Projector& projector, const detail::
 }
 
 // Anchors: q <- project_{|q| <= w}(q + s (x_bar - c)) for L1, the prox of the conjugate of
-// w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)).
-void AnchorDualStep(const std::vector<float>& sigma_anchor, const std::vector<float>& x_bar,
-                    std::vector<AnchorState>* anchor) {
-  const std::size_t np = x_bar.size();
+// w |. - c|^2 for L2: q <- (q + s (x_bar - c)) / (1 + s / (2 w)). Over the domain (s is 0
+// outside the free voxels, where q stays 0).
+void AnchorDualStep(const detail::VoxelDomain& dom, const std::vector<float>& sigma_anchor,
+                    const std::vector<float>& x_bar, std::vector<AnchorState>* anchor) {
   for (AnchorState& a : *anchor) {
     const float w = a.weight;
     float* q = a.dual.data();
     const float* c = a.target.data();
-#pragma omp parallel for schedule(static)
-    for (std::size_t i = 0; i < np; ++i) {
+    const bool l1 = a.l1;
+    dom.ForEachIndex([&](std::size_t i) {
       const float s = sigma_anchor[i];
       const float v = q[i] + s * (x_bar[i] - c[i]);
-      q[i] = a.l1 ? std::clamp(v, -w, w) : v / (1.0f + s / (2.0f * w));
-    }
+      q[i] = l1 ? std::clamp(v, -w, w) : v / (1.0f + s / (2.0f * w));
+    });
   }
 }
 
 // One SART sweep from x with the row weights M_v (the data term's gradient step, view by view,
 // in the metric S); returns the squared residual. ray: per view, scratch of the view's size;
-// update: zero, and left zero.
+// update: zero on the domain, and left so (outside it, where step_scale is 0, the
+// back-projection's sums are not read).
 double DataSweep(const Projector& projector, const detail::SartSystem& sys, const TvTerms& terms,
-                 bool clamp, std::vector<std::vector<float>>* ray, std::vector<float>* x,
-                 std::vector<float>* update) {
-  const std::size_t np = sys.np;
+                 const detail::VoxelDomain& dom, bool clamp, std::vector<std::vector<float>>* ray,
+                 std::vector<float>* x, std::vector<float>* update) {
   double res2 = 0.0;
   for (int v = 0; v < projector.num_views(); ++v) {
     float* t = (*ray)[v].data();
@@ -239,12 +239,11 @@ double DataSweep(const Projector& projector, const detail::SartSystem& sys, cons
     const float* scale = sys.step_scale[v].data();
     float* xv = x->data();
     float* upd = update->data();
-#pragma omp parallel for schedule(static)
-    for (std::size_t i = 0; i < np; ++i) {
-      float value = xv[i] + scale[i] * upd[i];
+    dom.ForEachIndex([&](std::size_t i) {
+      const float value = xv[i] + scale[i] * upd[i];
       upd[i] = 0.0f;
       xv[i] = clamp ? std::max(value, 0.0f) : value;
-    }
+    });
   }
   return res2;
 }
@@ -283,44 +282,57 @@ Volume SolvePsartTv(const Projector& full_projector, const std::vector<cv::Mat>&
   std::vector<std::vector<float>> ray(num_views);
   for (int v = 0; v < num_views; ++v) ray[v].resize(terms.row_weight[v].size());
 
+  // Every per-voxel pass runs over the free voxels and their neighbours only (VoxelDomain):
+  // x, x_bar, p and the anchors' duals stay zero outside (sigma and the metric are 0 there).
+  const detail::VoxelDomain dom(pg, sys.free_padded);
+  using Edges = detail::PaddedGrid::Edges;
   std::vector<float> p0(np, 0.0f), p1(np, 0.0f), p2(np, 0.0f);
   float* const p[3] = {p0.data(), p1.data(), p2.data()};
   const float* const pc[3] = {p0.data(), p1.data(), p2.data()};
-  std::vector<float> x_bar = x, x_old(np), update(np, 0.0f);
+  std::vector<float> x_bar = x, x_old(np, 0.0f), update(np, 0.0f);
   const std::vector<float>& free = sys.free_padded;
   rep.stop_reason = "iterations";
   for (int it = 0; it < options.iterations; ++it) {
     // Dual step: p <- project_{|p| <= alpha}(p + sigma grad x_bar).
-    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
+    const float* xb = x_bar.data();
+    dom.ForEachVoxelSimd([&](std::ptrdiff_t i, const Edges& edges) {
       float g[3];
-      pg.Gradient(x_bar.data(), py, pz, px, i, g);
+      pg.Gradient(xb, i, edges, g);
       const float q0 = p[0][i] + sigma[i] * g[0], q1 = p[1][i] + sigma[i] * g[1],
                   q2 = p[2][i] + sigma[i] * g[2];
       const float norm = std::sqrt(q0 * q0 + q1 * q1 + q2 * q2);
-      const float shrink = norm > alpha ? alpha / norm : 1.0f;
+      const float shrink = norm > alpha ? alpha / std::max(norm, alpha) : 1.0f;
       p[0][i] = q0 * shrink;
       p[1][i] = q1 * shrink;
       p[2][i] = q2 * shrink;
     });
-    AnchorDualStep(steps.sigma_anchor, x_bar, &anchor);
+    AnchorDualStep(dom, steps.sigma_anchor, x_bar, &anchor);
     // Primal step: z = x - S K^T y = x + S (div p - sum q), then one SART sweep from z: the
     // data term's gradient step, view by view, in the same metric.
-    x_old = x;
-    pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {
-      float kt = -pg.Divergence(pc, py, pz, px, i);
+    dom.ForEachVoxelSimd([&](std::ptrdiff_t i, const Edges& edges) {
+      float kt = -pg.Divergence(pc, i, edges);
       for (const AnchorState& a : anchor) kt += a.dual[i];
+      x_old[i] = x[i];
       x[i] = (x_old[i] - metric[i] * kt) * free[i];
     });
-    const double res2 = DataSweep(projector, sys, terms, options.nonnegative, &ray, &x, &update);
-    double change2 = 0.0, norm2 = 0.0;
-#pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
-    for (std::size_t i = 0; i < np; ++i) {
-      const double d = double(x[i]) - x_old[i];
-      change2 += d * d;
-      norm2 += double(x[i]) * x[i];
-      x_bar[i] = 2.0f * x[i] - x_old[i];
-    }
-    rep.total_variation.push_back(pg.TotalVariation(x.data()));
+    const double res2 =
+        DataSweep(projector, sys, terms, dom, options.nonnegative, &ray, &x, &update);
+    double change2 = 0.0, norm2 = 0.0, tv = 0.0;
+    const std::vector<detail::VoxelDomain::Run>& runs = dom.runs();
+    // The change, x_bar = 2 x - x_old and TV(x), run by run in one pass.
+#pragma omp parallel for reduction(+ : change2, norm2, tv) schedule(static)
+    for (int c = 0; c < dom.chunks(); ++c)
+      for (std::size_t k = dom.ChunkBegin(c); k < dom.ChunkBegin(c + 1); ++k) {
+        const detail::VoxelDomain::Run& r = runs[k];
+        for (std::ptrdiff_t i = r.row + r.x_begin; i < r.row + r.x_end; ++i) {
+          const double d = double(x[i]) - x_old[i];
+          change2 += d * d;
+          norm2 += double(x[i]) * x[i];
+          x_bar[i] = 2.0f * x[i] - x_old[i];
+        }
+        pg.AddRowTotalVariation(x.data(), r.py, r.pz, r.x_begin, r.x_end, &tv);
+      }
+    rep.total_variation.push_back(tv);
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
   std::vector<const std::vector<float>*> targets;

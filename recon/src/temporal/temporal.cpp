@@ -90,7 +90,7 @@ std::vector<VectorVolume> FlowStep(const std::vector<Volume>& x, const VolumeFlo
   std::vector<VectorVolume> u(x.size() - 1);
   for (std::size_t t = 0; t + 1 < x.size(); ++t) {
     VolumeFlowReport fr;
-    u[t] = ComputeVolumeFlow(x[t], x[t + 1], flow, &fr);
+    u[t] = ComputeVolumeFlow(x[t], x[t + 1], flow, rep ? &fr : nullptr);
     if (rep && !fr.data_term.empty()) {
       rep->flow_data += fr.data_term.back();
       rep->flow_tv += fr.tv_term.back();

@@ -186,15 +186,6 @@ Vec3Field Upsample(const Vec3Field& u, const Dims& coarse, const Dims& fine) {
   return out;
 }
 
-// Runs f(iy, iz, row) over the grid's x rows (row: the index of the row's first voxel), z slices
-// in parallel.
-template <typename F>
-void ForEachRow(const Dims& d, F&& f) {
-#pragma omp parallel for schedule(static)
-  for (int iz = 0; iz < d.n[2]; ++iz)
-    for (int iy = 0; iy < d.n[1]; ++iy) f(iy, iz, std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz));
-}
-
 using DualField = std::array<Vec3Field, 3>;  // p[c][a]: dual of flow component c, axis a
 
 // SolveLevel's steps (1) and (2a) on one x row (simd::FlowPrimal): the thresholding of rho
@@ -252,8 +243,9 @@ struct WarpEnergy {
 };
 
 // TV-L1 on one level from the initial flow u (updated in place).
-WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlowOptions& o,
-                      Vec3Field* u_io, std::vector<WarpEnergy>* per_warp) {
+// per_warp: where to add the energy after each warp (nullptr: not measured).
+void SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlowOptions& o,
+                Vec3Field* u_io, std::vector<WarpEnergy>* per_warp) {
   Vec3Field& u = *u_io;
   const std::size_t n = d.size();
   const float lambda_theta = float(o.lambda * o.theta), theta = float(o.theta);
@@ -277,32 +269,64 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
   const Field zeros(std::size_t(d.n[0]), 0.0f);
   for (auto& f : g) f.resize(n);
   Field x1w(n);
-  WarpEnergy energy;
   for (int w = 0; w < o.warps; ++w) {
     u0 = u;
-    ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
-      const float qx = ix + u0[0][i], qy = iy + u0[1][i], qz = iz + u0[2][i];
-      x1w[i] = Sample(x1, d, qx, qy, qz);
-      g[0][i] = 0.5f * (Sample(x1, d, qx + 1, qy, qz) - Sample(x1, d, qx - 1, qy, qz));
-      g[1][i] = 0.5f * (Sample(x1, d, qx, qy + 1, qz) - Sample(x1, d, qx, qy - 1, qz));
-      g[2][i] = 0.5f * (Sample(x1, d, qx, qy, qz + 1) - Sample(x1, d, qx, qy, qz - 1));
-    });
+    // x1 warped by u0 and its gradient there (central differences of trilinear samples).
+    if (d.n[0] >= 2) {
+#pragma omp parallel for schedule(static)
+      for (int iz = 0; iz < d.n[2]; ++iz)
+        for (int iy = 0; iy < d.n[1]; ++iy) {
+          const std::size_t row = std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz);
+          simd::FlowWarpRow a{d.n[0], d.n[1], d.n[2], iy, iz, x1.data(),
+                              {u0[0].data() + row, u0[1].data() + row, u0[2].data() + row},
+                              x1w.data() + row,
+                              {g[0].data() + row, g[1].data() + row, g[2].data() + row}};
+          simd::FlowWarp(a);
+        }
+    } else {  // a grid one voxel wide along x (simd::FlowWarp loads x pairs)
+      ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+        const float qx = ix + u0[0][i], qy = iy + u0[1][i], qz = iz + u0[2][i];
+        x1w[i] = Sample(x1, d, qx, qy, qz);
+        g[0][i] = 0.5f * (Sample(x1, d, qx + 1, qy, qz) - Sample(x1, d, qx - 1, qy, qz));
+        g[1][i] = 0.5f * (Sample(x1, d, qx, qy + 1, qz) - Sample(x1, d, qx, qy - 1, qz));
+        g[2][i] = 0.5f * (Sample(x1, d, qx, qy, qz + 1) - Sample(x1, d, qx, qy, qz - 1));
+      });
+    }
     auto rho = [&](std::size_t i, const Vec3Field& f) {
       return x1w[i] - x0[i] + g[0][i] * (f[0][i] - u0[0][i]) + g[1][i] * (f[1][i] - u0[1][i]) +
              g[2][i] * (f[2][i] - u0[2][i]);
     };
     for (int it = 0; it < o.iterations; ++it) {
-      // (1) + (2) in two passes over memory: the thresholding v = argmin 1/(2 theta) |v - u|^2 +
-      // lambda |rho(v)| is pointwise and feeds only u_c = v_c + theta div p_c (the ROF primal
-      // step of each component), so v is never stored; then the dual projection of every
-      // component from grad u_c. The same arithmetic, in the same order, as the textbook's
-      // seven passes (v, then u_c and p_c component by component).
-      ForEachRow(d, [&](int iy, int iz, std::size_t row) {
-        PrimalRow(d, iy, iz, row, lambda_theta, theta, x0, x1w, g, u0, p, zeros.data(), &u);
-      });
-      ForEachRow(d, [&](int iy, int iz, std::size_t row) {
-        DualRow(d, iy, iz, row, tt, u, &p);
-      });
+      // (1) + (2): the thresholding v = argmin 1/(2 theta) |v - u|^2 + lambda |rho(v)| is
+      // pointwise and feeds only u_c = v_c + theta div p_c (the ROF primal step of each
+      // component), so v is never stored (PrimalRow); then the dual projection of every
+      // component from grad u_c (DualRow). The same arithmetic, in the same order, as the
+      // textbook's seven passes (v, then u_c and p_c component by component), in one sweep
+      // over memory: slice z - 1's duals right after slice z's primal step, while both are in
+      // cache. That order is exact: the primal step of slice z reads the old duals of slices z
+      // and z - 1 only, and the duals of slice z - 1 read u of slices z - 1 and z only. Each
+      // thread sweeps a block of slices and takes its last slice's duals after the others'
+      // primal steps (the next block's first slice reads that slice's old duals).
+#pragma omp parallel
+      {
+        const int threads = omp_get_num_threads(), t = omp_get_thread_num();
+        const int per = d.n[2] / threads, extra = d.n[2] % threads;
+        const int z0 = t * per + std::min(t, extra), z1 = z0 + per + (t < extra ? 1 : 0);
+        auto slice = [&](int iz, auto&& row_step) {
+          for (int iy = 0; iy < d.n[1]; ++iy)
+            row_step(iy, iz, std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz));
+        };
+        auto primal = [&](int iy, int iz, std::size_t row) {
+          PrimalRow(d, iy, iz, row, lambda_theta, theta, x0, x1w, g, u0, p, zeros.data(), &u);
+        };
+        auto dual = [&](int iy, int iz, std::size_t row) { DualRow(d, iy, iz, row, tt, u, &p); };
+        for (int iz = z0; iz < z1; ++iz) {
+          slice(iz, primal);
+          if (iz > z0) slice(iz - 1, dual);
+        }
+#pragma omp barrier
+        if (z1 > z0) slice(z1 - 1, dual);
+      }
       // (3) Divergence penalty: u += 2 eta zeta grad(div u), the rest by its implicit step.
       for (int k = 0; k < div_substeps; ++k) {
         const Field div = Divergence(u, d);
@@ -313,7 +337,7 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
       }
       if (prox) prox->Apply(&u);
     }
-    energy = WarpEnergy{};
+    if (!per_warp) continue;  // the energies are reported for the finest level only
     const Field div = Divergence(u, d);
     double data = 0.0, tv = 0.0, dv = 0.0;
 #pragma omp parallel for reduction(+ : data, tv, dv) schedule(static)
@@ -330,10 +354,8 @@ WarpEnergy SolveLevel(const Field& x0, const Field& x1, const Dims& d, const Vol
           }
           dv += double(div[i]) * div[i];
         }
-    energy = {data, tv, dv};
-    if (per_warp) per_warp->push_back(energy);
+    per_warp->push_back(WarpEnergy{data, tv, dv});
   }
-  return energy;
 }
 
 Dims DimsOf(const Grid& g) { return Dims{{g.nx, g.ny, g.nz}}; }
@@ -393,7 +415,9 @@ VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeF
   for (int level = int(dims.size()) - 1; level >= 0; --level) {
     if (level + 1 < int(dims.size())) u = Upsample(u, dims[level + 1], dims[level]);
     std::vector<WarpEnergy> per_warp;
-    SolveLevel(p0[level], p1[level], dims[level], options, &u, level == 0 ? &per_warp : nullptr);
+    // The energies only for a report (the finest level's, after each warp).
+    SolveLevel(p0[level], p1[level], dims[level], options, &u,
+               level == 0 && report ? &per_warp : nullptr);
     for (const WarpEnergy& e : per_warp) {
       rep.data_term.push_back(e.data);
       rep.tv_term.push_back(e.tv);

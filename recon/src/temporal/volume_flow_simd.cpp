@@ -7,6 +7,9 @@
 
 #include <hwy/highway.h>
 
+#include <cstdint>
+#include <cstring>
+
 #include "temporal/volume_flow_simd.hpp"
 
 HWY_BEFORE_NAMESPACE();
@@ -98,6 +101,98 @@ void FlowDual(const FlowDualRow& a) {
   DualVoxels(d1, a, n - 1, hn::Zero(d1));
 }
 
+// The trilinear sample of x1 at clamped coordinates (Sample in volume_flow.cpp): per axis the
+// clamped coordinate's cell index and weight, then the cell's x pairs as 64-bit loads.
+template <class D>
+struct Axis {
+  hn::Vec<hn::RebindToSigned<D>> i;
+  hn::Vec<D> w;
+};
+
+template <class D>
+HWY_INLINE Axis<D> Locate(D d, hn::Vec<D> q, int n) {
+  const hn::RebindToSigned<D> di;
+  const hn::Vec<D> lo = hn::Zero(d), hi = hn::Set(d, float(n - 1));
+  const hn::Vec<D> c = hn::IfThenElse(hn::Lt(q, lo), lo, hn::IfThenElse(hn::Lt(hi, q), hi, q));
+  Axis<D> a;
+  a.i = hn::Min(hn::ConvertTo(di, c), hn::Set(di, n - 2 > 0 ? n - 2 : 0));
+  a.w = c - hn::ConvertTo(d, a.i);
+  return a;
+}
+
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE V Lerp(V a, V b, V t) {
+  return a + t * (b - a);
+}
+
+// lo[j] = f[index[j] + offset], hi[j] = f[index[j] + offset + 1].
+template <class D>
+HWY_INLINE void Pairs(D d, const float* HWY_RESTRICT f, const int32_t* HWY_RESTRICT index,
+                      std::ptrdiff_t offset, hn::Vec<D>& lo, hn::Vec<D>& hi) {
+  HWY_ALIGN float pairs[2 * hn::MaxLanes(d)];
+  for (std::size_t j = 0; j < hn::Lanes(d); ++j)
+    std::memcpy(pairs + 2 * j, f + index[j] + offset, 8);
+  hn::LoadInterleaved2(d, pairs, lo, hi);
+}
+
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE V Trilinear(D d, const FlowWarpRow& a, const Axis<D>& x, const Axis<D>& y,
+                       const Axis<D>& z) {
+  const hn::RebindToSigned<D> di;
+  const std::ptrdiff_t stride_y = a.nx, stride_z = std::ptrdiff_t(a.nx) * a.ny;
+  const std::ptrdiff_t sy = a.ny > 1 ? stride_y : 0, sz = a.nz > 1 ? stride_z : 0;
+  HWY_ALIGN int32_t index[hn::MaxLanes(di)];
+  hn::Store(x.i + hn::Set(di, int32_t(stride_y)) * y.i + hn::Set(di, int32_t(stride_z)) * z.i, di,
+            index);
+  V p0, p1, p2, p3, p4, p5, p6, p7;
+  Pairs(d, a.x1, index, 0, p0, p1);
+  Pairs(d, a.x1, index, sy, p2, p3);
+  Pairs(d, a.x1, index, sz, p4, p5);
+  Pairs(d, a.x1, index, sz + sy, p6, p7);
+  const V c00 = Lerp<D>(p0, p1, x.w), c10 = Lerp<D>(p2, p3, x.w);
+  const V c01 = Lerp<D>(p4, p5, x.w), c11 = Lerp<D>(p6, p7, x.w);
+  return Lerp<D>(Lerp<D>(c00, c10, y.w), Lerp<D>(c01, c11, y.w), z.w);
+}
+
+// Lanes [ix, ix + Lanes(d)) of a row from u0 (rows of the lanes), into x1w and g.
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE void WarpVoxels(D d, const FlowWarpRow& a, int ix, const float* u0x, const float* u0y,
+                           const float* u0z, float* x1w, float* g0, float* g1, float* g2) {
+  const V one = hn::Set(d, 1.0f), half = hn::Set(d, 0.5f);
+  const V qx = hn::Iota(d, float(ix)) + hn::LoadU(d, u0x);
+  const V qy = hn::Set(d, float(a.iy)) + hn::LoadU(d, u0y);
+  const V qz = hn::Set(d, float(a.iz)) + hn::LoadU(d, u0z);
+  const Axis<D> x = Locate(d, qx, a.nx), y = Locate(d, qy, a.ny), z = Locate(d, qz, a.nz);
+  hn::StoreU(Trilinear(d, a, x, y, z), d, x1w);
+  const Axis<D> xp = Locate(d, qx + one, a.nx), xm = Locate(d, qx - one, a.nx);
+  hn::StoreU(half * (Trilinear(d, a, xp, y, z) - Trilinear(d, a, xm, y, z)), d, g0);
+  const Axis<D> yp = Locate(d, qy + one, a.ny), ym = Locate(d, qy - one, a.ny);
+  hn::StoreU(half * (Trilinear(d, a, x, yp, z) - Trilinear(d, a, x, ym, z)), d, g1);
+  const Axis<D> zp = Locate(d, qz + one, a.nz), zm = Locate(d, qz - one, a.nz);
+  hn::StoreU(half * (Trilinear(d, a, x, y, zp) - Trilinear(d, a, x, y, zm)), d, g2);
+}
+
+void FlowWarp(const FlowWarpRow& a) {
+  const hn::ScalableTag<float> d;
+  const int n = a.nx, N = int(hn::Lanes(d));
+  int ix = 0;
+  for (; ix + N <= n; ix += N)
+    WarpVoxels(d, a, ix, a.u0[0] + ix, a.u0[1] + ix, a.u0[2] + ix, a.x1w + ix, a.g[0] + ix,
+               a.g[1] + ix, a.g[2] + ix);
+  if (ix == n) return;
+  // The tail through whole vectors of copies (the lanes past the row sample clamped
+  // positions and are dropped).
+  const int k = n - ix;
+  HWY_ALIGN float in[3][hn::MaxLanes(d)], out[4][hn::MaxLanes(d)];
+  for (int c = 0; c < 3; ++c)
+    for (int j = 0; j < N; ++j) in[c][j] = a.u0[c][ix + (j < k ? j : k - 1)];
+  WarpVoxels(d, a, ix, in[0], in[1], in[2], out[0], out[1], out[2], out[3]);
+  for (int j = 0; j < k; ++j) {
+    a.x1w[ix + j] = out[0][j];
+    for (int c = 0; c < 3; ++c) a.g[c][ix + j] = out[c + 1][j];
+  }
+}
+
 }  // namespace HWY_NAMESPACE
 }  // namespace tomofluid::recon::simd
 HWY_AFTER_NAMESPACE();
@@ -107,9 +202,11 @@ namespace tomofluid::recon::simd {
 
 HWY_EXPORT(FlowPrimal);
 HWY_EXPORT(FlowDual);
+HWY_EXPORT(FlowWarp);
 
 void FlowPrimal(const FlowPrimalRow& row) { HWY_DYNAMIC_DISPATCH(FlowPrimal)(row); }
 void FlowDual(const FlowDualRow& row) { HWY_DYNAMIC_DISPATCH(FlowDual)(row); }
+void FlowWarp(const FlowWarpRow& row) { HWY_DYNAMIC_DISPATCH(FlowWarp)(row); }
 
 }  // namespace tomofluid::recon::simd
 #endif

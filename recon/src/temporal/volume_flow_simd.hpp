@@ -44,4 +44,17 @@ struct FlowDualRow {
 };
 void FlowDual(const FlowDualRow& row);
 
+// The linearisation of one warp on the x row (iy, iz) of an nx x ny x nz grid (nx >= 2):
+// x1w = x1 at q = (ix, iy, iz) + u0, and g = its central differences
+// 0.5 (x1(q + e_a) - x1(q - e_a)), every sample trilinear with coordinates clamped to the grid
+// (volume_flow.cpp's Sample). x1: the whole field; u0, x1w, g: the row's.
+struct FlowWarpRow {
+  int nx, ny, nz, iy, iz;
+  const float* x1;
+  const float* u0[3];
+  float* x1w;
+  float* g[3];
+};
+void FlowWarp(const FlowWarpRow& row);
+
 }  // namespace tomofluid::recon::simd
