@@ -49,45 +49,6 @@ struct PaddedGrid {
   struct Edges {
     bool x_lo, x_hi, y_lo, y_hi, z_lo, z_hi;
   };
-  // f(padded index, Edges) over the grid's voxels, planes in parallel, row by row: a row's
-  // first and last voxels apart and its interior in a SIMD loop, where the x flags are
-  // constants (true) and the y and z flags the row's, so that f's branches on them fold away.
-  // f must touch only voxel i's outputs (the interior runs as SIMD lanes).
-  template <typename F>
-  void ForEachVoxelSimd(F&& f) const {
-#pragma omp parallel for schedule(static)
-    for (int py = 1; py <= ny; ++py)
-      for (int pz = 1; pz <= nz; ++pz) Row(py, pz, f);
-  }
-  // The same for one row (py, pz), in this thread.
-  template <typename F>
-  void Row(int py, int pz, F&& f) const {
-    const bool y_lo = py > 1, y_hi = py < ny, z_lo = pz > 1, z_hi = pz < nz;
-    const std::ptrdiff_t row = sz * pz + sy * py;
-    if (nx == 1) {
-      f(row + 1, Edges{false, false, y_lo, y_hi, z_lo, z_hi});
-      return;
-    }
-    f(row + 1, Edges{false, true, y_lo, y_hi, z_lo, z_hi});
-#pragma omp simd
-    for (int px = 2; px < nx; ++px) f(row + px, Edges{true, true, y_lo, y_hi, z_lo, z_hi});
-    f(row + nx, Edges{true, false, y_lo, y_hi, z_lo, z_hi});
-  }
-  // Sets the padding layer of a padded field to zero.
-  void ZeroPadding(float* x) const {
-    const std::ptrdiff_t plane = sy;
-#pragma omp parallel for schedule(static)
-    for (int py = 0; py <= ny + 1; ++py) {
-      float* p = x + plane * py;
-      if (py == 0 || py == ny + 1) {
-        std::fill(p, p + plane, 0.0f);
-        continue;
-      }
-      std::fill(p, p + sz, 0.0f);
-      std::fill(p + sz * (nz + 1), p + plane, 0.0f);
-      for (int pz = 1; pz <= nz; ++pz) p[sz * pz] = p[sz * pz + nx + 1] = 0.0f;
-    }
-  }
   // ForwardDifference and BackwardDivergence by the flags of Edges (every neighbour read is in
   // the padded layout, so both sides of a select may be loaded): the same values.
   static float Fd(const float* x, std::ptrdiff_t i, std::ptrdiff_t stride, bool hi) {
@@ -235,7 +196,10 @@ class VoxelDomain {
       for (std::ptrdiff_t i = begin; i < end; ++i) *sum += f(std::size_t(i));
     });
   }
-  // f(padded index, PaddedGrid::Edges) over the voxels, in parallel (PaddedGrid::ForEachVoxelSimd).
+  // f(padded index, PaddedGrid::Edges) over the voxels, in parallel: a run's first and last
+  // voxels apart where they end the grid's row, its interior in a SIMD loop where the x flags
+  // are constants (true) and the y and z flags the row's, so that f's branches on them fold
+  // away. f must touch only voxel i's outputs (the interior runs as SIMD lanes).
   template <typename F>
   void ForEachVoxelSimd(F&& f) const {
     const int chunks = int(chunk_.size()) - 1;
