@@ -21,3 +21,7 @@ if(TOMOFLUID_WITH_MPI)
     # mpi.h in C++ would pull in the C++ bindings (deprecated since MPI 2.2, removed in 3.0)
     COMPILE_DEFINITIONS "TOMOFLUID_WITH_MPI=1;OMPI_SKIP_MPICXX=1;MPICH_SKIP_MPICXX=1")
 endif()
+# The SIMD kernels of the solvers' per-voxel steps do every lane's arithmetic in the scalar
+# formula's order: no fused multiply-adds on the targets that have them, so that every CPU and
+# the scalar reference give the same floats.
+set_source_files_properties(src/temporal/volume_flow_simd.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
