@@ -62,7 +62,8 @@ input:                       # only for recordings of quantity `intensity` (tran
   min_transmission: 1.0e-4   # floor of (I - D) / (F - D), keeps -ln finite (tau <= 9.2)
   max_transmission: 1.0      # its ceiling (1: tau >= 0; noisy recordings: 1.5, so empty pixels' noise is not clipped into a positive bias)
   saturation_level: 0        # counts at or above which a pixel is saturated (0: the recording's full scale, 2^bit_depth - 1)
-  mask_bad_pixels: true      # saturated, hot (dark frame) and dead (flat field) pixels left out of the data term, reported in report.yaml
+  mask_bad_pixels: true      # find saturated, hot (dark frame) and dead (flat field) pixels; never use their values; report them (report.yaml: bad_pixels)
+  fill_bad_pixels: true      # true: fit the median of their good neighbours in their place (no free ray for SART to streak along); false: weight 0
   weighting: auto            # data term weighted by 1 / var(tau) per pixel: auto (on for intensity) | on | off
   gain_counts_per_e: 0.0     # noise model var(I - D) = read_noise_counts^2 + gain * (I - D); 0: estimated from the images
   read_noise_counts: 0.0     # read noise, rms counts (with gain_counts_per_e > 0)

@@ -105,26 +105,32 @@ TEST(Input, ScalarLevelsClampToFiniteOpticalDepth) {
   EXPECT_NEAR(tau.at<float>(1, 1), -std::log(2900.0 / 3000.0), 1e-5);
 }
 
-// The noise model fitted to a flat-lit image of known gain and read noise.
+// The noise model fitted to a vignetted flat-lit image of known gain and read noise, with an
+// absorbing disc of sharp structure in its middle that the fit must not take for noise.
 TEST(Input, NoiseModelEstimatedFromOneImage) {
   std::mt19937 rng(3);
-  constexpr double kGain = 0.5, kRead = 2.0;
-  cv::Mat j(200, 200, CV_32F);
+  constexpr double kGain = 0.5, kRead = 6.0;
+  cv::Mat j(200, 200, CV_32F), response(200, 200, CV_32F);
   for (int y = 0; y < j.rows; ++y)
     for (int x = 0; x < j.cols; ++x) {
-      // A smooth ramp of levels, 100..2000 counts.
-      const double level = 100.0 + 1900.0 * (x + y) / 400.0;
-      std::poisson_distribution<long> shot(level / kGain);
+      const double r2 = (std::pow(x - 100.0, 2) + std::pow(y - 100.0, 2)) / 20000.0;
+      const double flat = 2000.0 * (1.0 - 0.5 * r2);  // vignetted: 1000..2000 counts
+      // Stripes of optical depth 0..1 every other pixel inside the disc.
+      const double tau = r2 < 0.1 ? 0.5 * (1 + ((x / 2) % 2 ? 1 : -1)) : 0.0;
+      std::poisson_distribution<long> shot(flat * std::exp(-tau) / kGain);
       std::normal_distribution<double> read(0.0, kRead);
+      response.at<float>(y, x) = float(flat);
       j.at<float>(y, x) = float(kGain * double(shot(rng)) + read(rng));
     }
   double gain = 0.0, read_var = 0.0;
-  ASSERT_TRUE(EstimateNoiseModel(j, cv::Mat(), &gain, &read_var));
-  // 40000 samples in 16 bins: each bin's robust variance is good to ~3 %; the slope to ~5 %.
-  EXPECT_NEAR(gain, kGain, 0.05 * kGain);
-  // The read variance (4) is small against the shot variance of the levels (50..1000): the
-  // intercept is only loosely pinned.
-  EXPECT_LT(read_var, 40.0);
+  ASSERT_TRUE(EstimateNoiseModel(j, response, cv::Mat(), &gain, &read_var));
+  // ~34000 background samples in 16 bins: each bin's robust (MAD) variance is good to ~5 %,
+  // which over a 2x range of levels leaves the slope good to ~15 % and the intercept (36 beside
+  // shot variances of 500..1000) loose. The stripes, had they leaked in, would add variances of
+  // order 1e5.
+  EXPECT_NEAR(gain, kGain, 0.15 * kGain);
+  EXPECT_LT(read_var, 200.0);
+  EXPECT_NEAR(read_var + gain * 1500.0, kRead * kRead + kGain * 1500.0, 0.05 * 786.0);
 }
 
 // --- the photon-limited plume ------------------------------------------------------------------

@@ -25,6 +25,10 @@ constexpr double kDeadFraction = 0.5;
 // The noise fit: at least this many second differences, in this many bins of level.
 constexpr int kNoiseMinSamples = 200;
 constexpr int kNoiseBins = 16;
+// Background for the noise fit: a 5x5 median transmission above 1 - this.
+constexpr float kBackground = 0.02f;
+// The line's slope and intercept are fitted only over levels spanning at least this ratio.
+constexpr double kMinLevelSpread = 1.2;
 
 enum : uint8_t { kGood = 0, kHot = 1, kDead = 2, kSaturated = 3 };
 
@@ -111,16 +115,30 @@ std::string InputReport::BadPixelSummary() const {
   return s;
 }
 
-bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, double* read_var) {
-  CV_Assert(j.type() == CV_32F);
+bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& response, const cv::Mat& bad,
+                        double* gain, double* read_var) {
+  CV_Assert(j.type() == CV_32F && response.type() == CV_32F && j.size() == response.size());
+  // The background: pixels whose 5x5 median transmission is within kBackground of 1. There the
+  // signal is the flat's smooth vignette alone; on the fluid, structure at the pixel scale
+  // (a turbulent plume's edges) passes the second differences and posed as noise (the fit
+  // over all pixels read 25 counts of read noise and no shot noise at 1e4 photo-electrons).
+  cv::Mat t(j.size(), CV_32F);
+  for (int y = 0; y < j.rows; ++y)
+    for (int x = 0; x < j.cols; ++x) {
+      const float r = response.at<float>(y, x);
+      t.at<float>(y, x) = r > 0.0f ? j.at<float>(y, x) / r : 0.0f;
+    }
+  cv::Mat t_median;
+  cv::medianBlur(t, t_median, 5);
   std::vector<std::pair<double, double>> samples;  // (level, second difference)
   for (int y = 0; y < j.rows; ++y)
     for (int x = 1; x + 1 < j.cols; ++x) {
       if (!bad.empty() && (bad.at<uint8_t>(y, x - 1) || bad.at<uint8_t>(y, x) ||
                            bad.at<uint8_t>(y, x + 1)))
         continue;
+      if (!(t_median.at<float>(y, x) > 1.0f - kBackground)) continue;
       const double a = j.at<float>(y, x - 1), b = j.at<float>(y, x), c = j.at<float>(y, x + 1);
-      samples.emplace_back(b, a - 2.0 * b + c);
+      samples.emplace_back(response.at<float>(y, x), a - 2.0 * b + c);
     }
   if (int(samples.size()) < kNoiseMinSamples) return false;
   std::sort(samples.begin(), samples.end());
@@ -129,7 +147,8 @@ bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, doub
   std::vector<double> level, var;
   const std::size_t per_bin = samples.size() / kNoiseBins;
   for (int k = 0; k < kNoiseBins; ++k) {
-    const std::size_t begin = k * per_bin, end = k + 1 == kNoiseBins ? samples.size() : begin + per_bin;
+    const std::size_t begin = k * per_bin;
+    const std::size_t end = k + 1 == kNoiseBins ? samples.size() : begin + per_bin;
     std::vector<double> l, d;
     for (std::size_t i = begin; i < end; ++i) {
       l.push_back(samples[i].first);
@@ -141,7 +160,6 @@ bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, doub
     level.push_back(Median(l));
     var.push_back(sigma * sigma / 6.0);
   }
-  // var = a + b level, least squares over the bins.
   double ml = 0.0, mv = 0.0;
   for (int k = 0; k < kNoiseBins; ++k) ml += level[k] / kNoiseBins, mv += var[k] / kNoiseBins;
   double sll = 0.0, slv = 0.0;
@@ -149,15 +167,40 @@ bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, doub
     sll += (level[k] - ml) * (level[k] - ml);
     slv += (level[k] - ml) * (var[k] - mv);
   }
-  if (!(sll > 0.0)) return false;
-  double b = slv / sll, a = mv - b * ml;
-  if (b < 0.0) b = 0.0, a = mv;
+  double a = 0.0, b = 0.0;
+  if (level.front() > 0.0 && level.back() >= kMinLevelSpread * level.front() && sll > 0.0) {
+    // var = a + b level, least squares over the bins.
+    b = slv / sll;
+    a = mv - b * ml;
+  }
+  if (!(b > 0.0) || a < 0.0) {
+    // Too narrow a range of levels (a flat without vignetting) or a fit through a negative
+    // intercept: shot noise alone, var = b level, b the median ratio.
+    std::vector<double> ratio;
+    for (int k = 0; k < kNoiseBins; ++k)
+      if (level[k] > 0.0) ratio.push_back(var[k] / level[k]);
+    b = Median(ratio);
+    a = 0.0;
+  }
   // A variance floor of the quantisation's 1/12 count^2: no pixel is better measured than that.
   a = std::max(a, 1.0 / 12.0);
-  if (!std::isfinite(a) || !std::isfinite(b)) return false;
+  if (!std::isfinite(a) || !std::isfinite(b) || !(b > 0.0)) return false;
   *gain = b;
   *read_var = a;
   return true;
+}
+
+cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma) {
+  CV_Assert(tau.type() == CV_32F && tau_sigma.type() == CV_32F && tau.size() == tau_sigma.size());
+  // A unit Gaussian's weights have a root sum of squares of 1 / (2 sqrt(pi)) = 0.282.
+  constexpr double kSmoothedNoise = 0.282;
+  cv::Mat smooth;
+  cv::GaussianBlur(tau, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REPLICATE);
+  for (int y = 0; y < smooth.rows; ++y)
+    for (int x = 0; x < smooth.cols; ++x)
+      if (smooth.at<float>(y, x) <= kHullNoiseSigmas * kSmoothedNoise * tau_sigma.at<float>(y, x))
+        smooth.at<float>(y, x) = 0.0f;
+  return smooth;
 }
 
 InputConverter::InputConverter(const capture::RecordingReader& recording,
@@ -299,7 +342,7 @@ InputFrame InputConverter::Load(const capture::RecordingReader& recording, int64
     for (std::size_t k = 0; k < cams_.size() && report_.weighted; ++k) {
       Camera& c = cams_[k];
       if (!c.noise_known) {
-        c.noise_known = EstimateNoiseModel(j_of[k], bad_of[k], &c.gain, &c.read_var);
+        c.noise_known = EstimateNoiseModel(j_of[k], c.response, bad_of[k], &c.gain, &c.read_var);
         if (c.noise_known) report_.cameras[k].noise_model = "estimated";
       }
       known = known && c.noise_known;
@@ -345,13 +388,16 @@ InputFrame InputConverter::Load(const capture::RecordingReader& recording, int64
           level.at<float>(y, x) = std::max(c.response.at<float>(y, x), 0.0f) *
                                   std::exp(-out.optical_depth[k].at<float>(y, x));
       cv::blur(level, level, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE);
+      cv::Mat sigma(bad.size(), CV_32F);
       const double floor = std::sqrt(c.read_var + c.gain);  // about one noise sigma of one e-
       for (int y = 0; y < level.rows; ++y)
         for (int x = 0; x < level.cols; ++x) {
           const double j = std::max(double(level.at<float>(y, x)), floor);
           const double var_tau = (c.read_var + c.gain * j) / (j * j);
           w.at<float>(y, x) = float(std::min(1.0, reference_var_ / var_tau));
+          sigma.at<float>(y, x) = float(std::sqrt(var_tau));
         }
+      out.tau_sigma.push_back(sigma);
     }
     // Dropped from the data term, or (fill) fitted at their neighbours' median like a pixel of
     // that level: without data along one ray the unregularised solvers leave its line integral

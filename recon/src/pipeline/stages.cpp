@@ -140,8 +140,11 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   views.solve_images = views.captured;
   views.hull_cameras = in_.rig.cameras;
   if (cfg.use_visual_hull || novel_)
-    for (const cv::Mat& im : views.captured)
-      views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+    for (std::size_t c = 0; c < views.captured.size(); ++c)
+      views.hull_silhouettes.push_back(Silhouette(
+          input.tau_sigma.empty() ? views.captured[c]
+                                  : NoiseGatedView(views.captured[c], input.tau_sigma[c]),
+          cfg.visual_hull));
   if (novel_) AddNovelViews(&views, report);
   return views;
 }

@@ -58,7 +58,17 @@ struct InputFrame {
   std::vector<cv::Mat> optical_depth;  // per camera (rig order), CV_32F, finite
   // Per camera, CV_32F in [0, 1] (0: masked); empty: unweighted and nothing masked.
   std::vector<cv::Mat> weights;
+  // Per camera, the noise model's rms of tau per pixel (CV_32F); empty without a noise model.
+  std::vector<cv::Mat> tau_sigma;
 };
+
+// The image a view's silhouette is cut from (Silhouette, visual_hull.hpp) when its noise is
+// known: tau smoothed by a Gaussian of 1 pixel, kept where it exceeds kHullNoiseSigmas times the
+// smoothed noise (the noise's rms shrinks 0.28x) and 0 elsewhere. On raw noisy views the
+// silhouette's threshold (a fraction of the peak) let the noise through: at 1e4 photo-electrons
+// the plume's hull held 8.8 % of the box against 3.3 % with the bad pixels' spikes as the peak.
+constexpr double kHullNoiseSigmas = 3.0;
+cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma);
 
 // Converts a recording's frames for a rig's cameras. Reads the flat and dark images and finds
 // the hot and dead pixels once, at construction; std::runtime_error naming the file (and the
@@ -90,10 +100,14 @@ class InputConverter {
   InputReport report_;
 };
 
-// The noise model of a dark-subtracted image j (CV_32F counts, smooth apart from noise):
-// var(j) = read_var + gain * j fitted to the robust variances of second differences along rows,
-// binned by level; pixels where `bad` (CV_8U, may be empty) is nonzero are left out. Returns
-// false (gain, read_var unset) when too few pixels or levels are left to fit a line.
-bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& bad, double* gain, double* read_var);
+// The noise model of a dark-subtracted image j (CV_32F counts) with flat response F - D
+// (`response`): var(j) = read_var + gain * j fitted on the background (the 5x5 median
+// transmission j / response within 2 % of 1, where the signal is the smooth flat alone) to the
+// robust variances of second differences along rows, binned by level. Levels spanning less
+// than 1.2x (no vignetting), or a negative intercept: shot noise alone (read_var the 1/12 of
+// quantisation). Pixels where `bad` (CV_8U, may be empty) is nonzero are left out. Returns false
+// (gain, read_var unset) when too few background pixels are left.
+bool EstimateNoiseModel(const cv::Mat& j, const cv::Mat& response, const cv::Mat& bad,
+                        double* gain, double* read_var);
 
 }  // namespace tomofluid::recon
