@@ -336,7 +336,9 @@ InputFrame InputConverter::Load(const capture::RecordingReader& recording, int64
 
   if (first) {
     if (any_bad)
-      spdlog::warn("recon: bad pixels left out of the data term: {}", report_.BadPixelSummary());
+      spdlog::warn("recon: bad pixels, their values not used ({}): {}",
+                   o_.fill_bad_pixels ? "filled from their good neighbours" : "weight 0",
+                   report_.BadPixelSummary());
     // The noise model (estimated from this first frame where not given), then the weights' unit.
     bool known = true;
     for (std::size_t k = 0; k < cams_.size() && report_.weighted; ++k) {
