@@ -170,7 +170,10 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   // pixels: 1.74 % of the volume against 1.54 %, and 0.22 dB lower Avg. Proj. PSNR with fast).
   views.hull_cameras = in_.rig.cameras;
   if (cfg.use_visual_hull || novel_)
-    for (const cv::Mat& im : full) views.hull_silhouettes.push_back(Silhouette(im, cfg.visual_hull));
+    for (std::size_t c = 0; c < full.size(); ++c)
+      views.hull_silhouettes.push_back(Silhouette(
+          input.tau_sigma.empty() ? full[c] : NoiseGatedView(full[c], input.tau_sigma[c]),
+          cfg.visual_hull));
   if (novel_) AddNovelViews(&views, report);
   return views;
 }
