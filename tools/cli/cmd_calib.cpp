@@ -54,7 +54,7 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
                 "keep the detector's corners (skip the sub-pixel side refinement)");
   cmd->add_flag("--curved-sides", options->curved_sides,
                 "refinement: fit tag sides as parabolas (removes the bias that lens distortion "
-                "leaves, at ~1.5x the corner noise). calib solve: the same as --sides curved");
+                "leaves, at ~1.4x the corner noise). calib solve: the same as --sides curved");
 }
 
 // The images of one --camera NAME=PATH: PATH is a folder (its image files, sorted) or a quoted

@@ -71,7 +71,7 @@ struct DetectOptions {
   // sides (0.010-0.011 px RMS on the rendered tank rig); straight lines then leave a smooth
   // corner bias in every view that the board poses absorb and no solver removes. Measured on
   // that rig (docs/BENCHMARKS.md, "Tag sides chosen by the lens"): the solved rig's volume
-  // reprojection error 0.0017 px instead of 0.0075, at ~1.5x the per-corner noise; without
+  // reprojection error 0.0017 px instead of 0.0075, at ~1.4x the per-corner noise; without
   // distortion 0.0029 instead of 0.0005. Off here; `calib solve --sides auto` sets it per
   // camera from the solved lens's bend (side_bend.hpp).
   bool curved_sides = false;
