@@ -6,6 +6,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -21,6 +22,7 @@ extern "C" {
 #include <apriltag/tag36h11.h>
 }
 
+#include "board_completion.hpp"
 #include "calib_internal.hpp"
 #include "tomofluid/calib/chessboard.hpp"
 
@@ -44,10 +46,11 @@ std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",
                                           "x_junction"};
   return fmt::format("decimate {} refine_edges {} quad_sigma {} edge_margin {} refine {} sides {} "
-                     "aruco_subpix {}",
+                     "aruco_subpix {} complete {}",
                      quad_decimate, int(refine_edges), quad_sigma, edge_margin_px,
                      refine_corners ? kRefiners[static_cast<int>(corner_refiner)] : "none",
-                     curved_sides ? "curved" : "straight", int(aruco_subpix));
+                     curved_sides ? "curved" : "straight", int(aruco_subpix),
+                     int(complete_board && refine_corners));
 }
 
 namespace {
@@ -122,7 +125,10 @@ std::vector<RawTag> DetectAruco(const cv::Mat& gray, const DetectOptions& option
   return tags;
 }
 
-// Bilinear sample of an 8-bit image at mrcal pixel coordinates; NaN outside.
+}  // namespace
+
+namespace internal {
+
 double Sample(const cv::Mat& gray, double x, double y) {
   const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
   if (x0 < 0 || y0 < 0 || x0 + 1 >= gray.cols || y0 + 1 >= gray.rows) return NAN;
@@ -131,6 +137,22 @@ double Sample(const cv::Mat& gray, double x, double y) {
   const uint8_t* r1 = gray.ptr<uint8_t>(y0 + 1);
   return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
 }
+
+bool InsideMargin(const cv::Mat& gray, const TagDetection& tag, double margin_px) {
+  for (const Eigen::Vector2d& c : tag.corner) {
+    if (!(c.x() >= margin_px && c.y() >= margin_px && c.x() <= gray.cols - 1 - margin_px &&
+          c.y() <= gray.rows - 1 - margin_px)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace internal
+
+namespace {
+
+using internal::Sample;
 
 // A line n . p = d (|n| = 1) fitted to points by total least squares, with one round of
 // rejecting points more than 3 robust sigmas off. False if fewer than 6 points remain.
@@ -841,35 +863,36 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   detection.height = gray.rows;
   std::map<int, int> count;
   for (const RawTag& tag : raw) ++count[tag.id];
-  std::vector<const RawTag*> accepted;
-  const double m = options.edge_margin_px;
+  std::vector<TagDetection> accepted;
+  std::set<int> untrusted;  // ids seen twice (or dropped at the edge): not to be completed
   for (const RawTag& tag : raw) {
     // A tag seen twice is a second board or a false decode: neither copy can be trusted.
     if (!board.HasTag(tag.id) || count[tag.id] > 1) {
       ++detection.dropped_other;
+      untrusted.insert(tag.id);
       continue;
     }
-    bool inside = true;
-    for (const Eigen::Vector2d& c : tag.corner) {
-      inside = inside && c.x() >= m && c.y() >= m && c.x() <= gray.cols - 1 - m &&
-               c.y() <= gray.rows - 1 - m;
-    }
-    if (!inside) {
+    if (!internal::InsideMargin(gray, tag, options.edge_margin_px)) {
       ++detection.dropped_at_edge;
+      untrusted.insert(tag.id);
       continue;
     }
-    accepted.push_back(&tag);
+    accepted.push_back(tag);
   }
-  std::sort(accepted.begin(), accepted.end(),
-            [](const RawTag* a, const RawTag* b) { return a->id < b->id; });
   const TagLayout layout = TagLayoutOf(board);
-  for (const RawTag* raw_tag : accepted) {
-    TagDetection tag = *raw_tag;
+  for (TagDetection& tag : accepted) {
     if (options.refine_corners) {
       const std::vector<uint8_t> modules = board.TagModules(tag.id);
       RefineTagCornersWith(gray, layout, options.corner_refiner, options.curved_sides, &tag,
                            &modules);
     }
+  }
+  if (options.complete_board && options.refine_corners) {
+    detection.completed = internal::CompleteBoard(board, gray, options, untrusted, &accepted);
+  }
+  std::sort(accepted.begin(), accepted.end(),
+            [](const TagDetection& a, const TagDetection& b) { return a.id < b.id; });
+  for (const TagDetection& tag : accepted) {
     detection.tag_ids.push_back(tag.id);
     for (int k = 0; k < 4; ++k) detection.corners.push_back({tag.id, k, tag.corner[k]});
   }

@@ -367,6 +367,18 @@ TEST(CornersVnl, RoundTripAndMrcalForm) {
             std::string::npos);
 }
 
+// Board-guided completion changes the corners found, so it is part of the cache key; without
+// refinement there is no completion (it places the corners with the refiner).
+TEST(CornersVnl, CacheKeyRecordsCompletion) {
+  DetectOptions without;
+  without.complete_board = false;
+  EXPECT_NE(DetectOptions{}.CacheKey(), without.CacheKey());
+  EXPECT_NE(DetectOptions{}.CacheKey().find("complete 1"), std::string::npos);
+  DetectOptions unrefined;
+  unrefined.refine_corners = false;
+  EXPECT_NE(unrefined.CacheKey().find("complete 0"), std::string::npos);
+}
+
 // DetectImages reuses the cache: a second run reads no image (here: the images are gone).
 TEST(CornersVnl, DetectImagesReusesTheCache) {
   TempDir dir("vnl");

@@ -47,7 +47,8 @@ struct Photo {
   const char* file;
   Board board;
   bool wide_angle;  // fisheye: no single homography fits; only the local residual applies
-  // Tags our detector finds today (a floor against regressions; the target is the reference's).
+  // Tags our detector finds today, board-guided completion included (a floor against
+  // regressions; the target is the reference's).
   int tags_now;
 };
 
@@ -59,8 +60,8 @@ std::vector<Photo> Photos() {
           {"pixel7-003.jpg", AprilGrid(6, 6, 0.3), false, 36},
           {"pixel7-004.jpg", AprilGrid(6, 6, 0.3), false, 20},
           {"iphone-11x6.png", AprilGrid(11, 6, 0.3), false, 66},
-          {"tumvi-a.png", AprilGrid(6, 6, 0.3), true, 27},
-          {"tumvi-r45.png", AprilGrid(6, 6, 0.3), true, 35}};
+          {"tumvi-a.png", AprilGrid(6, 6, 0.3), true, 36},
+          {"tumvi-r45.png", AprilGrid(6, 6, 0.3), true, 36}};
 }
 
 std::vector<TagCorner> ReadReference(const std::string& path) {
@@ -166,11 +167,19 @@ struct Measured {
   bool wide_angle = false;
   int tags_now = 0;
   int tags_ours = 0, tags_aruco = 0, tags_reference = 0;
+  // The reference's tags with every corner at least DetectOptions::edge_margin_px inside the
+  // image: DetectBoard drops the others by design (a tag cut by the border decodes with its
+  // corners wrong, issue 4); the reference keeps them.
+  int tags_reference_inside = 0;
   double global_ours = NAN, global_aruco = NAN, global_reference = NAN;
   double local_ours = NAN, local_aruco = NAN, local_reference = NAN;
-  // On the tags both ours and the reference found (tumvi-a: 27 of the reference's 36).
+  // On the tags both ours and the reference found (before board-guided completion, tumvi-a: 27
+  // of the reference's 36).
   double local_ours_common = NAN, local_reference_common = NAN;
   Agreement ours_vs_reference, aruco_vs_reference;
+  // On the tags board-guided completion added (those aruco alone did not find).
+  int tags_added = 0;
+  Agreement added_vs_reference;
   TagSpacingFit spacing_ours, spacing_reference;
   std::vector<TagCorner> ours, reference;
 };
@@ -192,6 +201,15 @@ Measured Measure(const Photo& photo) {
   m.tags_ours = CountTags(ours);
   m.tags_aruco = CountTags(aruco);
   m.tags_reference = CountTags(reference);
+  {
+    const double margin = DetectOptions{}.edge_margin_px;
+    std::map<int, int> inside;
+    for (const TagCorner& c : reference) {
+      inside[c.tag_id] += c.pixel.x() >= margin && c.pixel.y() >= margin &&
+                          c.pixel.x() <= gray.cols - 1 - margin && c.pixel.y() <= gray.rows - 1 - margin;
+    }
+    for (const auto& [id, n] : inside) m.tags_reference_inside += n == 4;
+  }
   m.global_ours = HomographyRms_px(photo.board, ours);
   m.global_aruco = HomographyRms_px(photo.board, aruco);
   m.global_reference = HomographyRms_px(photo.board, reference);
@@ -202,6 +220,14 @@ Measured Measure(const Photo& photo) {
   m.local_reference_common = LocalHomographyRms_px(photo.board, OnTagsOf(reference, ours));
   m.ours_vs_reference = Compare(reference, ours);
   m.aruco_vs_reference = Compare(reference, aruco);
+  std::vector<TagCorner> added;
+  std::map<int, int> in_aruco;
+  for (const TagCorner& c : aruco) ++in_aruco[c.tag_id];
+  for (const TagCorner& c : ours) {
+    if (!in_aruco.count(c.tag_id)) added.push_back(c);
+  }
+  m.tags_added = CountTags(added);
+  m.added_vs_reference = Compare(reference, added);
   m.spacing_ours = FitTagSpacing(photo.board, {ours});
   m.spacing_reference = FitTagSpacing(photo.board, {reference});
   m.ours = ours;
@@ -256,11 +282,35 @@ TEST(RealPhotos, TagsFoundAgainstIndependentDetector) {
   for (const Measured& m : AllMeasured()) {
     SCOPED_TRACE(m.file);
     EXPECT_GE(m.tags_ours, m.tags_now) << "fewer tags than before";
-    // aruco finds the tags; our refinement must not lose any of them.
-    EXPECT_EQ(m.tags_ours, m.tags_aruco);
-    std::printf("%-16s tags: ours %d, reference %d (target: >= the reference's)\n", m.file.c_str(),
-                m.tags_ours, m.tags_reference);
+    // Issue 13's target: at least the independent detector's tags, image by image (those
+    // clear of the edge margin: pixel7-004's tag 7 has a corner 2.4 px from the border).
+    EXPECT_GE(m.tags_ours, m.tags_reference_inside);
+    // aruco's tags are all kept (completion only adds).
+    EXPECT_EQ(m.tags_ours, m.tags_aruco + m.tags_added);
+    std::printf("%-16s tags: ours %d (aruco %d + completion %d), reference %d, %d of them clear of "
+                "the %.0f px edge margin (target: ours >= those)\n",
+                m.file.c_str(), m.tags_ours, m.tags_aruco, m.tags_added, m.tags_reference,
+                m.tags_reference_inside, DetectOptions{}.edge_margin_px);
   }
+}
+
+// The tags board-guided completion added sit where the independent detector puts them, within
+// the thresholds of the corners aruco found too (CornersAgreeWithIndependentDetector).
+TEST(RealPhotos, CompletedTagsAgreeWithIndependentDetector) {
+  int added = 0;
+  for (const Measured& m : AllMeasured()) {
+    SCOPED_TRACE(m.file);
+    added += m.tags_added;
+    if (m.added_vs_reference.corners == 0) continue;
+    EXPECT_LT(m.added_vs_reference.rms_px, kAgreementRms_px);
+    EXPECT_LT(m.added_vs_reference.max_px, kAgreementMax_px);
+    std::printf("%-16s completed tags %d, %d corners of them against the reference: RMS %.3f px, "
+                "max %.3f px (< %.2f / %.1f)\n",
+                m.file.c_str(), m.tags_added, m.added_vs_reference.corners,
+                m.added_vs_reference.rms_px, m.added_vs_reference.max_px, kAgreementRms_px,
+                kAgreementMax_px);
+  }
+  EXPECT_GT(added, 0);  // the photographs have tags aruco misses (tumvi-a, pixel7-004)
 }
 
 TEST(RealPhotos, HomographyResidualAgainstIndependentDetector) {

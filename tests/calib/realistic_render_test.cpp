@@ -11,6 +11,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "realistic_boards.hpp"
 #include "tomofluid/calib/board_render.hpp"
@@ -31,6 +32,10 @@ constexpr double kToneCurveRms_px = 0.08;  // blur 1.5 px, JPEG 85, tone_gamma 1
 // (aprilgrid) and 0.30 px (apriltag_grid) there; a test that kept passing with it would not
 // be testing the failure.
 constexpr double kFailureRms_px = 0.15;
+
+// Board-guided completion: of the corners in view, at blur 3 px (measured: 280 of 280; aruco
+// alone 100).
+constexpr double kCompletedFraction = 0.97;
 
 constexpr int kWidth = 1632, kHeight = 1224;
 constexpr int kViews = 2;
@@ -115,6 +120,71 @@ TEST(RealisticRender, ToneCurveMovesEdgesButNotXJunctions) {
   EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
   EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
   EXPECT_EQ(ours.wrong, 0);
+}
+
+// Board-guided completion (DetectOptions::complete_board) at blur 3 px with JPEG 85 on Kalibr's
+// grid, where aruco alone finds about a third of the tags (docs/BENCHMARKS.md, "Board-guided
+// completion"): close to every tag in view, the added ones within the corner targets too. Two
+// tags are covered in the first view, one with white paper over its whole square, one painted
+// black inside its border (a blank black square, the border intact): neither may be reported.
+TEST(RealisticRender, BoardCompletionFindsMissedTagsAndNoCoveredOne) {
+  const Board board = test::RealisticKalibrBoard();
+  const RealisticCondition condition{"blur 3.0 JPEG 85", 3.0, 85, 20.0, 1.0, 0};
+  const CameraModel camera = test::RealisticCamera(kWidth, kHeight);
+  const RayBundle rays = ComputeRays(camera, 1);
+  const std::vector<Pose> poses = test::RealisticPoses(board, camera, condition.tilt_deg, kViews);
+  constexpr int kWhiteTag = 14, kBlackTag = 21;  // inner tags: their neighbours are found
+  DetectOptions without;
+  without.complete_board = false;
+  CornerErrors aruco_only, ours;
+  long truth_corners = 0;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    RenderedBoard r =
+        RenderBoard(board, camera, rays, poses[v], test::RealisticRenderOptions(condition, 7 + v));
+    if (v == 0) {
+      // The print's square of a tag at (u, v) in [0, 1]^2 (u right, v up) to pixels.
+      auto square = [&](int id, double lo, double hi) {
+        std::vector<cv::Point2f> unit = {{0, 0}, {1, 0}, {1, 1}, {0, 1}}, pixel(4);
+        for (const TagCorner& c : r.corners) {
+          if (c.tag_id == id) pixel[c.corner] = cv::Point2f(float(c.pixel.x()), float(c.pixel.y()));
+        }
+        const cv::Matx33f h = cv::getPerspectiveTransform(unit, pixel);
+        std::vector<cv::Point> out;
+        for (const cv::Point2f& u : {cv::Point2f(lo, lo), cv::Point2f(hi, lo), cv::Point2f(hi, hi),
+                                     cv::Point2f(lo, hi)}) {
+          const cv::Vec3f p = h * cv::Vec3f(u.x, u.y, 1.0f);
+          out.emplace_back(int(std::lround(p[0] / p[2])), int(std::lround(p[1] / p[2])));
+        }
+        return out;
+      };
+      cv::fillConvexPoly(r.image, square(kWhiteTag, -0.05, 1.05), cv::Scalar(235));
+      cv::fillConvexPoly(r.image, square(kBlackTag, 0.15, 0.85), cv::Scalar(20));
+      std::vector<TagCorner> kept;
+      for (const TagCorner& c : r.corners) {
+        if (c.tag_id != kWhiteTag && c.tag_id != kBlackTag) kept.push_back(c);
+      }
+      r.corners = kept;
+    }
+    truth_corners += static_cast<long>(r.corners.size());
+    test::AddErrors(DetectBoard(board, r.image, without), r.corners, &aruco_only);
+    const BoardDetection detection = DetectBoard(board, r.image);
+    for (const int id : detection.tag_ids) {
+      if (v == 0) {
+        EXPECT_TRUE(id != kWhiteTag && id != kBlackTag) << "covered tag " << id << " reported";
+      }
+    }
+    test::AddErrors(detection, r.corners, &ours);
+  }
+  std::printf("blur 3 JPEG 85, Kalibr: corners %ld (aruco alone %ld) of %ld in view; RMS %.4f px, "
+              "bias %.4f px, outward %+.4f px, %ld off\n",
+              ours.corners, aruco_only.corners, truth_corners, ours.Rms(), ours.Bias().norm(),
+              ours.OutwardBias(), ours.wrong);
+  EXPECT_LT(aruco_only.corners, truth_corners / 2);  // the failure completion repairs
+  EXPECT_GE(ours.corners, kCompletedFraction * truth_corners);
+  EXPECT_EQ(ours.wrong, 0);
+  EXPECT_LT(ours.Rms(), kRmsBlur3_px);
+  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
 }
 
 // The renderer's nuisances do what their options say: the light falls by light_ratio across

@@ -214,7 +214,7 @@ TEST(CalibSolveCliErrors, HelpDocumentsEveryFlag) {
   for (const char* flag : {"--board", "--camera", "--model", "--out", "--reference", "--loss",
                            "--loss-scale", "--outlier-k", "--outlier-rounds", "--max-iterations",
                            "--threads", "--decimate", "--model-tolerance", "--orthographic-radial",
-                           "--edge-margin", "--no-refine", "--curved-sides"}) {
+                           "--edge-margin", "--no-refine", "--no-completion", "--curved-sides"}) {
     EXPECT_NE(help.output.find(flag), std::string::npos) << flag << "\n" << help.output;
   }
 }

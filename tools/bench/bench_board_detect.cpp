@@ -128,19 +128,22 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
     const char* name;
     bool refine;
     CornerRefiner refiner;
+    bool complete;  // DetectOptions::complete_board
   };
-  const Method methods[] = {{"X-junction", true, CornerRefiner::kXJunction},
-                            {"edge fit", true, CornerRefiner::kEdgeFit},
-                            {"edge balance", true, CornerRefiner::kEdgeBalance},
-                            {"cornerSubPix", true, CornerRefiner::kCornerSubPix},
-                            {"detector", false, CornerRefiner::kEdgeFit}};
+  // The default first; the other refiners on the detector's tags alone, as before completion.
+  const Method methods[] = {{"X-junction + completion", true, CornerRefiner::kXJunction, true},
+                            {"X-junction", true, CornerRefiner::kXJunction, false},
+                            {"edge fit", true, CornerRefiner::kEdgeFit, false},
+                            {"edge balance", true, CornerRefiner::kEdgeBalance, false},
+                            {"cornerSubPix", true, CornerRefiner::kCornerSubPix, false},
+                            {"detector", false, CornerRefiner::kEdgeFit, false}};
   int image_index = 0;
   for (const Board& board : {test::RealisticKalibrBoard(), test::RealisticOurBoard()}) {
     const bool kalibr = board.type == BoardType::kAprilGrid;
     std::printf("%s (detector: %s)\n\n", board.Summary().c_str(),
                 kalibr ? "OpenCV aruco + CORNER_REFINE_SUBPIX" : "libapriltag");
     std::printf("| condition | corners | ");
-    for (const Method& m : methods) std::printf("%s RMS / bias / outward px | ", m.name);
+    for (const Method& m : methods) std::printf("%s found: RMS / bias / outward px | ", m.name);
     std::printf("\n|---|---:|");
     for (size_t i = 0; i < std::size(methods); ++i) std::printf("---|");
     std::printf("\n");
@@ -166,6 +169,7 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
           DetectOptions options;
           options.refine_corners = methods[m].refine;
           options.corner_refiner = methods[m].refiner;
+          options.complete_board = methods[m].complete;
           const BoardDetection detection = DetectBoard(board, r.image, options);
           test::AddErrors(detection, r.corners, &errors[m]);
           if (!out_dir.empty()) {
@@ -178,7 +182,7 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
       }
       std::printf("| %s | %ld / %ld | ", condition.name.c_str(), errors[0].corners, truth_corners);
       for (const test::CornerErrors& e : errors) {
-        std::printf("%.4f / %.4f / %+.4f%s | ", e.Rms(), e.Bias().norm(), e.OutwardBias(),
+        std::printf("%ld: %.4f / %.4f / %+.4f%s | ", e.corners, e.Rms(), e.Bias().norm(), e.OutwardBias(),
                     e.wrong ? fmt::format(" ({} off)", e.wrong).c_str() : "");
       }
       std::printf("\n");

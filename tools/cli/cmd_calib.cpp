@@ -52,6 +52,10 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
       ->capture_default_str();
   cmd->add_flag("--no-refine", *no_refine,
                 "keep the detector's corners (skip the sub-pixel side refinement)");
+  cmd->add_flag_callback(
+      "--no-completion", [options] { options->complete_board = false; },
+      "report only the tags the detector decodes (skip board-guided completion: the board's "
+      "missed tags looked for where the found ones put them, verified bit by bit)");
   cmd->add_flag("--curved-sides", options->curved_sides,
                 "refinement: fit tag sides as parabolas (removes the bias that lens distortion "
                 "leaves, at ~1.4x the corner noise). calib solve: the same as --sides curved");

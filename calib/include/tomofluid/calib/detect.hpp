@@ -78,6 +78,14 @@ struct DetectOptions {
   // OpenCV aruco (aprilgrid boards): sub-pixel corner refinement (cv::aruco
   // CORNER_REFINE_SUBPIX). Without it aruco's corners are fits to integer contour pixels.
   bool aruco_subpix = true;
+  // Board-guided completion (with refine_corners): after the detector, every board tag it
+  // missed whose neighbours it found is looked for where their corners put it (a local
+  // homography from the nearest found tags), its modules read and compared with the board's
+  // print of that tag (at most 2 of 36 data bits wrong, the black border black, contrast
+  // enough), its corners refined and the modules read again; repeated until no tag is added.
+  // aruco misses Kalibr tags whose borders blur into the gap squares (docs/BENCHMARKS.md,
+  // "Board-guided completion"); a tag covered or absent reads wrong and is not added.
+  bool complete_board = true;
   // Empty if valid, else e.g. "DetectOptions::quad_decimate = 0.5, expected >= 1".
   std::string Check() const;
   // The options that change the corners, as one line ("decimate 2 refine_edges 1 ... sides
@@ -96,6 +104,7 @@ struct BoardDetection {
   std::vector<TagCorner> corners;
   int dropped_at_edge = 0;         // tags dropped by edge_margin_px
   int dropped_other = 0;           // tags not on the board, or seen twice
+  int completed = 0;               // of tag_ids, found by DetectOptions::complete_board
 };
 
 // One decoded tag, before any board logic: id and corners 0..3 (Board's order), mrcal pixels.
