@@ -73,6 +73,9 @@ output:
   npy: true                  # density/frame_XXXXXX.npy, float32 (nz, ny, nx)
   vdb: true                  # density/frame_XXXXXX.vdb, grid "density"
   png: true                  # png/ slices and measured-vs-reprojected views
+sequence:                    # how the frames are shared out (docs/reconstruction.md, "Long recordings")
+  concurrent_frames: 0       # per-frame solves at once, each on threads/this many threads (0: from the grid size and the threads; 1: one after another)
+  unit_frames: 16            # without the 4-D solve: frames committed together (progress/, --resume) and dealt out to MPI ranks
 # volume:                    # overrides the rig file's volume
 #   min_m: [-0.05, -0.075, -0.05]
 #   max_m: [0.05, 0.075, 0.05]

@@ -2,11 +2,9 @@
 // with the default halo the same volumes and velocities as the whole-sequence solve.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include <yaml-cpp/yaml.h>
@@ -67,10 +65,7 @@ class Windows : public ::testing::Test {
   static void CrashThenResume(const std::string& name, const std::vector<std::string>& overrides,
                               int frames) {
     ReconProgress crash;
-    // The pause one frame before the crash makes the frame-by-frame path record what it wrote
-    // (it records at most every 2 s), so the resume starts part-way on any machine.
     crash.on_frame = [frames](int done, int) {
-      if (done == frames - 1) std::this_thread::sleep_for(std::chrono::milliseconds(2100));
       if (done == frames) throw std::runtime_error("simulated crash");
     };
     EXPECT_THROW(Reconstruct(Inputs(overrides), *dir_ / name, crash), std::runtime_error);
@@ -173,9 +168,14 @@ TEST_F(Windows, AResumedRunEqualsAnUninterruptedOne) {
   EXPECT_EQ(report["frames"].size(), std::size_t(kFrames));
   EXPECT_EQ(report["temporal"]["windows"].size(), 4u);
 
+  // Frame by frame in one unit, and in units of two frames: unit 0 (frames 0-1, and frame 2
+  // for the pair) is recorded; the crash comes as unit 1 writes. Warm start: the resumed chain
+  // goes on from frame 1's own solve.
   const std::vector<std::string> frame_by_frame = {"temporal.enabled=false", "solver.warm_start=true"};
   Run("frames-whole", frame_by_frame);
-  CrashThenResume("frames-resumed", frame_by_frame, 4);
+  std::vector<std::string> in_units = frame_by_frame;
+  in_units.push_back("sequence.unit_frames=2");
+  CrashThenResume("frames-resumed", in_units, 4);
   ExpectSameOutput("frames-whole", "frames-resumed", true);
 }
 

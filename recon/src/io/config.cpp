@@ -33,6 +33,15 @@ std::string InputOptions::Check() const {
   return {};
 }
 
+std::string SequenceOptions::Check() const {
+  if (concurrent_frames < 0 || concurrent_frames > 1024)
+    return fmt::format("sequence.concurrent_frames = {}, expected in [0, 1024] (0: from the grid "
+                       "size and the threads)", concurrent_frames);
+  if (unit_frames < 1)
+    return fmt::format("sequence.unit_frames = {}, expected >= 1", unit_frames);
+  return {};
+}
+
 namespace {
 
 // The option structs name a bad field C++-style (SartOptions::tv_weight = ...); a config's
@@ -60,6 +69,7 @@ std::string ReconConfig::Check() const {
                        memory_budget_mb);
   for (const std::string& e : {solver.Check(), projector.Check(), visual_hull.Check(),
                                novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
+                               sequence.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return WithConfigKeys(e);
   return {};
@@ -157,6 +167,10 @@ void VisitConfig(C& c, V& v) {
   v.Key("npy", c.output.npy);
   v.Key("vdb", c.output.vdb);
   v.Key("png", c.output.png);
+  v.EndSection();
+  v.Section("sequence");
+  v.Key("concurrent_frames", c.sequence.concurrent_frames);
+  v.Key("unit_frames", c.sequence.unit_frames);
   v.EndSection();
 }
 

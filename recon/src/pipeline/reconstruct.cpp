@@ -8,10 +8,12 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <omp.h>
 #include <spdlog/spdlog.h>
 #include <yaml-cpp/yaml.h>
 
@@ -62,10 +64,14 @@ MemoryEstimate EstimateReconMemory(const Grid& grid,
   // Per ray: its 32-byte record and its lane of a SIMD bundle (36 bytes, over the ~80 % of
   // lanes that are used: 45). Projectors: the captured-only one and the one with the novel
   // views, and the solve's copy trimmed to the hull (Projector::TrimmedTo).
+  // Frames solved at once (sequence.concurrent_frames) each hold their own trimmed projector,
+  // images, solver volumes and flow.
+  const double at_once = std::max(1, config.sequence.concurrent_frames);
   const double bytes_per_ray = 32.0 + 45.0;
-  const double projectors = (novel > 0 ? 2.0 : 1.0) + (config.use_visual_hull ? 1.0 : 0.0);
+  const double projectors =
+      (novel > 0 ? 2.0 : 1.0) + (config.use_visual_hull ? 1.0 : 0.0) * at_once;
   m.projector_rays = bytes_per_ray * pixels * sub * projectors;
-  m.images = 4.0 * pixels * 4.0;  // images, residuals, row sums, weights
+  m.images = 4.0 * pixels * 4.0 * at_once;  // images, residuals, row sums, weights
   const double padded = double(grid.nx + 2) * (grid.ny + 2) * (grid.nz + 2) * 4.0;
   const bool tv = config.solver.method == SolverMethod::kPsartTv || config.temporal.enabled;
   const bool bregman = config.solver.method == SolverMethod::kSplitBregmanTv;
@@ -76,9 +82,10 @@ MemoryEstimate EstimateReconMemory(const Grid& grid,
                        (tv ? 8.0 : 0.0) + (bregman ? 15.0 : 0.0));
   // The volumes kept for warm start / velocity and the output copy.
   m.solver += 3.0 * double(grid.size()) * 4.0;
+  m.solver *= at_once;
   // The flow: u, v, u0, g (3 each), p (9), x0, x1, x1w, div: ~25 fields, and the pyramid (1/7).
   if (config.velocity || config.temporal.enabled)
-    m.velocity = 25.0 * double(grid.size()) * 4.0 * 8.0 / 7.0;
+    m.velocity = 25.0 * double(grid.size()) * 4.0 * 8.0 / 7.0 * at_once;
   // The 4-D solve keeps per frame: the volume, its previous iterate, the hull (1 byte), the
   // flow to the next frame (3 floats) and the images; its x-step adds two warped targets, and
   // per anchor a padded target and dual (4).
@@ -121,7 +128,7 @@ namespace {
 using namespace pipeline;
 
 // What a resumed run must share with the run it finishes: the config as used, the inputs, the
-// frames and the windows.
+// frames and the windows (the units of frames are in the config).
 std::string RunPlan(const ReconInputs& in, const std::vector<int64_t>& frames, RunSwitches on,
                     int window_frames) {
   YAML::Emitter out;
@@ -133,7 +140,10 @@ std::string RunPlan(const ReconInputs& in, const std::vector<int64_t>& frames, R
   out << YAML::Key << "velocity" << YAML::Value << on.velocity;
   out << YAML::Key << "temporal" << YAML::Value << on.temporal;
   out << YAML::Key << "window_frames" << YAML::Value << window_frames;
-  out << YAML::Key << "config" << YAML::Value << in.config.ToYaml();
+  // The solves at once do not change the volumes: a resume may choose another number.
+  YAML::Node config = in.config.ToYaml();
+  config["sequence"].remove("concurrent_frames");
+  out << YAML::Key << "config" << YAML::Value << config;
   out << YAML::EndMap;
   return std::string(out.c_str()) + "\n";
 }
@@ -165,55 +175,90 @@ struct Run {
   }
 };
 
-// Without the 4-D solve: each frame is written as it finishes, with its velocity from the flow
-// to the next frame, and only the previous frame is kept. The progress records take the
-// frames written so far at most every kRecordInterval_s, since each record syncs the disk: a
-// slow disk (a network share) then does not set the pace. (On a local disk here a record per
-// frame cost nothing measurable: the fast preset with velocity on 10 frames of 100x150x100 ran
-// 10.8 and 11.5 s with one, 12.0 and 12.7 s with this bound.) A resumed run redoes at most those
-// seconds; it starts after the last recorded frame, from that frame's kept solve.
-constexpr double kRecordInterval_s = 2.0;
-
-void StreamFrames(Run& run) {
+// Without the 4-D solve: the frames in units of sequence.unit_frames (PlanUnits), dealt out to
+// the ranks round robin (those without a record: a resumed run redoes only these). A unit's
+// frames are solved `concurrency.frames` at a time and written as each batch ends; with
+// velocity, the flows of the batch's pairs follow (as many at once), and the unit solves the
+// frame after its last as well, for the last pair. So a unit needs nothing of another, and
+// every frame is solved from the same inputs wherever and whenever it is (without warm start a
+// solve starts from zero), so that the volumes are those of one process, bit for bit. Only one
+// batch, the frame before it and their flows are held: memory does not grow with the length.
+// With warm_start the solves are one chain through the recording, on the first rank alone: each
+// unit records the own solve of its last frame, where a resumed run's chain goes on.
+void SolveInUnits(Run& run, const Ranks& ranks, const Concurrency& concurrency) {
   const std::size_t T = run.frames.size();
-  const bool keep_previous = run.on.velocity || run.in.config.warm_start;
-  Volume previous;
-  const std::size_t start = run.records.frames().size();
-  if (start > 0 && keep_previous) {
-    previous = run.records.FirstSolve(run.frames[start - 1], run.summary.grid);
-    run.solver.Resume(previous);
-  }
-  std::size_t recorded = start;  // frames [0, recorded) are in the records
-  auto last_record = std::chrono::steady_clock::now();
-  for (std::size_t k = start; k < T; ++k) {
-    FrameResult r = run.solver.Solve(run.frames[k]);
-    const auto t_write = std::chrono::steady_clock::now();
-    run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
-    r.report.write_s = SecondsSince(t_write);
-    if (run.on.velocity && k > 0) {
-      // The flow from the previous frame to this one is the previous frame's velocity.
-      const auto t_flow = std::chrono::steady_clock::now();
-      const VectorVolume flow = ComputeVolumeFlow(previous, r.density, run.in.config.flow,
-                                                  &run.summary.frames.back().flow);
-      run.WriteVelocity(flow, k - 1, k, k - 1, previous);
-      if (k + 1 == T) run.WriteVelocity(flow, k - 1, k, k, r.density);
-      r.report.velocity_s = SecondsSince(t_flow);
+  const bool chain = run.in.config.warm_start;
+  const std::vector<Window> units =
+      PlanUnits(T, std::size_t(run.in.config.sequence.unit_frames), run.on.velocity);
+  std::vector<int> owner(units.size(), -1);  // the rank that solves each unit in this run
+  int to_do = 0;
+  for (std::size_t i = 0; i < units.size(); ++i)
+    if (!run.records.Recorded(i)) owner[i] = chain ? 0 : to_do++ % ranks.size;
+  if (chain && ranks.size > 1 && ranks.rank == 1)
+    spdlog::warn("recon: with solver.warm_start the per-frame solves are one chain through the "
+                 "recording: the first rank solves them all, the other {} wait",
+                 ranks.size - 1);
+  const Grid& grid = run.summary.grid;
+  bool resumed_chain = false;
+  for (std::size_t i = 0; i < units.size(); ++i) {
+    if (owner[i] != ranks.rank) continue;
+    const Window& u = units[i];
+    if (chain && !resumed_chain && u.first > 0)  // the chain's last recorded link
+      run.solver.Resume(run.records.FirstSolve(run.frames[u.first - 1], grid));
+    resumed_chain = true;
+    std::vector<FrameReport> reports(u.last - u.first);
+    Volume before;    // the density of the frame before the batch (velocity)
+    Volume last_own;  // of the unit's last frame (the chain's link)
+    for (std::size_t s = u.first; s < u.end; s += std::size_t(concurrency.frames)) {
+      const std::size_t e = std::min(u.end, s + std::size_t(concurrency.frames));
+      std::vector<FrameResult> batch(e - s);
+      RunConcurrently(batch.size(), concurrency,
+                      [&](std::size_t j) { batch[j] = run.solver.Solve(run.frames[s + j]); });
+      auto density = [&](std::size_t k) -> const Volume& {
+        return k >= s ? batch[k - s].density : before;
+      };
+      for (std::size_t k = s; k < std::min(e, u.last); ++k) {
+        FrameResult& r = batch[k - s];
+        const auto t_write = std::chrono::steady_clock::now();
+        run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
+        r.report.write_s = SecondsSince(t_write);
+        reports[k - u.first] = r.report;
+        if (chain && k + 1 == u.last) last_own = r.density;
+        run.Progress(k);
+      }
+      if (run.on.velocity) {
+        // The pairs (k - 1, k) that end in this batch: frame k - 1's velocity (the last frame's
+        // is the last pair's).
+        const std::size_t p0 = std::max(s, u.first + 1);
+        const std::size_t pairs = e > p0 ? e - p0 : 0;
+        std::vector<VectorVolume> flows(pairs);
+        std::vector<VolumeFlowReport> energies(pairs);
+        std::vector<double> seconds(pairs);
+        RunConcurrently(pairs, concurrency, [&](std::size_t j) {
+          const auto t_flow = std::chrono::steady_clock::now();
+          const std::size_t k = p0 + j;
+          flows[j] = ComputeVolumeFlow(density(k - 1), density(k), run.in.config.flow,
+                                       &energies[j]);
+          seconds[j] = SecondsSince(t_flow);
+        });
+        for (std::size_t j = 0; j < pairs; ++j) {
+          const std::size_t k = p0 + j;
+          run.WriteVelocity(flows[j], k - 1, k, k - 1, density(k - 1));
+          if (k + 1 == T) run.WriteVelocity(flows[j], k - 1, k, k, density(k));
+          FrameReport& r = reports[k - 1 - u.first];
+          r.flow = energies[j];
+          r.velocity_s = seconds[j];
+        }
+      }
+      before = std::move(batch.back().density);
     }
-    r.report.total_s += r.report.write_s + r.report.velocity_s;
-    run.summary.frames.push_back(r.report);
-    if (k + 1 == T || SecondsSince(last_record) >= kRecordInterval_s) {
-      // The frame before the first new one is recorded again: its velocity's energies came now.
-      const std::size_t from = recorded > 0 ? recorded - 1 : 0;
-      const std::vector<FrameReport> reports(run.summary.frames.begin() + from,
-                                             run.summary.frames.end());
-      std::vector<std::pair<int64_t, const Volume*>> kept;
-      if (keep_previous) kept.emplace_back(run.frames[k], &r.density);
-      run.records.Record(run.records.units_done(), reports, nullptr, kept);
-      recorded = k + 1;
-      last_record = std::chrono::steady_clock::now();
-    }
-    if (keep_previous) previous = std::move(r.density);
-    run.Progress(k);
+    for (FrameReport& r : reports) r.total_s += r.write_s + r.velocity_s;
+    std::vector<std::pair<int64_t, const Volume*>> kept;
+    if (chain) kept.emplace_back(run.frames[u.last - 1], &last_own);
+    run.records.Record(i, reports, nullptr, kept);
+    // The frame after the unit was solved for its pair: the chain goes on from the unit's last.
+    if (chain && u.end > u.last) run.solver.Resume(std::move(last_own));
+    run.summary.frames.insert(run.summary.frames.end(), reports.begin(), reports.end());
   }
 }
 
@@ -233,7 +278,8 @@ void StreamFrames(Run& run) {
 // warm_start the own solves are a chain through the whole recording, so the ranks take their
 // turns at them (the 4-D solves, most of the time, run side by side); without it a window
 // solves its own frames first and then waits, if at all, for the 2 x halo shared ones.
-void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks) {
+void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks,
+                    const Concurrency& concurrency) {
   const std::size_t T = run.frames.size();
   const std::vector<Window> windows =
       PlanWindows(T, window, std::size_t(run.in.config.temporal.Halo()));
@@ -251,11 +297,16 @@ void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks) {
     }
     const Window& w = windows[i];
     std::vector<FrameReport> reports;  // the frames this window solves on their own
+    // Without warm start (concurrency.frames > 1 only then) several at once.
     auto solve_own = [&](std::size_t from, std::vector<FrameResult>* into) {
-      for (std::size_t k = from; k < w.end; ++k) {
-        into->push_back(run.solver.Solve(run.frames[k]));
+      const std::size_t n = w.end > from ? w.end - from : 0;
+      std::vector<FrameResult> solved(n);
+      RunConcurrently(n, concurrency,
+                      [&](std::size_t j) { solved[j] = run.solver.Solve(run.frames[from + j]); });
+      for (std::size_t j = 0; j < n; ++j) {
+        into->push_back(std::move(solved[j]));
         reports.push_back(into->back().report);
-        run.Progress(k);
+        run.Progress(from + j);
       }
     };
     if (held_for_next) {
@@ -332,9 +383,17 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const Grid& grid = summary.grid;
   const capture::RecordingReader recording(in.recording_dir);
   const std::vector<int64_t> frames = SelectFrames(in, recording);
-  MemoryPlan memory = PlanMemory(in, grid, int(frames.size()), ranks.local_size);
+  const Concurrency wished = PlanConcurrency(grid, cfg, frames.size(), omp_get_max_threads());
+  MemoryPlan memory =
+      PlanMemory(in, grid, int(frames.size()), ranks.local_size, wished.frames);
   // Every rank solves windows of one size: the smallest that some rank's memory chose.
   memory.window_frames = int(MinOverRanks(memory.window_frames));
+  const Concurrency concurrency{memory.concurrent_frames,
+                                std::max(1, omp_get_max_threads() / memory.concurrent_frames)};
+  if (concurrency.frames > 1)
+    spdlog::info("recon: {} per-frame solves at once, {} thread(s) each (sequence."
+                 "concurrent_frames {})", concurrency.frames, concurrency.threads,
+                 cfg.sequence.concurrent_frames);
   summary.memory_estimate_mb = memory.estimate_mb;
   if (first_rank) CheckFrameFiles(in.rig, recording, frames);
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm{}", frames.size(),
@@ -359,26 +418,32 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   }
   const FrameClock clock(recording);
   ViewStage views(in, grid);
+  views.Prime(recording, frames.front());
   summary.projector_kernel = views.solve().KernelName();
   summary.pixel_binning = views.binning();
-  FrameSolver solver(views, recording, cfg, progress.on_sweep);
+  // Concurrent solves report their sweeps one at a time.
+  std::mutex sweep_lock;
+  SweepCallback on_sweep = progress.on_sweep;
+  if (on_sweep && concurrency.frames > 1)
+    on_sweep = [&sweep_lock, inner = progress.on_sweep](int sweep, int sweeps) {
+      const std::lock_guard<std::mutex> lock(sweep_lock);
+      inner(sweep, sweeps);
+    };
+  FrameSolver solver(views, recording, cfg, on_sweep);
   Run run{in, recording, frames, on, solver, views, *writer, *records, clock, progress, summary};
   if (on.temporal) {
     summary.window_frames = memory.window_frames;
-    SolveInWindows(run, std::size_t(memory.window_frames), ranks);
-  } else if (first_rank) {
-    StreamFrames(run);
+    SolveInWindows(run, std::size_t(memory.window_frames), ranks, concurrency);
   } else {
-    spdlog::warn("recon: rank {}: nothing to do: without the 4-D solve (temporal.enabled false) "
-                 "the frames are solved on the first rank", ranks.rank);
+    SolveInUnits(run, ranks, concurrency);
   }
-  // The first rank writes what covers the whole run, once every window is recorded.
+  // The first rank writes what covers the whole run, once every unit is recorded.
   Barrier();
   summary.total_s = SecondsSince(t_start);
   if (!first_rank) return summary;  // its frames and windows only
+  records->Reload();
+  summary.frames = records->frames();
   if (on.temporal) {
-    records->Reload();
-    summary.frames = records->frames();
     summary.windows = records->windows();
     summary.temporal_s = 0.0;
     for (const WindowReport& w : summary.windows) summary.temporal_s += w.solve_s;

@@ -1,9 +1,15 @@
 #include "stages.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <cmath>
+#include <exception>
 #include <filesystem>
 #include <stdexcept>
+#include <thread>
+
+#include <omp.h>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -45,14 +51,20 @@ std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::Recordin
   return selected;
 }
 
-MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here) {
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here,
+                      int concurrent_frames) {
   const ReconConfig& cfg = in.config;
   const double budget = cfg.memory_budget_mb > 0.0 ? cfg.memory_budget_mb * 1e6
                                                    : AvailableMemoryBytes() / processes_here;
   ReconConfig planned = cfg;
   const int asked = cfg.temporal.window_frames;
   planned.temporal.window_frames = asked > 0 ? std::min(asked, frames) : frames;
+  planned.sequence.concurrent_frames = concurrent_frames;
   MemoryEstimate memory = EstimateReconMemory(grid, in.rig.cameras, planned, frames);
+  while (budget > 0.0 && memory.total() > budget && planned.sequence.concurrent_frames > 1) {
+    planned.sequence.concurrent_frames /= 2;
+    memory = EstimateReconMemory(grid, in.rig.cameras, planned, frames);
+  }
   if (budget > 0.0 && memory.total() > budget && cfg.temporal.enabled && asked == 0) {
     // The most frames per window that fit (the estimate grows with the window).
     for (int w = planned.temporal.window_frames - 1; w >= 1; --w) {
@@ -76,7 +88,8 @@ MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int p
                                            processes_here)
                              : std::string("the system has available")));
   spdlog::info("recon: estimated memory {}", memory.Summary());
-  return {memory.total() / 1e6, planned.temporal.window_frames};
+  return {memory.total() / 1e6, planned.temporal.window_frames,
+          std::max(1, planned.sequence.concurrent_frames)};
 }
 
 void CheckFrameFiles(const calib::Rig& rig, const capture::RecordingReader& recording,
@@ -145,8 +158,14 @@ ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
   }
 }
 
+void ViewStage::Prime(const capture::RecordingReader& recording, int64_t frame) {
+  FrameReport unused;
+  Load(recording, frame, &unused);
+}
+
 FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t frame,
                            FrameReport* report) {
+  const std::lock_guard<std::mutex> lock(load_);
   const ReconConfig& cfg = in_.config;
   const auto t0 = std::chrono::steady_clock::now();
   FrameViews views;
@@ -270,6 +289,50 @@ FrameResult FrameSolver::Solve(int64_t frame) {
   return r;
 }
 
+Concurrency PlanConcurrency(const Grid& grid, const ReconConfig& config, std::size_t frames,
+                            int threads) {
+  threads = std::max(1, threads);
+  int at_once = config.sequence.concurrent_frames;
+  if (at_once == 0) {
+    const int per_frame =
+        std::clamp(int(std::ceil(double(grid.size()) / kVoxelsPerThread)), 1, threads);
+    at_once = threads / per_frame;
+  }
+  if (config.warm_start) at_once = 1;
+  at_once = std::clamp(at_once, 1, int(std::max<std::size_t>(frames, 1)));
+  return {at_once, std::max(1, threads / at_once)};
+}
+
+void RunConcurrently(std::size_t n, const Concurrency& c,
+                     const std::function<void(std::size_t)>& task) {
+  if (c.frames <= 1 || n <= 1) {
+    for (std::size_t i = 0; i < n; ++i) task(i);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::exception_ptr first_error;
+  std::mutex error_lock;
+  auto work = [&] {
+    // Each thread's own OpenMP teams (libgomp keeps the thread count per thread).
+    omp_set_num_threads(c.threads);
+    for (std::size_t i; !failed && (i = next++) < n;) {
+      try {
+        task(i);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(error_lock);
+        if (!first_error) first_error = std::current_exception();
+        failed = true;
+      }
+    }
+  };
+  std::vector<std::thread> workers;
+  const std::size_t count = std::min<std::size_t>(std::size_t(c.frames), n);
+  for (std::size_t t = 0; t < count; ++t) workers.emplace_back(work);
+  for (std::thread& w : workers) w.join();
+  if (first_error) std::rethrow_exception(first_error);
+}
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
 double SolveSequence(const Projector& projector, const ReconConfig& cfg,
@@ -304,6 +367,19 @@ std::vector<Window> PlanWindows(std::size_t frames, std::size_t window, std::siz
     windows.push_back(w);
   }
   return windows;
+}
+
+std::vector<Window> PlanUnits(std::size_t frames, std::size_t unit, bool pairs) {
+  unit = std::max<std::size_t>(unit, 1);
+  std::vector<Window> units;
+  for (std::size_t first = 0; first < frames; first += unit)
+    units.push_back({first, std::min(frames, first + unit), first, 0});
+  if (pairs && units.size() > 1 && units.back().last - units.back().first == 1) {
+    units.pop_back();
+    units.back().last = frames;
+  }
+  for (Window& u : units) u.end = pairs ? std::min(frames, u.last + 1) : u.last;
+  return units;
 }
 
 // --- velocity ----------------------------------------------------------------------------------

@@ -11,7 +11,9 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <map>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -42,12 +44,14 @@ std::vector<int64_t> SelectFrames(const ReconInputs& in, const capture::Recordin
 struct MemoryPlan {
   double estimate_mb = 0.0;
   int window_frames = 0;  // frames kept per window of the 4-D solve (the run's length: one)
+  int concurrent_frames = 1;  // per-frame solves at once
 };
 // Refuses a run whose estimated memory is over the budget (memory_budget_mb, else what the
-// system has available, shared by `processes_here` ranks of the run), naming the config. With
-// temporal.window_frames 0 and a 4-D solve over the budget, the window is the most frames whose
-// estimate fits.
-MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here = 1);
+// system has available, shared by `processes_here` ranks of the run), naming the config. Over
+// the budget, `concurrent_frames` solves at once are halved until they fit (or are 1); then, with
+// temporal.window_frames 0 and a 4-D solve, the window is the most frames whose estimate fits.
+MemoryPlan PlanMemory(const ReconInputs& in, const Grid& grid, int frames, int processes_here = 1,
+                      int concurrent_frames = 1);
 // Cheap checks before any work, so that a missing frame is reported in seconds rather than after
 // hours of reconstruction: every camera of the rig is recorded, every selected frame's file
 // exists. (Decoding errors and NaN pixels are caught when each frame loads.)
@@ -94,6 +98,11 @@ class ViewStage {
   const std::vector<int>& binning() const { return binning_; }
   // The input conversion's findings (nullptr before the first frame is loaded).
   const InputReport* input_report() const { return input_ ? &input_->report() : nullptr; }
+  // Loads `frame` once, for what the first load fixes for the whole run: the input conversion's
+  // noise model (intensity recordings) and the solve projector's novel views. Every process of
+  // a run primes with the run's first frame, so that ranks, resumed runs and concurrent solves
+  // see the conversion of one uninterrupted process.
+  void Prime(const capture::RecordingReader& recording, int64_t frame);
 
  private:
   void AddNovelViews(FrameViews* views, FrameReport* report);
@@ -107,6 +116,7 @@ class ViewStage {
   std::optional<VirtualOrthographicRig> virtual_rig_;
   std::optional<Projector> all_;
   std::optional<InputConverter> input_;  // made with the first frame's recording
+  std::mutex load_;  // Load is called by concurrent frame solves; the converter is not thread safe
 };
 
 // --- masks / hull ------------------------------------------------------------------------------
@@ -135,7 +145,8 @@ FrameResult SolveFrame(ViewStage& views, const capture::RecordingReader& recordi
                        const ReconConfig& config, const Volume* init, const SweepCallback& on_sweep);
 
 // The per-frame solves of a run, called in frame order: with warm_start each starts from the
-// previous frame's own solve.
+// previous frame's own solve. Without warm_start, Solve may be called from several threads at
+// once (ViewStage::Load serialises the loads; on_sweep must be thread safe).
 class FrameSolver {
  public:
   FrameSolver(ViewStage& views, const capture::RecordingReader& recording,
@@ -155,6 +166,25 @@ class FrameSolver {
   Volume previous_;  // the last frame's own solve (warm_start)
 };
 
+// Per-frame solves that run at once (threads of their own, each with `threads` OpenMP threads).
+struct Concurrency {
+  int frames = 1;
+  int threads = 1;
+};
+// A frame of this many voxels or fewer fills one thread: its OpenMP loops do not scale beyond.
+// Measured on the small plume (32x48x32, 49k voxels), docs/BENCHMARKS.md "Frames at once".
+constexpr double kVoxelsPerThread = 262144.0;
+// config.sequence.concurrent_frames (0: as many frames at once as the `threads` allow, each on
+// ceil(voxels / kVoxelsPerThread) threads), at most `frames`; 1 with warm_start (the solves are
+// a chain). threads: the OpenMP threads of the run.
+Concurrency PlanConcurrency(const Grid& grid, const ReconConfig& config, std::size_t frames,
+                            int threads);
+// task(i) for every i in [0, n): with c.frames == 1 in order in this thread; else on c.frames
+// threads that each take the next i and run with c.threads OpenMP threads. An exception of a
+// task stops the others taking new ones and is rethrown here (the first one).
+void RunConcurrently(std::size_t n, const Concurrency& c,
+                     const std::function<void(std::size_t)>& task);
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
 // The 4-D solve over the frames' first volumes (replaced by its result), on the solve
@@ -172,6 +202,10 @@ struct Window {
 // Windows of `window` frames with `halo` more on either side (clipped to the run) covering
 // `frames` frames; window >= frames: one window of all frames, no halo.
 std::vector<Window> PlanWindows(std::size_t frames, std::size_t window, std::size_t halo);
+// Without the 4-D solve: units of `unit` frames (kept [first, last)); with `pairs` (velocity)
+// each also solves the frame after it (end = last + 1, the pair of its last frame), and a last
+// unit of one frame is merged into the one before (its velocity is the last pair's).
+std::vector<Window> PlanUnits(std::size_t frames, std::size_t unit, bool pairs);
 
 // --- velocity ----------------------------------------------------------------------------------
 

@@ -70,6 +70,20 @@ struct OutputOptions {
   bool png = true;   // png/ slices and measured-vs-reprojected views
 };
 
+// How the frames of a recording are shared out over threads, runs and MPI ranks
+// (docs/reconstruction.md, "Long recordings").
+struct SequenceOptions {
+  // Per-frame solves that run at once, each on (OpenMP threads) / concurrent_frames threads, for
+  // grids too small for one frame's loops to fill the cores. 0: from the grid size and the
+  // threads (ConcurrentFrames, reconstruct.hpp); 1: one after another. The volumes do not depend
+  // on it (tests/e2e/test_frames_cli.cpp).
+  int concurrent_frames = 0;
+  // Without the 4-D solve: the frames committed together (progress/, --resume) and dealt out to
+  // the MPI ranks as one unit of work. A killed run redoes at most one unit per rank.
+  int unit_frames = 16;
+  std::string Check() const;
+};
+
 struct ReconConfig {
   std::string preset = "custom";  // a label only, copied into report.yaml
   // The `solver` section (the name predates SolverOptions; Solve() runs it).
@@ -90,6 +104,7 @@ struct ReconConfig {
   bool warm_start = false;
   InputOptions input;
   OutputOptions output;
+  SequenceOptions sequence;
   // Refuse up front a reconstruction whose estimated memory exceeds this, MB (0: the memory the
   // system has available, MemAvailable in /proc/meminfo).
   double memory_budget_mb = 0.0;

@@ -49,7 +49,7 @@ struct FrameReport {
   double novel_views_s = 0.0;  // their flow and synthesis
   // The flow from this frame to the next (velocity: enabled), energies per finest-level warp.
   VolumeFlowReport flow;
-  double velocity_s = 0.0;  // reported on the later frame of each pair
+  double velocity_s = 0.0;  // the flow from this frame to the next (the last frame: 0)
   double write_s = 0.0;     // volumes and pictures (the solve's time: solve.solve_s)
 };
 
