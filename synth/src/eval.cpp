@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <stdexcept>
 
@@ -81,8 +82,12 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
   int step = 0;
   double bytes_per_frame = 0.0;
   for (int v = 0; v < n_views; ++v) bytes_per_frame += 4.0 * renderer.width(v) * renderer.height(v);
-  const bool cache = bytes_per_frame * frames.size() <= options.cache_budget_bytes;
-  std::vector<std::vector<cv::Mat>> truth_images(frames.size());
+  // The first frames' truth projections that fit the budget are kept from this pass; the
+  // others are rendered again in the next (the same images: the renderer is deterministic), so
+  // that memory stays bounded whatever the length.
+  const std::size_t cached = std::min<std::size_t>(
+      frames.size(), std::size_t(std::max(0.0, options.cache_budget_bytes) / bytes_per_frame));
+  std::vector<std::vector<cv::Mat>> truth_images(cached);
   auto render_all = [&](const Volume& vol) {
     std::vector<float> padded;
     renderer.Pad(vol, &padded);
@@ -102,7 +107,7 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
       cv::minMaxLoc(im, nullptr, &mx);
       range_proj = std::max(range_proj, mx);
     }
-    if (cache) truth_images[k] = std::move(images);
+    if (k < cached) truth_images[k] = std::move(images);
     if (progress) progress(++step, total_steps);
   }
   if (!(range_vol > 0.0))
@@ -123,7 +128,7 @@ EvalResult Evaluate(const std::string& truth_dir, const std::string& recon_dir,
     row.frames = 1;
     row.avg_vol = {PsnrVolume(r, t, range_vol), SsimVolume(r, t, range_vol)};
     row.vol_psnr_support = PsnrVolumeInSupport(r, t, range_vol);
-    const std::vector<cv::Mat> ti = cache ? std::move(truth_images[k]) : render_all(t);
+    const std::vector<cv::Mat> ti = k < cached ? std::move(truth_images[k]) : render_all(t);
     const std::vector<cv::Mat> ri = render_all(r);
     std::vector<MetricPair> per_view(n_views);
 #pragma omp parallel for schedule(dynamic)
@@ -186,6 +191,7 @@ void EmitRow(YAML::Emitter& out, const EvalRow& row, const std::vector<double>& 
 }  // namespace
 
 void WriteEval(const EvalResult& result, const std::string& out_dir) {
+  std::filesystem::create_directories(out_dir);
   YAML::Emitter out;
   out.SetDoublePrecision(6);
   out << YAML::BeginMap;

@@ -118,6 +118,8 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "memory_estimate_mb" << YAML::Value << summary.memory_estimate_mb;
   out << YAML::Key << "peak_resident_mb" << YAML::Value << PeakResidentBytes() / 1e6;
   out << YAML::Key << "projector_kernel" << YAML::Value << summary.projector_kernel;
+  out << YAML::Key << "concurrent_frames" << YAML::Value << summary.concurrent_frames;
+  out << YAML::Key << "threads_per_frame" << YAML::Value << summary.threads_per_frame;
   out << YAML::Key << "pixel_binning" << YAML::Value << YAML::Flow << summary.pixel_binning;
   EmitInput(out, summary.input);
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;

@@ -390,6 +390,8 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   memory.window_frames = int(MinOverRanks(memory.window_frames));
   const Concurrency concurrency{memory.concurrent_frames,
                                 std::max(1, omp_get_max_threads() / memory.concurrent_frames)};
+  summary.concurrent_frames = concurrency.frames;
+  summary.threads_per_frame = concurrency.threads;
   if (concurrency.frames > 1)
     spdlog::info("recon: {} per-frame solves at once, {} thread(s) each (sequence."
                  "concurrent_frames {})", concurrency.frames, concurrency.threads,

@@ -71,6 +71,8 @@ struct ReconSummary {
   double total_s = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
   std::string projector_kernel;     // Projector::KernelName: the instruction set that ran
+  int concurrent_frames = 1;        // per-frame solves run at once (sequence.concurrent_frames)
+  int threads_per_frame = 1;        // the OpenMP threads of each
   std::vector<int> pixel_binning;   // per rig camera: pixels per side of one ray's block (1: none)
   InputReport input;                // the input conversion: bad pixels, noise model, weighting
 };

@@ -26,9 +26,12 @@ struct EvalOptions {
   int num_angles = 180;
   // Renderer of the evaluation projections (both sides, so it compares volumes, not renderers).
   ProjectorOptions render{1.0, 1};
-  // The truth's projections are kept from the data-range pass when they fit in this budget
-  // (otherwise rendered again): 20 frames of 100x150x100 at 180 angles take ~0.3 GB.
-  double cache_budget_bytes = 2e9;
+  // The first frames' truth projections that fit in this budget are kept from the data-range
+  // pass, the others rendered again (same figures; eval then takes ~20 % more CPU time on the
+  // small plume). Frames are read one at a time, so this bounds eval's memory whatever the
+  // length: 1.55 MB per frame of the small plume (32x48x32) and ~15 MB of 100x150x100 at 180
+  // angles.
+  double cache_budget_bytes = 256e6;
   std::string Check() const;
 };
 
