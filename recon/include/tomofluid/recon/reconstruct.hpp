@@ -49,7 +49,7 @@ struct FrameReport {
   double novel_views_s = 0.0;  // their flow and synthesis
   // The flow from this frame to the next (velocity: enabled), energies per finest-level warp.
   VolumeFlowReport flow;
-  double velocity_s = 0.0;  // reported on the later frame of each pair
+  double velocity_s = 0.0;  // the flow from this frame to the next (the last frame: 0)
   double write_s = 0.0;     // volumes and pictures (the solve's time: solve.solve_s)
 };
 
@@ -71,6 +71,8 @@ struct ReconSummary {
   double total_s = 0.0;
   double memory_estimate_mb = 0.0;  // EstimateReconMemory for the run, MB (1e6 bytes)
   std::string projector_kernel;     // Projector::KernelName: the instruction set that ran
+  int concurrent_frames = 1;        // per-frame solves run at once (sequence.concurrent_frames)
+  int threads_per_frame = 1;        // the OpenMP threads of each
   std::vector<int> pixel_binning;   // per rig camera: pixels per side of one ray's block (1: none)
   InputReport input;                // the input conversion: bad pixels, noise model, weighting
 };
