@@ -2,6 +2,36 @@
 
 namespace tomofluid::recon::detail {
 
+namespace {
+
+void EmitJointEnergy(YAML::Emitter& out, const char* key, const JointEnergy& e) {
+  out << YAML::Key << key << YAML::Value << YAML::Flow << YAML::BeginMap;
+  out << YAML::Key << "data" << YAML::Value << e.data;
+  out << YAML::Key << "novel" << YAML::Value << e.novel;
+  out << YAML::Key << "tv" << YAML::Value << e.tv;
+  out << YAML::Key << "consistency" << YAML::Value << e.consistency;
+  out << YAML::Key << "temporal_l2" << YAML::Value << e.temporal_l2;
+  out << YAML::Key << "flow_tv" << YAML::Value << e.flow_tv;
+  out << YAML::Key << "flow_divergence" << YAML::Value << e.flow_divergence;
+  out << YAML::Key << "total" << YAML::Value << e.Total();
+  out << YAML::EndMap;
+}
+
+JointEnergy JointEnergyFromYaml(const YAML::Node& n) {
+  JointEnergy e;
+  if (!n) return e;
+  e.data = n["data"].as<double>(0.0);
+  e.novel = n["novel"].as<double>(0.0);
+  e.tv = n["tv"].as<double>(0.0);
+  e.consistency = n["consistency"].as<double>(0.0);
+  e.temporal_l2 = n["temporal_l2"].as<double>(0.0);
+  e.flow_tv = n["flow_tv"].as<double>(0.0);
+  e.flow_divergence = n["flow_divergence"].as<double>(0.0);
+  return e;
+}
+
+}  // namespace
+
 // One round of the 4-D solve: the terms of the energy it lowers and its timings.
 void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool tomofluid) {
   out << YAML::Flow << YAML::BeginMap;
@@ -21,6 +51,9 @@ void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool
   out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
   out << YAML::Key << "flow_s" << YAML::Value << it.flow_s;
   out << YAML::Key << "x_step_s" << YAML::Value << it.x_step_s;
+  out << YAML::Key << "joint_energy_after_flow" << YAML::Value << it.joint_after_flow;
+  EmitJointEnergy(out, "joint_energy", it.joint);
+  out << YAML::Key << "energy_s" << YAML::Value << it.energy_s;
   out << YAML::EndMap;
 }
 
@@ -62,6 +95,18 @@ void EmitRounds(YAML::Emitter& out, const TemporalReport& temporal, bool tomoflu
   out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
   for (const OuterIterationReport& it : temporal.outer) EmitOuterIteration(out, it, tomofluid);
   out << YAML::EndSeq;
+  if (temporal.outer.empty()) return;
+  EmitJointEnergy(out, "joint_energy_initial", temporal.energy_initial);
+  if (temporal.has_final) EmitJointEnergy(out, "joint_energy_final", temporal.energy_final);
+  out << YAML::Key << "joint_energy_fell" << YAML::Value << temporal.energy_fell;
+  const JointEnergyWeights& w = temporal.energy_weights;
+  out << YAML::Key << "joint_energy_weights" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "alpha" << YAML::Value << YAML::Flow << w.alpha;
+  out << YAML::Key << "delta" << YAML::Value << YAML::Flow << w.delta;
+  out << YAML::Key << "beta" << YAML::Value << YAML::Flow << w.beta;
+  out << YAML::Key << "gamma" << YAML::Value << YAML::Flow << w.gamma;
+  out << YAML::Key << "zeta" << YAML::Value << YAML::Flow << w.zeta;
+  out << YAML::EndMap;
 }
 
 void EmitWindow(YAML::Emitter& out, const WindowReport& w, bool tomofluid) {
@@ -97,6 +142,9 @@ OuterIterationReport OuterIterationFromYaml(const YAML::Node& n) {
   ReadIf(n, "relative_change", &it.relative_change);
   ReadIf(n, "flow_s", &it.flow_s);
   ReadIf(n, "x_step_s", &it.x_step_s);
+  ReadIf(n, "joint_energy_after_flow", &it.joint_after_flow);
+  it.joint = JointEnergyFromYaml(n["joint_energy"]);
+  ReadIf(n, "energy_s", &it.energy_s);
   return it;
 }
 
@@ -137,6 +185,18 @@ WindowReport WindowFromYaml(const YAML::Node& n) {
   ReadIf(n, "total_s", &w.solve_s);
   ReadIf(n, "stop_reason", &w.temporal.stop_reason);
   for (const YAML::Node& it : n["outer_iterations"]) w.temporal.outer.push_back(OuterIterationFromYaml(it));
+  w.temporal.energy_initial = JointEnergyFromYaml(n["joint_energy_initial"]);
+  w.temporal.has_final = bool(n["joint_energy_final"]);
+  w.temporal.energy_final = JointEnergyFromYaml(n["joint_energy_final"]);
+  ReadIf(n, "joint_energy_fell", &w.temporal.energy_fell);
+  if (const YAML::Node wn = n["joint_energy_weights"]) {
+    JointEnergyWeights& jw = w.temporal.energy_weights;
+    ReadIf(wn, "alpha", &jw.alpha);
+    ReadIf(wn, "delta", &jw.delta);
+    ReadIf(wn, "beta", &jw.beta);
+    ReadIf(wn, "gamma", &jw.gamma);
+    ReadIf(wn, "zeta", &jw.zeta);
+  }
   return w;
 }
 

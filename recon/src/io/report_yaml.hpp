@@ -12,7 +12,7 @@ namespace tomofluid::recon::detail {
 
 void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool tomofluid);
 void EmitFrame(YAML::Emitter& out, const FrameReport& fr);
-// stop_reason and outer_iterations, as keys of the open map.
+// stop_reason, outer_iterations and the joint energy's entries, as keys of the open map.
 void EmitRounds(YAML::Emitter& out, const TemporalReport& temporal, bool tomofluid);
 void EmitWindow(YAML::Emitter& out, const WindowReport& w, bool tomofluid);
 

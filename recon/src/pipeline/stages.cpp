@@ -243,6 +243,7 @@ FrameResult LoadFrame(ViewStage& stage, const capture::RecordingReader& recordin
   r.report.frame_index = frame;
   FrameViews views = stage.Load(recording, frame, &r.report);
   r.data.hull = CarveHull(stage.solve().grid(), views, cfg, &r.report);
+  r.data.captured_views = int(views.captured.size());  // the joint energy's data/novel split
   r.captured = std::move(views.captured);
   r.data.images = std::move(views.solve_images);
   r.data.pixel_weights = std::move(views.pixel_weights);

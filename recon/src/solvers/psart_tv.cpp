@@ -122,6 +122,7 @@ TvEnergy EnergyOf(const Projector& projector, const detail::SartSystem& sys, con
       sum += w[i] * r * r;
     }
     e.data += 0.5 * sum;
+    e.data_per_view.push_back(0.5 * sum);
   }
   e.tv = terms.alpha * detail::PaddedGrid(projector.grid()).TotalVariation(xp.data());
   for (std::size_t k = 0; k < anchors.size(); ++k) {
@@ -150,8 +151,11 @@ TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>
   for (const AnchorTerm& a : anchors) padded.push_back(detail::InitialPadded(projector, sys, a.target));
   std::vector<const std::vector<float>*> targets;
   for (const auto& t : padded) targets.push_back(&t);
-  return EnergyOf(projector, sys, WeighTerms(sys, options, anchors),
-                  detail::InitialPadded(projector, sys, &x), targets, anchors);
+  TvEnergy e = EnergyOf(projector, sys, WeighTerms(sys, options, anchors),
+                        detail::InitialPadded(projector, sys, &x), targets, anchors);
+  e.l2_unit = sys.column_scale * sys.weight_scale;
+  e.l1_unit = e.l2_unit * sys.density_scale;
+  return e;
 }
 
 namespace {

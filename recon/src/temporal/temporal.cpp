@@ -1,6 +1,7 @@
 // The alternating x/u optimisation over a frame sequence, and warp-and-project (temporal.hpp).
 #include "tomofluid/recon/temporal.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -100,7 +101,90 @@ std::vector<VectorVolume> FlowStep(const std::vector<Volume>& x, const VolumeFlo
   return u;
 }
 
+// sum_c TV(u_c): the isotropic TV of each component (forward differences, Neumann), summed.
+double FlowTotalVariation(const VectorVolume& u) {
+  Volume c(u.grid);
+  double tv = 0.0;
+  for (int a = 0; a < 3; ++a) {
+    for (std::size_t i = 0; i < c.data.size(); ++i) c.data[i] = u.data[3 * i + a];
+    tv += TotalVariation(c);
+  }
+  return tv;
+}
+
+// The common peak |x| of each consecutive pair (the u-step's normalisation).
+std::vector<double> PairPeaks(const std::vector<Volume>& x) {
+  std::vector<double> peak(x.size()), pairs;
+  for (std::size_t t = 0; t < x.size(); ++t)
+    for (float v : x[t].data) peak[t] = std::max(peak[t], double(std::abs(v)));
+  for (std::size_t t = 0; t + 1 < x.size(); ++t) pairs.push_back(std::max(peak[t], peak[t + 1]));
+  return pairs;
+}
+
+// The terms that a u-step changes: the consistency and the flow's own, of pair t.
+void AddPairTerms(const std::vector<Volume>& x, const VectorVolume& u, std::size_t t,
+                  const JointEnergyWeights& w, JointEnergy* e) {
+  if (w.delta[t] > 0.0) {
+    double l1 = 0.0, unused = 0.0;
+    Differences(WarpByFlow(x[t + 1], u), x[t], &l1, &unused);
+    e->consistency += w.delta[t] * l1;
+  }
+  if (w.gamma[t] > 0.0) e->flow_tv += w.gamma[t] * FlowTotalVariation(u);
+  if (w.zeta[t] > 0.0)
+    e->flow_divergence += w.zeta[t] * MeanSquaredDivergence(u) * double(u.grid.size());
+}
+
+// The joint energy with the x terms taken from `with_x` and the pair terms recomputed for u.
+double TotalWithFlows(const JointEnergy& with_x, const std::vector<Volume>& x,
+                      const std::vector<VectorVolume>& u, const JointEnergyWeights& w) {
+  JointEnergy e;
+  e.data = with_x.data, e.novel = with_x.novel, e.tv = with_x.tv;
+  e.temporal_l2 = with_x.temporal_l2;
+  for (std::size_t t = 0; t < u.size(); ++t) AddPairTerms(x, u[t], t, w, &e);
+  return e.Total();
+}
+
 }  // namespace
+
+JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<FrameData>& frames,
+                                const SolverOptions& sart, const TemporalOptions& options,
+                                const VolumeFlowOptions& flow, const std::vector<Volume>& x,
+                                const std::vector<VectorVolume>& u,
+                                const std::vector<double>& peaks, JointEnergyWeights* weights) {
+  const std::size_t T = frames.size();
+  if (x.size() != T || u.size() + 1 != T || peaks.size() + 1 != T)
+    throw std::invalid_argument("EvaluateJointEnergy: T frames, T volumes, T - 1 flows and peaks");
+  JointEnergyWeights w;
+  JointEnergy e;
+  const PsartTvOptions psart = sart.PsartTv();
+  for (std::size_t t = 0; t < T; ++t) {
+    PsartTvOptions frame_options = psart;
+    frame_options.pixel_weights = frames[t].pixel_weights;
+    const TvEnergy f = EvaluateTvEnergy(projector, frames[t].images, frame_options,
+                                        frames[t].hull.empty() ? nullptr : &frames[t].hull, x[t]);
+    const std::size_t captured =
+        frames[t].captured_views < 0 ? f.data_per_view.size() : std::size_t(frames[t].captured_views);
+    for (std::size_t v = 0; v < f.data_per_view.size(); ++v)
+      (v < captured ? e.data : e.novel) += f.data_per_view[v];
+    e.tv += f.tv;
+    w.alpha.push_back(psart.tv_weight * f.l1_unit);
+    if (t + 1 == T) break;
+    w.delta.push_back(options.consistency_weight * f.l1_unit);
+    w.beta.push_back(options.smoothness_weight * f.l2_unit);
+    w.gamma.push_back(flow.lambda > 0.0 ? w.delta.back() * peaks[t] / flow.lambda : 0.0);
+    w.zeta.push_back(w.gamma.back() * flow.zeta);
+  }
+  for (std::size_t t = 0; t + 1 < T; ++t) {
+    if (w.beta[t] > 0.0) {
+      double unused = 0.0, l2 = 0.0;
+      Differences(x[t + 1], x[t], &unused, &l2);
+      e.temporal_l2 += w.beta[t] * l2;
+    }
+    AddPairTerms(x, u[t], t, w, &e);
+  }
+  if (weights) *weights = std::move(w);
+  return e;
+}
 
 void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
                    const SolverOptions& sart, const TemporalOptions& options,
@@ -141,12 +225,33 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   VolumeFlowOptions step_flow = flow;
   step_flow.still_below = 0.0;
   const bool gauss_seidel = options.order == "gauss_seidel";
+  // The joint energy (JointEnergy): its pair peaks from the first volumes, held for the solve.
+  const std::vector<double> peaks = PairPeaks(*x);
+  JointEnergy last;        // of the current volumes (their x terms) with the last flows
+  double last_total = 0.0;
+  rep.energy_fell = true;
+  auto fell = [&](double total) {
+    if (!(total < last_total)) rep.energy_fell = false;
+    last_total = total;
+  };
   rep.stop_reason = "iterations";
   for (int k = 0; k < options.outer_iterations; ++k) {
     OuterIterationReport it;
     auto t0 = Clock::now();
     const std::vector<VectorVolume> u = FlowStep(*x, step_flow, &it);
     it.flow_s = seconds_since(t0);
+    t0 = Clock::now();
+    if (k == 0) {
+      rep.energy_initial = EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, u,
+                                               peaks, &rep.energy_weights);
+      last = rep.energy_initial;
+      last_total = last.Total();
+      it.joint_after_flow = last_total;
+    } else {
+      it.joint_after_flow = TotalWithFlows(last, *x, u, rep.energy_weights);
+      fell(it.joint_after_flow);
+    }
+    it.energy_s = seconds_since(t0);
     t0 = Clock::now();
     // Every frame's targets come from the previous iterate (Jacobi order), or frame t - 1's
     // from this round's (Gauss-Seidel).
@@ -199,6 +304,11 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       (*x)[t] = std::move(next);
     }
     it.x_step_s = seconds_since(t0);
+    t0 = Clock::now();
+    it.joint = EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, u, peaks);
+    last = it.joint;
+    fell(it.joint.Total());
+    it.energy_s += seconds_since(t0);
     it.relative_change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
     it.data_residual = residual_sum / double(T);
     for (std::size_t t = 0; t < T; ++t) it.total_variation += TotalVariation((*x)[t]);
@@ -209,16 +319,25 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     }
     spdlog::info(
         "recon: temporal {} iteration {}: residual {:.4g}, TV {:.4g}, consistency {:.4g}, "
-        "change {:.3g} ({:.1f} s flow, {:.1f} s x-step)",
+        "change {:.3g}, joint energy {:.6g} -> {:.6g} (u-step) -> {:.6g} (x-step) ({:.1f} s "
+        "flow, {:.1f} s x-step, {:.1f} s energy)",
         TemporalMethodName(options.method), k + 1, it.data_residual, it.total_variation,
-        it.consistency, it.relative_change, it.flow_s, it.x_step_s);
+        it.consistency, it.relative_change,
+        k == 0 ? rep.energy_initial.Total() : rep.outer.back().joint.Total(), it.joint_after_flow,
+        it.joint.Total(), it.flow_s, it.x_step_s, it.energy_s);
     rep.outer.push_back(it);
     if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
       rep.stop_reason = "relative_change";
       break;
     }
   }
-  if (flows_out) *flows_out = FlowStep(*x, flow, nullptr);
+  if (!flows_out) return;
+  *flows_out = FlowStep(*x, flow, nullptr);
+  rep.energy_final = last;
+  rep.energy_final.consistency = rep.energy_final.flow_tv = rep.energy_final.flow_divergence = 0.0;
+  for (std::size_t t = 0; t + 1 < T; ++t)
+    AddPairTerms(*x, (*flows_out)[t], t, rep.energy_weights, &rep.energy_final);
+  rep.has_final = true;  // not in energy_fell: the written flows' still-air mask is no u-step
 }
 
 }  // namespace tomofluid::recon

@@ -140,6 +140,11 @@ struct SolverOptions {
 // The terms of the energy that PSART-TV minimises (EvaluateTvEnergy below).
 struct TvEnergy {
   double data = 0.0, tv = 0.0, anchors = 0.0;
+  // EvaluateTvEnergy only: the data term per projector view (they sum to data), and the weight
+  // in the energy of an L1 and of an L2 anchor of weight 1 (d c and c, times the view weights'
+  // scale; alpha is tv_weight * l1_unit).
+  std::vector<double> data_per_view;
+  double l1_unit = 0.0, l2_unit = 0.0;
   double Total() const { return data + tv + anchors; }
 };
 

@@ -19,7 +19,8 @@
 //   x-step, method "warp_and_project" (the Zang et al. baseline as the issue defines it: SART
 //     plus temporal warping with the estimated flow): x_t <- (1 - blend) x_t + blend * the mean
 //     of the neighbours warped into frame t, then `sweeps` SART sweeps on frame t's own views.
-// Per outer iteration the report logs the terms of the energy, so the loop can be judged.
+// Per outer iteration the report logs the terms of the energy, so the loop can be judged, and
+// the joint energy of eq. 11 that both steps are meant to lower (JointEnergy below).
 //
 // Thread safety: pure function over its arguments; OpenMP inside the solvers.
 #pragma once
@@ -94,6 +95,38 @@ struct FrameData {
   // Per projector view, the data term's pixel weights (SweepOptions::pixel_weights); empty:
   // unweighted.
   std::vector<cv::Mat> pixel_weights;
+  // How many of `images` are captured views (the rest: novel views, the L_novel term of the
+  // joint energy); -1: all of them.
+  int captured_views = -1;
+};
+
+// The joint energy of eq. 11 at one state (x_1..x_T, u_1..u_T-1), in the data's units, each
+// term with its weight. The weights are those the two steps use, so that the x-step lowers the
+// x terms and the u-step the u terms, fixed per frame (pair) for the whole solve:
+//   data + novel = sum_t 1/2 sum_v |b_v - A_v x_t|^2_(M_v) (EvaluateTvEnergy: the SART row
+//       weights M_v, the view weights omega_j in them), split into the captured and novel views;
+//   tv           = sum_t alpha_t TV(x_t), alpha_t = tv_weight * d_t * c_t (sart.hpp, AnchorTerm);
+//   consistency  = sum_t delta_t |W(x_t+1, u_t) - x_t|_1 over the whole grid (eq. 9 unlinearised,
+//       W = WarpByFlow), delta_t = consistency_weight * d_t * c_t;
+//   temporal_l2  = sum_t beta_t |x_t+1 - x_t|^2, beta_t = smoothness_weight * c_t;
+//   flow_tv      = sum_t gamma_t sum_c TV(u_t,c), gamma_t = delta_t * m_t / lambda;
+//   flow_divergence = sum_t gamma_t zeta |div u_t|^2 (only with zeta > 0),
+// where d_t, c_t are frame t's density and column scales, and m_t the common peak of x_t and
+// x_t+1 in the first per-frame solves: the u-step minimises TV(u) + lambda |rho| / m + zeta
+// (div u)^2 on volumes divided by their peak m, i.e. this energy's u terms divided by
+// gamma_t (m_t is held at its first value so that the energy is one function over the rounds).
+// A pair's consistency and smoothness terms carry frame t's weights (the x-step of frame t has
+// them exactly; that of frame t+1 its semi-Lagrangian stand-in, at its own weights).
+struct JointEnergy {
+  double data = 0.0, novel = 0.0, tv = 0.0, consistency = 0.0, temporal_l2 = 0.0;
+  double flow_tv = 0.0, flow_divergence = 0.0;
+  double Total() const {
+    return data + novel + tv + consistency + temporal_l2 + flow_tv + flow_divergence;
+  }
+};
+// The weights of JointEnergy's terms: alpha per frame, the rest per frame pair.
+struct JointEnergyWeights {
+  std::vector<double> alpha, delta, beta, gamma, zeta;
 };
 
 struct OuterIterationReport {
@@ -111,12 +144,35 @@ struct OuterIterationReport {
   TvEnergy x_energy;
   double relative_change = 0.0;  // of the x-step, as in min_relative_change
   double flow_s = 0.0, x_step_s = 0.0;
+  // The joint energy's total after this round's u-step (the previous volumes with the new
+  // flows), and its terms after the x-step (the new volumes with those flows).
+  double joint_after_flow = 0.0;
+  JointEnergy joint;
+  double energy_s = 0.0;  // wall time of the two evaluations
 };
 
 struct TemporalReport {
   std::vector<OuterIterationReport> outer;
   std::string stop_reason;  // "iterations", "relative_change" or "single_frame"
+  // The joint energy of the first per-frame volumes with the first round's flows, and of the
+  // final volumes with the flows recomputed on them (flows_out; has_final false without it).
+  JointEnergyWeights energy_weights;
+  JointEnergy energy_initial, energy_final;
+  bool has_final = false;
+  // Whether the total fell at every half-step: initial -> each round's u-step -> its x-step
+  // (-> the final flows when has_final).
+  bool energy_fell = false;
 };
+
+// The joint energy of (x, u) (JointEnergy), its weights from the data, hulls and options as
+// SolveTemporal sets them (sart: as given to SolveTemporal; peaks: m_t per pair, see
+// JointEnergy), written to *weights when non-null. u: T - 1 flows in voxels per frame.
+JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<FrameData>& frames,
+                                const SolverOptions& sart, const TemporalOptions& options,
+                                const VolumeFlowOptions& flow, const std::vector<Volume>& x,
+                                const std::vector<VectorVolume>& u,
+                                const std::vector<double>& peaks,
+                                JointEnergyWeights* weights = nullptr);
 
 // x: the per-frame volumes (initial reconstructions in, results out), one per frame of
 // `frames`, on the projector's grid. sart: the solver options of the x-step (tv_weight is
