@@ -33,6 +33,8 @@ novel_views:                 # projections at angles no camera captured (orthogr
   weight: 1.0                # times the confidence omega_j = exp(-(d / sigma)^2)
   confidence_sigma_deg: 20   # d: angular distance to the nearest captured (or mirrored) view
   carve_hull: true           # the novel views' silhouettes carve the visual hull too
+  reprojection_hull: false   # paper 3.1.4: before the 4-D solve, carve each frame's hull with its first volume's renders at the
+                             # novel angles, intersected with the interpolated silhouettes (weight 0: masks only; docs/reconstruction.md)
   flow_levels: 8             # optical-flow pyramid levels between neighbouring views
 velocity:                    # 3-D TV-L1 flow between consecutive frames (the u-problem; also the temporal u-step)
   enabled: false             # writes velocity/frame_XXXXXX.npy in m/s (needs two frames or more)

@@ -113,6 +113,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("count", c.novel_views.count);
   v.Key("weight", c.novel_views.weight);
   v.Key("carve_hull", c.novel_views.carve_hull);
+  v.Key("reprojection_hull", c.novel_views.reprojection_hull);
   v.Key("confidence_sigma_deg", InDegrees(c.novel_views.synthesis.confidence_sigma_rad));
   v.Key("flow_levels", c.novel_views.synthesis.flow.pyramid_levels);
   v.EndSection();

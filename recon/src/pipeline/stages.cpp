@@ -215,6 +215,8 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
     views->hull_silhouettes.insert(views->hull_silhouettes.end(), novel.silhouettes.begin(),
                                    novel.silhouettes.end());
   }
+  views->novel_cameras = novel.cameras;
+  views->novel_silhouettes = novel.silhouettes;
   report->novel_views = int(novel.cameras.size());
   report->novel_views_s = SecondsSince(t0);
 }
@@ -248,6 +250,8 @@ FrameResult LoadFrame(ViewStage& stage, const capture::RecordingReader& recordin
   r.data.images = std::move(views.solve_images);
   r.data.pixel_weights = std::move(views.pixel_weights);
   r.view_weights = std::move(views.view_weights);
+  r.novel_cameras = std::move(views.novel_cameras);
+  r.novel_silhouettes = std::move(views.novel_silhouettes);
   return r;
 }
 
@@ -273,6 +277,19 @@ FrameResult FrameSolver::Solve(int64_t frame) {
 
 // --- 4-D solve ---------------------------------------------------------------------------------
 
+void ApplyReprojectionHull(const Projector& projector, const ReconConfig& cfg, FrameResult* f) {
+  const std::size_t before = f->data.hull.empty()
+                                 ? f->density.data.size()
+                                 : std::size_t(std::count(f->data.hull.begin(), f->data.hull.end(), 1));
+  f->data.hull = ReprojectionHull(projector, f->density, f->data.captured_views, f->novel_cameras,
+                                  f->novel_silhouettes, f->data.hull, cfg.visual_hull);
+  const std::size_t after = std::size_t(std::count(f->data.hull.begin(), f->data.hull.end(), 1));
+  for (std::size_t i = 0; i < f->density.data.size(); ++i)
+    if (!f->data.hull[i]) f->density.data[i] = 0.0f;  // the x-step's start inside the new hull
+  spdlog::info("recon: frame {}: the reprojection-consistency hull keeps {} of {} voxels",
+               f->report.frame_index, after, before);
+}
+
 double SolveSequence(const Projector& projector, const ReconConfig& cfg,
                      std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
                      TemporalReport* report) {
@@ -280,6 +297,8 @@ double SolveSequence(const Projector& projector, const ReconConfig& cfg,
   std::vector<FrameData> data;
   std::vector<Volume> x;
   for (FrameResult& f : *frames) {
+    if (cfg.novel_views.reprojection_hull && !f.novel_cameras.empty())
+      ApplyReprojectionHull(projector, cfg, &f);
     data.push_back(std::move(f.data));
     x.push_back(std::move(f.density));
   }

@@ -74,6 +74,10 @@ struct FrameViews {
   std::vector<double> view_weights;    // per solve image (empty: no novel views, the config's)
   std::vector<calib::CameraModel> hull_cameras;  // captured (+ novel with carve_hull)
   std::vector<cv::Mat> hull_silhouettes;         // one per hull camera (empty: no hull)
+  // The novel views' cameras and interpolated silhouettes (empty: no novel views), for the
+  // reprojection-consistency hull (novel_views.reprojection_hull).
+  std::vector<calib::CameraModel> novel_cameras;
+  std::vector<cv::Mat> novel_silhouettes;
 };
 
 // Loads frame groups and makes their novel views. The captured images are binned
@@ -125,6 +129,8 @@ struct FrameResult {
   FrameData data;                    // the views solved on and the hull (the 4-D solve)
   std::vector<double> view_weights;  // of data.images (empty: the config's)
   Volume density;
+  std::vector<calib::CameraModel> novel_cameras;  // FrameViews' (reprojection hull)
+  std::vector<cv::Mat> novel_silhouettes;
 };
 
 // Views and hull of one frame, not solved yet (density empty).
@@ -160,6 +166,10 @@ class FrameSolver {
 // The 4-D solve over the frames' first volumes (replaced by its result), on the solve
 // projector, with the last frame's view weights. flows (optional): the T - 1 flows between
 // consecutive frames, voxels. Returns the wall time in seconds.
+// The reprojection-consistency hull (novel_views.reprojection_hull, ReprojectionHull) of a
+// frame from its first volume: replaces f->data.hull and zeroes the density outside it (logged:
+// the voxels kept).
+void ApplyReprojectionHull(const Projector& projector, const ReconConfig& config, FrameResult* f);
 double SolveSequence(const Projector& projector, const ReconConfig& config,
                      std::vector<FrameResult>* frames, std::vector<VectorVolume>* flows,
                      TemporalReport* report);

@@ -70,4 +70,33 @@ std::vector<uint8_t> VisualHull(const Grid& grid, const std::vector<calib::Camer
   return hull;
 }
 
+std::vector<uint8_t> ReprojectionHull(const Projector& projector, const Volume& x,
+                                      int first_novel_view,
+                                      const std::vector<calib::CameraModel>& novel_cameras,
+                                      const std::vector<cv::Mat>& novel_masks,
+                                      const std::vector<uint8_t>& hull,
+                                      const VisualHullOptions& options) {
+  const Grid& grid = projector.grid();
+  if (novel_cameras.size() != novel_masks.size() || first_novel_view < 0 ||
+      first_novel_view + int(novel_cameras.size()) > projector.num_views() ||
+      !(x.grid == grid) || (!hull.empty() && hull.size() != grid.size()))
+    throw std::invalid_argument(fmt::format(
+        "ReprojectionHull: {} novel cameras, {} masks, views {}.. of {}, or a volume or hull off "
+        "the projector's grid", novel_cameras.size(), novel_masks.size(), first_novel_view,
+        projector.num_views()));
+  std::vector<cv::Mat> combined;
+  for (std::size_t j = 0; j < novel_cameras.size(); ++j) {
+    const cv::Mat render = projector.Forward(x, first_novel_view + int(j));
+    const cv::Mat& mask = novel_masks[j];
+    if (mask.type() != CV_8U || mask.size() != render.size())
+      throw std::invalid_argument(fmt::format("ReprojectionHull: mask {} is {}x{}, expected {}x{}",
+                                              j, mask.cols, mask.rows, render.cols, render.rows));
+    combined.push_back(Silhouette(render, options) & mask);
+  }
+  std::vector<uint8_t> carved = VisualHull(grid, novel_cameras, combined);
+  if (!hull.empty())
+    for (std::size_t i = 0; i < carved.size(); ++i) carved[i] = carved[i] && hull[i];
+  return carved;
+}
+
 }  // namespace tomofluid::recon

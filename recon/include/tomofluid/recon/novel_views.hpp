@@ -83,6 +83,12 @@ struct NovelViewOptions {
   double weight = 1.0;
   // The novel views' silhouettes carve the visual hull too (reprojection consistency).
   bool carve_hull = true;
+  // The paper's reprojection-consistency constraint (section 3.1.4, Algorithm 1 line 4): before
+  // the 4-D solve, each frame's first (TV) volume is rendered at the novel angles, the
+  // renders' silhouettes are intersected with the interpolated views' silhouettes, and those
+  // masks carve the frame's hull further (ReprojectionHull, visual_hull.hpp); the x-step then
+  // solves inside it. Needs the 4-D solve; the novel views may have weight 0 (masks only).
+  bool reprojection_hull = false;
   ViewSynthesisOptions synthesis;
   std::string Check() const;
 };

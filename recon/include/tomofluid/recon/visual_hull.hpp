@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 
 #include "tomofluid/calib/camera.hpp"
+#include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/volume.hpp"
 
 namespace tomofluid::recon {
@@ -30,5 +31,19 @@ cv::Mat Silhouette(const cv::Mat& image, const VisualHullOptions& options);
 // outside a view's field of view is not constrained by it.
 std::vector<uint8_t> VisualHull(const Grid& grid, const std::vector<calib::CameraModel>& cameras,
                                 const std::vector<cv::Mat>& silhouettes);
+
+// The reprojection-consistency hull of the paper (section 3.1.4): the volume x (a first TV
+// reconstruction, on the projector's grid) rendered through the projector's views
+// first_novel_view, first_novel_view + 1, ... (the novel views, `novel_cameras` in that order),
+// each render's Silhouette (options) intersected with the interpolated view's silhouette
+// (novel_masks, CV_8U, 0 or 255), and `hull` carved by those masks (VisualHull through
+// novel_cameras). The result lies inside `hull` (empty hull: every voxel free). Throws
+// std::invalid_argument on mismatched sizes.
+std::vector<uint8_t> ReprojectionHull(const Projector& projector, const Volume& x,
+                                      int first_novel_view,
+                                      const std::vector<calib::CameraModel>& novel_cameras,
+                                      const std::vector<cv::Mat>& novel_masks,
+                                      const std::vector<uint8_t>& hull,
+                                      const VisualHullOptions& options);
 
 }  // namespace tomofluid::recon
