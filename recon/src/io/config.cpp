@@ -139,6 +139,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("min_relative_change", c.temporal.min_relative_change);
   v.Key("window_frames", c.temporal.window_frames);
   v.Key("halo_frames", c.temporal.halo_frames);
+  v.Key("joint_energy", c.temporal.joint_energy);
   v.EndSection();
   v.Section("input");
   v.Key("dark_level", c.input.dark_level);

@@ -51,9 +51,11 @@ void EmitOuterIteration(YAML::Emitter& out, const OuterIterationReport& it, bool
   out << YAML::Key << "relative_change" << YAML::Value << it.relative_change;
   out << YAML::Key << "flow_s" << YAML::Value << it.flow_s;
   out << YAML::Key << "x_step_s" << YAML::Value << it.x_step_s;
-  out << YAML::Key << "joint_energy_after_flow" << YAML::Value << it.joint_after_flow;
-  EmitJointEnergy(out, "joint_energy", it.joint);
-  out << YAML::Key << "energy_s" << YAML::Value << it.energy_s;
+  if (it.joint.Total() != 0.0) {  // temporal.joint_energy
+    out << YAML::Key << "joint_energy_after_flow" << YAML::Value << it.joint_after_flow;
+    EmitJointEnergy(out, "joint_energy", it.joint);
+    out << YAML::Key << "energy_s" << YAML::Value << it.energy_s;
+  }
   out << YAML::EndMap;
 }
 
@@ -95,7 +97,7 @@ void EmitRounds(YAML::Emitter& out, const TemporalReport& temporal, bool tomoflu
   out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
   for (const OuterIterationReport& it : temporal.outer) EmitOuterIteration(out, it, tomofluid);
   out << YAML::EndSeq;
-  if (temporal.outer.empty()) return;
+  if (temporal.outer.empty() || temporal.energy_weights.alpha.empty()) return;  // none evaluated
   EmitJointEnergy(out, "joint_energy_initial", temporal.energy_initial);
   if (temporal.has_final) EmitJointEnergy(out, "joint_energy_final", temporal.energy_final);
   out << YAML::Key << "joint_energy_fell" << YAML::Value << temporal.energy_fell;

@@ -241,7 +241,9 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
     const std::vector<VectorVolume> u = FlowStep(*x, step_flow, &it);
     it.flow_s = seconds_since(t0);
     t0 = Clock::now();
-    if (k == 0) {
+    if (!options.joint_energy) {
+      rep.energy_fell = false;
+    } else if (k == 0) {
       rep.energy_initial = EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, u,
                                                peaks, &rep.energy_weights);
       last = rep.energy_initial;
@@ -304,11 +306,13 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       (*x)[t] = std::move(next);
     }
     it.x_step_s = seconds_since(t0);
-    t0 = Clock::now();
-    it.joint = EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, u, peaks);
-    last = it.joint;
-    fell(it.joint.Total());
-    it.energy_s += seconds_since(t0);
+    if (options.joint_energy) {
+      t0 = Clock::now();
+      it.joint = EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, u, peaks);
+      last = it.joint;
+      fell(it.joint.Total());
+      it.energy_s += seconds_since(t0);
+    }
     it.relative_change = norm2 > 0.0 ? std::sqrt(change2 / norm2) : 0.0;
     it.data_residual = residual_sum / double(T);
     for (std::size_t t = 0; t < T; ++t) it.total_variation += TotalVariation((*x)[t]);
@@ -333,6 +337,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   }
   if (!flows_out) return;
   *flows_out = FlowStep(*x, flow, nullptr);
+  if (!options.joint_energy) return;
   rep.energy_final = last;
   rep.energy_final.consistency = rep.energy_final.flow_tv = rep.energy_final.flow_divergence = 0.0;
   for (std::size_t t = 0; t + 1 < T; ++t)

@@ -84,6 +84,10 @@ struct TemporalOptions {
   // (memory_budget_mb), else the most frames that fit. halo_frames -1: outer_iterations + 1.
   int window_frames = 0;
   int halo_frames = -1;
+  // Evaluate the joint energy (JointEnergy) after the first solves and after each half-step,
+  // for report.yaml. It leaves the volumes as they are and costs about a tenth of the 4-D solve
+  // (a forward and a back projection of each view per frame more per round); false skips it.
+  bool joint_energy = true;
   int Halo() const { return halo_frames >= 0 ? halo_frames : outer_iterations + 1; }
   std::string Check() const;  // empty if valid
 };
