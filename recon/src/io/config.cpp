@@ -123,6 +123,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("count", c.novel_views.count);
   v.Key("weight", c.novel_views.weight);
   v.Key("carve_hull", c.novel_views.carve_hull);
+  v.Key("reprojection_hull", c.novel_views.reprojection_hull);
   v.Key("confidence_sigma_deg", InDegrees(c.novel_views.synthesis.confidence_sigma_rad));
   v.Key("flow_levels", c.novel_views.synthesis.flow.pyramid_levels);
   v.EndSection();
@@ -148,6 +149,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("min_relative_change", c.temporal.min_relative_change);
   v.Key("window_frames", c.temporal.window_frames);
   v.Key("halo_frames", c.temporal.halo_frames);
+  v.Key("joint_energy", c.temporal.joint_energy);
   v.EndSection();
   v.Section("input");
   v.Key("dark_level", c.input.dark_level);
