@@ -14,7 +14,12 @@ frame written is --peak-tau) and DIR/velocity/frame_NNNNNN.npy (float32 (nz, ny,
 
 Usage: tools/bench/phiflow_smoke.py DIR [--size 100 150 100] [--sim-scale 2] [--frames 10]
        [--skip 60] [--sources 5] [--seed 1] [--voxel-size 0.001] [--frame-dt 0.01]
-       [--peak-tau 2.0]
+       [--peak-tau 2.0] [--source-y 0.05 0.35] [--radius 0.06 0.11] [--stagger 0]
+       [--noise 0.5] [--noise-scale 3] [--buoyancy 0.05] [--inflow 0.2] [--hold] [--vorticity 0]
+--stagger N switches source i on at step i*N (inflows at different times); --vorticity EPS adds
+vorticity confinement (Fedkiw et al. 2001, force EPS * (N x omega), N the unit gradient of
+|omega|, in cells and steps), which keeps the small eddies that the coarse grid would damp.
+tools/bench/dense_family.sh runs it for the dense regime of issue 14.
 Needs: pip install phiflow (3.4.0 tested) scipy.
 """
 import argparse
@@ -27,6 +32,8 @@ from scipy import ndimage
 
 from phi.flow import (Box, CenteredGrid, StaggeredGrid, Noise, Sphere, Solve, ZERO_GRADIENT,
                       advect, fluid, resample)
+from phiml import math
+from phiml.math import channel, spatial
 from phiml.backend._numpy_backend import NumPyBackend
 from phiml.math import NotConverged
 
@@ -47,6 +54,17 @@ NumPyBackend.ravel_multi_index = _ravel_int64
 PRESSURE = Solve('scipy-CG', 1e-3, 1e-3, max_iterations=2000, suppress=(NotConverged,))
 
 
+def confinement(velocity, eps, box):
+    """Vorticity confinement force eps * (N x omega) on cell centres, central differences."""
+    u = velocity.at_centers().values.numpy('x,y,z,vector').astype(np.float64)
+    d = [[np.gradient(u[..., c], axis=k) for k in range(3)] for c in range(3)]  # d[c][k] = du_c/dx_k
+    w = np.stack([d[2][1] - d[1][2], d[0][2] - d[2][0], d[1][0] - d[0][1]], axis=-1)
+    g = np.stack(np.gradient(np.linalg.norm(w, axis=-1)), axis=-1)
+    n = g / (np.linalg.norm(g, axis=-1, keepdims=True) + 1e-12)
+    f = eps * np.cross(n, w)
+    return CenteredGrid(math.tensor(f, spatial('x,y,z'), channel(vector='x,y,z')), 0, box)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('out')
@@ -59,6 +77,19 @@ def main():
     p.add_argument('--voxel-size', type=float, default=1e-3)
     p.add_argument('--frame-dt', type=float, default=0.01)
     p.add_argument('--peak-tau', type=float, default=2.0)
+    p.add_argument('--source-y', type=float, nargs=2, default=[0.05, 0.35], metavar=('LO', 'HI'),
+                   help='source heights, fractions of the box height')
+    p.add_argument('--radius', type=float, nargs=2, default=[0.06, 0.11], metavar=('LO', 'HI'),
+                   help='source radii, fractions of the box width')
+    p.add_argument('--stagger', type=int, default=0, help='source i starts at step i * STAGGER')
+    p.add_argument('--noise', type=float, default=0.5, help='initial random velocity, cells/step')
+    p.add_argument('--noise-scale', type=float, default=3.0, help='its feature size: box width / this')
+    p.add_argument('--buoyancy', type=float, default=0.05)
+    p.add_argument('--inflow', type=float, default=0.2, help='density added per step at rate 1')
+    p.add_argument('--hold', action='store_true',
+                   help='hold each source at its concentration instead of adding INFLOW per step '
+                        '(the peak stays bounded, so the smoke spreads instead of piling up)')
+    p.add_argument('--vorticity', type=float, default=0.0, help='vorticity confinement epsilon')
     a = p.parse_args()
     nx, ny, nz = a.size
     s = a.sim_scale
@@ -66,29 +97,42 @@ def main():
         sys.exit(f'--size {nx} {ny} {nz} / --sim-scale {s}: fewer than 8 cells on an axis')
     sx, sy, sz = nx // s, ny // s, nz // s
     rng = np.random.default_rng(a.seed)
+    math.seed(a.seed)  # the initial random velocity (Noise) draws from phiml's generator
     box = Box(x=sx, y=sy, z=sz)  # lengths in simulation cells, time in steps
     smoke = CenteredGrid(0, ZERO_GRADIENT, box, x=sx, y=sy, z=sz)
     # A random initial velocity (made divergence-free by the first step's projection).
-    velocity = StaggeredGrid(Noise(scale=sx / 3, smoothness=1.0), 0, box, x=sx, y=sy, z=sz) * 0.5
+    velocity = StaggeredGrid(Noise(scale=sx / a.noise_scale, smoothness=1.0), 0, box, x=sx, y=sy, z=sz) * a.noise
     # Inflows: on the floor and low on the walls, of different sizes and rates.
     spheres, rates = [], []
     for i in range(a.sources):
-        r = rng.uniform(0.06, 0.11) * sx
+        r = rng.uniform(*a.radius) * sx
         cx, cz = rng.uniform(0.2, 0.8) * sx, rng.uniform(0.2, 0.8) * sz
-        cy = rng.uniform(0.05, 0.35) * sy
+        cy = rng.uniform(*a.source_y) * sy
         spheres.append(Sphere(x=cx, y=cy, z=cz, radius=r))
         rates.append(rng.uniform(0.3, 1.0))
-    inflow = sum(resample(sp, to=smoke, soft=True) * rt for sp, rt in zip(spheres, rates))
+    masks = [resample(sp, to=smoke, soft=True) for sp in spheres]
+    inflows = [m * rt for m, rt in zip(masks, rates)]
     frames, scale = [], None
     os.makedirs(os.path.join(a.out, 'density'), exist_ok=True)
     os.makedirs(os.path.join(a.out, 'velocity'), exist_ok=True)
     t0 = time.time()
     for step in range(a.skip + a.frames):
-        smoke = advect.mac_cormack(smoke, velocity, 1) + inflow * 0.2
-        buoyancy = resample(smoke * (0, 0.05, 0), to=velocity)
+        on = [f for i, f in enumerate(inflows) if step >= i * a.stagger]
+        smoke = advect.mac_cormack(smoke, velocity, 1)
+        if a.hold:  # sources held at their concentration (rate), not accumulating
+            for i, (sp, rt) in enumerate(zip(masks, rates)):
+                if step >= i * a.stagger:
+                    smoke = smoke * (1 - sp) + sp * rt
+        else:
+            smoke = smoke + sum(on) * a.inflow
+        buoyancy = resample(smoke * (0, a.buoyancy, 0), to=velocity)
         velocity = advect.semi_lagrangian(velocity, velocity, 1) + buoyancy
+        if a.vorticity > 0:
+            velocity = velocity + resample(confinement(velocity, a.vorticity, box), to=velocity)
         velocity, _ = fluid.make_incompressible(velocity, (), PRESSURE)
-        print(f'step {step + 1}/{a.skip + a.frames}: {time.time() - t0:.0f} s', file=sys.stderr, flush=True)
+        d = smoke.values.numpy('z,y,x')
+        print(f'step {step + 1}/{a.skip + a.frames}: {time.time() - t0:.0f} s, '
+              f'{100 * (d > 0.05 * d.max()).mean():.0f} % filled (simulation grid)', file=sys.stderr, flush=True)
         if step < a.skip:
             continue
         index = step - a.skip

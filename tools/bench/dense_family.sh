@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# The dense turbulent regime of issue 14, from one command: smoke that fills much of the box,
+# simulated by PhiFlow (tools/bench/phiflow_smoke.py; a simulator none of us wrote), rendered by
+# `tomofluid synth --truth-from` with 3x3 sub-rays per pixel at quarter-voxel steps (the
+# reconstruction projects one ray per pixel at one-voxel steps, so no inverse crime) for three
+# orthographic views (0/45/90 deg) and two (0/90), then, with TABLE=1, its Table 1.
+#
+# The simulation: 24x36x24 cells, resampled (cubic) to the 48x72x48 reconstruction grid; eight
+# sources held at their concentration at heights 5-70 % of the box, switched on two steps apart;
+# buoyancy, a random initial velocity (2 cells/step, features 1/6 of the box) and vorticity
+# confinement; 45 steps before the 10 frames written. About 4 CPU minutes (PhiFlow 3.4.0, NumPy).
+#
+# Usage: tools/bench/dense_family.sh [OUT=bench-out/dense]
+#   TABLE=1            also run the Table-1 rows on both rigs (OUT/views3, OUT/views2): ours via
+#                      recon_protocol.sh (PRESETS, default below), ASTRA SART + hull oracle-tuned via
+#                      astra_table.py --tune (ASTRA=0 skips it)
+#   PRESETS="..."      rows for recon_protocol.sh (NAME or NAME:KEY=VALUE,...)
+#   RECON_FRAMES=N     reconstruct the first N frames only
+# Prints the occupancy of every truth frame (fraction of voxels above 5 % of that frame's peak).
+# Needs: a Release build in ./build, pip install phiflow scipy (and astra-toolbox for TABLE=1).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+out="${1:-bench-out/dense}"
+tf="${BUILD:-$root/build}/tools/tomofluid"
+py="${PYTHON:-python3}"
+mkdir -p "$out"
+
+if [ ! -f "$out/phiflow/volumes.yaml" ]; then
+  "$py" "$root/tools/bench/phiflow_smoke.py" "$out/phiflow" --size 48 72 48 --sim-scale 2 \
+    --frames 10 --skip 45 --sources 8 --source-y 0.05 0.7 --radius 0.1 0.16 --stagger 2 \
+    --noise 2.0 --noise-scale 6 --hold --vorticity 0.4 --buoyancy 0.08 --seed 1 \
+    2> "$out/phiflow.log" || { tail -20 "$out/phiflow.log"; exit 1; }
+fi
+for rig in "views3 0,45,90" "views2 0,90"; do
+  set -- $rig
+  if [ ! -f "$out/$1/synth/truth/volumes.yaml" ]; then
+    "$tf" -q synth --truth-from "$out/phiflow" --frames 10 --skip 0 --angles "$2" --out "$out/$1/synth"
+  fi
+done
+
+"$py" - "$out/views3/synth/truth" <<'PY'
+import sys, glob, numpy as np
+fill = [(np.load(f) > 0.05 * np.load(f).max()).mean() for f in sorted(glob.glob(sys.argv[1] + '/density/*.npy'))]
+print('occupancy (voxels above 5 % of the frame peak): ' + ' '.join(f'{100 * x:.0f}%' for x in fill)
+      + f'; mean {100 * np.mean(fill):.1f} %')
+PY
+
+[ "${TABLE:-0}" = 1 ] || exit 0
+for rig in views3 views2; do
+  echo "== $rig"
+  PRESETS="${PRESETS:-sart sart-r1 fast balanced best getreuer zang}" \
+    "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
+  if [ "${ASTRA:-1}" = 1 ]; then
+    "$py" "$root/tools/bench/astra_table.py" "$out/$rig/synth" "$out/$rig/recon-astra" --tune \
+      --tomofluid "$tf" ${RECON_FRAMES:+--frames "$RECON_FRAMES"} | tail -2
+  fi
+done
