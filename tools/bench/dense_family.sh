@@ -11,9 +11,10 @@
 # confinement; 45 steps before the 10 frames written. About 4 CPU minutes (PhiFlow 3.4.0, NumPy).
 #
 # Usage: tools/bench/dense_family.sh [OUT=bench-out/dense]
-#   TABLE=1            also run the Table-1 rows on both rigs (OUT/views3, OUT/views2): ours via
-#                      recon_protocol.sh (PRESETS, default below), ASTRA SART + hull oracle-tuned via
-#                      astra_table.py --tune (ASTRA=0 skips it)
+#   TABLE=1            also run the Table-1 rows on both rigs (OUT/views3, OUT/views2): our SART +
+#                      hull over relaxation {0.25..1.9} x sweeps {10..80} (TUNE=0 skips it), ASTRA
+#                      SART + hull over the same grid via astra_table.py --tune (ASTRA=0 skips it),
+#                      then PRESETS via recon_protocol.sh (default below); ~25 CPU minutes
 #   PRESETS="..."      rows for recon_protocol.sh (NAME or NAME:KEY=VALUE,...)
 #   RECON_FRAMES=N     reconstruct the first N frames only
 # Prints the occupancy of every truth frame (fraction of voxels above 5 % of that frame's peak).
@@ -46,12 +47,21 @@ print('occupancy (voxels above 5 % of the frame peak): ' + ' '.join(f'{100 * x:.
 PY
 
 [ "${TABLE:-0}" = 1 ] || exit 0
+# Oracle tuning of our SART + hull: every relaxation x sweeps pair, no early stop; the table's SART
+# row is the best of these by Avg. Vol. PSNR (it sees the truth).
+sart_rows=""
+for n in 10 20 40 80; do
+  for r in 0.25 0.5 1.0 1.5 1.9; do
+    sart_rows="$sart_rows sart:solver.relaxation=$r,solver.iterations=$n,solver.min_relative_change=0"
+  done
+done
 for rig in views3 views2; do
   echo "== $rig"
-  PRESETS="${PRESETS:-sart sart-r1 fast balanced best getreuer zang}" \
-    "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
+  [ "${TUNE:-1}" = 1 ] && PRESETS="$sart_rows" "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
   if [ "${ASTRA:-1}" = 1 ]; then
     "$py" "$root/tools/bench/astra_table.py" "$out/$rig/synth" "$out/$rig/recon-astra" --tune \
-      --tomofluid "$tf" ${RECON_FRAMES:+--frames "$RECON_FRAMES"} | tail -2
+      --grid-sweeps 10 20 40 80 --grid-relax 0.25 0.5 1.0 1.5 1.9 --tomofluid "$tf" \
+      ${RECON_FRAMES:+--frames "$RECON_FRAMES"}
   fi
+  PRESETS="${PRESETS:-fast balanced best getreuer zang}" "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
 done
