@@ -22,6 +22,8 @@ constexpr double kMaxRingErrorFraction = 0.25;
 // The data modules' contrast against the ring-to-border contrast: blur of ~0.4 module (sigma)
 // keeps single modules at ~0.5 of it; a uniform patch (a tag covered) reads ~0.
 constexpr double kMinContrast = 0.25;
+// How far a completed tag's corners may move when refined a second time.
+constexpr double kMaxRefinerDrift_px = 0.05;
 // Gray levels between the ring's white and the border's black (8 bit), as the refiners ask.
 constexpr double kMinLevels = 20.0;
 
@@ -155,6 +157,18 @@ int CompleteBoard(const Board& board, const cv::Mat& gray, const DetectOptions& 
         continue;
       }
       if (!InsideMargin(gray, tag, margin) || !Verified(ReadTag(gray, board, tag), board)) continue;
+      // A refined corner is a fixed point of the refiner: refined again it stays. Where the
+      // refiner was misled (measured: strongly skewed tags at 70 deg tilt, whose corners it put
+      // 1-3 px off) it moves on (0.14-0.85 px measured; every completed tag of the real
+      // photographs: < 0.001 px).
+      TagDetection again = tag;
+      if (!RefineTagCornersWith(gray, layout, options.corner_refiner, options.curved_sides, &again,
+                                &modules)) {
+        continue;
+      }
+      bool stable = true;
+      for (int k = 0; k < 4; ++k) stable = stable && (again.corner[k] - tag.corner[k]).norm() <= kMaxRefinerDrift_px;
+      if (!stable) continue;
       found[id] = tag;
       tags->push_back(tag);
       ++added;

@@ -11,6 +11,9 @@
 // x, y) and ours.csv (the same for every method), for tools/bench/board_detect_peers.py to run
 // the Python peers (aprilgrid, pupil-apriltags) on the same images. `only`: just the
 // conditions whose name contains it.
+//
+// bench_board_detect aruco-params OUT_DIR: OpenCV aruco's parameters on the Kalibr images of
+// such a run (tags found once, per condition and parameter set).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -19,10 +22,14 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <set>
+#include <sstream>
 #include <string>
 #include <map>
 #include <vector>
 
+#include <opencv2/aruco.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "calib_test_models.hpp"
@@ -193,9 +200,95 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
   return 0;
 }
 
+// Issue 13: OpenCV aruco's own parameters on the Kalibr images a `realistic` run wrote to
+// out_dir (truth.csv): tags in view and tags found once (a tag found twice is dropped by
+// DetectBoard), per condition and parameter set. Measures whether tuning aruco would recover
+// the tags it loses (docs/BENCHMARKS.md, "Board-guided completion").
+int ArucoParameters(const std::string& out_dir) {
+  std::ifstream truth_csv(out_dir + "/truth.csv");
+  if (!truth_csv) {
+    std::fprintf(stderr, "%s/truth.csv: cannot open\n", out_dir.c_str());
+    return 1;
+  }
+  std::string line;
+  std::getline(truth_csv, line);  // header
+  std::map<std::string, std::set<int>> in_view;  // image -> tags
+  std::map<std::string, std::string> condition_of;
+  std::vector<std::string> conditions;
+  while (std::getline(truth_csv, line)) {
+    std::stringstream fields(line);
+    std::string image, layout, condition, tag;
+    std::getline(fields, image, ',');
+    std::getline(fields, layout, ',');
+    std::getline(fields, condition, ',');
+    std::getline(fields, tag, ',');
+    if (layout != "aprilgrid") continue;
+    in_view[image].insert(std::stoi(tag));
+    if (std::find(conditions.begin(), conditions.end(), condition) == conditions.end()) {
+      conditions.push_back(condition);
+    }
+    condition_of[image] = condition;
+  }
+  struct Variant {
+    const char* name;
+    std::function<void(cv::aruco::DetectorParameters*)> set;
+  };
+  const std::vector<Variant> variants = {
+      {"default", [](cv::aruco::DetectorParameters*) {}},
+      {"windows 3..93 step 10",
+       [](cv::aruco::DetectorParameters* p) {
+         p->adaptiveThreshWinSizeMax = 93;
+         p->adaptiveThreshWinSizeStep = 10;
+       }},
+      {"adaptiveThreshConstant 15", [](cv::aruco::DetectorParameters* p) { p->adaptiveThreshConstant = 15; }},
+      {"minMarkerDistanceRate 0.001", [](cv::aruco::DetectorParameters* p) { p->minMarkerDistanceRate = 0.001; }},
+      {"polygonalApproxAccuracyRate 0.1",
+       [](cv::aruco::DetectorParameters* p) { p->polygonalApproxAccuracyRate = 0.1; }},
+      {"errorCorrectionRate 0.9", [](cv::aruco::DetectorParameters* p) { p->errorCorrectionRate = 0.9; }},
+  };
+  const cv::Ptr<cv::aruco::Dictionary> dictionary =
+      cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
+  std::printf("| condition | tags in view |");
+  for (const Variant& v : variants) std::printf(" %s |", v.name);
+  std::printf("\n|---|---:|");
+  for (size_t i = 0; i < variants.size(); ++i) std::printf("---:|");
+  std::printf("\n");
+  for (const std::string& condition : conditions) {
+    long tags = 0;
+    for (const auto& [image, ids] : in_view) tags += condition_of[image] == condition ? long(ids.size()) : 0;
+    std::printf("| %s | %ld |", condition.c_str(), tags);
+    for (const Variant& v : variants) {
+      cv::Ptr<cv::aruco::DetectorParameters> parameters = cv::aruco::DetectorParameters::create();
+      parameters->markerBorderBits = 2;  // as DetectBoard
+      v.set(parameters.get());
+      long once = 0, repeated = 0, false_tags = 0;
+      for (const auto& [image, ids] : in_view) {
+        if (condition_of[image] != condition) continue;
+        const cv::Mat gray = cv::imread(out_dir + "/" + image, cv::IMREAD_GRAYSCALE);
+        std::vector<std::vector<cv::Point2f>> corners;
+        std::vector<int> found;
+        cv::aruco::detectMarkers(gray, dictionary, corners, found, parameters);
+        std::map<int, int> count;
+        for (const int id : found) ++count[id];
+        for (const auto& [id, n] : count) {
+          if (!ids.count(id)) false_tags += n;
+          else if (n == 1) ++once;
+          else repeated += n;
+        }
+      }
+      std::printf(" %ld%s%s |", once, repeated ? fmt::format(" ({} repeated)", repeated).c_str() : "",
+                  false_tags ? fmt::format(" ({} false)", false_tags).c_str() : "");
+    }
+    std::printf("\n");
+    std::fflush(stdout);
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 2 && std::strcmp(argv[1], "aruco-params") == 0) return ArucoParameters(argv[2]);
   if (argc > 1 && std::strcmp(argv[1], "realistic") == 0) {
     return Realistic(argc > 2 ? std::atof(argv[2]) : 2.0, argc > 3 ? std::atoi(argv[3]) : 4,
                      argc > 4 ? argv[4] : "", argc > 5 ? argv[5] : "");
