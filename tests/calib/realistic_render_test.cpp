@@ -60,9 +60,12 @@ CornerErrors Measure(const Board& board, const RealisticCondition& condition,
   return errors;
 }
 
+// Another refiner on the detector's tags alone (as before board-guided completion): the earlier
+// refiners are measured as they were the default.
 DetectOptions With(CornerRefiner refiner) {
   DetectOptions options;
   options.corner_refiner = refiner;
+  options.complete_board = false;
   return options;
 }
 
