@@ -742,6 +742,74 @@ constexpr double kXJunctionSmoothMax_px = 1.0;
 constexpr double kXJunctionSmoothPerModule = 0.15;
 // The window's half-width cap (px): 5-30 px left the photographs' residual within 0.002 px.
 constexpr int kXJunctionWindowMax_px = 12;
+// Steep views: a tag whose longest side exceeds its shortest by this factor is refined in its
+// own frame (RefineXJunctionsRectified), where the window's cap is counted in resampled px
+// (about a module of the longest side each): on the Kalibr renders at blur 1.5 px, JPEG 85
+// (bench_board_detect realistic 2 2 "" tilt, 2026-12-22) the RMS went 0.048 / 0.065 / 0.067 px
+// in the image frame -> 0.047 / 0.058 / 0.068 rectified with the cap 12 -> 0.045 / 0.053 /
+// 0.058 with 20 at tilts 45 / 60 / 70 deg (212, 144 and 52 corners), and 0.116 -> 0.092 px at
+// blur 3 px, tilt 60 (8 corners).
+// Bicubic resampling and half or double the smoothing measured worse. The factor 1.3 was not
+// tuned; the real photographs' corners do not change with it.
+constexpr double kXJunctionRectifyAbove = 1.3;
+constexpr int kXJunctionRectifiedWindowMax_px = 20;
+
+// RefineXJunctions in the tag's own frame: the patch around each corner is resampled through
+// the homography of the tag's four corners onto a square grid of `s` px per module (s: the
+// longest side's module), so that a steep view's foreshortened direction keeps a window of
+// clear_modules modules where the image-space window shrank to the shortest side's modules.
+// shortest, longest: the tag's shortest and longest side, px.
+bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, double shortest,
+                               double longest, TagDetection* tag) {
+  const int n = layout.modules_per_tag;
+  const double module_short = shortest / n, s = longest / n;
+  const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;
+  const double smooth = std::min(kXJunctionSmoothMax_px, kXJunctionSmoothPerModule * s);
+  const int half = std::clamp(static_cast<int>(std::floor(clear_modules * s - 2 * smooth)), 2,
+                              kXJunctionRectifiedWindowMax_px);
+  const double limit = std::max(1.0, 0.25 * module_short);
+  const int apron = static_cast<int>(std::ceil(3 * smooth));
+  const int reach = half + static_cast<int>(std::ceil(limit * s / module_short)) + 3;
+  const int size = 2 * (reach + apron) + 1, c = reach + apron;
+  const cv::Point2f unit[4] = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  cv::Point2f image_corner[4];
+  for (int k = 0; k < 4; ++k) {
+    image_corner[k] = cv::Point2f(float(tag->corner[k].x()), float(tag->corner[k].y()));
+  }
+  const cv::Matx33d H = cv::getPerspectiveTransform(unit, image_corner);
+  Eigen::Vector2d refined[4];
+  for (int k = 0; k < 4; ++k) {
+    const double scale = 1.0 / (n * s);
+    const cv::Matx33d A(scale, 0, unit[k].x - c * scale, 0, scale, unit[k].y - c * scale, 0, 0, 1);
+    const cv::Matx33d M = H * A;  // patch px -> image px
+    // The patch's footprint in the image, converted to float once.
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const cv::Point2d q : {cv::Point2d(0, 0), cv::Point2d(size - 1, 0),
+                                cv::Point2d(0, size - 1), cv::Point2d(size - 1, size - 1)}) {
+      const cv::Vec3d p = M * cv::Vec3d(q.x, q.y, 1);
+      if (!(p[2] > 0)) return false;
+      x0 = std::min(x0, p[0] / p[2]), x1 = std::max(x1, p[0] / p[2]);
+      y0 = std::min(y0, p[1] / p[2]), y1 = std::max(y1, p[1] / p[2]);
+    }
+    const int bx0 = int(std::floor(x0)) - 2, by0 = int(std::floor(y0)) - 2;
+    const int bx1 = int(std::ceil(x1)) + 2, by1 = int(std::ceil(y1)) + 2;
+    if (bx0 < 0 || by0 < 0 || bx1 >= gray.cols || by1 >= gray.rows) return false;
+    cv::Mat region, patch;
+    gray(cv::Rect(bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)).convertTo(region, CV_32F);
+    const cv::Matx33d shift(1, 0, -bx0, 0, 1, -by0, 0, 0, 1);
+    cv::warpPerspective(region, patch, shift * M, cv::Size(size, size),
+                        cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+    cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+    std::vector<cv::Point2f> point = {cv::Point2f(float(c), float(c))};
+    cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-4));
+    const cv::Vec3d p = M * cv::Vec3d(point[0].x, point[0].y, 1);
+    refined[k] = Eigen::Vector2d(p[0] / p[2], p[1] / p[2]);
+    if (!refined[k].allFinite() || (refined[k] - tag->corner[k]).norm() > limit) return false;
+  }
+  for (int k = 0; k < 4; ++k) tag->corner[k] = refined[k];
+  return true;
+}
 
 // cv::cornerSubPix at each corner's X-junction (kXJunction), from corners already within a
 // fraction of a pixel, on a patch smoothed by `smooth` px. The window (half-width w) holds only
@@ -753,9 +821,13 @@ constexpr int kXJunctionWindowMax_px = 12;
 // or a corner moves by more than max(1 px, 0.25 module): a junction the edge fit placed that
 // badly is not one cornerSubPix can be trusted with.
 bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection* tag) {
-  double shortest = 1e300;
+  double shortest = 1e300, longest = 0;
   for (int k = 0; k < 4; ++k) {
-    shortest = std::min(shortest, (tag->corner[(k + 1) % 4] - tag->corner[k]).norm());
+    const double side = (tag->corner[(k + 1) % 4] - tag->corner[k]).norm();
+    shortest = std::min(shortest, side), longest = std::max(longest, side);
+  }
+  if (longest > kXJunctionRectifyAbove * shortest) {
+    return RefineXJunctionsRectified(gray, layout, shortest, longest, tag);
   }
   const double module_px = shortest / layout.modules_per_tag;
   const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;

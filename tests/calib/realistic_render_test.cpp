@@ -117,6 +117,20 @@ TEST(RealisticRender, ToneCurveMovesEdgesButNotXJunctions) {
   EXPECT_EQ(ours.wrong, 0);
 }
 
+// Steep views (a board tilted by 60 deg: its tags foreshortened twofold): the X-junctions are
+// refined in each tag's own frame, where the window keeps its modules in the foreshortened
+// direction too. Measured 0.051 px RMS over 176 corners (0.063 px refined in the image frame,
+// as before this test); issue 13's 0.05 px is not reached here.
+TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
+  const RealisticCondition condition{"blur 1.5 JPEG 85 tilt 60", 1.5, 85, 60.0, 1.0, 0};
+  const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
+  EXPECT_GT(ours.corners, 100);
+  EXPECT_LT(ours.Rms(), 0.058);
+  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+  EXPECT_EQ(ours.wrong, 0);
+}
+
 // The renderer's nuisances do what their options say: the light falls by light_ratio across
 // the image, JPEG changes the image, and every option is checked.
 TEST(RealisticRender, RenderOptions) {
