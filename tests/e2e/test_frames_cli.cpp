@@ -13,22 +13,17 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include "recon_runs.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/capture/file_text.hpp"
-#include "tomofluid/recon/volume_io.hpp"
-#include "tomofluid/recon/volume_sequence.hpp"
 
 namespace {
 
+using tomofluid::testing::kMpirun;
 using tomofluid::testing::RunCommand;
 namespace recon = tomofluid::recon;
 namespace fs = std::filesystem;
 
-#ifdef TOMOFLUID_MPIEXEC
-const std::string kMpirun = TOMOFLUID_MPIEXEC;
-#else
-const std::string kMpirun;
-#endif
 const std::string kCli = TOMOFLUID_CLI;
 constexpr int kFrames = 10;
 // The fast preset with velocity (lightened), in units of three frames: [0, 3), [3, 6) and
@@ -64,14 +59,7 @@ class FramesCli : public ::testing::Test {
            (*dir_ / name) + extra;
   }
   static void ExpectSameVolumes(const std::string& name) {
-    for (int f = 0; f < kFrames; ++f) {
-      EXPECT_EQ(recon::ReadNpy(recon::VolumeSequence::DensityPath(*dir_ / "one", f)).data,
-                recon::ReadNpy(recon::VolumeSequence::DensityPath(*dir_ / name, f)).data)
-          << name << ": density of frame " << f;
-      EXPECT_EQ(recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(*dir_ / "one", f)).data,
-                recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(*dir_ / name, f)).data)
-          << name << ": velocity of frame " << f;
-    }
+    tomofluid::testing::ExpectSameVolumes(*dir_ / "one", *dir_ / name, kFrames, true, name);
     const YAML::Node report = YAML::LoadFile(*dir_ / (name + "/report.yaml"));
     ASSERT_EQ(report["frames"].size(), std::size_t(kFrames));
     for (int f = 0; f < kFrames; ++f) {

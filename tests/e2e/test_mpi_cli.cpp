@@ -9,21 +9,15 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "recon_runs.hpp"
 #include "test_helpers.hpp"
-#include "tomofluid/recon/volume_io.hpp"
-#include "tomofluid/recon/volume_sequence.hpp"
 
 namespace {
 
+using tomofluid::testing::kMpirun;
 using tomofluid::testing::RunCommand;
-namespace recon = tomofluid::recon;
 namespace fs = std::filesystem;
 
-#ifdef TOMOFLUID_MPIEXEC
-const std::string kMpirun = TOMOFLUID_MPIEXEC;
-#else
-const std::string kMpirun;
-#endif
 const std::string kCli = TOMOFLUID_CLI;
 // Root in CI containers; oversubscribed, since the CI machine has 2 cores for 3 ranks; no
 // binding, so that each rank's OpenMP threads are those of the single-process run.
@@ -64,14 +58,7 @@ class MpiCli : public ::testing::Test {
            kSettings + " --out " + (*dir_ / name) + extra;
   }
   static void ExpectSameVolumes(const std::string& name) {
-    for (int f = 0; f < kFrames; ++f) {
-      EXPECT_EQ(recon::ReadNpy(recon::VolumeSequence::DensityPath(*dir_ / "one", f)).data,
-                recon::ReadNpy(recon::VolumeSequence::DensityPath(*dir_ / name, f)).data)
-          << name << ": density of frame " << f;
-      EXPECT_EQ(recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(*dir_ / "one", f)).data,
-                recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(*dir_ / name, f)).data)
-          << name << ": velocity of frame " << f;
-    }
+    tomofluid::testing::ExpectSameVolumes(*dir_ / "one", *dir_ / name, kFrames, true, name);
     // One report, with every frame and window, written by the first rank.
     const YAML::Node report = YAML::LoadFile(*dir_ / (name + "/report.yaml"));
     EXPECT_EQ(report["frames"].size(), std::size_t(kFrames));

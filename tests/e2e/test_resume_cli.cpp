@@ -5,14 +5,12 @@
 #include <filesystem>
 #include <string>
 
+#include "recon_runs.hpp"
 #include "test_helpers.hpp"
-#include "tomofluid/recon/volume_io.hpp"
-#include "tomofluid/recon/volume_sequence.hpp"
 
 namespace {
 
 using tomofluid::testing::RunCommand;
-namespace recon = tomofluid::recon;
 
 const std::string kCli = TOMOFLUID_CLI;
 constexpr int kFrames = 6;
@@ -48,14 +46,7 @@ TEST(ResumeCli, AKilledRunResumedEqualsAnUninterruptedOne) {
       << refused.output;
   const auto resumed = RunCommand(kCli + inputs + " --out " + killed + " --resume");
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
-  for (int f = 0; f < kFrames; ++f) {
-    EXPECT_EQ(recon::ReadNpy(recon::VolumeSequence::DensityPath(dir / "whole", f)).data,
-              recon::ReadNpy(recon::VolumeSequence::DensityPath(killed, f)).data)
-        << "density of frame " << f;
-    EXPECT_EQ(recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(dir / "whole", f)).data,
-              recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(killed, f)).data)
-        << "velocity of frame " << f;
-  }
+  tomofluid::testing::ExpectSameVolumes(dir / "whole", killed, kFrames, true, "resumed");
 }
 
 }  // namespace

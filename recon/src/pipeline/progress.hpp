@@ -1,18 +1,18 @@
-// Resumable runs: `out/progress/` records each finished unit of work (some frames without the
-// 4-D solve, a window with it) once its files are written, so that `recon --resume` after a crash,
+// Resumable runs: `out/progress/` records each finished unit of work (sequence.unit_frames
+// frames without the 4-D solve, a window with it) once its files are written, so that `recon --resume` after a crash,
 // a kill or a power loss redoes only the units that are not recorded, and ends with the output
 // of an uninterrupted run.
 //   progress/run.yaml               the run's plan (config, frames, window); a resume must match
 //   progress/unit_XXXXXX.yaml       record k: its frames' reports (and window k's), written
 //                                   atomically after the unit's files
-//   progress/first_solve_XXXXXX.npy without the 4-D solve: the last recorded frame's own solve
-//                                   (warm start, velocity)
+//   progress/first_solve_XXXXXX.npy without the 4-D solve and with warm start: the last
+//                                   recorded frame's own solve, where the chain goes on
 //   progress/shared_WWWWWW/frame_XXXXXX.npy
 //                                   the per-frame solves of the frames that window W shares with
 //                                   window W - 1, written by W - 1's rank, removed once W is
 //                                   recorded
-// Frame-by-frame runs record their units in order. Windows are recorded in any order (MPI ranks
-// finish them so): a resume redoes every window without a record.
+// Units are recorded in any order (MPI ranks finish them so): a resume redoes every unit
+// without a record. With warm start, frame-by-frame units are one chain, recorded in order.
 // Several ranks share one folder: the first creates it (and refuses or replaces an earlier
 // run), the others follow; each rank records its own windows. Not thread safe.
 #pragma once
@@ -39,8 +39,7 @@ class RunProgress {
   struct Follower {};
   RunProgress(std::string out_dir, Follower);
 
-  // The units recorded without a gap from the first (frame-by-frame runs), and whether unit k
-  // is recorded (windows).
+  // The units recorded without a gap from the first, and whether unit k is recorded.
   std::size_t units_done() const { return units_done_; }
   bool Recorded(std::size_t unit) const {
     return unit < recorded_.size() && recorded_[unit];
@@ -56,7 +55,7 @@ class RunProgress {
   Volume FirstSolve(int64_t frame, const Grid& grid) const;
 
   // Records unit `unit`: the frames' reports, the window's (nullptr: none), and the per-frame
-  // solves the next unit needs (frame-by-frame runs; they record unit units_done()).
+  // solves the next unit needs (frame-by-frame runs with warm start).
   void Record(std::size_t unit, const std::vector<FrameReport>& frames, const WindowReport* window,
               const std::vector<std::pair<int64_t, const Volume*>>& first_solves);
 

@@ -1,0 +1,36 @@
+// What the end-to-end tests of `tomofluid recon` runs share: the build's mpirun and the
+// comparison of two runs' volumes.
+#pragma once
+
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "tomofluid/recon/volume_io.hpp"
+#include "tomofluid/recon/volume_sequence.hpp"
+
+namespace tomofluid::testing {
+
+#ifdef TOMOFLUID_MPIEXEC
+inline const std::string kMpirun = TOMOFLUID_MPIEXEC;
+#else
+inline const std::string kMpirun;  // a build without MPI
+#endif
+
+// Every frame's density (and with `velocity` velocity) .npy of recon outputs a and b are equal,
+// value for value (`name`: what a failure names for b).
+inline void ExpectSameVolumes(const std::string& a, const std::string& b, int frames,
+                              bool velocity, const std::string& name) {
+  for (int f = 0; f < frames; ++f) {
+    EXPECT_EQ(recon::ReadNpy(recon::VolumeSequence::DensityPath(a, f)).data,
+              recon::ReadNpy(recon::VolumeSequence::DensityPath(b, f)).data)
+        << name << ": density of frame " << f;
+    if (velocity) {
+      EXPECT_EQ(recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(a, f)).data,
+                recon::ReadNpyVector(recon::VolumeSequence::VelocityPath(b, f)).data)
+          << name << ": velocity of frame " << f;
+    }
+  }
+}
+
+}  // namespace tomofluid::testing
