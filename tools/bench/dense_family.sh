@@ -14,8 +14,10 @@
 #   TABLE=1            also run the Table-1 rows on both rigs (OUT/views3, OUT/views2): our SART +
 #                      hull over relaxation {0.25..1.9} x sweeps {10..80} (TUNE=0 skips it), ASTRA
 #                      SART + hull over the same grid via astra_table.py --tune (ASTRA=0 skips it),
-#                      then PRESETS via recon_protocol.sh (default below); ~25 CPU minutes
+#                      then PRESETS via recon_protocol.sh (default below); ~25 min wall here
 #   PRESETS="..."      rows for recon_protocol.sh (NAME or NAME:KEY=VALUE,...)
+#   KNOBS=1            instead, the knob sweep of docs/BENCHMARKS.md: balanced with one (or a few)
+#                      keys changed, on both rigs (~25 min wall here)
 #   RECON_FRAMES=N     reconstruct the first N frames only
 # Prints the occupancy of every truth frame (fraction of voxels above 5 % of that frame's peak).
 # Needs: a Release build in ./build, pip install phiflow scipy (and astra-toolbox for TABLE=1).
@@ -46,6 +48,30 @@ print('occupancy (voxels above 5 % of the frame peak): ' + ' '.join(f'{100 * x:.
       + f'; mean {100 * np.mean(fill):.1f} %')
 PY
 
+if [ "${KNOBS:-0}" = 1 ]; then
+  b=balanced
+  PRESETS="$b:solver.tv_weight=0.0005 $b:solver.tv_weight=0.001 $b:solver.tv_weight=0.004
+    $b:solver.tv_weight=0.008 $b:solver.tv_weight=0.016 $b:solver.iterations=10 $b:solver.iterations=60
+    $b:visual_hull.enabled=false $b:temporal.consistency_weight=0 $b:temporal.consistency_weight=0.003
+    $b:temporal.consistency_weight=0.01 $b:novel_views.enabled=true $b:temporal.enabled=false
+    $b:solver.relaxation=1.9 $b:temporal.outer_iterations=4 $b:projector.supersample=2
+    $b:projector.step_voxels=0.5 $b:projector.supersample=3,projector.step_voxels=0.25
+    $b:temporal.sweeps=20 $b:temporal.warp_blend=0 $b:temporal.warp_blend=0.5
+    $b:temporal.outer_iterations=4,solver.iterations=60,projector.supersample=2,projector.step_voxels=0.5
+    sart:solver.relaxation=1.9,solver.iterations=40,solver.min_relative_change=0,projector.supersample=2,projector.step_voxels=0.5
+    sart:solver.relaxation=1.9,solver.iterations=40,solver.min_relative_change=0,visual_hull.enabled=false
+    $b:solver.tv_weight=0.001,temporal.outer_iterations=4,projector.step_voxels=0.5
+    $b:solver.min_relative_change=1e-5
+    $b:solver.min_relative_change=1e-5,projector.step_voxels=0.5,projector.supersample=2
+    $b:visual_hull.threshold_fraction=0.01
+    $b:velocity.warps=3,velocity.iterations=30,temporal.outer_iterations=3,temporal.sweeps=15" \
+    "$root/tools/bench/recon_protocol.sh" 10 "$out/views3"
+  PRESETS="$b:solver.tv_weight=0.001 $b:solver.tv_weight=0.004 $b:solver.tv_weight=0.008
+    $b:solver.tv_weight=0.016 $b:solver.tv_weight=0.032
+    $b:visual_hull.enabled=false $b:temporal.enabled=false" \
+    "$root/tools/bench/recon_protocol.sh" 10 "$out/views2"
+  exit 0
+fi
 [ "${TABLE:-0}" = 1 ] || exit 0
 # Oracle tuning of our SART + hull: every relaxation x sweeps pair, no early stop; the table's SART
 # row is the best of these by Avg. Vol. PSNR (it sees the truth).
