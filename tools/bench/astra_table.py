@@ -16,7 +16,8 @@ written to OUT and evaluated. The tuning sees the truth, so it is an upper bound
 SART reaches on the recording.
 
 Usage: python3 tools/bench/astra_table.py SYNTH_DIR OUT [--frames N] [--sweeps 40] [--relax 1.0]
-         [--no-hull] [--tune --grid-sweeps 10 20 40 80 --grid-relax 0.5 1.0 1.5 1.9]
+         [--no-hull] [--projector line|strip|linear]
+         [--tune --grid-sweeps 10 20 40 80 --grid-relax 0.5 1.0 1.5 1.9]
          [--tomofluid build/tools/tomofluid]
 Prints one line per run (sweeps, relaxation, mean vol PSNR, CPU s/frame) and, for the row
 written, `tomofluid eval`'s table line.
@@ -105,6 +106,7 @@ def main():
     ap.add_argument("--sweeps", type=int, default=40)
     ap.add_argument("--relax", type=float, default=1.0)
     ap.add_argument("--no-hull", action="store_true")
+    ap.add_argument("--projector", default="line", help="ASTRA 2-D CPU projector: line | strip | linear")
     ap.add_argument("--hull-threshold", type=float, default=0.02)
     ap.add_argument("--hull-dilate", type=int, default=1)
     ap.add_argument("--tune", action="store_true")
@@ -134,7 +136,7 @@ def main():
     best = None
     for flip in (False, True):
         pg = astra.create_proj_geom("parallel_vec", width, vectors(angles, flip))
-        pid = astra.create_projector("line", pg, vol_geom)
+        pid = astra.create_projector(a.projector, pg, vol_geom)
         sid, sino = astra.create_sino(truths[0][:, iy, :], pid)
         astra.data2d.delete(sid)
         c = lambda r: (r * x).sum(-1) / np.maximum(r.sum(-1), 1e-30)  # noqa: E731
