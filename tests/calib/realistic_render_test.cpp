@@ -188,6 +188,8 @@ TEST(RealisticRender, BoardCompletionFindsMissedTagsAndNoCoveredOne) {
   EXPECT_LT(ours.Rms(), kRmsBlur3_px);
   EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
   EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+}
+
 // Steep views (a board tilted by 60 deg: its tags foreshortened twofold): the X-junctions are
 // refined in each tag's own frame, where the window keeps its modules in the foreshortened
 // direction too. Measured 0.051 px RMS over 176 corners (0.063 px refined in the image frame,
