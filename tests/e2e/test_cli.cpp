@@ -13,6 +13,7 @@
 
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
+#include "volume_checks.hpp"
 #include "tomofluid/recon/metrics.hpp"
 #include "tomofluid/recon/volume_io.hpp"
 #include "tomofluid/recon/volume_sequence.hpp"
@@ -140,17 +141,7 @@ TEST_F(CliTest, ReconWithVelocity) {
   ASSERT_EQ(est.frames.size(), 3u);
   for (const int64_t frame : est.frames) {
     const recon::Volume d = est.ReadDensity(recon, frame);
-    const recon::Grid& g = d.grid;
-    auto at = [&](int ix, int iy, int iz) { return double(d.data[g.Index(ix, iy, iz)]); };
-    for (int iz = 0; iz < g.nz; ++iz)
-      for (int iy = 0; iy < g.ny; ++iy)
-        for (int ix = 0; ix < g.nx; ++ix) {
-          const double c = at(ix, iy, iz);
-          const double dx = ix + 1 < g.nx ? at(ix + 1, iy, iz) - c : 0.0;
-          const double dy = iy + 1 < g.ny ? at(ix, iy + 1, iz) - c : 0.0;
-          const double dz = iz + 1 < g.nz ? at(ix, iy, iz + 1) - c : 0.0;
-          written_tv += std::sqrt(dx * dx + dy * dy + dz * dz);
-        }
+    written_tv += testing::IsotropicTv(d.grid, d.data);
   }
   // The library takes the differences in float (each rounded by at most 6e-8 relative) and sums
   // in another order (OpenMP reduction); the report keeps a double's 17 digits.

@@ -12,6 +12,7 @@
 
 #include "recon_scenes.hpp"
 #include "test_helpers.hpp"
+#include "volume_checks.hpp"
 #include "tomofluid/capture/recording.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
 #include "tomofluid/recon/temporal.hpp"
@@ -39,25 +40,11 @@ void ExpectNear(double reported, double independent, double relative, const char
   EXPECT_NEAR(reported, independent, relative * std::max(1e-12, std::abs(independent))) << what;
 }
 
-// sum_p |grad f(p)| (isotropic, forward differences, no difference across the last voxel).
-double Tv(const Grid& g, const std::vector<float>& f, int stride = 1, int offset = 0) {
-  auto at = [&](int ix, int iy, int iz) { return double(f[stride * g.Index(ix, iy, iz) + offset]); };
-  double tv = 0.0;
-  for (int iz = 0; iz < g.nz; ++iz)
-    for (int iy = 0; iy < g.ny; ++iy)
-      for (int ix = 0; ix < g.nx; ++ix) {
-        const double c = at(ix, iy, iz);
-        const double dx = ix + 1 < g.nx ? at(ix + 1, iy, iz) - c : 0.0;
-        const double dy = iy + 1 < g.ny ? at(ix, iy + 1, iz) - c : 0.0;
-        const double dz = iz + 1 < g.nz ? at(ix, iy, iz + 1) - c : 0.0;
-        tv += std::sqrt(dx * dx + dy * dy + dz * dz);
-      }
-  return tv;
-}
+using tomofluid::testing::IsotropicTv;
 
 double FlowTv(const VectorVolume& u) {
   double tv = 0.0;
-  for (int c = 0; c < 3; ++c) tv += Tv(u.grid, u.data, 3, c);
+  for (int c = 0; c < 3; ++c) tv += IsotropicTv(u.grid, u.data, 3, c);
   return tv;
 }
 
@@ -121,7 +108,7 @@ JointEnergy Independent(const Projector& projector, const std::vector<FrameData>
     const FrameTerms f = FrameTermsOf(projector, frames[t], view_weights, x[t]);
     e.data += f.data;
     e.novel += f.novel;
-    e.tv += tv_weight * f.d * f.c * Tv(x[t].grid, x[t].data);
+    e.tv += tv_weight * f.d * f.c * IsotropicTv(x[t].grid, x[t].data);
     if (t + 1 == x.size()) break;
     const double delta = options.consistency_weight * f.d * f.c;
     e.consistency += delta * L1(WarpByFlow(x[t + 1], u[t]), x[t]);
@@ -275,7 +262,7 @@ TEST(JointEnergy, ReportYamlMatchesTheWrittenVolumesAndVelocities) {
   ASSERT_EQ(x.size(), 4u);
   JointEnergy written;
   for (std::size_t k = 0; k < x.size(); ++k) {
-    written.tv += w["alpha"][k].as<double>() * Tv(x[k].grid, x[k].data);
+    written.tv += w["alpha"][k].as<double>() * IsotropicTv(x[k].grid, x[k].data);
     if (k + 1 == x.size()) break;
     VectorVolume u = ReadNpyVector(
         dir / ("out/velocity/" + fmt::format("frame_{:06d}.npy", records[k].frame_index)), summary.grid);
