@@ -192,8 +192,9 @@ TEST(RealisticRender, BoardCompletionFindsMissedTagsAndNoCoveredOne) {
 
 // Steep views (a board tilted by 60 deg: its tags foreshortened twofold): the X-junctions are
 // refined in each tag's own frame, where the window keeps its modules in the foreshortened
-// direction too. Measured 0.051 px RMS over 176 corners (0.063 px refined in the image frame,
-// as before this test); issue 13's 0.05 px is not reached here.
+// direction too. Measured 0.0547 px RMS over 288 corners with the board completion; before it,
+// over aruco's 176, 0.051 px (0.063 px refined in the image frame, as before this test). Issue
+// 13's 0.05 px is not reached here.
 TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
   const RealisticCondition condition{"blur 1.5 JPEG 85 tilt 60", 1.5, 85, 60.0, 1.0, 0};
   const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
