@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -321,14 +322,20 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       Differences(WarpByFlow((*x)[t + 1], u[t]), (*x)[t], &it.consistency, &unused);
       Differences((*x)[t + 1], (*x)[t], &unused, &it.temporal_l2);
     }
+    // The joint energy's part only where it was evaluated (temporal.joint_energy).
+    const std::string energy =
+        options.joint_energy
+            ? fmt::format(", joint energy {:.6g} -> {:.6g} (u-step) -> {:.6g} (x-step)",
+                          k == 0 ? rep.energy_initial.Total() : rep.outer.back().joint.Total(),
+                          it.joint_after_flow, it.joint.Total())
+            : std::string();
+    const std::string energy_s =
+        options.joint_energy ? fmt::format(", {:.1f} s energy", it.energy_s) : std::string();
     spdlog::info(
         "recon: temporal {} iteration {}: residual {:.4g}, TV {:.4g}, consistency {:.4g}, "
-        "change {:.3g}, joint energy {:.6g} -> {:.6g} (u-step) -> {:.6g} (x-step) ({:.1f} s "
-        "flow, {:.1f} s x-step, {:.1f} s energy)",
+        "change {:.3g}{} ({:.1f} s flow, {:.1f} s x-step{})",
         TemporalMethodName(options.method), k + 1, it.data_residual, it.total_variation,
-        it.consistency, it.relative_change,
-        k == 0 ? rep.energy_initial.Total() : rep.outer.back().joint.Total(), it.joint_after_flow,
-        it.joint.Total(), it.flow_s, it.x_step_s, it.energy_s);
+        it.consistency, it.relative_change, energy, it.flow_s, it.x_step_s, energy_s);
     rep.outer.push_back(it);
     if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
       rep.stop_reason = "relative_change";
