@@ -799,9 +799,9 @@ bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, dou
     image_corner[k] = cv::Point2f(float(tag->corner[k].x()), float(tag->corner[k].y()));
   }
   const cv::Matx33d H = cv::getPerspectiveTransform(unit, image_corner);
+  const double scale = 1.0 / (n * s);  // patch px -> the tag's unit square
   Eigen::Vector2d refined[4];
   for (int k = 0; k < 4; ++k) {
-    const double scale = 1.0 / (n * s);
     const cv::Matx33d A(scale, 0, unit[k].x - c * scale, 0, scale, unit[k].y - c * scale, 0, 0, 1);
     const cv::Matx33d M = H * A;  // patch px -> image px
     // The patch's footprint in the image, converted to float once.

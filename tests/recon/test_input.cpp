@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <yaml-cpp/yaml.h>
 
+#include "intensity_recording.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/recon/input.hpp"
@@ -34,17 +35,7 @@ const std::string kSource = TOMOFLUID_SOURCE_DIR;
 // A one-camera Mono16 intensity recording of one frame.
 void WriteIntensityRecording(const std::string& dir, const calib::CameraModel& cam,
                              const cv::Mat& frame) {
-  capture::RecordingInfo info;
-  info.frame_rate_hz = 100;
-  info.quantity = "intensity";
-  capture::RecordingCamera rc;
-  rc.name = cam.name;
-  rc.width = cam.width;
-  rc.height = cam.height;
-  rc.pixel_format = "Mono16";
-  rc.bit_depth = 12;
-  info.cameras.push_back(rc);
-  capture::RecordingWriter writer(dir, info);
+  capture::RecordingWriter writer(dir, tomofluid::testing::IntensityRecordingInfo({cam}));
   writer.WriteFrame(0, capture::FrameRecord{}, frame);
 }
 

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "intensity_recording.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/rig.hpp"
 #include "tomofluid/capture/recording.hpp"
@@ -112,19 +113,7 @@ std::string SmallPlume(const testing::TempDir& dir, const std::string& name,
 // counts[f].
 void WriteUniformIntensityRecording(const calib::Rig& rig, const std::string& dir,
                                     const std::vector<uint16_t>& counts) {
-  capture::RecordingInfo info;
-  info.frame_rate_hz = 100;
-  info.quantity = "intensity";
-  for (const calib::CameraModel& cam : rig.cameras) {
-    capture::RecordingCamera rc;
-    rc.name = cam.name;
-    rc.width = cam.width;
-    rc.height = cam.height;
-    rc.pixel_format = "Mono16";
-    rc.bit_depth = 12;
-    info.cameras.push_back(rc);
-  }
-  capture::RecordingWriter writer(dir, info);
+  capture::RecordingWriter writer(dir, tomofluid::testing::IntensityRecordingInfo(rig.cameras));
   for (std::size_t f = 0; f < counts.size(); ++f)
     for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
       capture::FrameRecord record;
