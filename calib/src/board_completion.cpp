@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <set>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -43,17 +44,24 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& tag) {
-  TagReading reading;
-  const int m = board.ModulesPerTag();
+namespace {
+
+// A tag's modules as seen through the homography of its four corners (Board's corner order):
+// the m x m modules of the print row by row from its top-left, and the ring of modules just
+// outside it (4 m), each the mean over 3 x 3 points of its central half. Empty where a sample
+// falls outside the image.
+struct ModuleSamples {
+  std::vector<double> grid, ring;
+};
+ModuleSamples SampleModules(const cv::Mat& gray, int m, const Eigen::Vector2d corner[4]) {
   // The tag's print, u to the right and v up in [0, 1]^2, corners 0..3 at (0,0) (1,0) (1,1)
-  // (0,1) (Board's corner order), to pixels.
+  // (0,1), to pixels.
   const std::vector<cv::Point2f> unit = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
   std::vector<cv::Point2f> pixel;
-  for (const Eigen::Vector2d& c : tag.corner) pixel.emplace_back(float(c.x()), float(c.y()));
+  for (int k = 0; k < 4; ++k) pixel.emplace_back(float(corner[k].x()), float(corner[k].y()));
   const cv::Matx33d h = cv::getPerspectiveTransform(unit, pixel);
-  // Mean over 3 x 3 points of the central half of the module at (column c, row r) from the
-  // print's top-left (r, c may lie outside [0, m) for the ring).
+  // The module at (column c, row r) from the print's top-left (r, c may lie outside [0, m) for
+  // the ring).
   auto module = [&](int c, int r) {
     double sum = 0;
     for (int j = -1; j <= 1; ++j) {
@@ -65,14 +73,33 @@ TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& 
     }
     return sum / 9.0;
   };
-  const std::vector<uint8_t> printed = board.TagModules(tag.id);
-  const int border = board.type == BoardType::kAprilGrid ? 2 : 1;
-  std::vector<double> data_white, data_black, border_values, ring;
+  ModuleSamples samples;
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c < m; ++c) {
+      samples.grid.push_back(module(c, r));
+      if (!std::isfinite(samples.grid.back())) return {};
+    }
+  }
+  for (int k = 0; k < m; ++k) {
+    for (const double value : {module(-1, k), module(m, k), module(k, -1), module(k, m)}) {
+      if (!std::isfinite(value)) return {};
+      samples.ring.push_back(value);
+    }
+  }
+  return samples;
+}
+
+// What `samples` read against a tag's print (Board::TagModules) with `border` modules of black
+// border.
+TagReading Compare(const ModuleSamples& samples, const std::vector<uint8_t>& printed, int m,
+                   int border) {
+  TagReading reading;
+  if (samples.grid.empty()) return reading;
+  std::vector<double> data_white, data_black, border_values;
   std::vector<std::pair<double, bool>> data;  // value, printed white
   for (int r = 0; r < m; ++r) {
     for (int c = 0; c < m; ++c) {
-      const double value = module(c, r);
-      if (!std::isfinite(value)) return reading;
+      const double value = samples.grid[r * m + c];
       const bool in_border = r < border || c < border || r >= m - border || c >= m - border;
       if (in_border) {
         border_values.push_back(value);
@@ -82,25 +109,53 @@ TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& 
       }
     }
   }
-  for (int k = 0; k < m; ++k) {
-    for (const double value : {module(-1, k), module(m, k), module(k, -1), module(k, m)}) {
-      if (!std::isfinite(value)) return reading;
-      ring.push_back(value);
-    }
-  }
   if (data_white.empty() || data_black.empty()) return reading;  // no code has either
   double mean_white = 0, mean_black = 0;
   for (const double v : data_white) mean_white += v / data_white.size();
   for (const double v : data_black) mean_black += v / data_black.size();
-  const double levels = Median(ring) - Median(border_values);
+  const double levels = Median(samples.ring) - Median(border_values);
   if (!(levels >= kMinLevels)) return reading;
   reading.readable = true;
   reading.contrast = (mean_white - mean_black) / levels;
   const double threshold = 0.5 * (mean_white + mean_black);
   for (const auto& [value, white] : data) reading.data_errors += (value > threshold) != white;
   for (const double v : border_values) reading.border_errors += v > threshold;
-  for (const double v : ring) reading.ring_errors += v < threshold;
+  for (const double v : samples.ring) reading.ring_errors += v < threshold;
   return reading;
+}
+
+int BorderModules(const Board& board) { return board.type == BoardType::kAprilGrid ? 2 : 1; }
+
+}  // namespace
+
+TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& tag) {
+  const int m = board.ModulesPerTag();
+  return Compare(SampleModules(gray, m, tag.corner), board.TagModules(tag.id), m,
+                 BorderModules(board));
+}
+
+bool DecodeQuad(const cv::Mat& gray, const Board& board, const Eigen::Vector2d quad[4],
+                const std::set<int>& skip, TagDetection* tag) {
+  const int m = board.ModulesPerTag();
+  for (int mirror = 0; mirror < 2; ++mirror) {
+    for (int shift = 0; shift < 4; ++shift) {
+      TagDetection candidate;
+      for (int k = 0; k < 4; ++k) {
+        candidate.corner[k] = quad[mirror ? (4 + shift - k) % 4 : (shift + k) % 4];
+      }
+      const ModuleSamples samples = SampleModules(gray, m, candidate.corner);
+      if (samples.grid.empty()) return false;
+      for (int id = board.first_id; id < board.first_id + board.NumTags(); ++id) {
+        if (skip.count(id)) continue;
+        if (Verified(Compare(samples, board.TagModules(id), m, BorderModules(board)), board)) {
+          candidate.id = id;
+          *tag = candidate;
+          return true;
+        }
+      }
+    }
+  }
+  return false;
 }
 
 bool Verified(const TagReading& reading, const Board& board) {

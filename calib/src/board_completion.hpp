@@ -33,6 +33,11 @@ struct TagReading {
 TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& tag);
 // Whether `reading` is the expected tag, strictly: a false tag is worse than a missed one.
 bool Verified(const TagReading& reading, const Board& board);
+// Which board tag, if any, the quadrilateral `quad` (four corners in either winding, from any
+// corner) is: the first id not in `skip` whose print it reads as (Verified), with its corners
+// put in Board's order. For the quads a detector found but could not decode.
+bool DecodeQuad(const cv::Mat& gray, const Board& board, const Eigen::Vector2d quad[4],
+                const std::set<int>& skip, TagDetection* tag);
 
 // Adds to *tags (the board's tags found so far, refined; ids unique) every board tag not in
 // *tags or `excluded` whose neighbours were found: its corners predicted by a homography from

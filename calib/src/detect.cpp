@@ -50,7 +50,7 @@ std::string DetectOptions::CacheKey() const {
                      quad_decimate, int(refine_edges), quad_sigma, edge_margin_px,
                      refine_corners ? kRefiners[static_cast<int>(corner_refiner)] : "none",
                      curved_sides ? "curved" : "straight", int(aruco_subpix),
-                     int(complete_board && refine_corners));
+                     int(complete_board && refine_corners) ? "1 quads" : "0");
 }
 
 namespace {
@@ -97,7 +97,9 @@ std::vector<RawTag> DetectAprilTag(const cv::Mat& gray, const DetectOptions& opt
   return tags;
 }
 
-std::vector<RawTag> DetectAruco(const cv::Mat& gray, const DetectOptions& options) {
+// `rejected`, if given: the quadrilaterals aruco found but could not decode, as it returns them.
+std::vector<RawTag> DetectAruco(const cv::Mat& gray, const DetectOptions& options,
+                                std::vector<std::vector<cv::Point2f>>* rejected = nullptr) {
   const cv::Ptr<cv::aruco::Dictionary> dictionary =
       cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
   cv::Ptr<cv::aruco::DetectorParameters> parameters = cv::aruco::DetectorParameters::create();
@@ -107,7 +109,9 @@ std::vector<RawTag> DetectAruco(const cv::Mat& gray, const DetectOptions& option
       options.aruco_subpix ? cv::aruco::CORNER_REFINE_SUBPIX : cv::aruco::CORNER_REFINE_NONE;
   std::vector<std::vector<cv::Point2f>> corners;
   std::vector<int> ids;
-  cv::aruco::detectMarkers(gray, dictionary, corners, ids, parameters);
+  std::vector<std::vector<cv::Point2f>> unused;
+  cv::aruco::detectMarkers(gray, dictionary, corners, ids, parameters,
+                           rejected != nullptr ? *rejected : unused);
   std::vector<RawTag> tags;
   for (size_t i = 0; i < ids.size(); ++i) {
     RawTag tag;
@@ -120,6 +124,29 @@ std::vector<RawTag> DetectAruco(const cv::Mat& gray, const DetectOptions& option
     for (int k = 0; k < 4; ++k) {
       tag.corner[kOurs[k]] = Eigen::Vector2d(corners[i][k].x, corners[i][k].y);
     }
+    tags.push_back(tag);
+  }
+  return tags;
+}
+
+// DetectAruco, and with board-guided completion the quadrilaterals aruco found but could not
+// decode, read as the board's tags (internal::DecodeQuad): at a blur of 4 px aruco decodes no
+// Kalibr tag, on the full image or halved, and its rejected quads hold most of them.
+std::vector<RawTag> DetectArucoAndDecodeQuads(const Board& board, const cv::Mat& gray,
+                                              const DetectOptions& options) {
+  std::vector<std::vector<cv::Point2f>> rejected;
+  std::vector<RawTag> tags = DetectAruco(gray, options, &rejected);
+  if (!options.complete_board || !options.refine_corners) return tags;
+  std::set<int> found;
+  for (const RawTag& tag : tags) found.insert(tag.id);
+  for (const std::vector<cv::Point2f>& quad : rejected) {
+    if (int(found.size()) >= board.NumTags()) break;
+    if (quad.size() != 4) continue;
+    Eigen::Vector2d corners[4];
+    for (int k = 0; k < 4; ++k) corners[k] = Eigen::Vector2d(quad[k].x, quad[k].y);
+    RawTag tag;
+    if (!internal::DecodeQuad(gray, board, corners, found, &tag)) continue;
+    found.insert(tag.id);
     tags.push_back(tag);
   }
   return tags;
@@ -928,8 +955,9 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   if (!board_error.empty()) throw std::runtime_error("board: " + board_error);
   CheckImage(gray);
   if (board.IsChessboard()) return DetectChessboard(board, gray, {}, options.edge_margin_px);
-  const std::vector<RawTag> raw = board.type == BoardType::kAprilGrid ? DetectAruco(gray, options)
-                                                                      : DetectAprilTag(gray, options);
+  const std::vector<RawTag> raw = board.type == BoardType::kAprilGrid
+                                      ? DetectArucoAndDecodeQuads(board, gray, options)
+                                      : DetectAprilTag(gray, options);
   BoardDetection detection;
   detection.width = gray.cols;
   detection.height = gray.rows;

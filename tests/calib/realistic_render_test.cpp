@@ -28,6 +28,7 @@ constexpr double kRmsSharp_px = 0.05;    // blur sigma <= 1.5 px
 constexpr double kRmsBlur3_px = 0.1;     // blur sigma 3 px with JPEG 85
 constexpr double kMaxBias_px = 0.02;     // |mean (detected - true)|, and its outward part
 constexpr double kToneCurveRms_px = 0.08;  // blur 1.5 px, JPEG 85, tone_gamma 1.5
+constexpr double kBlur4Rms_px = 0.15;      // blur 4 px (no target in the issue; measured 0.10)
 // Below this the earlier refiner counts as failing the case: it measured 0.29 px RMS
 // (aprilgrid) and 0.30 px (apriltag_grid) there; a test that kept passing with it would not
 // be testing the failure.
@@ -203,6 +204,25 @@ TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
   EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
   EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
   EXPECT_EQ(ours.wrong, 0);
+}
+
+// Blur of 4 px on Kalibr's grid: OpenCV aruco decodes no tag (on the image halved neither), but
+// it finds their quadrilaterals, and completion's module reading decodes most of them
+// (DetectOptions::complete_board); the corners are then refined and completed as at any blur.
+// Issue 13 sets no RMS target at 4 px; measured 0.10 px (bench_board_detect, 256 of 288).
+TEST(RealisticRender, UndecodedQuadsSeedTheBoardAtBlur4) {
+  const Board board = test::RealisticKalibrBoard();
+  const RealisticCondition condition{"blur 4.0", 4.0, 0, 20.0, 1.0, 0};
+  DetectOptions without;
+  without.complete_board = false;
+  const CornerErrors aruco_only = Measure(board, condition, without);
+  const CornerErrors ours = Measure(board, condition, DetectOptions{});
+  EXPECT_EQ(aruco_only.corners, 0);  // the failure this repairs
+  EXPECT_GT(ours.corners, 200);      // of 288 in view
+  EXPECT_EQ(ours.wrong, 0);
+  EXPECT_LT(ours.Rms(), kBlur4Rms_px);
+  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
 }
 
 // The renderer's nuisances do what their options say: the light falls by light_ratio across

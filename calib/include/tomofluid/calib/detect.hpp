@@ -84,7 +84,9 @@ struct DetectOptions {
   // print of that tag (at most 2 of 36 data bits wrong, the black border black, contrast
   // enough), its corners refined and the modules read again; repeated until no tag is added.
   // aruco misses Kalibr tags whose borders blur into the gap squares (docs/BENCHMARKS.md,
-  // "Board-guided completion"); a tag covered or absent reads wrong and is not added.
+  // "Board-guided completion"); a tag covered or absent reads wrong and is not added. Before
+  // that, the quadrilaterals aruco found but could not decode are read the same way (at a blur
+  // of 4 px it decodes no Kalibr tag, and these are then the only seeds).
   bool complete_board = true;
   // Empty if valid, else e.g. "DetectOptions::quad_decimate = 0.5, expected >= 1".
   std::string Check() const;
