@@ -53,27 +53,29 @@ int main(int argc, char** argv) {
   grid.voxel_size_m = 1e-3;
   grid.origin_m = -0.5e-3 * Eigen::Vector3d(100, 150, 100);
   const Volume volume = BlobPhantom(grid, RandomBlobs(grid, 8, 1));
-  // Forward and back projection of every view, best of `repeats`, seconds.
-  auto time_views = [&](const Projector& projector, double* forward_s, double* back_s) {
+  // One forward and one back projection of every view, seconds (added to *forward_s, *back_s
+  // as a minimum: the best of the calls so far).
+  auto time_once = [&](const Projector& projector, double* forward_s, double* back_s) {
     std::vector<float> padded;
     projector.Pad(volume, &padded);
     std::vector<std::vector<float>> images(projector.num_views());
     for (int v = 0; v < projector.num_views(); ++v)
       images[v].resize(std::size_t(projector.width(v)) * projector.height(v));
-    std::vector<float> back(projector.PaddedSize());
+    std::vector<float> back(projector.PaddedSize(), 0.0f);
+    const double t0 = now();
+    for (int v = 0; v < projector.num_views(); ++v)
+      projector.ForwardPadded(padded, v, images[v].data());
+    const double t1 = now();
+    for (int v = 0; v < projector.num_views(); ++v)
+      projector.BackwardPadded(images[v].data(), v, &back);
+    const double t2 = now();
+    *forward_s = std::min(*forward_s, t1 - t0);
+    *back_s = std::min(*back_s, t2 - t1);
+  };
+  // Forward and back projection of every view, best of `repeats`, seconds.
+  auto time_views = [&](const Projector& projector, double* forward_s, double* back_s) {
     *forward_s = *back_s = 1e30;
-    for (int r = 0; r < repeats; ++r) {
-      const double t0 = now();
-      for (int v = 0; v < projector.num_views(); ++v)
-        projector.ForwardPadded(padded, v, images[v].data());
-      const double t1 = now();
-      std::fill(back.begin(), back.end(), 0.0f);
-      for (int v = 0; v < projector.num_views(); ++v)
-        projector.BackwardPadded(images[v].data(), v, &back);
-      const double t2 = now();
-      *forward_s = std::min(*forward_s, t1 - t0);
-      *back_s = std::min(*back_s, t2 - t1);
-    }
+    for (int r = 0; r < repeats; ++r) time_once(projector, forward_s, back_s);
   };
   if (fine) {
     PerspectiveRingOptions o;
@@ -112,34 +114,38 @@ int main(int argc, char** argv) {
       const auto cameras = std::string(kind) == "orthographic"
                                ? OrthographicRing(grid, angles, 1.0, true)
                                : PerspectiveRing(grid, angles);
+      ProjectorOptions scalar_options;
+      scalar_options.simd = false;
+      const Projector scalar(grid, cameras, scalar_options);
+      const Projector vector(grid, cameras);
+      int64_t samples = 0;
+      for (int v = 0; v < scalar.num_views(); ++v) samples += scalar.SamplesPerView(v);
+      double use = 0.0;
+      for (int v = 0; v < n_views; ++v) use += vector.LaneUtilization(v) / n_views;
+      std::printf("# %s, %d views: %dx%d px, SIMD lane use %.3f\n", kind, n_views,
+                  scalar.width(0), scalar.height(0), use);
+      // 0: the scalar reference; then one instruction set at a time.
+      std::vector<int64_t> kernels = {0};
+      for (const int64_t t : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4)})
+        if (all & t) kernels.push_back(t);
       for (int threads : {1, 2}) {
-        double scalar_f = 0.0, scalar_b = 0.0;
-        // 0: scalar reference; then one instruction set at a time.
-        std::vector<int64_t> kernels = {0};
-        for (const int64_t t : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4)})
-          if (all & t) kernels.push_back(t);
-        for (const int64_t target : kernels) {
-          const bool simd = target != 0;
-          if (simd) hwy::SetSupportedTargetsForTest(target | HWY_SCALAR);
-          ProjectorOptions options;
-          options.simd = simd;
-          const Projector projector(grid, cameras, options);
-          int64_t samples = 0;
-          for (int v = 0; v < projector.num_views(); ++v) samples += projector.SamplesPerView(v);
-          omp_set_num_threads(threads);
-          double best_f, best_b;
-          time_views(projector, &best_f, &best_b);
-          if (!simd) scalar_f = best_f, scalar_b = best_b;
-          if (!simd && threads == 1) {
-            double use = 0.0;
-            for (int v = 0; v < n_views; ++v) use += projector.LaneUtilization(v) / n_views;
-            std::printf("# %s, %d views: %dx%d px, SIMD lane use %.3f\n", kind, n_views,
-                        projector.width(0), projector.height(0), use);
+        omp_set_num_threads(threads);
+        // Each repeat runs every kernel once in turn, so a slow spell of this machine's clock
+        // (a virtual machine's varies by tens of percent from one minute to the next) falls on
+        // all of them alike; each keeps its best.
+        std::vector<double> best_f(kernels.size(), 1e30), best_b(kernels.size(), 1e30);
+        for (int r = 0; r < repeats; ++r)
+          for (std::size_t k = 0; k < kernels.size(); ++k) {
+            if (kernels[k] != 0) hwy::SetSupportedTargetsForTest(kernels[k] | HWY_SCALAR);
+            time_once(kernels[k] != 0 ? vector : scalar, &best_f[k], &best_b[k]);
           }
+        for (std::size_t k = 0; k < kernels.size(); ++k) {
+          if (kernels[k] != 0) hwy::SetSupportedTargetsForTest(kernels[k] | HWY_SCALAR);
+          const Projector& projector = kernels[k] != 0 ? vector : scalar;
           std::printf("%-12s %5d %7d %8.2e %-16s %14.1f %14.1f %10.2f %10.2f %9.2f %9.2f\n", kind,
                       n_views, threads, double(samples), projector.KernelName().c_str(),
-                      samples / best_f * 1e-6, samples / best_b * 1e-6, best_f * 1e3,
-                      best_b * 1e3, scalar_f / best_f, scalar_b / best_b);
+                      samples / best_f[k] * 1e-6, samples / best_b[k] * 1e-6, best_f[k] * 1e3,
+                      best_b[k] * 1e3, best_f[0] / best_f[k], best_b[0] / best_b[k]);
         }
       }
     }
