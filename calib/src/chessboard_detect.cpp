@@ -38,36 +38,46 @@ BoardDetection DetectChessboard(const Board& board, const cv::Mat& gray,
     throw std::runtime_error(fmt::format("image: {} x {} of type {} (expected 8-bit gray)",
                                          gray.cols, gray.rows, gray.type()));
   }
-  // The `mrgingham` tool's preprocessing (mrgingham-from-image.cc), which its library call
-  // leaves to the caller: normalise, CLAHE with clip limit 8, then a box blur.
-  cv::Mat image;
-  if (options.clahe) {
-    cv::Mat stretched;
-    cv::normalize(gray, stretched, 0, 255, cv::NORM_MINMAX);
-    cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE();
-    clahe->setClipLimit(8);
-    clahe->apply(stretched, image);
-  } else {
-    image = gray;
-  }
-  if (options.blur_radius_px > 0) {
-    const int k = 1 + 2 * options.blur_radius_px;
-    cv::Mat blurred;
-    cv::blur(image, blurred, cv::Size(k, k));
-    image = blurred;
-  }
+  // The `mrgingham` tool's preprocessing (mrgingham-from-image.cc, mrgingham >= 1.25), which
+  // its library call leaves to the caller: normalise, CLAHE with clip limit 8, then a box blur.
+  // (Debian's mrgingham 1.22 tool equalises the histogram instead of normalising: on the
+  // chessboard photographs it finds the same LifeCam boards and 8 instead of 4 of the 25
+  // upstream Raspberry Pi ones, one of them with a corner 8.8 px off; docs/BENCHMARKS.md,
+  // "Chessboard photographs".)
   const int n = board.corner_cols;
   std::vector<mrgingham::PointDouble> points;
-  // mrgingham realloc()s the per-point refinement levels into this buffer; ours to free().
-  signed char* levels = nullptr;
-  const int found = mrgingham::find_chessboard_from_image_array(
-      points, options.refine ? &levels : nullptr, n, image, options.pyramid_level);
-  std::free(levels);
+  const auto find = [&](bool clahe) {
+    cv::Mat image;
+    if (clahe) {
+      cv::Mat stretched;
+      cv::normalize(gray, stretched, 0, 255, cv::NORM_MINMAX);
+      cv::Ptr<cv::CLAHE> equalise = cv::createCLAHE();
+      equalise->setClipLimit(8);
+      equalise->apply(stretched, image);
+    } else {
+      image = gray;
+    }
+    if (options.blur_radius_px > 0) {
+      const int k = 1 + 2 * options.blur_radius_px;
+      cv::Mat blurred;
+      cv::blur(image, blurred, cv::Size(k, k));
+      image = blurred;
+    }
+    points.clear();
+    // mrgingham realloc()s the per-point refinement levels into this buffer; ours to free().
+    signed char* levels = nullptr;
+    const int level = mrgingham::find_chessboard_from_image_array(
+        points, options.refine ? &levels : nullptr, n, image, options.pyramid_level);
+    std::free(levels);
+    return level >= 0 && static_cast<int>(points.size()) == n * n;
+  };
+  bool found = find(options.clahe);
+  if (!found && options.clahe && options.retry_without_clahe) found = find(false);
 
   BoardDetection detection;
   detection.width = gray.cols;
   detection.height = gray.rows;
-  if (found < 0 || static_cast<int>(points.size()) != n * n) return detection;
+  if (!found) return detection;
   const double m = edge_margin_px;
   for (const mrgingham::PointDouble& p : points) {
     if (!(p.x >= m && p.y >= m && p.x <= gray.cols - 1 - m && p.y <= gray.rows - 1 - m)) {

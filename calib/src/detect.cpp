@@ -1,6 +1,7 @@
 #include "tomofluid/calib/detect.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -780,9 +781,9 @@ constexpr int kXJunctionRectifiedWindowMax_px = 20;
 // the homography of the tag's four corners onto a square grid of `s` px per module (s: the
 // longest side's module), so that a steep view's foreshortened direction keeps a window of
 // clear_modules modules where the image-space window shrank to the shortest side's modules.
-// shortest, longest: the tag's shortest and longest side, px.
+// shortest, longest: the tag's shortest and longest side, px. `inside`: as RefineXJunctions.
 bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, double shortest,
-                               double longest, TagDetection* tag) {
+                               double longest, TagDetection* tag, bool* inside) {
   const int n = layout.modules_per_tag;
   const double module_short = shortest / n, s = longest / n;
   const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;
@@ -815,7 +816,13 @@ bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, dou
     }
     const int bx0 = int(std::floor(x0)) - 2, by0 = int(std::floor(y0)) - 2;
     const int bx1 = int(std::ceil(x1)) + 2, by1 = int(std::ceil(y1)) + 2;
-    if (bx0 < 0 || by0 < 0 || bx1 >= gray.cols || by1 >= gray.rows) return false;
+    if (bx0 < 0 || by0 < 0 || bx1 >= gray.cols || by1 >= gray.rows) {
+      if (!inside) return false;
+      inside[k] = false;
+      refined[k] = tag->corner[k];
+      continue;
+    }
+    if (inside) inside[k] = true;
     cv::Mat region, patch;
     gray(cv::Rect(bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)).convertTo(region, CV_32F);
     const cv::Matx33d shift(1, 0, -bx0, 0, 1, -by0, 0, 0, 1);
@@ -841,15 +848,18 @@ bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, dou
 // w = min(border, gap) - 0.25 module - 2 smooth (~1.5 modules on Kalibr's grid at tagSpacing
 // 0.3), at most kXJunctionWindowMax_px. False (corners unchanged) if a window leaves the image
 // or a corner moves by more than max(1 px, 0.25 module): a junction the edge fit placed that
-// badly is not one cornerSubPix can be trusted with.
-bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection* tag) {
+// badly is not one cornerSubPix can be trusted with. With `inside` (4 flags), a corner whose
+// window leaves the image is instead left unchanged and flagged false (the others true), and
+// the others are refined (DetectBoard's tags at the image border).
+bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection* tag,
+                      bool* inside = nullptr) {
   double shortest = 1e300, longest = 0;
   for (int k = 0; k < 4; ++k) {
     const double side = (tag->corner[(k + 1) % 4] - tag->corner[k]).norm();
     shortest = std::min(shortest, side), longest = std::max(longest, side);
   }
   if (longest > kXJunctionRectifyAbove * shortest) {
-    return RefineXJunctionsRectified(gray, layout, shortest, longest, tag);
+    return RefineXJunctionsRectified(gray, layout, shortest, longest, tag, inside);
   }
   const double module_px = shortest / layout.modules_per_tag;
   const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;
@@ -865,8 +875,12 @@ bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection
     const int cy = static_cast<int>(std::lround(tag->corner[k].y()));
     // The window and its travel inside the image; the smoothing's apron where there is one.
     if (cx - reach < 0 || cy - reach < 0 || cx + reach >= gray.cols || cy + reach >= gray.rows) {
-      return false;
+      if (!inside) return false;
+      inside[k] = false;
+      refined[k] = tag->corner[k];
+      continue;
     }
+    if (inside) inside[k] = true;
     const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
                                   2 * (reach + apron) + 1) &
                          cv::Rect(0, 0, gray.cols, gray.rows);
@@ -914,6 +928,53 @@ bool RefineTagCornersWith(const cv::Mat& gray, const TagLayout& layout, CornerRe
   return false;
 }
 
+namespace {
+
+// DetectBoard's tags at the image border (Kalibr grids, kXJunction): at least this many of
+// their corners must refine, else the tag is dropped as before.
+constexpr int kMinCornersAtEdge = 2;
+// A refined corner refined again moves by at most this (board completion's fixed-point check).
+constexpr double kMaxEdgeDrift_px = 0.05;
+
+// A tag with a corner within DetectOptions::edge_margin_px of the image border, on a board with
+// X-junctions and the kXJunction refiner: refined as kXJunction refines (the edge fit, then
+// cornerSubPix at each X-junction), except that a corner whose junction window leaves the image
+// is given up (kept[k] = false) instead of the whole tag. The edge fit alone is what kXJunction
+// falls back to when a window leaves the image, and it is biased on real photographs (issue
+// 13): no corner is kept that was not placed at its junction. A cut tag's corners at the border
+// (the quad's corners on the cut, up to 16 px wrong, issue 4) have no window inside the image
+// and are given up; each corner kept must be a fixed point of the junction refinement (an
+// X-junction, not a blurred edge's end) and at least kMinCornersAtEdge must be kept. False: the
+// tag is dropped.
+bool RefineTagAtEdge(const cv::Mat& gray, const TagLayout& layout,
+                     const std::vector<uint8_t>& modules, bool curved_sides, TagDetection* tag,
+                     bool kept[4]) {
+  for (const Eigen::Vector2d& c : tag->corner) {
+    if (!(c.x() >= 0 && c.y() >= 0 && c.x() <= gray.cols - 1 && c.y() <= gray.rows - 1)) {
+      return false;
+    }
+  }
+  TagDetection refined = *tag;
+  RefineTagCornersWith(gray, layout, CornerRefiner::kEdgeFit, curved_sides, &refined, &modules);
+  if (!RefineXJunctions(gray, layout, &refined, kept)) return false;
+  TagDetection again = refined;
+  bool kept_again[4];
+  if (!RefineXJunctions(gray, layout, &again, kept_again)) return false;
+  int n = 0;
+  for (int k = 0; k < 4; ++k) {
+    if (!kept[k]) continue;
+    if (!kept_again[k] || (again.corner[k] - refined.corner[k]).norm() > kMaxEdgeDrift_px) {
+      return false;
+    }
+    ++n;
+  }
+  if (n < kMinCornersAtEdge) return false;
+  *tag = refined;
+  return true;
+}
+
+}  // namespace
+
 std::vector<TagDetection> DetectAprilTags(const cv::Mat& gray, const DetectOptions& options) {
   const std::string error = options.Check();
   if (!error.empty()) throw std::runtime_error(error);
@@ -937,6 +998,11 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   for (const RawTag& tag : raw) ++count[tag.id];
   std::vector<TagDetection> accepted;
   std::set<int> untrusted;  // ids seen twice (or dropped at the edge): not to be completed
+  const TagLayout layout = TagLayoutOf(board);
+  const bool refine_at_edge = options.refine_corners && layout.x_junctions &&
+                              options.corner_refiner == CornerRefiner::kXJunction;
+  std::vector<TagDetection> at_edge;  // RefineTagAtEdge's, with their corners kept
+  std::map<int, std::array<bool, 4>> kept_at_edge;
   for (const RawTag& tag : raw) {
     // A tag seen twice is a second board or a false decode: neither copy can be trusted.
     if (!board.HasTag(tag.id) || count[tag.id] > 1) {
@@ -945,13 +1011,22 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
       continue;
     }
     if (!internal::InsideMargin(gray, tag, options.edge_margin_px)) {
-      ++detection.dropped_at_edge;
+      // Not completed either way: completion predicts it at the same place.
       untrusted.insert(tag.id);
+      TagDetection refined = tag;
+      std::array<bool, 4> kept{};
+      if (refine_at_edge && RefineTagAtEdge(gray, layout, board.TagModules(tag.id),
+                                            options.curved_sides, &refined, kept.data())) {
+        at_edge.push_back(refined);
+        kept_at_edge[tag.id] = kept;
+        ++detection.kept_at_edge;
+      } else {
+        ++detection.dropped_at_edge;
+      }
       continue;
     }
     accepted.push_back(tag);
   }
-  const TagLayout layout = TagLayoutOf(board);
   for (TagDetection& tag : accepted) {
     if (options.refine_corners) {
       const std::vector<uint8_t> modules = board.TagModules(tag.id);
@@ -962,11 +1037,16 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   if (options.complete_board && options.refine_corners) {
     detection.completed = internal::CompleteBoard(board, gray, options, untrusted, &accepted);
   }
+  accepted.insert(accepted.end(), at_edge.begin(), at_edge.end());
   std::sort(accepted.begin(), accepted.end(),
             [](const TagDetection& a, const TagDetection& b) { return a.id < b.id; });
   for (const TagDetection& tag : accepted) {
     detection.tag_ids.push_back(tag.id);
-    for (int k = 0; k < 4; ++k) detection.corners.push_back({tag.id, k, tag.corner[k]});
+    const auto edge = kept_at_edge.find(tag.id);
+    for (int k = 0; k < 4; ++k) {
+      if (edge != kept_at_edge.end() && !edge->second[k]) continue;
+      detection.corners.push_back({tag.id, k, tag.corner[k]});
+    }
   }
   return detection;
 }

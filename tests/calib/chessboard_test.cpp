@@ -225,11 +225,12 @@ TEST(Chessboard, PreprocessingVariantsMeasured) {
     ChessboardDetectOptions options;
   };
   std::vector<Variant> variants(4);
-  variants[0].name = "default (CLAHE, blur radius 1)";
+  variants[0].name = "default (CLAHE, blur radius 1; without CLAHE where that finds none)";
   variants[1].name = "no CLAHE";
   variants[1].options.clahe = false;
   variants[2].name = "CLAHE, no blur";
   variants[2].options.blur_radius_px = 0;
+  variants[2].options.retry_without_clahe = false;
   variants[3].name = "no CLAHE, no blur";
   variants[3].options.clahe = false;
   variants[3].options.blur_radius_px = 0;

@@ -235,6 +235,52 @@ TEST(Detect, TagsAtTheImageEdgeAreDropped) {
               detection.dropped_at_edge, worst_cut);
 }
 
+// Kalibr grids with the X-junction refiner: a tag with a corner within the edge margin keeps the
+// corners whose junction window lies inside the image, each at its junction, and gives up the
+// others; a tag cut by the border reports no corner off its truth. The right column of tags is
+// swept from just inside the image to cut by it (its outer corners ~5 px inside to ~8 px
+// outside; measured: 5 tags kept with 2 corners each, 0.023 px RMS against the truth), tilted
+// a little so that the corners reach the border one by one.
+TEST(Detect, KalibrTagsAtTheImageEdgeKeepTheirRefinableCorners) {
+  const Board board = KalibrGrid();
+  const CameraModel camera = TankPinhole();
+  const RayBundle rays = ComputeRays(camera, 1);
+  int kept_tags = 0, kept_corners = 0, seed = 0;
+  double worst = 0, sum_sq = 0;
+  for (double x = 0.1245; x <= 0.1306; x += 0.0015) {
+    BoardRenderOptions render = RealisticRender();
+    render.seed = 500 + seed++;
+    const RenderedBoard rendered =
+        RenderBoard(board, camera, rays, BoardPose(board, 4, 8, {x, 0.0, 0.6}), render);
+    std::map<std::pair<int, int>, Eigen::Vector2d> truth;
+    for (const TagCorner& c : rendered.corners) truth[{c.tag_id, c.corner}] = c.pixel;
+    const BoardDetection detection = DetectBoard(board, rendered.image);
+    kept_tags += detection.kept_at_edge;
+    std::map<int, int> corners_of;
+    for (const TagCorner& c : detection.corners) ++corners_of[c.tag_id];
+    for (const TagCorner& c : detection.corners) {
+      const auto t = truth.find({c.tag_id, c.corner});
+      ASSERT_NE(t, truth.end()) << "tag " << c.tag_id << " corner " << c.corner
+                                << " reported where the image does not show it (x = " << x << ")";
+      const double e = (c.pixel - t->second).norm();
+      worst = std::max(worst, e);
+      if (corners_of[c.tag_id] < 4) {
+        // A corner kept at the edge: inside the image by more than the margin, at its junction.
+        EXPECT_GE(c.pixel.x(), DetectOptions{}.edge_margin_px);
+        EXPECT_LE(c.pixel.x(), camera.width - 1 - DetectOptions{}.edge_margin_px);
+        EXPECT_LT(e, 0.15) << "tag " << c.tag_id << " corner " << c.corner << " (x = " << x << ")";
+        sum_sq += e * e;
+        ++kept_corners;
+      }
+    }
+  }
+  std::printf("Kalibr tags at the right edge: %d kept with %d corners (RMS %.4f px against the "
+              "truth); worst corner of all %.3f px\n",
+              kept_tags, kept_corners, std::sqrt(sum_sq / std::max(1, kept_corners)), worst);
+  EXPECT_GT(kept_tags, 0);
+  EXPECT_LT(worst, 0.5);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The AprilTag project's photographs and its reference detections (quad_decimate = 1,
 // refine_edges off; its pixel convention: subtract 0.5).

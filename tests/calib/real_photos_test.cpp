@@ -58,7 +58,7 @@ struct Photo {
 std::vector<Photo> Photos() {
   return {{"pixel7-001.jpg", AprilGrid(6, 6, 0.3), false, 36},
           {"pixel7-003.jpg", AprilGrid(6, 6, 0.3), false, 36},
-          {"pixel7-004.jpg", AprilGrid(6, 6, 0.3), false, 20},
+          {"pixel7-004.jpg", AprilGrid(6, 6, 0.3), false, 21},
           {"iphone-11x6.png", AprilGrid(11, 6, 0.3), false, 66},
           {"tumvi-a.png", AprilGrid(6, 6, 0.3), true, 36},
           {"tumvi-r45.png", AprilGrid(6, 6, 0.3), true, 36}};
@@ -167,10 +167,11 @@ struct Measured {
   bool wide_angle = false;
   int tags_now = 0;
   int tags_ours = 0, tags_aruco = 0, tags_reference = 0;
-  // The reference's tags with every corner at least DetectOptions::edge_margin_px inside the
-  // image: DetectBoard drops the others by design (a tag cut by the border decodes with its
-  // corners wrong, issue 4); the reference keeps them.
-  int tags_reference_inside = 0;
+  // Tags DetectBoard kept at the image border (BoardDetection::kept_at_edge: a corner within
+  // the edge margin, given up; the others refined at their junctions), and those corners
+  // against the reference.
+  int tags_at_edge = 0;
+  Agreement at_edge_vs_reference;
   double global_ours = NAN, global_aruco = NAN, global_reference = NAN;
   double local_ours = NAN, local_aruco = NAN, local_reference = NAN;
   // On the tags both ours and the reference found (before board-guided completion, tumvi-a: 27
@@ -194,21 +195,23 @@ Measured Measure(const Photo& photo) {
   if (gray.empty()) return m;
   const std::vector<TagCorner> reference = ReadReference(kDir + "/" + photo.file + ".aprilgrid.txt");
   EXPECT_FALSE(reference.empty()) << photo.file << ": no reference corners";
-  const std::vector<TagCorner> ours = DetectBoard(photo.board, gray).corners;
+  const BoardDetection detection = DetectBoard(photo.board, gray);
+  const std::vector<TagCorner>& ours = detection.corners;
   DetectOptions aruco_only;
   aruco_only.refine_corners = false;
   const std::vector<TagCorner> aruco = DetectBoard(photo.board, gray, aruco_only).corners;
   m.tags_ours = CountTags(ours);
   m.tags_aruco = CountTags(aruco);
   m.tags_reference = CountTags(reference);
+  m.tags_at_edge = detection.kept_at_edge;
   {
-    const double margin = DetectOptions{}.edge_margin_px;
-    std::map<int, int> inside;
-    for (const TagCorner& c : reference) {
-      inside[c.tag_id] += c.pixel.x() >= margin && c.pixel.y() >= margin &&
-                          c.pixel.x() <= gray.cols - 1 - margin && c.pixel.y() <= gray.rows - 1 - margin;
+    std::map<int, int> count;
+    for (const TagCorner& c : ours) ++count[c.tag_id];
+    std::vector<TagCorner> at_edge;
+    for (const TagCorner& c : ours) {
+      if (count[c.tag_id] < 4) at_edge.push_back(c);
     }
-    for (const auto& [id, n] : inside) m.tags_reference_inside += n == 4;
+    m.at_edge_vs_reference = Compare(reference, at_edge);
   }
   m.global_ours = HomographyRms_px(photo.board, ours);
   m.global_aruco = HomographyRms_px(photo.board, aruco);
@@ -221,10 +224,12 @@ Measured Measure(const Photo& photo) {
   m.ours_vs_reference = Compare(reference, ours);
   m.aruco_vs_reference = Compare(reference, aruco);
   std::vector<TagCorner> added;
-  std::map<int, int> in_aruco;
+  std::map<int, int> in_aruco, in_ours;
   for (const TagCorner& c : aruco) ++in_aruco[c.tag_id];
+  for (const TagCorner& c : ours) ++in_ours[c.tag_id];
   for (const TagCorner& c : ours) {
-    if (!in_aruco.count(c.tag_id)) added.push_back(c);
+    // Completion's (aruco's tags at the edge, which aruco alone drops, have fewer corners).
+    if (!in_aruco.count(c.tag_id) && in_ours[c.tag_id] == 4) added.push_back(c);
   }
   m.tags_added = CountTags(added);
   m.added_vs_reference = Compare(reference, added);
@@ -282,15 +287,15 @@ TEST(RealPhotos, TagsFoundAgainstIndependentDetector) {
   for (const Measured& m : AllMeasured()) {
     SCOPED_TRACE(m.file);
     EXPECT_GE(m.tags_ours, m.tags_now) << "fewer tags than before";
-    // Issue 13's target: at least the independent detector's tags, image by image (those
-    // clear of the edge margin: pixel7-004's tag 7 has a corner 2.4 px from the border).
-    EXPECT_GE(m.tags_ours, m.tags_reference_inside);
-    // aruco's tags are all kept (completion only adds).
-    EXPECT_EQ(m.tags_ours, m.tags_aruco + m.tags_added);
-    std::printf("%-16s tags: ours %d (aruco %d + completion %d), reference %d, %d of them clear of "
-                "the %.0f px edge margin (target: ours >= those)\n",
-                m.file.c_str(), m.tags_ours, m.tags_aruco, m.tags_added, m.tags_reference,
-                m.tags_reference_inside, DetectOptions{}.edge_margin_px);
+    // Issue 13's target: at least the independent detector's tags, image by image
+    // (pixel7-004's tag 7, with a corner 2.4 px from the border, counts with its other three).
+    EXPECT_GE(m.tags_ours, m.tags_reference);
+    // aruco's tags are all kept (completion and the edge only add).
+    EXPECT_EQ(m.tags_ours, m.tags_aruco + m.tags_added + m.tags_at_edge);
+    std::printf("%-16s tags: ours %d (aruco %d + completion %d; %d of them at the edge), "
+                "reference %d (target: ours >= reference)\n",
+                m.file.c_str(), m.tags_ours, m.tags_aruco, m.tags_added, m.tags_at_edge,
+                m.tags_reference);
   }
 }
 
@@ -311,6 +316,26 @@ TEST(RealPhotos, CompletedTagsAgreeWithIndependentDetector) {
                 kAgreementMax_px);
   }
   EXPECT_GT(added, 0);  // the photographs have tags aruco misses (tumvi-a, pixel7-004)
+}
+
+// The tags kept at the image border: their corners, all refined at their junctions, sit where
+// the independent detector puts them, within the thresholds of the others.
+TEST(RealPhotos, EdgeTagsAgreeWithIndependentDetector) {
+  int at_edge = 0;
+  for (const Measured& m : AllMeasured()) {
+    SCOPED_TRACE(m.file);
+    at_edge += m.tags_at_edge;
+    if (m.tags_at_edge == 0) continue;
+    ASSERT_GT(m.at_edge_vs_reference.corners, 0);
+    EXPECT_LT(m.at_edge_vs_reference.rms_px, kAgreementRms_px);
+    EXPECT_LT(m.at_edge_vs_reference.max_px, kAgreementMax_px);
+    std::printf("%-16s tags at the edge %d, %d corners of them against the reference: RMS %.3f "
+                "px, max %.3f px (< %.2f / %.1f)\n",
+                m.file.c_str(), m.tags_at_edge, m.at_edge_vs_reference.corners,
+                m.at_edge_vs_reference.rms_px, m.at_edge_vs_reference.max_px, kAgreementRms_px,
+                kAgreementMax_px);
+  }
+  EXPECT_GT(at_edge, 0);  // pixel7-004's tag 7
 }
 
 TEST(RealPhotos, HomographyResidualAgainstIndependentDetector) {

@@ -48,7 +48,8 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
   cmd->add_option("--decimate", options->quad_decimate,
                   "libapriltag quad_decimate (1: most accurate)")->capture_default_str();
   cmd->add_option("--edge-margin", options->edge_margin_px,
-                  "drop tags with a corner closer than this to the image border, px")
+                  "drop tags with a corner closer than this to the image border, px (Kalibr grids: "
+                  "only the corners whose refinement window leaves the image)")
       ->capture_default_str();
   cmd->add_flag("--no-refine", *no_refine,
                 "keep the detector's corners (skip the sub-pixel side refinement)");

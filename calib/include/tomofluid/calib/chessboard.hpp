@@ -21,6 +21,13 @@ struct ChessboardDetectOptions {
   // Stretch the image to 0..255, then CLAHE with clip limit 8 (mrgingham's tool): evens out
   // uneven lighting, which most real images have.
   bool clahe = true;
+  // With clahe: where the equalised image shows no board, search the image as it is (no
+  // CLAHE, the same blur) before giving up. CLAHE's local contrast stretch lifts the texture of
+  // the dark and bright surroundings to the squares' contrast: on the Raspberry Pi camera's
+  // photographs of a printed 7 x 7 board (tests/data/chessboard-photos/picam-640) mrgingham
+  // with CLAHE finds 4 of the 25 upstream boards (1 of the 13 vendored), without it all 25;
+  // boards found with CLAHE keep their corners (docs/BENCHMARKS.md, "Chessboard photographs").
+  bool retry_without_clahe = true;
   // Box blur of (2 r + 1)^2 pixels after CLAHE (which amplifies noise); 0: none.
   int blur_radius_px = 1;
   // Image pyramid level to search: 0 = full resolution, l > 0 = downsampled by 2^l, -1 = try

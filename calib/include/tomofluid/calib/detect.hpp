@@ -53,7 +53,10 @@ struct DetectOptions {
   // libapriltag: how many worker threads one detection uses.
   int threads = 1;
   // Tags with a corner closer than this to the image border are dropped: a tag cut by the edge
-  // still decodes, with corners up to 16 px wrong (measured, issue 4).
+  // still decodes, with corners up to 16 px wrong (measured, issue 4). Except on Kalibr grids
+  // with kXJunction: there such a tag keeps the corners whose X-junction window lies inside
+  // the image, refined there (at least 2 of 4; BoardDetection::kept_at_edge), and gives up the
+  // others (docs/calibration.md, "Detection").
   double edge_margin_px = 4.0;
   // Our sub-pixel refinement of every accepted tag (corner_refiner below): each side of the
   // outer black square is re-located and the corners are where neighbouring sides meet.
@@ -99,10 +102,14 @@ struct DetectOptions {
 struct BoardDetection {
   int width = 0, height = 0;       // image size
   std::vector<int> tag_ids;        // accepted tags, ascending
-  // 4 per accepted tag, in tag_ids order, corners 0..3 (a chessboard: every inner corner or
-  // none, (index, 0) in index order, and tag_ids lists the indices).
+  // 4 per accepted tag, in tag_ids order, corners 0..3 (at least 2 for one of kept_at_edge; a
+  // chessboard: every inner corner or none, (index, 0) in index order, and tag_ids lists the
+  // indices).
   std::vector<TagCorner> corners;
   int dropped_at_edge = 0;         // tags dropped by edge_margin_px
+  // Of tag_ids: tags within edge_margin_px of the border kept without the corners whose
+  // refinement window leaves the image (DetectOptions::edge_margin_px).
+  int kept_at_edge = 0;
   int dropped_other = 0;           // tags not on the board, or seen twice
   int completed = 0;               // of tag_ids, found by DetectOptions::complete_board
 };
