@@ -12,11 +12,17 @@ solver:
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
-  tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md)
+  tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md);
+                             # auto: chosen from the data (weight_choice: below; a config's auto keeps the base's number as the fallback)
   tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
   bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration
   warm_start: false          # start each frame from the previous frame's volume
+weight_choice:               # solver.tv_weight: auto: cross-validation on held-back pixels (docs/reconstruction.md, "Weights the data chooses")
+  candidates: [0.0005, 0.001, 0.002, 0.004, 0.008, 0.016]  # TV weights tried (a log grid), each a per-frame solve without the held-back pixels
+  holdout_fraction: 0.1      # of each captured view's pixels whose rays meet the hull: held back, the candidates scored by their residual there
+  frames: 1                  # frames solved per candidate, spread evenly over the run (the middle one for 1)
+  refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
   supersample: 1             # sub-rays per pixel side

@@ -67,7 +67,7 @@ std::string ReconConfig::Check() const {
   if (!(memory_budget_mb >= 0.0))
     return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
                        memory_budget_mb);
-  for (const std::string& e : {solver.Check(), projector.Check(), visual_hull.Check(),
+  for (const std::string& e : {solver.Check(), weight_choice.Check(), projector.Check(), visual_hull.Check(),
                                novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
                                sequence.Check(),
                                volume ? volume->Check() : std::string()})
@@ -87,6 +87,18 @@ Degrees<D> InDegrees(D& rad) {
   return {&rad};
 }
 
+// A number that may be given as `auto` instead (solver.tv_weight): the number stays as it was
+// (the fallback) and the flag is set.
+template <typename D, typename B>
+struct AutoOr {
+  D* value;
+  B* automatic;
+};
+template <typename D, typename B>
+AutoOr<D, B> OrAuto(D& value, B& automatic) {
+  return {&value, &automatic};
+}
+
 // The config's schema, written once: every section and key in file order. V is a visitor
 // (ConfigReader or ConfigWriter) with Section(name), Key(name, field) and EndSection(); C is
 // ReconConfig or const ReconConfig. The volume (optional, all or none of its keys) is apart.
@@ -101,11 +113,17 @@ void VisitConfig(C& c, V& v) {
   v.Key("min_relative_change", c.solver.min_relative_change);
   v.Key("nonnegative", c.solver.nonnegative);
   v.Key("plane_by_plane", c.solver.plane_by_plane);
-  v.Key("tv_weight", c.solver.tv_weight);
+  v.Key("tv_weight", OrAuto(c.solver.tv_weight, c.solver.tv_weight_auto));
   v.Key("tv_softness", c.solver.tv_softness);
   v.Key("bregman_penalty", c.solver.bregman_penalty);
   v.Key("bregman_cg_iterations", c.solver.bregman_cg_iterations);
   v.Key("warm_start", c.warm_start);
+  v.EndSection();
+  v.Section("weight_choice");
+  v.Key("candidates", c.weight_choice.candidates);
+  v.Key("holdout_fraction", c.weight_choice.holdout_fraction);
+  v.Key("frames", c.weight_choice.frames);
+  v.Key("refine", c.weight_choice.refine);
   v.EndSection();
   v.Section("projector");
   v.Key("step_voxels", c.projector.step_voxels);
@@ -197,6 +215,16 @@ class ConfigReader {
     Map().Read(key, &deg);
     *field.rad = deg * M_PI / 180.0;
   }
+  void Key(const char* key, AutoOr<double, bool> field) {
+    if (!Map().Has(key)) return;
+    const YAML::Node n = Map().Get(key);
+    if (n.IsScalar() && n.Scalar() == "auto") {
+      *field.automatic = true;
+      return;
+    }
+    Map().Read(key, field.value, "a finite number or auto");
+    *field.automatic = false;
+  }
   void Key(const char* key, SolverMethod& field) {
     ReadName(key, &field, ParseSolverMethod, "sart, sirt, psart_tv or split_bregman_tv");
   }
@@ -229,6 +257,12 @@ class ConfigWriter {
     Set(key, field);
   }
   void Key(const char* key, Degrees<const double> field) { Set(key, *field.rad * 180.0 / M_PI); }
+  void Key(const char* key, AutoOr<const double, const bool> field) {
+    if (*field.automatic)
+      Set(key, std::string("auto"));
+    else
+      Set(key, *field.value);
+  }
   void Key(const char* key, SolverMethod field) { Set(key, std::string(SolverMethodName(field))); }
   void Key(const char* key, TemporalMethod field) {
     Set(key, std::string(TemporalMethodName(field)));

@@ -93,6 +93,29 @@ void EmitInput(YAML::Emitter& out, const InputReport& input) {
   out << YAML::EndMap;
 }
 
+// solver.tv_weight auto (weight_choice.hpp): `weight_choice`, the chosen value and its evidence.
+void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
+  out << YAML::Key << "weight_choice" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "parameter" << YAML::Value << c.parameter;
+  out << YAML::Key << "rule" << YAML::Value << c.rule;
+  out << YAML::Key << "chosen" << YAML::Value << c.chosen;
+  out << YAML::Key << "ran" << YAML::Value << c.ran;
+  if (!c.reason.empty()) out << YAML::Key << "reason" << YAML::Value << c.reason;
+  out << YAML::Key << "frames" << YAML::Value << YAML::Flow << c.frames;
+  out << YAML::Key << "holdout_fraction" << YAML::Value << c.holdout_fraction;
+  out << YAML::Key << "held_out_pixels" << YAML::Value << c.held_out_pixels;
+  out << YAML::Key << "noise_sigma" << YAML::Value << YAML::Flow << c.noise_sigma;
+  out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
+  out << YAML::Key << "candidates" << YAML::Value << YAML::BeginSeq;
+  for (const WeightCandidate& k : c.candidates)
+    out << YAML::Flow << YAML::BeginMap << YAML::Key << "weight" << YAML::Value << k.weight
+        << YAML::Key << "score" << YAML::Value << k.score << YAML::EndMap;
+  out << YAML::EndSeq;
+  out << YAML::Key << "solves" << YAML::Value << c.solves;
+  out << YAML::Key << "seconds" << YAML::Value << c.seconds;
+  out << YAML::EndMap;
+}
+
 }  // namespace
 
 void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary) const {
@@ -122,6 +145,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "threads_per_frame" << YAML::Value << summary.threads_per_frame;
   out << YAML::Key << "pixel_binning" << YAML::Value << YAML::Flow << summary.pixel_binning;
   EmitInput(out, summary.input);
+  if (summary.weight_choice) EmitWeightChoice(out, *summary.weight_choice);
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {

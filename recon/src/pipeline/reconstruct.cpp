@@ -372,9 +372,11 @@ void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks,
 
 }  // namespace
 
-ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
+ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
                          const ReconProgress& progress) {
   const auto t_start = std::chrono::steady_clock::now();
+  // The run's own copy: solver.tv_weight auto is replaced by the chosen weight below.
+  ReconInputs in = given;
   const Ranks& ranks = StartRanks();
   const bool first_rank = ranks.rank == 0;
   const ReconConfig& cfg = in.config;
@@ -421,6 +423,11 @@ ReconSummary Reconstruct(const ReconInputs& in, const std::string& out_dir,
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   views.Prime(recording, frames.front());
+  if (cfg.solver.tv_weight_auto) {
+    summary.weight_choice = ChooseWeights(views, recording, frames, cfg);
+    in.config.solver.tv_weight = summary.weight_choice->chosen;
+    in.config.solver.tv_weight_auto = false;
+  }
   summary.projector_kernel = views.solve().KernelName();
   summary.pixel_binning = views.binning();
   // Concurrent solves report their sweeps one at a time.

@@ -338,6 +338,26 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
   if (first_error) std::rethrow_exception(first_error);
 }
 
+// --- weights the data chooses ------------------------------------------------------------------
+
+WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,
+                           const std::vector<int64_t>& frames, const ReconConfig& cfg) {
+  const std::size_t n = std::min<std::size_t>(std::size_t(cfg.weight_choice.frames), frames.size());
+  std::vector<FrameResult> loaded;
+  for (std::size_t k = 0; k < n; ++k)
+    loaded.push_back(
+        LoadFrame(stage, recording, frames[(2 * k + 1) * frames.size() / (2 * n)], cfg));
+  std::vector<WeightChoiceFrame> choice_frames;
+  for (const FrameResult& f : loaded)
+    choice_frames.push_back({&f.data.images, &f.data.pixel_weights,
+                             cfg.use_visual_hull ? &f.data.hull : nullptr, f.data.captured_views,
+                             f.report.frame_index});
+  SolverOptions solver = cfg.solver;
+  if (!loaded.empty() && !loaded.front().view_weights.empty())
+    solver.view_weights = loaded.front().view_weights;
+  return ChooseTvWeight(stage.solve(), choice_frames, solver, cfg.weight_choice);
+}
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
 void ApplyReprojectionHull(const Projector& projector, const ReconConfig& cfg, FrameResult* f) {

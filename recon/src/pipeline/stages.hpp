@@ -28,6 +28,7 @@
 #include "tomofluid/recon/reconstruct.hpp"
 #include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume.hpp"
+#include "tomofluid/recon/weight_choice.hpp"
 
 namespace tomofluid::recon::pipeline {
 
@@ -190,6 +191,15 @@ Concurrency PlanConcurrency(const Grid& grid, const ReconConfig& config, std::si
 // task stops the others taking new ones and is rethrown here (the first one).
 void RunConcurrently(std::size_t n, const Concurrency& c,
                      const std::function<void(std::size_t)>& task);
+
+// --- weights the data chooses ------------------------------------------------------------------
+
+// solver.tv_weight auto: ChooseTvWeight (weight_choice.hpp) on weight_choice.frames of `frames`
+// spread evenly over the run (the middle one for 1), loaded as the per-frame solves load them,
+// on the solve projector with the frames' view weights. Every process of a run makes the same
+// choice (the same frames, pixels and solves).
+WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& recording,
+                           const std::vector<int64_t>& frames, const ReconConfig& config);
 
 // --- 4-D solve ---------------------------------------------------------------------------------
 

@@ -15,6 +15,7 @@
 #include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
+#include "tomofluid/recon/weight_choice.hpp"
 
 namespace tomofluid::recon {
 
@@ -88,6 +89,8 @@ struct ReconConfig {
   std::string preset = "custom";  // a label only, copied into report.yaml
   // The `solver` section (the name predates SolverOptions; Solve() runs it).
   SolverOptions solver;  // the `solver` section: one value per key, cut per method (Sart(), ...)
+  // How solver.tv_weight auto chooses the weight (the `weight_choice` section).
+  WeightChoiceOptions weight_choice;
   ProjectorOptions projector;
   bool use_visual_hull = true;
   VisualHullOptions visual_hull;

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,7 @@
 #include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/volume.hpp"
 #include "tomofluid/recon/volume_flow.hpp"
+#include "tomofluid/recon/weight_choice.hpp"
 
 namespace tomofluid::recon {
 
@@ -75,6 +77,9 @@ struct ReconSummary {
   int threads_per_frame = 1;        // the OpenMP threads of each
   std::vector<int> pixel_binning;   // per rig camera: pixels per side of one ray's block (1: none)
   InputReport input;                // the input conversion: bad pixels, noise model, weighting
+  // solver.tv_weight auto: the choice and its evidence (config.solver.tv_weight is then the
+  // chosen value for every solve of the run).
+  std::optional<WeightChoice> weight_choice;
 };
 
 // Called after every frame (done, total) and after every sweep inside a frame.

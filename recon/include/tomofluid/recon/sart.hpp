@@ -123,6 +123,9 @@ struct SolverOptions {
   bool nonnegative = true;
   bool plane_by_plane = true;
   double tv_weight = 0.005;
+  // `tv_weight: auto`: the pipeline chooses tv_weight from the data (weight_choice.hpp) before
+  // the solves; tv_weight is then the fallback, kept where no choice can be made.
+  bool tv_weight_auto = false;
   double tv_softness = 0.0;
   double bregman_penalty = 0.01;
   int bregman_cg_iterations = 3;

@@ -1,0 +1,87 @@
+// Weights the data chooses (issue 14, part 3): the per-frame solve's TV weight (solver.tv_weight
+// auto) picked by cross-validation on held-back pixels.
+//
+// A fixed random holdout_fraction of each captured view's pixels whose rays meet the free voxels
+// (the visual hull) is held back: those pixels get weight 0 in the solve (they leave the data
+// term and its column sums, so the weight's scale, a fraction of the density scale x the mean
+// column sum, stays that of the full data). The frame is solved at each candidate weight on the
+// rest, and each candidate is scored by its held-back residual,
+//   score = sum over held-back pixels p of w_p (b_p - (A x)_p)^2,
+// with w_p the data term's own pixel weight (1 / var(tau) relative to the best-lit pixel for
+// intensity recordings; 1 for optical depth). The candidate of least score wins; with `refine`
+// the grid is extended one step past an edge winner and the geometric midpoints on either side
+// of the winner are tried too. Cost: (candidates + up to 3) per-frame solves on each of `frames`
+// frames, once per run. The chosen weight then serves every frame and the 4-D solve.
+// docs/reconstruction.md ("Weights the data chooses") says why this rule.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/sart.hpp"
+
+namespace tomofluid::recon {
+
+// The config section `weight_choice` (used when solver.tv_weight is auto).
+struct WeightChoiceOptions {
+  // Candidate TV weights, > 0, tried in this order (a log grid).
+  std::vector<double> candidates = {0.0005, 0.001, 0.002, 0.004, 0.008, 0.016};
+  double holdout_fraction = 0.1;  // of each captured view's pixels whose rays meet the hull
+  int frames = 1;                 // frames solved per candidate, spread evenly over the run
+  bool refine = true;             // the edge step and the midpoints around the winner
+  std::string Check() const;
+};
+
+// One frame as the choice sees it (pointers into the caller's data, which must outlive the call).
+struct WeightChoiceFrame {
+  const std::vector<cv::Mat>* images = nullptr;         // per solve view (captured first)
+  const std::vector<cv::Mat>* pixel_weights = nullptr;  // per view, may be empty or nullptr
+  const std::vector<uint8_t>* hull = nullptr;           // free voxels; nullptr or empty: all
+  int captured_views = 0;  // the first views, the only ones held back and scored (0: all)
+  int64_t frame_index = 0;
+};
+
+struct WeightCandidate {
+  double weight = 0.0;
+  double score = 0.0;  // the held-back residual, summed over the frames
+};
+
+// The evidence of a choice (report.yaml: weight_choice).
+struct WeightChoice {
+  bool ran = false;  // false: nothing was chosen (reason says why; `chosen` is the fallback)
+  std::string parameter = "solver.tv_weight";
+  std::string rule = "holdout_cross_validation";
+  double chosen = 0.0;
+  std::string reason;  // why the fallback was kept, or ""
+  std::vector<WeightCandidate> candidates;  // in the order tried
+  std::vector<int64_t> frames;
+  double holdout_fraction = 0.0;
+  int64_t held_out_pixels = 0;  // per frame, over the captured views
+  // Per captured view (of the first frame): the rms noise of the image estimated from second
+  // differences along rows, 1.4826 median |b[i-1] - 2 b[i] + b[i+1]| / sqrt(6), over the pixels
+  // whose rays meet the hull. noise_floor: sum over the held-back pixels of w_p sigma_view^2,
+  // summed over the frames, the score an exact volume would get from that noise.
+  std::vector<double> noise_sigma;
+  double noise_floor = 0.0;
+  int solves = 0;
+  double seconds = 0.0;
+};
+
+// Robust rms of an image's pixel noise from second differences along rows (see noise_sigma),
+// over the pixels where `where` (CV_8U, same size) is nonzero (empty: all). 0 with fewer than
+// 16 such pixels.
+double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where = cv::Mat());
+
+// The TV weight of least held-back residual (see the top of this file). `solver` is the
+// per-frame solve (method, iterations, view weights...); its tv_weight is the fallback, kept
+// (ran false) when the method has no TV term, no frame is given, no pixel can be held back (an
+// empty hull), or the score does not depend on the weight (e.g. all-zero images).
+WeightChoice ChooseTvWeight(const Projector& projector,
+                            const std::vector<WeightChoiceFrame>& frames,
+                            const SolverOptions& solver, const WeightChoiceOptions& options);
+
+}  // namespace tomofluid::recon

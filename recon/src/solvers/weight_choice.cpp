@@ -1,0 +1,213 @@
+#include "tomofluid/recon/weight_choice.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+namespace tomofluid::recon {
+
+std::string WeightChoiceOptions::Check() const {
+  if (candidates.empty()) return "weight_choice.candidates: empty, expected TV weights > 0";
+  for (double c : candidates)
+    if (!(c > 0.0 && c <= 100.0))
+      return fmt::format("weight_choice.candidates: {}, expected in (0, 100]", c);
+  if (!(holdout_fraction > 0.0 && holdout_fraction <= 0.5))
+    return fmt::format("weight_choice.holdout_fraction = {}, expected in (0, 0.5]",
+                       holdout_fraction);
+  if (frames < 1 || frames > 1000)
+    return fmt::format("weight_choice.frames = {}, expected in [1, 1000]", frames);
+  return {};
+}
+
+double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where) {
+  std::vector<float> d;
+  for (int r = 0; r < image.rows; ++r) {
+    const float* b = image.ptr<float>(r);
+    const uint8_t* m = where.empty() ? nullptr : where.ptr<uint8_t>(r);
+    for (int c = 1; c + 1 < image.cols; ++c)
+      if (!m || (m[c - 1] && m[c] && m[c + 1])) d.push_back(std::abs(b[c - 1] - 2.0f * b[c] + b[c + 1]));
+  }
+  if (d.size() < 16) return 0.0;
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  // A second difference of white noise has variance 6 sigma^2; 1.4826 median |.| is its rms.
+  return 1.4826 * double(d[d.size() / 2]) / std::sqrt(6.0);
+}
+
+namespace {
+
+// A fixed pseudo-random number in [0, 1) per (view, pixel): the same pixels are held back for
+// every candidate and every frame, and on every run.
+double PixelDraw(int view, std::size_t pixel) {
+  uint64_t z = (uint64_t(view) << 40) ^ uint64_t(pixel) ^ 0x9e3779b97f4a7c15ull;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  z ^= z >> 31;
+  return double(z >> 11) * 0x1.0p-53;
+}
+
+// What one frame's solves share: the training weights (held-back pixels 0) and, per captured
+// view, the held-back pixels and their score weights.
+struct HeldOut {
+  std::vector<cv::Mat> training;                // per solve view (empty Mat: all 1)
+  std::vector<std::vector<int32_t>> pixels;     // per captured view
+  std::vector<std::vector<float>> score_weight;  // parallel to pixels
+  std::vector<cv::Mat> seen;                    // per captured view, CV_8U: rays meet the hull
+  int64_t count = 0;
+};
+
+HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double fraction) {
+  const int views = projector.num_views();
+  const int captured = f.captured_views > 0 ? std::min(f.captured_views, views) : views;
+  const Grid& grid = projector.grid();
+  Volume free(grid, 1.0f);
+  if (f.hull && !f.hull->empty())
+    for (std::size_t i = 0; i < grid.size(); ++i) free.data[i] = (*f.hull)[i] ? 1.0f : 0.0f;
+  HeldOut h;
+  h.training.resize(views);
+  h.pixels.resize(captured);
+  h.score_weight.resize(captured);
+  for (int v = 0; v < views; ++v) {
+    const bool given = f.pixel_weights && std::size_t(v) < f.pixel_weights->size() &&
+                       !(*f.pixel_weights)[v].empty();
+    if (given) h.training[v] = (*f.pixel_weights)[v].clone();
+    if (v >= captured) continue;
+    const cv::Mat rows = projector.Forward(free, v);  // ray length through the free voxels
+    double max_row = 0.0;
+    cv::minMaxLoc(rows, nullptr, &max_row);
+    cv::Mat seen(rows.size(), CV_8U, cv::Scalar(0));
+    if (!given) h.training[v] = cv::Mat(rows.size(), CV_32F, cv::Scalar(1.0f));
+    float* w = h.training[v].ptr<float>();
+    const float* r = rows.ptr<float>();
+    for (std::size_t p = 0; p < rows.total(); ++p) {
+      // The solve's own floor for grazing rays (kMinRowSumFraction in sart.cpp).
+      if (!(r[p] > 1e-3 * max_row) || w[p] <= 0.0f) continue;
+      seen.data[p] = 1;
+      if (PixelDraw(v, p) >= fraction) continue;
+      h.pixels[v].push_back(int32_t(p));
+      h.score_weight[v].push_back(std::min(w[p], 1.0f));
+      w[p] = 0.0f;
+    }
+    h.seen.push_back(seen);
+    h.count += int64_t(h.pixels[v].size());
+  }
+  return h;
+}
+
+// The held-back residual of x.
+double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
+             const Volume& x) {
+  double score = 0.0;
+  for (std::size_t v = 0; v < h.pixels.size(); ++v) {
+    if (h.pixels[v].empty()) continue;
+    const cv::Mat pred = projector.Forward(x, int(v));
+    const float* b = (*f.images)[v].ptr<float>();
+    const float* a = pred.ptr<float>();
+    for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
+      const int32_t p = h.pixels[v][k];
+      const double d = double(b[p]) - a[p];
+      score += h.score_weight[v][k] * d * d;
+    }
+  }
+  return score;
+}
+
+}  // namespace
+
+WeightChoice ChooseTvWeight(const Projector& projector,
+                            const std::vector<WeightChoiceFrame>& frames,
+                            const SolverOptions& solver, const WeightChoiceOptions& options) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  const auto t0 = std::chrono::steady_clock::now();
+  WeightChoice choice;
+  choice.chosen = solver.tv_weight;
+  choice.holdout_fraction = options.holdout_fraction;
+  auto done = [&](std::string reason) {
+    choice.reason = std::move(reason);
+    choice.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!choice.ran)
+      spdlog::warn("recon: solver.tv_weight auto: kept {} ({})", choice.chosen, choice.reason);
+    return choice;
+  };
+  if (solver.method != SolverMethod::kPsartTv && solver.method != SolverMethod::kSplitBregmanTv)
+    return done(fmt::format("solver.method {} has no TV term", SolverMethodName(solver.method)));
+  if (frames.empty()) return done("no frame to choose on");
+  std::vector<HeldOut> held;
+  for (const WeightChoiceFrame& f : frames) {
+    if (!f.images || int(f.images->size()) != projector.num_views())
+      throw std::invalid_argument("ChooseTvWeight: a frame without one image per projector view");
+    held.push_back(HoldOut(projector, f, options.holdout_fraction));
+    choice.frames.push_back(f.frame_index);
+    for (std::size_t v = 0; v < held.back().pixels.size(); ++v) {
+      const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], held.back().seen[v]);
+      if (held.size() == 1) choice.noise_sigma.push_back(sigma);
+      for (float w : held.back().score_weight[v]) choice.noise_floor += w * sigma * sigma;
+    }
+  }
+  choice.held_out_pixels = held.front().count;
+  for (const HeldOut& h : held)
+    if (h.count == 0)
+      return done("no pixel to hold back (the rays of no captured pixel meet the hull)");
+
+  auto evaluate = [&](double weight) {
+    for (const WeightCandidate& c : choice.candidates)
+      if (std::abs(c.weight - weight) <= 1e-12 * weight) return;
+    SolverOptions o = solver;
+    o.tv_weight = weight;
+    double score = 0.0;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      o.pixel_weights = held[k].training;
+      const std::vector<uint8_t>* hull =
+          frames[k].hull && !frames[k].hull->empty() ? frames[k].hull : nullptr;
+      const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr);
+      score += Score(projector, frames[k], held[k], x);
+      ++choice.solves;
+    }
+    choice.candidates.push_back({weight, score});
+  };
+  auto best = [&] {
+    return *std::min_element(choice.candidates.begin(), choice.candidates.end(),
+                             [](const WeightCandidate& a, const WeightCandidate& b) {
+                               return a.score < b.score;
+                             });
+  };
+  for (double c : options.candidates) evaluate(c);
+  std::vector<double> grid = options.candidates;
+  std::sort(grid.begin(), grid.end());
+  if (options.refine) {
+    // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
+    // either side of the winner among all weights tried.
+    const double w = best().weight;
+    if (grid.size() > 1 && w == grid.back()) evaluate(w * grid.back() / grid[grid.size() - 2]);
+    if (grid.size() > 1 && w == grid.front()) evaluate(w * grid.front() / grid[1]);
+    const double b = best().weight;
+    std::vector<double> tried;
+    for (const WeightCandidate& c : choice.candidates) tried.push_back(c.weight);
+    std::sort(tried.begin(), tried.end());
+    const auto at = std::find(tried.begin(), tried.end(), b);
+    if (at != tried.begin()) evaluate(std::sqrt(b * *(at - 1)));
+    if (at + 1 != tried.end()) evaluate(std::sqrt(b * *(at + 1)));
+  }
+  double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
+  for (const WeightCandidate& c : choice.candidates) {
+    lo = std::min(lo, c.score);
+    hi = std::max(hi, c.score);
+  }
+  if (!std::isfinite(hi) || !(hi - lo > 1e-9 * hi))
+    return done("the held-back residual does not depend on the weight (e.g. all-zero images)");
+  choice.ran = true;
+  choice.chosen = best().weight;
+  std::string scores;
+  for (const WeightCandidate& c : choice.candidates)
+    scores += fmt::format(" {:.3g}:{:.4g}", c.weight, c.score);
+  spdlog::info("recon: solver.tv_weight auto: {:.4g} of{} (weight:held-back residual, {} pixels "
+               "of {} frame(s), noise floor {:.4g})", choice.chosen, scores,
+               choice.held_out_pixels, frames.size(), choice.noise_floor);
+  return done("");
+}
+
+}  // namespace tomofluid::recon

@@ -1,0 +1,233 @@
+// Weights the data chooses (weight_choice.hpp): solver.tv_weight auto, cross-validation on
+// held-back pixels. Against the truth on a small scene, on noisy and clean views of it, through
+// the pipeline into report.yaml, and on input that leaves nothing to choose.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include "recon_scenes.hpp"
+#include "test_helpers.hpp"
+#include "tomofluid/recon/config.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/visual_hull.hpp"
+#include "tomofluid/recon/weight_choice.hpp"
+#include "tomofluid/synth/phantoms.hpp"
+#include "tomofluid/synth/synth.hpp"
+#include "tomofluid/synth/synthetic_rig.hpp"
+
+namespace tomofluid::recon {
+
+using namespace tomofluid::synth;
+namespace {
+
+using testing::RenderFine;
+using testing::VolumePsnr;
+
+// The balanced preset's per-frame solve.
+SolverOptions Balanced() {
+  SolverOptions o;
+  o.method = SolverMethod::kSplitBregmanTv;
+  o.iterations = 30;
+  o.relaxation = 1.0;
+  o.min_relative_change = 1e-4;
+  o.tv_weight = 0.002;
+  o.bregman_penalty = 0.01;
+  o.bregman_cg_iterations = 3;
+  return o;
+}
+
+// A ball and a box (piecewise constant, where TV is the right prior) on 32^3 voxels, seen from
+// 0/45/90 degrees through the fine renderer, with Gaussian noise of `noise` times each view's
+// peak; and the views' visual hull.
+struct BallBox {
+  Grid grid = Grid::Centred(32, 32, 32, 0.002);
+  Volume truth;
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  std::vector<cv::Mat> images;
+  std::vector<uint8_t> hull;
+  explicit BallBox(double noise) {
+    const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
+    const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
+                                  Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
+    truth = Volume(grid);
+    for (std::size_t i = 0; i < truth.data.size(); ++i) truth.data[i] = ball.data[i] + box.data[i];
+    images = RenderFine(grid, cameras, truth);
+    std::mt19937 rng(11);
+    for (cv::Mat& im : images) {
+      double peak;
+      cv::minMaxLoc(im, nullptr, &peak);
+      std::normal_distribution<float> n(0.0f, float(noise * peak));
+      if (noise > 0.0)
+        for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += n(rng);
+    }
+    std::vector<cv::Mat> silhouettes;
+    for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
+    hull = VisualHull(grid, cameras, silhouettes);
+  }
+  WeightChoice Choose(const Projector& p, const SolverOptions& o = Balanced(),
+                      const WeightChoiceOptions& w = {}) const {
+    return ChooseTvWeight(p, {{&images, nullptr, &hull, 3, 0}}, o, w);
+  }
+};
+
+double MinScoreWeight(const WeightChoice& c) {
+  return std::min_element(c.candidates.begin(), c.candidates.end(),
+                          [](const WeightCandidate& a, const WeightCandidate& b) {
+                            return a.score < b.score;
+                          })
+      ->weight;
+}
+
+// On this scene the truth's best weight of the grid is 0.008 on clean views, 0.001 at 2-5 %
+// noise (the noise widens the hull and raises the density scale that the weight multiplies) and
+// 0.016 at 10 %; the rule followed it (0.0028, 0.0014, 0.016). Here: clean against 10 %.
+TEST(WeightChoice, NoisierViewsGetTheLargerWeight) {
+  const BallBox clean(0.0), noisy(0.1);
+  const Projector p(clean.grid, clean.cameras, {});
+  const WeightChoice a = clean.Choose(p), b = noisy.Choose(p);
+  ASSERT_TRUE(a.ran) << a.reason;
+  ASSERT_TRUE(b.ran) << b.reason;
+  EXPECT_GT(b.chosen, a.chosen);
+  // The evidence: every grid candidate tried and scored, the refinement within its bound.
+  EXPECT_GE(b.candidates.size(), WeightChoiceOptions{}.candidates.size());
+  EXPECT_LE(b.candidates.size(), WeightChoiceOptions{}.candidates.size() + 3);
+  EXPECT_EQ(b.solves, int(b.candidates.size()));
+  EXPECT_DOUBLE_EQ(b.chosen, MinScoreWeight(b));
+  EXPECT_GT(b.held_out_pixels, 0);
+  // The noise estimate sees the added noise (10 % of the peak) and not much on clean views.
+  ASSERT_EQ(b.noise_sigma.size(), 3u);
+  ASSERT_EQ(a.noise_sigma.size(), 3u);
+  for (int v = 0; v < 3; ++v) {
+    double peak;
+    cv::minMaxLoc(noisy.images[v], nullptr, &peak);
+    EXPECT_GT(b.noise_sigma[v], 0.05 * peak) << v;
+    EXPECT_LT(a.noise_sigma[v], 0.5 * b.noise_sigma[v]) << v;
+  }
+}
+
+// The chosen weight, solved on all pixels, is within 0.3 dB volume PSNR of the best weight of the
+// candidate grid judged against the truth (which the choice never sees).
+TEST(WeightChoice, ChosenWeightIsNearTheOracleOfTheGrid) {
+  for (double noise : {0.0, 0.05, 0.1}) {
+    const BallBox s(noise);
+    const Projector p(s.grid, s.cameras, {});
+    const WeightChoice c = s.Choose(p);
+    ASSERT_TRUE(c.ran) << c.reason;
+    auto psnr = [&](double w) {
+      SolverOptions o = Balanced();
+      o.tv_weight = w;
+      return VolumePsnr(Solve(p, s.images, o, &s.hull, nullptr), s.truth);
+    };
+    double oracle = -1e9, oracle_w = 0.0;
+    for (double w : WeightChoiceOptions{}.candidates)
+      if (const double q = psnr(w); q > oracle) oracle = q, oracle_w = w;
+    const double chosen = psnr(c.chosen);
+    EXPECT_GT(chosen, oracle - 0.3) << "noise " << noise << ": chosen " << c.chosen << " "
+                                    << chosen << " dB, oracle " << oracle_w << " " << oracle
+                                    << " dB";
+  }
+}
+
+TEST(WeightChoice, NothingToChooseKeepsTheFallback) {
+  const BallBox s(0.05);
+  const Projector p(s.grid, s.cameras, {});
+  // An empty hull: no ray meets a free voxel, no pixel to hold back.
+  const std::vector<uint8_t> none(s.grid.size(), 0);
+  WeightChoice c = ChooseTvWeight(p, {{&s.images, nullptr, &none, 3, 0}}, Balanced(), {});
+  EXPECT_FALSE(c.ran);
+  EXPECT_DOUBLE_EQ(c.chosen, 0.002);
+  EXPECT_NE(c.reason.find("hull"), std::string::npos) << c.reason;
+  // All-zero images: every candidate gives zero, the score cannot choose.
+  std::vector<cv::Mat> zeros;
+  for (const cv::Mat& im : s.images) zeros.push_back(cv::Mat::zeros(im.size(), CV_32F));
+  c = ChooseTvWeight(p, {{&zeros, nullptr, &s.hull, 3, 0}}, Balanced(), {});
+  EXPECT_FALSE(c.ran);
+  EXPECT_DOUBLE_EQ(c.chosen, 0.002);
+  EXPECT_FALSE(c.candidates.empty());
+  for (const WeightCandidate& k : c.candidates) EXPECT_EQ(k.score, 0.0);
+  // No frame, and a method without a TV term.
+  c = ChooseTvWeight(p, {}, Balanced(), {});
+  EXPECT_FALSE(c.ran);
+  EXPECT_EQ(c.solves, 0);
+  SolverOptions sart = Balanced();
+  sart.method = SolverMethod::kSart;
+  c = s.Choose(p, sart);
+  EXPECT_FALSE(c.ran);
+  EXPECT_EQ(c.solves, 0);
+  EXPECT_NE(c.reason.find("sart"), std::string::npos) << c.reason;
+  // Bad options are refused with the key's name.
+  WeightChoiceOptions bad;
+  bad.candidates = {0.001, -1.0};
+  EXPECT_THROW(s.Choose(p, Balanced(), bad), std::invalid_argument);
+}
+
+TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
+  const ReconConfig c = ReconConfig::FromYamlText(
+      "solver: {method: split_bregman_tv, tv_weight: auto}\nweight_choice: {frames: 2, "
+      "candidates: [0.001, 0.004]}\n", "<text>");
+  EXPECT_TRUE(c.solver.tv_weight_auto);
+  EXPECT_DOUBLE_EQ(c.solver.tv_weight, SolverOptions{}.tv_weight);  // the fallback
+  EXPECT_EQ(c.weight_choice.frames, 2);
+  EXPECT_EQ(c.ToYaml()["solver"]["tv_weight"].as<std::string>(), "auto");
+  const ReconConfig back = ReconConfig::FromYaml(c.ToYaml(), "<ToYaml>");
+  EXPECT_TRUE(back.solver.tv_weight_auto);
+  EXPECT_EQ(back.weight_choice.candidates, (std::vector<double>{0.001, 0.004}));
+  const ReconConfig fixed = ReconConfig::FromYamlText("solver: {tv_weight: 0.01}\n", "<text>",
+                                                      {}, &c);
+  EXPECT_FALSE(fixed.solver.tv_weight_auto);
+  EXPECT_DOUBLE_EQ(fixed.solver.tv_weight, 0.01);
+  EXPECT_THROW(ReconConfig::FromYamlText("solver: {tv_weight: automatic}\n", "<text>"),
+               std::runtime_error);
+  EXPECT_THROW(ReconConfig::FromYamlText("weight_choice: {holdout_fraction: 0.9}\n", "<text>"),
+               std::runtime_error);
+}
+
+// Through `tomofluid recon`'s pipeline on the small simulated plume: report.yaml holds the
+// choice and its evidence, and the run's solves used the chosen weight (the config it reports).
+// One frame is enough for it (and for asking for more frames than the run has).
+TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
+  const tomofluid::testing::TempDir dir("tomofluid-weight-choice");
+  SynthOptions synth;
+  synth.sim = SmokeSimOptions::Small();
+  synth.frames = 1;
+  synth.skip_frames = 16;
+  Synthesize(synth, dir / "synth");
+  ReconInputs in;
+  in.rig_path = dir / "synth/rig.yaml";
+  in.rig = calib::LoadRig(in.rig_path);
+  in.recording_dir = dir / "synth/recording";
+  in.config = ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
+                                {"solver.tv_weight=auto", "weight_choice.frames=3"});
+  in.config.output = {true, false, false};
+  const ReconSummary summary = Reconstruct(in, dir / "out");
+  ASSERT_TRUE(summary.weight_choice);
+  EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
+
+  const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
+  const YAML::Node w = report["weight_choice"];
+  ASSERT_TRUE(w) << "no weight_choice in report.yaml";
+  EXPECT_EQ(w["parameter"].as<std::string>(), "solver.tv_weight");
+  EXPECT_EQ(w["rule"].as<std::string>(), "holdout_cross_validation");
+  EXPECT_EQ(w["frames"].size(), 1u);
+  EXPECT_GT(w["held_out_pixels"].as<int64_t>(), 0);
+  EXPECT_EQ(w["noise_sigma"].size(), in.rig.cameras.size());
+  EXPECT_TRUE(std::isfinite(w["noise_floor"].as<double>()));
+  ASSERT_GE(w["candidates"].size(), 6u);
+  double best = 1e300, best_w = 0.0;
+  for (const YAML::Node& k : w["candidates"]) {
+    const double s = k["score"].as<double>();
+    ASSERT_TRUE(std::isfinite(s));
+    if (s < best) best = s, best_w = k["weight"].as<double>();
+  }
+  EXPECT_DOUBLE_EQ(w["chosen"].as<double>(), best_w);
+  EXPECT_DOUBLE_EQ(report["config"]["solver"]["tv_weight"].as<double>(), best_w);
+  EXPECT_EQ(w["solves"].as<int>(), int(w["candidates"].size()));
+}
+
+}  // namespace
+}  // namespace tomofluid::recon
