@@ -13,6 +13,8 @@
 #   RECON_FRAMES   frames reconstructed and scored (default 3; photons 2)
 #   GRID           the fixed weights (default 0.0005 0.001 0.002 0.004 0.008 0.016)
 #   BASE           the preset the rows change (default balanced)
+#   AUTO_SET       more keys for the auto row (KEY=VALUE,...), e.g. weight_choice.block_px=1
+#   ONLY_AUTO=1    the auto row alone (the fixed rows are in OUT already)
 # Needs a Release build in ./build; dense*: the recordings of dense_family.sh in OUT/.. (made
 # here when missing, with PhiFlow).
 set -euo pipefail
@@ -20,9 +22,10 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 case_name="${1:?usage: auto_weights.sh dense3|dense2|photons|sparse [OUT]}"
 base="${BASE:-balanced}"
 grid="${GRID:-0.0005 0.001 0.002 0.004 0.008 0.016}"
+auto_row="$base:solver.tv_weight=auto${AUTO_SET:+,$AUTO_SET}"
 rows=""
-for w in $grid; do rows="$rows $base:solver.tv_weight=$w"; done
-rows="$rows $base:solver.tv_weight=auto"
+[ "${ONLY_AUTO:-0}" = 1 ] || for w in $grid; do rows="$rows $base:solver.tv_weight=$w"; done
+rows="$rows $auto_row"
 export OMP_WAIT_POLICY=PASSIVE
 case "$case_name" in
   dense3|dense2)
@@ -41,7 +44,7 @@ case "$case_name" in
       "$root/tools/bench/recon_protocol.sh" 5 "$out" ;;
   *) echo "unknown case '$case_name'" >&2; exit 2 ;;
 esac
-report="$out/recon-$base""_solver.tv_weight~auto/report.yaml"
+report="$out/recon-$(tr ':=,' '_~+' <<< "$auto_row")/report.yaml"
 python3 - "$report" <<'PY'
 import sys, yaml
 w = yaml.safe_load(open(sys.argv[1]))['weight_choice']

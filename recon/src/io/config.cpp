@@ -122,6 +122,7 @@ void VisitConfig(C& c, V& v) {
   v.Section("weight_choice");
   v.Key("candidates", c.weight_choice.candidates);
   v.Key("holdout_fraction", c.weight_choice.holdout_fraction);
+  v.Key("block_px", c.weight_choice.block_px);
   v.Key("frames", c.weight_choice.frames);
   v.Key("refine", c.weight_choice.refine);
   v.EndSection();

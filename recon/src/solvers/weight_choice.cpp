@@ -19,6 +19,8 @@ std::string WeightChoiceOptions::Check() const {
   if (!(holdout_fraction > 0.0 && holdout_fraction <= 0.5))
     return fmt::format("weight_choice.holdout_fraction = {}, expected in (0, 0.5]",
                        holdout_fraction);
+  if (block_px < 1 || block_px > 64)
+    return fmt::format("weight_choice.block_px = {}, expected in [1, 64]", block_px);
   if (frames < 1 || frames > 1000)
     return fmt::format("weight_choice.frames = {}, expected in [1, 1000]", frames);
   return {};
@@ -60,7 +62,8 @@ struct HeldOut {
   int64_t count = 0;
 };
 
-HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double fraction) {
+HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double fraction,
+                int block) {
   const int views = projector.num_views();
   const int captured = f.captured_views > 0 ? std::min(f.captured_views, views) : views;
   const Grid& grid = projector.grid();
@@ -83,11 +86,13 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
     if (!given) h.training[v] = cv::Mat(rows.size(), CV_32F, cv::Scalar(1.0f));
     float* w = h.training[v].ptr<float>();
     const float* r = rows.ptr<float>();
+    const std::size_t tiles_x = std::size_t((rows.cols + block - 1) / block);
     for (std::size_t p = 0; p < rows.total(); ++p) {
       // The solve's own floor for grazing rays (kMinRowSumFraction in sart.cpp).
       if (!(r[p] > 1e-3 * max_row) || w[p] <= 0.0f) continue;
       seen.data[p] = 1;
-      if (PixelDraw(v, p) >= fraction) continue;
+      const std::size_t row = p / std::size_t(rows.cols), col = p % std::size_t(rows.cols);
+      if (PixelDraw(v, (row / block) * tiles_x + col / block) >= fraction) continue;
       h.pixels[v].push_back(int32_t(p));
       h.score_weight[v].push_back(std::min(w[p], 1.0f));
       w[p] = 0.0f;
@@ -140,7 +145,7 @@ WeightChoice ChooseTvWeight(const Projector& projector,
   for (const WeightChoiceFrame& f : frames) {
     if (!f.images || int(f.images->size()) != projector.num_views())
       throw std::invalid_argument("ChooseTvWeight: a frame without one image per projector view");
-    held.push_back(HoldOut(projector, f, options.holdout_fraction));
+    held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
     choice.frames.push_back(f.frame_index);
     for (std::size_t v = 0; v < held.back().pixels.size(); ++v) {
       const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], held.back().seen[v]);

@@ -2,7 +2,7 @@
 // auto) picked by cross-validation on held-back pixels.
 //
 // A fixed random holdout_fraction of each captured view's pixels whose rays meet the free voxels
-// (the visual hull) is held back: those pixels get weight 0 in the solve (they leave the data
+// (the visual hull) is held back, in tiles of block_px x block_px pixels: those pixels get weight 0 in the solve (they leave the data
 // term and its column sums, so the weight's scale, a fraction of the density scale x the mean
 // column sum, stays that of the full data). The frame is solved at each candidate weight on the
 // rest, and each candidate is scored by its held-back residual,
@@ -31,6 +31,11 @@ struct WeightChoiceOptions {
   // Candidate TV weights, > 0, tried in this order (a log grid).
   std::vector<double> candidates = {0.0005, 0.001, 0.002, 0.004, 0.008, 0.016};
   double holdout_fraction = 0.1;  // of each captured view's pixels whose rays meet the hull
+  // Held back in tiles of block_px x block_px pixels (a fixed random holdout_fraction of the
+  // tiles): a ray shares voxels with its neighbours one pixel away (the projector's bilinear
+  // footprint), so a lone held-back pixel is predicted by the fit of its neighbours whatever the
+  // prior; inside a tile most pixels have no fitted neighbour closer than 2 pixels.
+  int block_px = 4;
   int frames = 1;                 // frames solved per candidate, spread evenly over the run
   bool refine = true;             // the edge step and the midpoints around the winner
   std::string Check() const;
