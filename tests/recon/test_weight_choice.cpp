@@ -97,8 +97,9 @@ double Alpha(const Projector& p, const BallBox& s, double tv_weight) {
 // More noise, more TV: the TV term of the chosen weight weighs more in the energy on views with
 // 10 % noise than on clean ones. (Not tv_weight itself: it is a fraction of the density scale d,
 // the largest b / (A 1) over the rays, which the noise on short rays through the hull inflates:
-// d c was 34x larger on the noisy views, alpha 0.0099 against 0.0012 clean. Measured against the truth on this scene, the grid's best tv_weight was 0.008 clean,
-// 0.001 at 5 % and 0.016 at 10 % noise; the rule chose 0.004, 0.001 and 0.001.)
+// d c was 34x larger on the noisy views, alpha 0.0099 against 0.0012 clean. Measured against
+// the truth on this scene, the grid's best tv_weight was 0.008 clean, 0.001 at 5 % and 0.016 at
+// 10 % noise; the rule chose 0.004, 0.001 and 0.001.)
 TEST(WeightChoice, NoisierViewsGetTheLargerWeight) {
   const BallBox clean(0.0), noisy(0.1);
   const Projector p(clean.grid, clean.cameras, {});

@@ -67,9 +67,9 @@ std::string ReconConfig::Check() const {
   if (!(memory_budget_mb >= 0.0))
     return fmt::format("memory_budget_mb = {}, expected >= 0 (0: what the system has available)",
                        memory_budget_mb);
-  for (const std::string& e : {solver.Check(), weight_choice.Check(), projector.Check(), visual_hull.Check(),
-                               novel_views.Check(), flow.Check(), temporal.Check(), input.Check(),
-                               sequence.Check(),
+  for (const std::string& e : {solver.Check(), weight_choice.Check(), projector.Check(),
+                               visual_hull.Check(), novel_views.Check(), flow.Check(),
+                               temporal.Check(), input.Check(), sequence.Check(),
                                volume ? volume->Check() : std::string()})
     if (!e.empty()) return WithConfigKeys(e);
   return {};

@@ -32,7 +32,8 @@ double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where) {
     const float* b = image.ptr<float>(r);
     const uint8_t* m = where.empty() ? nullptr : where.ptr<uint8_t>(r);
     for (int c = 1; c + 1 < image.cols; ++c)
-      if (!m || (m[c - 1] && m[c] && m[c + 1])) d.push_back(std::abs(b[c - 1] - 2.0f * b[c] + b[c + 1]));
+      if (!m || (m[c - 1] && m[c] && m[c + 1]))
+        d.push_back(std::abs(b[c - 1] - 2.0f * b[c] + b[c + 1]));
   }
   if (d.size() < 16) return 0.0;
   std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());

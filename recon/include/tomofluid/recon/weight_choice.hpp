@@ -2,10 +2,10 @@
 // auto) picked by cross-validation on held-back pixels.
 //
 // A fixed random holdout_fraction of each captured view's pixels whose rays meet the free voxels
-// (the visual hull) is held back, in tiles of block_px x block_px pixels: those pixels get weight 0 in the solve (they leave the data
-// term and its column sums, so the weight's scale, a fraction of the density scale x the mean
-// column sum, stays that of the full data). The frame is solved at each candidate weight on the
-// rest, and each candidate is scored by its held-back residual,
+// (the visual hull) is held back, in tiles of block_px x block_px pixels: those pixels get weight
+// 0 in the solve (they leave the data term and its column sums, so the weight's scale, a fraction
+// of the density scale x the mean column sum, stays that of the full data). The frame is solved
+// at each candidate weight on the rest, and each candidate is scored by its held-back residual,
 //   score = sum over held-back pixels p of w_p (b_p - (A x)_p)^2,
 // with w_p the data term's own pixel weight (1 / var(tau) relative to the best-lit pixel for
 // intensity recordings; 1 for optical depth). The candidate of least score wins; with `refine`
