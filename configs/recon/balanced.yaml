@@ -22,7 +22,7 @@ weight_choice:               # solver.tv_weight: auto: cross-validation on held-
   candidates: [0.0005, 0.001, 0.002, 0.004, 0.008, 0.016]  # TV weights tried (a log grid), each a per-frame solve without the held-back pixels
   holdout_fraction: 0.1      # of each captured view's pixels whose rays meet the hull: held back, the candidates scored by their residual there
   block_px: 4                # held back in tiles of this many pixels per side (1: lone pixels, which their fitted neighbours predict whatever the prior)
-  frames: 1                  # frames solved per candidate, spread evenly over the run (the middle one for 1)
+  frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one)
   refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
