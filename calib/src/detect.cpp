@@ -373,9 +373,17 @@ struct EdgeSide {
 // Rows of the tag's data modules along one side, in a side's frame: row r lies between
 // begin_px and end_px inside the edge; white_runs are the [s_begin, s_end] of its white
 // stretches.
-struct InnerRow {
+// One white module of such a row: its ends along the side at its middle depth d_mid (px, the
+// side's frame, negative inside), their slants ds/dd (perspective shears the rows' module
+// boundaries off the side's normal), and its depth inside the edge at its middle.
+struct WhiteModule {
+  double s_begin = 0, s_end = 0;
+  double slant_begin = 0, slant_end = 0;
+  double d_mid = 0;
   double begin_px = 0, end_px = 0;
-  std::vector<std::pair<double, double>> white_runs;
+};
+struct InnerRow {
+  std::vector<WhiteModule> white_runs;
 };
 using InnerModules = std::vector<InnerRow>;  // empty: not modelled
 
@@ -446,20 +454,24 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
       // times its blurred runs along it.
       double white_share = cdf, dshare_de = -pdf / sigma, dshare_dlogsigma = -pdf * z;
       for (const InnerRow& row : inner) {
-        double runs = 0, runs_dlogsigma = 0;
-        for (const auto& [begin, end] : row.white_runs) {
-          const double za = (p.s - begin) / sigma, zb = (p.s - end) / sigma;
+        for (const WhiteModule& w : row.white_runs) {
+          // Distances to the module's two boundaries, across them.
+          const double za = (p.s - w.s_begin - w.slant_begin * (p.d - w.d_mid)) /
+                            (sigma * std::sqrt(1 + w.slant_begin * w.slant_begin));
+          const double zb = (p.s - w.s_end - w.slant_end * (p.d - w.d_mid)) /
+                            (sigma * std::sqrt(1 + w.slant_end * w.slant_end));
           if (za < -6 || zb > 6) continue;
-          runs += 0.5 * (std::erfc(-za * kInvSqrt2) - std::erfc(-zb * kInvSqrt2));
-          runs_dlogsigma += kInvSqrt2Pi * (-za * std::exp(-0.5 * za * za) + zb * std::exp(-0.5 * zb * zb));
+          const double runs = 0.5 * (std::erfc(-za * kInvSqrt2) - std::erfc(-zb * kInvSqrt2));
+          const double runs_dlogsigma =
+              kInvSqrt2Pi * (-za * std::exp(-0.5 * za * za) + zb * std::exp(-0.5 * zb * zb));
+          const double qb = -(p.d - edge + w.begin_px) / sigma, qe = -(p.d - edge + w.end_px) / sigma;
+          if (qb < -6 || qe > 6) continue;
+          const double pb = kInvSqrt2Pi * std::exp(-0.5 * qb * qb), pe = kInvSqrt2Pi * std::exp(-0.5 * qe * qe);
+          const double across = 0.5 * (std::erfc(-qb * kInvSqrt2) - std::erfc(-qe * kInvSqrt2));
+          white_share += across * runs;
+          dshare_de += (pb - pe) / sigma * runs;
+          dshare_dlogsigma += (-qb * pb + qe * pe) * runs + across * runs_dlogsigma;
         }
-        if (runs == 0 && runs_dlogsigma == 0) continue;
-        const double qb = -(p.d - edge + row.begin_px) / sigma, qe = -(p.d - edge + row.end_px) / sigma;
-        const double pb = kInvSqrt2Pi * std::exp(-0.5 * qb * qb), pe = kInvSqrt2Pi * std::exp(-0.5 * qe * qe);
-        const double across = 0.5 * (std::erfc(-qb * kInvSqrt2) - std::erfc(-qe * kInvSqrt2));
-        white_share += across * runs;
-        dshare_de += (pb - pe) / sigma * runs;
-        dshare_dlogsigma += (-qb * pb + qe * pe) * runs + across * runs_dlogsigma;
       }
       const double base = b + (w - b) * white_share;
       const double r = p.value - base * gain;
@@ -562,26 +574,33 @@ InnerModules InnerModulesOf(const std::vector<uint8_t>& modules, const TagLayout
   };
   const Eigen::Vector2d a = corner[k], e = corner[(k + 1) % 4];
   const Eigen::Vector2d inward = (0.5 * (corner[(k + 2) % 4] + corner[(k + 3) % 4]) - 0.5 * (a + e)) / m;
-  const Eigen::Vector2d mid = 0.5 * (a + e);
   InnerModules inner;
   for (int r = 0; r < rows && b + r < m - b; ++r) {
     InnerRow row;
     const int depth = b + r;
-    row.begin_px = std::abs((image(mid + depth * inward) - image(mid)).dot(n));
-    row.end_px = std::abs((image(mid + (depth + 1) * inward) - image(mid)).dot(n));
     for (int j = 0; j < m; ++j) {
       if (!module_at(j, depth)) continue;
-      // The module's stretch along the side, at its own depth (perspective narrows rows).
-      double s0 = (image(a + (e - a) * (double(j) / m) + (depth + 0.5) * inward) - origin).dot(t);
-      double s1 = (image(a + (e - a) * (double(j + 1) / m) + (depth + 0.5) * inward) - origin).dot(t);
-      if (s0 > s1) std::swap(s0, s1);
-      if (!row.white_runs.empty() && std::abs(row.white_runs.back().second - s0) < 1e-9) {
-        row.white_runs.back().second = s1;
-      } else if (!row.white_runs.empty() && std::abs(row.white_runs.back().first - s1) < 1e-9) {
-        row.white_runs.back().first = s0;
-      } else {
-        row.white_runs.push_back({s0, s1});
-      }
+      // The module's stretch along the side, at its own depth (perspective narrows rows), and
+      // its depth at its own place along the side (perspective slants the rows).
+      WhiteModule w;
+      const Eigen::Vector2d foot = a + (e - a) * ((j + 0.5) / m);
+      // A boundary of the module (at j / m along the side) in the side's frame: s at the
+      // module's middle depth and ds/dd between its outer and inner ends.
+      auto boundary = [&](int at, double* s_mid, double* slant) {
+        const Eigen::Vector2d base = a + (e - a) * (double(at) / m);
+        const Eigen::Vector2d p0 = image(base + depth * inward) - origin;
+        const Eigen::Vector2d p1 = image(base + (depth + 1) * inward) - origin;
+        const Eigen::Vector2d pm = image(base + (depth + 0.5) * inward) - origin;
+        *s_mid = pm.dot(t) - (pm.dot(n) - w.d_mid) * (p1 - p0).dot(t) / (p1 - p0).dot(n);
+        *slant = (p1 - p0).dot(t) / (p1 - p0).dot(n);
+      };
+      w.d_mid = (image(foot + (depth + 0.5) * inward) - origin).dot(n);
+      boundary(j, &w.s_begin, &w.slant_begin);
+      boundary(j + 1, &w.s_end, &w.slant_end);
+      if (w.s_begin > w.s_end) std::swap(w.s_begin, w.s_end), std::swap(w.slant_begin, w.slant_end);
+      w.begin_px = -(image(foot + depth * inward) - origin).dot(n);
+      w.end_px = -(image(foot + (depth + 1) * inward) - origin).dot(n);
+      row.white_runs.push_back(w);
     }
     inner.push_back(std::move(row));
   }
@@ -644,6 +663,9 @@ bool SnapSidesToOuterEdge(const cv::Mat& gray, double module_px, Eigen::Vector2d
   return true;
 }
 
+// How far each side's band stays from the corners, in blur widths (RefineEdgeFit).
+constexpr double kEdgeFitCornerClearSigmas = 1.5;
+
 bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vector<uint8_t>* modules,
                    bool curved_sides, TagDetection* tag) {
   const Eigen::Vector2d centre =
@@ -688,10 +710,6 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
         n = -n;
       }
       const double sg = sigma[k];
-      // Keep 3 blur widths (plus the corners' uncertainty) away from the corners: there the
-      // perpendicular side (and Kalibr's corner squares) bend the profile.
-      const double end = std::max(0.1 * length, 3.0 * sg + corner_error_px + 1.0);
-      if (length - 2 * end < 6.0) return false;
       // Across: into the border and the white as far as they stay 2 blur widths clear of the
       // data bits and the next black area, at most 4 blur widths (+2 px) where the levels are
       // reached; at least 70 % of them (2 px) when the blur is wider than that.
@@ -702,6 +720,15 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
       const double clear_in = modules ? std::max(border_px + module_px, border_px + 2 * module_px - 2 * sg) : border_px - 2 * sg;
       const double d_in = std::max(std::min(clear_in, 4 * sg + 2), std::min(0.7 * border_px, 2.0));
       const double d_out = std::max(std::min(white_px - 2 * sg, 4 * sg + 2), std::min(0.7 * white_px, 2.0));
+      // Keep 1.5 blur widths (plus the corners' uncertainty) away from the corners, where the
+      // perpendicular side (and Kalibr's corner squares) bend the profile, or a tenth of the
+      // side. Steep views' short sides need the length: on apriltag_grid renders at tilt 60 deg,
+      // blur 1.5 px (no noise) 3 blur widths measured 0.047 px RMS, 2 0.036, 1.5 0.031, 1 0.030,
+      // 0.5 0.033; at tilt 20 the tenth decides (blur 1.5 px) or 3 -> 1.5 widths measured
+      // 0.023 -> 0.020 px (blur 3 px). Keeping clear of acute corners' perpendicular side
+      // (d_in cot(angle) more) measured worse (0.063 px).
+      const double end = std::max(0.1 * length, kEdgeFitCornerClearSigmas * sg + corner_error_px + 1.0);
+      if (length - 2 * end < 6.0) return false;
       if (!FitEdge(gray, origin, t, end, length - end, d_in, d_out, sg, curved_sides && round == 2,
                    inner, &sides[k])) {
         return false;

@@ -205,6 +205,28 @@ TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
   EXPECT_EQ(ours.wrong, 0);
 }
 
+// Steep views of our apriltag_grid (L-corners, the edge fit): perspective shears the rows of
+// data modules beside each side off the side's normal and slants their depth along it, and a
+// foreshortened side leaves few pixels between the corners. The edge fit models each white data
+// module with its own depth and sheared boundaries and keeps 1.5 blur widths (not 3) clear of
+// the corners. Measured on these scenes (2 views): tilt 45 0.032 px RMS, tilt 60 0.090 ->
+// 0.045 px (before: one depth per row, boundaries along the normal, 3 blur widths). On the
+// benchmark's 4 views (docs/BENCHMARKS.md) tilt 45 0.052 -> 0.039 px and tilt 60 0.093 -> 0.057
+// px, above the target there; tilt 70 stays above it (0.196 -> 0.15 px).
+TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
+  for (const double tilt : {45.0, 60.0}) {
+    const RealisticCondition condition{"blur 1.5 JPEG 85 tilt " + std::to_string(int(tilt)), 1.5, 85,
+                                       tilt, 1.0, 0};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);  // measured 288 of 288
+    EXPECT_LT(ours.Rms(), kRmsSharp_px);
+    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+    EXPECT_EQ(ours.wrong, 0);
+  }
+}
+
 // The renderer's nuisances do what their options say: the light falls by light_ratio across
 // the image, JPEG changes the image, and every option is checked.
 TEST(RealisticRender, RenderOptions) {
