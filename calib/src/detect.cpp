@@ -663,8 +663,12 @@ bool SnapSidesToOuterEdge(const cv::Mat& gray, double module_px, Eigen::Vector2d
   return true;
 }
 
-// How far each side's band stays from the corners, in blur widths (RefineEdgeFit).
+// How far each side's band stays from the corners, in blur widths (RefineEdgeFit): 1.5 at the
+// L-corners of our apriltag_grid, 3 where Kalibr's corner squares touch the tag's corners
+// (their blur reaches into the band; with 1.5 the Kalibr renders at tilt 70 deg measured
+// 0.139 px RMS against 0.111).
 constexpr double kEdgeFitCornerClearSigmas = 1.5;
+constexpr double kEdgeFitJunctionClearSigmas = 3.0;
 
 bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vector<uint8_t>* modules,
                    bool curved_sides, TagDetection* tag) {
@@ -720,14 +724,15 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
       const double clear_in = modules ? std::max(border_px + module_px, border_px + 2 * module_px - 2 * sg) : border_px - 2 * sg;
       const double d_in = std::max(std::min(clear_in, 4 * sg + 2), std::min(0.7 * border_px, 2.0));
       const double d_out = std::max(std::min(white_px - 2 * sg, 4 * sg + 2), std::min(0.7 * white_px, 2.0));
-      // Keep 1.5 blur widths (plus the corners' uncertainty) away from the corners, where the
-      // perpendicular side (and Kalibr's corner squares) bend the profile, or a tenth of the
-      // side. Steep views' short sides need the length: on apriltag_grid renders at tilt 60 deg,
+      // Keep 1.5 blur widths (3 at Kalibr's junctions; plus the corners' uncertainty) away from
+      // the corners, where the perpendicular side (and Kalibr's corner squares) bend the
+      // profile, or a tenth of the side. Steep views' short sides need the length: on apriltag_grid renders at tilt 60 deg,
       // blur 1.5 px (no noise) 3 blur widths measured 0.047 px RMS, 2 0.036, 1.5 0.031, 1 0.030,
       // 0.5 0.033; at tilt 20 the tenth decides (blur 1.5 px) or 3 -> 1.5 widths measured
       // 0.023 -> 0.020 px (blur 3 px). Keeping clear of acute corners' perpendicular side
       // (d_in cot(angle) more) measured worse (0.063 px).
-      const double end = std::max(0.1 * length, kEdgeFitCornerClearSigmas * sg + corner_error_px + 1.0);
+      const double clear_sigmas = layout.x_junctions ? kEdgeFitJunctionClearSigmas : kEdgeFitCornerClearSigmas;
+      const double end = std::max(0.1 * length, clear_sigmas * sg + corner_error_px + 1.0);
       if (length - 2 * end < 6.0) return false;
       if (!FitEdge(gray, origin, t, end, length - end, d_in, d_out, sg, curved_sides && round == 2,
                    inner, &sides[k])) {
