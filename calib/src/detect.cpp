@@ -665,8 +665,8 @@ bool SnapSidesToOuterEdge(const cv::Mat& gray, double module_px, Eigen::Vector2d
 
 // How far each side's band stays from the corners, in blur widths (RefineEdgeFit): 1.5 at the
 // L-corners of our apriltag_grid, 3 where Kalibr's corner squares touch the tag's corners
-// (their blur reaches into the band; with 1.5 the Kalibr renders at tilt 70 deg measured
-// 0.139 px RMS against 0.111).
+// (their blur reaches into the band: with 1.5 the Kalibr renders at tilt 70 deg, blur 1.5 px,
+// JPEG 85 measured 0.139 px RMS, with 3 0.123; the X-junction stage refines these corners).
 constexpr double kEdgeFitCornerClearSigmas = 1.5;
 constexpr double kEdgeFitJunctionClearSigmas = 3.0;
 

@@ -211,7 +211,7 @@ TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
 // module with its own depth and sheared boundaries and keeps 1.5 blur widths (not 3) clear of
 // the corners. Measured on these scenes (2 views): tilt 45 0.032 px RMS, tilt 60 0.090 ->
 // 0.045 px (before: one depth per row, boundaries along the normal, 3 blur widths). On the
-// benchmark's 4 views (docs/BENCHMARKS.md) tilt 45 0.052 -> 0.039 px and tilt 60 0.093 -> 0.057
+// benchmark's 4 views (docs/BENCHMARKS.md) tilt 45 0.052 -> 0.035 px and tilt 60 0.093 -> 0.057
 // px, above the target there; tilt 70 stays above it (0.196 -> 0.15 px).
 TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
   for (const double tilt : {45.0, 60.0}) {
