@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <tuple>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
@@ -221,6 +222,24 @@ TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
     const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
     EXPECT_GT(ours.corners, 250);  // measured 288 of 288
     EXPECT_LT(ours.Rms(), kRmsSharp_px);
+    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+    EXPECT_EQ(ours.wrong, 0);
+  }
+}
+
+// Blur 3 px with JPEG 85 under a 4:1 light gradient and under a monitor's pixel grid, on our
+// apriltag_grid: within the blur-3 target (the benchmark's 4 views: 0.066 and 0.063 px RMS;
+// Kalibr's grid misses it there, 0.124 and 0.110 px, docs/BENCHMARKS.md).
+TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
+  for (const auto& [name, light, monitor] :
+       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
+        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
+    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);
+    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
     EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
     EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
     EXPECT_EQ(ours.wrong, 0);
