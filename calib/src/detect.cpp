@@ -370,9 +370,8 @@ struct EdgeSide {
 // clear of the tag's data bits and of the next black area (2 sigma away) where it can.
 // Levenberg-Marquardt from e = 0, sigma = sigma0. False if it does not converge to a
 // sensible edge.
-// Rows of the tag's data modules along one side, in a side's frame: row r lies between
-// begin_px and end_px inside the edge; white_runs are the [s_begin, s_end] of its white
-// stretches.
+// Rows of the tag's data modules along one side, in a side's frame: white_runs are the row's
+// white modules, each placed on its own (perspective slants a row's depth along the side).
 // One white module of such a row: its ends along the side at its middle depth d_mid (px, the
 // side's frame, negative inside), their slants ds/dd (perspective shears the rows' module
 // boundaries off the side's normal), and its depth inside the edge at its middle.
@@ -448,10 +447,8 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
       const double cdf = 0.5 * std::erfc(-z * kInvSqrt2);
       const double pdf = kInvSqrt2Pi * std::exp(-0.5 * z * z);
       const double b = x[4] + x[5] * p.u, w = x[6] + x[7] * p.u, gain = 1 + x[8] * p.d;
-      // The white data modules beyond the border: a blurred band (d < edge - border_px) times
-      // their blurred runs along the side.
-      // The white data modules beyond the border: per row a blurred band across the side
-      // times its blurred runs along it.
+      // The white data modules beyond the border: per module a blurred band across the side
+      // (at its depth) times its blurred extent between its two slanted boundaries.
       double white_share = cdf, dshare_de = -pdf / sigma, dshare_dlogsigma = -pdf * z;
       for (const InnerRow& row : inner) {
         for (const WhiteModule& w : row.white_runs) {
@@ -726,12 +723,13 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
       const double d_out = std::max(std::min(white_px - 2 * sg, 4 * sg + 2), std::min(0.7 * white_px, 2.0));
       // Keep 1.5 blur widths (3 at Kalibr's junctions; plus the corners' uncertainty) away from
       // the corners, where the perpendicular side (and Kalibr's corner squares) bend the
-      // profile, or a tenth of the side. Steep views' short sides need the length: on apriltag_grid renders at tilt 60 deg,
-      // blur 1.5 px (no noise) 3 blur widths measured 0.047 px RMS, 2 0.036, 1.5 0.031, 1 0.030,
-      // 0.5 0.033; at tilt 20 the tenth decides (blur 1.5 px) or 3 -> 1.5 widths measured
-      // 0.023 -> 0.020 px (blur 3 px). Keeping clear of acute corners' perpendicular side
-      // (d_in cot(angle) more) measured worse (0.063 px).
-      const double clear_sigmas = layout.x_junctions ? kEdgeFitJunctionClearSigmas : kEdgeFitCornerClearSigmas;
+      // profile, or a tenth of the side. Steep views' short sides need the length: on
+      // apriltag_grid renders at tilt 60 deg, blur 1.5 px (no noise) 3 blur widths measured
+      // 0.047 px RMS, 2 0.036, 1.5 0.031, 1 0.030, 0.5 0.033; at tilt 20 the tenth decides
+      // (blur 1.5 px) or 3 -> 1.5 widths measured 0.023 -> 0.020 px (blur 3 px). Keeping clear
+      // of acute corners' perpendicular side (d_in cot(angle) more) measured worse (0.063 px).
+      const double clear_sigmas =
+          layout.x_junctions ? kEdgeFitJunctionClearSigmas : kEdgeFitCornerClearSigmas;
       const double end = std::max(0.1 * length, clear_sigmas * sg + corner_error_px + 1.0);
       if (length - 2 * end < 6.0) return false;
       if (!FitEdge(gray, origin, t, end, length - end, d_in, d_out, sg, curved_sides && round == 2,
