@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <tuple>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
@@ -223,6 +224,46 @@ TEST(RealisticRender, UndecodedQuadsSeedTheBoardAtBlur4) {
   EXPECT_LT(ours.Rms(), kBlur4Rms_px);
   EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
   EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+}
+
+// Steep views of our apriltag_grid (L-corners, the edge fit): perspective shears the rows of
+// data modules beside each side off the side's normal and slants their depth along it, and a
+// foreshortened side leaves few pixels between the corners. The edge fit models each white data
+// module with its own depth and sheared boundaries and keeps 1.5 blur widths (not 3) clear of
+// the corners. Measured on these scenes (2 views): tilt 45 0.032 px RMS, tilt 60 0.090 ->
+// 0.045 px (before: one depth per row, boundaries along the normal, 3 blur widths). On the
+// benchmark's 4 views (docs/BENCHMARKS.md) tilt 45 0.052 -> 0.035 px and tilt 60 0.093 -> 0.057
+// px, above the target there; tilt 70 stays above it (0.196 -> 0.15 px).
+TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
+  for (const double tilt : {45.0, 60.0}) {
+    const RealisticCondition condition{"blur 1.5 JPEG 85 tilt " + std::to_string(int(tilt)), 1.5, 85,
+                                       tilt, 1.0, 0};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);  // measured 288 of 288
+    EXPECT_LT(ours.Rms(), kRmsSharp_px);
+    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+    EXPECT_EQ(ours.wrong, 0);
+  }
+}
+
+// Blur 3 px with JPEG 85 under a 4:1 light gradient and under a monitor's pixel grid, on our
+// apriltag_grid: within the blur-3 target (the benchmark's 4 views: 0.066 and 0.063 px RMS;
+// Kalibr's grid misses it there, 0.124 and 0.110 px, docs/BENCHMARKS.md).
+TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
+  for (const auto& [name, light, monitor] :
+       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
+        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
+    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);
+    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
+    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+    EXPECT_EQ(ours.wrong, 0);
+  }
 }
 
 // The renderer's nuisances do what their options say: the light falls by light_ratio across
