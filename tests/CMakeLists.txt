@@ -51,6 +51,10 @@ foreach(module calib capture recon e2e)
 endforeach()
 
 # The volume I/O tests read .vdb files back through OpenVDB directly.
+if(TARGET test_recon)
+  # test_projector runs the SIMD kernels of every instruction set the CPU has (Highway).
+  target_link_libraries(test_recon PRIVATE hwy::hwy)
+endif()
 if(TOMOFLUID_WITH_OPENVDB AND TARGET test_recon)
   target_link_libraries(test_recon PRIVATE OpenVDB::openvdb)
 endif()

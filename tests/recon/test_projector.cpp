@@ -2,8 +2,10 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
 
 #include <gtest/gtest.h>
+#include <hwy/targets.h>
 
 #include "recon_scenes.hpp"
 #include "tomofluid/synth/phantoms.hpp"
@@ -139,13 +141,26 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
   }
 }
 
+// Every instruction set this CPU has among AVX-512, AVX2 and SSE4 in turn (Highway's dispatch
+// restricted to it; their back-projections differ in lanes), then the dispatch's own pick.
 TEST(Projector, SimdMatchesScalarReference) {
   const Grid grid = TestGrid(37, 23, 29);
-  ExpectSimdMatchesScalar(grid, OrthographicRing(grid, {0, 33, 90, 137}, 1.3, true), {});
-  ExpectSimdMatchesScalar(grid, OrthographicRing(grid, {12}, 0.7), {0.37, 2});
-  ExpectSimdMatchesScalar(grid, DistortedRing(grid, {0, 51}), {});
-  ExpectSimdMatchesScalar(grid, DistortedRing(grid, {200}), {0.5, 3});
-  EXPECT_FALSE(Projector(grid, DistortedRing(grid, {0})).KernelName().empty());
+  const int64_t supported = hwy::SupportedTargets();
+  int tested = 0;
+  for (const int64_t target : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4), int64_t(0)}) {
+    if (target != 0 && !(supported & target)) continue;
+    hwy::SetSupportedTargetsForTest(target == 0 ? 0 : target | HWY_SCALAR);
+    const std::string kernel = Projector(grid, DistortedRing(grid, {0})).KernelName();
+    SCOPED_TRACE(kernel);
+    EXPECT_FALSE(kernel.empty());
+    ExpectSimdMatchesScalar(grid, OrthographicRing(grid, {0, 33, 90, 137}, 1.3, true), {});
+    ExpectSimdMatchesScalar(grid, OrthographicRing(grid, {12}, 0.7), {0.37, 2});
+    ExpectSimdMatchesScalar(grid, DistortedRing(grid, {0, 51}), {});
+    ExpectSimdMatchesScalar(grid, DistortedRing(grid, {200}), {0.5, 3});
+    ++tested;
+  }
+  hwy::SetSupportedTargetsForTest(0);
+  EXPECT_GE(tested, 2);
 }
 
 // Chord lengths of a partial-volume ball. Two discretization errors remain: the smoothing of

@@ -25,8 +25,19 @@ constexpr int kLanes = Projector::kBundleLanes;
 // At most 16 lanes a vector, so a bundle is a whole number of vectors on every target.
 using DF = hn::CappedTag<float, kLanes>;
 using DI = hn::RebindToSigned<DF>;
+// The back-projection's lanes: 8 with AVX-512 (16 measured 1.2-1.7x slower on AMD Zen 5: a
+// 512-bit store forwards slowly to the narrow loads of the read-modify-writes that read it
+// back), 4 on the other targets (on AMD Zen 1, which splits 256-bit operations in two, AVX2
+// with 4 lanes ran the back-projection 1.17-1.40x faster than with 8; docs/BENCHMARKS.md).
+#if HWY_TARGET <= HWY_AVX3
 using BackDF = hn::CappedTag<float, 8>;
+#else
+using BackDF = hn::CappedTag<float, 4>;
+#endif
 using BackDI = hn::RebindToSigned<BackDF>;
+// Samples whose stencils the trilinear back-projection computes before it scatters them (even
+// samples first, then odd: see BackwardBundles).
+constexpr int kScatterBlock = 4;
 
 // lo[k] = base[index[k]], hi[k] = base[index[k] + 1] for the lanes of d: the two x-neighbours
 // of a stencil row, one 64-bit load a lane. On the CPU measured (AMD Zen 5) scalar loads beat
@@ -175,19 +186,16 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
 
 void BackwardBundles(const Bundle* bundles, std::size_t count, const float* image,
                      std::ptrdiff_t sz, std::ptrdiff_t sy, float* out) {
-  // At most 8 lanes: the scalar read-modify-writes read back the weights just stored, and a
-  // 512-bit store forwards to those narrow loads more slowly (AVX-512 measured 1.2-1.7x slower
-  // than AVX2 here with 16 lanes).
   const BackDF df;
   const BackDI di;
   const std::size_t N = hn::Lanes(df);
   const auto vsz = hn::Set(di, int32_t(sz)), vsy = hn::Set(di, int32_t(sy));
   HWY_ALIGN float weight[kLanes];
   HWY_ALIGN int32_t n_used[kLanes];
-  // One sample's stencil for each lane of a group: its base index, and the weights of its 4 (or
-  // 2) x-pairs, interleaved (pair k of lane j: w[k][2 j], w[k][2 j + 1]).
+  // One planar sample's stencil for each lane of a group: its base index, and the weights of
+  // its 2 x-pairs, interleaved (pair k of lane j: w[k][2 j], w[k][2 j + 1]).
   HWY_ALIGN int32_t base[kLanes];
-  HWY_ALIGN float w[4][2 * kLanes];
+  HWY_ALIGN float w[2][2 * kLanes];
   for (std::size_t k = 0; k < count; ++k) {
     const Bundle& b = bundles[k];
     for (int j = 0; j < kLanes; ++j) {
@@ -220,30 +228,50 @@ void BackwardBundles(const Bundle* bundles, std::size_t count, const float* imag
           r.StepPlanar();
         }
       } else {
-        for (int i = 0; i < max_n; ++i) {
-          r.Locate(hn::Lt(hn::Set(di, i), n), vsz, vsy);
-          hn::Store(r.index, di, base);
-          const auto fx = r.fx, fy = r.fy, fz = r.fz;
-          const auto w1 = hn::Mul(wv, fy), w0 = hn::Sub(wv, w1);
-          const auto w01 = hn::Mul(w0, fz), w00 = hn::Sub(w0, w01);
-          const auto w11 = hn::Mul(w1, fz), w10 = hn::Sub(w1, w11);
-          const auto a00 = hn::Mul(w00, fx), a01 = hn::Mul(w01, fx);
-          const auto a10 = hn::Mul(w10, fx), a11 = hn::Mul(w11, fx);
-          hn::StoreInterleaved2(hn::Sub(w00, a00), a00, df, w[0]);
-          hn::StoreInterleaved2(hn::Sub(w01, a01), a01, df, w[1]);
-          hn::StoreInterleaved2(hn::Sub(w10, a10), a10, df, w[2]);
-          hn::StoreInterleaved2(hn::Sub(w11, a11), a11, df, w[3]);
-          const int32_t* used = n_used + g;
-          for (std::size_t jj = 0; jj < N; ++jj) {
-            const std::size_t j = Interleaved(jj, N);
-            if (i >= used[j]) continue;
-            float* c = out + base[j];
-            AddPair(c, w[0] + 2 * j);
-            AddPair(c + sz, w[1] + 2 * j);
-            AddPair(c + sy, w[2] + 2 * j);
-            AddPair(c + sy + sz, w[3] + 2 * j);
+        // Blocks of kScatterBlock samples: their stencils first, then the scatter, even samples
+        // before odd ones. A lane's consecutive samples, one voxel apart, share voxels, and the
+        // pair one read-modify-write stores often overlaps by one float the pair the next
+        // sample's loads (x and x + 1, then x + 1 and x + 2), which a store cannot forward: the
+        // load waits until the store has reached the cache. Two samples apart they rarely
+        // overlap. Measured on AMD Zen 1: the 3-view perspective back-projection 1.69-1.73x the
+        // scalar reference in sample order, 2.38-2.45x so (docs/BENCHMARKS.md).
+        HWY_ALIGN int32_t block_base[kScatterBlock * kLanes];
+        HWY_ALIGN float block_w[kScatterBlock * 8 * kLanes];
+        const int32_t* used = n_used + g;
+        for (int i0 = 0; i0 < max_n; i0 += kScatterBlock) {
+          const int i1 = i0 + kScatterBlock < max_n ? i0 + kScatterBlock : max_n;
+          for (int i = i0; i < i1; ++i) {
+            r.Locate(hn::Lt(hn::Set(di, i), n), vsz, vsy);
+            hn::Store(r.index, di, block_base + (i - i0) * N);
+            const auto fx = r.fx, fy = r.fy, fz = r.fz;
+            const auto w1 = hn::Mul(wv, fy), w0 = hn::Sub(wv, w1);
+            const auto w01 = hn::Mul(w0, fz), w00 = hn::Sub(w0, w01);
+            const auto w11 = hn::Mul(w1, fz), w10 = hn::Sub(w1, w11);
+            const auto a00 = hn::Mul(w00, fx), a01 = hn::Mul(w01, fx);
+            const auto a10 = hn::Mul(w10, fx), a11 = hn::Mul(w11, fx);
+            // The 4 x-pairs of every lane, pair k of lane j at wi[2 k N + 2 j].
+            float* wi = block_w + std::size_t(i - i0) * 8 * N;
+            hn::StoreInterleaved2(hn::Sub(w00, a00), a00, df, wi);
+            hn::StoreInterleaved2(hn::Sub(w01, a01), a01, df, wi + 2 * N);
+            hn::StoreInterleaved2(hn::Sub(w10, a10), a10, df, wi + 4 * N);
+            hn::StoreInterleaved2(hn::Sub(w11, a11), a11, df, wi + 6 * N);
+            r.Step();
           }
-          r.Step();
+          for (int parity = 0; parity < 2; ++parity) {
+            for (int i = i0 + parity; i < i1; i += 2) {
+              const int32_t* bi = block_base + (i - i0) * N;
+              const float* wi = block_w + std::size_t(i - i0) * 8 * N;
+              for (std::size_t jj = 0; jj < N; ++jj) {
+                const std::size_t j = Interleaved(jj, N);
+                if (i >= used[j]) continue;
+                float* c = out + bi[j];
+                AddPair(c, wi + 2 * j);
+                AddPair(c + sz, wi + 2 * N + 2 * j);
+                AddPair(c + sy, wi + 4 * N + 2 * j);
+                AddPair(c + sy + sz, wi + 6 * N + 2 * j);
+              }
+            }
+          }
         }
       }
     }
