@@ -2,7 +2,8 @@
 // orthographic and distorted perspective, on the paper's 100x150x100 grid with 3 and 180 views,
 // for the scalar reference kernels and the SIMD kernels (the instruction set the dispatch picks)
 // in the same run, with the ratio SIMD / scalar. Each instruction set this CPU has among AVX-512,
-// AVX2 and SSE4 runs in turn (Highway's dispatch restricted to it), then the dispatch's own pick.
+// AVX2 and SSE4 runs (Highway's dispatch restricted to it); each repeat runs every kernel once,
+// in turn, and each kernel keeps its best time. A release binary picks the first of them.
 // Usage: bench_projector [repeats=5] [--cpu-time] [--views3] [--fine]
 //   --cpu-time: time by the process's CPU time instead of the wall clock (for a loaded machine;
 //     then Msample/s is per thread, and the 2-thread rows measure the threading overhead);
