@@ -4,6 +4,8 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <utility>
+#include <vector>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -137,6 +139,11 @@ TagReading ReadTag(const cv::Mat& gray, const Board& board, const TagDetection& 
 bool DecodeQuad(const cv::Mat& gray, const Board& board, const Eigen::Vector2d quad[4],
                 const std::set<int>& skip, TagDetection* tag) {
   const int m = board.ModulesPerTag();
+  // The prints of the ids still open, made once for the 8 corner orders.
+  std::vector<std::pair<int, std::vector<uint8_t>>> prints;
+  for (int id = board.first_id; id < board.first_id + board.NumTags(); ++id) {
+    if (!skip.count(id)) prints.emplace_back(id, board.TagModules(id));
+  }
   for (int mirror = 0; mirror < 2; ++mirror) {
     for (int shift = 0; shift < 4; ++shift) {
       TagDetection candidate;
@@ -145,9 +152,8 @@ bool DecodeQuad(const cv::Mat& gray, const Board& board, const Eigen::Vector2d q
       }
       const ModuleSamples samples = SampleModules(gray, m, candidate.corner);
       if (samples.grid.empty()) return false;
-      for (int id = board.first_id; id < board.first_id + board.NumTags(); ++id) {
-        if (skip.count(id)) continue;
-        if (Verified(Compare(samples, board.TagModules(id), m, BorderModules(board)), board)) {
+      for (const auto& [id, printed] : prints) {
+        if (Verified(Compare(samples, printed, m, BorderModules(board)), board)) {
           candidate.id = id;
           *tag = candidate;
           return true;
