@@ -1,14 +1,19 @@
-// Helpers shared by the reconstruction tests: fine rendering (no inverse crime) and volume PSNR.
+// Helpers shared by the reconstruction tests: fine rendering (no inverse crime), volume PSNR,
+// the small simulated plume and the inputs of a run on it.
 #pragma once
 
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
+#include "tomofluid/calib/rig.hpp"
 #include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/synth/synth.hpp"
 #include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/volume.hpp"
@@ -66,5 +71,27 @@ struct NoisyBallBox {
     hull = VisualHull(grid, cameras, silhouettes);
   }
 };
+
+// The small simulated plume (SmokeSimOptions::Small): `frames` frames after 16 of warm-up.
+inline SynthOptions SmallPlumeOptions(int frames) {
+  SynthOptions synth;
+  synth.sim = SmokeSimOptions::Small();
+  synth.frames = frames;
+  synth.skip_frames = 16;
+  return synth;
+}
+
+// The inputs of a reconstruction of `recording_dir` through the rig of `rig_path` with
+// `config`, writing the .npy volumes only.
+inline ReconInputs RunInputs(const std::string& rig_path, const std::string& recording_dir,
+                             ReconConfig config) {
+  ReconInputs in;
+  in.rig_path = rig_path;
+  in.rig = calib::LoadRig(rig_path);
+  in.recording_dir = recording_dir;
+  in.config = std::move(config);
+  in.config.output = {true, false, false};
+  return in;
+}
 
 }  // namespace tomofluid::recon::testing

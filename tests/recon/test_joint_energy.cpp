@@ -217,17 +217,10 @@ TEST(JointEnergy, ReportedTermsMatchTheirDefinitionsAndFallOverTheRounds) {
 // descent). At relaxation 0.25 without the warped start it fell in all 4 rounds.
 TEST(JointEnergy, ReportYamlMatchesTheWrittenVolumesAndVelocities) {
   const tomofluid::testing::TempDir dir("tomofluid-joint-energy");
-  SynthOptions synth;
-  synth.sim = SmokeSimOptions::Small();
-  synth.frames = 4;
-  synth.skip_frames = 16;
-  Synthesize(synth, dir / "synth");
-  ReconInputs in;
-  in.rig_path = dir / "synth/rig.yaml";
-  in.rig = calib::LoadRig(in.rig_path);
-  in.recording_dir = dir / "synth/recording";
-  in.config = ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
-  in.config.output = {true, false, false};
+  Synthesize(testing::SmallPlumeOptions(4), dir / "synth");
+  ReconInputs in = testing::RunInputs(
+      dir / "synth/rig.yaml", dir / "synth/recording",
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml"));
   in.config.velocity = true;
   in.config.temporal.min_relative_change = 0.0;
   in.config.temporal.outer_iterations = 3;

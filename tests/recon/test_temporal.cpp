@@ -218,18 +218,10 @@ constexpr double kPlume25DegMarginDb = 0.15;
 
 TEST(Temporal, TomoFluidBeatsSartAndHullOnASmallPlume) {
   const tomofluid::testing::TempDir dir("tomofluid-temporal-plume");
-  SynthOptions synth;
-  synth.sim = SmokeSimOptions::Small();
-  synth.frames = 8;
-  synth.skip_frames = 16;
-  Synthesize(synth, dir / "synth");
+  Synthesize(testing::SmallPlumeOptions(8), dir / "synth");
   auto run = [&](const std::string& config_path, const std::string& name) {
-    ReconInputs in;
-    in.rig_path = dir / "synth/rig.yaml";
-    in.rig = calib::LoadRig(in.rig_path);
-    in.recording_dir = dir / "synth/recording";
-    in.config = ReconConfig::Load(config_path);
-    in.config.output = {true, false, false};
+    ReconInputs in = testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording",
+                                        ReconConfig::Load(config_path));
     in.config_path = config_path;
     const ReconSummary summary = Reconstruct(in, dir / name);
     EvalOptions eval;

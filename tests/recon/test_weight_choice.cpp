@@ -206,18 +206,11 @@ TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
 // One frame is enough for it (and for asking for more frames than the run has).
 TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
   const tomofluid::testing::TempDir dir("tomofluid-weight-choice");
-  SynthOptions synth;
-  synth.sim = SmokeSimOptions::Small();
-  synth.frames = 1;
-  synth.skip_frames = 16;
-  Synthesize(synth, dir / "synth");
-  ReconInputs in;
-  in.rig_path = dir / "synth/rig.yaml";
-  in.rig = calib::LoadRig(in.rig_path);
-  in.recording_dir = dir / "synth/recording";
-  in.config = ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
-                                {"solver.tv_weight=auto", "weight_choice.frames=3"});
-  in.config.output = {true, false, false};
+  Synthesize(testing::SmallPlumeOptions(1), dir / "synth");
+  const ReconInputs in = testing::RunInputs(
+      dir / "synth/rig.yaml", dir / "synth/recording",
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
+                        {"solver.tv_weight=auto", "weight_choice.frames=3"}));
   const ReconSummary summary = Reconstruct(in, dir / "out");
   ASSERT_TRUE(summary.weight_choice);
   EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
