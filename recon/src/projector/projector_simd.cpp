@@ -28,7 +28,7 @@ using DI = hn::RebindToSigned<DF>;
 // The back-projection's lanes: 8 with AVX-512 (16 measured 1.2-1.7x slower on AMD Zen 5: a
 // 512-bit store forwards slowly to the narrow loads of the read-modify-writes that read it
 // back), 4 on the other targets (on AMD Zen 1, which splits 256-bit operations in two, AVX2
-// with 4 lanes ran the back-projection 1.17-1.40x faster than with 8; docs/BENCHMARKS.md).
+// with 4 lanes ran the back-projection 1.07-1.19x faster than with 8; docs/BENCHMARKS.md).
 #if HWY_TARGET <= HWY_AVX3
 using BackDF = hn::CappedTag<float, 8>;
 #else
