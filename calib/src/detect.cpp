@@ -43,12 +43,18 @@ std::string DetectOptions::Check() const {
   return {};
 }
 
+// The detectors' revision, first in every cache key: raise it whenever a change to the code
+// (any layout's detector or refiner, mrgingham's retries) moves the corners found with the
+// same options, so that a corners.vnl written before is detected again instead of reused.
+// 2: the chessboard path's retry without CLAHE (before it, chessboard keys had no revision).
+constexpr int kDetectorRevision = 2;
+
 std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",
                                           "x_junction"};
-  return fmt::format("decimate {} refine_edges {} quad_sigma {} edge_margin {} refine {} sides {} "
-                     "aruco_subpix {} complete {}",
-                     quad_decimate, int(refine_edges), quad_sigma, edge_margin_px,
+  return fmt::format("rev {} decimate {} refine_edges {} quad_sigma {} edge_margin {} refine {} "
+                     "sides {} aruco_subpix {} complete {}",
+                     kDetectorRevision, quad_decimate, int(refine_edges), quad_sigma, edge_margin_px,
                      refine_corners ? kRefiners[static_cast<int>(corner_refiner)] : "none",
                      curved_sides ? "curved" : "straight", int(aruco_subpix),
                      int(complete_board && refine_corners) ? "1 quads" : "0");

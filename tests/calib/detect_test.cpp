@@ -425,6 +425,32 @@ TEST(CornersVnl, CacheKeyRecordsCompletion) {
   EXPECT_NE(unrefined.CacheKey().find("complete 0"), std::string::npos);
 }
 
+// A cache written by an older detector (its key without the revision, as chessboard caches
+// were before the CLAHE retry) is detected again, not reused.
+TEST(CornersVnl, CacheOfAnOlderDetectorRevisionIsDetectedAgain) {
+  const std::string key = DetectOptions{}.CacheKey();
+  ASSERT_EQ(key.rfind("rev ", 0), 0u) << key;
+  TempDir dir("vnl-rev");
+  const Board board = OurGrid();
+  const std::vector<std::string> paths = {dir / "img0.png"};
+  ASSERT_TRUE(cv::imwrite(paths[0], RenderBoard(board, TankPinhole(),
+                                                BoardPose(board, 10.0, -5.0, {0.0, 0.0, 0.6}),
+                                                RealisticRender())
+                                        .image));
+  DetectRunSummary first, again;
+  DetectImages(board, paths, dir / "corners.vnl", {}, {}, &first);
+  // The same file as an older build wrote it: the key without its revision.
+  std::string text = testing::ReadText(dir / "corners.vnl");
+  const std::string revision = key.substr(0, key.find(' ', 4) + 1);  // "rev N "
+  ASSERT_NE(text.find(revision), std::string::npos);
+  text.erase(text.find(revision), revision.size());
+  testing::WriteText(dir / "corners.vnl", text);
+  DetectImages(board, paths, dir / "corners.vnl", {}, {}, &again);
+  EXPECT_EQ(first.cached, 0);
+  EXPECT_EQ(again.cached, 0);
+  EXPECT_EQ(again.corners, first.corners);
+}
+
 // DetectImages reuses the cache: a second run reads no image (here: the images are gone).
 TEST(CornersVnl, DetectImagesReusesTheCache) {
   TempDir dir("vnl");
