@@ -112,30 +112,40 @@ std::string TagSpacingMismatch(const Board& board, const TagSpacingFit& fit) {
       fit.tag_spacing, fit.StandardError(), fit.tag_pairs, fit.images, board.tag_spacing);
 }
 
-double HomographyRms_px(const Board& board, const std::vector<TagCorner>& corners,
-                        Eigen::Matrix3d* pixel_from_board) {
-  std::vector<cv::Point2d> board_xy, pixels;
-  for (const TagCorner& c : corners) {
-    if (!board.HasTag(c.tag_id) || !c.pixel.allFinite()) continue;
-    const Eigen::Vector3d p = board.CornerPoint(c.tag_id, c.corner);
-    board_xy.emplace_back(p.x(), p.y());
-    pixels.emplace_back(c.pixel.x(), c.pixel.y());
+std::optional<Eigen::Matrix3d> FitHomography(const std::vector<Eigen::Vector2d>& plane,
+                                             const std::vector<Eigen::Vector2d>& pixels) {
+  if (plane.size() < 4 || plane.size() != pixels.size()) return std::nullopt;
+  std::vector<cv::Point2d> from, to;
+  for (size_t i = 0; i < plane.size(); ++i) {
+    from.emplace_back(plane[i].x(), plane[i].y());
+    to.emplace_back(pixels[i].x(), pixels[i].y());
   }
-  if (board_xy.size() < 4) return NAN;
   // Method 0: least squares over all points (then Levenberg-Marquardt on the reprojection error),
   // no RANSAC: every corner counts, as in a solve.
-  const cv::Mat h = cv::findHomography(board_xy, pixels, 0);
-  if (h.empty()) return NAN;
+  const cv::Mat h = cv::findHomography(from, to, 0);
+  if (h.empty()) return std::nullopt;
   Eigen::Matrix3d m;
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 3; ++c) m(r, c) = h.at<double>(r, c);
   }
+  return m;
+}
+
+double HomographyRms_px(const Board& board, const std::vector<TagCorner>& corners,
+                        Eigen::Matrix3d* pixel_from_board) {
+  std::vector<Eigen::Vector2d> board_xy, pixels;
+  for (const TagCorner& c : corners) {
+    if (!board.HasTag(c.tag_id) || !c.pixel.allFinite()) continue;
+    board_xy.push_back(board.CornerPoint(c.tag_id, c.corner).head<2>());
+    pixels.push_back(c.pixel);
+  }
+  const std::optional<Eigen::Matrix3d> m = FitHomography(board_xy, pixels);
+  if (!m) return NAN;
   double sum = 0;
   for (size_t i = 0; i < board_xy.size(); ++i) {
-    const Eigen::Vector2d predicted = Apply(m, {board_xy[i].x, board_xy[i].y});
-    sum += (predicted - Eigen::Vector2d(pixels[i].x, pixels[i].y)).squaredNorm();
+    sum += (Apply(*m, board_xy[i]) - pixels[i]).squaredNorm();
   }
-  if (pixel_from_board) *pixel_from_board = m;
+  if (pixel_from_board) *pixel_from_board = *m;
   return std::sqrt(sum / board_xy.size());
 }
 

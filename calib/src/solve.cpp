@@ -14,6 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include "solve_internal.hpp"
+#include "tomofluid/calib/board_fit.hpp"
 #include "tomofluid/calib/solve_diagnostics.hpp"
 
 namespace tomofluid::calib {
@@ -188,9 +189,38 @@ void CheckConnected(const std::vector<RigCameraSpec>& cameras, const std::vector
   }
 }
 
+// Corner i against the corners around it in its image: its pixel minus where the homography
+// (board plane -> pixel) of the `count` corners nearest to it on the board (same camera and
+// time, itself left out) puts it. Over a few tags a lens is nearly projective, so this is small
+// for a corner the lens model misfits (a model extrapolated to the imager's edge) and large for
+// a wrong corner. NaN with fewer than `count` such corners or no homography.
+Eigen::Vector2d LocalHomographyResidual(const std::vector<Observation>& corners, size_t i,
+                                        int count) {
+  const Observation& o = corners[i];
+  std::vector<std::pair<double, size_t>> near;
+  for (size_t j = 0; j < corners.size(); ++j) {
+    const Observation& p = corners[j];
+    if (j == i || p.camera != o.camera || p.time != o.time || !p.active) continue;
+    near.push_back({(p.p_board - o.p_board).head<2>().squaredNorm(), j});
+  }
+  if (static_cast<int>(near.size()) < count) return Eigen::Vector2d::Constant(NAN);
+  std::partial_sort(near.begin(), near.begin() + count, near.end());
+  std::vector<Eigen::Vector2d> plane, pixels;
+  for (int k = 0; k < count; ++k) {
+    plane.push_back(corners[near[k].second].p_board.head<2>());
+    pixels.push_back(corners[near[k].second].pixel);
+  }
+  const std::optional<Eigen::Matrix3d> h = FitHomography(plane, pixels);
+  if (!h) return Eigen::Vector2d::Constant(NAN);
+  return o.pixel - (*h * o.p_board.head<2>().homogeneous()).hnormalized();
+}
+
 // Recomputes the residuals after a solve, and drops the active corners whose residual exceeds
-// outlier_k times their camera's robust sigma (into result->dropped, as `round`). Returns how many
-// it dropped.
+// outlier_k times their camera's robust sigma (into result->dropped, as `round`), unless they
+// agree with the corners around them in the image (LocalHomographyResidual within outlier_k
+// sigma and within half the residual): then the residual is mostly the model's misfit there,
+// not a wrong corner, and the corner is kept (into result->systematic). Returns how many it
+// dropped.
 int DropOutliers(const std::vector<ModelInfo>& models, const State& state,
                  const std::vector<RigView>& views, const RigSolveOptions& options, int round,
                  std::vector<Observation>* observations, RigSolveResult* result) {
@@ -206,16 +236,39 @@ int DropOutliers(const std::vector<ModelInfo>& models, const State& state,
   }
   std::vector<double> sigma(num_cameras);
   for (int c = 0; c < num_cameras; ++c) sigma[c] = RobustSigma(per_camera[c]);
-  int dropped = 0;
+  std::vector<size_t> candidates;
   for (size_t i = 0; i < corners.size(); ++i) {
-    Observation& o = corners[i];
-    if (!o.active || !residuals[i].allFinite()) continue;
-    const double norm = residuals[i].norm();
-    if (norm > options.outlier_k * sigma[o.camera]) {
-      o.active = false;
-      ++dropped;
-      result->dropped.push_back({RefOf(o, views), norm, round});
+    const Observation& o = corners[i];
+    if (o.active && residuals[i].allFinite() &&
+        residuals[i].norm() > options.outlier_k * sigma[o.camera]) {
+      candidates.push_back(i);
     }
+  }
+  // Decide on the residuals as they were, before this round drops any; `systematic` is the
+  // latest round's (that of the final solve unless max_outlier_rounds cut the rounds short).
+  result->systematic.clear();
+  std::vector<bool> drop(candidates.size(), true);
+  for (size_t n = 0; n < candidates.size(); ++n) {
+    const size_t i = candidates[n];
+    const Eigen::Vector2d local =
+        options.outlier_neighbours > 0
+            ? LocalHomographyResidual(corners, i, options.outlier_neighbours)
+            : Eigen::Vector2d::Constant(NAN);
+    const double limit = options.outlier_k * sigma[corners[i].camera];
+    // Most of the residual must be the neighbourhood's: a corner whose own bias nears the
+    // limit (a tag at a grazing angle) is not excused by sitting just inside it locally.
+    if (local.allFinite() && local.norm() <= std::min(limit, 0.5 * residuals[i].norm())) {
+      drop[n] = false;
+      result->systematic.push_back({RefOf(corners[i], views), residuals[i].norm(), round});
+    }
+  }
+  int dropped = 0;
+  for (size_t n = 0; n < candidates.size(); ++n) {
+    if (!drop[n]) continue;
+    Observation& o = corners[candidates[n]];
+    o.active = false;
+    ++dropped;
+    result->dropped.push_back({RefOf(o, views), residuals[candidates[n]].norm(), round});
   }
   return dropped;
 }
@@ -433,6 +486,10 @@ std::string RigSolveOptions::Check() const {
   if (!(model_selection_tolerance >= 0) || !std::isfinite(model_selection_tolerance)) {
     return fmt::format("RigSolveOptions::model_selection_tolerance = {}, expected >= 0",
                        model_selection_tolerance);
+  }
+  if (outlier_neighbours < 0) {
+    return fmt::format("RigSolveOptions::outlier_neighbours = {}, expected >= 0 (0: off)",
+                       outlier_neighbours);
   }
   if (max_outlier_rounds < 0) {
     return fmt::format("RigSolveOptions::max_outlier_rounds = {}, expected >= 0",

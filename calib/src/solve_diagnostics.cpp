@@ -133,6 +133,24 @@ std::vector<std::string> DiagnoseSolve(const Board& board, const std::vector<Rig
       for (size_t i = 1; i < causes.size(); ++i) line += "; or " + causes[i];
       warnings.push_back(line);
     }
+    std::vector<const DroppedCorner*> systematic;
+    for (const DroppedCorner& k : result.systematic) {
+      if (k.camera == static_cast<int>(c)) systematic.push_back(&k);
+    }
+    if (!systematic.empty()) {
+      const DroppedCorner& worst = **std::max_element(
+          systematic.begin(), systematic.end(),
+          [](const DroppedCorner* a, const DroppedCorner* b) { return a->residual_px < b->residual_px; });
+      warnings.push_back(fmt::format(
+          "camera '{}': {} {} the lens model misses by more than the outlier limit but {} "
+          "with the corners around {} (kept; worst {:.2f} px, {} tag {} corner {}, in the "
+          "imager's {}): the model does not fit there; try more distortion terms (--model "
+          "auto) or views that cover that part of the imager",
+          camera.name, systematic.size(), systematic.size() == 1 ? "corner" : "corners",
+          systematic.size() == 1 ? "agrees" : "agree", systematic.size() == 1 ? "it" : "them",
+          worst.residual_px, worst.image, worst.tag_id, worst.corner,
+          Region(worst.x_px, worst.y_px, width, height)));
+    }
     if (!sparse_views.empty()) {
       std::string names;
       for (size_t i = 0; i < sparse_views.size() && i < 5; ++i) names += (i ? ", " : "") + sparse_views[i];

@@ -94,12 +94,20 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
                          quote(r.image), r.tag_id, r.corner, r.dx_px, r.dy_px, r.norm_px());
     }
   }
-  out += fmt::format("dropped:   # {} corners, by the outlier rounds\n", result.dropped.size());
-  for (const DroppedCorner& d : result.dropped) {
-    out += fmt::format("  - {{camera: {}, image: {}, tag: {}, corner: {}, residual_px: {:.4f}, "
-                       "round: {}}}\n",
-                       quote(result.rig.cameras[d.camera].name), quote(d.image), d.tag_id,
-                       d.corner, d.residual_px, d.round);
+  auto corner_list = [&](const char* heading, const std::vector<DroppedCorner>& list) {
+    out += fmt::format(heading, list.size());
+    for (const DroppedCorner& d : list) {
+      out += fmt::format("  - {{camera: {}, image: {}, tag: {}, corner: {}, residual_px: {:.4f}, "
+                         "round: {}}}\n",
+                         quote(result.rig.cameras[d.camera].name), quote(d.image), d.tag_id,
+                         d.corner, d.residual_px, d.round);
+    }
+  };
+  corner_list("dropped:   # {} corners, by the outlier rounds\n", result.dropped);
+  if (!result.systematic.empty()) {
+    corner_list("kept_systematic:   # {} corners beyond the outlier limit that agree with the "
+                "corners around them (the model's misfit, kept)\n",
+                result.systematic);
   }
   if (!plots.empty()) {
     out += "plots:   # PNG files beside this report (docs/calibration.md)\n";

@@ -456,8 +456,16 @@ TEST(Solve, TelecentricRadialDistortion) {
   // Without it the distortion stays in the residuals.
   spec.orthographic_radial_terms = 0;
   const RigSolveResult without = SolveRig(board, {spec}, views);
-  std::printf("without k1: RMS %.4f px\n", without.stats[0].rms_px);
+  std::printf("without k1: RMS %.4f px, %d dropped, %zu kept as the model's misfit\n",
+              without.stats[0].rms_px, without.stats[0].dropped, without.systematic.size());
   EXPECT_GT(without.stats[0].rms_px, 5 * kNoise_px);
+  // The corners at the imager's edge that the missing term misses by up to 12 px are right
+  // (they agree with their neighbours): they are kept and named, not dropped as outliers.
+  EXPECT_EQ(without.stats[0].dropped, 0);
+  EXPECT_GT(without.systematic.size(), 10u);
+  EXPECT_NE(::testing::PrintToString(without.warnings).find("the model does not fit there"),
+            std::string::npos);
+  EXPECT_TRUE(with_k1.systematic.empty());
   // The rig file keeps the term (recon reads it through CameraModel).
   TempDir dir("solve_telecentric");
   SaveRig(with_k1.rig, dir / "rig.yaml");

@@ -163,6 +163,11 @@ void AddSolveFlags(CLI::App* cmd, SolveArgs* args) {
                   "drop corners whose residual exceeds k x the camera's robust sigma, then re-solve "
                   "(0: keep all)")
       ->capture_default_str();
+  cmd->add_option("--outlier-neighbours", args->solve.outlier_neighbours,
+                  "keep a corner beyond the outlier limit that the homography of this many "
+                  "corners nearest to it puts within the limit: the model's misfit, not a wrong "
+                  "corner (0: drop on the residual alone)")
+      ->capture_default_str();
   cmd->add_option("--outlier-rounds", args->solve.max_outlier_rounds,
                   "at most this many drop-and-re-solve rounds")->capture_default_str();
   cmd->add_option("--max-iterations", args->solve.max_iterations,

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,11 @@ TagSpacingFit FitTagSpacing(const Board& board, const std::vector<std::vector<Ta
 // (the gap between two tags / a tag's black square) and fix tagSpacing". Disagreement: more
 // than max(0.02, 4 standard errors) apart, with at least 4 pairs.
 std::string TagSpacingMismatch(const Board& board, const TagSpacingFit& fit);
+
+// The homography (plane x, y -> pixel) fitted to the point pairs by least squares over all
+// of them (cv::findHomography, method 0: no RANSAC); nullopt for fewer than 4 pairs or no fit.
+std::optional<Eigen::Matrix3d> FitHomography(const std::vector<Eigen::Vector2d>& plane,
+                                             const std::vector<Eigen::Vector2d>& pixels);
 
 // The homography (board x, y in metres -> pixel) fitted by least squares to `corners` and the
 // RMS of its residual norms (sqrt(sum |r|^2 / n)), px. NaN for fewer than 4 corners. On a lens

@@ -71,6 +71,15 @@ struct RigSolveOptions {
   // the 0.3-2.7 px biases of tags seen at grazing angles (issue 4). 0 turns rejection off.
   double outlier_k = 5.0;
   int max_outlier_rounds = 6;
+  // A corner beyond outlier_k sigma is kept when it lies within outlier_k sigma, and within
+  // half its residual, of where the homography of the `outlier_neighbours` corners nearest to
+  // it on the board (in its image) puts it: it agrees with the corners around it, so the
+  // residual is mostly the model's misfit there (RigSolveResult::systematic, and a warning),
+  // which dropping would hide, not a wrong corner.
+  // Measured on three Pixel 7 photographs (docs/BENCHMARKS.md): the corners dropped at the
+  // imager's edge agreed with an independent detector's within 0.11 px. 0: drop on the
+  // residual alone.
+  int outlier_neighbours = 12;
   // A weak prior on every distortion coefficient (all intrinsics after fx, fy, cx, cy of mrcal
   // models): each costs (coefficient / sigma)^2 px^2, like one corner's residual of
   // coefficient / sigma px. It keeps the rational OPENCV8/12 terms out of their degenerate
@@ -189,6 +198,9 @@ struct RigSolveResult {
   // world_from_board of every board pose index (NaN where no camera saw it).
   std::vector<std::array<double, 6>> rt_world_from_board;
   std::vector<DroppedCorner> dropped;
+  // Corners beyond outlier_k sigma kept because their neighbours share the residual
+  // (RigSolveOptions::outlier_neighbours), as the last outlier round found them.
+  std::vector<DroppedCorner> systematic;
   std::vector<CornerResidual> residuals;  // every kept corner after the final solve
   int outlier_rounds = 0;  // solves after the first one
   bool converged = false;  // Ceres' last termination: converged (not iteration limit / failure)

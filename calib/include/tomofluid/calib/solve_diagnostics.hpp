@@ -32,7 +32,8 @@ struct SolveDiagnosticsOptions {
 };
 
 // The warnings for a finished solve of `views` (SolveRig's input) on `board`. Uses the result's
-// cameras (imager size, name), stats, dropped corners and tag_spacing_fit.
+// cameras (imager size, name), stats, dropped corners, the corners kept as the model's
+// systematic misfit (RigSolveResult::systematic) and tag_spacing_fit.
 std::vector<std::string> DiagnoseSolve(const Board& board, const std::vector<RigView>& views,
                                        const RigSolveResult& result,
                                        const SolveDiagnosticsOptions& options = {});
