@@ -139,8 +139,9 @@ std::vector<std::string> DiagnoseSolve(const Board& board, const std::vector<Rig
     }
     if (!systematic.empty()) {
       const DroppedCorner& worst = **std::max_element(
-          systematic.begin(), systematic.end(),
-          [](const DroppedCorner* a, const DroppedCorner* b) { return a->residual_px < b->residual_px; });
+          systematic.begin(), systematic.end(), [](const DroppedCorner* a, const DroppedCorner* b) {
+            return a->residual_px < b->residual_px;
+          });
       warnings.push_back(fmt::format(
           "camera '{}': {} {} the lens model misses by more than the outlier limit but {} "
           "with the corners around {} (kept; worst {:.2f} px, {} tag {} corner {}, in the "
