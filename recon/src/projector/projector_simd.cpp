@@ -39,12 +39,74 @@ using BackDI = hn::RebindToSigned<BackDF>;
 // samples first, then odd: see BackwardBundles).
 constexpr int kScatterBlock = 4;
 
+// The x86 targets whose pair loads and float-to-int conversions below use raw intrinsics (the
+// ones this project measures and tests on AMD Zen 1; AVX-512 keeps Highway's generic ops).
+#if HWY_ARCH_X86 && (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_SSE4)
+#define TOMOFLUID_PAIRS_X86 1
+#else
+#define TOMOFLUID_PAIRS_X86 0
+#endif
+
+#if TOMOFLUID_PAIRS_X86
+// The 64-bit pairs at p0 and p1 as one 128-bit register (p0's in the low half).
+HWY_INLINE __m128 PairsOf(const float* HWY_RESTRICT p0, const float* HWY_RESTRICT p1) {
+  const __m128 lo = _mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p0)));
+  return _mm_loadh_pi(lo, reinterpret_cast<const __m64*>(p1));
+}
+#endif
+
+// Truncation to int of coordinates that are >= 0 and far below 2^31 (inside the padded box):
+// the plain conversion instruction, without the fix-up for out-of-range inputs that
+// hn::ConvertTo adds (5 instructions instead of 1 on x86).
+template <class D>
+HWY_INLINE hn::Vec<hn::RebindToSigned<D>> TruncateToInt(D d, hn::Vec<D> v) {
+  (void)d;
+#if TOMOFLUID_PAIRS_X86
+  if constexpr (sizeof(v.raw) == 16) {
+    return hn::Vec<hn::RebindToSigned<D>>{_mm_cvttps_epi32(v.raw)};
+#if HWY_TARGET == HWY_AVX2
+  } else if constexpr (sizeof(v.raw) == 32) {
+    return hn::Vec<hn::RebindToSigned<D>>{_mm256_cvttps_epi32(v.raw)};
+#endif
+  } else {
+    return hn::ConvertTo(hn::RebindToSigned<D>(), v);
+  }
+#else
+  return hn::ConvertTo(hn::RebindToSigned<D>(), v);
+#endif
+}
+
 // lo[k] = base[index[k]], hi[k] = base[index[k] + 1] for the lanes of d: the two x-neighbours
-// of a stencil row, one 64-bit load a lane. On the CPU measured (AMD Zen 5) scalar loads beat
-// the hardware gathers of AVX2 and AVX-512 about twofold here, and pairs halve the loads.
+// of a stencil row, one 64-bit load a lane. On the CPUs measured (AMD Zen 5, Zen 1) scalar loads
+// beat the hardware gathers of AVX2 and AVX-512 about twofold here, and pairs halve the loads.
+// With 4 or 8 lanes on x86 the pairs go straight into registers in the order (0, 1 | 4, 5) and
+// (2, 3 | 6, 7), so that one in-lane shuffle (shufps) per half splits them in lane order: no
+// cross-lane permute (slow on Zen 1) and no round trip through memory.
 template <class D>
 HWY_INLINE void LoadPairs(D d, const float* HWY_RESTRICT base, const int32_t* HWY_RESTRICT index,
                           hn::Vec<D>& lo, hn::Vec<D>& hi) {
+#if TOMOFLUID_PAIRS_X86
+  if constexpr (sizeof(lo.raw) == 16) {
+    const __m128 a = PairsOf(base + index[0], base + index[1]);
+    const __m128 b = PairsOf(base + index[2], base + index[3]);
+    lo = hn::Vec<D>{_mm_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0))};
+    hi = hn::Vec<D>{_mm_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1))};
+    return;
+  }
+#if HWY_TARGET == HWY_AVX2
+  if constexpr (sizeof(lo.raw) == 32) {
+    const __m256 a = _mm256_insertf128_ps(
+        _mm256_castps128_ps256(PairsOf(base + index[0], base + index[1])),
+        PairsOf(base + index[4], base + index[5]), 1);
+    const __m256 b = _mm256_insertf128_ps(
+        _mm256_castps128_ps256(PairsOf(base + index[2], base + index[3])),
+        PairsOf(base + index[6], base + index[7]), 1);
+    lo = hn::Vec<D>{_mm256_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0))};
+    hi = hn::Vec<D>{_mm256_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1))};
+    return;
+  }
+#endif
+#endif
   HWY_ALIGN float pairs[2 * kLanes];
   for (std::size_t j = 0; j < hn::Lanes(d); ++j) std::memcpy(pairs + 2 * j, base + index[j], 8);
   hn::LoadInterleaved2(d, pairs, lo, hi);
@@ -89,8 +151,7 @@ struct RayLanes {
   // The trilinear stencil; sz, sy: the padded strides.
   void Locate(hn::Mask<DIn> active, hn::Vec<DIn> sz, hn::Vec<DIn> sy) {
     const D df;
-    const DIn di;
-    const auto ix = hn::ConvertTo(di, gx), iy = hn::ConvertTo(di, gy), iz = hn::ConvertTo(di, gz);
+    const auto ix = TruncateToInt(df, gx), iy = TruncateToInt(df, gy), iz = TruncateToInt(df, gz);
     fx = hn::Sub(gx, hn::ConvertTo(df, ix));
     fy = hn::Sub(gy, hn::ConvertTo(df, iy));
     fz = hn::Sub(gz, hn::ConvertTo(df, iz));
@@ -99,13 +160,12 @@ struct RayLanes {
   // The bilinear stencil of planar lanes; plane: the padded offset of their plane (fy unused).
   void LocatePlanar(hn::Mask<DIn> active, hn::Vec<DIn> sz, hn::Vec<DIn> plane) {
     const D df;
-    const DIn di;
-    const auto ix = hn::ConvertTo(di, gx), iz = hn::ConvertTo(di, gz);
+    const auto ix = TruncateToInt(df, gx), iz = TruncateToInt(df, gz);
     fx = hn::Sub(gx, hn::ConvertTo(df, ix));
     fz = hn::Sub(gz, hn::ConvertTo(df, iz));
     index = hn::IfThenElseZero(active, hn::Add(hn::Add(ix, hn::Mul(iz, sz)), plane));
   }
-  hn::Vec<DIn> Plane(hn::Vec<DIn> sy) const { return hn::Mul(hn::ConvertTo(DIn(), gy), sy); }
+  hn::Vec<DIn> Plane(hn::Vec<DIn> sy) const { return hn::Mul(TruncateToInt(D(), gy), sy); }
   void Step() {
     gx = hn::Add(gx, dx);
     gy = hn::Add(gy, dy);
