@@ -5,12 +5,12 @@
 #include <string>
 
 #include <gtest/gtest.h>
-#include <hwy/targets.h>
 
 #include "recon_scenes.hpp"
 #include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/simd_targets.hpp"
 #include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
@@ -112,6 +112,13 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
     }
     ASSERT_GT(max_value, 0.0);
     EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
+    // Orthographic rings with one ray per pixel run the whole-view forward projection on stacks
+    // of 8 planes where the instruction set has that kernel.
+    const std::string target = simd.KernelName();
+    if (simd.plane_separable() && options.supersample == 1 && (target == "AVX2" || target == "SSE4")) {
+      EXPECT_TRUE(simd.UsesStacks(view)) << "view " << view;
+    }
+    EXPECT_FALSE(scalar.UsesStacks(view));
     std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
     scalar.BackwardPadded(y.data(), view, &back_a);
     simd.BackwardPadded(y.data(), view, &back_b);
@@ -145,11 +152,11 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
 // restricted to it; their back-projections differ in lanes), then the dispatch's own pick.
 TEST(Projector, SimdMatchesScalarReference) {
   const Grid grid = TestGrid(37, 23, 29);
-  const int64_t supported = hwy::SupportedTargets();
+  std::vector<int64_t> targets = ComparedSimdTargets();
+  targets.push_back(0);
   int tested = 0;
-  for (const int64_t target : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4), int64_t(0)}) {
-    if (target != 0 && !(supported & target)) continue;
-    hwy::SetSupportedTargetsForTest(target == 0 ? 0 : target | HWY_SCALAR);
+  for (const int64_t target : targets) {
+    RestrictSimdTarget(target);
     const std::string kernel = Projector(grid, DistortedRing(grid, {0})).KernelName();
     SCOPED_TRACE(kernel);
     EXPECT_FALSE(kernel.empty());
@@ -159,7 +166,7 @@ TEST(Projector, SimdMatchesScalarReference) {
     ExpectSimdMatchesScalar(grid, DistortedRing(grid, {200}), {0.5, 3});
     ++tested;
   }
-  hwy::SetSupportedTargetsForTest(0);
+  RestrictSimdTarget(0);
   EXPECT_GE(tested, 2);
 }
 

@@ -19,12 +19,12 @@
 #include <vector>
 
 #include <fmt/format.h>
-#include <hwy/targets.h>
 #include <omp.h>
 
 #include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/pixel_binning.hpp"
 #include "tomofluid/recon/projector.hpp"
+#include "tomofluid/recon/simd_targets.hpp"
 #include "tomofluid/synth/synthetic_rig.hpp"
 
 using namespace tomofluid::recon;
@@ -54,11 +54,13 @@ int main(int argc, char** argv) {
   grid.voxel_size_m = 1e-3;
   grid.origin_m = -0.5e-3 * Eigen::Vector3d(100, 150, 100);
   const Volume volume = BlobPhantom(grid, RandomBlobs(grid, 8, 1));
+  // The padded volume: the same for every projector of this grid, so padded once (by the
+  // first call below), outside every timed call.
+  std::vector<float> padded;
   // One forward and one back projection of every view, seconds (added to *forward_s, *back_s
   // as a minimum: the best of the calls so far).
   auto time_once = [&](const Projector& projector, double* forward_s, double* back_s) {
-    std::vector<float> padded;
-    projector.Pad(volume, &padded);
+    if (padded.empty()) projector.Pad(volume, &padded);
     std::vector<std::vector<float>> images(projector.num_views());
     for (int v = 0; v < projector.num_views(); ++v)
       images[v].resize(std::size_t(projector.width(v)) * projector.height(v));
@@ -103,7 +105,7 @@ int main(int argc, char** argv) {
     }
     return 0;
   }
-  const int64_t all = hwy::SupportedTargets();
+  const std::vector<int64_t> targets = ComparedSimdTargets();  // before any restriction
   std::printf("%-12s %5s %7s %8s %-16s %14s %14s %10s %10s %9s %9s\n", "camera", "views",
               "threads", "samples", "kernel", "fwd Msample/s", "back Msample/s", "fwd ms",
               "back ms", "fwd ratio", "back ratio");
@@ -127,8 +129,7 @@ int main(int argc, char** argv) {
                   scalar.width(0), scalar.height(0), use);
       // 0: the scalar reference; then one instruction set at a time.
       std::vector<int64_t> kernels = {0};
-      for (const int64_t t : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4)})
-        if (all & t) kernels.push_back(t);
+      for (const int64_t t : targets) kernels.push_back(t);
       for (int threads : {1, 2}) {
         omp_set_num_threads(threads);
         // Each repeat runs every kernel once in turn, so a slow spell of this machine's clock
@@ -137,11 +138,11 @@ int main(int argc, char** argv) {
         std::vector<double> best_f(kernels.size(), 1e30), best_b(kernels.size(), 1e30);
         for (int r = 0; r < repeats; ++r)
           for (std::size_t k = 0; k < kernels.size(); ++k) {
-            if (kernels[k] != 0) hwy::SetSupportedTargetsForTest(kernels[k] | HWY_SCALAR);
+            if (kernels[k] != 0) RestrictSimdTarget(kernels[k]);
             time_once(kernels[k] != 0 ? vector : scalar, &best_f[k], &best_b[k]);
           }
         for (std::size_t k = 0; k < kernels.size(); ++k) {
-          if (kernels[k] != 0) hwy::SetSupportedTargetsForTest(kernels[k] | HWY_SCALAR);
+          if (kernels[k] != 0) RestrictSimdTarget(kernels[k]);
           const Projector& projector = kernels[k] != 0 ? vector : scalar;
           std::printf("%-12s %5d %7d %8.2e %-16s %14.1f %14.1f %10.2f %10.2f %9.2f %9.2f\n", kind,
                       n_views, threads, double(samples), projector.KernelName().c_str(),
@@ -151,6 +152,6 @@ int main(int argc, char** argv) {
       }
     }
   }
-  hwy::SetSupportedTargetsForTest(0);  // back to what the CPU has
+  RestrictSimdTarget(0);  // back to what the CPU has
   return 0;
 }

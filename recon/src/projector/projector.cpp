@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 
@@ -460,7 +461,50 @@ void Projector::BuildBundles() {
       vw.chunk_hi.push_back(hi);
       vw.chunk_samples.push_back(samples);
     }
+    BuildStacks(&vw);
   }
+}
+
+void Projector::BuildStacks(View* vw) const {
+  vw->stacks.clear();
+  if (!plane_separable_ || vw->supersample != 1) return;
+  // Plane by plane, each pixel's ray joins the open stack of its image column (u) if that
+  // stack ends on the plane before and has the same x/z geometry, bit for bit; else it opens a
+  // new one. Bit equality, not the camera kind, decides: any view whose columns share their
+  // geometry across planes gets stacks.
+  auto same = [](const RayRecord& a, const RayStack& s) {
+    return std::memcmp(&a.start[0], &s.sx, 4) == 0 && std::memcmp(&a.start[2], &s.sz, 4) == 0 &&
+           std::memcmp(&a.step[0], &s.dx, 4) == 0 && std::memcmp(&a.step[2], &s.dz, 4) == 0 &&
+           std::memcmp(&a.dt_m, &s.dt, 4) == 0 && a.n == s.n;
+  };
+  std::vector<int32_t> open(vw->width, -1);  // per image column: its open stack, or -1
+  int64_t lane_steps = 0;
+  for (int py = 0; py < ny_p_; ++py)
+    for (int32_t k = vw->plane_offsets[py]; k < vw->plane_offsets[py + 1]; ++k) {
+      const int32_t p = vw->plane_pixels[k];
+      const RayRecord& r = vw->rays[p];
+      if (r.n == 0) continue;
+      int32_t& o = open[p % vw->width];
+      if (o >= 0) {
+        RayStack& s = vw->stacks[o];
+        if (s.py0 + s.count == py && s.count < kStackLanes && same(r, s)) {
+          s.pixel[s.count++] = p;
+          continue;
+        }
+      }
+      RayStack s{};
+      s.sx = r.start[0], s.sz = r.start[2], s.dx = r.step[0], s.dz = r.step[2], s.dt = r.dt_m;
+      s.n = r.n, s.py0 = py, s.count = 1;
+      std::fill(s.pixel, s.pixel + kStackLanes, -1);
+      s.pixel[0] = p;
+      o = int32_t(vw->stacks.size());
+      vw->stacks.push_back(s);
+      lane_steps += int64_t(kStackLanes) * r.n;
+    }
+  // Keep them only where they waste fewer lanes than the bundles do.
+  int64_t bundle_steps = 0;
+  for (const RayBundle& b : vw->bundles) bundle_steps += int64_t(b.max_n) * kBundleLanes;
+  if (lane_steps > bundle_steps) vw->stacks.clear();
 }
 
 Projector Projector::TrimmedTo(const std::vector<float>& free_padded) const {
@@ -505,6 +549,10 @@ Projector Projector::TrimmedTo(const std::vector<float>& free_padded) const {
 
 std::string Projector::KernelName() const {
   return options_.simd ? simd::TargetName() : "scalar reference";
+}
+
+bool Projector::UsesStacks(int view) const {
+  return options_.simd && !views_.at(view).stacks.empty() && simd::HasForwardStacks();
 }
 
 double Projector::LaneUtilization(int view) const {
@@ -591,6 +639,18 @@ void Projector::ForwardPadded(const std::vector<float>& padded, int view, float*
   }
   // Pixels whose rays all miss the box are in no bundle; every chunk holds whole pixels.
   std::fill(image, image + num_pixels, 0.0f);
+  if (UsesStacks(view)) {
+    constexpr std::size_t kStacksPerTask = 32;
+    const std::size_t count = vw.stacks.size();
+    const int num_tasks = int((count + kStacksPerTask - 1) / kStacksPerTask);
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int t = 0; t < num_tasks; ++t) {
+      const std::size_t s0 = std::size_t(t) * kStacksPerTask;
+      simd::ForwardStacks(vw.stacks.data() + s0, std::min(kStacksPerTask, count - s0), x, sz, sy,
+                          image);
+    }
+    return;
+  }
   const int num_chunks = int(vw.chunk_offsets.size()) - 1;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int c = 0; c < num_chunks; ++c) {

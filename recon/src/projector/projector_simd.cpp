@@ -244,6 +244,112 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
   }
 }
 
+// Stacks: the 8 lanes sample the same (x, z) positions on 8 planes, so the stencil (base index
+// and bilinear weights) is computed once per sample for all of them, and no lane is ever idle
+// (they have the same n). The x-pairs of the 8 planes stay interleaved: pair k of lane j times
+// the weight pair of its row, (w0 - w0 fx, w0 fx) for row z and (w1 - w1 fx, w1 fx) for row
+// z + 1 with w1 = fz, w0 = 1 - fz (the back-projection's weights for a unit value), summed per
+// lane; the two floats of each lane's pair are added once, at the end of the ray.
+using Stack = Projector::RayStack;
+constexpr int kStackLanes = Projector::kStackLanes;
+
+bool HasForwardStacks() { return TOMOFLUID_PAIRS_X86 != 0; }
+
+#if TOMOFLUID_PAIRS_X86
+// The weight pairs of one sample: lo = rows z (both halves), hi = row z + 1.
+HWY_INLINE void StackWeights(float fx, float fz, __m128* w_z, __m128* w_z1) {
+  const float w1 = fz, w0 = 1.0f - fz;
+  const float a0 = w0 * fx, a1 = w1 * fx;
+  const __m128 w = _mm_setr_ps(w0 - a0, a0, w1 - a1, a1);
+  *w_z = _mm_movelh_ps(w, w);
+  *w_z1 = _mm_movehl_ps(w, w);
+}
+#endif
+
+void ForwardStacks(const Stack* stacks, std::size_t count, const float* x, std::ptrdiff_t sz,
+                   std::ptrdiff_t sy, float* image) {
+  for (std::size_t k = 0; k < count; ++k) {
+    const Stack& st = stacks[k];
+    // Lanes past count repeat the last used plane (valid addresses; their sums are dropped).
+    const float* p[kStackLanes];
+    for (int j = 0; j < kStackLanes; ++j)
+      p[j] = x + sy * std::ptrdiff_t(st.py0 + (j < st.count ? j : st.count - 1));
+    float gx = st.sx, gz = st.sz;
+    HWY_ALIGN float sums[kStackLanes];
+#if TOMOFLUID_PAIRS_X86 && HWY_TARGET == HWY_AVX2
+    // Lanes 0-3 in a, 4-7 in b, one accumulator per row (z, z + 1) to halve the FMA chains.
+    __m256 a_z = _mm256_setzero_ps(), a_z1 = a_z, b_z = a_z, b_z1 = a_z;
+    for (int i = 0; i < st.n; ++i) {
+      const int ix = int(gx), iz = int(gz);
+      const float fx = gx - float(ix), fz = gz - float(iz);
+      const std::ptrdiff_t o = ix + sz * iz, o1 = o + sz;
+      __m128 wz, wz1;
+      StackWeights(fx, fz, &wz, &wz1);
+      const __m256 w_z = _mm256_set_m128(wz, wz), w_z1 = _mm256_set_m128(wz1, wz1);
+      const __m256 ra = _mm256_set_m128(PairsOf(p[2] + o, p[3] + o), PairsOf(p[0] + o, p[1] + o));
+      const __m256 rb = _mm256_set_m128(PairsOf(p[6] + o, p[7] + o), PairsOf(p[4] + o, p[5] + o));
+      const __m256 ra1 =
+          _mm256_set_m128(PairsOf(p[2] + o1, p[3] + o1), PairsOf(p[0] + o1, p[1] + o1));
+      const __m256 rb1 =
+          _mm256_set_m128(PairsOf(p[6] + o1, p[7] + o1), PairsOf(p[4] + o1, p[5] + o1));
+      a_z = _mm256_fmadd_ps(ra, w_z, a_z);
+      b_z = _mm256_fmadd_ps(rb, w_z, b_z);
+      a_z1 = _mm256_fmadd_ps(ra1, w_z1, a_z1);
+      b_z1 = _mm256_fmadd_ps(rb1, w_z1, b_z1);
+      gx += st.dx;
+      gz += st.dz;
+    }
+    // hadd: (l0, l1, l4, l5 | l2, l3, l6, l7).
+    const __m256 h = _mm256_hadd_ps(_mm256_add_ps(a_z, a_z1), _mm256_add_ps(b_z, b_z1));
+    HWY_ALIGN float hs[8];
+    _mm256_store_ps(hs, h);
+    constexpr int kFrom[8] = {0, 1, 4, 5, 2, 3, 6, 7};
+    for (int j = 0; j < kStackLanes; ++j) sums[j] = hs[kFrom[j]];
+#elif TOMOFLUID_PAIRS_X86
+    // Lane pairs (0, 1), (2, 3), (4, 5), (6, 7), one accumulator per row.
+    __m128 acc[2][4];
+    for (auto& row : acc)
+      for (__m128& a : row) a = _mm_setzero_ps();
+    for (int i = 0; i < st.n; ++i) {
+      const int ix = int(gx), iz = int(gz);
+      const float fx = gx - float(ix), fz = gz - float(iz);
+      const std::ptrdiff_t o = ix + sz * iz, o1 = o + sz;
+      __m128 wz, wz1;
+      StackWeights(fx, fz, &wz, &wz1);
+      for (int m = 0; m < 4; ++m) {
+        acc[0][m] = _mm_add_ps(acc[0][m], _mm_mul_ps(PairsOf(p[2 * m] + o, p[2 * m + 1] + o), wz));
+        acc[1][m] =
+            _mm_add_ps(acc[1][m], _mm_mul_ps(PairsOf(p[2 * m] + o1, p[2 * m + 1] + o1), wz1));
+      }
+      gx += st.dx;
+      gz += st.dz;
+    }
+    for (int m = 0; m < 4; m += 2) {
+      const __m128 h = _mm_hadd_ps(_mm_add_ps(acc[0][m], acc[1][m]),
+                                   _mm_add_ps(acc[0][m + 1], acc[1][m + 1]));
+      _mm_store_ps(sums + 2 * m, h);
+    }
+#else
+    // Never dispatched (HasForwardStacks() is false here); the same sums, lane by lane.
+    for (int j = 0; j < kStackLanes; ++j) sums[j] = 0.0f;
+    for (int i = 0; i < st.n; ++i) {
+      const int ix = int(gx), iz = int(gz);
+      const float fx = gx - float(ix), fz = gz - float(iz);
+      const float w1 = fz, w0 = 1.0f - fz;
+      const std::ptrdiff_t o = ix + sz * iz;
+      for (int j = 0; j < kStackLanes; ++j) {
+        const float* c = p[j] + o;
+        sums[j] += (w0 - w0 * fx) * c[0] + w0 * fx * c[1] + (w1 - w1 * fx) * c[sz] +
+                   w1 * fx * c[sz + 1];
+      }
+      gx += st.dx;
+      gz += st.dz;
+    }
+#endif
+    for (int j = 0; j < st.count; ++j) image[st.pixel[j]] += sums[j] * st.dt;
+  }
+}
+
 void BackwardBundles(const Bundle* bundles, std::size_t count, const float* image,
                      std::ptrdiff_t sz, std::ptrdiff_t sy, float* out) {
   const BackDF df;
@@ -349,6 +455,8 @@ namespace tomofluid::recon::simd {
 
 HWY_EXPORT(ForwardBundles);
 HWY_EXPORT(BackwardBundles);
+HWY_EXPORT(ForwardStacks);
+HWY_EXPORT(HasForwardStacks);
 HWY_EXPORT(TargetName);
 
 void ForwardBundles(const Projector::RayBundle* bundles, std::size_t count, const float* x,
@@ -360,6 +468,13 @@ void BackwardBundles(const Projector::RayBundle* bundles, std::size_t count, con
                      std::ptrdiff_t sz, std::ptrdiff_t sy, float* out) {
   HWY_DYNAMIC_DISPATCH(BackwardBundles)(bundles, count, image, sz, sy, out);
 }
+
+void ForwardStacks(const Projector::RayStack* stacks, std::size_t count, const float* x,
+                   std::ptrdiff_t sz, std::ptrdiff_t sy, float* image) {
+  HWY_DYNAMIC_DISPATCH(ForwardStacks)(stacks, count, x, sz, sy, image);
+}
+
+bool HasForwardStacks() { return HWY_DYNAMIC_DISPATCH(HasForwardStacks)(); }
 
 const char* TargetName() { return HWY_DYNAMIC_DISPATCH(TargetName)(); }
 

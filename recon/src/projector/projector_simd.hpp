@@ -17,6 +17,13 @@ void ForwardBundles(const Projector::RayBundle* bundles, std::size_t count, cons
 void BackwardBundles(const Projector::RayBundle* bundles, std::size_t count, const float* image,
                      std::ptrdiff_t sz, std::ptrdiff_t sy, float* out);
 
+// image[pixel] += dt * (sum of the bilinear samples of the ray), for every used lane of the
+// stacks [stacks, stacks + count). Only where HasForwardStacks() (else the bundles' kernel).
+void ForwardStacks(const Projector::RayStack* stacks, std::size_t count, const float* x,
+                   std::ptrdiff_t sz, std::ptrdiff_t sy, float* image);
+// Whether the instruction set the dispatch picks has a ForwardStacks kernel (AVX2, SSE4).
+bool HasForwardStacks();
+
 // The instruction set the dispatch picks on this CPU ("AVX3", "AVX2", "SSE4", ...).
 const char* TargetName();
 

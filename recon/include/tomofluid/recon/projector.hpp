@@ -17,6 +17,9 @@
 // the back-projection computes 16 samples' stencils at once and adds them in with scalar
 // read-modify-writes (a SIMD scatter would lose the sums of lanes that hit one voxel). The lanes
 // of a bundle are rays far apart in the image, so their additions do not wait on each other.
+// On plane-separable views (an orthographic ring about y) the whole-view forward projection
+// runs instead on stacks of 8 rays of one image column on 8 consecutive planes, which sample
+// the same (x, z) positions: one stencil per sample for 8 lanes (RayStack).
 // ProjectorOptions::simd = false runs the scalar reference kernels instead (the same samples).
 //
 // Thread safety: a Projector is immutable after construction; concurrent calls are fine if each
@@ -116,6 +119,10 @@ class Projector {
   // The share of the SIMD lanes' sample steps that do work in view's bundles (1: every lane
   // of every bundle runs as long as the bundle's longest ray).
   double LaneUtilization(int view) const;
+  // Whether ForwardPadded of view runs on stacks of rays (RayStack: plane-separable views with
+  // one ray per pixel whose image columns share their geometry across planes, on AVX2 or SSE4)
+  // rather than on the bundles.
+  bool UsesStacks(int view) const;
 
  private:
   struct RayRecord {
@@ -136,6 +143,17 @@ class Projector {
     int32_t n[kBundleLanes], pixel[kBundleLanes];
     int32_t max_n, planar;
   };
+  // Up to 8 planar rays of one view on consecutive planes py0, py0 + 1, ... that share their
+  // x/z geometry bit for bit (start x and z, step, n, dt): one image column of an orthographic
+  // ring about y. They sample the same (x, z) positions, so the whole-view forward projection
+  // of a plane-separable projector computes each sample's bilinear weights once for all 8 lanes
+  // (projector_simd.cpp ForwardStacks). Lanes >= count have pixel -1.
+  static constexpr int kStackLanes = 8;
+  struct alignas(64) RayStack {
+    float sx, sz, dx, dz, dt;
+    int32_t n, py0, count;
+    int32_t pixel[kStackLanes];
+  };
 
  private:
   struct View {
@@ -153,12 +171,18 @@ class Projector {
     std::vector<int32_t> chunk_offsets;
     std::vector<std::size_t> chunk_lo, chunk_hi;
     std::vector<int64_t> chunk_samples;
+    // The stacks of a plane-separable view with one ray per pixel, by group of planes then by
+    // pixel; empty where they would use fewer lanes than the bundles (a trimmed projector's
+    // rays differ from plane to plane).
+    std::vector<RayStack> stacks;
   };
   // Sorts the pixels of every view by plane; returns false (and sorts nothing) unless every
   // pixel's rays lie on one plane.
   bool BuildPlaneLists();
-  // Packs the rays of every view into bundles by chunk (after BuildPlaneLists).
+  // Packs the rays of every view into bundles by chunk, and into stacks where they fit (after
+  // BuildPlaneLists).
   void BuildBundles();
+  void BuildStacks(View* vw) const;
   // The scalar reference of BackwardPadded.
   void BackwardPaddedScalar(const View& vw, const float* image, std::vector<float>* padded) const;
 
