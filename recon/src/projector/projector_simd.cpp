@@ -276,37 +276,11 @@ void ForwardStacks(const Stack* stacks, std::size_t count, const float* x, std::
       p[j] = x + sy * std::ptrdiff_t(st.py0 + (j < st.count ? j : st.count - 1));
     float gx = st.sx, gz = st.sz;
     HWY_ALIGN float sums[kStackLanes];
-#if TOMOFLUID_PAIRS_X86 && HWY_TARGET == HWY_AVX2
-    // Lanes 0-3 in a, 4-7 in b, one accumulator per row (z, z + 1) to halve the FMA chains.
-    __m256 a_z = _mm256_setzero_ps(), a_z1 = a_z, b_z = a_z, b_z1 = a_z;
-    for (int i = 0; i < st.n; ++i) {
-      const int ix = int(gx), iz = int(gz);
-      const float fx = gx - float(ix), fz = gz - float(iz);
-      const std::ptrdiff_t o = ix + sz * iz, o1 = o + sz;
-      __m128 wz, wz1;
-      StackWeights(fx, fz, &wz, &wz1);
-      const __m256 w_z = _mm256_set_m128(wz, wz), w_z1 = _mm256_set_m128(wz1, wz1);
-      const __m256 ra = _mm256_set_m128(PairsOf(p[2] + o, p[3] + o), PairsOf(p[0] + o, p[1] + o));
-      const __m256 rb = _mm256_set_m128(PairsOf(p[6] + o, p[7] + o), PairsOf(p[4] + o, p[5] + o));
-      const __m256 ra1 =
-          _mm256_set_m128(PairsOf(p[2] + o1, p[3] + o1), PairsOf(p[0] + o1, p[1] + o1));
-      const __m256 rb1 =
-          _mm256_set_m128(PairsOf(p[6] + o1, p[7] + o1), PairsOf(p[4] + o1, p[5] + o1));
-      a_z = _mm256_fmadd_ps(ra, w_z, a_z);
-      b_z = _mm256_fmadd_ps(rb, w_z, b_z);
-      a_z1 = _mm256_fmadd_ps(ra1, w_z1, a_z1);
-      b_z1 = _mm256_fmadd_ps(rb1, w_z1, b_z1);
-      gx += st.dx;
-      gz += st.dz;
-    }
-    // hadd: (l0, l1, l4, l5 | l2, l3, l6, l7).
-    const __m256 h = _mm256_hadd_ps(_mm256_add_ps(a_z, a_z1), _mm256_add_ps(b_z, b_z1));
-    HWY_ALIGN float hs[8];
-    _mm256_store_ps(hs, h);
-    constexpr int kFrom[8] = {0, 1, 4, 5, 2, 3, 6, 7};
-    for (int j = 0; j < kStackLanes; ++j) sums[j] = hs[kFrom[j]];
-#elif TOMOFLUID_PAIRS_X86
-    // Lane pairs (0, 1), (2, 3), (4, 5), (6, 7), one accumulator per row.
+#if TOMOFLUID_PAIRS_X86
+    // Lane pairs (0, 1), (2, 3), (4, 5), (6, 7) in 128-bit registers, one accumulator per row,
+    // also with AVX2 (with its FMA): on AMD Zen 1, which splits 256-bit operations in two,
+    // 256-bit registers of lanes (0-3) and (4-7) ran the orthographic forward projection at
+    // 3.2-3.4x the scalar reference, 128-bit ones at 4.1-4.2x (docs/BENCHMARKS.md).
     __m128 acc[2][4];
     for (auto& row : acc)
       for (__m128& a : row) a = _mm_setzero_ps();
@@ -317,9 +291,14 @@ void ForwardStacks(const Stack* stacks, std::size_t count, const float* x, std::
       __m128 wz, wz1;
       StackWeights(fx, fz, &wz, &wz1);
       for (int m = 0; m < 4; ++m) {
+#if HWY_TARGET == HWY_AVX2
+        acc[0][m] = _mm_fmadd_ps(PairsOf(p[2 * m] + o, p[2 * m + 1] + o), wz, acc[0][m]);
+        acc[1][m] = _mm_fmadd_ps(PairsOf(p[2 * m] + o1, p[2 * m + 1] + o1), wz1, acc[1][m]);
+#else
         acc[0][m] = _mm_add_ps(acc[0][m], _mm_mul_ps(PairsOf(p[2 * m] + o, p[2 * m + 1] + o), wz));
         acc[1][m] =
             _mm_add_ps(acc[1][m], _mm_mul_ps(PairsOf(p[2 * m] + o1, p[2 * m + 1] + o1), wz1));
+#endif
       }
       gx += st.dx;
       gz += st.dz;
