@@ -1,4 +1,5 @@
-// SIMD kernels of the projector over bundles of 16 rays (see projector.hpp). Highway compiles
+// SIMD kernels of the projector over bundles of 16 rays, and the whole-view forward projection
+// of plane-separable views over stacks of 8 rays (see projector.hpp). Highway compiles
 // this file once per target instruction set (foreach_target.h re-includes it) and
 // HWY_DYNAMIC_DISPATCH picks the best one the CPU supports at run time, so one Release binary
 // uses AVX-512 or AVX2 where they exist and still runs on any x86-64.
