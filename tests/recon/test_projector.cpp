@@ -170,6 +170,67 @@ TEST(Projector, SimdMatchesScalarReference) {
   EXPECT_GE(tested, 2);
 }
 
+// A projector trimmed to a hull (TrimmedTo): the SIMD kernels (bundles, or stacks where a
+// view's trimmed rays still share their geometry across planes) and the scalar reference see
+// the same trimmed samples, on every instruction set.
+TEST(Projector, TrimmedSimdMatchesScalarReference) {
+  const Grid grid = TestGrid(37, 23, 29);
+  const auto cameras = OrthographicRing(grid, {0, 33, 90}, 1.3, true);
+  ProjectorOptions options;
+  options.simd = false;
+  const Projector full_scalar(grid, cameras, options);
+  // The free voxels: a ball about the centre, of radius 9 voxels.
+  Volume free(grid);
+  for (int iz = 0; iz < grid.nz; ++iz)
+    for (int iy = 0; iy < grid.ny; ++iy)
+      for (int ix = 0; ix < grid.nx; ++ix) {
+        const double dx = ix - 18, dy = iy - 11, dz = iz - 14;
+        free.data[grid.Index(ix, iy, iz)] = dx * dx + dy * dy + dz * dz <= 81.0 ? 1.0f : 0.0f;
+      }
+  std::vector<float> free_padded, padded;
+  full_scalar.Pad(free, &free_padded);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  Volume x(grid);
+  for (float& v : x.data) v = unit(rng);
+  full_scalar.Pad(x, &padded);
+  const Projector scalar = full_scalar.TrimmedTo(free_padded);
+  std::vector<int64_t> targets = ComparedSimdTargets();
+  targets.push_back(0);
+  for (const int64_t target : targets) {
+    RestrictSimdTarget(target);
+    options.simd = true;
+    const Projector simd = Projector(grid, cameras, options).TrimmedTo(free_padded);
+    SCOPED_TRACE(simd.KernelName());
+    for (int view = 0; view < simd.num_views(); ++view) {
+      ASSERT_EQ(simd.SamplesPerView(view), scalar.SamplesPerView(view));
+      const std::size_t num_pixels = std::size_t(simd.width(view)) * simd.height(view);
+      std::vector<float> a(num_pixels), b(num_pixels), y(num_pixels);
+      scalar.ForwardPadded(padded, view, a.data());
+      simd.ForwardPadded(padded, view, b.data());
+      double max_value = 0.0, max_diff = 0.0;
+      for (std::size_t p = 0; p < num_pixels; ++p) {
+        max_value = std::max(max_value, double(std::abs(a[p])));
+        max_diff = std::max(max_diff, double(std::abs(a[p] - b[p])));
+        y[p] = unit(rng);
+      }
+      ASSERT_GT(max_value, 0.0);
+      EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
+      std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
+      scalar.BackwardPadded(y.data(), view, &back_a);
+      simd.BackwardPadded(y.data(), view, &back_b);
+      max_value = max_diff = 0.0;
+      for (std::size_t i = 0; i < back_a.size(); ++i) {
+        max_value = std::max(max_value, double(std::abs(back_a[i])));
+        max_diff = std::max(max_diff, double(std::abs(back_a[i] - back_b[i])));
+      }
+      ASSERT_GT(max_value, 0.0);
+      EXPECT_LT(max_diff, 1e-5 * max_value) << "back, view " << view;
+    }
+  }
+  RestrictSimdTarget(0);
+}
+
 // Chord lengths of a partial-volume ball. Two discretization errors remain: the smoothing of
 // voxelization plus trilinear interpolation (variance ~h^2/4 per axis) shortens a chord c(r) by
 // about h^2/8 * |laplacian c|, which grows without bound towards the rim, and the staircase of
