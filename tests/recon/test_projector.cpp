@@ -5,12 +5,12 @@
 #include <string>
 
 #include <gtest/gtest.h>
-#include <hwy/targets.h>
 
 #include "recon_scenes.hpp"
 #include "tomofluid/synth/phantoms.hpp"
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/simd_targets.hpp"
 #include "tomofluid/synth/synthetic_rig.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 
@@ -112,6 +112,13 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
     }
     ASSERT_GT(max_value, 0.0);
     EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
+    // Orthographic rings with one ray per pixel run the whole-view forward projection on stacks
+    // of 8 planes where the instruction set has that kernel.
+    const std::string target = simd.KernelName();
+    if (simd.plane_separable() && options.supersample == 1 && (target == "AVX2" || target == "SSE4")) {
+      EXPECT_TRUE(simd.UsesStacks(view)) << "view " << view;
+    }
+    EXPECT_FALSE(scalar.UsesStacks(view));
     std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
     scalar.BackwardPadded(y.data(), view, &back_a);
     simd.BackwardPadded(y.data(), view, &back_b);
@@ -145,11 +152,11 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
 // restricted to it; their back-projections differ in lanes), then the dispatch's own pick.
 TEST(Projector, SimdMatchesScalarReference) {
   const Grid grid = TestGrid(37, 23, 29);
-  const int64_t supported = hwy::SupportedTargets();
+  std::vector<int64_t> targets = ComparedSimdTargets();
+  targets.push_back(0);
   int tested = 0;
-  for (const int64_t target : {int64_t(HWY_AVX3), int64_t(HWY_AVX2), int64_t(HWY_SSE4), int64_t(0)}) {
-    if (target != 0 && !(supported & target)) continue;
-    hwy::SetSupportedTargetsForTest(target == 0 ? 0 : target | HWY_SCALAR);
+  for (const int64_t target : targets) {
+    RestrictSimdTarget(target);
     const std::string kernel = Projector(grid, DistortedRing(grid, {0})).KernelName();
     SCOPED_TRACE(kernel);
     EXPECT_FALSE(kernel.empty());
@@ -159,8 +166,69 @@ TEST(Projector, SimdMatchesScalarReference) {
     ExpectSimdMatchesScalar(grid, DistortedRing(grid, {200}), {0.5, 3});
     ++tested;
   }
-  hwy::SetSupportedTargetsForTest(0);
+  RestrictSimdTarget(0);
   EXPECT_GE(tested, 2);
+}
+
+// A projector trimmed to a hull (TrimmedTo): the SIMD kernels (bundles, or stacks where a
+// view's trimmed rays still share their geometry across planes) and the scalar reference see
+// the same trimmed samples, on every instruction set.
+TEST(Projector, TrimmedSimdMatchesScalarReference) {
+  const Grid grid = TestGrid(37, 23, 29);
+  const auto cameras = OrthographicRing(grid, {0, 33, 90}, 1.3, true);
+  ProjectorOptions options;
+  options.simd = false;
+  const Projector full_scalar(grid, cameras, options);
+  // The free voxels: a ball about the centre, of radius 9 voxels.
+  Volume free(grid);
+  for (int iz = 0; iz < grid.nz; ++iz)
+    for (int iy = 0; iy < grid.ny; ++iy)
+      for (int ix = 0; ix < grid.nx; ++ix) {
+        const double dx = ix - 18, dy = iy - 11, dz = iz - 14;
+        free.data[grid.Index(ix, iy, iz)] = dx * dx + dy * dy + dz * dz <= 81.0 ? 1.0f : 0.0f;
+      }
+  std::vector<float> free_padded, padded;
+  full_scalar.Pad(free, &free_padded);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  Volume x(grid);
+  for (float& v : x.data) v = unit(rng);
+  full_scalar.Pad(x, &padded);
+  const Projector scalar = full_scalar.TrimmedTo(free_padded);
+  std::vector<int64_t> targets = ComparedSimdTargets();
+  targets.push_back(0);
+  for (const int64_t target : targets) {
+    RestrictSimdTarget(target);
+    options.simd = true;
+    const Projector simd = Projector(grid, cameras, options).TrimmedTo(free_padded);
+    SCOPED_TRACE(simd.KernelName());
+    for (int view = 0; view < simd.num_views(); ++view) {
+      ASSERT_EQ(simd.SamplesPerView(view), scalar.SamplesPerView(view));
+      const std::size_t num_pixels = std::size_t(simd.width(view)) * simd.height(view);
+      std::vector<float> a(num_pixels), b(num_pixels), y(num_pixels);
+      scalar.ForwardPadded(padded, view, a.data());
+      simd.ForwardPadded(padded, view, b.data());
+      double max_value = 0.0, max_diff = 0.0;
+      for (std::size_t p = 0; p < num_pixels; ++p) {
+        max_value = std::max(max_value, double(std::abs(a[p])));
+        max_diff = std::max(max_diff, double(std::abs(a[p] - b[p])));
+        y[p] = unit(rng);
+      }
+      ASSERT_GT(max_value, 0.0);
+      EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
+      std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
+      scalar.BackwardPadded(y.data(), view, &back_a);
+      simd.BackwardPadded(y.data(), view, &back_b);
+      max_value = max_diff = 0.0;
+      for (std::size_t i = 0; i < back_a.size(); ++i) {
+        max_value = std::max(max_value, double(std::abs(back_a[i])));
+        max_diff = std::max(max_diff, double(std::abs(back_a[i] - back_b[i])));
+      }
+      ASSERT_GT(max_value, 0.0);
+      EXPECT_LT(max_diff, 1e-5 * max_value) << "back, view " << view;
+    }
+  }
+  RestrictSimdTarget(0);
 }
 
 // Chord lengths of a partial-volume ball. Two discretization errors remain: the smoothing of

@@ -1,4 +1,5 @@
-// SIMD kernels of the projector over bundles of 16 rays (see projector.hpp). Highway compiles
+// SIMD kernels of the projector over bundles of 16 rays, and the whole-view forward projection
+// of plane-separable views over stacks of 8 rays (see projector.hpp). Highway compiles
 // this file once per target instruction set (foreach_target.h re-includes it) and
 // HWY_DYNAMIC_DISPATCH picks the best one the CPU supports at run time, so one Release binary
 // uses AVX-512 or AVX2 where they exist and still runs on any x86-64.
@@ -39,12 +40,74 @@ using BackDI = hn::RebindToSigned<BackDF>;
 // samples first, then odd: see BackwardBundles).
 constexpr int kScatterBlock = 4;
 
+// The x86 targets whose pair loads and float-to-int conversions below use raw intrinsics (the
+// ones this project measures and tests on AMD Zen 1; AVX-512 keeps Highway's generic ops).
+#if HWY_ARCH_X86 && (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_SSE4)
+#define TOMOFLUID_PAIRS_X86 1
+#else
+#define TOMOFLUID_PAIRS_X86 0
+#endif
+
+#if TOMOFLUID_PAIRS_X86
+// The 64-bit pairs at p0 and p1 as one 128-bit register (p0's in the low half).
+HWY_INLINE __m128 PairsOf(const float* HWY_RESTRICT p0, const float* HWY_RESTRICT p1) {
+  const __m128 lo = _mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p0)));
+  return _mm_loadh_pi(lo, reinterpret_cast<const __m64*>(p1));
+}
+#endif
+
+// Truncation to int of coordinates that are >= 0 and far below 2^31 (inside the padded box):
+// the plain conversion instruction, without the fix-up for out-of-range inputs that
+// hn::ConvertTo adds (5 instructions instead of 1 on x86).
+template <class D>
+HWY_INLINE hn::Vec<hn::RebindToSigned<D>> TruncateToInt(D d, hn::Vec<D> v) {
+  (void)d;
+#if TOMOFLUID_PAIRS_X86
+  if constexpr (sizeof(v.raw) == 16) {
+    return hn::Vec<hn::RebindToSigned<D>>{_mm_cvttps_epi32(v.raw)};
+#if HWY_TARGET == HWY_AVX2
+  } else if constexpr (sizeof(v.raw) == 32) {
+    return hn::Vec<hn::RebindToSigned<D>>{_mm256_cvttps_epi32(v.raw)};
+#endif
+  } else {
+    return hn::ConvertTo(hn::RebindToSigned<D>(), v);
+  }
+#else
+  return hn::ConvertTo(hn::RebindToSigned<D>(), v);
+#endif
+}
+
 // lo[k] = base[index[k]], hi[k] = base[index[k] + 1] for the lanes of d: the two x-neighbours
-// of a stencil row, one 64-bit load a lane. On the CPU measured (AMD Zen 5) scalar loads beat
-// the hardware gathers of AVX2 and AVX-512 about twofold here, and pairs halve the loads.
+// of a stencil row, one 64-bit load a lane. On the CPUs measured (AMD Zen 5, Zen 1) scalar loads
+// beat the hardware gathers of AVX2 and AVX-512 about twofold here, and pairs halve the loads.
+// With 4 or 8 lanes on x86 the pairs go straight into registers in the order (0, 1 | 4, 5) and
+// (2, 3 | 6, 7), so that one in-lane shuffle (shufps) per half splits them in lane order: no
+// cross-lane permute (slow on Zen 1) and no round trip through memory.
 template <class D>
 HWY_INLINE void LoadPairs(D d, const float* HWY_RESTRICT base, const int32_t* HWY_RESTRICT index,
                           hn::Vec<D>& lo, hn::Vec<D>& hi) {
+#if TOMOFLUID_PAIRS_X86
+  if constexpr (sizeof(lo.raw) == 16) {
+    const __m128 a = PairsOf(base + index[0], base + index[1]);
+    const __m128 b = PairsOf(base + index[2], base + index[3]);
+    lo = hn::Vec<D>{_mm_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0))};
+    hi = hn::Vec<D>{_mm_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1))};
+    return;
+  }
+#if HWY_TARGET == HWY_AVX2
+  if constexpr (sizeof(lo.raw) == 32) {
+    const __m256 a = _mm256_insertf128_ps(
+        _mm256_castps128_ps256(PairsOf(base + index[0], base + index[1])),
+        PairsOf(base + index[4], base + index[5]), 1);
+    const __m256 b = _mm256_insertf128_ps(
+        _mm256_castps128_ps256(PairsOf(base + index[2], base + index[3])),
+        PairsOf(base + index[6], base + index[7]), 1);
+    lo = hn::Vec<D>{_mm256_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0))};
+    hi = hn::Vec<D>{_mm256_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1))};
+    return;
+  }
+#endif
+#endif
   HWY_ALIGN float pairs[2 * kLanes];
   for (std::size_t j = 0; j < hn::Lanes(d); ++j) std::memcpy(pairs + 2 * j, base + index[j], 8);
   hn::LoadInterleaved2(d, pairs, lo, hi);
@@ -89,8 +152,7 @@ struct RayLanes {
   // The trilinear stencil; sz, sy: the padded strides.
   void Locate(hn::Mask<DIn> active, hn::Vec<DIn> sz, hn::Vec<DIn> sy) {
     const D df;
-    const DIn di;
-    const auto ix = hn::ConvertTo(di, gx), iy = hn::ConvertTo(di, gy), iz = hn::ConvertTo(di, gz);
+    const auto ix = TruncateToInt(df, gx), iy = TruncateToInt(df, gy), iz = TruncateToInt(df, gz);
     fx = hn::Sub(gx, hn::ConvertTo(df, ix));
     fy = hn::Sub(gy, hn::ConvertTo(df, iy));
     fz = hn::Sub(gz, hn::ConvertTo(df, iz));
@@ -99,13 +161,12 @@ struct RayLanes {
   // The bilinear stencil of planar lanes; plane: the padded offset of their plane (fy unused).
   void LocatePlanar(hn::Mask<DIn> active, hn::Vec<DIn> sz, hn::Vec<DIn> plane) {
     const D df;
-    const DIn di;
-    const auto ix = hn::ConvertTo(di, gx), iz = hn::ConvertTo(di, gz);
+    const auto ix = TruncateToInt(df, gx), iz = TruncateToInt(df, gz);
     fx = hn::Sub(gx, hn::ConvertTo(df, ix));
     fz = hn::Sub(gz, hn::ConvertTo(df, iz));
     index = hn::IfThenElseZero(active, hn::Add(hn::Add(ix, hn::Mul(iz, sz)), plane));
   }
-  hn::Vec<DIn> Plane(hn::Vec<DIn> sy) const { return hn::Mul(hn::ConvertTo(DIn(), gy), sy); }
+  hn::Vec<DIn> Plane(hn::Vec<DIn> sy) const { return hn::Mul(TruncateToInt(D(), gy), sy); }
   void Step() {
     gx = hn::Add(gx, dx);
     gy = hn::Add(gy, dy);
@@ -181,6 +242,91 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
     }
     for (int j = 0; j < kLanes; ++j)
       if (b.pixel[j] >= 0) image[b.pixel[j]] += sums[j];
+  }
+}
+
+// Stacks: the 8 lanes sample the same (x, z) positions on 8 planes, so the stencil (base index
+// and bilinear weights) is computed once per sample for all of them, and no lane is ever idle
+// (they have the same n). The x-pairs of the 8 planes stay interleaved: pair k of lane j times
+// the weight pair of its row, (w0 - w0 fx, w0 fx) for row z and (w1 - w1 fx, w1 fx) for row
+// z + 1 with w1 = fz, w0 = 1 - fz (the back-projection's weights for a unit value), summed per
+// lane; the two floats of each lane's pair are added once, at the end of the ray.
+using Stack = Projector::RayStack;
+constexpr int kStackLanes = Projector::kStackLanes;
+
+bool HasForwardStacks() { return TOMOFLUID_PAIRS_X86 != 0; }
+
+#if TOMOFLUID_PAIRS_X86
+// The weight pairs of one sample: lo = rows z (both halves), hi = row z + 1.
+HWY_INLINE void StackWeights(float fx, float fz, __m128* w_z, __m128* w_z1) {
+  const float w1 = fz, w0 = 1.0f - fz;
+  const float a0 = w0 * fx, a1 = w1 * fx;
+  const __m128 w = _mm_setr_ps(w0 - a0, a0, w1 - a1, a1);
+  *w_z = _mm_movelh_ps(w, w);
+  *w_z1 = _mm_movehl_ps(w, w);
+}
+#endif
+
+void ForwardStacks(const Stack* stacks, std::size_t count, const float* x, std::ptrdiff_t sz,
+                   std::ptrdiff_t sy, float* image) {
+  for (std::size_t k = 0; k < count; ++k) {
+    const Stack& st = stacks[k];
+    // Lanes past count repeat the last used plane (valid addresses; their sums are dropped).
+    const float* p[kStackLanes];
+    for (int j = 0; j < kStackLanes; ++j)
+      p[j] = x + sy * std::ptrdiff_t(st.py0 + (j < st.count ? j : st.count - 1));
+    float gx = st.sx, gz = st.sz;
+    HWY_ALIGN float sums[kStackLanes];
+#if TOMOFLUID_PAIRS_X86
+    // Lane pairs (0, 1), (2, 3), (4, 5), (6, 7) in 128-bit registers, one accumulator per row,
+    // also with AVX2 (with its FMA): on AMD Zen 1, which splits 256-bit operations in two,
+    // 256-bit registers of lanes (0-3) and (4-7) ran the orthographic forward projection at
+    // 3.2-3.4x the scalar reference, 128-bit ones at 4.1-4.2x (docs/BENCHMARKS.md).
+    __m128 acc[2][4];
+    for (auto& row : acc)
+      for (__m128& a : row) a = _mm_setzero_ps();
+    for (int i = 0; i < st.n; ++i) {
+      const int ix = int(gx), iz = int(gz);
+      const float fx = gx - float(ix), fz = gz - float(iz);
+      const std::ptrdiff_t o = ix + sz * iz, o1 = o + sz;
+      __m128 wz, wz1;
+      StackWeights(fx, fz, &wz, &wz1);
+      for (int m = 0; m < 4; ++m) {
+#if HWY_TARGET == HWY_AVX2
+        acc[0][m] = _mm_fmadd_ps(PairsOf(p[2 * m] + o, p[2 * m + 1] + o), wz, acc[0][m]);
+        acc[1][m] = _mm_fmadd_ps(PairsOf(p[2 * m] + o1, p[2 * m + 1] + o1), wz1, acc[1][m]);
+#else
+        acc[0][m] = _mm_add_ps(acc[0][m], _mm_mul_ps(PairsOf(p[2 * m] + o, p[2 * m + 1] + o), wz));
+        acc[1][m] =
+            _mm_add_ps(acc[1][m], _mm_mul_ps(PairsOf(p[2 * m] + o1, p[2 * m + 1] + o1), wz1));
+#endif
+      }
+      gx += st.dx;
+      gz += st.dz;
+    }
+    for (int m = 0; m < 4; m += 2) {
+      const __m128 h = _mm_hadd_ps(_mm_add_ps(acc[0][m], acc[1][m]),
+                                   _mm_add_ps(acc[0][m + 1], acc[1][m + 1]));
+      _mm_store_ps(sums + 2 * m, h);
+    }
+#else
+    // Never dispatched (HasForwardStacks() is false here); the same sums, lane by lane.
+    for (int j = 0; j < kStackLanes; ++j) sums[j] = 0.0f;
+    for (int i = 0; i < st.n; ++i) {
+      const int ix = int(gx), iz = int(gz);
+      const float fx = gx - float(ix), fz = gz - float(iz);
+      const float w1 = fz, w0 = 1.0f - fz;
+      const std::ptrdiff_t o = ix + sz * iz;
+      for (int j = 0; j < kStackLanes; ++j) {
+        const float* c = p[j] + o;
+        sums[j] += (w0 - w0 * fx) * c[0] + w0 * fx * c[1] + (w1 - w1 * fx) * c[sz] +
+                   w1 * fx * c[sz + 1];
+      }
+      gx += st.dx;
+      gz += st.dz;
+    }
+#endif
+    for (int j = 0; j < st.count; ++j) image[st.pixel[j]] += sums[j] * st.dt;
   }
 }
 
@@ -289,6 +435,8 @@ namespace tomofluid::recon::simd {
 
 HWY_EXPORT(ForwardBundles);
 HWY_EXPORT(BackwardBundles);
+HWY_EXPORT(ForwardStacks);
+HWY_EXPORT(HasForwardStacks);
 HWY_EXPORT(TargetName);
 
 void ForwardBundles(const Projector::RayBundle* bundles, std::size_t count, const float* x,
@@ -300,6 +448,13 @@ void BackwardBundles(const Projector::RayBundle* bundles, std::size_t count, con
                      std::ptrdiff_t sz, std::ptrdiff_t sy, float* out) {
   HWY_DYNAMIC_DISPATCH(BackwardBundles)(bundles, count, image, sz, sy, out);
 }
+
+void ForwardStacks(const Projector::RayStack* stacks, std::size_t count, const float* x,
+                   std::ptrdiff_t sz, std::ptrdiff_t sy, float* image) {
+  HWY_DYNAMIC_DISPATCH(ForwardStacks)(stacks, count, x, sz, sy, image);
+}
+
+bool HasForwardStacks() { return HWY_DYNAMIC_DISPATCH(HasForwardStacks)(); }
 
 const char* TargetName() { return HWY_DYNAMIC_DISPATCH(TargetName)(); }
 
