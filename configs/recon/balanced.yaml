@@ -83,6 +83,7 @@ output:
   npy: true                  # density/frame_XXXXXX.npy, float32 (nz, ny, nx)
   vdb: true                  # density/frame_XXXXXX.vdb, grid "density"
   png: true                  # png/ slices and measured-vs-reprojected views
+  inputs: false              # inputs/CAMERA/frame_XXXXXX.npy (the optical depth solved on) and inputs/hull/ (the visual hull): for peers on identical input
 sequence:                    # how the frames are shared out (docs/reconstruction.md, "Long recordings")
   concurrent_frames: 0       # per-frame solves at once, each on threads/this many threads (0: from the grid size and the threads; 1: one after another)
   unit_frames: 16            # without the 4-D solve: frames committed together (progress/, --resume) and dealt out to MPI ranks

@@ -9,6 +9,13 @@ The hull is ours (configs/recon/balanced.yaml visual_hull): a pixel is silhouett
 some view sees as background is carved. It is passed to ASTRA as the reconstruction mask (carved
 voxels stay 0) and applied to the result.
 
+Photon-limited (intensity) recordings: --inputs RECON_DIR reads the optical depth that a
+`tomofluid recon` run with `--set output.inputs=true` solved on (inputs/CAMERA/frame_*.npy: the
+per-pixel flat and dark applied, bad pixels filled, τ clamped as the config says) instead of the
+recording's frames, and that run's visual hull (inputs/hull/frame_*.npy, carved from the
+noise-gated views) instead of thresholding the images here, so that ASTRA and our solvers see
+identical input. (Without it an intensity recording is refused: its frames are counts, not τ.)
+
 Oracle tuning (--tune): every (sweeps, relaxation) pair of --grid-sweeps x --grid-relax is run on
 all frames and scored by the volume PSNR against the truth (as `tomofluid eval` computes it: the
 peak of the whole truth sequence over the rms error, the mean over frames); the best pair is
@@ -16,7 +23,7 @@ written to OUT and evaluated. The tuning sees the truth, so it is an upper bound
 SART reaches on the recording.
 
 Usage: python3 tools/bench/astra_table.py SYNTH_DIR OUT [--frames N] [--sweeps 40] [--relax 1.0]
-         [--no-hull] [--projector line|strip|linear]
+         [--no-hull] [--projector line|strip|linear] [--inputs RECON_DIR]
          [--tune --grid-sweeps 10 20 40 80 --grid-relax 0.5 1.0 1.5 1.9]
          [--tomofluid build/tools/tomofluid]
 Prints one line per run (sweeps, relaxation, mean vol PSNR, CPU s/frame) and, for the row
@@ -39,7 +46,22 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from astra_compare import view_angles, vectors  # noqa: E402
 
 
+def load_inputs(recon_dir, rig, frames):
+    """The optical depth and hull of a recon run with output.inputs (see the module's doc)."""
+    images, hulls = [], []
+    for f in frames:
+        images.append([np.load(os.path.join(recon_dir, "inputs", c["name"], f"frame_{f:06d}.npy")).astype(np.float32)
+                       for c in rig["cameras"]])
+        hp = os.path.join(recon_dir, "inputs", "hull", f"frame_{f:06d}.npy")
+        hulls.append(np.load(hp) > 0.5 if os.path.exists(hp) else None)
+    return images, hulls
+
+
 def load_frames(synth, rig, frames):
+    meta = yaml.safe_load(open(os.path.join(synth, "recording", "recording.yaml")))
+    if meta.get("quantity", "optical_depth") != "optical_depth":
+        sys.exit(f"{synth}/recording holds {meta.get('quantity')}, not optical depth: run recon with "
+                 "--set output.inputs=true and pass its folder as --inputs")
     images = []
     for f in frames:
         images.append([np.array(Image.open(os.path.join(synth, "recording", c["name"], f"frame_{f:06d}.tiff")),
@@ -109,6 +131,8 @@ def main():
     ap.add_argument("--projector", default="line", help="ASTRA 2-D CPU projector: line | strip | linear")
     ap.add_argument("--hull-threshold", type=float, default=0.02)
     ap.add_argument("--hull-dilate", type=int, default=1)
+    ap.add_argument("--inputs", default="", help="a recon output folder with inputs/ (output.inputs): its "
+                    "optical depth and hull")
     ap.add_argument("--tune", action="store_true")
     ap.add_argument("--grid-sweeps", type=int, nargs="+", default=[10, 20, 40, 80])
     ap.add_argument("--grid-relax", type=float, nargs="+", default=[0.5, 1.0, 1.5, 1.9])
@@ -124,14 +148,20 @@ def main():
     peak = max(float(t.max()) for t in truths)
     h = rig["volume"]["voxel_size_m"]
     angles = view_angles(rig)
-    images = load_frames(a.synth, rig, frames)
+    hulls = None
+    if a.inputs:
+        images, hulls = load_inputs(a.inputs, rig, frames)
+    else:
+        images = load_frames(a.synth, rig, frames)
     width = images[0][0].shape[1]
     vol_geom = astra.create_vol_geom(nz, nx)
 
     # The ray orientation: the one whose projection of the truth puts each view's centre of mass
-    # where the recording has it (astra_compare.py's check, on the middle slice of frame 0).
-    iy = ny // 2
-    row = np.stack([im[ny - 1 - iy] for im in images[0]]) / h
+    # where the recording has it (astra_compare.py's check, on frame 0's slice of the most mass:
+    # the middle slice may be empty, and then the check compares noise).
+    iy = int(np.argmax(truths[0].sum(axis=(0, 2))))
+    # (clipped at 0: noisy optical depth has negative pixels, which would move the centre of mass)
+    row = np.maximum(np.stack([im[ny - 1 - iy] for im in images[0]]) / h, 0.0)
     x = np.arange(width)
     best = None
     for flip in (False, True):
@@ -139,16 +169,28 @@ def main():
         pid = astra.create_projector(a.projector, pg, vol_geom)
         sid, sino = astra.create_sino(truths[0][:, iy, :], pid)
         astra.data2d.delete(sid)
-        c = lambda r: (r * x).sum(-1) / np.maximum(r.sum(-1), 1e-30)  # noqa: E731
+        # Pixels above a tenth of their view's peak only: the noise floor of a photon-limited
+        # view would pull the centre toward the middle.
+        c = lambda r: ((r := np.where(r > 0.1 * r.max(-1, keepdims=True), r, 0.0)) * x).sum(-1) \
+            / np.maximum(r.sum(-1), 1e-30)  # noqa: E731
         shift = np.abs(c(sino) - c(row)).max()
+        print(f"geometry check (flip {flip}): centre-of-mass offset {shift:.3f} px", flush=True)
         if best is None or shift < best[0]:
             best = (shift, pg, pid)
     shift, pg, pid = best
-    if shift > 0.25:
+    # Noisy views (--inputs: photon-limited) move a centre of mass by a fraction of a pixel; the
+    # wrong orientation is several pixels off.
+    if shift > (1.0 if a.inputs else 0.25):
         sys.exit(f"geometry check failed: centre-of-mass offset {shift:.3f} px")
 
-    masks = [None if a.no_hull else hull_masks(v, ny, pg, vol_geom, pid, a.hull_threshold, a.hull_dilate)
-             for v in images]
+    if a.no_hull:
+        masks = [None] * len(images)
+    elif hulls is not None:
+        if any(hv is None for hv in hulls):
+            sys.exit(f"{a.inputs}/inputs/hull: missing (that run had no visual hull); pass --no-hull")
+        masks = [[hv[:, iy, :] for iy in range(ny)] for hv in hulls]
+    else:
+        masks = [hull_masks(v, ny, pg, vol_geom, pid, a.hull_threshold, a.hull_dilate) for v in images]
     pairs = [(s, r) for s in a.grid_sweeps for r in a.grid_relax] if a.tune else [(a.sweeps, a.relax)]
     scored = []
     for sweeps, relax in pairs:

@@ -188,6 +188,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("npy", c.output.npy);
   v.Key("vdb", c.output.vdb);
   v.Key("png", c.output.png);
+  v.Key("inputs", c.output.inputs);
   v.EndSection();
   v.Section("sequence");
   v.Key("concurrent_frames", c.sequence.concurrent_frames);

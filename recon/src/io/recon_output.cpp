@@ -25,6 +25,7 @@ ReconWriter::ReconWriter(std::string out_dir, const OutputOptions& output, bool 
       with_velocity_(with_velocity),
       view_titles_(ViewTitles(cameras)) {
   namespace fs = std::filesystem;
+  for (const calib::CameraModel& c : cameras) camera_names_.push_back(c.name);
   fs::create_directories(dir_ + "/density");
   if (output_.png) fs::create_directories(dir_ + "/png");
   if (with_velocity_) fs::create_directories(dir_ + "/velocity");
@@ -44,6 +45,27 @@ void ReconWriter::WriteDensity(int64_t frame, const Volume& density,
     reprojected.push_back(projector.Forward(density, int(v)));
   WritePng(fmt::format("{}/png/frame_{:06d}_views.png", dir_, frame),
            ViewsImage(images, reprojected, view_titles_, frame).image);
+}
+
+void ReconWriter::WriteInputs(int64_t frame, const std::vector<cv::Mat>& images,
+                              const std::vector<uint8_t>& hull, const Grid& grid) const {
+  if (!output_.inputs) return;
+  namespace fs = std::filesystem;
+  for (std::size_t v = 0; v < images.size(); ++v) {
+    const std::string name =
+        v < camera_names_.size() && !camera_names_[v].empty() ? camera_names_[v]
+                                                               : fmt::format("cam{}", v);
+    fs::create_directories(dir_ + "/inputs/" + name);
+    WriteNpyImage(fmt::format("{}/inputs/{}/frame_{:06d}.npy", dir_, name, frame), images[v]);
+  }
+  if (hull.empty()) return;
+  if (hull.size() != grid.size())
+    throw std::invalid_argument(fmt::format("WriteInputs: a hull of {} voxels for a grid of {}",
+                                            hull.size(), grid.size()));
+  Volume inside(grid);
+  for (std::size_t i = 0; i < hull.size(); ++i) inside.data[i] = hull[i] ? 1.0f : 0.0f;
+  fs::create_directories(dir_ + "/inputs/hull");
+  WriteNpy(fmt::format("{}/inputs/hull/frame_{:06d}.npy", dir_, frame), inside);
 }
 
 void ReconWriter::WriteVelocity(int64_t frame, const Volume& density,

@@ -21,8 +21,8 @@ namespace fs = std::filesystem;
 namespace {
 
 // Outputs of a run in out_dir (what --overwrite removes).
-const char* const kOutputs[] = {"density", "velocity", "png", "progress", "report.yaml",
-                                "volumes.yaml"};
+const char* const kOutputs[] = {"density", "velocity", "png", "inputs", "progress",
+                                "report.yaml", "volumes.yaml"};
 
 }  // namespace
 

@@ -221,6 +221,7 @@ void SolveInUnits(Run& run, const Ranks& ranks, const Concurrency& concurrency) 
         FrameResult& r = batch[k - s];
         const auto t_write = std::chrono::steady_clock::now();
         run.writer.WriteDensity(run.frames[k], r.density, r.captured, run.views.captured());
+        run.writer.WriteInputs(run.frames[k], r.captured, r.data.hull, r.density.grid);
         r.report.write_s = SecondsSince(t_write);
         reports[k - u.first] = r.report;
         if (chain && k + 1 == u.last) last_own = r.density;
@@ -355,6 +356,7 @@ void SolveInWindows(Run& run, std::size_t window, const Ranks& ranks,
     for (std::size_t k = w.first; k < w.last; ++k) {
       const FrameResult& f = held[k - w.begin];
       run.writer.WriteDensity(run.frames[k], f.density, f.captured, run.views.captured());
+      run.writer.WriteInputs(run.frames[k], f.captured, f.data.hull, f.density.grid);
       if (!run.on.velocity) continue;
       const std::size_t pair = std::min(k, T - 2);  // the last frame: the last pair
       run.WriteVelocity(flows[pair - w.begin], pair, pair + 1, k, f.density);

@@ -69,6 +69,11 @@ struct OutputOptions {
   bool npy = true;   // density/frame_XXXXXX.npy
   bool vdb = true;   // density/frame_XXXXXX.vdb (grid "density")
   bool png = true;   // png/ slices and measured-vs-reprojected views
+  // inputs/CAMERA/frame_XXXXXX.npy: the optical depth the solve sees (after the flat, dark, bad
+  // pixels and binning; float32 rows x cols), and inputs/hull/frame_XXXXXX.npy: the visual hull
+  // (1 inside, float32 in the density layout). For peers run on identical input
+  // (tools/bench/astra_table.py --inputs).
+  bool inputs = false;
 };
 
 // How the frames of a recording are shared out over threads, runs and MPI ranks

@@ -35,6 +35,10 @@ class ReconWriter {
   // through `projector` (whose first views are the captured ones).
   void WriteDensity(int64_t frame, const Volume& density, const std::vector<cv::Mat>& images,
                     const Projector& projector) const;
+  // With output.inputs: one frame's captured views as solved on (rig order) and its visual hull
+  // (free voxels in grid order, 1 = inside; empty: no hull, nothing written for it).
+  void WriteInputs(int64_t frame, const std::vector<cv::Mat>& images,
+                   const std::vector<uint8_t>& hull, const Grid& grid) const;
   // One frame's velocity in m/s with its density: .npy, the .vdb with both grids, the arrows.
   void WriteVelocity(int64_t frame, const Volume& density, const VectorVolume& velocity) const;
   // volumes.yaml (written with output.npy: it indexes the .npy files).
@@ -50,6 +54,7 @@ class ReconWriter {
   OutputOptions output_;
   bool with_velocity_;
   std::vector<std::string> view_titles_;  // ViewTitles of the cameras
+  std::vector<std::string> camera_names_;  // inputs/ folder names (cam0, cam1, ... without)
 };
 
 // The convergence of a run, the numbers of report.yaml as plots side by side: each frame's
