@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -123,43 +122,6 @@ TEST(WeightChoice, NoisierViewsGetTheLargerWeight) {
     EXPECT_GT(b.noise_sigma[v], 0.05 * peak) << v;
     EXPECT_LT(a.noise_sigma[v], 0.5 * b.noise_sigma[v]) << v;
   }
-}
-
-// With the pixels' noise sigmas (SweepOptions::pixel_sigma, as photon-limited input has them),
-// the density scale d that tv_weight is a fraction of stays near the clean views' own: without
-// them the noise on short rays through the hull's edge becomes d. The same hull for both (the
-// clean views'), so that only the noise differs. Measured here: d c of the noisy views 21.6x
-// (without sigmas) and 0.78x (with) the clean views'. Noise-free views (no sigmas, or sigmas of
-// 0) keep max b / (A 1) exactly.
-TEST(WeightChoice, PixelSigmasKeepTheNoiseOutOfTheDensityScale) {
-  const BallBox clean(0.0, true), noisy(0.1, true);
-  const Projector p(clean.grid, clean.cameras, {});
-  auto unit = [&](const BallBox& s, const std::vector<cv::Mat>& sigma) {
-    PsartTvOptions o;
-    o.pixel_sigma = sigma;
-    return EvaluateTvEnergy(p, s.images, o, &clean.hull, Volume(s.grid)).l1_unit;
-  };
-  std::vector<cv::Mat> sigma, zero;
-  for (const cv::Mat& im : clean.images) {
-    double peak;
-    cv::minMaxLoc(im, nullptr, &peak);
-    sigma.push_back(cv::Mat(im.size(), CV_32F, cv::Scalar(0.1 * peak)));
-    zero.push_back(cv::Mat::zeros(im.size(), CV_32F));
-  }
-  const double d_clean = unit(clean, {});
-  ASSERT_GT(d_clean, 0.0);
-  EXPECT_EQ(unit(clean, zero), d_clean);
-  const double d_noisy = unit(noisy, {}), d_sigma = unit(noisy, sigma);
-  EXPECT_GT(d_noisy, 5.0 * d_clean) << "the noise no longer inflates d: the test's scene is off";
-  EXPECT_GT(d_sigma, 0.5 * d_clean);
-  EXPECT_LT(d_sigma, 1.5 * d_clean);
-  // A sigma image of the wrong size is refused.
-  std::vector<cv::Mat> wrong = sigma;
-  wrong[1] = cv::Mat::zeros(3, 3, CV_32F);
-  PsartTvOptions o;
-  o.pixel_sigma = wrong;
-  EXPECT_THROW(EvaluateTvEnergy(p, noisy.images, o, &clean.hull, Volume(noisy.grid)),
-               std::invalid_argument);
 }
 
 // The chosen weight, solved on all pixels, is within 0.3 dB volume PSNR of the best weight of the

@@ -181,17 +181,6 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
       views.captured.push_back(image);
       views.pixel_weights.push_back(weights);
     }
-    if (!input.tau_sigma.empty()) {
-      // A block's mean of b x b pixels: its variance, the mean variance over b^2.
-      const int b = binning_[c];
-      if (b <= 1) {
-        views.pixel_sigma.push_back(input.tau_sigma[c]);
-      } else {
-        cv::Mat var = BinImage(input.tau_sigma[c].mul(input.tau_sigma[c]), b) / double(b * b);
-        cv::sqrt(var, var);
-        views.pixel_sigma.push_back(var);
-      }
-    }
   }
   report->load_s = SecondsSince(t0);
   views.solve_images = views.captured;
@@ -240,7 +229,6 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
   views->view_weights.insert(views->view_weights.end(), novel.weights.begin(), novel.weights.end());
   views->solve_images.insert(views->solve_images.end(), novel.images.begin(), novel.images.end());
   if (!views->pixel_weights.empty()) views->pixel_weights.resize(views->solve_images.size());
-  if (!views->pixel_sigma.empty()) views->pixel_sigma.resize(views->solve_images.size());
   if (cfg.novel_views.carve_hull) {
     views->hull_cameras.insert(views->hull_cameras.end(), novel.cameras.begin(), novel.cameras.end());
     views->hull_silhouettes.insert(views->hull_silhouettes.end(), novel.silhouettes.begin(),
@@ -280,7 +268,6 @@ FrameResult LoadFrame(ViewStage& stage, const capture::RecordingReader& recordin
   r.captured = std::move(views.captured);
   r.data.images = std::move(views.solve_images);
   r.data.pixel_weights = std::move(views.pixel_weights);
-  r.data.pixel_sigma = std::move(views.pixel_sigma);
   r.view_weights = std::move(views.view_weights);
   r.novel_cameras = std::move(views.novel_cameras);
   r.novel_silhouettes = std::move(views.novel_silhouettes);
@@ -294,7 +281,6 @@ FrameResult SolveFrame(ViewStage& stage, const capture::RecordingReader& recordi
   SolverOptions solver = cfg.solver;
   if (!r.view_weights.empty()) solver.view_weights = r.view_weights;
   solver.pixel_weights = r.data.pixel_weights;
-  solver.pixel_sigma = r.data.pixel_sigma;
   r.density = Solve(stage.solve(), r.data.images, solver,
                     cfg.use_visual_hull ? &r.data.hull : nullptr, &r.report.solve, init, on_sweep);
   r.report.total_s = SecondsSince(t0);
@@ -365,7 +351,7 @@ WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& rec
   for (const FrameResult& f : loaded)
     choice_frames.push_back({&f.data.images, &f.data.pixel_weights,
                              cfg.use_visual_hull ? &f.data.hull : nullptr, f.data.captured_views,
-                             f.report.frame_index, &f.data.pixel_sigma});
+                             f.report.frame_index});
   SolverOptions solver = cfg.solver;
   if (!loaded.empty() && !loaded.front().view_weights.empty())
     solver.view_weights = loaded.front().view_weights;

@@ -75,9 +75,6 @@ struct FrameViews {
   // Per solve image, the data term's pixel weights (InputFrame::weights, then empty Mats for the
   // novel views); empty: unweighted.
   std::vector<cv::Mat> pixel_weights;
-  // Per solve image, the pixels' noise sigmas (InputFrame::tau_sigma binned, then empty Mats for
-  // the novel views); empty: noise-free input.
-  std::vector<cv::Mat> pixel_sigma;
   std::vector<cv::Mat> solve_images;   // captured, then novel
   std::vector<double> view_weights;    // per solve image (empty: no novel views, the config's)
   std::vector<calib::CameraModel> hull_cameras;  // captured (+ novel with carve_hull)

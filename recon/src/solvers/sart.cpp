@@ -104,7 +104,6 @@ SweepOptions SweepOf(const SolverOptions& o) {
   s.nonnegative = o.nonnegative;
   s.view_weights = o.view_weights;
   s.pixel_weights = o.pixel_weights;
-  s.pixel_sigma = o.pixel_sigma;
   return s;
 }
 
@@ -196,18 +195,6 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
                                               projector.width(int(v)), projector.height(int(v))));
   }
 
-  if (int(options.pixel_sigma.size()) > num_views)
-    throw std::invalid_argument(fmt::format("{}: pixel sigmas for {} views, the projector has {}",
-                                            caller, options.pixel_sigma.size(), num_views));
-  for (std::size_t v = 0; v < options.pixel_sigma.size(); ++v) {
-    const cv::Mat& s = options.pixel_sigma[v];
-    if (!s.empty() && (s.type() != CV_32F || s.cols != projector.width(int(v)) ||
-                       s.rows != projector.height(int(v))))
-      throw std::invalid_argument(fmt::format("{}: pixel sigmas of view {} are {}x{}, expected "
-                                              "{}x{} CV_32F", caller, v, s.cols, s.rows,
-                                              projector.width(int(v)), projector.height(int(v))));
-  }
-
   SartSystem sys;
   const std::size_t np = projector.PaddedSize();
   sys.np = np;
@@ -251,24 +238,9 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
       if (sys.inv_row[v][i] > 0.0f) {
         ++sys.rows;
         sys.row_total += sys.row_sum[v][i];
+        sys.density_scale = std::max(sys.density_scale, double(b[i]) / sys.row_sum[v][i]);
       }
     }
-  }
-  // The density scale (SweepOptions::pixel_sigma): noise-free views give max b / (A 1).
-  const double k = sys.rows > 1 ? std::sqrt(2.0 * std::log(double(sys.rows))) : 0.0;
-  for (int v = 0; v < num_views; ++v) {
-    const std::size_t n = sys.inv_row[v].size();
-    const float* b = sys.data[v].ptr<float>();
-    cv::Mat s;
-    if (std::size_t(v) < options.pixel_sigma.size() && !options.pixel_sigma[v].empty())
-      s = options.pixel_sigma[v].isContinuous() ? options.pixel_sigma[v]
-                                                : options.pixel_sigma[v].clone();
-    const float* sigma = s.empty() ? nullptr : s.ptr<float>();
-    for (std::size_t i = 0; i < n; ++i)
-      if (sys.inv_row[v][i] > 0.0f) {
-        const double established = double(b[i]) - (sigma ? k * double(sigma[i]) : 0.0);
-        sys.density_scale = std::max(sys.density_scale, established / sys.row_sum[v][i]);
-      }
   }
   sys.weight.assign(num_views, 1.0f);
   if (!options.view_weights.empty()) {

@@ -167,7 +167,6 @@ WeightChoice ChooseTvWeight(const Projector& projector,
     double score = 0.0;
     for (std::size_t k = 0; k < frames.size(); ++k) {
       o.pixel_weights = held[k].training;
-      o.pixel_sigma = frames[k].pixel_sigma ? *frames[k].pixel_sigma : std::vector<cv::Mat>{};
       const std::vector<uint8_t>* hull =
           frames[k].hull && !frames[k].hull->empty() ? frames[k].hull : nullptr;
       const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr);

@@ -161,7 +161,6 @@ JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<Fr
   for (std::size_t t = 0; t < T; ++t) {
     PsartTvOptions frame_options = psart;
     frame_options.pixel_weights = frames[t].pixel_weights;
-    frame_options.pixel_sigma = frames[t].pixel_sigma;
     const TvEnergy f = EvaluateTvEnergy(projector, frames[t].images, frame_options,
                                         frames[t].hull.empty() ? nullptr : &frames[t].hull, x[t]);
     const std::size_t captured =
@@ -291,7 +290,6 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
             anchors.push_back({target, options.smoothness_weight, false});
         PsartTvOptions frame_options = psart_tv;
         frame_options.pixel_weights = frames[t].pixel_weights;
-        frame_options.pixel_sigma = frames[t].pixel_sigma;
         next = SolvePsartTv(projector, frames[t].images, frame_options, hull, &sr, &start, {},
                             anchors);
         it.x_energy.data += sr.energy.data;
@@ -300,7 +298,6 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       } else {
         SolverOptions frame_options = xs;
         frame_options.pixel_weights = frames[t].pixel_weights;
-        frame_options.pixel_sigma = frames[t].pixel_sigma;
         next = Solve(projector, frames[t].images, frame_options, hull, &sr, &start);
       }
       if (!sr.residual.empty()) residual_sum += sr.residual.back();

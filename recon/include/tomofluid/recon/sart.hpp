@@ -55,14 +55,6 @@ struct SweepOptions {
   // altogether (a bad pixel): out of the row and column sums too. Empty, or an empty Mat for a
   // view (novel views): every pixel 1. Multiplies the view weight.
   std::vector<cv::Mat> pixel_weights;
-  // Per projector view, each pixel's noise sigma in the image's units (CV_32F, the view's size;
-  // InputFrame::tau_sigma, binned): only the density scale d, which the TV and anchor weights are
-  // fractions of, uses it. d is the largest mean density along a ray, max (b - k sigma) / (A 1)
-  // over the rays, k = sqrt(2 ln N) for the N rays that meet free voxels (the universal
-  // threshold: N Gaussian noises rarely exceed k sigma). Without it a short ray through the hull's
-  // edge turned its noise into d (300 photo-electrons: d several times the clean one, varying
-  // 4x from frame to frame; docs/reconstruction.md). Empty, or an empty Mat for a view: sigma 0.
-  std::vector<cv::Mat> pixel_sigma;
   // Empty if valid, else e.g. "SartOptions::iterations = 0, expected in [1, 100000]", the field
   // named after `owner`.
   std::string Check(const char* owner) const;
@@ -139,7 +131,6 @@ struct SolverOptions {
   int bregman_cg_iterations = 3;
   std::vector<double> view_weights;  // SweepOptions::view_weights; set by code, not by YAML
   std::vector<cv::Mat> pixel_weights;  // SweepOptions::pixel_weights; set by code (the input)
-  std::vector<cv::Mat> pixel_sigma;    // SweepOptions::pixel_sigma; set by code (the input)
 
   SartOptions Sart() const;
   SirtOptions Sirt() const;

@@ -99,8 +99,6 @@ struct FrameData {
   // Per projector view, the data term's pixel weights (SweepOptions::pixel_weights); empty:
   // unweighted.
   std::vector<cv::Mat> pixel_weights;
-  // Per projector view, the pixels' noise sigmas (SweepOptions::pixel_sigma); empty: noise-free.
-  std::vector<cv::Mat> pixel_sigma;
   // How many of `images` are captured views (the rest: novel views, the L_novel term of the
   // joint energy); -1: all of them.
   int captured_views = -1;

@@ -48,7 +48,6 @@ struct WeightChoiceFrame {
   const std::vector<uint8_t>* hull = nullptr;           // free voxels; nullptr or empty: all
   int captured_views = 0;  // the first views, the only ones held back and scored (0: all)
   int64_t frame_index = 0;
-  const std::vector<cv::Mat>* pixel_sigma = nullptr;  // per view noise sigmas, may be nullptr
 };
 
 struct WeightCandidate {
