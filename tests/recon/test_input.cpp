@@ -270,6 +270,41 @@ TEST_F(PhotonLimited, EveryMethodFiniteBadPixelsReportedNoStreak) {
   EXPECT_GE(streak_checked, 4);
 }
 
+// output.inputs writes the optical depth the solve fitted and its hull (what
+// tools/bench/astra_table.py --inputs hands to ASTRA): the images are LoadOpticalDepth's for
+// the same input options, bad pixels filled; the hull is 0/1 and the volume is 0 outside it.
+TEST_F(PhotonLimited, OutputInputsAreTheSolvedOpticalDepthAndHull) {
+  ReconSummary summary;
+  const std::string out = Path("recon-inputs");
+  const Volume x = Reconstruct("fast", {"output.inputs=true"}, out, &summary);
+  const ReconConfig base = ReconConfig::Load(kSource + "/configs/recon/balanced.yaml");
+  const ReconConfig cfg = ReconConfig::Load(
+      kSource + "/configs/recon/fast.yaml",
+      {"input.flat_field=flat_field/{camera}.tiff", "input.dark_frame=dark_frame/{camera}.tiff",
+       "input.max_transmission=1.5"},
+      &base);
+  const calib::Rig rig = calib::LoadRig(Path("rig.yaml"));
+  const capture::RecordingReader recording(Path("recording"));
+  const std::vector<cv::Mat> tau = LoadOpticalDepth(recording, rig.cameras, cfg.input, 0);
+  ASSERT_EQ(tau.size(), rig.cameras.size());
+  for (std::size_t c = 0; c < tau.size(); ++c) {
+    const cv::Mat written =
+        ReadNpyImage(out + "/inputs/" + rig.cameras[c].name + "/frame_000000.npy");
+    ASSERT_EQ(written.size(), tau[c].size()) << rig.cameras[c].name;
+    EXPECT_EQ(cv::norm(written, tau[c], cv::NORM_INF), 0.0) << rig.cameras[c].name;
+  }
+  const Volume hull = ReadNpy(out + "/inputs/hull/frame_000000.npy", x.grid);
+  std::size_t inside = 0;
+  for (std::size_t i = 0; i < hull.data.size(); ++i) {
+    ASSERT_TRUE(hull.data[i] == 0.0f || hull.data[i] == 1.0f) << i;
+    inside += hull.data[i] == 1.0f;
+    if (hull.data[i] == 0.0f) ASSERT_EQ(x.data[i], 0.0f) << i;
+  }
+  EXPECT_GT(inside, 0u);
+  EXPECT_LT(inside, hull.data.size());
+  EXPECT_NEAR(double(inside) / double(hull.data.size()), summary.frames.at(0).hull_fraction, 1e-9);
+}
+
 // The streak check is not vacuous: with the bad pixels used as if good, SART streaks.
 TEST_F(PhotonLimited, UnmaskedBadPixelsStreak) {
   const Volume truth = Truth();
