@@ -10,7 +10,14 @@
 // corners. With out_dir, every image is written there as PNG with truth.csv (image, tag, corner,
 // x, y) and ours.csv (the same for every method), for tools/bench/board_detect_peers.py to run
 // the Python peers (aprilgrid, pupil-apriltags) on the same images. `only`: just the
-// conditions whose name contains it.
+// conditions whose name contains one of its '|'-separated parts (a part ending in '$' must end
+// the name: "blur 3.0 JPEG 85$" is that condition alone). Then [layout] ("kalibr", "ours" or
+// "" for both) and [method] (one method's name, e.g. "X-junction + completion", the default):
+// fewer columns, for quick accuracy runs.
+//
+// bench_board_detect realistic-replay OUT_DIR [only]: the default DetectBoard on the images a
+// `realistic` run wrote to OUT_DIR, per condition and layout (RMS / bias / outward px), and
+// every matched corner's error to OUT_DIR/replay.csv: the same images, none rendered again.
 //
 // bench_board_detect aruco-params OUT_DIR: OpenCV aruco's parameters on the Kalibr images of
 // such a run (tags found once, per condition and parameter set).
@@ -116,7 +123,27 @@ std::vector<test::RealisticCondition> Conditions() {
   return all;
 }
 
-int Realistic(double megapixels, int views, const std::string& out_dir, const std::string& only) {
+// Whether `only` (bench_board_detect realistic's argument) selects the condition `name`.
+bool Selected(const std::string& name, const std::string& only) {
+  if (only.empty()) return true;
+  std::stringstream parts(only);
+  std::string part;
+  while (std::getline(parts, part, '|')) {
+    if (part.empty()) continue;
+    if (part.back() == '$') {
+      part.pop_back();
+      if (name.size() >= part.size() && name.compare(name.size() - part.size(), part.size(), part) == 0) {
+        return true;
+      }
+    } else if (name.find(part) != std::string::npos) {
+      return true;
+    }
+  }
+  return false;
+}
+
+int Realistic(double megapixels, int views, const std::string& out_dir, const std::string& only,
+              const std::string& layout, const std::string& method) {
   const int width = 4 * static_cast<int>(std::lround(std::sqrt(megapixels * 1e6 / 12.0)));
   const int height = 3 * width / 4;
   const CameraModel camera = test::RealisticCamera(width, height);
@@ -144,19 +171,28 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
                             {"edge balance", true, CornerRefiner::kEdgeBalance, false},
                             {"cornerSubPix", true, CornerRefiner::kCornerSubPix, false},
                             {"detector", false, CornerRefiner::kEdgeFit, false}};
+  std::vector<Method> chosen;
+  for (const Method& m : methods) {
+    if (method.empty() || method == m.name) chosen.push_back(m);
+  }
+  if (chosen.empty()) {
+    std::fprintf(stderr, "no method named \"%s\"\n", method.c_str());
+    return 1;
+  }
   int image_index = 0;
   for (const Board& board : {test::RealisticKalibrBoard(), test::RealisticOurBoard()}) {
     const bool kalibr = board.type == BoardType::kAprilGrid;
+    if (!layout.empty() && layout != (kalibr ? "kalibr" : "ours")) continue;
     std::printf("%s (detector: %s)\n\n", board.Summary().c_str(),
                 kalibr ? "OpenCV aruco + CORNER_REFINE_SUBPIX" : "libapriltag");
     std::printf("| condition | corners | ");
-    for (const Method& m : methods) std::printf("%s found: RMS / bias / outward px | ", m.name);
+    for (const Method& m : chosen) std::printf("%s found: RMS / bias / outward px | ", m.name);
     std::printf("\n|---|---:|");
-    for (size_t i = 0; i < std::size(methods); ++i) std::printf("---|");
+    for (size_t i = 0; i < chosen.size(); ++i) std::printf("---|");
     std::printf("\n");
     for (const test::RealisticCondition& condition : Conditions()) {
-      if (!only.empty() && condition.name.find(only) == std::string::npos) continue;
-      std::vector<test::CornerErrors> errors(std::size(methods));
+      if (!Selected(condition.name, only)) continue;
+      std::vector<test::CornerErrors> errors(chosen.size());
       long truth_corners = 0;
       const std::vector<Pose> poses = test::RealisticPoses(board, camera, condition.tilt_deg, views);
       for (size_t v = 0; v < poses.size(); ++v) {
@@ -172,16 +208,16 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
                                      c.tag_id, c.corner, c.pixel.x(), c.pixel.y());
           }
         }
-        for (size_t m = 0; m < std::size(methods); ++m) {
+        for (size_t m = 0; m < chosen.size(); ++m) {
           DetectOptions options;
-          options.refine_corners = methods[m].refine;
-          options.corner_refiner = methods[m].refiner;
-          options.complete_board = methods[m].complete;
+          options.refine_corners = chosen[m].refine;
+          options.corner_refiner = chosen[m].refiner;
+          options.complete_board = chosen[m].complete;
           const BoardDetection detection = DetectBoard(board, r.image, options);
           test::AddErrors(detection, r.corners, &errors[m]);
           if (!out_dir.empty()) {
             for (const TagCorner& c : detection.corners) {
-              ours_csv << fmt::format("{},{},{},{},{:.6f},{:.6f}\n", name, methods[m].name,
+              ours_csv << fmt::format("{},{},{},{},{:.6f},{:.6f}\n", name, chosen[m].name,
                                       c.tag_id, c.corner, c.pixel.x(), c.pixel.y());
             }
           }
@@ -285,13 +321,85 @@ int ArucoParameters(const std::string& out_dir) {
   return 0;
 }
 
+// Issue 13: the default DetectBoard again on the images a `realistic` run wrote to out_dir
+// (truth.csv), per condition and layout, with every matched corner's error in
+// out_dir/replay.csv (image, layout, condition, tag, corner, true x, y, error x, y).
+int RealisticReplay(const std::string& out_dir, const std::string& only) {
+  std::ifstream truth_csv(out_dir + "/truth.csv");
+  if (!truth_csv) {
+    std::fprintf(stderr, "%s/truth.csv: cannot open\n", out_dir.c_str());
+    return 1;
+  }
+  struct ImageTruth {
+    std::string layout, condition;
+    std::vector<TagCorner> corners;
+  };
+  std::map<std::string, ImageTruth> images;
+  std::vector<std::pair<std::string, std::string>> order;  // (layout, condition) as written
+  std::string line;
+  std::getline(truth_csv, line);  // header
+  while (std::getline(truth_csv, line)) {
+    std::stringstream fields(line);
+    std::string image, layout, condition, tag, corner, x, y;
+    std::getline(fields, image, ',');
+    std::getline(fields, layout, ',');
+    std::getline(fields, condition, ',');
+    std::getline(fields, tag, ',');
+    std::getline(fields, corner, ',');
+    std::getline(fields, x, ',');
+    std::getline(fields, y, ',');
+    ImageTruth& t = images[image];
+    t.layout = layout, t.condition = condition;
+    TagCorner c;
+    c.tag_id = std::stoi(tag);
+    c.corner = std::stoi(corner);
+    c.pixel = Eigen::Vector2d(std::stod(x), std::stod(y));
+    t.corners.push_back(c);
+    if (std::find(order.begin(), order.end(), std::pair(layout, condition)) == order.end()) {
+      order.emplace_back(layout, condition);
+    }
+  }
+  std::ofstream replay_csv(out_dir + "/replay.csv");
+  replay_csv << "image,layout,condition,tag,corner,x,y,ex,ey\n";
+  std::printf("| layout | condition | corners (off) | RMS / bias / outward px |\n|---|---|---:|---|\n");
+  for (const auto& [layout, condition] : order) {
+    if (!Selected(condition, only)) continue;
+    const Board board = layout == "aprilgrid" ? test::RealisticKalibrBoard() : test::RealisticOurBoard();
+    test::CornerErrors errors;
+    for (const auto& [name, t] : images) {
+      if (t.layout != layout || t.condition != condition) continue;
+      const cv::Mat gray = cv::imread(out_dir + "/" + name, cv::IMREAD_GRAYSCALE);
+      const BoardDetection detection = DetectBoard(board, gray, DetectOptions{});
+      test::AddErrors(detection, t.corners, &errors);
+      std::map<std::pair<int, int>, Eigen::Vector2d> truth;
+      for (const TagCorner& c : t.corners) truth[{c.tag_id, c.corner}] = c.pixel;
+      for (const TagCorner& c : detection.corners) {
+        const auto it = truth.find({c.tag_id, c.corner});
+        if (it == truth.end()) continue;
+        const Eigen::Vector2d e = c.pixel - it->second;
+        replay_csv << fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f}\n", name, layout,
+                                  condition, c.tag_id, c.corner, it->second.x(), it->second.y(),
+                                  e.x(), e.y());
+      }
+    }
+    std::printf("| %s | %s | %ld (%ld) | %.4f / %.4f / %+.4f |\n", layout.c_str(), condition.c_str(),
+                errors.corners, errors.wrong, errors.Rms(), errors.Bias().norm(), errors.OutwardBias());
+    std::fflush(stdout);
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc > 2 && std::strcmp(argv[1], "aruco-params") == 0) return ArucoParameters(argv[2]);
+  if (argc > 2 && std::strcmp(argv[1], "realistic-replay") == 0) {
+    return RealisticReplay(argv[2], argc > 3 ? argv[3] : "");
+  }
   if (argc > 1 && std::strcmp(argv[1], "realistic") == 0) {
     return Realistic(argc > 2 ? std::atof(argv[2]) : 2.0, argc > 3 ? std::atoi(argv[3]) : 4,
-                     argc > 4 ? argv[4] : "", argc > 5 ? argv[5] : "");
+                     argc > 4 ? argv[4] : "", argc > 5 ? argv[5] : "", argc > 6 ? argv[6] : "",
+                     argc > 7 ? argv[7] : "");
   }
   const int repeats = argc > 1 ? std::max(1, std::atoi(argv[1])) : 3;
   Board ours;
