@@ -696,7 +696,7 @@ constexpr double kEdgeFitCornerClearSigmas = 1.5;
 constexpr double kEdgeFitJunctionClearSigmas = 3.0;
 
 bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vector<uint8_t>* modules,
-                   bool curved_sides, TagDetection* tag) {
+                   bool curved_sides, TagDetection* tag, double* blur_px = nullptr) {
   const Eigen::Vector2d centre =
       0.25 * (tag->corner[0] + tag->corner[1] + tag->corner[2] + tag->corner[3]);
   double shortest = 1e300;
@@ -783,6 +783,7 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
     if ((corner[k] - tag->corner[k]).norm() > limit) return false;
   }
   for (int k = 0; k < 4; ++k) tag->corner[k] = corner[k];
+  if (blur_px) *blur_px = 0.25 * (sigma[0] + sigma[1] + sigma[2] + sigma[3]);
   return true;
 }
 
@@ -834,23 +835,138 @@ constexpr int kXJunctionWindowMax_px = 12;
 constexpr double kXJunctionRectifyAbove = 1.3;
 constexpr int kXJunctionRectifiedWindowMax_px = 20;
 
+// The cross window (CrossSubPix) from this blur of the edge fit on (px, the sides' mean sigma);
+// below it cv::cornerSubPix's square window, which the sharp real photographs favour (issue 13,
+// docs/calibration.md).
+constexpr double kXJunctionCrossMinBlur_px = 1.0;
+// The cross's strips end this many blur widths (of the patch: image blur and smoothing) short
+// of the pattern's next edges across them (the data bits, 2 modules in; the next junction, 3
+// modules along), at least 0.25 module; and reach at most kCrossAcrossBlurs blur widths across
+// their line (the edge's profile and no more: on sharp photographs of a monitor the wider strip
+// picked up the screen's texture).
+constexpr double kCrossClearBlurs = 2.0;
+constexpr double kCrossAcrossBlurs = 3.5;
+constexpr double kCrossTaper_modules = 0.25;  // the weights' linear fall at the strips' ends
+
+bool UseCrossWindow(double blur_px) { return blur_px >= kXJunctionCrossMinBlur_px; }
+
+// The cross window's arm (along each line) and across (each side of it), modules, for a patch
+// blurred by blur_modules.
+std::pair<double, double> CrossWindow(const TagLayout& layout, double blur_modules) {
+  const double clear = std::max(0.25, kCrossClearBlurs * blur_modules);
+  const double across = std::min(
+      std::min<double>(layout.border_modules, layout.white_modules) - clear,
+      kCrossAcrossBlurs * blur_modules);
+  const double arm = layout.white_modules - clear;
+  return {arm, across};
+}
+
+// The cross window's half-width in patch px (its bounding square's).
+int CrossHalfWidth_px(const Eigen::Matrix2d& to_module, double arm, double across) {
+  const Eigen::Matrix2d to_px = to_module.inverse();
+  double r = 0;
+  for (const Eigen::Vector2d& e : {Eigen::Vector2d(arm, across), Eigen::Vector2d(arm, -across),
+                                   Eigen::Vector2d(across, arm), Eigen::Vector2d(-across, arm)}) {
+    r = std::max(r, (to_px * e).cwiseAbs().maxCoeff());
+  }
+  return static_cast<int>(std::ceil(r));
+}
+
+// Bilinear sample of a CV_32F image at (x, y); the caller keeps (x, y) at least 1 px inside.
+inline double Bilinear(const cv::Mat& m, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = m.ptr<float>(y0);
+  const float* r1 = m.ptr<float>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+// The X-junction at q (in/out, patch px) from the two lines through it: each strip of a cross
+// window (along the line, `arm` modules each way; across it, `across` modules each side) places
+// its line by the centroid across the line of the squared gradient's component along the line's
+// normal, iterated with the window centred on q (cv::cornerSubPix's condition, sum w g g^T
+// (q - p) = 0, with each strip's gradient projected on its normal). The tag's side and the gap
+// square's side are collinear, so a strip runs up to the next junction (3 modules along at
+// tagSpacing 0.3) where cornerSubPix's square window must stop at the data bits (2 modules in)
+// both ways; the projection keeps the edges across a strip (the gap square's far side) out of
+// it. The cross is point-symmetric about q, as the junction's pattern is within it, so that a
+// tone curve moves no junction. to_module: patch px offsets -> module offsets along the two
+// sides. False if the window leaves the patch or holds no gradient.
+bool CrossSubPix(const cv::Mat& patch, const Eigen::Matrix2d& to_module, double arm, double across,
+                 Eigen::Vector2d* q) {
+  if (!(arm > 0 && across > 0)) return false;
+  const Eigen::Matrix2d to_px = to_module.inverse();
+  const int R = CrossHalfWidth_px(to_module, arm, across);
+  struct Sample {
+    double dx, dy, u, v, wu, wv;  // wu: the strip along u (the line v = 0); wv: along v
+  };
+  std::vector<Sample> samples;
+  auto ramp = [](double t) { return std::clamp(t / kCrossTaper_modules, 0.0, 1.0); };
+  for (int j = -R; j <= R; ++j) {
+    for (int i = -R; i <= R; ++i) {
+      const Eigen::Vector2d m = to_module * Eigen::Vector2d(i, j);
+      const double wu = ramp(arm - std::abs(m.x())) * ramp(across - std::abs(m.y()));
+      const double wv = ramp(across - std::abs(m.x())) * ramp(arm - std::abs(m.y()));
+      if (wu > 0 || wv > 0) samples.push_back({double(i), double(j), m.x(), m.y(), wu, wv});
+    }
+  }
+  cv::Mat gx(patch.size(), CV_32F, cv::Scalar(0)), gy(patch.size(), CV_32F, cv::Scalar(0));
+  for (int y = 1; y + 1 < patch.rows; ++y) {
+    const float* row = patch.ptr<float>(y);
+    const float* up = patch.ptr<float>(y - 1);
+    const float* down = patch.ptr<float>(y + 1);
+    float* ox = gx.ptr<float>(y);
+    float* oy = gy.ptr<float>(y);
+    for (int x = 1; x + 1 < patch.cols; ++x) {
+      ox[x] = 0.5f * (row[x + 1] - row[x - 1]);
+      oy[x] = 0.5f * (down[x] - up[x]);
+    }
+  }
+  const Eigen::Matrix2d to_module_gradient = to_px.transpose();  // d/d px -> d/d module
+  Eigen::Vector2d p = *q;
+  // The noise's gradient pulls each step towards the window's centre: more, smaller steps than
+  // cornerSubPix takes.
+  for (int iteration = 0; iteration < 100; ++iteration) {
+    if (!(p.x() - R >= 1 && p.y() - R >= 1 && p.x() + R + 2 < patch.cols && p.y() + R + 2 < patch.rows)) {
+      return false;
+    }
+    double su = 0, sv = 0, su_u = 0, sv_v = 0;
+    for (const Sample& s : samples) {
+      const double x = p.x() + s.dx, y = p.y() + s.dy;
+      const Eigen::Vector2d g = to_module_gradient * Eigen::Vector2d(Bilinear(gx, x, y), Bilinear(gy, x, y));
+      const double gu2 = s.wv * g.x() * g.x(), gv2 = s.wu * g.y() * g.y();
+      su += gu2, su_u += gu2 * s.u;
+      sv += gv2, sv_v += gv2 * s.v;
+    }
+    if (!(su > 0 && sv > 0)) return false;
+    const Eigen::Vector2d step = to_px * Eigen::Vector2d(su_u / su, sv_v / sv);
+    p += step;
+    if (!p.allFinite()) return false;
+    if (step.norm() < 1e-5) break;
+  }
+  *q = p;
+  return true;
+}
+
 // RefineXJunctions in the tag's own frame: the patch around each corner is resampled through
 // the homography of the tag's four corners onto a square grid of `s` px per module (s: the
 // longest side's module), so that a steep view's foreshortened direction keeps a window of
 // clear_modules modules where the image-space window shrank to the shortest side's modules.
 // shortest, longest: the tag's shortest and longest side, px. `inside`: as RefineXJunctions.
 bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, double shortest,
-                               double longest, TagDetection* tag, bool* inside) {
+                               double longest, TagDetection* tag, bool* inside, double blur_px) {
   const int n = layout.modules_per_tag;
   const double module_short = shortest / n, s = longest / n;
   const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;
   const double smooth = std::min(kXJunctionSmoothMax_px, kXJunctionSmoothPerModule * s);
-  const int half = std::clamp(static_cast<int>(std::floor(clear_modules * s - 2 * smooth)), 2,
-                              kXJunctionRectifiedWindowMax_px);
+  const int square_half = std::clamp(static_cast<int>(std::floor(clear_modules * s - 2 * smooth)), 2,
+                                     kXJunctionRectifiedWindowMax_px);
+  const bool cross = UseCrossWindow(blur_px);
+  // The blur in the foreshortened direction, modules of the patch.
+  const auto [arm, across] = CrossWindow(layout, std::hypot(blur_px / module_short, smooth / s));
+  const int cross_half = static_cast<int>(std::ceil(arm * s));
   const double limit = std::max(1.0, 0.25 * module_short);
   const int apron = static_cast<int>(std::ceil(3 * smooth));
-  const int reach = half + static_cast<int>(std::ceil(limit * s / module_short)) + 3;
-  const int size = 2 * (reach + apron) + 1, c = reach + apron;
   const cv::Point2f unit[4] = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
   cv::Point2f image_corner[4];
   for (int k = 0; k < 4; ++k) {
@@ -860,96 +976,149 @@ bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, dou
   const double scale = 1.0 / (n * s);  // patch px -> the tag's unit square
   Eigen::Vector2d refined[4];
   for (int k = 0; k < 4; ++k) {
-    const cv::Matx33d A(scale, 0, unit[k].x - c * scale, 0, scale, unit[k].y - c * scale, 0, 0, 1);
-    const cv::Matx33d M = H * A;  // patch px -> image px
-    // The patch's footprint in the image, converted to float once.
-    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-    for (const cv::Point2d q : {cv::Point2d(0, 0), cv::Point2d(size - 1, 0),
-                                cv::Point2d(0, size - 1), cv::Point2d(size - 1, size - 1)}) {
-      const cv::Vec3d p = M * cv::Vec3d(q.x, q.y, 1);
-      if (!(p[2] > 0)) return false;
-      x0 = std::min(x0, p[0] / p[2]), x1 = std::max(x1, p[0] / p[2]);
-      y0 = std::min(y0, p[1] / p[2]), y1 = std::max(y1, p[1] / p[2]);
+    // The cross window first; where its patch leaves the image, the square one.
+    for (int attempt = cross ? 0 : 1; attempt < 2; ++attempt) {
+      const bool use_cross = attempt == 0;
+      const int half = use_cross ? cross_half : square_half;
+      const int reach = half + static_cast<int>(std::ceil(limit * s / module_short)) + 3;
+      const int size = 2 * (reach + apron) + 1, c = reach + apron;
+      const cv::Matx33d A(scale, 0, unit[k].x - c * scale, 0, scale, unit[k].y - c * scale, 0, 0, 1);
+      const cv::Matx33d M = H * A;  // patch px -> image px
+      // The patch's footprint in the image, converted to float once.
+      double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+      for (const cv::Point2d q : {cv::Point2d(0, 0), cv::Point2d(size - 1, 0),
+                                  cv::Point2d(0, size - 1), cv::Point2d(size - 1, size - 1)}) {
+        const cv::Vec3d p = M * cv::Vec3d(q.x, q.y, 1);
+        if (!(p[2] > 0)) return false;
+        x0 = std::min(x0, p[0] / p[2]), x1 = std::max(x1, p[0] / p[2]);
+        y0 = std::min(y0, p[1] / p[2]), y1 = std::max(y1, p[1] / p[2]);
+      }
+      const int bx0 = int(std::floor(x0)) - 2, by0 = int(std::floor(y0)) - 2;
+      const int bx1 = int(std::ceil(x1)) + 2, by1 = int(std::ceil(y1)) + 2;
+      if (bx0 < 0 || by0 < 0 || bx1 >= gray.cols || by1 >= gray.rows) {
+        if (use_cross) continue;
+        if (!inside) return false;
+        inside[k] = false;
+        refined[k] = tag->corner[k];
+        break;
+      }
+      if (inside) inside[k] = true;
+      cv::Mat region, patch;
+      gray(cv::Rect(bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)).convertTo(region, CV_32F);
+      const cv::Matx33d shift(1, 0, -bx0, 0, 1, -by0, 0, 0, 1);
+      cv::warpPerspective(region, patch, shift * M, cv::Size(size, size),
+                          cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+      cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+      Eigen::Vector2d q(c, c);
+      if (use_cross) {
+        if (!CrossSubPix(patch, Eigen::Matrix2d::Identity() / s, arm, across, &q)) return false;
+      } else {
+        std::vector<cv::Point2f> point = {cv::Point2f(float(c), float(c))};
+        cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-4));
+        q = Eigen::Vector2d(point[0].x, point[0].y);
+      }
+      const cv::Vec3d p = M * cv::Vec3d(q.x(), q.y(), 1);
+      refined[k] = Eigen::Vector2d(p[0] / p[2], p[1] / p[2]);
+      if (!refined[k].allFinite() || (refined[k] - tag->corner[k]).norm() > limit) return false;
+      break;
     }
-    const int bx0 = int(std::floor(x0)) - 2, by0 = int(std::floor(y0)) - 2;
-    const int bx1 = int(std::ceil(x1)) + 2, by1 = int(std::ceil(y1)) + 2;
-    if (bx0 < 0 || by0 < 0 || bx1 >= gray.cols || by1 >= gray.rows) {
-      if (!inside) return false;
-      inside[k] = false;
-      refined[k] = tag->corner[k];
-      continue;
-    }
-    if (inside) inside[k] = true;
-    cv::Mat region, patch;
-    gray(cv::Rect(bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)).convertTo(region, CV_32F);
-    const cv::Matx33d shift(1, 0, -bx0, 0, 1, -by0, 0, 0, 1);
-    cv::warpPerspective(region, patch, shift * M, cv::Size(size, size),
-                        cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
-    cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
-    std::vector<cv::Point2f> point = {cv::Point2f(float(c), float(c))};
-    cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-4));
-    const cv::Vec3d p = M * cv::Vec3d(point[0].x, point[0].y, 1);
-    refined[k] = Eigen::Vector2d(p[0] / p[2], p[1] / p[2]);
-    if (!refined[k].allFinite() || (refined[k] - tag->corner[k]).norm() > limit) return false;
   }
   for (int k = 0; k < 4; ++k) tag->corner[k] = refined[k];
   return true;
 }
 
-// cv::cornerSubPix at each corner's X-junction (kXJunction), from corners already within a
-// fraction of a pixel, on a patch smoothed by `smooth` px. The window (half-width w) holds only
-// the junction's four quadrants: the tag's black border (border_modules deep) and the gap
-// square (white_modules wide) in two, the white gaps in the other two, so it ends a blur's
-// reach (0.25 module, plus 2 smoothing widths) short of the data bits and of the next tags:
-// w = min(border, gap) - 0.25 module - 2 smooth (~1.5 modules on Kalibr's grid at tagSpacing
-// 0.3), at most kXJunctionWindowMax_px. False (corners unchanged) if a window leaves the image
-// or a corner moves by more than max(1 px, 0.25 module): a junction the edge fit placed that
-// badly is not one cornerSubPix can be trusted with. With `inside` (4 flags), a corner whose
-// window leaves the image is instead left unchanged and flagged false (the others true), and
-// the others are refined (DetectBoard's tags at the image border).
+// The X-junction of each corner (kXJunction), from corners already within a fraction of a
+// pixel, on a patch smoothed by `smooth` px. blur_px (the edge fit's blur; 0: unknown) from
+// kXJunctionCrossMinBlur_px on: CrossSubPix's cross window along the two lines through the
+// junction; below it, or where the cross leaves the image, cv::cornerSubPix in a square window
+// (half-width w) that holds only the junction's four quadrants: the tag's black border
+// (border_modules deep) and the gap square (white_modules wide) in two, the white gaps in the
+// other two, so it ends a blur's reach (0.25 module, plus 2 smoothing widths) short of the data
+// bits and of the next tags: w = min(border, gap) - 0.25 module - 2 smooth (~1.5 modules on
+// Kalibr's grid at tagSpacing 0.3), at most kXJunctionWindowMax_px. False (corners unchanged)
+// if a window leaves the image or a corner moves by more than max(1 px, 0.25 module): a
+// junction the edge fit placed that badly is not one the window can be trusted with. With
+// `inside` (4 flags), a corner whose window leaves the image is instead left unchanged and
+// flagged false (the others true), and the others are refined (DetectBoard's tags at the
+// image border).
 bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection* tag,
-                      bool* inside = nullptr) {
+                      bool* inside = nullptr, double blur_px = 0) {
   double shortest = 1e300, longest = 0;
   for (int k = 0; k < 4; ++k) {
     const double side = (tag->corner[(k + 1) % 4] - tag->corner[k]).norm();
     shortest = std::min(shortest, side), longest = std::max(longest, side);
   }
   if (longest > kXJunctionRectifyAbove * shortest) {
-    return RefineXJunctionsRectified(gray, layout, shortest, longest, tag, inside);
+    return RefineXJunctionsRectified(gray, layout, shortest, longest, tag, inside, blur_px);
   }
   const double module_px = shortest / layout.modules_per_tag;
   const double clear_modules = std::min<double>(layout.border_modules, layout.white_modules) - 0.25;
   const double smooth = std::min(kXJunctionSmoothMax_px, kXJunctionSmoothPerModule * module_px);
-  const int half = std::clamp(static_cast<int>(std::floor(clear_modules * module_px - 2 * smooth)),
-                              2, kXJunctionWindowMax_px);
+  const int square_half = std::clamp(
+      static_cast<int>(std::floor(clear_modules * module_px - 2 * smooth)), 2, kXJunctionWindowMax_px);
+  const bool cross = UseCrossWindow(blur_px);
+  const auto [arm, across] = CrossWindow(layout, std::hypot(blur_px, smooth) / module_px);
+  // The tag's homography (unit square -> image) and, per corner, image px -> module offsets
+  // along its two sides, and the cross window's half-width in px.
+  const cv::Point2f unit[4] = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  cv::Point2f image_corner[4];
+  for (int k = 0; k < 4; ++k) {
+    image_corner[k] = cv::Point2f(float(tag->corner[k].x()), float(tag->corner[k].y()));
+  }
+  const cv::Matx33d H = cv::getPerspectiveTransform(unit, image_corner);
+  Eigen::Matrix2d to_module[4];
+  int cross_half = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double x = unit[k].x, y = unit[k].y;
+    const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
+    const double u = (H(0, 0) * x + H(0, 1) * y + H(0, 2)) / w;
+    const double v = (H(1, 0) * x + H(1, 1) * y + H(1, 2)) / w;
+    Eigen::Matrix2d J;  // d image / d unit square at the corner
+    J << (H(0, 0) - u * H(2, 0)) / w, (H(0, 1) - u * H(2, 1)) / w, (H(1, 0) - v * H(2, 0)) / w,
+        (H(1, 1) - v * H(2, 1)) / w;
+    to_module[k] = layout.modules_per_tag * J.inverse();
+    cross_half = std::max(cross_half, CrossHalfWidth_px(to_module[k], arm, across));
+  }
   const double limit = std::max(1.0, 0.25 * module_px);
   const int apron = static_cast<int>(std::ceil(3 * smooth));
-  const int reach = half + static_cast<int>(std::ceil(limit)) + 3;  // the window's travel
   Eigen::Vector2d refined[4];
   for (int k = 0; k < 4; ++k) {
     const int cx = static_cast<int>(std::lround(tag->corner[k].x()));
     const int cy = static_cast<int>(std::lround(tag->corner[k].y()));
-    // The window and its travel inside the image; the smoothing's apron where there is one.
-    if (cx - reach < 0 || cy - reach < 0 || cx + reach >= gray.cols || cy + reach >= gray.rows) {
-      if (!inside) return false;
-      inside[k] = false;
-      refined[k] = tag->corner[k];
-      continue;
+    // The cross window first; where it and its travel leave the image, the square one.
+    for (int attempt = cross ? 0 : 1; attempt < 2; ++attempt) {
+      const bool use_cross = attempt == 0;
+      const int half = use_cross ? cross_half : square_half;
+      const int reach = half + static_cast<int>(std::ceil(limit)) + 3;  // the window's travel
+      // The window and its travel inside the image; the smoothing's apron where there is one.
+      if (cx - reach < 0 || cy - reach < 0 || cx + reach >= gray.cols || cy + reach >= gray.rows) {
+        if (use_cross) continue;
+        if (!inside) return false;
+        inside[k] = false;
+        refined[k] = tag->corner[k];
+        break;
+      }
+      if (inside) inside[k] = true;
+      const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
+                                    2 * (reach + apron) + 1) &
+                           cv::Rect(0, 0, gray.cols, gray.rows);
+      cv::Mat patch;
+      gray(box).convertTo(patch, CV_32F);
+      cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+      Eigen::Vector2d q(tag->corner[k].x() - box.x, tag->corner[k].y() - box.y);
+      if (use_cross) {
+        if (!CrossSubPix(patch, to_module[k], arm, across, &q)) return false;
+      } else {
+        std::vector<cv::Point2f> point = {cv::Point2f(float(q.x()), float(q.y()))};
+        cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-4));
+        q = Eigen::Vector2d(point[0].x, point[0].y);
+      }
+      refined[k] = q + Eigen::Vector2d(box.x, box.y);
+      if (!refined[k].allFinite() || (refined[k] - tag->corner[k]).norm() > limit) return false;
+      break;
     }
-    if (inside) inside[k] = true;
-    const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
-                                  2 * (reach + apron) + 1) &
-                         cv::Rect(0, 0, gray.cols, gray.rows);
-    cv::Mat patch;
-    gray(box).convertTo(patch, CV_32F);
-    cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
-    std::vector<cv::Point2f> point = {
-        cv::Point2f(float(tag->corner[k].x() - box.x), float(tag->corner[k].y() - box.y))};
-    cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-4));
-    refined[k] = Eigen::Vector2d(point[0].x + box.x, point[0].y + box.y);
-    if (!refined[k].allFinite() || (refined[k] - tag->corner[k]).norm() > limit) return false;
   }
   for (int k = 0; k < 4; ++k) tag->corner[k] = refined[k];
   return true;
@@ -973,11 +1142,12 @@ bool RefineTagCornersWith(const cv::Mat& gray, const TagLayout& layout, CornerRe
     case CornerRefiner::kCornerSubPix:
       return RefineCornerSubPix(gray, layout, tag);
     case CornerRefiner::kXJunction: {
-      const bool fitted = RefineEdgeFit(gray, layout, modules, curved_sides, tag) ||
+      double blur_px = 0;
+      const bool fitted = RefineEdgeFit(gray, layout, modules, curved_sides, tag, &blur_px) ||
                           RefineTagCorners(gray, layout.modules_per_tag, layout.border_modules,
                                            tag, curved_sides);
       if (!layout.x_junctions) return fitted;
-      return RefineXJunctions(gray, layout, tag) || fitted;
+      return RefineXJunctions(gray, layout, tag, nullptr, blur_px) || fitted;
     }
     case CornerRefiner::kEdgeBalance:
       return RefineTagCorners(gray, layout.modules_per_tag, layout.border_modules, tag, curved_sides);
@@ -1012,11 +1182,15 @@ bool RefineTagAtEdge(const cv::Mat& gray, const TagLayout& layout,
     }
   }
   TagDetection refined = *tag;
-  RefineTagCornersWith(gray, layout, CornerRefiner::kEdgeFit, curved_sides, &refined, &modules);
-  if (!RefineXJunctions(gray, layout, &refined, kept)) return false;
+  double blur_px = 0;
+  const bool printed = modules.size() == size_t(layout.modules_per_tag * layout.modules_per_tag);
+  if (!RefineEdgeFit(gray, layout, printed ? &modules : nullptr, curved_sides, &refined, &blur_px)) {
+    RefineTagCorners(gray, layout.modules_per_tag, layout.border_modules, &refined, curved_sides);
+  }
+  if (!RefineXJunctions(gray, layout, &refined, kept, blur_px)) return false;
   TagDetection again = refined;
   bool kept_again[4];
-  if (!RefineXJunctions(gray, layout, &again, kept_again)) return false;
+  if (!RefineXJunctions(gray, layout, &again, kept_again, blur_px)) return false;
   int n = 0;
   for (int k = 0; k < 4; ++k) {
     if (!kept[k]) continue;

@@ -194,14 +194,15 @@ TEST(RealisticRender, BoardCompletionFindsMissedTagsAndNoCoveredOne) {
 
 // Steep views (a board tilted by 60 deg: its tags foreshortened twofold): the X-junctions are
 // refined in each tag's own frame, where the window keeps its modules in the foreshortened
-// direction too. Measured 0.0547 px RMS over 288 corners with the board completion; before it,
-// over aruco's 176, 0.051 px (0.063 px refined in the image frame, as before this test). Issue
-// 13's 0.05 px is not reached here.
+// direction too, and (blur 1.5 px) in the cross window along the lines through the junction.
+// Measured with cornerSubPix's square window 0.0547 px RMS over 288 corners (0.063 px refined
+// in the image frame, before the tag frame); with the cross window (docs/calibration.md,
+// "Corner refinement") 0.024 px, within issue 13's 0.05 px.
 TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
   const RealisticCondition condition{"blur 1.5 JPEG 85 tilt 60", 1.5, 85, 60.0, 1.0, 0};
   const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
-  EXPECT_GT(ours.corners, 100);
-  EXPECT_LT(ours.Rms(), 0.058);
+  EXPECT_GT(ours.corners, 250);  // of 288 in view
+  EXPECT_LT(ours.Rms(), kRmsSharp_px);
   EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
   EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
   EXPECT_EQ(ours.wrong, 0);
@@ -210,7 +211,8 @@ TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
 // Blur of 4 px on Kalibr's grid: OpenCV aruco decodes no tag (on the image halved neither), but
 // it finds their quadrilaterals, and completion's module reading decodes most of them
 // (DetectOptions::complete_board); the corners are then refined and completed as at any blur.
-// Issue 13 sets no RMS target at 4 px; measured 0.10 px (bench_board_detect, 256 of 288).
+// Issue 13 sets no RMS target at 4 px; measured 0.10 px with cornerSubPix's square window
+// (bench_board_detect, 256 of 288), 0.047 px over 260 on these 2 views with the cross window.
 TEST(RealisticRender, UndecodedQuadsSeedTheBoardAtBlur4) {
   const Board board = test::RealisticKalibrBoard();
   const RealisticCondition condition{"blur 4.0", 4.0, 0, 20.0, 1.0, 0};
@@ -250,7 +252,7 @@ TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
 
 // Blur 3 px with JPEG 85 under a 4:1 light gradient and under a monitor's pixel grid, on our
 // apriltag_grid: within the blur-3 target (the benchmark's 4 views: 0.066 and 0.063 px RMS;
-// Kalibr's grid misses it there, 0.124 and 0.110 px, docs/BENCHMARKS.md).
+// Kalibr's grid: KalibrAtBlur3WithUnevenLightOrMonitorMeetsTheTarget).
 TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
   for (const auto& [name, light, monitor] :
        {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
@@ -259,6 +261,28 @@ TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
     SCOPED_TRACE(condition.name);
     const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
     EXPECT_GT(ours.corners, 250);
+    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
+    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+    EXPECT_EQ(ours.wrong, 0);
+  }
+}
+
+// The same on Kalibr's grid, where the X-junctions decide: cornerSubPix's square window (1.3
+// modules) measured 0.124 px RMS with a mean bias of 0.022 px under the light gradient and
+// 0.110 px under the monitor grid (the benchmark's 4 views, docs/BENCHMARKS.md); the cross
+// window along the lines through each junction (docs/calibration.md, "Corner refinement": up
+// to the next junction, 3 modules along, where the square stops at the data bits 2 modules in)
+// uses about twice the edge and leaves the gap square's far sides out. Measured on these 2
+// views: 0.051 px (mean bias 0.016 px) and 0.050 px.
+TEST(RealisticRender, KalibrAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
+  for (const auto& [name, light, monitor] :
+       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
+        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
+    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);  // of 288 in view
     EXPECT_LT(ours.Rms(), kRmsBlur3_px);
     EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
     EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
