@@ -28,9 +28,11 @@ enum class CornerRefiner {
   // OpenCV's cv::cornerSubPix (gradients orthogonal to the offset from the corner) in a window
   // of up to 1.5 modules: exact at a point-symmetric X-junction, biased at an L-corner.
   kCornerSubPix,
-  // Kalibr's AprilGrid: kEdgeFit's corners, then cv::cornerSubPix at each corner's X-junction
-  // (the tag's corner touching a gap square) in a window clear of the data bits, on the image
-  // smoothed by min(1 px, 0.15 module) (against pixel-locking on sharp edges). The two
+  // Kalibr's AprilGrid: kEdgeFit's corners, then each corner's X-junction (the tag's corner
+  // touching a gap square) on the image smoothed by min(1 px, 0.15 module) (against
+  // pixel-locking on sharp edges): where the edge fit measures a blur of 1 px or more, from
+  // the two lines through it in a cross window along them (up to the next junction); on
+  // sharper images by cv::cornerSubPix in a square window clear of the data bits. The two
   // straight edges through a junction make the blurred image point-symmetric about it, and
   // any monotone tone curve (a phone's gamma, a monitor's bloom, sharpening) keeps it so: the
   // junction stays where it is, where a blurred edge's position moves with the tone curve
