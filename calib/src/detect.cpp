@@ -47,7 +47,8 @@ std::string DetectOptions::Check() const {
 // (any layout's detector or refiner, mrgingham's retries) moves the corners found with the
 // same options, so that a corners.vnl written before is detected again instead of reused.
 // 2: the chessboard path's retry without CLAHE (before it, chessboard keys had no revision).
-constexpr int kDetectorRevision = 2;
+// 3: Kalibr X-junctions in a cross window from 1 px of blur on.
+constexpr int kDetectorRevision = 3;
 
 std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",

@@ -298,7 +298,9 @@ TEST_F(PhotonLimited, OutputInputsAreTheSolvedOpticalDepthAndHull) {
   for (std::size_t i = 0; i < hull.data.size(); ++i) {
     ASSERT_TRUE(hull.data[i] == 0.0f || hull.data[i] == 1.0f) << i;
     inside += hull.data[i] == 1.0f;
-    if (hull.data[i] == 0.0f) ASSERT_EQ(x.data[i], 0.0f) << i;
+    if (hull.data[i] == 0.0f) {
+      ASSERT_EQ(x.data[i], 0.0f) << i;
+    }
   }
   EXPECT_GT(inside, 0u);
   EXPECT_LT(inside, hull.data.size());
