@@ -82,6 +82,20 @@ TEST(Projector, AdjointIdentityScalarReference) {
   ExpectAdjoint(grid, DistortedRing(grid, {0, 100}), {0.5, 2, false});
 }
 
+// a and b (n values) agree to float rounding: max |a - b| < 1e-5 max |a|, and a is not all 0.
+// Returns max |a|.
+double ExpectAgreeToRounding(const float* a, const float* b, std::size_t n,
+                             const std::string& what) {
+  double max_value = 0.0, max_diff = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    max_value = std::max(max_value, double(std::abs(a[i])));
+    max_diff = std::max(max_diff, double(std::abs(a[i] - b[i])));
+  }
+  EXPECT_GT(max_value, 0.0) << what;
+  EXPECT_LT(max_diff, 1e-5 * max_value) << what;
+  return max_value;
+}
+
 // The SIMD kernels and the scalar reference see the same samples: their images and
 // back-projections agree to float rounding (sums in another order, fused multiply-adds), on
 // planar rays, trilinear rays and sub-rays, and through the plane-by-plane entry points.
@@ -103,15 +117,12 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
     std::vector<float> a(num_pixels), b(num_pixels), y(num_pixels);
     scalar.ForwardPadded(padded, view, a.data());
     simd.ForwardPadded(padded, view, b.data());
-    double max_value = 0.0, max_diff = 0.0;
+    const double forward_max = ExpectAgreeToRounding(a.data(), b.data(), num_pixels,
+                                                     "forward, view " + std::to_string(view));
     for (std::size_t p = 0; p < num_pixels; ++p) {
-      max_value = std::max(max_value, double(std::abs(a[p])));
-      max_diff = std::max(max_diff, double(std::abs(a[p] - b[p])));
       y[p] = unit(rng) - 0.3f;  // signed, with some exact zeros below
       if (p % 17 == 0) y[p] = 0.0f;
     }
-    ASSERT_GT(max_value, 0.0);
-    EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
     // Orthographic rings with one ray per pixel run the whole-view forward projection on stacks
     // of 8 planes where the instruction set has that kernel.
     const std::string target = simd.KernelName();
@@ -122,13 +133,8 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
     std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
     scalar.BackwardPadded(y.data(), view, &back_a);
     simd.BackwardPadded(y.data(), view, &back_b);
-    max_value = max_diff = 0.0;
-    for (std::size_t i = 0; i < back_a.size(); ++i) {
-      max_value = std::max(max_value, double(std::abs(back_a[i])));
-      max_diff = std::max(max_diff, double(std::abs(back_a[i] - back_b[i])));
-    }
-    ASSERT_GT(max_value, 0.0);
-    EXPECT_LT(max_diff, 1e-5 * max_value) << "back, view " << view;
+    const double back_max = ExpectAgreeToRounding(back_a.data(), back_b.data(), back_a.size(),
+                                                  "back, view " + std::to_string(view));
     if (!simd.plane_separable()) continue;
     // Plane by plane, both kernels, against the whole view.
     for (const Projector* p : {&scalar, &simd}) {
@@ -140,10 +146,10 @@ void ExpectSimdMatchesScalar(const Grid& grid, const std::vector<calib::CameraMo
       for (int py = 1; py <= grid.ny; ++py) {
         const Projector::PixelList list = p->PlanePixels(view, py);
         for (const int32_t* q = list.begin; q != list.end; ++q)
-          EXPECT_NEAR(planes[*q], a[*q], 1e-5 * max_value + 1e-5) << p->KernelName();
+          EXPECT_NEAR(planes[*q], a[*q], 1e-5 * forward_max + 1e-5) << p->KernelName();
       }
       for (std::size_t i = 0; i < back_a.size(); ++i)
-        ASSERT_NEAR(back_planes[i], back_a[i], 1e-5 * max_value) << p->KernelName() << " " << i;
+        ASSERT_NEAR(back_planes[i], back_a[i], 1e-5 * back_max) << p->KernelName() << " " << i;
     }
   }
 }
@@ -208,24 +214,14 @@ TEST(Projector, TrimmedSimdMatchesScalarReference) {
       std::vector<float> a(num_pixels), b(num_pixels), y(num_pixels);
       scalar.ForwardPadded(padded, view, a.data());
       simd.ForwardPadded(padded, view, b.data());
-      double max_value = 0.0, max_diff = 0.0;
-      for (std::size_t p = 0; p < num_pixels; ++p) {
-        max_value = std::max(max_value, double(std::abs(a[p])));
-        max_diff = std::max(max_diff, double(std::abs(a[p] - b[p])));
-        y[p] = unit(rng);
-      }
-      ASSERT_GT(max_value, 0.0);
-      EXPECT_LT(max_diff, 1e-5 * max_value) << "forward, view " << view;
+      ExpectAgreeToRounding(a.data(), b.data(), num_pixels,
+                            "forward, view " + std::to_string(view));
+      for (std::size_t p = 0; p < num_pixels; ++p) y[p] = unit(rng);
       std::vector<float> back_a(scalar.PaddedSize(), 0.0f), back_b(simd.PaddedSize(), 0.0f);
       scalar.BackwardPadded(y.data(), view, &back_a);
       simd.BackwardPadded(y.data(), view, &back_b);
-      max_value = max_diff = 0.0;
-      for (std::size_t i = 0; i < back_a.size(); ++i) {
-        max_value = std::max(max_value, double(std::abs(back_a[i])));
-        max_diff = std::max(max_diff, double(std::abs(back_a[i] - back_b[i])));
-      }
-      ASSERT_GT(max_value, 0.0);
-      EXPECT_LT(max_diff, 1e-5 * max_value) << "back, view " << view;
+      ExpectAgreeToRounding(back_a.data(), back_b.data(), back_a.size(),
+                            "back, view " + std::to_string(view));
     }
   }
   RestrictSimdTarget(0);
