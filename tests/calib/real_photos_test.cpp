@@ -299,6 +299,18 @@ TEST(RealPhotos, TagsFoundAgainstIndependentDetector) {
   }
 }
 
+// The corners of some of an image's tags (`tags` of them, e.g. "completed tags") against the
+// reference: within the thresholds of all its corners (CornersAgreeWithIndependentDetector);
+// printed.
+void ExpectTagsAgree(const std::string& file, const char* what, int tags, const Agreement& a) {
+  EXPECT_LT(a.rms_px, kAgreementRms_px);
+  EXPECT_LT(a.max_px, kAgreementMax_px);
+  std::printf("%-16s %s %d, %d corners of them against the reference: RMS %.3f px, max %.3f px "
+              "(< %.2f / %.1f)\n",
+              file.c_str(), what, tags, a.corners, a.rms_px, a.max_px, kAgreementRms_px,
+              kAgreementMax_px);
+}
+
 // The tags board-guided completion added sit where the independent detector puts them, within
 // the thresholds of the corners aruco found too (CornersAgreeWithIndependentDetector).
 TEST(RealPhotos, CompletedTagsAgreeWithIndependentDetector) {
@@ -307,13 +319,7 @@ TEST(RealPhotos, CompletedTagsAgreeWithIndependentDetector) {
     SCOPED_TRACE(m.file);
     added += m.tags_added;
     if (m.added_vs_reference.corners == 0) continue;
-    EXPECT_LT(m.added_vs_reference.rms_px, kAgreementRms_px);
-    EXPECT_LT(m.added_vs_reference.max_px, kAgreementMax_px);
-    std::printf("%-16s completed tags %d, %d corners of them against the reference: RMS %.3f px, "
-                "max %.3f px (< %.2f / %.1f)\n",
-                m.file.c_str(), m.tags_added, m.added_vs_reference.corners,
-                m.added_vs_reference.rms_px, m.added_vs_reference.max_px, kAgreementRms_px,
-                kAgreementMax_px);
+    ExpectTagsAgree(m.file, "completed tags", m.tags_added, m.added_vs_reference);
   }
   EXPECT_GT(added, 0);  // the photographs have tags aruco misses (tumvi-a, pixel7-004)
 }
@@ -327,13 +333,7 @@ TEST(RealPhotos, EdgeTagsAgreeWithIndependentDetector) {
     at_edge += m.tags_at_edge;
     if (m.tags_at_edge == 0) continue;
     ASSERT_GT(m.at_edge_vs_reference.corners, 0);
-    EXPECT_LT(m.at_edge_vs_reference.rms_px, kAgreementRms_px);
-    EXPECT_LT(m.at_edge_vs_reference.max_px, kAgreementMax_px);
-    std::printf("%-16s tags at the edge %d, %d corners of them against the reference: RMS %.3f "
-                "px, max %.3f px (< %.2f / %.1f)\n",
-                m.file.c_str(), m.tags_at_edge, m.at_edge_vs_reference.corners,
-                m.at_edge_vs_reference.rms_px, m.at_edge_vs_reference.max_px, kAgreementRms_px,
-                kAgreementMax_px);
+    ExpectTagsAgree(m.file, "tags at the edge", m.tags_at_edge, m.at_edge_vs_reference);
   }
   EXPECT_GT(at_edge, 0);  // pixel7-004's tag 7
 }

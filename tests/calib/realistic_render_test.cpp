@@ -62,6 +62,29 @@ CornerErrors Measure(const Board& board, const RealisticCondition& condition,
   return errors;
 }
 
+// ours meets a target: RMS below rms_px, the mean bias and its outward part below kMaxBias_px,
+// and no corner wrong (how many were found each test asserts itself).
+void ExpectMeets(const CornerErrors& ours, double rms_px) {
+  EXPECT_LT(ours.Rms(), rms_px);
+  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
+  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+  EXPECT_EQ(ours.wrong, 0);
+}
+
+// Blur 3 px with JPEG 85 under a 4:1 light gradient and under a monitor's pixel grid, on
+// `board`: at least 250 corners of 288 in view, within the blur-3 target.
+void ExpectBlur3UnderUnevenLightAndMonitorMeetsTheTarget(const Board& board) {
+  for (const auto& [name, light, monitor] :
+       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
+        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
+    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
+    SCOPED_TRACE(condition.name);
+    const CornerErrors ours = Measure(board, condition, DetectOptions{});
+    EXPECT_GT(ours.corners, 250);  // of 288 in view
+    ExpectMeets(ours, kRmsBlur3_px);
+  }
+}
+
 // Another refiner on the detector's tags alone (as before board-guided completion): the earlier
 // refiners are measured as they were the default.
 DetectOptions With(CornerRefiner refiner) {
@@ -82,10 +105,7 @@ TEST(RealisticRender, EarlierRefinerFailsAtBlur3Jpeg85AndTheDefaultMeetsTheTarge
     const CornerErrors ours = Measure(board, condition, DetectOptions{});
     EXPECT_GT(earlier.Rms(), kFailureRms_px);
     EXPECT_GT(ours.corners, 40);
-    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
-    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-    EXPECT_EQ(ours.wrong, 0);
+    ExpectMeets(ours, kRmsBlur3_px);
   }
 }
 
@@ -97,10 +117,7 @@ TEST(RealisticRender, DefaultRefinerMeetsTheTargetAtBlur1p5Jpeg85) {
     SCOPED_TRACE(board.Summary());
     const CornerErrors ours = Measure(board, condition, DetectOptions{});
     EXPECT_GT(ours.corners, 100);
-    EXPECT_LT(ours.Rms(), kRmsSharp_px);
-    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-    EXPECT_EQ(ours.wrong, 0);
+    ExpectMeets(ours, kRmsSharp_px);
   }
 }
 
@@ -121,10 +138,7 @@ TEST(RealisticRender, ToneCurveMovesEdgesButNotXJunctions) {
   EXPECT_GT(ours.corners, 100);
   // The lower contrast of the stored black (its light is 1/2.1 of the linear render's) costs
   // a little noise: measured 0.050 px.
-  EXPECT_LT(ours.Rms(), kToneCurveRms_px);
-  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-  EXPECT_EQ(ours.wrong, 0);
+  ExpectMeets(ours, kToneCurveRms_px);
 }
 
 // Board-guided completion (DetectOptions::complete_board) at blur 3 px with JPEG 85 on Kalibr's
@@ -186,10 +200,7 @@ TEST(RealisticRender, BoardCompletionFindsMissedTagsAndNoCoveredOne) {
               ours.OutwardBias(), ours.wrong);
   EXPECT_LT(aruco_only.corners, truth_corners / 2);  // the failure completion repairs
   EXPECT_GE(ours.corners, kCompletedFraction * truth_corners);
-  EXPECT_EQ(ours.wrong, 0);
-  EXPECT_LT(ours.Rms(), kRmsBlur3_px);
-  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+  ExpectMeets(ours, kRmsBlur3_px);
 }
 
 // Steep views (a board tilted by 60 deg: its tags foreshortened twofold): the X-junctions are
@@ -202,10 +213,7 @@ TEST(RealisticRender, SteepViewsAreRefinedInTheTagFrame) {
   const RealisticCondition condition{"blur 1.5 JPEG 85 tilt 60", 1.5, 85, 60.0, 1.0, 0};
   const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
   EXPECT_GT(ours.corners, 250);  // of 288 in view
-  EXPECT_LT(ours.Rms(), kRmsSharp_px);
-  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-  EXPECT_EQ(ours.wrong, 0);
+  ExpectMeets(ours, kRmsSharp_px);
 }
 
 // Blur of 4 px on Kalibr's grid: OpenCV aruco decodes no tag (on the image halved neither), but
@@ -222,10 +230,7 @@ TEST(RealisticRender, UndecodedQuadsSeedTheBoardAtBlur4) {
   const CornerErrors ours = Measure(board, condition, DetectOptions{});
   EXPECT_EQ(aruco_only.corners, 0);  // the failure this repairs
   EXPECT_GT(ours.corners, 200);      // of 288 in view
-  EXPECT_EQ(ours.wrong, 0);
-  EXPECT_LT(ours.Rms(), kBlur4Rms_px);
-  EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-  EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
+  ExpectMeets(ours, kBlur4Rms_px);
 }
 
 // Steep views of our apriltag_grid (L-corners, the edge fit): perspective shears the rows of
@@ -243,10 +248,7 @@ TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
     SCOPED_TRACE(condition.name);
     const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
     EXPECT_GT(ours.corners, 250);  // measured 288 of 288
-    EXPECT_LT(ours.Rms(), kRmsSharp_px);
-    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-    EXPECT_EQ(ours.wrong, 0);
+    ExpectMeets(ours, kRmsSharp_px);
   }
 }
 
@@ -254,18 +256,7 @@ TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
 // apriltag_grid: within the blur-3 target (the benchmark's 4 views: 0.066 and 0.063 px RMS;
 // Kalibr's grid: KalibrAtBlur3WithUnevenLightOrMonitorMeetsTheTarget).
 TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
-  for (const auto& [name, light, monitor] :
-       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
-        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
-    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
-    SCOPED_TRACE(condition.name);
-    const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
-    EXPECT_GT(ours.corners, 250);
-    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
-    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-    EXPECT_EQ(ours.wrong, 0);
-  }
+  ExpectBlur3UnderUnevenLightAndMonitorMeetsTheTarget(test::RealisticOurBoard());
 }
 
 // The same on Kalibr's grid, where the X-junctions decide: cornerSubPix's square window (1.3
@@ -276,18 +267,7 @@ TEST(RealisticRender, OurGridAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
 // uses about twice the edge and leaves the gap square's far sides out. Measured on these 2
 // views: 0.051 px (mean bias 0.016 px) and 0.050 px.
 TEST(RealisticRender, KalibrAtBlur3WithUnevenLightOrMonitorMeetsTheTarget) {
-  for (const auto& [name, light, monitor] :
-       {std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 light 4:1", 4.0, 0},
-        std::tuple<const char*, double, int>{"blur 3.0 JPEG 85 monitor", 1.0, 4}}) {
-    const RealisticCondition condition{name, 3.0, 85, 20.0, light, monitor};
-    SCOPED_TRACE(condition.name);
-    const CornerErrors ours = Measure(test::RealisticKalibrBoard(), condition, DetectOptions{});
-    EXPECT_GT(ours.corners, 250);  // of 288 in view
-    EXPECT_LT(ours.Rms(), kRmsBlur3_px);
-    EXPECT_LT(ours.Bias().norm(), kMaxBias_px);
-    EXPECT_LT(std::abs(ours.OutwardBias()), kMaxBias_px);
-    EXPECT_EQ(ours.wrong, 0);
-  }
+  ExpectBlur3UnderUnevenLightAndMonitorMeetsTheTarget(test::RealisticKalibrBoard());
 }
 
 // The renderer's nuisances do what their options say: the light falls by light_ratio across
