@@ -3,9 +3,11 @@
 
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
+#include <opencv2/core.hpp>
 
 #include "mrcal_c.hpp"
 #include "tomofluid/calib/camera.hpp"
@@ -42,5 +44,18 @@ Eigen::Vector2d UndistortOrthographic(const Eigen::Vector2d& pixel,
 // always with a '.' or an exponent ("2000.0", "0.1", "1e-20") so that YAML and Python both read
 // it as a float. Non-finite values come out as "nan"/"inf"; callers reject those first.
 std::string FormatDouble(double value);
+
+// The X-junction at *q (in/out, px of `patch`, a CV_32F image) from the two straight lines
+// through it, by a cross window: one strip along each line, `arm` modules each way and
+// `across` modules each side of it (cross_subpix.cpp says how). to_module: patch px offsets ->
+// offsets along the two lines, in modules (a Kalibr tag's module, a chessboard's square). False
+// if the window leaves the patch or holds no gradient.
+bool CrossSubPix(const cv::Mat& patch, const Eigen::Matrix2d& to_module, double arm, double across,
+                 Eigen::Vector2d* q);
+// The cross window's (arm, across), modules, for a patch blurred by blur_modules: along and
+// across its lines the pattern's next edges lie along_room and across_room modules away.
+std::pair<double, double> CrossWindow(double across_room, double along_room, double blur_modules);
+// The cross window's half-width in patch px (its bounding square's).
+int CrossHalfWidth_px(const Eigen::Matrix2d& to_module, double arm, double across);
 
 }  // namespace tomofluid::calib::internal

@@ -1,5 +1,7 @@
 // Chessboard detection through mrgingham (Debian libmrgingham-dev), DetectBoard's path for
 // BoardType::kChessboard.
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <memory>
 #include <stdexcept>
@@ -8,6 +10,7 @@
 #include <mrgingham/mrgingham.hh>
 #include <opencv2/imgproc.hpp>
 
+#include "calib_internal.hpp"
 #include "tomofluid/calib/chessboard.hpp"
 
 namespace tomofluid::calib {
@@ -24,6 +27,78 @@ std::string ChessboardDetectOptions::Check() const {
   }
   return {};
 }
+
+
+namespace {
+
+// The cross window at mrgingham's corners (RefineChessboardCorners). mrgingham measures no blur:
+// a nominal 1 px stands in (0.5 and 1.5 px moved the photographs' pooled homography residuals
+// by <= 0.001 px, 2 px the rendered boards' error from 0.0141 to 0.0132 px; docs/BENCHMARKS.md,
+// "The cross window at chessboard corners"). The patch is smoothed by min(1 px, 0.15 square)
+// as at Kalibr's junctions (at most 0.5 px: 0.014 -> 0.023 px RMS on the renders; none: the
+// LifeCam's board residual 0.513 -> 0.665 px).
+constexpr double kNominalBlur_px = 1.0;
+constexpr double kSmoothMax_px = 1.0;
+constexpr double kSmoothPerSquare = 0.15;
+
+// Each of mrgingham's N x N corners (row-major from the image's top) moved to the X-junction
+// found by the cross window: the two strips run along the grid's lines through the corner, up
+// to a blur's reach short of the next corners both ways (a chessboard's edges continue straight
+// through every inner corner, so each strip holds 1.5 squares of edge, where a square window
+// must stop at the next corners too, and holds the four quadrants' interiors, i.e. noise).
+// The lines' directions come from the neighbouring corners. A corner keeps mrgingham's place
+// where the window would leave the image or it would move by more than max(1 px, a quarter
+// square): there the window cannot be trusted.
+void RefineChessboardCorners(const cv::Mat& gray, int n,
+                             std::vector<mrgingham::PointDouble>* points) {
+  const std::vector<mrgingham::PointDouble> found = *points;
+  auto at = [&](int r, int c) { return Eigen::Vector2d(found[r * n + c].x, found[r * n + c].y); };
+  // The grid's step along a line: the mean of the steps to the neighbours on either side (the
+  // one step at the board's edge).
+  auto step = [](const Eigen::Vector2d& before, const Eigen::Vector2d& after, double span) {
+    return Eigen::Vector2d((after - before) / span);
+  };
+  for (int r = 0; r < n; ++r) {
+    for (int c = 0; c < n; ++c) {
+      const Eigen::Vector2d p = at(r, c);
+      Eigen::Matrix2d to_px;  // square offsets along (columns, rows) -> px
+      to_px.col(0) = step(at(r, std::max(c - 1, 0)), at(r, std::min(c + 1, n - 1)),
+                          std::min(c + 1, n - 1) - std::max(c - 1, 0));
+      to_px.col(1) = step(at(std::max(r - 1, 0), c), at(std::min(r + 1, n - 1), c),
+                          std::min(r + 1, n - 1) - std::max(r - 1, 0));
+      const double square = std::min(to_px.col(0).norm(), to_px.col(1).norm());
+      const double smooth = std::min(kSmoothMax_px, kSmoothPerSquare * square);
+      // The next edges: a square away across each line and along it (the next corner).
+      const auto [arm, across] =
+          internal::CrossWindow(1.0, 1.0, std::hypot(kNominalBlur_px, smooth) / square);
+      const Eigen::Matrix2d to_module = to_px.inverse();
+      if (!to_module.allFinite()) continue;
+      const double limit = std::max(1.0, 0.25 * square);
+      const int reach = internal::CrossHalfWidth_px(to_module, arm, across) +
+                        static_cast<int>(std::ceil(limit)) + 3;
+      const int apron = static_cast<int>(std::ceil(3 * smooth));
+      const int cx = static_cast<int>(std::lround(p.x()));
+      const int cy = static_cast<int>(std::lround(p.y()));
+      if (cx - reach < 0 || cy - reach < 0 || cx + reach >= gray.cols || cy + reach >= gray.rows) {
+        continue;
+      }
+      const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
+                                    2 * (reach + apron) + 1) &
+                           cv::Rect(0, 0, gray.cols, gray.rows);
+      cv::Mat patch;
+      gray(box).convertTo(patch, CV_32F);
+      cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+      Eigen::Vector2d q(p.x() - box.x, p.y() - box.y);
+      if (!internal::CrossSubPix(patch, to_module, arm, across, &q)) continue;
+      q += Eigen::Vector2d(box.x, box.y);
+      if (!q.allFinite() || (q - p).norm() > limit) continue;
+      (*points)[r * n + c].x = q.x();
+      (*points)[r * n + c].y = q.y();
+    }
+  }
+}
+
+}  // namespace
 
 BoardDetection DetectChessboard(const Board& board, const cv::Mat& gray,
                                 const ChessboardDetectOptions& options, double edge_margin_px) {
@@ -74,6 +149,7 @@ BoardDetection DetectChessboard(const Board& board, const cv::Mat& gray,
   bool found = find(options.clahe);
   if (!found && options.clahe && options.retry_without_clahe) found = find(false);
 
+  if (found && options.cross_window) RefineChessboardCorners(gray, n, &points);
   BoardDetection detection;
   detection.width = gray.cols;
   detection.height = gray.rows;

@@ -48,7 +48,8 @@ std::string DetectOptions::Check() const {
 // same options, so that a corners.vnl written before is detected again instead of reused.
 // 2: the chessboard path's retry without CLAHE (before it, chessboard keys had no revision).
 // 3: Kalibr X-junctions in a cross window from 1 px of blur on.
-constexpr int kDetectorRevision = 3;
+// 4: chessboard corners refined by the cross window.
+constexpr int kDetectorRevision = 4;
 
 std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",
@@ -846,113 +847,14 @@ constexpr int kXJunctionRectifiedWindowMax_px = 20;
 // below it cv::cornerSubPix's square window, which the sharp real photographs favour (issue 13,
 // docs/calibration.md).
 constexpr double kXJunctionCrossMinBlur_px = 1.0;
-// The cross's strips end this many blur widths (of the patch: image blur and smoothing) short
-// of the pattern's next edges across them (the data bits, 2 modules in; the next junction, 3
-// modules along), at least 0.25 module; and reach at most kCrossAcrossBlurs blur widths across
-// their line (the edge's profile and no more: on sharp photographs of a monitor the wider strip
-// picked up the screen's texture).
-constexpr double kCrossClearBlurs = 2.0;
-constexpr double kCrossAcrossBlurs = 3.5;
-constexpr double kCrossTaper_modules = 0.25;  // the weights' linear fall at the strips' ends
-
 bool UseCrossWindow(double blur_px) { return blur_px >= kXJunctionCrossMinBlur_px; }
 
-// The cross window's arm (along each line) and across (each side of it), modules, for a patch
-// blurred by blur_modules.
+// The cross window's arm and across (modules) at a Kalibr junction, for a patch blurred by
+// blur_modules: across its lines lie the data bits (border_modules in) and the gap square's far
+// side (white_modules); along them the next junction (white_modules away).
 std::pair<double, double> CrossWindow(const TagLayout& layout, double blur_modules) {
-  const double clear = std::max(0.25, kCrossClearBlurs * blur_modules);
-  const double across = std::min(
-      std::min<double>(layout.border_modules, layout.white_modules) - clear,
-      kCrossAcrossBlurs * blur_modules);
-  const double arm = layout.white_modules - clear;
-  return {arm, across};
-}
-
-// The cross window's half-width in patch px (its bounding square's).
-int CrossHalfWidth_px(const Eigen::Matrix2d& to_module, double arm, double across) {
-  const Eigen::Matrix2d to_px = to_module.inverse();
-  double r = 0;
-  for (const Eigen::Vector2d& e : {Eigen::Vector2d(arm, across), Eigen::Vector2d(arm, -across),
-                                   Eigen::Vector2d(across, arm), Eigen::Vector2d(-across, arm)}) {
-    r = std::max(r, (to_px * e).cwiseAbs().maxCoeff());
-  }
-  return static_cast<int>(std::ceil(r));
-}
-
-// Bilinear sample of a CV_32F image at (x, y); the caller keeps (x, y) at least 1 px inside.
-inline double Bilinear(const cv::Mat& m, double x, double y) {
-  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
-  const double fx = x - x0, fy = y - y0;
-  const float* r0 = m.ptr<float>(y0);
-  const float* r1 = m.ptr<float>(y0 + 1);
-  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
-}
-
-// The X-junction at q (in/out, patch px) from the two lines through it: each strip of a cross
-// window (along the line, `arm` modules each way; across it, `across` modules each side) places
-// its line by the centroid across the line of the squared gradient's component along the line's
-// normal, iterated with the window centred on q (cv::cornerSubPix's condition, sum w g g^T
-// (q - p) = 0, with each strip's gradient projected on its normal). The tag's side and the gap
-// square's side are collinear, so a strip runs up to the next junction (3 modules along at
-// tagSpacing 0.3) where cornerSubPix's square window must stop at the data bits (2 modules in)
-// both ways; the projection keeps the edges across a strip (the gap square's far side) out of
-// it. The cross is point-symmetric about q, as the junction's pattern is within it, so that a
-// tone curve moves no junction. to_module: patch px offsets -> module offsets along the two
-// sides. False if the window leaves the patch or holds no gradient.
-bool CrossSubPix(const cv::Mat& patch, const Eigen::Matrix2d& to_module, double arm, double across,
-                 Eigen::Vector2d* q) {
-  if (!(arm > 0 && across > 0)) return false;
-  const Eigen::Matrix2d to_px = to_module.inverse();
-  const int R = CrossHalfWidth_px(to_module, arm, across);
-  struct Sample {
-    double dx, dy, u, v, wu, wv;  // wu: the strip along u (the line v = 0); wv: along v
-  };
-  std::vector<Sample> samples;
-  auto ramp = [](double t) { return std::clamp(t / kCrossTaper_modules, 0.0, 1.0); };
-  for (int j = -R; j <= R; ++j) {
-    for (int i = -R; i <= R; ++i) {
-      const Eigen::Vector2d m = to_module * Eigen::Vector2d(i, j);
-      const double wu = ramp(arm - std::abs(m.x())) * ramp(across - std::abs(m.y()));
-      const double wv = ramp(across - std::abs(m.x())) * ramp(arm - std::abs(m.y()));
-      if (wu > 0 || wv > 0) samples.push_back({double(i), double(j), m.x(), m.y(), wu, wv});
-    }
-  }
-  cv::Mat gx(patch.size(), CV_32F, cv::Scalar(0)), gy(patch.size(), CV_32F, cv::Scalar(0));
-  for (int y = 1; y + 1 < patch.rows; ++y) {
-    const float* row = patch.ptr<float>(y);
-    const float* up = patch.ptr<float>(y - 1);
-    const float* down = patch.ptr<float>(y + 1);
-    float* ox = gx.ptr<float>(y);
-    float* oy = gy.ptr<float>(y);
-    for (int x = 1; x + 1 < patch.cols; ++x) {
-      ox[x] = 0.5f * (row[x + 1] - row[x - 1]);
-      oy[x] = 0.5f * (down[x] - up[x]);
-    }
-  }
-  const Eigen::Matrix2d to_module_gradient = to_px.transpose();  // d/d px -> d/d module
-  Eigen::Vector2d p = *q;
-  // The noise's gradient pulls each step towards the window's centre: more, smaller steps than
-  // cornerSubPix takes.
-  for (int iteration = 0; iteration < 100; ++iteration) {
-    if (!(p.x() - R >= 1 && p.y() - R >= 1 && p.x() + R + 2 < patch.cols && p.y() + R + 2 < patch.rows)) {
-      return false;
-    }
-    double su = 0, sv = 0, su_u = 0, sv_v = 0;
-    for (const Sample& s : samples) {
-      const double x = p.x() + s.dx, y = p.y() + s.dy;
-      const Eigen::Vector2d g = to_module_gradient * Eigen::Vector2d(Bilinear(gx, x, y), Bilinear(gy, x, y));
-      const double gu2 = s.wv * g.x() * g.x(), gv2 = s.wu * g.y() * g.y();
-      su += gu2, su_u += gu2 * s.u;
-      sv += gv2, sv_v += gv2 * s.v;
-    }
-    if (!(su > 0 && sv > 0)) return false;
-    const Eigen::Vector2d step = to_px * Eigen::Vector2d(su_u / su, sv_v / sv);
-    p += step;
-    if (!p.allFinite()) return false;
-    if (step.norm() < 1e-5) break;
-  }
-  *q = p;
-  return true;
+  return internal::CrossWindow(std::min<double>(layout.border_modules, layout.white_modules),
+                               layout.white_modules, blur_modules);
 }
 
 // RefineXJunctions in the tag's own frame: the patch around each corner is resampled through
@@ -1018,7 +920,7 @@ bool RefineXJunctionsRectified(const cv::Mat& gray, const TagLayout& layout, dou
       cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
       Eigen::Vector2d q(c, c);
       if (use_cross) {
-        if (!CrossSubPix(patch, Eigen::Matrix2d::Identity() / s, arm, across, &q)) return false;
+        if (!internal::CrossSubPix(patch, Eigen::Matrix2d::Identity() / s, arm, across, &q)) return false;
       } else {
         std::vector<cv::Point2f> point = {cv::Point2f(float(c), float(c))};
         cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
@@ -1085,7 +987,7 @@ bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection
     J << (H(0, 0) - u * H(2, 0)) / w, (H(0, 1) - u * H(2, 1)) / w, (H(1, 0) - v * H(2, 0)) / w,
         (H(1, 1) - v * H(2, 1)) / w;
     to_module[k] = layout.modules_per_tag * J.inverse();
-    cross_half = std::max(cross_half, CrossHalfWidth_px(to_module[k], arm, across));
+    cross_half = std::max(cross_half, internal::CrossHalfWidth_px(to_module[k], arm, across));
   }
   const double limit = std::max(1.0, 0.25 * module_px);
   const int apron = static_cast<int>(std::ceil(3 * smooth));
@@ -1115,7 +1017,7 @@ bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection
       cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
       Eigen::Vector2d q(tag->corner[k].x() - box.x, tag->corner[k].y() - box.y);
       if (use_cross) {
-        if (!CrossSubPix(patch, to_module[k], arm, across, &q)) return false;
+        if (!internal::CrossSubPix(patch, to_module[k], arm, across, &q)) return false;
       } else {
         std::vector<cv::Point2f> point = {cv::Point2f(float(q.x()), float(q.y()))};
         cv::cornerSubPix(patch, point, cv::Size(half, half), cv::Size(-1, -1),
@@ -1226,7 +1128,11 @@ BoardDetection DetectBoard(const Board& board, const cv::Mat& gray, const Detect
   const std::string board_error = board.Check();
   if (!board_error.empty()) throw std::runtime_error("board: " + board_error);
   CheckImage(gray);
-  if (board.IsChessboard()) return DetectChessboard(board, gray, {}, options.edge_margin_px);
+  if (board.IsChessboard()) {
+    ChessboardDetectOptions chessboard;
+    chessboard.cross_window = options.refine_corners;
+    return DetectChessboard(board, gray, chessboard, options.edge_margin_px);
+  }
   const std::vector<RawTag> raw = board.type == BoardType::kAprilGrid
                                       ? DetectArucoAndDecodeQuads(board, gray, options)
                                       : DetectAprilTag(gray, options);

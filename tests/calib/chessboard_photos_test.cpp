@@ -26,6 +26,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "solve_checks.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/board.hpp"
@@ -189,23 +190,35 @@ const std::vector<Measured>& AllMeasured() {
 
 // Levels reached on the vendored images (docs/BENCHMARKS.md, "Chessboard photographs"), each
 // with a margin for the two detectors' noise.
-// ours - reference, corner by corner: 0.24-0.62 px RMS per image, 0.40 px over all. The two
-// disagree by more than either's local residual (0.11-0.45 px): the scenes (a phone screen's
-// pixels under the LifeCam, JPEG at 640 x 480) leave corners that each detector places its
-// own way.
-constexpr double kAgreementRms_px = 0.7;
-constexpr double kAgreementPooledRms_px = 0.5;
+// ours - reference, corner by corner: 0.29-0.39 px RMS per image on the Pi camera, 0.61-0.92 px
+// on the LifeCam, 0.553 px over all (mrgingham's own corners: 0.24-0.62, 0.408). The two
+// disagree by more than either's local residual (ours 0.06-0.32 px, the reference's
+// 0.16-0.47): the scenes (a phone screen's pixels under the LifeCam, JPEG at 640 x 480) leave
+// corners that each detector places its own way. Since the cross window
+// (ChessboardDetectOptions::cross_window) the LifeCam's corners differ from the reference's by
+// a shift per image of 0.33-0.52 px (the mean of ours - reference), which no homography
+// residual can arbitrate (a shift is a homography); the Pi camera's mean shift fell from
+// 0.07-0.27 to 0.02-0.15 px.
+constexpr double kAgreementRms_px = 1.0;
+constexpr double kAgreementPooledRms_px = 0.6;
 // A corner labelled with the wrong board point is a pitch (> 30 px here) off. Measured worst
 // 3.36 px: lifecam-1280/img0's corner under a glare spot on the phone screen, where mrgingham's
 // corner is the one off (its local residual 0.44 px against the reference's 0.19); the next
 // worst 1.62 px.
 constexpr double kAgreementMax_px = 4.0;
-// Homography residuals pooled over each camera's images that both found, ours / reference.
-constexpr double kLocalResidualRatio = 1.05;
-constexpr double kGlobalResidualRatio = 1.05;
+// Homography residuals pooled over each camera's images that both found, ours / reference:
+// measured 0.412 / 0.732 (LifeCam / Pi camera) locally, 0.912 / 0.864 over the board (with
+// mrgingham's own corners: 0.865 / 1.034 and 0.937 / 1.037).
+constexpr double kLocalResidualRatio = 0.85;
+constexpr double kGlobalResidualRatio = 0.95;
 // The full solve's RMS over every corner (no outlier rejection) on the images both found, ours
-// / reference.
-constexpr double kSolveResidualRatio = 1.05;
+// / reference: measured 0.892 / 0.827 (mrgingham's own corners 0.933 / 1.042). Image by image
+// the Pi camera's 13 are 0.709-0.945, the LifeCam's 0.559-0.894 but for img0 (1.165: the board
+// at the imager's left edge, strongly tilted, a glare on the phone; its local residual is ours
+// 0.162 against 0.192 px, its board residual 0.731 against 0.632 px).
+constexpr double kSolveResidualRatio = 0.95;
+constexpr double kSolveImageResidualRatio = 1.0;
+constexpr double kSolveImageResidualRatioLifecamImg0 = 1.2;
 // Issue 13: the solve drops at most 1 % of real corners, unless the independent detector's
 // corners are dropped too; then at most 1 % more of ours than of its.
 constexpr double kMaxDroppedFraction = 0.01;
@@ -262,6 +275,9 @@ TEST(ChessboardPhotos, HomographyResidualAgainstIndependentDetector) {
       local_ours += m.local_ours * m.local_ours, local_reference += m.local_reference * m.local_reference;
       global_ours += m.global_ours * m.global_ours, global_reference += m.global_reference * m.global_reference;
       ++images;
+      // Image by image, locally (where the lens is nearly projective): measured ratios
+      // 0.37-0.84 on all 18 images.
+      EXPECT_LE(m.local_ours, m.local_reference) << m.file;
     }
     ASSERT_GT(images, 0);
     local_ours = std::sqrt(local_ours / images), local_reference = std::sqrt(local_reference / images);
@@ -320,6 +336,18 @@ TEST(ChessboardPhotos, FullSolveResidualAndDroppedCorners) {
                 rd.corners, rd.dropped, rd.rms_px);
     EXPECT_EQ(o.views, r.views);
     EXPECT_LE(o.rms_px, kSolveResidualRatio * r.rms_px);
+    // Image by image (issue 13's criterion on distorting lenses: the full solve's residual).
+    const std::map<std::string, double> per_ours = test::ImageRms(ours);
+    const std::map<std::string, double> per_reference = test::ImageRms(reference);
+    for (const auto& [image, rms] : per_ours) {
+      const double rms_reference = per_reference.at(image);
+      std::printf("%-13s %-10s full-solve RMS ours %.4f px, reference %.4f px (ratio %.3f)\n",
+                  camera.name.c_str(), image.c_str(), rms, rms_reference, rms / rms_reference);
+      const bool exception = camera.name == "lifecam-1280" && image == "img0.png";
+      EXPECT_LE(rms, (exception ? kSolveImageResidualRatioLifecamImg0 : kSolveImageResidualRatio) *
+                         rms_reference)
+          << image;
+    }
     const double dropped = double(od.dropped) / (od.corners + od.dropped);
     const double dropped_reference = double(rd.dropped) / (rd.corners + rd.dropped);
     EXPECT_LE(dropped, std::max(kMaxDroppedFraction, dropped_reference + kMaxDroppedFraction));

@@ -30,6 +30,7 @@ using testing::TempDir;
 // Issue 4's corner targets, the AprilTag path's (rendered_rig_test.cpp): the same for chessboards.
 constexpr double kCornerBiasTol_px = 0.02;
 constexpr double kCornerRmsTol_px = 0.1;
+constexpr double kCrossWindowRms_px = 0.03;
 // A corner labelled with the wrong board point is a grid pitch (> 20 px here) off its truth;
 // any labelling error shows far above this.
 constexpr double kLabelTol_px = 1.0;
@@ -199,6 +200,9 @@ TEST(Chessboard, MrginghamFindsRenderedBoardsWithIssueCornerAccuracy) {
     EXPECT_LT(std::abs(bias.x()), kCornerBiasTol_px);
     EXPECT_LT(std::abs(bias.y()), kCornerBiasTol_px);
     EXPECT_LT(rms_px, kCornerRmsTol_px);
+    // With the cross window (ChessboardDetectOptions::cross_window) well inside it: measured
+    // 0.0144 / 0.0141 px (mrgingham's own corners: 0.0802 / 0.0788).
+    EXPECT_LT(rms_px, kCrossWindowRms_px);
   }
   std::printf("rendered and detected in %.1f s\n",
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
@@ -224,8 +228,8 @@ TEST(Chessboard, PreprocessingVariantsMeasured) {
     const char* name;
     ChessboardDetectOptions options;
   };
-  std::vector<Variant> variants(4);
-  variants[0].name = "default (CLAHE, blur radius 1; without CLAHE where that finds none)";
+  std::vector<Variant> variants(5);
+  variants[0].name = "default (CLAHE, blur radius 1; without CLAHE where that finds none; the cross window)";
   variants[1].name = "no CLAHE";
   variants[1].options.clahe = false;
   variants[2].name = "CLAHE, no blur";
@@ -234,6 +238,9 @@ TEST(Chessboard, PreprocessingVariantsMeasured) {
   variants[3].name = "no CLAHE, no blur";
   variants[3].options.clahe = false;
   variants[3].options.blur_radius_px = 0;
+  variants[4].name = "default preprocessing, mrgingham's corners (no cross window)";
+  variants[4].options.cross_window = false;
+  std::vector<double> rms(variants.size());
   for (const Variant& variant : variants) {
     long corners = 0;
     int found = 0;
@@ -259,10 +266,12 @@ TEST(Chessboard, PreprocessingVariantsMeasured) {
       EXPECT_EQ(found, static_cast<int>(views.size()));
     }
     bias /= static_cast<double>(std::max(1L, corners));
+    rms[&variant - variants.data()] = std::sqrt(sum_sq / (2.0 * std::max(1L, corners)));
     std::printf("| %s | %d of %zu | %+.4f, %+.4f | %.4f | %.3f | %.0f |\n", variant.name, found,
-                views.size(), bias.x(), bias.y(), std::sqrt(sum_sq / (2.0 * std::max(1L, corners))),
-                max_px, ms);
+                views.size(), bias.x(), bias.y(), rms[&variant - variants.data()], max_px, ms);
   }
+  // The cross window at mrgingham's corners: measured 0.0141 against 0.0788 px RMS.
+  EXPECT_LT(rms[0], 0.5 * rms[4]);
 }
 
 // The documented limit: mrgingham labels from the image's top-left, so a board rolled by 180 deg

@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -24,9 +25,12 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "solve_checks.hpp"
+
 #include "tomofluid/calib/board.hpp"
 #include "tomofluid/calib/board_fit.hpp"
 #include "tomofluid/calib/detect.hpp"
+#include "tomofluid/calib/solve.hpp"
 
 namespace tomofluid::calib {
 namespace {
@@ -133,6 +137,18 @@ std::vector<TagCorner> OnTagsOf(const std::vector<TagCorner>& corners,
 }
 
 // The corners of `a` and `b` on the tags both found, corner by corner.
+// The corners of `corners` that `other` has too (the same tag and corner).
+std::vector<TagCorner> OnCornersOf(const std::vector<TagCorner>& corners,
+                                   const std::vector<TagCorner>& other) {
+  std::set<std::pair<int, int>> in_other;
+  for (const TagCorner& c : other) in_other.insert({c.tag_id, c.corner});
+  std::vector<TagCorner> out;
+  for (const TagCorner& c : corners) {
+    if (in_other.count({c.tag_id, c.corner})) out.push_back(c);
+  }
+  return out;
+}
+
 struct Agreement {
   int corners = 0;
   double rms_px = NAN, max_px = NAN;
@@ -353,6 +369,49 @@ TEST(RealPhotos, HomographyResidualAgainstIndependentDetector) {
                 "%.2f)\n",
                 m.file.c_str(), m.global_ours, m.global_reference, m.global_ours / m.global_reference,
                 kGlobalResidualRatio);
+  }
+}
+
+// The Pixel 7's three photographs (the set's only camera with three views) solved as one
+// camera (every corner kept) on our corners and on the reference's, each on the corners both
+// found: issue 13's criterion for a distorting lens, the full solve's residual, image by image.
+// Asserted with LENSMODEL_OPENCV8, which fits this phone lens (0.25-0.36 px RMS); OPENCV4
+// misfits it (0.34-0.52 px, k3 alone takes pixel7-004 from 0.52 to 0.36 px) and is printed:
+// there the misfit, not the corners, decides, and pixel7-004 is ours 1.005x the reference's.
+TEST(RealPhotos, FullSolveResidualImageByImage) {
+  std::vector<RigView> ours, reference;
+  int time = 0, width = 0, height = 0;
+  for (const Measured& m : AllMeasured()) {
+    if (m.file.rfind("pixel7-", 0) != 0) continue;
+    const cv::Mat gray = cv::imread(kDir + "/" + m.file, cv::IMREAD_GRAYSCALE);
+    width = gray.cols, height = gray.rows;
+    ours.push_back({0, time, m.file, OnCornersOf(m.ours, m.reference)});
+    reference.push_back({0, time, m.file, OnCornersOf(m.reference, m.ours)});
+    ++time;
+  }
+  ASSERT_EQ(time, 3);
+  RigSolveOptions keep_all;
+  keep_all.outlier_k = 0;
+  const Board board = AprilGrid(6, 6, 0.3);
+  for (const char* model : {"LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"}) {
+    RigCameraSpec spec;
+    spec.name = "pixel7";
+    spec.lensmodel = model;
+    spec.width = width, spec.height = height;
+    const std::map<std::string, double> rms_ours =
+        test::ImageRms(SolveRig(board, {spec}, ours, keep_all));
+    const std::map<std::string, double> rms_reference =
+        test::ImageRms(SolveRig(board, {spec}, reference, keep_all));
+    const bool asserted = std::string(model) == "LENSMODEL_OPENCV8";
+    for (const auto& [image, rms] : rms_ours) {
+      const double rms_ref = rms_reference.at(image);
+      std::printf("%-16s %s full solve, every corner kept: RMS ours %.4f px, reference %.4f px "
+                  "(ratio %.3f%s)\n",
+                  image.c_str(), model, rms, rms_ref, rms / rms_ref, asserted ? ", <= 1" : "");
+      if (asserted) {
+        EXPECT_LE(rms, rms_ref) << image;
+      }
+    }
   }
 }
 

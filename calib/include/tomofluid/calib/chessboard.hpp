@@ -36,6 +36,11 @@ struct ChessboardDetectOptions {
   // Re-locate every corner at the finer levels (mrgingham's refinement; off: corners keep the
   // level they were found at, up to 2^l px of quantisation).
   bool refine = true;
+  // Then move each corner to the X-junction of the grid's two lines through it, found by a
+  // cross window along them (the Kalibr junctions' CrossSubPix; docs/calibration.md,
+  // "Chessboards"); off: mrgingham's corners. On the rendered boards with exact truth: 0.080 ->
+  // 0.014 px RMS (docs/BENCHMARKS.md, "The cross window at chessboard corners").
+  bool cross_window = true;
   // Empty if valid, else e.g. "ChessboardDetectOptions::blur_radius_px = -1, expected >= 0".
   std::string Check() const;
 };
