@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 
 #include "calib_test_models.hpp"
+#include "realistic_boards.hpp"
 #include "test_checks.hpp"
 #include "test_helpers.hpp"
 #include "tomofluid/calib/board.hpp"
@@ -272,6 +273,50 @@ TEST(Chessboard, PreprocessingVariantsMeasured) {
   }
   // The cross window at mrgingham's corners: measured 0.0141 against 0.0788 px RMS.
   EXPECT_LT(rms[0], 0.5 * rms[4]);
+}
+
+// Issue 13's realistic renders with a chessboard (tests/calib/realistic_boards.hpp: the
+// phone-like 1632 x 1224 camera, sensor noise, the conditions' blur, JPEG, tilt, light and
+// tone curve; the 10 x 10 board ~65 % of the image height, squares ~70 px): RMS of the error
+// norm and |mean bias| of the cross window's corners within the issue's targets (<= 0.05 px at
+// blur 1.5, <= 0.1 px at blur 3 with JPEG 85, bias < 0.02 px), and below mrgingham's own.
+TEST(Chessboard, RealisticRendersMeetTheIssueTargets) {
+  const Board board = TenByTen();
+  const CameraModel camera = test::RealisticCamera(1632, 1224);
+  const RayBundle rays = ComputeRays(camera, 1);
+  const std::vector<test::RealisticCondition> conditions = {
+      {"blur 1.5 JPEG 85", 1.5, 85},
+      {"blur 3 JPEG 85", 3.0, 85},
+      {"blur 1.5 JPEG 85 tilt 60", 1.5, 85, 60.0},
+      {"blur 1.5 JPEG 85 tilt 70", 1.5, 85, 70.0},
+      {"blur 3 JPEG 85 tilt 60", 3.0, 85, 60.0},
+      {"blur 3 JPEG 85 light 4:1", 3.0, 85, 20.0, 4.0},
+      {"blur 1.5 JPEG 85 tone_gamma 2.2", 1.5, 85, 20.0, 1.0, 0, 2.2},
+  };
+  ChessboardDetectOptions mrgingham_only;
+  mrgingham_only.cross_window = false;
+  uint64_t seed = 40;
+  for (const test::RealisticCondition& condition : conditions) {
+    SCOPED_TRACE(condition.name);
+    test::CornerErrors cross, own;
+    for (const Pose& pose : test::RealisticPoses(board, camera, condition.tilt_deg, 2)) {
+      const RenderedBoard r = RenderChessboard(board, camera, rays, pose,
+                                               test::RealisticRenderOptions(condition, seed++));
+      ASSERT_EQ(r.corners.size(), 100u);
+      const BoardDetection d = DetectChessboard(board, r.image);
+      ASSERT_EQ(d.corners.size(), 100u) << "board not found";
+      test::AddErrors(d, r.corners, &cross);
+      test::AddErrors(DetectChessboard(board, r.image, mrgingham_only), r.corners, &own);
+    }
+    std::printf("%-32s cross window: RMS %.4f px, |bias| %.4f px, max %.3f px (%ld corners, %ld "
+                "off); mrgingham's: RMS %.4f px\n",
+                condition.name.c_str(), cross.Rms(), cross.Bias().norm(), cross.max, cross.corners,
+                cross.wrong, own.Rms());
+    EXPECT_EQ(cross.wrong, 0);
+    EXPECT_LT(cross.Rms(), condition.blur_sigma_px > 2 ? 0.1 : 0.05);
+    EXPECT_LT(cross.Bias().norm(), 0.02);
+    EXPECT_LT(cross.Rms(), own.Rms());
+  }
 }
 
 // The documented limit: mrgingham labels from the image's top-left, so a board rolled by 180 deg
