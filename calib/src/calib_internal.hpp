@@ -52,6 +52,11 @@ std::string FormatDouble(double value);
 // if the window leaves the patch or holds no gradient.
 bool CrossSubPix(const cv::Mat& patch, const Eigen::Matrix2d& to_module, double arm, double across,
                  Eigen::Vector2d* q);
+// The square patch of `gray` within reach + apron px of (cx, cy), clipped to the image (*box:
+// where it lies), as CV_32F smoothed by a Gaussian of sigma `smooth` px: the refiners' window
+// (reach) and the smoothing's apron.
+cv::Mat SmoothedPatch(const cv::Mat& gray, int cx, int cy, int reach, int apron, double smooth,
+                      cv::Rect* box);
 // The cross window's (arm, across), modules, for a patch blurred by blur_modules: along and
 // across its lines the pattern's next edges lie along_room and across_room modules away.
 std::pair<double, double> CrossWindow(double across_room, double along_room, double blur_modules);

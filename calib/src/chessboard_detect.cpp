@@ -82,12 +82,8 @@ void RefineChessboardCorners(const cv::Mat& gray, int n,
       if (cx - reach < 0 || cy - reach < 0 || cx + reach >= gray.cols || cy + reach >= gray.rows) {
         continue;
       }
-      const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
-                                    2 * (reach + apron) + 1) &
-                           cv::Rect(0, 0, gray.cols, gray.rows);
-      cv::Mat patch;
-      gray(box).convertTo(patch, CV_32F);
-      cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+      cv::Rect box;
+      const cv::Mat patch = internal::SmoothedPatch(gray, cx, cy, reach, apron, smooth, &box);
       Eigen::Vector2d q(p.x() - box.x, p.y() - box.y);
       if (!internal::CrossSubPix(patch, to_module, arm, across, &q)) continue;
       q += Eigen::Vector2d(box.x, box.y);

@@ -7,6 +7,7 @@
 
 #include <Eigen/Dense>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "calib_internal.hpp"
 
@@ -37,6 +38,17 @@ std::pair<double, double> CrossWindow(double across_room, double along_room, dou
   const double clear = std::max(0.25, kCrossClearBlurs * blur_modules);
   const double across = std::min(across_room - clear, kCrossAcrossBlurs * blur_modules);
   return {along_room - clear, across};
+}
+
+cv::Mat SmoothedPatch(const cv::Mat& gray, int cx, int cy, int reach, int apron, double smooth,
+                      cv::Rect* box) {
+  const int half = reach + apron;
+  *box = cv::Rect(cx - half, cy - half, 2 * half + 1, 2 * half + 1) &
+         cv::Rect(0, 0, gray.cols, gray.rows);
+  cv::Mat patch;
+  gray(*box).convertTo(patch, CV_32F);
+  cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+  return patch;
 }
 
 // The cross window's half-width in patch px (its bounding square's).

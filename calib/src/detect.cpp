@@ -1009,12 +1009,8 @@ bool RefineXJunctions(const cv::Mat& gray, const TagLayout& layout, TagDetection
         break;
       }
       if (inside) inside[k] = true;
-      const cv::Rect box = cv::Rect(cx - reach - apron, cy - reach - apron, 2 * (reach + apron) + 1,
-                                    2 * (reach + apron) + 1) &
-                           cv::Rect(0, 0, gray.cols, gray.rows);
-      cv::Mat patch;
-      gray(box).convertTo(patch, CV_32F);
-      cv::GaussianBlur(patch, patch, cv::Size(0, 0), smooth, smooth, cv::BORDER_REPLICATE);
+      cv::Rect box;
+      const cv::Mat patch = internal::SmoothedPatch(gray, cx, cy, reach, apron, smooth, &box);
       Eigen::Vector2d q(tag->corner[k].x() - box.x, tag->corner[k].y() - box.y);
       if (use_cross) {
         if (!internal::CrossSubPix(patch, to_module[k], arm, across, &q)) return false;
