@@ -52,7 +52,7 @@ void AddDetectFlags(CLI::App* cmd, calib::DetectOptions* options, bool* no_refin
                   "only the corners whose refinement window leaves the image)")
       ->capture_default_str();
   cmd->add_flag("--no-refine", *no_refine,
-                "keep the detector's corners (skip the sub-pixel side refinement)");
+                "keep the detector's corners (skip the sub-pixel refinement: tag sides and junctions, a chessboard's cross window)");
   cmd->add_flag_callback(
       "--no-completion", [options] { options->complete_board = false; },
       "report only the tags the detector decodes (skip board-guided completion: the board's "
