@@ -39,6 +39,8 @@ using BackDI = hn::RebindToSigned<BackDF>;
 // Samples whose stencils the trilinear back-projection computes before it scatters them (even
 // samples first, then odd: see BackwardBundles).
 constexpr int kScatterBlock = 4;
+// Samples whose stencils the trilinear forward projection computes before it loads their voxels.
+constexpr int kLocateBlock = 8;
 
 // The x86 targets whose pair loads and float-to-int conversions below use raw intrinsics (the
 // ones this project measures and tests on AMD Zen 1; AVX-512 keeps Highway's generic ops).
@@ -217,25 +219,46 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
           r.StepPlanar();
         }
       } else {
-        for (int i = 0; i < max_n; ++i) {
-          const auto active = hn::Lt(hn::Set(di, i), n);
-          r.Locate(active, vsz, vsy);
-          hn::Store(r.index, di, idx);
-          const auto fx = r.fx, fy = r.fy, fz = r.fz;
-          hn::Vec<DF> c000, c100, c001, c101, c010, c110, c011, c111;
-          LoadPairs(df, x, idx, c000, c100);
-          LoadPairs(df, x_z, idx, c001, c101);
-          LoadPairs(df, x_y, idx, c010, c110);
-          LoadPairs(df, x_yz, idx, c011, c111);
-          const auto c00 = hn::MulAdd(fx, hn::Sub(c100, c000), c000);
-          const auto c01 = hn::MulAdd(fx, hn::Sub(c101, c001), c001);
-          const auto c10 = hn::MulAdd(fx, hn::Sub(c110, c010), c010);
-          const auto c11 = hn::MulAdd(fx, hn::Sub(c111, c011), c011);
-          const auto c0 = hn::MulAdd(fz, hn::Sub(c01, c00), c00);
-          const auto c1 = hn::MulAdd(fz, hn::Sub(c11, c10), c10);
-          const auto value = hn::MulAdd(fy, hn::Sub(c1, c0), c0);
-          acc = hn::IfThenElse(hn::RebindMask(df, active), hn::Add(acc, value), acc);
-          r.Step();
+        // Blocks of kLocateBlock samples: the stencils (base index, fractions) of a block
+        // first, into a buffer, then the loads and the interpolation. In one loop, each
+        // sample's loads wait on its index (conversions, multiplies, extractions) and its
+        // interpolation on the loads, one long chain of vector operations per sample; on AMD
+        // Zen 1 (a small FP scheduler) the waiting operations kept the next samples' work from
+        // starting. Measured there: 3-view perspective forward 2.0x the scalar reference in
+        // one loop, 2.4x so (docs/BENCHMARKS.md).
+        HWY_ALIGN int32_t block_base[kLocateBlock * kLanes];
+        HWY_ALIGN float block_f[3 * kLocateBlock * kLanes];
+        for (int i0 = 0; i0 < max_n; i0 += kLocateBlock) {
+          const int i1 = i0 + kLocateBlock < max_n ? i0 + kLocateBlock : max_n;
+          for (int i = i0; i < i1; ++i) {
+            r.Locate(hn::Lt(hn::Set(di, i), n), vsz, vsy);
+            const std::size_t o = std::size_t(i - i0) * N;
+            hn::Store(r.index, di, block_base + o);
+            hn::Store(r.fx, df, block_f + 3 * o);
+            hn::Store(r.fy, df, block_f + 3 * o + N);
+            hn::Store(r.fz, df, block_f + 3 * o + 2 * N);
+            r.Step();
+          }
+          for (int i = i0; i < i1; ++i) {
+            const std::size_t o = std::size_t(i - i0) * N;
+            const int32_t* ix = block_base + o;
+            const auto fx = hn::Load(df, block_f + 3 * o), fy = hn::Load(df, block_f + 3 * o + N),
+                       fz = hn::Load(df, block_f + 3 * o + 2 * N);
+            hn::Vec<DF> c000, c100, c001, c101, c010, c110, c011, c111;
+            LoadPairs(df, x, ix, c000, c100);
+            LoadPairs(df, x_z, ix, c001, c101);
+            LoadPairs(df, x_y, ix, c010, c110);
+            LoadPairs(df, x_yz, ix, c011, c111);
+            const auto c00 = hn::MulAdd(fx, hn::Sub(c100, c000), c000);
+            const auto c01 = hn::MulAdd(fx, hn::Sub(c101, c001), c001);
+            const auto c10 = hn::MulAdd(fx, hn::Sub(c110, c010), c010);
+            const auto c11 = hn::MulAdd(fx, hn::Sub(c111, c011), c011);
+            const auto c0 = hn::MulAdd(fz, hn::Sub(c01, c00), c00);
+            const auto c1 = hn::MulAdd(fz, hn::Sub(c11, c10), c10);
+            const auto value = hn::MulAdd(fy, hn::Sub(c1, c0), c0);
+            const auto active = hn::Lt(hn::Set(di, i), n);
+            acc = hn::IfThenElse(hn::RebindMask(df, active), hn::Add(acc, value), acc);
+          }
         }
       }
       hn::Store(hn::Mul(acc, hn::Load(df, b.dt + g)), df, sums + g);
