@@ -39,7 +39,8 @@ using BackDI = hn::RebindToSigned<BackDF>;
 // Samples whose stencils the trilinear back-projection computes before it scatters them (even
 // samples first, then odd: see BackwardBundles).
 constexpr int kScatterBlock = 4;
-// Samples whose stencils the trilinear forward projection computes before it loads their voxels.
+// Samples whose stencils the trilinear forward projection computes before it loads their voxels
+// (x86 targets without AVX-512: see ForwardTrilinear).
 constexpr int kLocateBlock = 8;
 
 // The x86 targets whose pair loads and float-to-int conversions below use raw intrinsics (the
@@ -180,6 +181,76 @@ struct RayLanes {
   }
 };
 
+// The trilinear samples of the lanes of d at the stencils (base, fx, fy, fz).
+template <class D>
+HWY_INLINE hn::Vec<D> Trilinear(D d, const float* HWY_RESTRICT x, std::ptrdiff_t sz,
+                                std::ptrdiff_t sy, const int32_t* HWY_RESTRICT base,
+                                hn::Vec<D> fx, hn::Vec<D> fy, hn::Vec<D> fz) {
+  hn::Vec<D> c000, c100, c001, c101, c010, c110, c011, c111;
+  LoadPairs(d, x, base, c000, c100);
+  LoadPairs(d, x + sz, base, c001, c101);
+  LoadPairs(d, x + sy, base, c010, c110);
+  LoadPairs(d, x + sy + sz, base, c011, c111);
+  const auto c00 = hn::MulAdd(fx, hn::Sub(c100, c000), c000);
+  const auto c01 = hn::MulAdd(fx, hn::Sub(c101, c001), c001);
+  const auto c10 = hn::MulAdd(fx, hn::Sub(c110, c010), c010);
+  const auto c11 = hn::MulAdd(fx, hn::Sub(c111, c011), c011);
+  const auto c0 = hn::MulAdd(fz, hn::Sub(c01, c00), c00);
+  const auto c1 = hn::MulAdd(fz, hn::Sub(c11, c10), c10);
+  return hn::MulAdd(fy, hn::Sub(c1, c0), c0);
+}
+
+#if TOMOFLUID_PAIRS_X86
+// The forward projection of trilinear lanes [g, g + 4) of bundle b into sums + g, on the x86
+// targets without AVX-512, in 128-bit vectors (with AVX2's FMA), in blocks of kLocateBlock
+// samples: the stencils (base index, fractions) of a block first, into a buffer, then their
+// loads and interpolation. In one loop, each sample's loads wait on its index (conversions,
+// multiplies, extractions) and its interpolation on the loads, one long chain of vector
+// operations per sample, and on AMD Zen 1 the samples hardly overlapped: the 3-view perspective
+// forward projection ran at 2.0x the scalar reference (8 lanes), 2.4x in blocks (8 lanes) and
+// 2.6-2.7x in blocks of 4 lanes, where 256-bit AVX2 spends a lane insert and twice the shuffle
+// operations per pair load on a CPU that splits them in two (docs/BENCHMARKS.md).
+using TriDF = hn::CappedTag<float, 4>;
+HWY_INLINE void ForwardTrilinear(const Bundle& b, std::size_t g, const float* x,
+                                 std::ptrdiff_t sz, std::ptrdiff_t sy, float* sums) {
+  const TriDF df;
+  const hn::RebindToSigned<TriDF> di;
+  constexpr std::size_t N = 4;
+  const int max_n = MaxOf(b.n + g, N);
+  if (max_n == 0) {
+    hn::Store(hn::Zero(df), df, sums + g);
+    return;
+  }
+  const auto vsz = hn::Set(di, int32_t(sz)), vsy = hn::Set(di, int32_t(sy));
+  const auto n = hn::Load(di, b.n + g);
+  RayLanes<TriDF> r(b, g);
+  auto acc = hn::Zero(df);
+  HWY_ALIGN int32_t block_base[kLocateBlock * N];
+  HWY_ALIGN float block_f[3 * kLocateBlock * N];
+  for (int i0 = 0; i0 < max_n; i0 += kLocateBlock) {
+    const int i1 = i0 + kLocateBlock < max_n ? i0 + kLocateBlock : max_n;
+    for (int i = i0; i < i1; ++i) {
+      r.Locate(hn::Lt(hn::Set(di, i), n), vsz, vsy);
+      const std::size_t o = std::size_t(i - i0) * N;
+      hn::Store(r.index, di, block_base + o);
+      hn::Store(r.fx, df, block_f + 3 * o);
+      hn::Store(r.fy, df, block_f + 3 * o + N);
+      hn::Store(r.fz, df, block_f + 3 * o + 2 * N);
+      r.Step();
+    }
+    for (int i = i0; i < i1; ++i) {
+      const std::size_t o = std::size_t(i - i0) * N;
+      const float* f = block_f + 3 * o;
+      const auto value = Trilinear(df, x, sz, sy, block_base + o, hn::Load(df, f),
+                                   hn::Load(df, f + N), hn::Load(df, f + 2 * N));
+      const auto active = hn::Lt(hn::Set(di, i), n);
+      acc = hn::IfThenElse(hn::RebindMask(df, active), hn::Add(acc, value), acc);
+    }
+  }
+  hn::Store(hn::Mul(acc, hn::Load(df, b.dt + g)), df, sums + g);
+}
+#endif
+
 void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, std::ptrdiff_t sz,
                     std::ptrdiff_t sy, float* image) {
   const DF df;
@@ -187,12 +258,19 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
   const std::size_t N = hn::Lanes(df);
   const auto vsz = hn::Set(di, int32_t(sz)), vsy = hn::Set(di, int32_t(sy));
   const float* x_z = x + sz;
-  const float* x_y = x + sy;
-  const float* x_yz = x + sy + sz;
   HWY_ALIGN float sums[kLanes];
   HWY_ALIGN int32_t idx[kLanes];
   for (std::size_t k = 0; k < count; ++k) {
     const Bundle& b = bundles[k];
+#if TOMOFLUID_PAIRS_X86
+    if (!b.planar) {
+      for (std::size_t g = 0; g < std::size_t(kLanes); g += 4)
+        ForwardTrilinear(b, g, x, sz, sy, sums);
+      for (int j = 0; j < kLanes; ++j)
+        if (b.pixel[j] >= 0) image[b.pixel[j]] += sums[j];
+      continue;
+    }
+#endif
     for (std::size_t g = 0; g < std::size_t(kLanes); g += N) {
       const int max_n = MaxOf(b.n + g, N);
       if (max_n == 0) {
@@ -219,46 +297,14 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
           r.StepPlanar();
         }
       } else {
-        // Blocks of kLocateBlock samples: the stencils (base index, fractions) of a block
-        // first, into a buffer, then the loads and the interpolation. In one loop, each
-        // sample's loads wait on its index (conversions, multiplies, extractions) and its
-        // interpolation on the loads, one long chain of vector operations per sample; on AMD
-        // Zen 1 (a small FP scheduler) the waiting operations kept the next samples' work from
-        // starting. Measured there: 3-view perspective forward 2.0x the scalar reference in
-        // one loop, 2.4x so (docs/BENCHMARKS.md).
-        HWY_ALIGN int32_t block_base[kLocateBlock * kLanes];
-        HWY_ALIGN float block_f[3 * kLocateBlock * kLanes];
-        for (int i0 = 0; i0 < max_n; i0 += kLocateBlock) {
-          const int i1 = i0 + kLocateBlock < max_n ? i0 + kLocateBlock : max_n;
-          for (int i = i0; i < i1; ++i) {
-            r.Locate(hn::Lt(hn::Set(di, i), n), vsz, vsy);
-            const std::size_t o = std::size_t(i - i0) * N;
-            hn::Store(r.index, di, block_base + o);
-            hn::Store(r.fx, df, block_f + 3 * o);
-            hn::Store(r.fy, df, block_f + 3 * o + N);
-            hn::Store(r.fz, df, block_f + 3 * o + 2 * N);
-            r.Step();
-          }
-          for (int i = i0; i < i1; ++i) {
-            const std::size_t o = std::size_t(i - i0) * N;
-            const int32_t* ix = block_base + o;
-            const auto fx = hn::Load(df, block_f + 3 * o), fy = hn::Load(df, block_f + 3 * o + N),
-                       fz = hn::Load(df, block_f + 3 * o + 2 * N);
-            hn::Vec<DF> c000, c100, c001, c101, c010, c110, c011, c111;
-            LoadPairs(df, x, ix, c000, c100);
-            LoadPairs(df, x_z, ix, c001, c101);
-            LoadPairs(df, x_y, ix, c010, c110);
-            LoadPairs(df, x_yz, ix, c011, c111);
-            const auto c00 = hn::MulAdd(fx, hn::Sub(c100, c000), c000);
-            const auto c01 = hn::MulAdd(fx, hn::Sub(c101, c001), c001);
-            const auto c10 = hn::MulAdd(fx, hn::Sub(c110, c010), c010);
-            const auto c11 = hn::MulAdd(fx, hn::Sub(c111, c011), c011);
-            const auto c0 = hn::MulAdd(fz, hn::Sub(c01, c00), c00);
-            const auto c1 = hn::MulAdd(fz, hn::Sub(c11, c10), c10);
-            const auto value = hn::MulAdd(fy, hn::Sub(c1, c0), c0);
-            const auto active = hn::Lt(hn::Set(di, i), n);
-            acc = hn::IfThenElse(hn::RebindMask(df, active), hn::Add(acc, value), acc);
-          }
+        // Trilinear lanes (x86 targets without AVX-512: ForwardTrilinear, below).
+        for (int i = 0; i < max_n; ++i) {
+          const auto active = hn::Lt(hn::Set(di, i), n);
+          r.Locate(active, vsz, vsy);
+          hn::Store(r.index, di, idx);
+          const auto value = Trilinear(df, x, sz, sy, idx, r.fx, r.fy, r.fz);
+          acc = hn::IfThenElse(hn::RebindMask(df, active), hn::Add(acc, value), acc);
+          r.Step();
         }
       }
       hn::Store(hn::Mul(acc, hn::Load(df, b.dt + g)), df, sums + g);
