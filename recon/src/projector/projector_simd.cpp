@@ -207,9 +207,9 @@ HWY_INLINE hn::Vec<D> Trilinear(D d, const float* HWY_RESTRICT x, std::ptrdiff_t
 // loads and interpolation. In one loop, each sample's loads wait on its index (conversions,
 // multiplies, extractions) and its interpolation on the loads, one long chain of vector
 // operations per sample, and on AMD Zen 1 the samples hardly overlapped: the 3-view perspective
-// forward projection ran at 2.0x the scalar reference (8 lanes), 2.4x in blocks (8 lanes) and
-// 2.6-2.7x in blocks of 4 lanes, where 256-bit AVX2 spends a lane insert and twice the shuffle
-// operations per pair load on a CPU that splits them in two (docs/BENCHMARKS.md).
+// forward projection ran at 2.0-2.1x the scalar reference (AVX2, 8 lanes), 2.4x in blocks (8
+// lanes) and 2.5-2.7x in blocks of 4 lanes, where 256-bit AVX2 spends a lane insert and twice
+// the shuffle operations per pair load on a CPU that splits them in two (docs/BENCHMARKS.md).
 using TriDF = hn::CappedTag<float, 4>;
 HWY_INLINE void ForwardTrilinear(const Bundle& b, std::size_t g, const float* x,
                                  std::ptrdiff_t sz, std::ptrdiff_t sy, float* sums) {
@@ -297,7 +297,7 @@ void ForwardBundles(const Bundle* bundles, std::size_t count, const float* x, st
           r.StepPlanar();
         }
       } else {
-        // Trilinear lanes (x86 targets without AVX-512: ForwardTrilinear, below).
+        // Trilinear lanes, AVX-512 and the other targets (AVX2 and SSE4: ForwardTrilinear).
         for (int i = 0; i < max_n; ++i) {
           const auto active = hn::Lt(hn::Set(di, i), n);
           r.Locate(active, vsz, vsy);
