@@ -13,9 +13,10 @@
 //
 // The kernels are SIMD across rays (Google Highway, dispatched at run time to the best
 // instruction set the CPU has: AVX-512, AVX2, SSE4, ...): the rays are packed in bundles of 16,
-// whose lanes march together; the forward projection interpolates 16 samples at once (on
-// AVX2 and SSE4 in groups of 4 lanes, the stencils of 8 consecutive samples computed first,
-// then their loads: docs/BENCHMARKS.md, "SIMD kernels"), the back-projection computes 16
+// whose lanes march together; the forward projection interpolates 16 samples at once (its
+// trilinear rays, e.g. a perspective camera's, on AVX2 and SSE4 in groups of 4 lanes, the
+// stencils of 8 consecutive samples computed first, then their loads: docs/BENCHMARKS.md,
+// "SIMD kernels"), the back-projection computes 16
 // samples' stencils at once and adds them in with scalar
 // read-modify-writes (a SIMD scatter would lose the sums of lanes that hit one voxel). The lanes
 // of a bundle are rays far apart in the image, so their additions do not wait on each other.
