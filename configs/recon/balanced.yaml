@@ -58,7 +58,7 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   outer_iterations: 2        # u-step + x-step rounds at most
   sweeps: 10                 # x-step iterations per frame and round
   consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off)
-  smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, 0: off)
+  smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, at 300 photo-electrons too, 0: off)
   warp_blend: 0.2            # start each x-step from this much of the warped neighbours' mean
   order: jacobi              # jacobi (every frame from the last round) | gauss_seidel (frame t-1 as just updated; better on a turning cloud)
   min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
