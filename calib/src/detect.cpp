@@ -674,12 +674,18 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
     const Vector step = a_matrix.ldlt().solve(jtr);
     if (!step.allFinite()) return false;
     const Vector trial = x + step;
-    const double trial_cost = evaluate(trial, nullptr, nullptr);
+    // The trial's normal equations come with its cost (the same sum either way): most steps
+    // are taken, and a taken step needs no second pass over the band.
+    Matrix trial_jtj;
+    Vector trial_jtr;
+    const double trial_cost = evaluate(trial, &trial_jtj, &trial_jtr);
     if (trial_cost < cost) {
       // Converged once the edge moves by less than 1e-5 px.
       converged = std::abs(step[0]) < 1e-5 && std::abs(step[1]) < 1e-5 && std::abs(step[2]) < 1e-5;
       x = trial;
-      cost = evaluate(x, &jtj, &jtr);
+      cost = trial_cost;
+      jtj = trial_jtj;
+      jtr = trial_jtr;
       lambda = std::max(lambda * 0.3, 1e-7);
     } else {
       lambda *= 10;
