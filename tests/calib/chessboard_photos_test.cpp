@@ -276,7 +276,7 @@ TEST(ChessboardPhotos, HomographyResidualAgainstIndependentDetector) {
       global_ours += m.global_ours * m.global_ours, global_reference += m.global_reference * m.global_reference;
       ++images;
       // Image by image, locally (where the lens is nearly projective): measured ratios
-      // 0.37-0.84 on all 18 images.
+      // 0.30-0.84 on all 18 images.
       EXPECT_LE(m.local_ours, m.local_reference) << m.file;
     }
     ASSERT_GT(images, 0);
