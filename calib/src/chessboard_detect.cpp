@@ -28,7 +28,6 @@ std::string ChessboardDetectOptions::Check() const {
   return {};
 }
 
-
 namespace {
 
 // The cross window at mrgingham's corners (RefineChessboardCorners). mrgingham measures no blur:

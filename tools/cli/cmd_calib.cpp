@@ -165,8 +165,8 @@ void AddSolveFlags(CLI::App* cmd, SolveArgs* args) {
       ->capture_default_str();
   cmd->add_option("--outlier-neighbours", args->solve.outlier_neighbours,
                   "keep a corner beyond the outlier limit that the homography of this many "
-                  "corners nearest to it puts within the limit: the model's misfit, not a wrong "
-                  "corner (0: drop on the residual alone)")
+                  "corners nearest to it puts within the limit and within half its residual: the "
+                  "model's misfit, not a wrong corner (0: drop on the residual alone)")
       ->capture_default_str();
   cmd->add_option("--outlier-rounds", args->solve.max_outlier_rounds,
                   "at most this many drop-and-re-solve rounds")->capture_default_str();

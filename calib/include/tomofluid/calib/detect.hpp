@@ -95,7 +95,7 @@ struct DetectOptions {
   bool complete_board = true;
   // Empty if valid, else e.g. "DetectOptions::quad_decimate = 0.5, expected >= 1".
   std::string Check() const;
-  // The options that change the corners, as one line ("rev 3 decimate 2 refine_edges 1 ...
+  // The options that change the corners, as one line ("rev 4 decimate 2 refine_edges 1 ...
   // sides curved ..."; threads left out), after the detectors' code revision: corners.vnl
   // records it, and DetectImages reuses a cache only when it matches.
   std::string CacheKey() const;

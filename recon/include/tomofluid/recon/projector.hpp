@@ -16,10 +16,10 @@
 // whose lanes march together; the forward projection interpolates 16 samples at once (its
 // trilinear rays, e.g. a perspective camera's, on AVX2 and SSE4 in groups of 4 lanes, the
 // stencils of 8 consecutive samples computed first, then their loads: docs/BENCHMARKS.md,
-// "SIMD kernels"), the back-projection computes 16
-// samples' stencils at once and adds them in with scalar
-// read-modify-writes (a SIMD scatter would lose the sums of lanes that hit one voxel). The lanes
-// of a bundle are rays far apart in the image, so their additions do not wait on each other.
+// "SIMD kernels"), the back-projection computes 16 samples' stencils at once and adds them in
+// with scalar read-modify-writes (a SIMD scatter would lose the sums of lanes that hit one
+// voxel). The lanes of a bundle are rays far apart in the image, so their additions do not
+// wait on each other.
 // On plane-separable views (an orthographic ring about y) the whole-view forward projection
 // runs instead on stacks of 8 rays of one image column on 8 consecutive planes, which sample
 // the same (x, z) positions: one stencil per sample for 8 lanes (RayStack).
