@@ -49,7 +49,8 @@ std::string DetectOptions::Check() const {
 // 2: the chessboard path's retry without CLAHE (before it, chessboard keys had no revision).
 // 3: Kalibr X-junctions in a cross window from 1 px of blur on.
 // 4: chessboard corners refined by the cross window.
-constexpr int kDetectorRevision = 4;
+// 5: the edge fit past apriltag_grid's L-corners (wedges, parallelogram modules).
+constexpr int kDetectorRevision = 5;
 
 std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",
@@ -397,6 +398,62 @@ struct EdgeSide {
   }
 };
 
+// The standard bivariate normal at one correlation rho (|rho| <= 0.9): P(X < h, Y < k) by
+// Sheppard's formula Phi(h) Phi(k) + 1/(2 pi) int_0^asin(rho) exp(-(h^2 + k^2 - 2 h k sin t) /
+// (2 cos^2 t)) dt, 6-point Gauss-Legendre (within 5e-7 of the exact value for |rho| <= 0.9),
+// and its partial derivatives phi(h) Phi((k - rho h) / sqrt(1 - rho^2)) and the mirror.
+class BivariateNormal {
+ public:
+  explicit BivariateNormal(double rho = 0) : rho_(rho), root_(std::sqrt(1 - rho * rho)) {
+    static const std::array<std::pair<double, double>, kNodes> nodes = [] {
+      // Legendre nodes on [-1, 1] and weights, by Newton's method from Chebyshev's guess.
+      std::array<std::pair<double, double>, kNodes> result{};
+      for (int i = 0; i < kNodes; ++i) {
+        double x = std::cos(M_PI * (i + 0.75) / (kNodes + 0.5)), dp = 1;
+        for (int it = 0; it < 100; ++it) {
+          double p0 = 1, p1 = x;
+          for (int j = 2; j <= kNodes; ++j) {
+            const double p2 = ((2 * j - 1) * x * p1 - (j - 1) * p0) / j;
+            p0 = p1, p1 = p2;
+          }
+          dp = kNodes * (x * p1 - p0) / (x * x - 1);
+          const double dx = p1 / dp;
+          x -= dx;
+          if (std::abs(dx) < 1e-15) break;
+        }
+        result[i] = {x, 2 / ((1 - x * x) * dp * dp)};
+      }
+      return result;
+    }();
+    const double half = 0.5 * std::asin(rho);
+    for (int i = 0; i < kNodes; ++i) {
+      const double sn = std::sin(half * (1 + nodes[i].first));
+      sin_[i] = sn;
+      inv_[i] = 0.5 / (1 - sn * sn);
+      weight_[i] = nodes[i].second * half / (2 * M_PI);
+    }
+  }
+  double rho() const { return rho_; }
+  // cdf_h, cdf_k: Phi(h), Phi(k); pdf_h, pdf_k: phi(h), phi(k), needed only with d_h.
+  double Cdf(double h, double k, double cdf_h, double cdf_k, double pdf_h, double pdf_k,
+             double* d_h, double* d_k) const {
+    const double hh = h * h + k * k, hk = 2 * h * k;
+    double sum = 0;
+    for (int i = 0; i < kNodes; ++i) sum += weight_[i] * std::exp(-(hh - hk * sin_[i]) * inv_[i]);
+    if (d_h) {
+      constexpr double kInvSqrt2 = 0.70710678118654752440;
+      *d_h = pdf_h * 0.5 * std::erfc(-(k - rho_ * h) / root_ * kInvSqrt2);
+      *d_k = pdf_k * 0.5 * std::erfc(-(h - rho_ * k) / root_ * kInvSqrt2);
+    }
+    return cdf_h * cdf_k + sum;
+  }
+
+ private:
+  static constexpr int kNodes = 6;
+  double rho_, root_;
+  double sin_[kNodes], inv_[kNodes], weight_[kNodes];
+};
+
 // Fits the blurred-edge model to the pixels of the band |d| within [-d_in, d_out] and s in
 // [s0, s1] of the frame (origin a, tangent t). The model of a pixel at (s, d):
 //   I = (black(u) + (white(u) - black(u)) Phi((d - e(u)) / sigma)) (1 + g d),
@@ -416,16 +473,36 @@ struct WhiteModule {
   double slant_begin = 0, slant_end = 0;
   double d_mid = 0;
   double begin_px = 0, end_px = 0;
+  // The bivariate normals of the standardised distances across the side and across each
+  // boundary: correlation slant / sqrt(1 + slant^2) (0 where the boundary is along the side's
+  // normal). With FitEdge's exact_modules the module is the blurred parallelogram they bound.
+  BivariateNormal begin_normal, end_normal;
 };
 struct InnerRow {
   std::vector<WhiteModule> white_runs;
 };
 using InnerModules = std::vector<InnerRow>;  // empty: not modelled
 
+// The neighbouring sides' fitted edges (RefineEdgeFit's previous round), for a band that runs
+// up to and past the L-corners: there the black square is the wedge between the side and its
+// neighbour, blurred (the bivariate normal of the two standardised distances, correlated by
+// the product of the two outward normals). A neighbour's normal within 0.9 of the side's
+// (a corner sharper than 25 deg or flatter than 155 deg) is clamped to 0.9 in the model.
+struct Neighbours {
+  const EdgeSide* side[2] = {nullptr, nullptr};
+};
+
 bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2d& t,
              double s0, double s1, double d_in, double d_out, double sigma0, bool curved,
-             const InnerModules& inner, EdgeSide* side) {
+             const InnerModules& inner, EdgeSide* side, const Neighbours* neighbours = nullptr,
+             bool exact_modules = false) {
   const Eigen::Vector2d n(-t.y(), t.x());
+  BivariateNormal wedge[2];
+  if (neighbours) {
+    for (int i = 0; i < 2; ++i) {
+      if (neighbours->side[i]) wedge[i] = BivariateNormal(std::clamp(n.dot(neighbours->side[i]->n), -0.9, 0.9));
+    }
+  }
   side->origin = a;
   side->t = t;
   side->n = n;
@@ -434,6 +511,10 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
   // The band's pixels (centres inside it).
   struct Px {
     double u, s, d, value;
+    // The outward distance (px) from the neighbouring side the pixel lies farthest out of, and
+    // which neighbour (Neighbours::side); 1e300: no neighbour within 8 blur widths.
+    double d_neighbour = 1e300;
+    int neighbour = 0;
   };
   std::vector<Px> pixels;
   double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
@@ -453,7 +534,20 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
       const Eigen::Vector2d q = Eigen::Vector2d(x, y) - a;
       const double s = q.dot(t), d = q.dot(n);
       if (s < s0 || s > s1 || d < -d_in || d > d_out) continue;
-      pixels.push_back({(s - side->mid) / side->half, s, d, static_cast<double>(row[x])});
+      Px px{(s - side->mid) / side->half, s, d, static_cast<double>(row[x])};
+      if (neighbours) {
+        // The neighbour the pixel lies farthest out of (the other is many blur widths away).
+        double farthest = -1e300;
+        for (const EdgeSide* other : neighbours->side) {
+          if (!other) continue;
+          const Eigen::Vector2d r = Eigen::Vector2d(x, y) - other->origin;
+          const double uo = (r.dot(other->t) - other->mid) / other->half;
+          const double dn = r.dot(other->n) - (other->e[0] + uo * (other->e[1] + uo * other->e[2]));
+          if (dn > farthest) farthest = dn, px.neighbour = int(other == neighbours->side[1]);
+        }
+        if (farthest > -8 * sigma0) px.d_neighbour = farthest;
+      }
+      pixels.push_back(px);
     }
   }
   if (pixels.size() < 40) return false;
@@ -486,6 +580,20 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
       // The white data modules beyond the border: per module a blurred band across the side
       // (at its depth) times its blurred extent between its two slanted boundaries.
       double white_share = cdf, dshare_de = -pdf / sigma, dshare_dlogsigma = -pdf * z;
+      if (p.d_neighbour < 1e299) {
+        // Near an L-corner: white outside the wedge of the two sides.
+        const double h1 = -z, h2 = -p.d_neighbour / sigma;
+        if (h2 < -8) {
+          white_share = 1, dshare_de = 0, dshare_dlogsigma = 0;
+        } else if (h2 < 8) {
+          double d1 = 0, d2 = 0;
+          const double c2 = 0.5 * std::erfc(-h2 * kInvSqrt2);
+          const double p2 = jtj ? kInvSqrt2Pi * std::exp(-0.5 * h2 * h2) : 0.0;
+          white_share = 1 - wedge[p.neighbour].Cdf(h1, h2, 1 - cdf, c2, pdf, p2, jtj ? &d1 : nullptr, &d2);
+          dshare_de = -d1 / sigma;
+          dshare_dlogsigma = d1 * h1 + d2 * h2;
+        }
+      }
       for (const InnerRow& row : inner) {
         for (const WhiteModule& w : row.white_runs) {
           // Distances to the module's two boundaries, across them.
@@ -494,11 +602,45 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
           const double zb = (p.s - w.s_end - w.slant_end * (p.d - w.d_mid)) /
                             (sigma * std::sqrt(1 + w.slant_end * w.slant_end));
           if (za < -6 || zb > 6) continue;
+          const double qb = -(p.d - edge + w.begin_px) / sigma, qe = -(p.d - edge + w.end_px) / sigma;
+          if (qb < -6 || qe > 6) continue;
+          if (exact_modules && (std::abs(w.begin_normal.rho()) > 0.02 || std::abs(w.end_normal.rho()) > 0.02)) {
+            // The module as the blurred parallelogram between its depths and its two slanted
+            // boundaries: P(qe < U <= qb, V_begin <= za) - P(qe < U <= qb, V_end <= zb), U and
+            // V correlated by the boundary's slant off the side's normal.
+            const double arg[4] = {qb, qe, za, zb};
+            double cdf_of[4], pdf_of[4];
+            for (int i = 0; i < 4; ++i) {
+              cdf_of[i] = 0.5 * std::erfc(-arg[i] * kInvSqrt2);
+              pdf_of[i] = jtj ? kInvSqrt2Pi * std::exp(-0.5 * arg[i] * arg[i]) : 0.0;
+            }
+            double share = 0, d_e = 0, d_logsigma = 0;
+            for (int term = 0; term < 4; ++term) {
+              const int ix = term & 1, iy = 2 + (term >> 1);
+              const double x = arg[ix], y = arg[iy];
+              const double sign = (ix ? -1.0 : 1.0) * ((term & 2) ? -1.0 : 1.0);
+              if (y < -6 || x < -6) continue;
+              double dx = 0, dy = 0, f;
+              if (y > 6) {
+                f = cdf_of[ix], dx = pdf_of[ix];
+              } else if (x > 6) {
+                f = cdf_of[iy], dy = pdf_of[iy];
+              } else {
+                const BivariateNormal& normal = term & 2 ? w.end_normal : w.begin_normal;
+                f = normal.Cdf(x, y, cdf_of[ix], cdf_of[iy], pdf_of[ix], pdf_of[iy], jtj ? &dx : nullptr, &dy);
+              }
+              share += sign * f;
+              d_e += sign * dx / sigma;
+              d_logsigma -= sign * (dx * x + dy * y);
+            }
+            white_share += share;
+            dshare_de += d_e;
+            dshare_dlogsigma += d_logsigma;
+            continue;
+          }
           const double runs = 0.5 * (std::erfc(-za * kInvSqrt2) - std::erfc(-zb * kInvSqrt2));
           const double runs_dlogsigma =
               kInvSqrt2Pi * (-za * std::exp(-0.5 * za * za) + zb * std::exp(-0.5 * zb * zb));
-          const double qb = -(p.d - edge + w.begin_px) / sigma, qe = -(p.d - edge + w.end_px) / sigma;
-          if (qb < -6 || qe > 6) continue;
           const double pb = kInvSqrt2Pi * std::exp(-0.5 * qb * qb), pe = kInvSqrt2Pi * std::exp(-0.5 * qe * qe);
           const double across = 0.5 * (std::erfc(-qb * kInvSqrt2) - std::erfc(-qe * kInvSqrt2));
           white_share += across * runs;
@@ -534,12 +676,18 @@ bool FitEdge(const cv::Mat& gray, const Eigen::Vector2d& a, const Eigen::Vector2
     const Vector step = a_matrix.ldlt().solve(jtr);
     if (!step.allFinite()) return false;
     const Vector trial = x + step;
-    const double trial_cost = evaluate(trial, nullptr, nullptr);
+    // The trial's normal equations come with its cost (the same sum either way): most steps
+    // are taken, and a taken step needs no second pass over the band.
+    Matrix trial_jtj;
+    Vector trial_jtr;
+    const double trial_cost = evaluate(trial, &trial_jtj, &trial_jtr);
     if (trial_cost < cost) {
       // Converged once the edge moves by less than 1e-5 px.
       converged = std::abs(step[0]) < 1e-5 && std::abs(step[1]) < 1e-5 && std::abs(step[2]) < 1e-5;
       x = trial;
-      cost = evaluate(x, &jtj, &jtr);
+      cost = trial_cost;
+      jtj = trial_jtj;
+      jtr = trial_jtr;
       lambda = std::max(lambda * 0.3, 1e-7);
     } else {
       lambda *= 10;
@@ -631,6 +779,8 @@ InnerModules InnerModulesOf(const std::vector<uint8_t>& modules, const TagLayout
       boundary(j, &w.s_begin, &w.slant_begin);
       boundary(j + 1, &w.s_end, &w.slant_end);
       if (w.s_begin > w.s_end) std::swap(w.s_begin, w.s_end), std::swap(w.slant_begin, w.slant_end);
+      w.begin_normal = BivariateNormal(w.slant_begin / std::sqrt(1 + w.slant_begin * w.slant_begin));
+      w.end_normal = BivariateNormal(w.slant_end / std::sqrt(1 + w.slant_end * w.slant_end));
       w.begin_px = -(image(foot + depth * inward) - origin).dot(n);
       w.end_px = -(image(foot + (depth + 1) * inward) - origin).dot(n);
       row.white_runs.push_back(w);
@@ -702,6 +852,14 @@ bool SnapSidesToOuterEdge(const cv::Mat& gray, double module_px, Eigen::Vector2d
 // JPEG 85 measured 0.139 px RMS, with 3 0.123; the X-junction stage refines these corners).
 constexpr double kEdgeFitCornerClearSigmas = 1.5;
 constexpr double kEdgeFitJunctionClearSigmas = 3.0;
+// apriltag_grid from the second round on (2026-12-22, fifth session): each side's band runs to
+// 3 blur widths past the L-corners, modelled there as the blurred wedge of the side and its
+// neighbour, with 3 rows of data modules as blurred parallelograms. Noise-free renders (4
+// views, blur 1.5 px, tilt 60 / 70 deg): 0.051 / 0.116 px RMS before, 0.006 / 0.009 after
+// (docs/BENCHMARKS.md, "Corners on realistic renders", the fifth-session update).
+constexpr int kEdgeFitRounds = 3;
+constexpr double kEdgeFitPastCornerSigmas = 3.0;
+constexpr int kEdgeFitCornerRows = 3;
 
 bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vector<uint8_t>* modules,
                    bool curved_sides, TagDetection* tag, double* blur_px = nullptr) {
@@ -723,7 +881,12 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
   // px; the detector's corners may be off by a few pixels under strong blur.
   double sigma[4] = {1.5, 1.5, 1.5, 1.5};
   double corner_error_px = 2.0;
-  for (int round = 0; round < 3; ++round) {
+  EdgeSide previous[4];
+  for (int round = 0; round < kEdgeFitRounds; ++round) {
+    // After the first round on apriltag_grid: bands up to and past the L-corners, with the
+    // neighbours' sides of the round before and the data modules as parallelograms.
+    const bool wedge = !layout.x_junctions && round > 0;
+    if (wedge) std::copy(sides, sides + 4, previous);
     cv::Matx33d image_from_tag;
     if (modules) {
       const double m = layout.modules_per_tag;
@@ -753,7 +916,10 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
       // With two rows of data modules modelled, the band reaches one module into them (two,
       // less 2 blur widths, clear of the third row).
       InnerModules inner;
-      if (modules) inner = InnerModulesOf(*modules, layout, image_from_tag, k, origin, t, n, 2);
+      if (modules) {
+        inner = InnerModulesOf(*modules, layout, image_from_tag, k, origin, t, n,
+                               layout.x_junctions ? 2 : kEdgeFitCornerRows);
+      }
       const double clear_in = modules ? std::max(border_px + module_px, border_px + 2 * module_px - 2 * sg) : border_px - 2 * sg;
       const double d_in = std::max(std::min(clear_in, 4 * sg + 2), std::min(0.7 * border_px, 2.0));
       const double d_out = std::max(std::min(white_px - 2 * sg, 4 * sg + 2), std::min(0.7 * white_px, 2.0));
@@ -766,10 +932,18 @@ bool RefineEdgeFit(const cv::Mat& gray, const TagLayout& layout, const std::vect
       // of acute corners' perpendicular side (d_in cot(angle) more) measured worse (0.063 px).
       const double clear_sigmas =
           layout.x_junctions ? kEdgeFitJunctionClearSigmas : kEdgeFitCornerClearSigmas;
-      const double end = std::max(0.1 * length, clear_sigmas * sg + corner_error_px + 1.0);
+      double end = std::max(0.1 * length, clear_sigmas * sg + corner_error_px + 1.0);
+      Neighbours neighbours;
+      if (wedge) {
+        neighbours.side[0] = &previous[(k + 3) % 4];
+        neighbours.side[1] = &previous[(k + 1) % 4];
+        const double rho_max = std::max(std::abs(n.dot(previous[(k + 3) % 4].n)), std::abs(n.dot(previous[(k + 1) % 4].n)));
+        if (rho_max < 0.9) end = -std::max(0.0, std::min(kEdgeFitPastCornerSigmas * sg, white_px - 2 * sg));
+      }
       if (length - 2 * end < 6.0) return false;
-      if (!FitEdge(gray, origin, t, end, length - end, d_in, d_out, sg, curved_sides && round == 2,
-                   inner, &sides[k])) {
+      if (!FitEdge(gray, origin, t, end, length - end, d_in, d_out, sg,
+                   curved_sides && round == kEdgeFitRounds - 1, inner, &sides[k],
+                   wedge ? &neighbours : nullptr, wedge)) {
         return false;
       }
       sigma[k] = std::clamp(sides[k].sigma_px, 0.3, 0.5 * shortest / 3);

@@ -236,18 +236,18 @@ TEST(RealisticRender, UndecodedQuadsSeedTheBoardAtBlur4) {
 // Steep views of our apriltag_grid (L-corners, the edge fit): perspective shears the rows of
 // data modules beside each side off the side's normal and slants their depth along it, and a
 // foreshortened side leaves few pixels between the corners. The edge fit models each white data
-// module with its own depth and sheared boundaries and keeps 1.5 blur widths (not 3) clear of
-// the corners. Measured on these scenes (2 views): tilt 45 0.032 px RMS, tilt 60 0.090 ->
-// 0.045 px (before: one depth per row, boundaries along the normal, 3 blur widths). On the
-// benchmark's 4 views (docs/BENCHMARKS.md) tilt 45 0.052 -> 0.035 px and tilt 60 0.093 -> 0.057
-// px, above the target there; tilt 70 stays above it (0.196 -> 0.15 px).
+// module as a blurred parallelogram (its own depth, sheared boundaries) and, from its second
+// round, runs each side's band past the L-corners, modelled there as the blurred wedge of the
+// side and its neighbour. Measured on these scenes (2 views): tilt 60 0.045 -> 0.026 px RMS,
+// tilt 70 0.032 px over 256 corners (tilt 45: 0.021 px); on the benchmark's 4 views
+// (docs/BENCHMARKS.md, fifth-session update) tilt 60 0.057 -> 0.025 px, tilt 70 0.119 -> 0.028.
 TEST(RealisticRender, SteepViewsOfOurGridMeetTheTarget) {
-  for (const double tilt : {45.0, 60.0}) {
+  for (const double tilt : {60.0, 70.0}) {
     const RealisticCondition condition{"blur 1.5 JPEG 85 tilt " + std::to_string(int(tilt)), 1.5, 85,
                                        tilt, 1.0, 0};
     SCOPED_TRACE(condition.name);
     const CornerErrors ours = Measure(test::RealisticOurBoard(), condition, DetectOptions{});
-    EXPECT_GT(ours.corners, 250);  // measured 288 of 288
+    EXPECT_GT(ours.corners, 240);  // measured 288 (tilt 60) and 256 (tilt 70) of 288
     ExpectMeets(ours, kRmsSharp_px);
   }
 }

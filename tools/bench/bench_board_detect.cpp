@@ -13,7 +13,8 @@
 // conditions whose name contains one of its '|'-separated parts (a part ending in '$' must end
 // the name: "blur 3.0 JPEG 85$" is that condition alone). Then [layout] ("kalibr", "ours" or
 // "" for both) and [method] (one method's name, e.g. "X-junction + completion", the default):
-// fewer columns, for quick accuracy runs.
+// fewer columns, for quick accuracy runs. Then [noise]: "clean" renders without sensor noise
+// and JPEG (the model's own error, apart from noise).
 //
 // bench_board_detect realistic-replay OUT_DIR [only]: the default DetectBoard on the images a
 // `realistic` run wrote to OUT_DIR, per condition and layout (RMS / bias / outward px), and
@@ -143,7 +144,7 @@ bool Selected(const std::string& name, const std::string& only) {
 }
 
 int Realistic(double megapixels, int views, const std::string& out_dir, const std::string& only,
-              const std::string& layout, const std::string& method) {
+              const std::string& layout, const std::string& method, bool clean) {
   const int width = 4 * static_cast<int>(std::lround(std::sqrt(megapixels * 1e6 / 12.0)));
   const int height = 3 * width / 4;
   const CameraModel camera = test::RealisticCamera(width, height);
@@ -156,8 +157,8 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
     truth_csv << "image,layout,condition,tag,corner,x,y\n";
     ours_csv << "image,method,tag,corner,x,y\n";
   }
-  std::printf("camera %d x %d (%.1f MP), %d views per condition, noise 1.5 + shot (gain 10)\n\n",
-              width, height, width * height / 1e6, views);
+  std::printf("camera %d x %d (%.1f MP), %d views per condition, %s\n\n", width, height,
+              width * height / 1e6, views, clean ? "no noise, no JPEG" : "noise 1.5 + shot (gain 10)");
   struct Method {
     const char* name;
     bool refine;
@@ -196,8 +197,9 @@ int Realistic(double megapixels, int views, const std::string& out_dir, const st
       long truth_corners = 0;
       const std::vector<Pose> poses = test::RealisticPoses(board, camera, condition.tilt_deg, views);
       for (size_t v = 0; v < poses.size(); ++v) {
-        const RenderedBoard r = RenderBoard(board, camera, rays, poses[v],
-                                            test::RealisticRenderOptions(condition, 100 + v));
+        BoardRenderOptions render = test::RealisticRenderOptions(condition, 100 + v);
+        if (clean) render.noise_sigma = 0, render.shot_noise_gain = 0, render.jpeg_quality = 0;
+        const RenderedBoard r = RenderBoard(board, camera, rays, poses[v], render);
         truth_corners += static_cast<long>(r.corners.size());
         const std::string name = fmt::format("img{:04d}.png", image_index++);
         if (!out_dir.empty()) {
@@ -399,7 +401,7 @@ int main(int argc, char** argv) {
   if (argc > 1 && std::strcmp(argv[1], "realistic") == 0) {
     return Realistic(argc > 2 ? std::atof(argv[2]) : 2.0, argc > 3 ? std::atoi(argv[3]) : 4,
                      argc > 4 ? argv[4] : "", argc > 5 ? argv[5] : "", argc > 6 ? argv[6] : "",
-                     argc > 7 ? argv[7] : "");
+                     argc > 7 ? argv[7] : "", argc > 8 && std::strcmp(argv[8], "clean") == 0);
   }
   const int repeats = argc > 1 ? std::max(1, std::atoi(argv[1])) : 3;
   Board ours;
