@@ -215,6 +215,39 @@ Eigen::Vector2d LocalHomographyResidual(const std::vector<Observation>& corners,
   return o.pixel - (*h * o.p_board.head<2>().homogeneous()).hnormalized();
 }
 
+// Each camera's robust residual sigma (RobustSigma) over its active corners under `state`; the
+// residuals, by observation (NaN for inactive ones), into *residuals if given.
+std::vector<double> CameraSigmas(const std::vector<ModelInfo>& models, const State& state,
+                                 const std::vector<Observation>& corners,
+                                 std::vector<Eigen::Vector2d>* residuals = nullptr) {
+  const std::map<int, std::vector<int>> per_time = CamerasPerTime(corners);
+  std::vector<std::vector<Eigen::Vector2d>> per_camera(models.size());
+  std::vector<Eigen::Vector2d> r(corners.size(), Eigen::Vector2d::Constant(NAN));
+  for (size_t i = 0; i < corners.size(); ++i) {
+    if (!corners[i].active) continue;
+    r[i] = Residual(models, state, per_time, true, corners[i]);
+    if (r[i].allFinite()) per_camera[corners[i].camera].push_back(r[i]);
+  }
+  std::vector<double> sigma(models.size());
+  for (size_t c = 0; c < models.size(); ++c) sigma[c] = RobustSigma(per_camera[c]);
+  if (residuals) *residuals = std::move(r);
+  return sigma;
+}
+
+// With RigSolveOptions::loss_scale_sigmas: each camera's loss scale from its residual spread
+// under `state` (kept at options.loss_scale_px for a camera without a spread to measure).
+void ScaleLossToResiduals(const std::vector<ModelInfo>& models,
+                          const std::vector<Observation>& corners, const RigSolveOptions& options,
+                          State* state) {
+  const std::vector<double> sigma = CameraSigmas(models, *state, corners);
+  state->loss_scale_px.assign(models.size(), options.loss_scale_px);
+  for (size_t c = 0; c < models.size(); ++c) {
+    if (sigma[c] > 0 && std::isfinite(sigma[c])) {
+      state->loss_scale_px[c] = options.loss_scale_sigmas * sigma[c];
+    }
+  }
+}
+
 // Recomputes the residuals after a solve, and drops the active corners whose residual exceeds
 // outlier_k times their camera's robust sigma (into result->dropped, as `round`), unless they
 // agree with the corners around them in the image (LocalHomographyResidual within outlier_k
@@ -224,18 +257,9 @@ Eigen::Vector2d LocalHomographyResidual(const std::vector<Observation>& corners,
 int DropOutliers(const std::vector<ModelInfo>& models, const State& state,
                  const std::vector<RigView>& views, const RigSolveOptions& options, int round,
                  std::vector<Observation>* observations, RigSolveResult* result) {
-  const int num_cameras = static_cast<int>(models.size());
   std::vector<Observation>& corners = *observations;
-  const std::map<int, std::vector<int>> per_time = CamerasPerTime(corners);
-  std::vector<std::vector<Eigen::Vector2d>> per_camera(num_cameras);
-  std::vector<Eigen::Vector2d> residuals(corners.size(), Eigen::Vector2d::Constant(NAN));
-  for (size_t i = 0; i < corners.size(); ++i) {
-    if (!corners[i].active) continue;
-    residuals[i] = Residual(models, state, per_time, true, corners[i]);
-    if (residuals[i].allFinite()) per_camera[corners[i].camera].push_back(residuals[i]);
-  }
-  std::vector<double> sigma(num_cameras);
-  for (int c = 0; c < num_cameras; ++c) sigma[c] = RobustSigma(per_camera[c]);
+  std::vector<Eigen::Vector2d> residuals;
+  const std::vector<double> sigma = CameraSigmas(models, state, corners, &residuals);
   std::vector<size_t> candidates;
   for (size_t i = 0; i < corners.size(); ++i) {
     const Observation& o = corners[i];
@@ -292,10 +316,20 @@ SolveOutcome SolveWithOutlierRounds(const std::vector<ModelInfo>& models,
                          options, state);
     spdlog::debug("rig solve: simpler models first: {}", outcome.summary);
   }
+  const bool scaled = options.loss_scale_sigmas > 0 && options.loss != RobustLoss::kNone;
   for (int round = 0;; ++round) {
+    // After a round's drops, the loss follows the spread of the corners kept.
+    if (scaled && round > 0) ScaleLossToResiduals(models, *observations, options, state);
     outcome = SolveState(models, all, *observations, {true, false}, options.reference_camera,
                          options, state);
     spdlog::debug("rig solve: round {}: {}", round, outcome.summary);
+    if (scaled && round == 0) {
+      // The first solve ran at loss_scale_px: solve again at the scale of its residuals.
+      ScaleLossToResiduals(models, *observations, options, state);
+      outcome = SolveState(models, all, *observations, {true, false}, options.reference_camera,
+                           options, state);
+      spdlog::debug("rig solve: round 0 at the residuals' scale: {}", outcome.summary);
+    }
     if (options.outlier_k <= 0 || round >= options.max_outlier_rounds) break;
     const int dropped =
         DropOutliers(models, *state, views, options, round + 1, observations, result);
@@ -428,6 +462,7 @@ void CollectResults(const std::vector<RigCameraSpec>& cameras, const std::vector
   for (int c = 0; c < num_cameras; ++c) {
     CameraSolveStats& s = result->stats[c];
     SetResidualStats(c, kept, result->residuals, &s);
+    if (c < static_cast<int>(state.loss_scale_px.size())) s.loss_scale_px = state.loss_scale_px[c];
     CameraModel camera = CameraOf(cameras[c], state.intrinsics[c]);
     camera.rt_cam_from_world = state.rt_cam_from_world[c];
     if (c < static_cast<int>(covariance.size()) && covariance[c].size() > 0) {
@@ -473,6 +508,10 @@ std::string RigSolveOptions::Check() const {
   }
   if (!(loss_scale_px > 0) || !std::isfinite(loss_scale_px)) {
     return fmt::format("RigSolveOptions::loss_scale_px = {}, expected > 0", loss_scale_px);
+  }
+  if (!(loss_scale_sigmas >= 0) || !std::isfinite(loss_scale_sigmas)) {
+    return fmt::format("RigSolveOptions::loss_scale_sigmas = {}, expected >= 0 (0: off)",
+                       loss_scale_sigmas);
   }
   if (!(outlier_k >= 0) || !std::isfinite(outlier_k)) {
     return fmt::format("RigSolveOptions::outlier_k = {}, expected >= 0 (0: no rejection)",

@@ -77,6 +77,9 @@ struct State {
   std::vector<Rt> rt_cam_from_world;
   std::map<int, Rt> rt_world_from_board;             // by time
   std::map<std::pair<int, int>, Rt> rt_cam_from_board;  // by (camera, time)
+  // The robust loss's scale per camera, px, once the joint solve has measured the residual
+  // spread (RigSolveOptions::loss_scale_sigmas); empty: RigSolveOptions::loss_scale_px.
+  std::vector<double> loss_scale_px;
 };
 
 // Which cameras saw which board pose (time), over active observations with enough corners.

@@ -21,11 +21,12 @@ namespace {
 // 1 / Phi^-1(3/4): the median absolute deviation of a Gaussian is 0.6745 sigma.
 constexpr double kMadToSigma = 1.4826;
 
-// The robust loss the options name (nullptr for least squares); the caller owns it.
-ceres::LossFunction* MakeLoss(const RigSolveOptions& options) {
-  // Ceres' losses act on the squared norm s = |r|^2; their scale is in s units.
-  const double a = options.loss_scale_px;
-  switch (options.loss) {
+// The robust loss `kind` at scale a = scale_px (nullptr for least squares); the caller owns it.
+// Ceres' losses act on the squared norm s = |r|^2: Huber is least squares up to |r| = a, Cauchy
+// weighs a corner by 1 / (1 + |r|^2 / a^2).
+ceres::LossFunction* MakeLoss(RobustLoss kind, double scale_px) {
+  const double a = scale_px;
+  switch (kind) {
     case RobustLoss::kHuber:
       return new ceres::HuberLoss(a);
     case RobustLoss::kCauchy:
@@ -79,12 +80,13 @@ struct UsedBlocks {
 };
 
 // One reprojection residual per corner of `used` whose view has enough corners for a pose,
-// under the shared `loss`: through the camera pose and the world board pose when several of the
-// solved cameras saw that board pose (and world_boards), else through the view's own
-// rt_cam_from_board.
+// under its camera's loss (`losses`, by camera): through the camera pose and the world board
+// pose when several of the solved cameras saw that board pose (and world_boards), else through
+// the view's own rt_cam_from_board.
 UsedBlocks AddCornerResiduals(const std::vector<ModelInfo>& models,
                               const std::vector<Observation>& used, bool world_boards,
-                              ceres::LossFunction* loss, State* state, ceres::Problem* problem) {
+                              const std::vector<ceres::LossFunction*>& losses, State* state,
+                              ceres::Problem* problem) {
   const std::map<int, std::vector<int>> cameras_per_time = CamerasPerTime(used);
   UsedBlocks touched;
   touched.camera_pose.assign(models.size(), 0);
@@ -106,7 +108,7 @@ UsedBlocks AddCornerResiduals(const std::vector<ModelInfo>& models,
       touched.single_board.insert({o.camera, o.time});
     }
     problem->AddResidualBlock(MakeCost(models[o.camera], static_cast<int>(blocks.size()) - 1, o),
-                              loss, blocks);
+                              losses[o.camera], blocks);
   }
   return touched;
 }
@@ -290,12 +292,20 @@ SolveOutcome SolveState(const std::vector<ModelInfo>& models, const std::vector<
   }
 
   ceres::Problem::Options problem_options;
-  // The loss is shared by every residual block; the problem must not delete it once per block.
+  // A camera's loss is shared by its residual blocks; the problem must not delete it once per
+  // block.
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
-  std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
+  std::vector<std::unique_ptr<ceres::LossFunction>> owned;
+  std::vector<ceres::LossFunction*> losses;
+  for (size_t c = 0; c < models.size(); ++c) {
+    const double scale =
+        c < state->loss_scale_px.size() ? state->loss_scale_px[c] : options.loss_scale_px;
+    owned.emplace_back(MakeLoss(options.loss, scale));
+    losses.push_back(owned.back().get());
+  }
   const UsedBlocks touched =
-      AddCornerResiduals(models, used, stage.world_boards, loss.get(), state, &problem);
+      AddCornerResiduals(models, used, stage.world_boards, losses, state, &problem);
   if (problem.NumResidualBlocks() == 0) throw std::runtime_error("no corners to solve for");
   AddPriorsAndHeldIntrinsics(models, cameras, stage.staged, options, state, &problem);
   HoldGauges(models, cameras, touched, stage.fix_intrinsics, reference_camera, state, &problem);

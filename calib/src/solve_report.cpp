@@ -60,6 +60,10 @@ void WriteCalibReport(const RigSolveResult& result, const std::vector<std::strin
     out += fmt::format("    corners_dropped: {}\n", s.dropped);
     out += fmt::format("    rms_px: {:.5f}\n", s.rms_px);
     out += fmt::format("    robust_sigma_px: {:.5f}\n", s.robust_sigma_px);
+    if (std::isfinite(s.loss_scale_px)) {
+      out += fmt::format("    loss_scale_px: {:.5f}   # the robust loss's scale, --loss-scale-sigmas\n",
+                         s.loss_scale_px);
+    }
     const ProjectionUncertainty& pu = s.uncertainty;
     out += "    projection_uncertainty:   # 1 sigma px, 9 x 9 pixels, points range_m along rays\n";
     out += fmt::format("      range_m: {}\n", Fixed(pu.range_m, 4));

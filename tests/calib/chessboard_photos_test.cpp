@@ -316,8 +316,7 @@ RigSolveResult SolveCamera(const Camera& camera, bool reference, bool common_onl
 TEST(ChessboardPhotos, FullSolveResidualAndDroppedCorners) {
   for (const Camera& camera : Cameras()) {
     SCOPED_TRACE(camera.name);
-    RigSolveOptions keep_all;
-    keep_all.outlier_k = 0;
+    const RigSolveOptions keep_all = test::KeepEveryCornerAtOneLoss();
     const RigSolveResult ours = SolveCamera(camera, false, true, keep_all);
     const RigSolveResult reference = SolveCamera(camera, true, true, keep_all);
     const RigSolveResult ours_default = SolveCamera(camera, false, false, {});

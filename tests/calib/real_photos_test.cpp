@@ -390,8 +390,7 @@ TEST(RealPhotos, FullSolveResidualImageByImage) {
     ++time;
   }
   ASSERT_EQ(time, 3);
-  RigSolveOptions keep_all;
-  keep_all.outlier_k = 0;
+  const RigSolveOptions keep_all = test::KeepEveryCornerAtOneLoss();
   const Board board = AprilGrid(6, 6, 0.3);
   for (const char* model : {"LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"}) {
     RigCameraSpec spec;

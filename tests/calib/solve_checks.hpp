@@ -11,6 +11,20 @@
 
 namespace tomofluid::calib::test {
 
+// The solve through which two detectors' corners are compared: every corner kept, and one fixed
+// loss for both (Huber at 1 px: least squares but for a few corners beyond 1 px), so that the
+// RMS per image compares the corners. The default solve's loss follows each camera's residual
+// spread (RigSolveOptions::loss_scale_sigmas), so it would weigh the two detectors' corners
+// each by their own spread, and an image's RMS would no longer be what the fit minimised.
+inline RigSolveOptions KeepEveryCornerAtOneLoss() {
+  RigSolveOptions options;
+  options.outlier_k = 0;
+  options.loss = RobustLoss::kHuber;
+  options.loss_scale_px = 1.0;
+  options.loss_scale_sigmas = 0;
+  return options;
+}
+
 // Each image's RMS residual norm over the corners the solve kept.
 inline std::map<std::string, double> ImageRms(const RigSolveResult& solve) {
   std::map<std::string, std::pair<double, int>> sums;

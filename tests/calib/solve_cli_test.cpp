@@ -212,7 +212,7 @@ TEST(CalibSolveCliErrors, HelpDocumentsEveryFlag) {
   const auto help = RunCommand(std::string(TOMOFLUID_CLI) + " calib solve --help");
   EXPECT_EQ(help.exit_code, 0);
   for (const char* flag : {"--board", "--camera", "--model", "--out", "--reference", "--loss",
-                           "--loss-scale", "--outlier-k", "--outlier-neighbours",
+                           "--loss-scale", "--loss-scale-sigmas", "--outlier-k", "--outlier-neighbours",
                            "--outlier-rounds", "--max-iterations", "--threads", "--decimate", "--model-tolerance", "--orthographic-radial",
                            "--edge-margin", "--no-refine", "--no-completion", "--curved-sides"}) {
     EXPECT_NE(help.output.find(flag), std::string::npos) << flag << "\n" << help.output;

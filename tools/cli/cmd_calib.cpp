@@ -118,7 +118,7 @@ void ImageSize(const std::vector<calib::ImageCorners>& detected, int* width, int
 
 // The arguments of `calib solve`.
 struct SolveArgs {
-  std::string board, out = "calib", reference, loss = "huber", sides = "auto";
+  std::string board, out = "calib", reference, loss = "cauchy", sides = "auto";
   std::vector<std::string> cameras, models;
   calib::DetectOptions detect;
   calib::RigSolveOptions solve;
@@ -157,7 +157,11 @@ void AddSolveFlags(CLI::App* cmd, SolveArgs* args) {
   cmd->add_option("--loss", args->loss, "robust loss on each corner's residual: huber, cauchy or none")
       ->capture_default_str();
   cmd->add_option("--loss-scale", args->solve.loss_scale_px,
-                  "robust loss scale, px: residuals below it count as least squares")
+                  "robust loss scale of the first solve, px (huber: least squares below it)")
+      ->capture_default_str();
+  cmd->add_option("--loss-scale-sigmas", args->solve.loss_scale_sigmas,
+                  "then each camera's loss scale is this many times its robust residual sigma, "
+                  "and the rig is solved again (0: --loss-scale throughout)")
       ->capture_default_str();
   cmd->add_option("--outlier-k", args->solve.outlier_k,
                   "drop corners whose residual exceeds k x the camera's robust sigma, then re-solve "

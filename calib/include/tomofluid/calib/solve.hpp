@@ -57,12 +57,20 @@ std::optional<RobustLoss> RobustLossFromName(const std::string& name);
 struct RigSolveOptions {
   // The camera whose frame is the world (rt_cam_from_world = 0).
   int reference_camera = 0;
-  // Robust loss on each corner's 2-D residual, with its scale in pixels: residuals below the
-  // scale count as least squares. Huber keeps the statistical efficiency of least squares for
-  // detector noise (~0.03 px) while bounding the pull of a grossly wrong corner; Cauchy down-
-  // weights such corners further but makes the cost non-convex.
-  RobustLoss loss = RobustLoss::kHuber;
+  // Robust loss on each corner's 2-D residual |r|, at scale a: Huber is least squares up to
+  // |r| = a and linear beyond; Cauchy weighs a corner by 1 / (1 + |r|^2 / a^2).
+  // The first joint solve runs at a = loss_scale_px. With loss_scale_sigmas > 0, each camera's
+  // a is then loss_scale_sigmas x the robust sigma of its residuals (as outlier_k's), the rig is
+  // solved again, and every outlier round re-measures it. Detector errors have tails (tags at
+  // grazing angles, modules near the blur's size: 0.07-1.5 px where the spread is 0.015 px, on
+  // the rendered tank rig); least squares lets each of them pull. 2.385 sigma is Cauchy's
+  // scale of 95 % efficiency on Gaussian noise. Measured on the tank rig's corners
+  // (docs/BENCHMARKS.md): against Huber at 1 px (least squares there), volume error 0.000799
+  // -> 0.000758 px, focal length 0.00072 -> 0.00055 %, principal point 0.057 -> 0.046 px.
+  // 0: loss_scale_px throughout.
+  RobustLoss loss = RobustLoss::kCauchy;
   double loss_scale_px = 1.0;
+  double loss_scale_sigmas = 2.385;
   // Outlier rejection: after each solve, corners whose residual norm exceeds
   // outlier_k * sigma are dropped and the rig is solved again, until none is dropped or
   // max_outlier_rounds is reached. sigma is the camera's robust residual spread per coordinate
@@ -177,6 +185,9 @@ struct CameraSolveStats {
   // coordinate this approaches sigma.
   double rms_px = 0;
   double robust_sigma_px = 0;  // 1.4826 x median |residual coordinate|
+  // The robust loss's scale in the final solve (RigSolveOptions::loss_scale_sigmas x the
+  // camera's sigma then); NaN where the loss kept RigSolveOptions::loss_scale_px.
+  double loss_scale_px = NAN;
   std::vector<CornerResidual> worst;  // the largest residuals, largest first (up to 10)
   // The covariance of [intrinsics, rt_cam_from_world] (n + 6 square, n = intrinsics.size()) at
   // the final solve, board poses and the other cameras marginalized, scaled by the pooled residual
