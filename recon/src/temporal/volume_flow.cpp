@@ -178,11 +178,25 @@ Vec3Field Upsample(const Vec3Field& u, const Dims& coarse, const Dims& fine) {
     out[a].resize(fine.size());
     ratio[a] = float(coarse.n[a]) / float(fine.n[a]);
   }
-  ForEach(fine, [&](int ix, int iy, int iz, std::size_t i) {
-    const float x = (ix + 0.5f) * ratio[0] - 0.5f, y = (iy + 0.5f) * ratio[1] - 0.5f,
-                z = (iz + 0.5f) * ratio[2] - 0.5f;
-    for (int a = 0; a < 3; ++a) out[a][i] = Sample(u[a], coarse, x, y, z) / ratio[a];
-  });
+  if (coarse.n[0] < 2) {  // simd::Upsample loads x pairs
+    ForEach(fine, [&](int ix, int iy, int iz, std::size_t i) {
+      const float x = (ix + 0.5f) * ratio[0] - 0.5f, y = (iy + 0.5f) * ratio[1] - 0.5f,
+                  z = (iz + 0.5f) * ratio[2] - 0.5f;
+      for (int a = 0; a < 3; ++a) out[a][i] = Sample(u[a], coarse, x, y, z) / ratio[a];
+    });
+    return out;
+  }
+#pragma omp parallel for schedule(static)
+  for (int iz = 0; iz < fine.n[2]; ++iz)
+    for (int iy = 0; iy < fine.n[1]; ++iy) {
+      const std::size_t row = std::size_t(fine.n[0]) * (iy + std::size_t(fine.n[1]) * iz);
+      simd::UpsampleRow a{coarse.n[0], coarse.n[1], coarse.n[2], fine.n[0],
+                          {ratio[0], ratio[1], ratio[2]},
+                          (iy + 0.5f) * ratio[1] - 0.5f, (iz + 0.5f) * ratio[2] - 0.5f,
+                          {u[0].data(), u[1].data(), u[2].data()},
+                          {out[0].data() + row, out[1].data() + row, out[2].data() + row}};
+      simd::Upsample(a);
+    }
   return out;
 }
 
@@ -438,10 +452,20 @@ Volume WarpByFlow(const Volume& x1, const VectorVolume& flow) {
   if (!(x1.grid == flow.grid)) throw std::invalid_argument("WarpByFlow: grids differ");
   const Dims d = DimsOf(x1.grid);
   Volume out(x1.grid);
-  ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
-    out.data[i] = Sample(x1.data, d, ix + flow.data[3 * i], iy + flow.data[3 * i + 1],
-                         iz + flow.data[3 * i + 2]);
-  });
+  if (d.n[0] < 2) {  // simd::SampleByFlow loads x pairs
+    ForEach(d, [&](int ix, int iy, int iz, std::size_t i) {
+      out.data[i] = Sample(x1.data, d, ix + flow.data[3 * i], iy + flow.data[3 * i + 1],
+                           iz + flow.data[3 * i + 2]);
+    });
+    return out;
+  }
+#pragma omp parallel for schedule(static)
+  for (int iz = 0; iz < d.n[2]; ++iz)
+    for (int iy = 0; iy < d.n[1]; ++iy) {
+      const std::size_t row = std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz);
+      simd::SampleByFlow({d.n[0], d.n[1], d.n[2], iy, iz, x1.data.data(),
+                          flow.data.data() + 3 * row, out.data.data() + row});
+    }
   return out;
 }
 

@@ -135,23 +135,30 @@ HWY_INLINE void Pairs(D d, const float* HWY_RESTRICT f, const int32_t* HWY_RESTR
   hn::LoadInterleaved2(d, pairs, lo, hi);
 }
 
+// f (an nx x ny x nz field, nx >= 2) at the located coordinates.
 template <class D, class V = hn::Vec<D>>
-HWY_INLINE V Trilinear(D d, const FlowWarpRow& a, const Axis<D>& x, const Axis<D>& y,
-                       const Axis<D>& z) {
+HWY_INLINE V TrilinearOf(D d, const float* HWY_RESTRICT f, int nx, int ny, int nz,
+                         const Axis<D>& x, const Axis<D>& y, const Axis<D>& z) {
   const hn::RebindToSigned<D> di;
-  const std::ptrdiff_t stride_y = a.nx, stride_z = std::ptrdiff_t(a.nx) * a.ny;
-  const std::ptrdiff_t sy = a.ny > 1 ? stride_y : 0, sz = a.nz > 1 ? stride_z : 0;
+  const std::ptrdiff_t stride_y = nx, stride_z = std::ptrdiff_t(nx) * ny;
+  const std::ptrdiff_t sy = ny > 1 ? stride_y : 0, sz = nz > 1 ? stride_z : 0;
   HWY_ALIGN int32_t index[hn::MaxLanes(di)];
   hn::Store(x.i + hn::Set(di, int32_t(stride_y)) * y.i + hn::Set(di, int32_t(stride_z)) * z.i, di,
             index);
   V p0, p1, p2, p3, p4, p5, p6, p7;
-  Pairs(d, a.x1, index, 0, p0, p1);
-  Pairs(d, a.x1, index, sy, p2, p3);
-  Pairs(d, a.x1, index, sz, p4, p5);
-  Pairs(d, a.x1, index, sz + sy, p6, p7);
+  Pairs(d, f, index, 0, p0, p1);
+  Pairs(d, f, index, sy, p2, p3);
+  Pairs(d, f, index, sz, p4, p5);
+  Pairs(d, f, index, sz + sy, p6, p7);
   const V c00 = Lerp<D>(p0, p1, x.w), c10 = Lerp<D>(p2, p3, x.w);
   const V c01 = Lerp<D>(p4, p5, x.w), c11 = Lerp<D>(p6, p7, x.w);
   return Lerp<D>(Lerp<D>(c00, c10, y.w), Lerp<D>(c01, c11, y.w), z.w);
+}
+
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE V Trilinear(D d, const FlowWarpRow& a, const Axis<D>& x, const Axis<D>& y,
+                       const Axis<D>& z) {
+  return TrilinearOf(d, a.x1, a.nx, a.ny, a.nz, x, y, z);
 }
 
 // Lanes [ix, ix + Lanes(d)) of a row from u0 (rows of the lanes), into x1w and g.
@@ -193,6 +200,61 @@ void FlowWarp(const FlowWarpRow& a) {
   }
 }
 
+// Lanes [ix, ix + Lanes(d)) of WarpByFlow's row: x1 at (ix + f_x, iy + f_y, iz + f_z), the flow
+// interleaved (3 floats a voxel).
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE void SampleVoxels(D d, const SampleByFlowRow& a, int ix, const float* flow,
+                             float* out) {
+  V fx, fy, fz;
+  hn::LoadInterleaved3(d, flow, fx, fy, fz);
+  const Axis<D> x = Locate(d, hn::Iota(d, float(ix)) + fx, a.nx);
+  const Axis<D> y = Locate(d, hn::Set(d, float(a.iy)) + fy, a.ny);
+  const Axis<D> z = Locate(d, hn::Set(d, float(a.iz)) + fz, a.nz);
+  hn::StoreU(TrilinearOf(d, a.x1, a.nx, a.ny, a.nz, x, y, z), d, out);
+}
+
+void SampleByFlow(const SampleByFlowRow& a) {
+  const hn::ScalableTag<float> d;
+  const int n = a.nx, N = int(hn::Lanes(d));
+  int ix = 0;
+  for (; ix + N <= n; ix += N) SampleVoxels(d, a, ix, a.flow + 3 * std::ptrdiff_t(ix), a.out + ix);
+  if (ix == n) return;
+  // The tail through a whole vector of copies (the lanes past the row sample clamped
+  // positions and are dropped).
+  const int k = n - ix;
+  HWY_ALIGN float in[3 * hn::MaxLanes(d)], out[hn::MaxLanes(d)];
+  for (int j = 0; j < N; ++j)
+    for (int c = 0; c < 3; ++c) in[3 * j + c] = a.flow[3 * std::ptrdiff_t(ix + (j < k ? j : k - 1)) + c];
+  SampleVoxels(d, a, ix, in, out);
+  for (int j = 0; j < k; ++j) a.out[ix + j] = out[j];
+}
+
+// Lanes [ix, ix + Lanes(d)) of Upsample's row.
+template <class D, class V = hn::Vec<D>>
+HWY_INLINE void UpsampleVoxels(D d, const UpsampleRow& a, int ix, float* out0, float* out1,
+                               float* out2) {
+  const V qx = (hn::Iota(d, float(ix)) + hn::Set(d, 0.5f)) * hn::Set(d, a.ratio[0]) -
+               hn::Set(d, 0.5f);
+  const Axis<D> x = Locate(d, qx, a.nx), y = Locate(d, hn::Set(d, a.y), a.ny),
+                z = Locate(d, hn::Set(d, a.z), a.nz);
+  float* out[3] = {out0, out1, out2};
+  for (int c = 0; c < 3; ++c)
+    hn::StoreU(TrilinearOf(d, a.u[c], a.nx, a.ny, a.nz, x, y, z) / hn::Set(d, a.ratio[c]), d,
+               out[c]);
+}
+
+void Upsample(const UpsampleRow& a) {
+  const hn::ScalableTag<float> d;
+  const int n = a.n, N = int(hn::Lanes(d));
+  int ix = 0;
+  for (; ix + N <= n; ix += N) UpsampleVoxels(d, a, ix, a.out[0] + ix, a.out[1] + ix, a.out[2] + ix);
+  if (ix == n) return;
+  HWY_ALIGN float out[3][hn::MaxLanes(d)];  // lanes past the row: clamped samples, dropped
+  UpsampleVoxels(d, a, ix, out[0], out[1], out[2]);
+  for (int c = 0; c < 3; ++c)
+    for (int j = 0; j < n - ix; ++j) a.out[c][ix + j] = out[c][j];
+}
+
 }  // namespace HWY_NAMESPACE
 }  // namespace tomofluid::recon::simd
 HWY_AFTER_NAMESPACE();
@@ -203,10 +265,14 @@ namespace tomofluid::recon::simd {
 HWY_EXPORT(FlowPrimal);
 HWY_EXPORT(FlowDual);
 HWY_EXPORT(FlowWarp);
+HWY_EXPORT(SampleByFlow);
+HWY_EXPORT(Upsample);
 
 void FlowPrimal(const FlowPrimalRow& row) { HWY_DYNAMIC_DISPATCH(FlowPrimal)(row); }
 void FlowDual(const FlowDualRow& row) { HWY_DYNAMIC_DISPATCH(FlowDual)(row); }
 void FlowWarp(const FlowWarpRow& row) { HWY_DYNAMIC_DISPATCH(FlowWarp)(row); }
+void SampleByFlow(const SampleByFlowRow& row) { HWY_DYNAMIC_DISPATCH(SampleByFlow)(row); }
+void Upsample(const UpsampleRow& row) { HWY_DYNAMIC_DISPATCH(Upsample)(row); }
 
 }  // namespace tomofluid::recon::simd
 #endif

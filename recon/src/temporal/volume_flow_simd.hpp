@@ -57,4 +57,26 @@ struct FlowWarpRow {
 };
 void FlowWarp(const FlowWarpRow& row);
 
+// WarpByFlow on the x row (iy, iz) of an nx x ny x nz grid (nx >= 2): out = x1 at
+// (ix, iy, iz) + flow, trilinear with clamped coordinates (volume_flow.cpp's Sample). x1: the
+// whole field; flow: the row's, interleaved (x, y, z per voxel); out: the row's.
+struct SampleByFlowRow {
+  int nx, ny, nz, iy, iz;
+  const float* x1;
+  const float* flow;
+  float* out;
+};
+void SampleByFlow(const SampleByFlowRow& row);
+
+// Upsample on a fine x row of n voxels: out_c = u_c at ((ix + 0.5) ratio_x - 0.5, y, z) divided by
+// ratio_c, u_c on the coarse nx x ny x nz grid (nx >= 2), y and z the row's coarse coordinates.
+struct UpsampleRow {
+  int nx, ny, nz, n;
+  float ratio[3];
+  float y, z;
+  const float* u[3];
+  float* out[3];
+};
+void Upsample(const UpsampleRow& row);
+
 }  // namespace tomofluid::recon::simd
