@@ -1,6 +1,7 @@
 // 3-D TV-L1 flow between density volumes (the u-problem): known rigid and rotational motions of
 // blob phantoms, the divergence penalty, the still-air mask, the energy per warp, and degenerate
 // inputs.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -232,6 +233,53 @@ TEST(VolumeFlow, DegenerateInputsStayFinite) {
   VolumeFlowOptions options;
   options.lambda = 0.0;
   EXPECT_FALSE(options.Check().empty());
+}
+
+// WarpByFlow (SIMD rows, vectors and a tail) against the trilinear sample with clamped
+// coordinates written out here, on grids whose rows are not a whole number of vectors, with
+// flows that leave the grid; and on a grid one voxel wide (the scalar path).
+TEST(VolumeFlow, WarpByFlowIsTheClampedTrilinearSample) {
+  auto reference = [](const Volume& f, float x, float y, float z) {
+    const Grid& g = f.grid;
+    const int n[3] = {g.nx, g.ny, g.nz};
+    const float q[3] = {x, y, z};
+    int i[3];
+    float w[3];
+    for (int a = 0; a < 3; ++a) {
+      const float c = std::clamp(q[a], 0.0f, float(n[a] - 1));
+      i[a] = std::min(int(c), std::max(n[a] - 2, 0));
+      w[a] = c - float(i[a]);
+    }
+    auto at = [&](int dx, int dy, int dz) {
+      return double(f.data[g.Index(std::min(i[0] + dx, n[0] - 1), std::min(i[1] + dy, n[1] - 1),
+                                   std::min(i[2] + dz, n[2] - 1))]);
+    };
+    double v = 0.0;
+    for (int dz = 0; dz < 2; ++dz)
+      for (int dy = 0; dy < 2; ++dy)
+        for (int dx = 0; dx < 2; ++dx)
+          v += (dx ? w[0] : 1.0 - w[0]) * (dy ? w[1] : 1.0 - w[1]) * (dz ? w[2] : 1.0 - w[2]) *
+               at(dx, dy, dz);
+    return v;
+  };
+  for (const Grid& g : {Grid::Centred(13, 7, 5, 0.001), Grid::Centred(1, 6, 4, 0.001)}) {
+    Volume x(g);
+    VectorVolume u(g);
+    for (std::size_t i = 0; i < x.data.size(); ++i) {
+      x.data[i] = float(std::sin(0.7 * double(i)) + 1.5);
+      for (int a = 0; a < 3; ++a) u.data[3 * i + a] = float(4.0 * std::sin(1.3 * double(3 * i + a)));
+    }
+    const Volume w = WarpByFlow(x, u);
+    for (int iz = 0; iz < g.nz; ++iz)
+      for (int iy = 0; iy < g.ny; ++iy)
+        for (int ix = 0; ix < g.nx; ++ix) {
+          const std::size_t i = g.Index(ix, iy, iz);
+          ASSERT_NEAR(w.data[i],
+                      reference(x, ix + u.data[3 * i], iy + u.data[3 * i + 1], iz + u.data[3 * i + 2]),
+                      1e-5)
+              << g.nx << " wide, voxel " << ix << ", " << iy << ", " << iz;
+        }
+  }
 }
 
 }  // namespace
