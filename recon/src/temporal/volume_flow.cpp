@@ -208,7 +208,7 @@ using DualField = std::array<Vec3Field, 3>;  // p[c][a]: dual of flow component 
 // and z terms are hi - lo with hi the dual's own row (zeros at the axis' last row) and lo the
 // row before (zeros at the first): BackwardDivergence's value exactly (x - 0 = x, 0 - x = -x).
 void PrimalRow(const Dims& d, int iy, int iz, std::size_t row, float lambda_theta, float theta,
-               const Field& x0, const Field& x1w, const Vec3Field& g, const Vec3Field& u0,
+               const Field& rho0, const Vec3Field& g,
                const DualField& p, const float* zeros, Vec3Field* u_io) {
   const std::ptrdiff_t sy = d.stride(1), sz = d.stride(2);
   const bool y_hi = iy + 1 < d.n[1], y_lo = iy > 0, z_hi = iz + 1 < d.n[2], z_lo = iz > 0;
@@ -216,12 +216,10 @@ void PrimalRow(const Dims& d, int iy, int iz, std::size_t row, float lambda_thet
   a.n = d.n[0];
   a.lambda_theta = lambda_theta;
   a.theta = theta;
-  a.x0 = x0.data() + row;
-  a.x1w = x1w.data() + row;
+  a.rho0 = rho0.data() + row;
   for (int c = 0; c < 3; ++c) {
     a.u[c] = (*u_io)[c].data() + row;
     a.g[c] = g[c].data() + row;
-    a.u0[c] = u0[c].data() + row;
     a.px[c] = p[c][0].data() + row;
     const float* py = p[c][1].data() + row;
     const float* pz = p[c][2].data() + row;
@@ -306,16 +304,21 @@ void SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlo
         g[2][i] = 0.5f * (Sample(x1, d, qx, qy, qz + 1) - Sample(x1, d, qx, qy, qz - 1));
       });
     }
+    // The data term linearised at u0, rho(u) = x1w - x0 + g . (u - u0), as rho0 + g . u with
+    // rho0 = x1w - x0 - g . u0 in x1w's place: the primal step reads one field for five.
+    Field& rho0 = x1w;
+#pragma omp parallel for schedule(static)
+    for (std::size_t i = 0; i < n; ++i)
+      rho0[i] = (x1w[i] - x0[i]) - (g[0][i] * u0[0][i] + g[1][i] * u0[1][i] + g[2][i] * u0[2][i]);
     auto rho = [&](std::size_t i, const Vec3Field& f) {
-      return x1w[i] - x0[i] + g[0][i] * (f[0][i] - u0[0][i]) + g[1][i] * (f[1][i] - u0[1][i]) +
-             g[2][i] * (f[2][i] - u0[2][i]);
+      return rho0[i] + (g[0][i] * f[0][i] + g[1][i] * f[1][i] + g[2][i] * f[2][i]);
     };
     for (int it = 0; it < o.iterations; ++it) {
       // (1) + (2): the thresholding v = argmin 1/(2 theta) |v - u|^2 + lambda |rho(v)| is
       // pointwise and feeds only u_c = v_c + theta div p_c (the ROF primal step of each
       // component), so v is never stored (PrimalRow); then the dual projection of every
-      // component from grad u_c (DualRow). The same arithmetic, in the same order, as the
-      // textbook's seven passes (v, then u_c and p_c component by component), in one sweep
+      // component from grad u_c (DualRow; one division by the denominator, then three
+      // products). The same arithmetic, in the same order, as the textbook's seven passes (v, then u_c and p_c component by component), in one sweep
       // over memory: slice z - 1's duals right after slice z's primal step, while both are in
       // cache. That order is exact: the primal step of slice z reads the old duals of slices z
       // and z - 1 only, and the duals of slice z - 1 read u of slices z - 1 and z only. Each
@@ -331,7 +334,7 @@ void SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlo
             row_step(iy, iz, std::size_t(d.n[0]) * (iy + std::size_t(d.n[1]) * iz));
         };
         auto primal = [&](int iy, int iz, std::size_t row) {
-          PrimalRow(d, iy, iz, row, lambda_theta, theta, x0, x1w, g, u0, p, zeros.data(), &u);
+          PrimalRow(d, iy, iz, row, lambda_theta, theta, rho0, g, p, zeros.data(), &u);
         };
         auto dual = [&](int iy, int iz, std::size_t row) { DualRow(d, iy, iz, row, tt, u, &p); };
         for (int iz = z0; iz < z1; ++iz) {

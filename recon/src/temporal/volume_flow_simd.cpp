@@ -25,20 +25,19 @@ HWY_INLINE void PrimalVoxels(D d, const FlowPrimalRow& a, int ix, const V bx[3])
           g2 = hn::LoadU(d, a.g[2] + ix);
   const V u0 = hn::LoadU(d, a.u[0] + ix), u1 = hn::LoadU(d, a.u[1] + ix),
           u2 = hn::LoadU(d, a.u[2] + ix);
-  const V r = hn::LoadU(d, a.x1w + ix) - hn::LoadU(d, a.x0 + ix) +
-              g0 * (u0 - hn::LoadU(d, a.u0[0] + ix)) + g1 * (u1 - hn::LoadU(d, a.u0[1] + ix)) +
-              g2 * (u2 - hn::LoadU(d, a.u0[2] + ix));
+  const V r = hn::LoadU(d, a.rho0 + ix) + (g0 * u0 + g1 * u1 + g2 * u2);
   const V gg = g0 * g0 + g1 * g1 + g2 * g2;
   const auto below = hn::Lt(r, neg_lt * gg), above = hn::Gt(r, lt * gg);
   const auto mid = hn::Gt(gg, hn::Set(d, 1e-12f));
-  const V safe_gg = hn::IfThenElse(mid, gg, hn::Set(d, 1.0f)), neg_r = hn::Neg(r);
+  const V safe_gg = hn::IfThenElse(mid, gg, hn::Set(d, 1.0f));
+  const V neg_r_gg = hn::Neg(r) / safe_gg;
   const V theta = hn::Set(d, a.theta);
   const V gv[3] = {g0, g1, g2}, uv[3] = {u0, u1, u2};
   for (int c = 0; c < 3; ++c) {
     const V step = hn::IfThenElse(
         below, lt * gv[c],
         hn::IfThenElse(above, neg_lt * gv[c],
-                       hn::IfThenElse(mid, neg_r * gv[c] / safe_gg, hn::Zero(d))));
+                       hn::IfThenElse(mid, neg_r_gg * gv[c], hn::Zero(d))));
     const V v = uv[c] + step;
     const V div = bx[c] + (hn::LoadU(d, a.yh[c] + ix) - hn::LoadU(d, a.yl[c] + ix)) +
                   (hn::LoadU(d, a.zh[c] + ix) - hn::LoadU(d, a.zl[c] + ix));
@@ -83,10 +82,10 @@ HWY_INLINE void DualVoxels(D d, const FlowDualRow& a, int ix, V gx) {
   const V u = hn::LoadU(d, a.u + ix), tt = hn::Set(d, a.tt);
   const V gy = a.y_hi ? hn::LoadU(d, a.uy + ix) - u : hn::Zero(d);
   const V gz = a.z_hi ? hn::LoadU(d, a.uz + ix) - u : hn::Zero(d);
-  const V denom = hn::Set(d, 1.0f) + tt * hn::Sqrt(gx * gx + gy * gy + gz * gz);
+  const V inv = hn::Set(d, 1.0f) / (hn::Set(d, 1.0f) + tt * hn::Sqrt(gx * gx + gy * gy + gz * gz));
   const V g[3] = {gx, gy, gz};
   for (int k = 0; k < 3; ++k)
-    hn::StoreU((hn::LoadU(d, a.p[k] + ix) + tt * g[k]) / denom, d, a.p[k] + ix);
+    hn::StoreU((hn::LoadU(d, a.p[k] + ix) + tt * g[k]) * inv, d, a.p[k] + ix);
 }
 
 void FlowDual(const FlowDualRow& a) {

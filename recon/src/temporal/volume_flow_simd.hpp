@@ -10,17 +10,17 @@
 namespace tomofluid::recon::simd {
 
 // Steps (1) and (2a) of one TV-L1 iteration on a row of n voxels: the thresholding of
-// rho = x1w - x0 + g . (u - u0) from u (v = u + step), then u_c = v_c + theta div p_c, in place.
+// rho = rho0 + g . u (rho0 = x1w - x0 - g . u0, the data term linearised at u0) from u
+// (v = u + step; in the middle case step_c = (-rho / |g|^2) g_c, one division a voxel), then
+// u_c = v_c + theta div p_c, in place.
 // The divergence of dual c: its x term from px[c] (the row of p[c][0]; BackwardDivergence with
 // Neumann ends), its y and z terms as yh[c] - yl[c] and zh[c] - zl[c] (the row itself, or zeros
 // past the axis' last row; the row before, or zeros at the first).
 struct FlowPrimalRow {
   int n;
   float lambda_theta, theta;
-  const float* x0;
-  const float* x1w;
+  const float* rho0;
   const float* g[3];
-  const float* u0[3];
   const float* px[3];
   const float* yh[3];
   const float* yl[3];
@@ -30,8 +30,8 @@ struct FlowPrimalRow {
 };
 void FlowPrimal(const FlowPrimalRow& row);
 
-// Step (2b) on a row of n voxels for one component: p <- (p + tt grad u) / (1 + tt |grad u|)
-// with forward differences (0 across the last voxel of an axis). uy, uz: the rows after u's
+// Step (2b) on a row of n voxels for one component: p <- (p + tt grad u) (1 / (1 + tt |grad u|)),
+// one division a voxel, with forward differences (0 across the last voxel of an axis). uy, uz: the rows after u's
 // along y and z (read only where y_hi, z_hi).
 struct FlowDualRow {
   int n;
