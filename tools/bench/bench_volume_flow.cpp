@@ -12,11 +12,18 @@
 //   pairs        the first N frame pairs (0-1, 1-2, ...)
 //   VARIANT      comma-separated KEY=VALUE over lambda, zeta, still (still_below), levels,
 //                warps, iterations, project (0/1); default: the balanced preset's flow
+//
+//        bench_volume_flow --grid NX NY NZ [iterations=40]
+//   CPU time of the TV-L1 iterations alone, in ns per voxel per iteration (one level, one warp,
+//   the best of a few runs) on two smooth synthetic volumes of that size: a grid that fits in
+//   cache (e.g. 100 12 12) against the protocol's 100 150 100 shows what memory costs.
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -60,7 +67,56 @@ VolumeFlowOptions ParseVariant(const std::string& text) {
 
 }  // namespace
 
+double CpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+int GridMode(int argc, char** argv) {
+  if (argc < 5) {
+    std::fprintf(stderr, "usage: bench_volume_flow --grid NX NY NZ [iterations=40]\n");
+    return 2;
+  }
+  Grid g;
+  g.nx = std::atoi(argv[2]), g.ny = std::atoi(argv[3]), g.nz = std::atoi(argv[4]);
+  g.voxel_size_m = 1e-3;
+  const int iterations = argc > 5 ? std::atoi(argv[5]) : 40;
+  if (g.nx < 2 || g.ny < 2 || g.nz < 2 || iterations < 1) {
+    std::fprintf(stderr, "bench_volume_flow: --grid wants sides >= 2 and iterations >= 1\n");
+    return 2;
+  }
+  // A blob over a ripple, and the same moved 1.5 voxels along x.
+  Volume a(g), b(g);
+  for (int z = 0; z < g.nz; ++z)
+    for (int y = 0; y < g.ny; ++y)
+      for (int x = 0; x < g.nx; ++x) {
+        auto f = [&](double shift) {
+          const double dx = x - g.nx / 2.0 - shift, dy = y - g.ny / 2.0, dz = z - g.nz / 2.0;
+          return float(std::exp(-(dx * dx + dy * dy + dz * dz) / (0.05 * g.nx * g.nx)) +
+                       0.1 * std::sin(0.3 * x + 0.2 * y + 0.1 * z));
+        };
+        a.data[g.Index(x, y, z)] = f(0.0);
+        b.data[g.Index(x, y, z)] = f(1.5);
+      }
+  VolumeFlowOptions o;
+  o.levels = 1;
+  o.warps = 1;
+  o.iterations = iterations;
+  const int runs = std::max(3, int(1e8 / (double(g.size()) * iterations)));
+  double best = 1e30;
+  for (int r = 0; r < runs; ++r) {
+    const double t0 = CpuSeconds();
+    const VectorVolume u = ComputeVolumeFlow(a, b, o);
+    best = std::min(best, CpuSeconds() - t0);
+  }
+  std::printf("%dx%dx%d, %d iterations: %.2f ns per voxel per iteration (CPU time, best of %d)\n",
+              g.nx, g.ny, g.nz, iterations, best / (double(g.size()) * iterations) * 1e9, runs);
+  return 0;
+}
+
 int main(int argc, char** argv) {
+  if (argc > 1 && std::string(argv[1]) == "--grid") return GridMode(argc, argv);
   if (argc < 3) {
     std::fprintf(stderr, "usage: bench_volume_flow SYNTH_DIR VOLUMES_DIR [pairs=4] [VARIANT...]\n");
     return 2;
