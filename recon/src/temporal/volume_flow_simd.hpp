@@ -10,17 +10,17 @@
 namespace tomofluid::recon::simd {
 
 // Steps (1) and (2a) of one TV-L1 iteration on a row of n voxels: the thresholding of
-// rho = x1w - x0 + g . (u - u0) from u (v = u + step), then u_c = v_c + theta div p_c, in place.
+// rho = rho0 + g . u (rho0 = x1w - x0 - g . u0, the data term linearised at u0) from u
+// (v = u + step; in the middle case step_c = (-rho / |g|^2) g_c, one division a voxel), then
+// u_c = v_c + theta div p_c, in place.
 // The divergence of dual c: its x term from px[c] (the row of p[c][0]; BackwardDivergence with
 // Neumann ends), its y and z terms as yh[c] - yl[c] and zh[c] - zl[c] (the row itself, or zeros
 // past the axis' last row; the row before, or zeros at the first).
 struct FlowPrimalRow {
   int n;
   float lambda_theta, theta;
-  const float* x0;
-  const float* x1w;
+  const float* rho0;
   const float* g[3];
-  const float* u0[3];
   const float* px[3];
   const float* yh[3];
   const float* yl[3];
@@ -30,8 +30,8 @@ struct FlowPrimalRow {
 };
 void FlowPrimal(const FlowPrimalRow& row);
 
-// Step (2b) on a row of n voxels for one component: p <- (p + tt grad u) / (1 + tt |grad u|)
-// with forward differences (0 across the last voxel of an axis). uy, uz: the rows after u's
+// Step (2b) on a row of n voxels for one component: p <- (p + tt grad u) (1 / (1 + tt |grad u|)),
+// one division a voxel, with forward differences (0 across the last voxel of an axis). uy, uz: the rows after u's
 // along y and z (read only where y_hi, z_hi).
 struct FlowDualRow {
   int n;
@@ -56,5 +56,27 @@ struct FlowWarpRow {
   float* g[3];
 };
 void FlowWarp(const FlowWarpRow& row);
+
+// WarpByFlow on the x row (iy, iz) of an nx x ny x nz grid (nx >= 2): out = x1 at
+// (ix, iy, iz) + flow, trilinear with clamped coordinates (volume_flow.cpp's Sample). x1: the
+// whole field; flow: the row's, interleaved (x, y, z per voxel); out: the row's.
+struct SampleByFlowRow {
+  int nx, ny, nz, iy, iz;
+  const float* x1;
+  const float* flow;
+  float* out;
+};
+void SampleByFlow(const SampleByFlowRow& row);
+
+// Upsample on a fine x row of n voxels: out_c = u_c at ((ix + 0.5) ratio_x - 0.5, y, z) divided by
+// ratio_c, u_c on the coarse nx x ny x nz grid (nx >= 2), y and z the row's coarse coordinates.
+struct UpsampleRow {
+  int nx, ny, nz, n;
+  float ratio[3];
+  float y, z;
+  const float* u[3];
+  float* out[3];
+};
+void Upsample(const UpsampleRow& row);
 
 }  // namespace tomofluid::recon::simd
