@@ -1,5 +1,5 @@
-// Weights the data chooses (weight_choice.hpp): solver.tv_weight auto, cross-validation on
-// held-back pixels. Against the truth on a small scene, on noisy and clean views of it, through
+// Weights the data chooses (weight_choice.hpp): solver.tv_weight and solver.iterations auto,
+// cross-validation on held-back pixels. Against the truth on a small scene, on noisy and clean views of it, through
 // the pipeline into report.yaml, and on input that leaves nothing to choose.
 #include <algorithm>
 #include <cmath>
@@ -180,6 +180,41 @@ TEST(WeightChoice, NothingToChooseKeepsTheFallback) {
   EXPECT_THROW(s.Choose(p, Balanced(), bad), std::invalid_argument);
 }
 
+// Early stopping chosen by the data (solver.iterations auto): on the ball + box with 10 % noise
+// the held-back score stops the split-Bregman solve earlier than on the same views noise-free,
+// where the score falls to the bound. (Not a gain on this scene: measured, 9 iterations on the
+// noisy views gave 19.74 dB volume PSNR against 20.37 dB after 30; the TV weight is saturated
+// here, NoisierViewsGetTheLargerWeight. On the 300-photon plume it is, docs/BENCHMARKS.md.)
+TEST(WeightChoice, NoisyViewsStopEarlier) {
+  const BallBox clean(0.0), noisy(0.1);
+  const Projector p(clean.grid, clean.cameras, {});
+  auto choose = [&](const BallBox& s) {
+    return ChooseSolveSettings(p, {{&s.images, nullptr, &s.hull, 3, 0}}, Balanced(), {}, false,
+                               true);
+  };
+  const WeightChoice a = choose(clean), b = choose(noisy);
+  ASSERT_TRUE(a.ran) << a.reason;
+  ASSERT_TRUE(b.ran) << b.reason;
+  EXPECT_EQ(b.parameter, "solver.iterations");
+  EXPECT_DOUBLE_EQ(b.chosen, 0.002);  // the weight is not chosen
+  ASSERT_EQ(b.candidates.size(), 1u);
+  ASSERT_EQ(b.candidates[0].scores.size(), 30u);
+  EXPECT_EQ(b.chosen_iterations, b.candidates[0].iterations);
+  EXPECT_GE(b.chosen_iterations, 1);
+  EXPECT_LT(b.chosen_iterations, a.chosen_iterations)
+      << "noisy " << b.chosen_iterations << ", clean " << a.chosen_iterations;
+  // The chosen count has the least score up to where the patience ran out, and it ran out:
+  // `patience` iterations later the score had not fallen below it.
+  const std::vector<double>& sc = b.candidates[0].scores;
+  const int patience = WeightChoiceOptions{}.patience;
+  ASSERT_LT(b.chosen_iterations + patience, 30);
+  for (int i = 0; i < b.chosen_iterations + patience; ++i)
+    EXPECT_GE(sc[i], b.candidates[0].score) << i;
+  // The evidence beside it: the training residual per iteration and its discrepancy count.
+  EXPECT_EQ(b.candidates[0].training_residual.size(), 30u);
+  EXPECT_GT(b.training_noise, a.training_noise);
+}
+
 TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
   const ReconConfig c = ReconConfig::FromYamlText(
       "solver: {method: split_bregman_tv, tv_weight: auto}\nweight_choice: {frames: 2, "
@@ -196,6 +231,20 @@ TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
   EXPECT_FALSE(fixed.solver.tv_weight_auto);
   EXPECT_DOUBLE_EQ(fixed.solver.tv_weight, 0.01);
   EXPECT_THROW(ReconConfig::FromYamlText("solver: {tv_weight: automatic}\n", "<text>"),
+               std::runtime_error);
+  // solver.iterations auto: the number stays as the bound and the fallback.
+  const ReconConfig it = ReconConfig::FromYamlText(
+      "solver: {method: split_bregman_tv, iterations: auto}\nweight_choice: {patience: 5}\n",
+      "<text>");
+  EXPECT_TRUE(it.solver.iterations_auto);
+  EXPECT_FALSE(it.solver.tv_weight_auto);
+  EXPECT_EQ(it.solver.iterations, SolverOptions{}.iterations);
+  EXPECT_EQ(it.weight_choice.patience, 5);
+  EXPECT_EQ(it.ToYaml()["solver"]["iterations"].as<std::string>(), "auto");
+  EXPECT_TRUE(ReconConfig::FromYaml(it.ToYaml(), "<ToYaml>").solver.iterations_auto);
+  EXPECT_THROW(ReconConfig::FromYamlText("solver: {iterations: 2.5}\n", "<text>"),
+               std::runtime_error);
+  EXPECT_THROW(ReconConfig::FromYamlText("weight_choice: {patience: -1}\n", "<text>"),
                std::runtime_error);
   EXPECT_THROW(ReconConfig::FromYamlText("weight_choice: {holdout_fraction: 0.9}\n", "<text>"),
                std::runtime_error);
@@ -236,6 +285,40 @@ TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
   EXPECT_NEAR(report["config"]["solver"]["tv_weight"].as<double>(), best_w, 1e-7 * best_w);
   EXPECT_NEAR(summary.weight_choice->chosen, best_w, 1e-7 * best_w);
   EXPECT_EQ(w["solves"].as<int>(), int(w["candidates"].size()));
+}
+
+// solver.iterations auto through the pipeline: report.yaml holds the chosen count, every
+// iteration's score and the discrepancy principle's count beside it, and the run's solves
+// used the count (the config it reports, the frames' iterations).
+TEST(WeightChoice, ReportYamlHoldsTheChosenIterations) {
+  const tomofluid::testing::TempDir dir("tomofluid-iterations-choice");
+  Synthesize(testing::SmallPlumeOptions(1), dir / "synth");
+  // The preset's 30 as the bound: `auto` over the preset's own file keeps the base's number.
+  const std::string preset = std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml";
+  const ReconConfig base = ReconConfig::Load(preset);
+  const ReconInputs in = testing::RunInputs(
+      dir / "synth/rig.yaml", dir / "synth/recording",
+      ReconConfig::Load(preset, {"solver.iterations=auto"}, &base));
+  ASSERT_EQ(in.config.solver.iterations, 30);
+  const ReconSummary summary = Reconstruct(in, dir / "out");
+  ASSERT_TRUE(summary.weight_choice);
+  EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
+  const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
+  const YAML::Node w = report["weight_choice"];
+  ASSERT_TRUE(w) << "no weight_choice in report.yaml";
+  EXPECT_EQ(w["parameter"].as<std::string>(), "solver.iterations");
+  const int chosen = w["chosen_iterations"].as<int>();
+  EXPECT_GE(chosen, 1);
+  EXPECT_LE(chosen, 30);
+  ASSERT_EQ(w["candidates"].size(), 1u);
+  const YAML::Node k = w["candidates"][0];
+  EXPECT_EQ(k["iterations"].as<int>(), chosen);
+  ASSERT_EQ(k["scores"].size(), 30u);
+  ASSERT_EQ(k["training_residual"].size(), 30u);
+  EXPECT_TRUE(k["discrepancy_iterations"]);
+  EXPECT_TRUE(std::isfinite(w["training_noise"].as<double>()));
+  EXPECT_EQ(report["config"]["solver"]["iterations"].as<int>(), chosen);
+  for (const YAML::Node& f : report["frames"]) EXPECT_LE(f["iterations"].as<int>(), chosen);
 }
 
 }  // namespace

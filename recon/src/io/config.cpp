@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include <fmt/format.h>
@@ -87,7 +88,7 @@ Degrees<D> InDegrees(D& rad) {
   return {&rad};
 }
 
-// A number that may be given as `auto` instead (solver.tv_weight): the number stays as it was
+// A number that may be given as `auto` instead (solver.tv_weight, solver.iterations): the number stays as it was
 // (the fallback) and the flag is set.
 template <typename D, typename B>
 struct AutoOr {
@@ -108,7 +109,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("memory_budget_mb", c.memory_budget_mb);
   v.Section("solver");
   v.Key("method", c.solver.method);
-  v.Key("iterations", c.solver.iterations);
+  v.Key("iterations", OrAuto(c.solver.iterations, c.solver.iterations_auto));
   v.Key("relaxation", c.solver.relaxation);
   v.Key("min_relative_change", c.solver.min_relative_change);
   v.Key("nonnegative", c.solver.nonnegative);
@@ -125,6 +126,8 @@ void VisitConfig(C& c, V& v) {
   v.Key("block_px", c.weight_choice.block_px);
   v.Key("frames", c.weight_choice.frames);
   v.Key("refine", c.weight_choice.refine);
+  v.Key("patience", c.weight_choice.patience);
+  v.Key("max_iterations", c.weight_choice.max_iterations);
   v.EndSection();
   v.Section("projector");
   v.Key("step_voxels", c.projector.step_voxels);
@@ -217,14 +220,16 @@ class ConfigReader {
     Map().Read(key, &deg);
     *field.rad = deg * M_PI / 180.0;
   }
-  void Key(const char* key, AutoOr<double, bool> field) {
+  template <typename D>
+  void Key(const char* key, AutoOr<D, bool> field) {
     if (!Map().Has(key)) return;
     const YAML::Node n = Map().Get(key);
     if (n.IsScalar() && n.Scalar() == "auto") {
       *field.automatic = true;
       return;
     }
-    Map().Read(key, field.value, "a finite number or auto");
+    Map().Read(key, field.value,
+               std::is_integral_v<D> ? "an integer or auto" : "a finite number or auto");
     *field.automatic = false;
   }
   void Key(const char* key, SolverMethod& field) {
@@ -259,7 +264,8 @@ class ConfigWriter {
     Set(key, field);
   }
   void Key(const char* key, Degrees<const double> field) { Set(key, *field.rad * 180.0 / M_PI); }
-  void Key(const char* key, AutoOr<const double, const bool> field) {
+  template <typename D>
+  void Key(const char* key, AutoOr<const D, const bool> field) {
     if (*field.automatic)
       Set(key, std::string("auto"));
     else

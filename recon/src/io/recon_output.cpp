@@ -115,12 +115,15 @@ void EmitInput(YAML::Emitter& out, const InputReport& input) {
   out << YAML::EndMap;
 }
 
-// solver.tv_weight auto (weight_choice.hpp): `weight_choice`, the chosen value and its evidence.
+// solver.tv_weight / solver.iterations auto (weight_choice.hpp): `weight_choice`, the chosen
+// values and their evidence.
 void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   out << YAML::Key << "weight_choice" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "parameter" << YAML::Value << c.parameter;
   out << YAML::Key << "rule" << YAML::Value << c.rule;
   out << YAML::Key << "chosen" << YAML::Value << c.chosen;
+  if (c.iterations_chosen)
+    out << YAML::Key << "chosen_iterations" << YAML::Value << c.chosen_iterations;
   out << YAML::Key << "ran" << YAML::Value << c.ran;
   if (!c.reason.empty()) out << YAML::Key << "reason" << YAML::Value << c.reason;
   out << YAML::Key << "frames" << YAML::Value << YAML::Flow << c.frames;
@@ -128,10 +131,19 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   out << YAML::Key << "held_out_pixels" << YAML::Value << c.held_out_pixels;
   out << YAML::Key << "noise_sigma" << YAML::Value << YAML::Flow << c.noise_sigma;
   out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
+  if (c.iterations_chosen)
+    out << YAML::Key << "training_noise" << YAML::Value << c.training_noise;
   out << YAML::Key << "candidates" << YAML::Value << YAML::BeginSeq;
-  for (const WeightCandidate& k : c.candidates)
+  for (const WeightCandidate& k : c.candidates) {
     out << YAML::Flow << YAML::BeginMap << YAML::Key << "weight" << YAML::Value << k.weight
-        << YAML::Key << "score" << YAML::Value << k.score << YAML::EndMap;
+        << YAML::Key << "score" << YAML::Value << k.score;
+    if (c.iterations_chosen)  // the score after each iteration, and the count of least score
+      out << YAML::Key << "iterations" << YAML::Value << k.iterations << YAML::Key << "scores"
+          << YAML::Value << YAML::Flow << k.scores << YAML::Key << "discrepancy_iterations"
+          << YAML::Value << k.discrepancy_iterations << YAML::Key << "training_residual"
+          << YAML::Value << YAML::Flow << k.training_residual;
+    out << YAML::EndMap;
+  }
   out << YAML::EndSeq;
   out << YAML::Key << "solves" << YAML::Value << c.solves;
   out << YAML::Key << "seconds" << YAML::Value << c.seconds;

@@ -425,10 +425,12 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   views.Prime(recording, frames.front());
-  if (cfg.solver.tv_weight_auto) {
+  if (cfg.solver.tv_weight_auto || cfg.solver.iterations_auto) {
     summary.weight_choice = ChooseWeights(views, recording, frames, cfg);
     in.config.solver.tv_weight = summary.weight_choice->chosen;
+    in.config.solver.iterations = summary.weight_choice->chosen_iterations;
     in.config.solver.tv_weight_auto = false;
+    in.config.solver.iterations_auto = false;
   }
   summary.projector_kernel = views.solve().KernelName();
   summary.pixel_binning = views.binning();

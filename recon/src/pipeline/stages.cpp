@@ -355,7 +355,8 @@ WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& rec
   SolverOptions solver = cfg.solver;
   if (!loaded.empty() && !loaded.front().view_weights.empty())
     solver.view_weights = loaded.front().view_weights;
-  return ChooseTvWeight(stage.solve(), choice_frames, solver, cfg.weight_choice);
+  return ChooseSolveSettings(stage.solve(), choice_frames, solver, cfg.weight_choice,
+                             cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
 }
 
 // --- 4-D solve ---------------------------------------------------------------------------------

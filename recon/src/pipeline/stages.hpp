@@ -194,9 +194,9 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
 
 // --- weights the data chooses ------------------------------------------------------------------
 
-// solver.tv_weight auto: ChooseTvWeight (weight_choice.hpp) on weight_choice.frames of `frames`
-// spread evenly over the run (the middle one for 1), loaded as the per-frame solves load them,
-// on the solve projector with the frames' view weights. Every process of a run makes the same
+// solver.tv_weight and/or solver.iterations auto: ChooseSolveSettings (weight_choice.hpp) on
+// weight_choice.frames of `frames` spread evenly over the run (the middle one for 1), loaded as
+// the per-frame solves load them, on the solve projector with the frames' view weights. Every process of a run makes the same
 // choice (the same frames, pixels and solves).
 WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& recording,
                            const std::vector<int64_t>& frames, const ReconConfig& config);

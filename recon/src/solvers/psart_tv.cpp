@@ -260,7 +260,7 @@ double DataSweep(const Projector& projector, const detail::SartSystem& sys, cons
 Volume SolvePsartTv(const Projector& full_projector, const std::vector<cv::Mat>& images,
                     const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
-                    const std::vector<AnchorTerm>& anchors) {
+                    const std::vector<AnchorTerm>& anchors, const IterateCallback& on_iterate) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   CheckAnchors(full_projector, anchors, "SolvePsartTv");
   const auto t_start = std::chrono::steady_clock::now();
@@ -340,6 +340,11 @@ Volume SolvePsartTv(const Projector& full_projector, const std::vector<cv::Mat>&
         pg.AddRowTotalVariation(x.data(), r.py, r.pz, r.x_begin, r.x_end, &tv);
       }
     rep.total_variation.push_back(tv);
+    if (on_iterate) {
+      Volume at(grid);
+      projector.Unpad(x, &at);
+      on_iterate(it, at);
+    }
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
   std::vector<const std::vector<float>*> targets;

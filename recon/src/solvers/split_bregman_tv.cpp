@@ -54,7 +54,8 @@ double SquaredResidual(const Projector& projector, const detail::SartSystem& sys
 Volume SolveSplitBregmanTv(const Projector& full_projector, const std::vector<cv::Mat>& images,
                            const SplitBregmanTvOptions& options,
                            const std::vector<uint8_t>* free_mask, SolveReport* report,
-                           const Volume* initial, const SweepCallback& on_sweep) {
+                           const Volume* initial, const SweepCallback& on_sweep,
+                           const IterateCallback& on_iterate) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t_start = std::chrono::steady_clock::now();
   // Split Bregman takes no SART steps: the relaxation (of step_scale, unused here) is moot.
@@ -180,6 +181,11 @@ Volume SolveSplitBregmanTv(const Projector& full_projector, const std::vector<cv
       }
     const double res2 = SquaredResidual(projector, sys, result, &ray);
     rep.total_variation.push_back(tv);
+    if (on_iterate) {
+      Volume at(grid);
+      projector.Unpad(result, &at);
+      on_iterate(it, at);
+    }
     if (detail::RecordSweep(it, res2, change2, norm2, sys, options, on_sweep, &rep)) break;
   }
   return detail::FinishSolve(projector, result, t_start, &rep);

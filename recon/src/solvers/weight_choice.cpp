@@ -23,6 +23,11 @@ std::string WeightChoiceOptions::Check() const {
     return fmt::format("weight_choice.block_px = {}, expected in [1, 64]", block_px);
   if (frames < 1 || frames > 1000)
     return fmt::format("weight_choice.frames = {}, expected in [1, 1000]", frames);
+  if (max_iterations < 0 || max_iterations > 100000)
+    return fmt::format("weight_choice.max_iterations = {}, expected in [0, 100000]",
+                       max_iterations);
+  if (patience < 0 || patience > 100000)
+    return fmt::format("weight_choice.patience = {}, expected in [0, 100000]", patience);
   return {};
 }
 
@@ -60,6 +65,7 @@ struct HeldOut {
   std::vector<std::vector<int32_t>> pixels;     // per captured view
   std::vector<std::vector<float>> score_weight;  // parallel to pixels
   std::vector<cv::Mat> seen;                    // per captured view, CV_8U: rays meet the hull
+  std::vector<cv::Mat> inv_row;                 // per captured view: 1 / the ray's length there
   int64_t count = 0;
 };
 
@@ -84,6 +90,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
     double max_row = 0.0;
     cv::minMaxLoc(rows, nullptr, &max_row);
     cv::Mat seen(rows.size(), CV_8U, cv::Scalar(0));
+    cv::Mat inv_row(rows.size(), CV_32F, cv::Scalar(0.0f));
     if (!given) h.training[v] = cv::Mat(rows.size(), CV_32F, cv::Scalar(1.0f));
     float* w = h.training[v].ptr<float>();
     const float* r = rows.ptr<float>();
@@ -92,6 +99,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
       // The solve's own floor for grazing rays (kMinRowSumFraction in sart.cpp).
       if (!(r[p] > 1e-3 * max_row) || w[p] <= 0.0f) continue;
       seen.data[p] = 1;
+      inv_row.ptr<float>()[p] = 1.0f / r[p];
       const std::size_t row = p / std::size_t(rows.cols), col = p % std::size_t(rows.cols);
       if (PixelDraw(v, (row / block) * tiles_x + col / block) >= fraction) continue;
       h.pixels[v].push_back(int32_t(p));
@@ -99,17 +107,20 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
       w[p] = 0.0f;
     }
     h.seen.push_back(seen);
+    h.inv_row.push_back(inv_row);
     h.count += int64_t(h.pixels[v].size());
   }
   return h;
 }
 
-// The held-back residual of x.
+// The held-back residual of x; and in *training (when given) the data term's residual on the
+// pixels that were fitted (the seen pixels not held back), weighted as the solve weighs them:
+// w_p / (A 1)_p (SART's row weight times the pixel weight; view weights left out).
 double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
-             const Volume& x) {
-  double score = 0.0;
+             const Volume& x, double* training = nullptr) {
+  double score = 0.0, fitted = 0.0;
   for (std::size_t v = 0; v < h.pixels.size(); ++v) {
-    if (h.pixels[v].empty()) continue;
+    if (h.pixels[v].empty() && !training) continue;
     const cv::Mat pred = projector.Forward(x, int(v));
     const float* b = (*f.images)[v].ptr<float>();
     const float* a = pred.ptr<float>();
@@ -118,8 +129,48 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
       const double d = double(b[p]) - a[p];
       score += h.score_weight[v][k] * d * d;
     }
+    if (!training) continue;
+    const float* w = h.training[v].ptr<float>();
+    const float* m = h.inv_row[v].ptr<float>();
+    const uint8_t* seen = h.seen[v].ptr<uint8_t>();
+    for (std::size_t p = 0; p < pred.total(); ++p)
+      if (seen[p] && w[p] > 0.0f) {
+        const double d = double(b[p]) - a[p];
+        fitted += std::min(w[p], 1.0f) * m[p] * d * d;
+      }
   }
+  if (training) *training = fitted;
   return score;
+}
+
+// The discrepancy principle's level on the fitted pixels: sum over them of
+// w_p / (A 1)_p sigma_view^2 (sigma_view: SecondDifferenceNoiseSigma of the view over its seen
+// pixels), the training residual's expected value at the exact volume.
+double TrainingNoise(const HeldOut& h, const std::vector<double>& sigma) {
+  double level = 0.0;
+  for (std::size_t v = 0; v < h.seen.size() && v < sigma.size(); ++v) {
+    const float* w = h.training[v].ptr<float>();
+    const float* m = h.inv_row[v].ptr<float>();
+    const uint8_t* seen = h.seen[v].ptr<uint8_t>();
+    for (std::size_t p = 0; p < h.seen[v].total(); ++p)
+      if (seen[p] && w[p] > 0.0f) level += std::min(w[p], 1.0f) * m[p] * sigma[v] * sigma[v];
+  }
+  return level;
+}
+
+}  // namespace
+
+namespace {
+
+// One TV solve of a frame, with on_iterate after each iteration.
+Volume SolveTv(const Projector& projector, const std::vector<cv::Mat>& images,
+               const SolverOptions& o, const std::vector<uint8_t>* hull,
+               const IterateCallback& on_iterate) {
+  if (o.method == SolverMethod::kPsartTv)
+    return SolvePsartTv(projector, images, o.PsartTv(), hull, nullptr, nullptr, {}, {},
+                        on_iterate);
+  return SolveSplitBregmanTv(projector, images, o.SplitBregmanTv(), hull, nullptr, nullptr, {},
+                             on_iterate);
 }
 
 }  // namespace
@@ -127,32 +178,58 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
 WeightChoice ChooseTvWeight(const Projector& projector,
                             const std::vector<WeightChoiceFrame>& frames,
                             const SolverOptions& solver, const WeightChoiceOptions& options) {
+  return ChooseSolveSettings(projector, frames, solver, options, true, false);
+}
+
+WeightChoice ChooseSolveSettings(const Projector& projector,
+                                 const std::vector<WeightChoiceFrame>& frames,
+                                 const SolverOptions& solver, const WeightChoiceOptions& options,
+                                 bool choose_weight, bool choose_iterations) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t0 = std::chrono::steady_clock::now();
   WeightChoice choice;
   choice.chosen = solver.tv_weight;
+  // The iterations' bound (and the fallback of a TV solve): weight_choice.max_iterations, or
+  // solver.iterations' number.
+  const bool tv = solver.method == SolverMethod::kPsartTv ||
+                  solver.method == SolverMethod::kSplitBregmanTv;
+  const int max_iterations =
+      choose_iterations && options.max_iterations > 0 ? options.max_iterations : solver.iterations;
+  choice.chosen_iterations = tv ? max_iterations : solver.iterations;
+  choice.iterations_chosen = choose_iterations;
+  choice.parameter = choose_weight && choose_iterations ? "solver.tv_weight, solver.iterations"
+                     : choose_iterations                ? "solver.iterations"
+                                                        : "solver.tv_weight";
   choice.holdout_fraction = options.holdout_fraction;
   auto done = [&](std::string reason) {
     choice.reason = std::move(reason);
     choice.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!choice.ran)
-      spdlog::warn("recon: solver.tv_weight auto: kept {} ({})", choice.chosen, choice.reason);
+      spdlog::warn("recon: {} auto: kept {} ({})", choice.parameter,
+                   choose_iterations ? fmt::format("{}, {} iterations", choice.chosen,
+                                                   choice.chosen_iterations)
+                                     : fmt::format("{}", choice.chosen),
+                   choice.reason);
     return choice;
   };
-  if (solver.method != SolverMethod::kPsartTv && solver.method != SolverMethod::kSplitBregmanTv)
+  if (!tv)
     return done(fmt::format("solver.method {} has no TV term", SolverMethodName(solver.method)));
   if (frames.empty()) return done("no frame to choose on");
   std::vector<HeldOut> held;
+  std::vector<std::vector<double>> sigmas;  // per frame, per captured view
   for (const WeightChoiceFrame& f : frames) {
     if (!f.images || int(f.images->size()) != projector.num_views())
       throw std::invalid_argument("ChooseTvWeight: a frame without one image per projector view");
     held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
     choice.frames.push_back(f.frame_index);
+    sigmas.emplace_back();
     for (std::size_t v = 0; v < held.back().pixels.size(); ++v) {
       const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], held.back().seen[v]);
+      sigmas.back().push_back(sigma);
       if (held.size() == 1) choice.noise_sigma.push_back(sigma);
       for (float w : held.back().score_weight[v]) choice.noise_floor += w * sigma * sigma;
     }
+    if (choose_iterations) choice.training_noise += TrainingNoise(held.back(), sigmas.back());
   }
   choice.held_out_pixels = held.front().count;
   for (const HeldOut& h : held)
@@ -164,16 +241,59 @@ WeightChoice ChooseTvWeight(const Projector& projector,
       if (std::abs(c.weight - weight) <= 1e-12 * weight) return;
     SolverOptions o = solver;
     o.tv_weight = weight;
-    double score = 0.0;
+    o.iterations = max_iterations;
+    WeightCandidate c;
+    c.weight = weight;
+    c.iterations = o.iterations;
+    std::vector<double> fitted;  // the training residual after each iteration, summed
+    if (choose_iterations) {
+      c.scores.assign(std::size_t(max_iterations), 0.0);
+      fitted.assign(std::size_t(max_iterations), 0.0);
+    }
     for (std::size_t k = 0; k < frames.size(); ++k) {
       o.pixel_weights = held[k].training;
       const std::vector<uint8_t>* hull =
           frames[k].hull && !frames[k].hull->empty() ? frames[k].hull : nullptr;
-      const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr);
-      score += Score(projector, frames[k], held[k], x);
+      // The held-back and the training residual after each iteration.
+      std::vector<double> after, train;
+      IterateCallback on_iterate;
+      if (choose_iterations)
+        on_iterate = [&](int, const Volume& x) {
+          train.emplace_back();
+          after.push_back(Score(projector, frames[k], held[k], x, &train.back()));
+        };
+      const Volume x = SolveTv(projector, *frames[k].images, o, hull, on_iterate);
+      if (choose_iterations) {
+        if (after.empty()) {  // zero data
+          train.emplace_back();
+          after.push_back(Score(projector, frames[k], held[k], x, &train.back()));
+        }
+        for (std::size_t i = 0; i < c.scores.size(); ++i) {
+          c.scores[i] += after[std::min(i, after.size() - 1)];
+          fitted[i] += train[std::min(i, train.size() - 1)];
+        }
+      } else {
+        c.score += Score(projector, frames[k], held[k], x);
+      }
       ++choice.solves;
     }
-    choice.candidates.push_back({weight, score});
+    if (choose_iterations) {
+      // Early stopping on the held-back score: the least score up to the first iteration that
+      // is `patience` iterations past it without a lower one (patience 0: over every iteration).
+      std::size_t at = 0;
+      for (std::size_t i = 1; i < c.scores.size(); ++i) {
+        if (c.scores[i] < c.scores[at]) at = i;
+        if (options.patience > 0 && i - at >= std::size_t(options.patience)) break;
+      }
+      c.score = c.scores[at];
+      c.iterations = int(at) + 1;
+      // The discrepancy principle, recorded beside it: the first iteration whose training
+      // residual is at most the noise level the images' second differences give.
+      for (std::size_t i = 0; i < fitted.size() && c.discrepancy_iterations == 0; ++i)
+        if (fitted[i] <= choice.training_noise) c.discrepancy_iterations = int(i) + 1;
+      c.training_residual = std::move(fitted);
+    }
+    choice.candidates.push_back(std::move(c));
   };
   auto best = [&] {
     return *std::min_element(choice.candidates.begin(), choice.candidates.end(),
@@ -181,38 +301,51 @@ WeightChoice ChooseTvWeight(const Projector& projector,
                                return a.score < b.score;
                              });
   };
-  for (double c : options.candidates) evaluate(c);
-  std::vector<double> grid = options.candidates;
-  std::sort(grid.begin(), grid.end());
-  if (options.refine) {
-    // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
-    // either side of the winner among all weights tried.
-    const double w = best().weight;
-    if (grid.size() > 1 && w == grid.back()) evaluate(w * grid.back() / grid[grid.size() - 2]);
-    if (grid.size() > 1 && w == grid.front()) evaluate(w * grid.front() / grid[1]);
-    const double b = best().weight;
-    std::vector<double> tried;
-    for (const WeightCandidate& c : choice.candidates) tried.push_back(c.weight);
-    std::sort(tried.begin(), tried.end());
-    const auto at = std::find(tried.begin(), tried.end(), b);
-    if (at != tried.begin()) evaluate(std::sqrt(b * *(at - 1)));
-    if (at + 1 != tried.end()) evaluate(std::sqrt(b * *(at + 1)));
+  if (!choose_weight) {
+    evaluate(solver.tv_weight);
+  } else {
+    for (double c : options.candidates) evaluate(c);
+    std::vector<double> grid = options.candidates;
+    std::sort(grid.begin(), grid.end());
+    if (options.refine) {
+      // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
+      // either side of the winner among all weights tried.
+      const double w = best().weight;
+      if (grid.size() > 1 && w == grid.back()) evaluate(w * grid.back() / grid[grid.size() - 2]);
+      if (grid.size() > 1 && w == grid.front()) evaluate(w * grid.front() / grid[1]);
+      const double b = best().weight;
+      std::vector<double> tried;
+      for (const WeightCandidate& c : choice.candidates) tried.push_back(c.weight);
+      std::sort(tried.begin(), tried.end());
+      const auto at = std::find(tried.begin(), tried.end(), b);
+      if (at != tried.begin()) evaluate(std::sqrt(b * *(at - 1)));
+      if (at + 1 != tried.end()) evaluate(std::sqrt(b * *(at + 1)));
+    }
   }
   double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
   for (const WeightCandidate& c : choice.candidates) {
     lo = std::min(lo, c.score);
     hi = std::max(hi, c.score);
+    for (double s : c.scores) hi = std::max(hi, s);
   }
   if (!std::isfinite(hi) || !(hi - lo > 1e-9 * hi))
-    return done("the held-back residual does not depend on the weight (e.g. all-zero images)");
+    return done(choose_weight ? "the held-back residual does not depend on the weight (e.g. "
+                                "all-zero images)"
+                              : "the held-back residual does not depend on the iterations (e.g. "
+                                "all-zero images)");
   choice.ran = true;
-  choice.chosen = best().weight;
+  const WeightCandidate winner = best();
+  choice.chosen = winner.weight;
+  if (choose_iterations) choice.chosen_iterations = winner.iterations;
   std::string scores;
   for (const WeightCandidate& c : choice.candidates)
-    scores += fmt::format(" {:.3g}:{:.4g}", c.weight, c.score);
-  spdlog::info("recon: solver.tv_weight auto: {:.4g} of{} (weight:held-back residual, {} pixels "
-               "of {} frame(s), noise floor {:.4g})", choice.chosen, scores,
-               choice.held_out_pixels, frames.size(), choice.noise_floor);
+    scores += choose_iterations ? fmt::format(" {:.3g}@{}:{:.4g}", c.weight, c.iterations, c.score)
+                                : fmt::format(" {:.3g}:{:.4g}", c.weight, c.score);
+  spdlog::info("recon: {} auto: {:.4g}{} of{} (weight{}:held-back residual, {} pixels of {} "
+               "frame(s), noise floor {:.4g})", choice.parameter, choice.chosen,
+               choose_iterations ? fmt::format(", {} iterations", choice.chosen_iterations) : "",
+               scores, choose_iterations ? "@iterations" : "", choice.held_out_pixels,
+               frames.size(), choice.noise_floor);
   return done("");
 }
 

@@ -118,6 +118,10 @@ struct SplitBregmanTvOptions : SweepOptions {
 struct SolverOptions {
   SolverMethod method = SolverMethod::kSart;
   int iterations = 40;
+  // `iterations: auto` (TV methods): the pipeline chooses the iteration count in [1, iterations]
+  // from the data with the TV weight (weight_choice.hpp, early stopping by held-back pixels);
+  // iterations is then the bound, and the fallback where no choice can be made.
+  bool iterations_auto = false;
   double relaxation = 0.5;
   double min_relative_change = 1e-4;
   bool nonnegative = true;
@@ -164,6 +168,10 @@ struct SolveReport {
 
 // Called after each sweep with (sweep index from 0, sweeps at most); for progress lines.
 using SweepCallback = std::function<void(int, int)>;
+// Called by the TV solvers after each iteration with (iteration index from 0, the iterate on
+// the projector's grid, as the solve would return it if it stopped there): weight_choice scores
+// its held-back pixels there, one solve giving every iteration count.
+using IterateCallback = std::function<void(int, const Volume&)>;
 
 // images[v]: the measured image of projector view v (CV_32F, projector size, finite).
 // free_mask: per voxel (grid order), nonzero where the density may be nonzero; nullptr = all.
@@ -219,7 +227,8 @@ Volume SolvePsartTv(const Projector& projector, const std::vector<cv::Mat>& imag
                     const PsartTvOptions& options, const std::vector<uint8_t>* free_mask,
                     SolveReport* report, const Volume* initial = nullptr,
                     const SweepCallback& on_sweep = {},
-                    const std::vector<AnchorTerm>& anchors = {});
+                    const std::vector<AnchorTerm>& anchors = {},
+                    const IterateCallback& on_iterate = {});
 
 // TV-regularised reconstruction by split Bregman (Goldstein and Osher 2009; Getreuer's
 // formulation), the paper's "Getreuer" baseline:
@@ -235,6 +244,7 @@ Volume SolveSplitBregmanTv(const Projector& projector, const std::vector<cv::Mat
                            const SplitBregmanTvOptions& options,
                            const std::vector<uint8_t>* free_mask,
                            SolveReport* report, const Volume* initial = nullptr,
-                           const SweepCallback& on_sweep = {});
+                           const SweepCallback& on_sweep = {},
+                           const IterateCallback& on_iterate = {});
 
 }  // namespace tomofluid::recon

@@ -1,5 +1,6 @@
 // Weights the data chooses (issue 14, part 3): the per-frame solve's TV weight (solver.tv_weight
-// auto) picked by cross-validation on held-back pixels.
+// auto) and its iteration count (solver.iterations auto) picked by cross-validation on held-back
+// pixels.
 //
 // A fixed random holdout_fraction of each captured view's pixels whose rays meet the free voxels
 // (the visual hull) is held back, in tiles of block_px x block_px pixels: those pixels get weight
@@ -10,8 +11,15 @@
 // with w_p the data term's own pixel weight (1 / var(tau) relative to the best-lit pixel for
 // intensity recordings; 1 for optical depth). The candidate of least score wins; with `refine`
 // the grid is extended one step past an edge winner and the geometric midpoints on either side
-// of the winner are tried too. Cost: (candidates + up to 3) per-frame solves on each of `frames`
-// frames, once per run. The chosen weight then serves every frame and the 4-D solve.
+// of the winner are tried too. With solver.iterations auto the held-back score is evaluated
+// after every iteration of each solve (the TV solvers' IterateCallback), so one solve per
+// candidate scores every iteration count up to solver.iterations: the pair (weight, iterations)
+// of least score, summed over the frames, wins (the fewest iterations on a tie). That is early
+// stopping chosen by the data: on noisy views the held-back residual rises again once the solve
+// starts to fit the training pixels' noise. With iterations auto and a fixed tv_weight the one
+// candidate is tv_weight. Cost: (candidates + up to 3) per-frame solves on each of `frames`
+// frames, once per run (iterations auto adds one forward projection of the captured views per
+// iteration). The chosen values then serve every frame (the weight the 4-D solve too).
 // docs/reconstruction.md ("Weights the data chooses") says why this rule.
 #pragma once
 
@@ -38,6 +46,13 @@ struct WeightChoiceOptions {
   int block_px = 4;
   int frames = 1;                 // frames solved per candidate, spread evenly over the run
   bool refine = true;             // the edge step and the midpoints around the winner
+  // solver.iterations auto: per candidate weight, the iteration of least held-back score up to
+  // the first one `patience` iterations past it without a lower score (early stopping on a
+  // validation score); 0: the least over every iteration up to solver.iterations.
+  int patience = 3;
+  // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
+  // `iterations: auto` in a file leaves at its base's; a preset sets it here).
+  int max_iterations = 0;
   std::string Check() const;
 };
 
@@ -52,15 +67,28 @@ struct WeightChoiceFrame {
 
 struct WeightCandidate {
   double weight = 0.0;
-  double score = 0.0;  // the held-back residual, summed over the frames
+  double score = 0.0;  // the held-back residual, summed over the frames (at `iterations`)
+  // The solve's iterations scored: with iterations chosen, the count of least score at this
+  // weight (scores: after each iteration 1, 2, ..., summed over the frames; a solve stopped early
+  // by min_relative_change keeps its last value); otherwise the solve's iteration bound.
+  int iterations = 0;
+  std::vector<double> scores;
+  // Recorded with iterations chosen, for comparison (not used to choose): the training pixels'
+  // residual after each iteration (summed over the frames, weighted as the score), and the first
+  // iteration where it reaches WeightChoice::training_noise (the discrepancy principle; 0: never).
+  std::vector<double> training_residual;
+  int discrepancy_iterations = 0;
 };
 
 // The evidence of a choice (report.yaml: weight_choice).
 struct WeightChoice {
   bool ran = false;  // false: nothing was chosen (reason says why; `chosen` is the fallback)
+  // "solver.tv_weight", "solver.iterations" or "solver.tv_weight, solver.iterations".
   std::string parameter = "solver.tv_weight";
   std::string rule = "holdout_cross_validation";
   double chosen = 0.0;
+  bool iterations_chosen = false;  // solver.iterations auto
+  int chosen_iterations = 0;       // the fallback (solver.iterations) unless ran
   std::string reason;  // why the fallback was kept, or ""
   std::vector<WeightCandidate> candidates;  // in the order tried
   std::vector<int64_t> frames;
@@ -72,6 +100,9 @@ struct WeightChoice {
   // summed over the frames, the score an exact volume would get from that noise.
   std::vector<double> noise_sigma;
   double noise_floor = 0.0;
+  // With iterations chosen: sum over the fitted (not held-back) seen pixels of w_p sigma_view^2,
+  // summed over the frames: the discrepancy principle's level for training_residual.
+  double training_noise = 0.0;
   int solves = 0;
   double seconds = 0.0;
 };
@@ -88,5 +119,15 @@ double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where = c
 WeightChoice ChooseTvWeight(const Projector& projector,
                             const std::vector<WeightChoiceFrame>& frames,
                             const SolverOptions& solver, const WeightChoiceOptions& options);
+
+// What solver.tv_weight auto and solver.iterations auto choose (either or both): the TV weight
+// (over options.candidates; solver.tv_weight alone when choose_weight is false) and, with
+// choose_iterations, the iteration count in [1, bound] jointly with it (bound:
+// options.max_iterations, or solver.iterations when that is 0). The
+// fallbacks (solver.tv_weight, solver.iterations) are kept as ChooseTvWeight keeps its weight.
+WeightChoice ChooseSolveSettings(const Projector& projector,
+                                 const std::vector<WeightChoiceFrame>& frames,
+                                 const SolverOptions& solver, const WeightChoiceOptions& options,
+                                 bool choose_weight, bool choose_iterations);
 
 }  // namespace tomofluid::recon
