@@ -1,13 +1,15 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
-# visual hull, then two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
-# density-consistency prior); one sample per voxel along rays.
+# visual hull, its iteration count (at most 30) chosen from the data by held-back pixels (early
+# stopping on noisy views; 30 on noise-free ones), then two rounds of the 4-D solve (flow u-step,
+# PSART-TV x-step with the density-consistency prior); one sample per voxel along rays.
 # Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
 # for every key it leaves out (this file is built in: recon without --config runs it).
 preset: balanced
 solver:
   method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)
                              # | psart_tv (SART + total variation, Chambolle-Pock) | split_bregman_tv (the same TV energy by split Bregman)
-  iterations: 30             # sweeps over all views at most (split_bregman_tv: Bregman iterations)
+  iterations: auto           # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
+                             # data up to weight_choice.max_iterations, early stopping by held-back pixels (docs/reconstruction.md)
   relaxation: 1.0            # in (0, 2), SART sweeps (also the 4-D x-step's); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
@@ -18,12 +20,14 @@ solver:
   bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration
   warm_start: false          # start each frame from the previous frame's volume
-weight_choice:               # solver.tv_weight: auto: cross-validation on held-back pixels (docs/reconstruction.md, "Weights the data chooses")
+weight_choice:               # solver.tv_weight / solver.iterations: auto: cross-validation on held-back pixels (docs/reconstruction.md, "Weights the data chooses")
   candidates: [0.0005, 0.001, 0.002, 0.004, 0.008, 0.016]  # TV weights tried (a log grid), each a per-frame solve without the held-back pixels
   holdout_fraction: 0.1      # of each captured view's pixels whose rays meet the hull: held back, the candidates scored by their residual there
   block_px: 4                # held back in tiles of this many pixels per side (1: lone pixels, which their fitted neighbours predict whatever the prior)
   frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one)
   refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
+  max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
+  patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
   supersample: 1             # sub-rays per pixel side

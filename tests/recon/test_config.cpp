@@ -74,7 +74,7 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   EXPECT_NE(unknown.find("--set solver.iteratoins=5"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find("solver.iteratoins: unknown key"), std::string::npos) << unknown;
   EXPECT_NE(error("solver.iterations=abc")
-                .find("solver.iterations: found 'abc' (expected an integer)"),
+                .find("solver.iterations: found 'abc' (expected an integer or auto)"),
             std::string::npos);
   EXPECT_NE(error("solver.relaxation=[1").find("not valid YAML"), std::string::npos);
   // Out-of-range values name the YAML key, not the C++ field.

@@ -259,7 +259,8 @@ TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
   const ReconInputs in = testing::RunInputs(
       dir / "synth/rig.yaml", dir / "synth/recording",
       ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
-                        {"solver.tv_weight=auto", "weight_choice.frames=3"}));
+                        {"solver.tv_weight=auto", "weight_choice.frames=3",
+                         "solver.iterations=30"}));
   const ReconSummary summary = Reconstruct(in, dir / "out");
   ASSERT_TRUE(summary.weight_choice);
   EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
@@ -293,13 +294,12 @@ TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
 TEST(WeightChoice, ReportYamlHoldsTheChosenIterations) {
   const tomofluid::testing::TempDir dir("tomofluid-iterations-choice");
   Synthesize(testing::SmallPlumeOptions(1), dir / "synth");
-  // The preset's 30 as the bound: `auto` over the preset's own file keeps the base's number.
-  const std::string preset = std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml";
-  const ReconConfig base = ReconConfig::Load(preset);
+  // balanced's own solver.iterations: auto, up to its weight_choice.max_iterations.
   const ReconInputs in = testing::RunInputs(
       dir / "synth/rig.yaml", dir / "synth/recording",
-      ReconConfig::Load(preset, {"solver.iterations=auto"}, &base));
-  ASSERT_EQ(in.config.solver.iterations, 30);
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml"));
+  ASSERT_TRUE(in.config.solver.iterations_auto);
+  ASSERT_EQ(in.config.weight_choice.max_iterations, 30);
   const ReconSummary summary = Reconstruct(in, dir / "out");
   ASSERT_TRUE(summary.weight_choice);
   EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;

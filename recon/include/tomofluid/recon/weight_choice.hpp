@@ -13,10 +13,11 @@
 // the grid is extended one step past an edge winner and the geometric midpoints on either side
 // of the winner are tried too. With solver.iterations auto the held-back score is evaluated
 // after every iteration of each solve (the TV solvers' IterateCallback), so one solve per
-// candidate scores every iteration count up to solver.iterations: the pair (weight, iterations)
-// of least score, summed over the frames, wins (the fewest iterations on a tie). That is early
+// candidate scores every iteration count up to the bound (max_iterations, or solver.iterations):
+// per weight the count of least score (summed over the frames) up to `patience` iterations past
+// it without a lower one, then the pair (weight, count) of least score wins. That is early
 // stopping chosen by the data: on noisy views the held-back residual rises again once the solve
-// starts to fit the training pixels' noise. With iterations auto and a fixed tv_weight the one
+// starts to fit the training pixels' noise (docs/reconstruction.md, "When to stop"). With iterations auto and a fixed tv_weight the one
 // candidate is tv_weight. Cost: (candidates + up to 3) per-frame solves on each of `frames`
 // frames, once per run (iterations auto adds one forward projection of the captured views per
 // iteration). The chosen values then serve every frame (the weight the 4-D solve too).
