@@ -252,6 +252,15 @@ TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
 
 // Through `tomofluid recon`'s pipeline on the small simulated plume: report.yaml holds the
 // choice and its evidence, and the run's solves used the chosen weight (the config it reports).
+// Whether a run made its weight choice (the reason why not, if it did not).
+::testing::AssertionResult MadeAChoice(const ReconSummary& summary) {
+  if (!summary.weight_choice) return ::testing::AssertionFailure() << "no weight choice";
+  if (!summary.weight_choice->ran) {
+    return ::testing::AssertionFailure() << "not made: " << summary.weight_choice->reason;
+  }
+  return ::testing::AssertionSuccess();
+}
+
 // One frame is enough for it (and for asking for more frames than the run has).
 TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
   const tomofluid::testing::TempDir dir("tomofluid-weight-choice");
@@ -262,8 +271,7 @@ TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
                         {"solver.tv_weight=auto", "weight_choice.frames=3",
                          "solver.iterations=30"}));
   const ReconSummary summary = Reconstruct(in, dir / "out");
-  ASSERT_TRUE(summary.weight_choice);
-  EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
+  ASSERT_TRUE(MadeAChoice(summary));
 
   const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
   const YAML::Node w = report["weight_choice"];
@@ -301,8 +309,7 @@ TEST(WeightChoice, ReportYamlHoldsTheChosenIterations) {
   ASSERT_TRUE(in.config.solver.iterations_auto);
   ASSERT_EQ(in.config.weight_choice.max_iterations, 30);
   const ReconSummary summary = Reconstruct(in, dir / "out");
-  ASSERT_TRUE(summary.weight_choice);
-  EXPECT_TRUE(summary.weight_choice->ran) << summary.weight_choice->reason;
+  ASSERT_TRUE(MadeAChoice(summary));
   const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
   const YAML::Node w = report["weight_choice"];
   ASSERT_TRUE(w) << "no weight_choice in report.yaml";
