@@ -1,15 +1,15 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
-# visual hull, its iteration count (at most 30) chosen from the data by held-back pixels (early
-# stopping on noisy views; 30 on noise-free ones), then two rounds of the 4-D solve (flow u-step,
-# PSART-TV x-step with the density-consistency prior); one sample per voxel along rays.
+# visual hull, then two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
+# density-consistency prior); one sample per voxel along rays.
 # Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
 # for every key it leaves out (this file is built in: recon without --config runs it).
 preset: balanced
 solver:
   method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)
                              # | psart_tv (SART + total variation, Chambolle-Pock) | split_bregman_tv (the same TV energy by split Bregman)
-  iterations: auto           # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
-                             # data up to weight_choice.max_iterations, early stopping by held-back pixels (docs/reconstruction.md)
+  iterations: 30             # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
+                             # data up to weight_choice.max_iterations, early stopping by held-back pixels (docs/reconstruction.md,
+                             # "When to stop": +1.2 dB at 300 photo-electrons, but -1.3 dB on dense smoke with 3 views, so not the default)
   relaxation: 1.0            # in (0, 2), SART sweeps (also the 4-D x-step's); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update

@@ -1,8 +1,8 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
 # sub-rays per pixel), three rounds of the 4-D solve and the finer flow. Keys not set here keep
 # the values of balanced.yaml. 30 split-Bregman iterations, fixed (50 had lost volume accuracy,
-# measured before split Bregman converged; docs/BENCHMARKS.md, the presets); balanced's
-# `iterations: auto` was not measured with best's solve.
+# measured before split Bregman converged; docs/BENCHMARKS.md, the presets); `iterations: auto`
+# was not measured with best's solve.
 preset: best
 solver:
   method: split_bregman_tv

@@ -302,10 +302,11 @@ TEST(WeightChoice, ReportYamlHoldsTheEvidence) {
 TEST(WeightChoice, ReportYamlHoldsTheChosenIterations) {
   const tomofluid::testing::TempDir dir("tomofluid-iterations-choice");
   Synthesize(testing::SmallPlumeOptions(1), dir / "synth");
-  // balanced's own solver.iterations: auto, up to its weight_choice.max_iterations.
+  // solver.iterations: auto, up to balanced's weight_choice.max_iterations.
   const ReconInputs in = testing::RunInputs(
       dir / "synth/rig.yaml", dir / "synth/recording",
-      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml"));
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml",
+                        {"solver.iterations=auto"}));
   ASSERT_TRUE(in.config.solver.iterations_auto);
   ASSERT_EQ(in.config.weight_choice.max_iterations, 30);
   const ReconSummary summary = Reconstruct(in, dir / "out");
