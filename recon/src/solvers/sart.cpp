@@ -516,7 +516,8 @@ Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
 
 Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
              const SolverOptions& options, const std::vector<uint8_t>* free_mask,
-             SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+             SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
+             const IterateCallback& on_iterate) {
   switch (options.method) {
     case SolverMethod::kSart:
       return SolveSart(projector, images, options.Sart(), free_mask, report, initial, on_sweep);
@@ -524,10 +525,10 @@ Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
       return SolveSirt(projector, images, options.Sirt(), free_mask, report, initial, on_sweep);
     case SolverMethod::kPsartTv:
       return SolvePsartTv(projector, images, options.PsartTv(), free_mask, report, initial,
-                          on_sweep);
+                          on_sweep, {}, on_iterate);
     case SolverMethod::kSplitBregmanTv:
       return SolveSplitBregmanTv(projector, images, options.SplitBregmanTv(), free_mask, report,
-                                 initial, on_sweep);
+                                 initial, on_sweep, on_iterate);
   }
   throw std::invalid_argument("Solve: unknown SolverMethod");
 }

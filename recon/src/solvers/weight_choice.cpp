@@ -113,6 +113,17 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
   return h;
 }
 
+// Calls f(p, w_p / (A 1)_p) for each pixel p of view v that the solve fitted (seen, not held
+// back): SART's row weight times the pixel weight, as the solve weighs it.
+template <typename F>
+void ForEachFitted(const HeldOut& h, std::size_t v, F&& f) {
+  const float* w = h.training[v].ptr<float>();
+  const float* m = h.inv_row[v].ptr<float>();
+  const uint8_t* seen = h.seen[v].ptr<uint8_t>();
+  for (std::size_t p = 0; p < h.seen[v].total(); ++p)
+    if (seen[p] && w[p] > 0.0f) f(p, std::min(w[p], 1.0f) * m[p]);
+}
+
 // The held-back residual of x; and in *training (when given) the data term's residual on the
 // pixels that were fitted (the seen pixels not held back), weighted as the solve weighs them:
 // w_p / (A 1)_p (SART's row weight times the pixel weight; view weights left out).
@@ -130,14 +141,10 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
       score += h.score_weight[v][k] * d * d;
     }
     if (!training) continue;
-    const float* w = h.training[v].ptr<float>();
-    const float* m = h.inv_row[v].ptr<float>();
-    const uint8_t* seen = h.seen[v].ptr<uint8_t>();
-    for (std::size_t p = 0; p < pred.total(); ++p)
-      if (seen[p] && w[p] > 0.0f) {
-        const double d = double(b[p]) - a[p];
-        fitted += std::min(w[p], 1.0f) * m[p] * d * d;
-      }
+    ForEachFitted(h, v, [&](std::size_t p, double weight) {
+      const double d = double(b[p]) - a[p];
+      fitted += weight * d * d;
+    });
   }
   if (training) *training = fitted;
   return score;
@@ -149,28 +156,11 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
 double TrainingNoise(const HeldOut& h, const std::vector<double>& sigma) {
   double level = 0.0;
   for (std::size_t v = 0; v < h.seen.size() && v < sigma.size(); ++v) {
-    const float* w = h.training[v].ptr<float>();
-    const float* m = h.inv_row[v].ptr<float>();
-    const uint8_t* seen = h.seen[v].ptr<uint8_t>();
-    for (std::size_t p = 0; p < h.seen[v].total(); ++p)
-      if (seen[p] && w[p] > 0.0f) level += std::min(w[p], 1.0f) * m[p] * sigma[v] * sigma[v];
+    ForEachFitted(h, v, [&](std::size_t, double weight) {
+      level += weight * sigma[v] * sigma[v];
+    });
   }
   return level;
-}
-
-}  // namespace
-
-namespace {
-
-// One TV solve of a frame, with on_iterate after each iteration.
-Volume SolveTv(const Projector& projector, const std::vector<cv::Mat>& images,
-               const SolverOptions& o, const std::vector<uint8_t>* hull,
-               const IterateCallback& on_iterate) {
-  if (o.method == SolverMethod::kPsartTv)
-    return SolvePsartTv(projector, images, o.PsartTv(), hull, nullptr, nullptr, {}, {},
-                        on_iterate);
-  return SolveSplitBregmanTv(projector, images, o.SplitBregmanTv(), hull, nullptr, nullptr, {},
-                             on_iterate);
 }
 
 }  // namespace
@@ -262,7 +252,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
           train.emplace_back();
           after.push_back(Score(projector, frames[k], held[k], x, &train.back()));
         };
-      const Volume x = SolveTv(projector, *frames[k].images, o, hull, on_iterate);
+      const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr, nullptr, {},
+                             on_iterate);
       if (choose_iterations) {
         if (after.empty()) {  // zero data
           train.emplace_back();

@@ -318,7 +318,8 @@ void SolveLevel(const Field& x0, const Field& x1, const Dims& d, const VolumeFlo
       // pointwise and feeds only u_c = v_c + theta div p_c (the ROF primal step of each
       // component), so v is never stored (PrimalRow); then the dual projection of every
       // component from grad u_c (DualRow; one division by the denominator, then three
-      // products). The same arithmetic, in the same order, as the textbook's seven passes (v, then u_c and p_c component by component), in one sweep
+      // products). The textbook's seven passes (v, then u_c and p_c component by component)
+      // in the same order, rounded differently only by that division and by rho0, in one sweep
       // over memory: slice z - 1's duals right after slice z's primal step, while both are in
       // cache. That order is exact: the primal step of slice z reads the old duals of slices z
       // and z - 1 only, and the duals of slice z - 1 read u of slices z - 1 and z only. Each

@@ -185,10 +185,12 @@ Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
                  SolveReport* report, const Volume* initial = nullptr,
                  const SweepCallback& on_sweep = {});
 // The method options.method names, with its options cut from `options`; arguments as above.
+// on_iterate reaches the TV methods (SolvePsartTv, SolveSplitBregmanTv, below); SART and SIRT
+// do not call it.
 Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
              const SolverOptions& options, const std::vector<uint8_t>* free_mask,
              SolveReport* report, const Volume* initial = nullptr,
-             const SweepCallback& on_sweep = {});
+             const SweepCallback& on_sweep = {}, const IterateCallback& on_iterate = {});
 
 // A pull of the density toward a fixed target volume: the x-problem's temporal terms with the
 // neighbouring frames held fixed (temporal.hpp). In the energy (EvaluateTvEnergy) an L1 anchor is
