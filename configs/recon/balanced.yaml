@@ -64,6 +64,8 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off)
   smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, at 300 photo-electrons too, 0: off)
   warp_blend: 0.2            # start each x-step from this much of the warped neighbours' mean
+  flow_level: 1              # the u-step's flow solved on the grid halved this many times, then upsampled (0: the full grid; the
+                             # written velocity always is): 1 leaves Table 1 within 0.01 dB at a fifth of the flow's time (docs/BENCHMARKS.md)
   order: jacobi              # jacobi (every frame from the last round) | gauss_seidel (frame t-1 as just updated; better on a turning cloud)
   min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
   window_frames: 0           # long recordings: solve in windows of this many frames (0: the whole sequence if it fits memory_budget_mb, else the most that fit)

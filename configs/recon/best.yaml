@@ -29,3 +29,4 @@ temporal:
   sweeps: 15
   consistency_weight: 0.001
   warp_blend: 0.2
+  flow_level: 0              # the u-step's flow on the full grid

@@ -22,11 +22,12 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   std::ofstream(path) << "solver: {method: sart, iterations: 10}\nvelocity:\n  enabled: false\n";
   const ReconConfig c = ReconConfig::Load(
       path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
-             "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
+             "temporal.flow_level=2", "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
   EXPECT_EQ(c.solver.method, SolverMethod::kSart);
   EXPECT_EQ(c.solver.iterations, 25);
   EXPECT_TRUE(c.velocity);
   EXPECT_EQ(c.temporal.sweeps, 7);
+  EXPECT_EQ(c.temporal.flow_level, 2);
   EXPECT_DOUBLE_EQ(c.memory_budget_mb, 512.0);
   EXPECT_DOUBLE_EQ(c.visual_hull.threshold_fraction, 0.25);
   // The last of two overrides of one key wins; text configs take them too.
@@ -87,6 +88,7 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
   for (const auto& [set, message] :
        {std::pair<std::string, std::string>{"novel_views.flow_levels=0",
                                             "novel_views.flow_levels: found 0 (expected >= 1)"},
+        {"temporal.flow_level=-1", "temporal.flow_level: found -1 (expected in [0, 15])"},
         {"novel_views.confidence_sigma_deg=-2",
          "novel_views.confidence_sigma_deg: found -2 (expected finite and > 0)"}})
     EXPECT_NE(error(set).find(message), std::string::npos) << error(set);

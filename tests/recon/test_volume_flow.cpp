@@ -117,6 +117,47 @@ TEST(VolumeFlow, RecoversARotationAboutTheVerticalAxis) {
   EXPECT_LT(after, 0.1 * before);
 }
 
+// The u-step's coarse solve (temporal.flow_level): the flow solved on the grid halved and
+// upsampled recovers the rigid translation within the full solve's bar, a tenth of the motion
+// (measured 0.11 voxel against the full solve's 0.047; on the 4-degree turn of these small blobs,
+// 1.5 voxels wide at half resolution, it was 0.48 against 0.24 and 0.67 for no motion: the
+// finer level matters where the density has detail at the voxel scale). It names the level it
+// solved, and a level past the pyramid's coarsest clamps to it.
+TEST(VolumeFlow, CoarserFinestLevelIsUpsampledToTheGrid) {
+  Motion shift;
+  shift.translation_m = Eigen::Vector3d(1.6, -0.8, 2.3) * 1e-3;  // voxels: (1.6, -0.8, 2.3)
+  const MovedCloud pair(3, shift);
+  VolumeFlowReport full_report, half_report, clamped_report;
+  const VectorVolume full = ComputeVolumeFlow(pair.x0, pair.x1, {}, &full_report);
+  VolumeFlowOptions half;
+  half.finest_level = 1;
+  const VectorVolume coarse = ComputeVolumeFlow(pair.x0, pair.x1, half, &half_report);
+  ASSERT_TRUE(coarse.grid == pair.x0.grid);
+  EXPECT_EQ(full_report.finest_level, 0);
+  EXPECT_EQ(half_report.finest_level, 1);
+  EXPECT_FALSE(half_report.data_term.empty());  // the energies of the level it solved
+  const double epe_full = SupportEpeVoxels(full, pair.x0, pair.motion);
+  const double epe_half = SupportEpeVoxels(coarse, pair.x0, pair.motion);
+  RecordProperty("epe_full_voxels", std::to_string(epe_full));
+  RecordProperty("epe_half_voxels", std::to_string(epe_half));
+  const double epe_zero = SupportEpeVoxels(VectorVolume(pair.x0.grid), pair.x0, pair.motion);
+  RecordProperty("epe_zero_motion_voxels", std::to_string(epe_zero));
+  EXPECT_LT(epe_half, 0.1 * epe_zero);
+  EXPECT_LT(epe_full, epe_half);  // the finer level does add detail
+  // Not the full solve: the finest level really is skipped.
+  double differ = 0.0;
+  for (std::size_t i = 0; i < full.data.size(); ++i) differ += std::abs(full.data[i] - coarse.data[i]);
+  EXPECT_GT(differ, 0.0);
+  VolumeFlowOptions past;
+  past.finest_level = 15;
+  const VectorVolume clamped = ComputeVolumeFlow(pair.x0, pair.x1, past, &clamped_report);
+  EXPECT_EQ(clamped_report.finest_level, clamped_report.levels_used - 1);
+  for (float c : clamped.data) ASSERT_TRUE(std::isfinite(c));
+  VolumeFlowOptions bad;
+  bad.finest_level = -1;
+  EXPECT_THROW(ComputeVolumeFlow(pair.x0, pair.x1, bad), std::invalid_argument);
+}
+
 // A rotation is divergence-free: the penalty pushes the estimate's divergence down.
 TEST(VolumeFlow, DivergencePenaltyLowersTheDivergence) {
   const MovedCloud pair(7, RotationAboutY(3.0));

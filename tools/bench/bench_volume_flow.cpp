@@ -11,7 +11,9 @@
 //                `tomofluid recon --out`), or SYNTH_DIR/truth for the flow's own limit
 //   pairs        the first N frame pairs (0-1, 1-2, ...)
 //   VARIANT      comma-separated KEY=VALUE over lambda, zeta, still (still_below), levels,
-//                warps, iterations, project (0/1); default: the balanced preset's flow
+//                warps, iterations, project (0/1), finest (finest_level: 1 solves the
+//                grid halved, as the 4-D solve's u-step does with temporal.flow_level 1);
+//                default: the balanced preset's flow (on the full grid)
 //
 //        bench_volume_flow --grid NX NY NZ [iterations=40]
 //   CPU time of the TV-L1 iterations alone, in ns per voxel per iteration (one level, one warp,
@@ -58,6 +60,7 @@ VolumeFlowOptions ParseVariant(const std::string& text) {
     else if (key == "levels") o.levels = int(value);
     else if (key == "warps") o.warps = int(value);
     else if (key == "iterations") o.iterations = int(value);
+    else if (key == "finest") o.finest_level = int(value);
     else if (key == "project") o.project_divergence_free = value != 0.0;
     else throw std::invalid_argument("variant key '" + key + "' is unknown");
   }

@@ -167,6 +167,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("consistency_weight", c.temporal.consistency_weight);
   v.Key("smoothness_weight", c.temporal.smoothness_weight);
   v.Key("warp_blend", c.temporal.warp_blend);
+  v.Key("flow_level", c.temporal.flow_level);
   v.Key("order", c.temporal.order);
   v.Key("min_relative_change", c.temporal.min_relative_change);
   v.Key("window_frames", c.temporal.window_frames);

@@ -34,6 +34,8 @@ std::string TemporalOptions::Check() const {
     return fmt::format("temporal.smoothness_weight = {}, expected in [0, 1e6]", smoothness_weight);
   if (order != "jacobi" && order != "gauss_seidel")
     return fmt::format("temporal.order = '{}', expected jacobi or gauss_seidel", order);
+  if (flow_level < 0 || flow_level > 15)
+    return fmt::format("temporal.flow_level = {}, expected in [0, 15]", flow_level);
   if (!(warp_blend >= 0.0 && warp_blend <= 1.0))
     return fmt::format("temporal.warp_blend = {}, expected in [0, 1]", warp_blend);
   if (!(min_relative_change >= 0.0 && min_relative_change < 1.0))
@@ -225,6 +227,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
   // tables show the density prefers (masked u-steps cost it 0.01-0.02 dB).
   VolumeFlowOptions step_flow = flow;
   step_flow.still_below = 0.0;
+  step_flow.finest_level = options.flow_level;
   const bool gauss_seidel = options.order == "gauss_seidel";
   // The joint energy (JointEnergy): its pair peaks from the first volumes, held for the solve.
   const std::vector<double> peaks = PairPeaks(*x);

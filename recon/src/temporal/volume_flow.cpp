@@ -30,6 +30,8 @@ std::string VolumeFlowOptions::Check() const {
     return fmt::format("VolumeFlowOptions::levels = {}, expected in [1, 16]", levels);
   if (min_level_size < 2)
     return fmt::format("VolumeFlowOptions::min_level_size = {}, expected >= 2", min_level_size);
+  if (finest_level < 0 || finest_level > 15)
+    return fmt::format("VolumeFlowOptions::finest_level = {}, expected in [0, 15]", finest_level);
   if (warps < 1 || iterations < 1)
     return fmt::format("VolumeFlowOptions: warps = {} and iterations = {} must be >= 1", warps,
                        iterations);
@@ -428,14 +430,17 @@ VectorVolume ComputeVolumeFlow(const Volume& x0, const Volume& x1, const VolumeF
   VolumeFlowReport& rep = report ? *report : local;
   rep = VolumeFlowReport{};
   rep.levels_used = int(dims.size());
+  const int finest = std::min(options.finest_level, int(dims.size()) - 1);
+  rep.finest_level = finest;
   Vec3Field u;
   for (auto& f : u) f.assign(dims.back().size(), 0.0f);
   for (int level = int(dims.size()) - 1; level >= 0; --level) {
     if (level + 1 < int(dims.size())) u = Upsample(u, dims[level + 1], dims[level]);
+    if (level < finest) continue;  // upsampled only
     std::vector<WarpEnergy> per_warp;
-    // The energies only for a report (the finest level's, after each warp).
+    // The energies only for a report (the finest solved level's, after each warp).
     SolveLevel(p0[level], p1[level], dims[level], options, &u,
-               level == 0 && report ? &per_warp : nullptr);
+               level == finest && report ? &per_warp : nullptr);
     for (const WarpEnergy& e : per_warp) {
       rep.data_term.push_back(e.data);
       rep.tv_term.push_back(e.tv);

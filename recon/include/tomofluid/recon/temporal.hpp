@@ -64,6 +64,10 @@ struct TemporalOptions {
   double smoothness_weight = 0.0;
   // How much of the warped neighbours' mean replaces x_t before its x-step (both methods).
   double warp_blend = 0.5;
+  // The u-step's flow solved down to this pyramid level only and upsampled to the grid
+  // (VolumeFlowOptions::finest_level; 0: the full grid). The written velocity (the flows
+  // returned after the rounds) is always solved on the full grid.
+  int flow_level = 0;
   // Which iterate of the previous frame the x-step of frame t warps (targets and start):
   // "jacobi", the previous round's (every frame from the same iterate), or "gauss_seidel",
   // frame t - 1 as just updated in this round (the next frame is always the previous round's).

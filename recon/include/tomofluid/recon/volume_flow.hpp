@@ -47,6 +47,12 @@ struct VolumeFlowOptions {
   int min_level_size = 8;     // no level with a side below this many voxels
   int warps = 3;              // re-linearisations per level
   int iterations = 30;        // TV-L1 iterations per warp
+  // The finest pyramid level solved (0: the full grid; 1: the grid halved, ...; at most the
+  // coarsest level built): the flow there is upsampled trilinearly to the full grid and the
+  // finer levels are not solved, for 8 (64, ...) times less work on them where the motion is
+  // smoother than the voxels (the 4-D solve's u-step: temporal.flow_level). The energies of a
+  // report are then those of that level.
+  int finest_level = 0;
   // Make the final flow divergence-free by a projection: u <- u - grad q with
   // grad^T grad q = grad^T u (the same forward-difference gradient), q solved by the smoke
   // simulator's multigrid-preconditioned CG with q = 0 above the top face (flow may leave
@@ -60,7 +66,9 @@ struct VolumeFlowOptions {
 
 struct VolumeFlowReport {
   int levels_used = 0;
-  // Per finest-level warp: the energy terms at the end of the warp (on the normalised volumes):
+  int finest_level = 0;  // the finest level solved (VolumeFlowOptions::finest_level, clamped)
+  // Per warp of the finest level solved: the energy terms at the end of the warp (on the
+  // normalised volumes, on that level's grid):
   // sum |rho| (linearised data term), sum of TV, sum (div u)^2.
   std::vector<double> data_term, tv_term, divergence_term;
 };
