@@ -7,9 +7,9 @@ preset: balanced
 solver:
   method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)
                              # | psart_tv (SART + total variation, Chambolle-Pock) | split_bregman_tv (the same TV energy by split Bregman)
-  iterations: 30             # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
-                             # data up to weight_choice.max_iterations, early stopping by held-back pixels (docs/reconstruction.md,
-                             # "When to stop": +1.2 dB at 300 photo-electrons, but -1.3 dB on dense smoke with 3 views, so not the default)
+  iterations: auto           # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
+                             # data up to weight_choice.max_iterations, early stopping by held-back pixels near the noise floor
+                             # (docs/reconstruction.md, "When to stop": +1.2 dB at 300 photo-electrons, 30 on noise-free views)
   relaxation: 1.0            # in (0, 2), SART sweeps (also the 4-D x-step's); lower is more stable on noisy, sparse views
   min_relative_change: 1.0e-4  # stop when ||x_k - x_{k-1}|| / ||x_k|| falls below (0: never)
   nonnegative: true          # clamp density >= 0 after each view update
@@ -27,7 +27,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one)
   refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
-  patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one
+  patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
+  stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
   supersample: 1             # sub-rays per pixel side

@@ -1,12 +1,13 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
 # sub-rays per pixel), three rounds of the 4-D solve and the finer flow. Keys not set here keep
-# the values of balanced.yaml. 30 split-Bregman iterations, fixed (50 had lost volume accuracy,
-# measured before split Bregman converged; docs/BENCHMARKS.md, the presets); `iterations: auto`
-# was not measured with best's solve.
+# the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
+# balanced (50 had lost volume accuracy, measured before split Bregman converged;
+# docs/BENCHMARKS.md, the presets): at 300 photo-electrons it stops at 5, +1.33 / +0.72 dB
+# Avg. Proj. / Avg. Vol. over a fixed 30 (docs/BENCHMARKS.md, "When to stop, near the noise floor").
 preset: best
 solver:
   method: split_bregman_tv
-  iterations: 30
+  iterations: auto
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: 0.002

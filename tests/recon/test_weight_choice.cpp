@@ -215,6 +215,64 @@ TEST(WeightChoice, NoisyViewsStopEarlier) {
   EXPECT_GT(b.training_noise, a.training_noise);
 }
 
+// The patience stops only at a minimum near the noise floor (stop_within_noise), on the score
+// curves that the plumes of docs/BENCHMARKS.md gave (held-back scores after iterations 1-30,
+// summed over 3 frames, and their noise floors): at 300 photo-electrons the first minimum (5,
+// 1.35x the floor) is where the noise starts being fitted; on the dense noise-free smoke with
+// three views the dip at 5 is 27x the floor, split Bregman's overshoot, and the score falls
+// lower at 30, where the count must go (stopping at 5 lost 1.28 / 0.87 dB there); on the 1024²
+// perspective rig, noise-free, the score bottoms out 5.6x above the floor at 12, and the volume
+// still gains to 30 (0.29 / 0.10 dB): a score that never nears the floor takes the full count.
+TEST(WeightChoice, PatienceStopsOnlyNearTheNoiseFloor) {
+  const std::vector<double> photons300 = {28.25, 19.24, 11.50, 8.57, 8.15, 8.45, 9.07, 9.44,
+                                          9.43,  9.13,  8.77,  8.44, 8.22, 8.16, 8.20, 8.30,
+                                          8.38,  8.43,  8.44,  8.43, 8.41, 8.41, 8.43, 8.46,
+                                          8.50,  8.52,  8.53,  8.53, 8.54, 8.55};
+  // 10^4 photo-electrons (floor 0.416): past the dip at 5 (6.6x), stopped on the plateau at 26.
+  const std::vector<double> photons1e4 = {27.53, 16.15, 6.20, 3.89, 2.76, 2.82, 3.02, 3.17,
+                                          3.07,  2.83,  2.51, 2.25, 2.05, 1.93, 1.87, 1.84,
+                                          1.82,  1.79,  1.75, 1.70, 1.65, 1.61, 1.57, 1.55,
+                                          1.54,  1.537, 1.54, 1.54, 1.54, 1.54};
+  const std::vector<double> dense = {474.7, 252.0, 96.88, 44.72, 24.08, 31.45, 47.31, 60.06,
+                                     61.85, 55.12, 43.21, 32.84, 24.76, 20.84, 19.72, 20.44,
+                                     21.89, 23.19, 23.96, 24.03, 23.55, 22.66, 21.64, 20.60,
+                                     19.68, 18.87, 18.22, 17.70, 17.30, 17.00};
+  const WeightChoiceOptions o;
+  EXPECT_EQ(EarlyStopIndex(photons300, o.patience, o.stop_within_noise, 6.026), 4u);
+  EXPECT_EQ(EarlyStopIndex(photons1e4, o.patience, o.stop_within_noise, 0.416), 25u);
+  EXPECT_EQ(EarlyStopIndex(photons1e4, o.patience, 0.0, 0.416), 4u);
+  EXPECT_EQ(EarlyStopIndex(dense, o.patience, o.stop_within_noise, 0.891), 29u);
+  // Without the floor's condition the dense curve stops at its first dip, as before.
+  EXPECT_EQ(EarlyStopIndex(dense, o.patience, 0.0, 0.891), 4u);
+  const std::vector<double> perspective = {13.81, 5.230, 1.926, 1.008, 0.6256, 0.6262, 0.5465,
+                                           0.5115, 0.4081, 0.3640, 0.3262, 0.3194, 0.3212,
+                                           0.3253, 0.3269, 0.3272, 0.3251, 0.3237, 0.3219,
+                                           0.3210, 0.3200, 0.3196, 0.3196, 0.3202, 0.3208,
+                                           0.3218, 0.3227, 0.3239, 0.3247, 0.3257};
+  EXPECT_EQ(EarlyStopIndex(perspective, o.patience, o.stop_within_noise, 0.0571), 29u);
+  EXPECT_EQ(EarlyStopIndex(perspective, 0, o.stop_within_noise, 0.0571), 11u);  // the least
+  // Patience 0: the least over every count; no score: 0.
+  EXPECT_EQ(EarlyStopIndex(photons300, 0, o.stop_within_noise, 6.026), 4u);
+  EXPECT_EQ(EarlyStopIndex(dense, 0, 0.0, 0.891), 29u);
+  EXPECT_EQ(EarlyStopIndex({}, o.patience, o.stop_within_noise, 1.0), 0u);
+  // On views whose noise it estimates: the noisy ball + box stops at a minimum within the factor.
+  const BallBox noisy(0.1);
+  const Projector p(noisy.grid, noisy.cameras, {});
+  const WeightChoice c = ChooseSolveSettings(
+      p, {{&noisy.images, nullptr, &noisy.hull, 3, 0}}, Balanced(), {}, false, true);
+  ASSERT_TRUE(c.ran) << c.reason;
+  ASSERT_GT(c.noise_floor, 0.0);
+  RecordProperty("least_score_over_noise_floor",
+                 std::to_string(c.candidates[0].score / c.noise_floor));
+  EXPECT_LE(c.candidates[0].score, o.stop_within_noise * c.noise_floor);
+  EXPECT_LT(c.chosen_iterations, 30);
+  WeightChoiceOptions bad;
+  bad.stop_within_noise = -1.0;
+  EXPECT_THROW(ChooseSolveSettings(p, {{&noisy.images, nullptr, &noisy.hull, 3, 0}}, Balanced(),
+                                   bad, false, true),
+               std::invalid_argument);
+}
+
 TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
   const ReconConfig c = ReconConfig::FromYamlText(
       "solver: {method: split_bregman_tv, tv_weight: auto}\nweight_choice: {frames: 2, "

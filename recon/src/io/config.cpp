@@ -127,6 +127,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("frames", c.weight_choice.frames);
   v.Key("refine", c.weight_choice.refine);
   v.Key("patience", c.weight_choice.patience);
+  v.Key("stop_within_noise", c.weight_choice.stop_within_noise);
   v.Key("max_iterations", c.weight_choice.max_iterations);
   v.EndSection();
   v.Section("projector");

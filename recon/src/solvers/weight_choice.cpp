@@ -28,6 +28,9 @@ std::string WeightChoiceOptions::Check() const {
                        max_iterations);
   if (patience < 0 || patience > 100000)
     return fmt::format("weight_choice.patience = {}, expected in [0, 100000]", patience);
+  if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
+    return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
+                       stop_within_noise);
   return {};
 }
 
@@ -171,6 +174,24 @@ WeightChoice ChooseTvWeight(const Projector& projector,
   return ChooseSolveSettings(projector, frames, solver, options, true, false);
 }
 
+std::size_t EarlyStopIndex(const std::vector<double>& scores, int patience,
+                           double stop_within_noise, double noise_floor) {
+  // Early stopping on the held-back score; a minimum far above the noise is the solve's own
+  // transient or the model's limit, not the start of fitting the noise, so the patience does
+  // not stop there.
+  const double stop_below = stop_within_noise > 0.0 ? stop_within_noise * noise_floor
+                                                    : std::numeric_limits<double>::infinity();
+  std::size_t at = 0;
+  for (std::size_t i = 1; i < scores.size(); ++i) {
+    if (scores[i] < scores[at]) at = i;
+    if (patience > 0 && i - at >= std::size_t(patience) && scores[at] <= stop_below) return at;
+  }
+  // A score that never came down near the noise: the noise is not what limits the fit, nothing
+  // to stop early for, so the full count.
+  if (patience > 0 && !scores.empty() && scores[at] > stop_below) return scores.size() - 1;
+  return at;
+}
+
 WeightChoice ChooseSolveSettings(const Projector& projector,
                                  const std::vector<WeightChoiceFrame>& frames,
                                  const SolverOptions& solver, const WeightChoiceOptions& options,
@@ -269,13 +290,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
       ++choice.solves;
     }
     if (choose_iterations) {
-      // Early stopping on the held-back score: the least score up to the first iteration that
-      // is `patience` iterations past it without a lower one (patience 0: over every iteration).
-      std::size_t at = 0;
-      for (std::size_t i = 1; i < c.scores.size(); ++i) {
-        if (c.scores[i] < c.scores[at]) at = i;
-        if (options.patience > 0 && i - at >= std::size_t(options.patience)) break;
-      }
+      const std::size_t at = EarlyStopIndex(c.scores, options.patience,
+                                            options.stop_within_noise, choice.noise_floor);
       c.score = c.scores[at];
       c.iterations = int(at) + 1;
       // The discrepancy principle, recorded beside it: the first iteration whose training

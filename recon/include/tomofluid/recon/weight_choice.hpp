@@ -51,6 +51,12 @@ struct WeightChoiceOptions {
   // the first one `patience` iterations past it without a lower score (early stopping on a
   // validation score); 0: the least over every iteration up to solver.iterations.
   int patience = 3;
+  // solver.iterations auto: the patience stops only at a minimum within this factor of the
+  // held-back pixels' noise floor (sum of w sigma^2 over them, sigma the images' second-
+  // difference noise); a score still far above the noise when it turns up is the solve's own
+  // transient (split Bregman's overshoot) or the model's limit, not the noise being fitted, and
+  // the count is then the bound (no early stop). 0: stop at any minimum.
+  double stop_within_noise = 4.0;
   // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
   // `iterations: auto` in a file leaves at its base's; a preset sets it here).
   int max_iterations = 0;
@@ -120,6 +126,14 @@ double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where = c
 WeightChoice ChooseTvWeight(const Projector& projector,
                             const std::vector<WeightChoiceFrame>& frames,
                             const SolverOptions& solver, const WeightChoiceOptions& options);
+
+// solver.iterations auto's rule on one candidate's held-back scores (scores[i]: after iteration
+// i + 1): the index of least score up to the first iteration `patience` past it without a lower
+// one, where that least score is at most stop_within_noise * noise_floor (0: any score); no
+// such stop: the last index (the full count); patience 0: the least over every iteration. 0 for
+// no score.
+std::size_t EarlyStopIndex(const std::vector<double>& scores, int patience,
+                           double stop_within_noise, double noise_floor);
 
 // What solver.tv_weight auto and solver.iterations auto choose (either or both): the TV weight
 // (over options.candidates; solver.tv_weight alone when choose_weight is false) and, with
