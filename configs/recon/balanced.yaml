@@ -71,7 +71,7 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
   window_frames: 0           # long recordings: solve in windows of this many frames (0: the whole sequence if it fits memory_budget_mb, else the most that fit)
   halo_frames: -1            # frames solved on either side of a window but not kept (-1: outer_iterations + 1, exact in jacobi order)
-  joint_energy: true         # evaluate eq. 11's energy each half-step for report.yaml (about a tenth of the 4-D solve's time)
+  joint_energy: true         # evaluate eq. 11's energy each half-step for report.yaml (a tenth to a quarter of the 4-D solve's time)
 memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
 input:                       # only for recordings of quantity `intensity` (transmitted light): tau = -ln((I - D) / (F - D)) per pixel
   dark_level: 0.0            # D, counts with no light (when dark_frame is empty)

@@ -89,8 +89,10 @@ struct TemporalOptions {
   int window_frames = 0;
   int halo_frames = -1;
   // Evaluate the joint energy (JointEnergy) after the first solves and after each half-step,
-  // for report.yaml. It leaves the volumes as they are and costs about a tenth of the 4-D solve
-  // (a forward and a back projection of each view per frame more per round); false skips it.
+  // for report.yaml. It leaves the volumes as they are and costs a tenth of the 4-D solve, a
+  // quarter with the u-step on the grid halved (flow_level 1: 2.2 of 8.3 s on 10 frames of the
+  // Table-1 plume, 2-core Zen 1), for a forward and a back projection of each view per frame
+  // more per round; false skips it.
   bool joint_energy = true;
   int Halo() const { return halo_frames >= 0 ? halo_frames : outer_iterations + 1; }
   std::string Check() const;  // empty if valid
