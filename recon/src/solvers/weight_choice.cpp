@@ -227,20 +227,19 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     return done(fmt::format("solver.method {} has no TV term", SolverMethodName(solver.method)));
   if (frames.empty()) return done("no frame to choose on");
   std::vector<HeldOut> held;
-  std::vector<std::vector<double>> sigmas;  // per frame, per captured view
   for (const WeightChoiceFrame& f : frames) {
     if (!f.images || int(f.images->size()) != projector.num_views())
       throw std::invalid_argument("ChooseTvWeight: a frame without one image per projector view");
     held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
     choice.frames.push_back(f.frame_index);
-    sigmas.emplace_back();
+    std::vector<double> sigmas;  // per captured view
     for (std::size_t v = 0; v < held.back().pixels.size(); ++v) {
       const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], held.back().seen[v]);
-      sigmas.back().push_back(sigma);
+      sigmas.push_back(sigma);
       if (held.size() == 1) choice.noise_sigma.push_back(sigma);
       for (float w : held.back().score_weight[v]) choice.noise_floor += w * sigma * sigma;
     }
-    if (choose_iterations) choice.training_noise += TrainingNoise(held.back(), sigmas.back());
+    if (choose_iterations) choice.training_noise += TrainingNoise(held.back(), sigmas);
   }
   choice.held_out_pixels = held.front().count;
   for (const HeldOut& h : held)
