@@ -212,13 +212,22 @@ constexpr double kAgreementMax_px = 4.0;
 constexpr double kLocalResidualRatio = 0.85;
 constexpr double kGlobalResidualRatio = 0.95;
 // The full solve's RMS over every corner (no outlier rejection) on the images both found, ours
-// / reference: measured 0.892 / 0.827 (mrgingham's own corners 0.933 / 1.042). Image by image
-// the Pi camera's 13 are 0.709-0.945, the LifeCam's 0.559-0.894 but for img0 (1.165: the board
-// at the imager's left edge, strongly tilted, a glare on the phone; its local residual is ours
-// 0.162 against 0.192 px, its board residual 0.731 against 0.632 px).
+// / reference, LENSMODEL_OPENCV4: measured 0.892 / 0.827 (mrgingham's own corners 0.933 /
+// 1.042).
 constexpr double kSolveResidualRatio = 0.95;
+// Image by image the full solve's residual measures the corners only where the model fits the
+// lens. OPENCV4 does not fit the LifeCam at the imager's edges: 7.0 px at img0's top-left
+// corner, where the two detectors agree within 0.6 px; there the misfit decides (img0 ours
+// 1.165x the reference's, every other image 0.56-0.89x, the Pi camera's 0.71-0.95x). The
+// image-by-image criterion is asserted with a splined model, kSplined, which does fit: image by
+// image ours / reference 0.35-0.72 (LifeCam), 0.65-0.84 (Pi camera).
+constexpr const char* kSplined = "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=10_Ny=6_fov_x_deg=80";
 constexpr double kSolveImageResidualRatio = 1.0;
-constexpr double kSolveImageResidualRatioLifecamImg0 = 1.2;
+// The model fits where its pooled residual norm is within this factor of the corners' own local
+// homography residual (lens-free; each 4 x 4 block's homography takes 8 of its 32 coordinates,
+// so noise alone leaves 0.87 of it): with kSplined measured 1.61 (LifeCam) and 1.07 (Pi
+// camera), with OPENCV4 5.48 and 1.36.
+constexpr double kFitsTheLensFactor = 2.0;
 // Issue 13: the solve drops at most 1 % of real corners, unless the independent detector's
 // corners are dropped too; then at most 1 % more of ours than of its.
 constexpr double kMaxDroppedFraction = 0.01;
@@ -294,10 +303,11 @@ TEST(ChessboardPhotos, HomographyResidualAgainstIndependentDetector) {
 
 // One camera's views: every image whose corners `pick` gives (empty: not used).
 RigSolveResult SolveCamera(const Camera& camera, bool reference, bool common_only,
-                           const RigSolveOptions& options) {
+                           const RigSolveOptions& options,
+                           const std::string& model = "LENSMODEL_OPENCV4") {
   RigCameraSpec spec;
   spec.name = camera.name;
-  spec.lensmodel = "LENSMODEL_OPENCV4";
+  spec.lensmodel = model;
   std::vector<RigView> views;
   int time = 0;
   for (const Measured& m : AllMeasured()) {
@@ -335,17 +345,36 @@ TEST(ChessboardPhotos, FullSolveResidualAndDroppedCorners) {
                 rd.corners, rd.dropped, rd.rms_px);
     EXPECT_EQ(o.views, r.views);
     EXPECT_LE(o.rms_px, kSolveResidualRatio * r.rms_px);
-    // Image by image (issue 13's criterion on distorting lenses: the full solve's residual).
-    const std::map<std::string, double> per_ours = test::ImageRms(ours);
-    const std::map<std::string, double> per_reference = test::ImageRms(reference);
+    // Image by image (issue 13's criterion on distorting lenses: the full solve's residual),
+    // with a model that fits the lens; OPENCV4's printed beside it.
+    const RigSolveResult ours_splined = SolveCamera(camera, false, true, keep_all, kSplined);
+    const RigSolveResult reference_splined = SolveCamera(camera, true, true, keep_all, kSplined);
+    double local2 = 0;
+    int images = 0;
+    for (const Measured& m : AllMeasured()) {
+      if (m.camera != camera.name || !m.ours_found || !m.reference_found) continue;
+      local2 += m.local_ours * m.local_ours, ++images;
+    }
+    const double local = std::sqrt(local2 / images);
+    // rms_px is per coordinate, the homography residuals are norms.
+    const double splined_norm = std::sqrt(2.0) * ours_splined.stats[0].rms_px;
+    std::printf("%-13s pooled RMS norm ours: OPENCV4 %.4f px, splined %.4f px; local homography "
+                "%.4f px (splined / local %.2f, <= %.1f)\n",
+                camera.name.c_str(), std::sqrt(2.0) * o.rms_px, splined_norm, local,
+                splined_norm / local, kFitsTheLensFactor);
+    EXPECT_LE(splined_norm, kFitsTheLensFactor * local);
+    const std::map<std::string, double> per_ours = test::ImageRms(ours_splined);
+    const std::map<std::string, double> per_reference = test::ImageRms(reference_splined);
+    const std::map<std::string, double> per_ours4 = test::ImageRms(ours);
+    const std::map<std::string, double> per_reference4 = test::ImageRms(reference);
     for (const auto& [image, rms] : per_ours) {
       const double rms_reference = per_reference.at(image);
-      std::printf("%-13s %-10s full-solve RMS ours %.4f px, reference %.4f px (ratio %.3f)\n",
-                  camera.name.c_str(), image.c_str(), rms, rms_reference, rms / rms_reference);
-      const bool exception = camera.name == "lifecam-1280" && image == "img0.png";
-      EXPECT_LE(rms, (exception ? kSolveImageResidualRatioLifecamImg0 : kSolveImageResidualRatio) *
-                         rms_reference)
-          << image;
+      std::printf("%-13s %-10s full-solve RMS ours / reference: splined %.4f / %.4f px (ratio "
+                  "%.3f, <= %.1f); OPENCV4 %.4f / %.4f px (ratio %.3f)\n",
+                  camera.name.c_str(), image.c_str(), rms, rms_reference, rms / rms_reference,
+                  kSolveImageResidualRatio, per_ours4.at(image), per_reference4.at(image),
+                  per_ours4.at(image) / per_reference4.at(image));
+      EXPECT_LE(rms, kSolveImageResidualRatio * rms_reference) << image;
     }
     const double dropped = double(od.dropped) / (od.corners + od.dropped);
     const double dropped_reference = double(rd.dropped) / (rd.corners + rd.dropped);

@@ -372,43 +372,58 @@ TEST(RealPhotos, HomographyResidualAgainstIndependentDetector) {
   }
 }
 
-// The Pixel 7's three photographs (the set's only camera with three views) solved as one
-// camera (every corner kept) on our corners and on the reference's, each on the corners both
-// found: issue 13's criterion for a distorting lens, the full solve's residual, image by image.
-// Asserted with LENSMODEL_OPENCV8, which fits this phone lens (0.25-0.36 px RMS); OPENCV4
-// misfits it (0.34-0.52 px, k3 alone takes pixel7-004 from 0.52 to 0.36 px) and is printed:
-// there the misfit, not the corners, decides, and pixel7-004 is ours 1.005x the reference's.
+// Issue 13's criterion for a distorting lens, the full solve's residual, image by image: each
+// camera's photographs solved as one camera (every corner kept) on our corners and on the
+// reference's, each on the corners both found. The residual measures the corners only where
+// the model fits the lens, so each camera is asserted with a model that does:
+//  - the Pixel 7 (three photographs) with LENSMODEL_OPENCV8 (0.25-0.36 px RMS). OPENCV4
+//    misfits it (0.34-0.52 px; k3 alone takes pixel7-004 from 0.52 to 0.36 px) and is printed:
+//    there the misfit, not the corners, decides, and pixel7-004 is ours 1.005x the reference's.
+//  - TUM VI's fisheye (two frames: too few for distortion terms, enough for a model without
+//    them) with LENSMODEL_STEREOGRAPHIC, the projection of such lenses: 0.47-0.51 px, below
+//    the local homography residual there (0.60-0.85 px), ours 0.996x the reference's on both.
 TEST(RealPhotos, FullSolveResidualImageByImage) {
-  std::vector<RigView> ours, reference;
-  int time = 0, width = 0, height = 0;
-  for (const Measured& m : AllMeasured()) {
-    if (m.file.rfind("pixel7-", 0) != 0) continue;
-    const cv::Mat gray = cv::imread(kDir + "/" + m.file, cv::IMREAD_GRAYSCALE);
-    width = gray.cols, height = gray.rows;
-    ours.push_back({0, time, m.file, OnCornersOf(m.ours, m.reference)});
-    reference.push_back({0, time, m.file, OnCornersOf(m.reference, m.ours)});
-    ++time;
-  }
-  ASSERT_EQ(time, 3);
+  struct Group {
+    const char* prefix;
+    std::vector<const char*> models;  // the last one asserted, the others printed
+    int views;
+  };
+  const std::vector<Group> groups = {
+      {"pixel7-", {"LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"}, 3},
+      {"tumvi-", {"LENSMODEL_STEREOGRAPHIC"}, 2}};
   const RigSolveOptions keep_all = test::KeepEveryCornerAtOneLoss();
   const Board board = AprilGrid(6, 6, 0.3);
-  for (const char* model : {"LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"}) {
-    RigCameraSpec spec;
-    spec.name = "pixel7";
-    spec.lensmodel = model;
-    spec.width = width, spec.height = height;
-    const std::map<std::string, double> rms_ours =
-        test::ImageRms(SolveRig(board, {spec}, ours, keep_all));
-    const std::map<std::string, double> rms_reference =
-        test::ImageRms(SolveRig(board, {spec}, reference, keep_all));
-    const bool asserted = std::string(model) == "LENSMODEL_OPENCV8";
-    for (const auto& [image, rms] : rms_ours) {
-      const double rms_ref = rms_reference.at(image);
-      std::printf("%-16s %s full solve, every corner kept: RMS ours %.4f px, reference %.4f px "
-                  "(ratio %.3f%s)\n",
-                  image.c_str(), model, rms, rms_ref, rms / rms_ref, asserted ? ", <= 1" : "");
-      if (asserted) {
-        EXPECT_LE(rms, rms_ref) << image;
+  for (const Group& group : groups) {
+    SCOPED_TRACE(group.prefix);
+    std::vector<RigView> ours, reference;
+    int time = 0, width = 0, height = 0;
+    for (const Measured& m : AllMeasured()) {
+      if (m.file.rfind(group.prefix, 0) != 0) continue;
+      const cv::Mat gray = cv::imread(kDir + "/" + m.file, cv::IMREAD_GRAYSCALE);
+      width = gray.cols, height = gray.rows;
+      ours.push_back({0, time, m.file, OnCornersOf(m.ours, m.reference)});
+      reference.push_back({0, time, m.file, OnCornersOf(m.reference, m.ours)});
+      ++time;
+    }
+    ASSERT_EQ(time, group.views);
+    for (const char* model : group.models) {
+      RigCameraSpec spec;
+      spec.name = group.prefix;
+      spec.lensmodel = model;
+      spec.width = width, spec.height = height;
+      const std::map<std::string, double> rms_ours =
+          test::ImageRms(SolveRig(board, {spec}, ours, keep_all));
+      const std::map<std::string, double> rms_reference =
+          test::ImageRms(SolveRig(board, {spec}, reference, keep_all));
+      const bool asserted = model == group.models.back();
+      for (const auto& [image, rms] : rms_ours) {
+        const double rms_ref = rms_reference.at(image);
+        std::printf("%-16s %s full solve, every corner kept: RMS ours %.4f px, reference %.4f px "
+                    "(ratio %.3f%s)\n",
+                    image.c_str(), model, rms, rms_ref, rms / rms_ref, asserted ? ", <= 1" : "");
+        if (asserted) {
+          EXPECT_LE(rms, rms_ref) << image;
+        }
       }
     }
   }
