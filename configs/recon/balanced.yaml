@@ -1,6 +1,7 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
-# visual hull, then two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
-# density-consistency prior); one sample per voxel along rays.
+# visual hull, then up to two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
+# density-consistency prior), as many as held-back pixels favour (none on photon-starved views);
+# one sample per voxel along rays.
 # Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
 # for every key it leaves out (this file is built in: recon without --config runs it).
 preset: balanced
@@ -24,9 +25,10 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   candidates: [0.0005, 0.001, 0.002, 0.004, 0.008, 0.016]  # TV weights tried (a log grid), each a per-frame solve without the held-back pixels
   holdout_fraction: 0.1      # of each captured view's pixels whose rays meet the hull: held back, the candidates scored by their residual there
   block_px: 4                # held back in tiles of this many pixels per side (1: lone pixels, which their fitted neighbours predict whatever the prior)
-  frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one)
+  frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one); the rounds: this many consecutive (>= 2) at the middle
   refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
+  max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
 projector:
@@ -60,7 +62,7 @@ velocity:                    # 3-D TV-L1 flow between consecutive frames (the u-
 temporal:                    # the 4-D solve over all frames: alternating u-step (flow, the velocity: settings) and x-step
   enabled: true              # needs two frames or more (one frame: off, with a log line)
   method: tomofluid          # tomofluid (PSART-TV + density consistency) | warp_and_project (the Zang et al. baseline: SART + warped neighbours)
-  outer_iterations: 2        # u-step + x-step rounds at most
+  outer_iterations: auto     # u-step + x-step rounds at most; auto: chosen by held-back pixels up to weight_choice.max_rounds (0 switches the 4-D solve off)
   sweeps: 10                 # x-step iterations per frame and round
   consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off)
   smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, at 300 photo-electrons too, 0: off)

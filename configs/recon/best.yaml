@@ -1,5 +1,6 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
-# sub-rays per pixel), three rounds of the 4-D solve and the finer flow. Keys not set here keep
+# sub-rays per pixel), up to three rounds of the 4-D solve (as many as the held-back pixels
+# favour, as in balanced) and the finer flow. Keys not set here keep
 # the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
 # balanced (50 had lost volume accuracy, measured before split Bregman converged;
 # docs/BENCHMARKS.md, the presets): at 300 photo-electrons it stops at 5, +1.33 / +0.72 dB
@@ -11,6 +12,8 @@ solver:
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: 0.002
+weight_choice:
+  max_rounds: 3              # temporal.outer_iterations: auto chooses 0 to 3 rounds
 projector:
   step_voxels: 0.5
   supersample: 2
@@ -26,7 +29,7 @@ velocity:
 temporal:
   enabled: true
   method: tomofluid
-  outer_iterations: 3
+  outer_iterations: auto     # chosen by held-back pixels, up to weight_choice.max_rounds (docs/reconstruction.md)
   sweeps: 15
   consistency_weight: 0.001
   warp_blend: 0.2

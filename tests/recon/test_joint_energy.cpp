@@ -224,6 +224,7 @@ TEST(JointEnergy, ReportYamlMatchesTheWrittenVolumesAndVelocities) {
   in.config.velocity = true;
   in.config.temporal.min_relative_change = 0.0;
   in.config.temporal.outer_iterations = 3;
+  in.config.temporal.outer_iterations_auto = false;  // the preset's choice, here a fixed count
   in.config.solver.relaxation = 0.25;  // the x-step's (the per-frame solve is split Bregman)
   in.config.temporal.warp_blend = 0.0;
   const ReconSummary summary = Reconstruct(in, dir / "out");

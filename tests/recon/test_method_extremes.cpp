@@ -36,7 +36,10 @@ struct Written {
 Written RunFullMethod(const std::string& rig_path, const std::string& recording_dir,
                       const std::string& out_dir, std::vector<std::string> overrides,
                       ReconSummary* summary = nullptr) {
-  overrides.insert(overrides.begin(), {"velocity.enabled=true", "novel_views.enabled=true"});
+  // Every term, every round: the preset's rounds are chosen by held-back pixels, which may
+  // switch the 4-D solve off on a scene (temporal.outer_iterations auto).
+  overrides.insert(overrides.begin(), {"velocity.enabled=true", "novel_views.enabled=true",
+                                       "temporal.outer_iterations=2"});
   ReconInputs in;
   in.rig_path = rig_path;
   in.rig = calib::LoadRig(rig_path);

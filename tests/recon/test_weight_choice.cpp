@@ -14,6 +14,7 @@
 #include "test_helpers.hpp"
 #include "tomofluid/recon/config.hpp"
 #include "tomofluid/recon/reconstruct.hpp"
+#include "tomofluid/recon/temporal.hpp"
 #include "tomofluid/recon/visual_hull.hpp"
 #include "tomofluid/recon/weight_choice.hpp"
 #include "tomofluid/synth/phantoms.hpp"
@@ -385,6 +386,152 @@ TEST(WeightChoice, ReportYamlHoldsTheChosenIterations) {
   EXPECT_TRUE(std::isfinite(w["training_noise"].as<double>()));
   EXPECT_EQ(report["config"]["solver"]["iterations"].as<int>(), chosen);
   for (const YAML::Node& f : report["frames"]) EXPECT_LE(f["iterations"].as<int>(), chosen);
+}
+
+// --- temporal.outer_iterations auto --------------------------------------------------------------
+
+// Three frames of the ball + box with the ball moving 1.5 voxels a frame along x, noise as
+// BallBox's (per frame its own draw), each frame with its own hull.
+struct MovingBallBox {
+  Grid grid = Grid::Centred(32, 32, 32, 0.002);
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  std::vector<Volume> truth;
+  std::vector<std::vector<cv::Mat>> images;
+  std::vector<std::vector<uint8_t>> hulls;
+  explicit MovingBallBox(double noise) {
+    std::mt19937 rng(13);
+    for (int t = 0; t < 3; ++t) {
+      const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.003 * t - 0.003, 0.002, -0.006),
+                                      0.018, 50.0);
+      const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
+                                    Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
+      Volume v(grid);
+      for (std::size_t i = 0; i < v.data.size(); ++i) v.data[i] = ball.data[i] + box.data[i];
+      std::vector<cv::Mat> im = RenderFine(grid, cameras, v);
+      std::vector<cv::Mat> silhouettes;
+      for (cv::Mat& m : im) {
+        double peak;
+        cv::minMaxLoc(m, nullptr, &peak);
+        std::normal_distribution<float> n(0.0f, float(noise * peak));
+        if (noise > 0.0)
+          for (int i = 0; i < int(m.total()); ++i) m.ptr<float>()[i] += n(rng);
+        silhouettes.push_back(Silhouette(m, {}));
+      }
+      hulls.push_back(VisualHull(grid, cameras, silhouettes));
+      truth.push_back(std::move(v));
+      images.push_back(std::move(im));
+    }
+  }
+  std::vector<WeightChoiceFrame> Frames() const {
+    std::vector<WeightChoiceFrame> f;
+    for (int t = 0; t < 3; ++t) f.push_back({&images[t], nullptr, &hulls[t], 3, t});
+    return f;
+  }
+  // Mean volume PSNR against the truth after `rounds` rounds of the 4-D solve (0: the per-frame
+  // solves) on every pixel.
+  double PsnrAfter(const Projector& p, const SolverOptions& o, TemporalOptions temporal,
+                   int rounds) const {
+    std::vector<Volume> x;
+    std::vector<FrameData> data;
+    for (int t = 0; t < 3; ++t) {
+      x.push_back(Solve(p, images[t], o, &hulls[t], nullptr, nullptr, {}, {}));
+      data.push_back({images[t], hulls[t], {}, -1});
+    }
+    if (rounds > 0) {
+      temporal.outer_iterations = rounds;
+      temporal.min_relative_change = 0.0;
+      SolveTemporal(p, data, o, temporal, VolumeFlowOptions{}, &x, nullptr, nullptr);
+    }
+    double sum = 0.0;
+    for (int t = 0; t < 3; ++t) sum += VolumePsnr(x[t], truth[t]);
+    return sum / 3.0;
+  }
+};
+
+// balanced's 4-D solve (configs/recon/balanced.yaml).
+TemporalOptions BalancedTemporal() {
+  TemporalOptions t;
+  t.enabled = true;
+  t.outer_iterations = 2;
+  t.sweeps = 10;
+  t.consistency_weight = 0.001;
+  t.warp_blend = 0.2;
+  t.flow_level = 1;
+  t.min_relative_change = 0.0;
+  return t;
+}
+
+// The rounds chosen on held-back pixels come within 0.3 dB volume PSNR of the best count of the
+// bound judged against the truth (which the choice never sees), noise-free and at 10 % noise;
+// the scores are the held-back residual before the first round and after each, the chosen count
+// the least of them.
+TEST(TemporalChoice, ChosenRoundsAreNearTheOracle) {
+  const SolverOptions o = Balanced();
+  const TemporalOptions temporal = BalancedTemporal();
+  for (double noise : {0.0, 0.1}) {
+    SCOPED_TRACE(noise);
+    const MovingBallBox s(noise);
+    const Projector p(s.grid, s.cameras, {});
+    const TemporalChoice c =
+        ChooseTemporalRounds(p, s.Frames(), o, temporal, VolumeFlowOptions{}, {});
+    ASSERT_TRUE(c.ran) << c.reason;
+    ASSERT_EQ(c.scores.size(), 3u);
+    EXPECT_EQ(c.max_rounds, 2);
+    EXPECT_EQ(c.frames, (std::vector<int64_t>{0, 1, 2}));
+    EXPECT_EQ(c.chosen_rounds,
+              int(std::min_element(c.scores.begin(), c.scores.end()) - c.scores.begin()));
+    std::vector<double> psnr;
+    for (int r = 0; r <= 2; ++r) psnr.push_back(s.PsnrAfter(p, o, temporal, r));
+    const double oracle = *std::max_element(psnr.begin(), psnr.end());
+    std::printf("noise %.2f: held-back scores %.4g / %.4g / %.4g (floor %.4g), chosen %d; volume "
+                "PSNR after 0 / 1 / 2 rounds %.2f / %.2f / %.2f dB\n",
+                noise, c.scores[0], c.scores[1], c.scores[2], c.noise_floor, c.chosen_rounds,
+                psnr[0], psnr[1], psnr[2]);
+    EXPECT_GT(psnr[std::size_t(c.chosen_rounds)], oracle - 0.3);
+  }
+}
+
+// Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
+// config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
+// rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
+// a beam of 100 photons a pixel, where they raise it (0 rounds).
+TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
+  for (const double photons : {0.0, 100.0}) {
+    SCOPED_TRACE(photons);
+    const tomofluid::testing::TempDir dir("tomofluid-rounds-choice");
+    SynthOptions synth = testing::SmallPlumeOptions(3);
+    synth.photons = photons;
+    Synthesize(synth, dir / "synth");
+    const ReconInputs in = testing::RunInputs(
+        dir / "synth/rig.yaml", dir / "synth/recording",
+        ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml"));
+    ASSERT_TRUE(in.config.temporal.outer_iterations_auto);  // the preset's
+    const ReconSummary summary = Reconstruct(in, dir / "out");
+    ASSERT_TRUE(summary.temporal_choice);
+    ASSERT_TRUE(summary.temporal_choice->ran) << summary.temporal_choice->reason;
+    const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
+    const YAML::Node c = report["temporal_choice"];
+    ASSERT_TRUE(c) << "no temporal_choice in report.yaml";
+    EXPECT_EQ(c["parameter"].as<std::string>(), "temporal.outer_iterations");
+    EXPECT_EQ(c["max_rounds"].as<int>(), 2);
+    EXPECT_EQ(c["frames"].size(), 3u);
+    EXPECT_GT(c["held_out_pixels"].as<int64_t>(), 0);
+    const std::vector<double> scores = c["scores"].as<std::vector<double>>();
+    ASSERT_GE(scores.size(), 2u);
+    ASSERT_LE(scores.size(), 3u);
+    const int chosen = c["chosen_rounds"].as<int>();
+    EXPECT_EQ(chosen, int(std::min_element(scores.begin(), scores.end()) - scores.begin()));
+    EXPECT_EQ(chosen, photons > 0 ? 0 : 2);
+    const YAML::Node t = report["config"]["temporal"];
+    if (chosen == 0) {
+      EXPECT_FALSE(t["enabled"].as<bool>());
+      EXPECT_FALSE(report["temporal"]);
+    } else {
+      EXPECT_TRUE(t["enabled"].as<bool>());
+      EXPECT_EQ(t["outer_iterations"].as<int>(), chosen);
+      EXPECT_LE(report["temporal"]["outer_iterations"].size(), std::size_t(chosen));
+    }
+  }
 }
 
 }  // namespace

@@ -129,6 +129,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("patience", c.weight_choice.patience);
   v.Key("stop_within_noise", c.weight_choice.stop_within_noise);
   v.Key("max_iterations", c.weight_choice.max_iterations);
+  v.Key("max_rounds", c.weight_choice.max_rounds);
   v.EndSection();
   v.Section("projector");
   v.Key("step_voxels", c.projector.step_voxels);
@@ -163,7 +164,7 @@ void VisitConfig(C& c, V& v) {
   v.Section("temporal");
   v.Key("enabled", c.temporal.enabled);
   v.Key("method", c.temporal.method);
-  v.Key("outer_iterations", c.temporal.outer_iterations);
+  v.Key("outer_iterations", OrAuto(c.temporal.outer_iterations, c.temporal.outer_iterations_auto));
   v.Key("sweeps", c.temporal.sweeps);
   v.Key("consistency_weight", c.temporal.consistency_weight);
   v.Key("smoothness_weight", c.temporal.smoothness_weight);

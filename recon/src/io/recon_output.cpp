@@ -115,6 +115,24 @@ void EmitInput(YAML::Emitter& out, const InputReport& input) {
   out << YAML::EndMap;
 }
 
+// temporal.outer_iterations auto (weight_choice.hpp): `temporal_choice`, the rounds chosen and
+// the held-back score before the first round and after each.
+void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
+  out << YAML::Key << "temporal_choice" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "parameter" << YAML::Value << "temporal.outer_iterations";
+  out << YAML::Key << "rule" << YAML::Value << "holdout_cross_validation";
+  out << YAML::Key << "chosen_rounds" << YAML::Value << c.chosen_rounds;
+  out << YAML::Key << "max_rounds" << YAML::Value << c.max_rounds;
+  out << YAML::Key << "ran" << YAML::Value << c.ran;
+  if (!c.reason.empty()) out << YAML::Key << "reason" << YAML::Value << c.reason;
+  out << YAML::Key << "frames" << YAML::Value << YAML::Flow << c.frames;
+  out << YAML::Key << "held_out_pixels" << YAML::Value << c.held_out_pixels;
+  out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
+  out << YAML::Key << "scores" << YAML::Value << YAML::Flow << c.scores;
+  out << YAML::Key << "seconds" << YAML::Value << c.seconds;
+  out << YAML::EndMap;
+}
+
 // solver.tv_weight / solver.iterations auto (weight_choice.hpp): `weight_choice`, the chosen
 // values and their evidence.
 void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
@@ -180,6 +198,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "pixel_binning" << YAML::Value << YAML::Flow << summary.pixel_binning;
   EmitInput(out, summary.input);
   if (summary.weight_choice) EmitWeightChoice(out, *summary.weight_choice);
+  if (summary.temporal_choice) EmitTemporalChoice(out, *summary.temporal_choice);
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||
       !summary.windows.empty()) {

@@ -379,6 +379,10 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   const auto t_start = std::chrono::steady_clock::now();
   // The run's own copy: solver.tv_weight auto is replaced by the chosen weight below.
   ReconInputs in = given;
+  // temporal.outer_iterations auto: its bound stands in for the rounds until the choice (the
+  // windows' halo, the memory plan).
+  if (in.config.temporal.outer_iterations_auto && in.config.weight_choice.max_rounds > 0)
+    in.config.temporal.outer_iterations = in.config.weight_choice.max_rounds;
   const Ranks& ranks = StartRanks();
   const bool first_rank = ranks.rank == 0;
   const ReconConfig& cfg = in.config;
@@ -405,7 +409,7 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm{}", frames.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3,
                ranks.size > 1 ? fmt::format(", rank {} of {}", ranks.rank, ranks.size) : "");
-  const RunSwitches on = DecideSwitches(cfg, frames.size());
+  RunSwitches on = DecideSwitches(cfg, frames.size());
   // The first rank creates the folder (or refuses an earlier run, or replaces it); the others
   // read its records once it did, and all have read them before any rank records a window.
   const std::string plan = RunPlan(in, frames, on, memory.window_frames);
@@ -431,6 +435,17 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
     in.config.solver.iterations = summary.weight_choice->chosen_iterations;
     in.config.solver.tv_weight_auto = false;
     in.config.solver.iterations_auto = false;
+  }
+  if (on.temporal && cfg.temporal.outer_iterations_auto) {
+    summary.temporal_choice = ChooseRounds(views, recording, frames, cfg);
+    const int rounds = summary.temporal_choice->chosen_rounds;
+    in.config.temporal.outer_iterations_auto = false;
+    if (rounds > 0) {
+      in.config.temporal.outer_iterations = rounds;
+    } else {  // no round: the per-frame volumes as they are, frame by frame
+      in.config.temporal.enabled = false;
+      on.temporal = false;
+    }
   }
   summary.projector_kernel = views.solve().KernelName();
   summary.pixel_binning = views.binning();

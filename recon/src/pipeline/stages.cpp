@@ -340,23 +340,52 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
 
 // --- weights the data chooses ------------------------------------------------------------------
 
+namespace {
+
+// Frames loaded as the per-frame solves load them, as the choices see them, with the solver
+// settings and the frames' view weights.
+struct ChoiceFrames {
+  std::vector<FrameResult> loaded;
+  std::vector<WeightChoiceFrame> frames;
+  SolverOptions solver;
+};
+
+ChoiceFrames LoadChoiceFrames(ViewStage& stage, const capture::RecordingReader& recording,
+                              const std::vector<int64_t>& which, const ReconConfig& cfg) {
+  ChoiceFrames c;
+  for (int64_t frame : which) c.loaded.push_back(LoadFrame(stage, recording, frame, cfg));
+  for (const FrameResult& f : c.loaded)
+    c.frames.push_back({&f.data.images, &f.data.pixel_weights,
+                        cfg.use_visual_hull ? &f.data.hull : nullptr, f.data.captured_views,
+                        f.report.frame_index});
+  c.solver = cfg.solver;
+  if (!c.loaded.empty() && !c.loaded.front().view_weights.empty())
+    c.solver.view_weights = c.loaded.front().view_weights;
+  return c;
+}
+
+}  // namespace
+
 WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,
                            const std::vector<int64_t>& frames, const ReconConfig& cfg) {
   const std::size_t n = std::min<std::size_t>(std::size_t(cfg.weight_choice.frames), frames.size());
-  std::vector<FrameResult> loaded;
-  for (std::size_t k = 0; k < n; ++k)
-    loaded.push_back(
-        LoadFrame(stage, recording, frames[(2 * k + 1) * frames.size() / (2 * n)], cfg));
-  std::vector<WeightChoiceFrame> choice_frames;
-  for (const FrameResult& f : loaded)
-    choice_frames.push_back({&f.data.images, &f.data.pixel_weights,
-                             cfg.use_visual_hull ? &f.data.hull : nullptr, f.data.captured_views,
-                             f.report.frame_index});
-  SolverOptions solver = cfg.solver;
-  if (!loaded.empty() && !loaded.front().view_weights.empty())
-    solver.view_weights = loaded.front().view_weights;
-  return ChooseSolveSettings(stage.solve(), choice_frames, solver, cfg.weight_choice,
+  std::vector<int64_t> which;
+  for (std::size_t k = 0; k < n; ++k) which.push_back(frames[(2 * k + 1) * frames.size() / (2 * n)]);
+  const ChoiceFrames c = LoadChoiceFrames(stage, recording, which, cfg);
+  return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
                              cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
+}
+
+TemporalChoice ChooseRounds(ViewStage& stage, const capture::RecordingReader& recording,
+                            const std::vector<int64_t>& frames, const ReconConfig& cfg) {
+  const std::size_t n = std::min(std::max<std::size_t>(std::size_t(cfg.weight_choice.frames), 2),
+                                 frames.size());
+  const std::size_t first = (frames.size() - n) / 2;
+  const ChoiceFrames c = LoadChoiceFrames(
+      stage, recording, std::vector<int64_t>(frames.begin() + first, frames.begin() + first + n),
+      cfg);
+  return ChooseTemporalRounds(stage.solve(), c.frames, c.solver, cfg.temporal, cfg.flow,
+                              cfg.weight_choice);
 }
 
 // --- 4-D solve ---------------------------------------------------------------------------------

@@ -201,6 +201,12 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
 WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& recording,
                            const std::vector<int64_t>& frames, const ReconConfig& config);
 
+// temporal.outer_iterations auto: ChooseTemporalRounds (weight_choice.hpp) on
+// weight_choice.frames consecutive frames (at least 2) at the middle of the run, loaded as the
+// per-frame solves load them; `config`'s solver settings are the chosen ones.
+TemporalChoice ChooseRounds(ViewStage& views, const capture::RecordingReader& recording,
+                            const std::vector<int64_t>& frames, const ReconConfig& config);
+
 // --- 4-D solve ---------------------------------------------------------------------------------
 
 // The 4-D solve over the frames' first volumes (replaced by its result), on the solve

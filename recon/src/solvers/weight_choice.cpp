@@ -28,6 +28,8 @@ std::string WeightChoiceOptions::Check() const {
                        max_iterations);
   if (patience < 0 || patience > 100000)
     return fmt::format("weight_choice.patience = {}, expected in [0, 100000]", patience);
+  if (max_rounds < 0 || max_rounds > 1000)
+    return fmt::format("weight_choice.max_rounds = {}, expected in [0, 1000]", max_rounds);
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
@@ -352,6 +354,82 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                choose_iterations ? fmt::format(", {} iterations", choice.chosen_iterations) : "",
                scores, choose_iterations ? "@iterations" : "", choice.held_out_pixels,
                frames.size(), choice.noise_floor);
+  return done("");
+}
+
+TemporalChoice ChooseTemporalRounds(const Projector& projector,
+                                    const std::vector<WeightChoiceFrame>& frames,
+                                    const SolverOptions& solver, const TemporalOptions& temporal,
+                                    const VolumeFlowOptions& flow,
+                                    const WeightChoiceOptions& options) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  const auto t0 = std::chrono::steady_clock::now();
+  TemporalChoice choice;
+  choice.max_rounds = options.max_rounds > 0 ? options.max_rounds : temporal.outer_iterations;
+  choice.chosen_rounds = choice.max_rounds;
+  auto done = [&](std::string reason) {
+    choice.reason = std::move(reason);
+    choice.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!choice.ran)
+      spdlog::warn("recon: temporal.outer_iterations auto: kept {} ({})", choice.chosen_rounds,
+                   choice.reason);
+    return choice;
+  };
+  if (frames.size() < 2) return done("fewer than two frames to choose on");
+  std::vector<HeldOut> held;
+  std::vector<FrameData> data;
+  std::vector<Volume> x;
+  for (const WeightChoiceFrame& f : frames) {
+    if (!f.images || int(f.images->size()) != projector.num_views())
+      throw std::invalid_argument(
+          "ChooseTemporalRounds: a frame without one image per projector view");
+    held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
+    const HeldOut& h = held.back();
+    if (h.count == 0)
+      return done("no pixel to hold back (the rays of no captured pixel meet the hull)");
+    choice.frames.push_back(f.frame_index);
+    for (std::size_t v = 0; v < h.pixels.size(); ++v) {
+      const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], h.seen[v]);
+      for (float w : h.score_weight[v]) choice.noise_floor += w * sigma * sigma;
+    }
+    const bool has_hull = f.hull && !f.hull->empty();
+    SolverOptions o = solver;
+    o.pixel_weights = h.training;
+    x.push_back(Solve(projector, *f.images, o, has_hull ? f.hull : nullptr, nullptr, nullptr, {}, {}));
+    FrameData d;
+    d.images = *f.images;
+    if (has_hull) d.hull = *f.hull;
+    d.pixel_weights = h.training;
+    d.captured_views = f.captured_views > 0 ? f.captured_views : -1;
+    data.push_back(std::move(d));
+  }
+  choice.held_out_pixels = held.front().count;
+  auto score = [&](const std::vector<Volume>& volumes) {
+    double sum = 0.0;
+    for (std::size_t k = 0; k < frames.size(); ++k)
+      sum += Score(projector, frames[k], held[k], volumes[k]);
+    return sum;
+  };
+  choice.scores.push_back(score(x));
+  TemporalOptions rounds = temporal;
+  rounds.outer_iterations = choice.max_rounds;
+  rounds.joint_energy = false;  // only the held-back score is wanted here
+  SolveTemporal(projector, data, solver, rounds, flow, &x, nullptr, nullptr,
+                [&](int, const std::vector<Volume>& volumes) {
+                  choice.scores.push_back(score(volumes));
+                });
+  const auto least = std::min_element(choice.scores.begin(), choice.scores.end());
+  if (!std::isfinite(*least)) return done("the held-back residual is not finite");
+  choice.ran = true;
+  choice.chosen_rounds = int(least - choice.scores.begin());
+  std::string scores;
+  for (std::size_t k = 0; k < choice.scores.size(); ++k)
+    scores += fmt::format(" {}:{:.4g}", k, choice.scores[k]);
+  spdlog::info("recon: temporal.outer_iterations auto: {} round(s) of{} (rounds:held-back "
+               "residual, {} pixels of {} frame(s), noise floor {:.4g}){}",
+               choice.chosen_rounds, scores, choice.held_out_pixels, frames.size(),
+               choice.noise_floor,
+               choice.chosen_rounds == 0 ? "; the 4-D solve is off" : "");
   return done("");
 }
 

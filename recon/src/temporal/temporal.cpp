@@ -192,7 +192,8 @@ JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<Fr
 void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
                    const SolverOptions& sart, const TemporalOptions& options,
                    const VolumeFlowOptions& flow, std::vector<Volume>* x,
-                   std::vector<VectorVolume>* flows_out, TemporalReport* report) {
+                   std::vector<VectorVolume>* flows_out, TemporalReport* report,
+                   const RoundCallback& on_round) {
   using Clock = std::chrono::steady_clock;
   for (const std::string& e : {options.Check(), sart.Check(), flow.Check()})
     if (!e.empty()) throw std::invalid_argument(e);
@@ -340,6 +341,7 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         TemporalMethodName(options.method), k + 1, it.data_residual, it.total_variation,
         it.consistency, it.relative_change, energy, it.flow_s, it.x_step_s, energy_s);
     rep.outer.push_back(it);
+    if (on_round) on_round(k + 1, *x);
     if (options.min_relative_change > 0.0 && it.relative_change < options.min_relative_change) {
       rep.stop_reason = "relative_change";
       break;

@@ -80,6 +80,7 @@ struct ReconSummary {
   // solver.tv_weight auto: the choice and its evidence (config.solver.tv_weight is then the
   // chosen value for every solve of the run).
   std::optional<WeightChoice> weight_choice;
+  std::optional<TemporalChoice> temporal_choice;  // temporal.outer_iterations auto
 };
 
 // Called after every frame (done, total) and after every sweep inside a frame.

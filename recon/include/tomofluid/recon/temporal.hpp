@@ -26,6 +26,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -52,6 +53,9 @@ struct TemporalOptions {
   bool enabled = false;
   TemporalMethod method = TemporalMethod::kTomofluid;
   int outer_iterations = 2;          // u-step + x-step rounds at most
+  // temporal.outer_iterations auto: the rounds (0: none) chosen on held-back pixels
+  // (ChooseTemporalRounds, weight_choice.hpp) before the run; outer_iterations is then replaced.
+  bool outer_iterations_auto = false;
   int sweeps = 10;                   // x-step iterations (PSART or SART sweeps) per frame
   // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
   // the mean column sum (as PsartTvOptions::tv_weight; AnchorTerm); 0 switches the term off. The
@@ -189,9 +193,13 @@ JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<Fr
 // alpha; iterations is replaced by sweeps). flows_out (optional): the T - 1 flows (voxels per
 // frame, u_t from x_t to x_t+1) recomputed on the final volumes. A single frame has no temporal
 // terms: x is left as it is (stop_reason "single_frame").
+// Called after each round's x-step with the round (1, 2, ...) and the volumes.
+using RoundCallback = std::function<void(int round, const std::vector<Volume>& x)>;
+
 void SolveTemporal(const Projector& projector, const std::vector<FrameData>& frames,
                    const SolverOptions& sart, const TemporalOptions& options,
                    const VolumeFlowOptions& flow, std::vector<Volume>* x,
-                   std::vector<VectorVolume>* flows_out, TemporalReport* report);
+                   std::vector<VectorVolume>* flows_out, TemporalReport* report,
+                   const RoundCallback& on_round = {});
 
 }  // namespace tomofluid::recon

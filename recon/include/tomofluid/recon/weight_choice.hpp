@@ -32,6 +32,7 @@
 
 #include "tomofluid/recon/projector.hpp"
 #include "tomofluid/recon/sart.hpp"
+#include "tomofluid/recon/temporal.hpp"
 
 namespace tomofluid::recon {
 
@@ -60,6 +61,9 @@ struct WeightChoiceOptions {
   // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
   // `iterations: auto` in a file leaves at its base's; a preset sets it here).
   int max_iterations = 0;
+  // temporal.outer_iterations auto: the bound of the 4-D solve's rounds tried (0:
+  // temporal.outer_iterations' number).
+  int max_rounds = 0;
   std::string Check() const;
 };
 
@@ -144,5 +148,34 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                                  const std::vector<WeightChoiceFrame>& frames,
                                  const SolverOptions& solver, const WeightChoiceOptions& options,
                                  bool choose_weight, bool choose_iterations);
+
+// temporal.outer_iterations auto (issue 14, "switch a prior off where the data says it does not
+// help"): how many rounds of the 4-D solve (0: none, the per-frame volumes as they are) the
+// held-back pixels favour. On `frames`, consecutive frames of the run, the same pixels are held
+// back as above; each frame is solved alone without them (`solver`, its weight and iterations
+// already chosen), then SolveTemporal runs up to `max_rounds` rounds on those volumes with the
+// held-back pixels left out of its data term too. The held-back residual (summed over the
+// frames) is scored before the first round and after each; the count of least score wins
+// (0 on a tie). On noisy views the rounds' extra data sweeps fit the noise, and the score rises.
+struct TemporalChoice {
+  bool ran = false;    // false: nothing chosen (reason), chosen_rounds is max_rounds
+  std::string reason;  // why not, or ""
+  std::vector<int64_t> frames;
+  int64_t held_out_pixels = 0;  // per frame, over the captured views
+  // scores[0]: after the per-frame solves; scores[k]: after round k (fewer where the rounds
+  // stopped on temporal.min_relative_change).
+  std::vector<double> scores;
+  double noise_floor = 0.0;  // as WeightChoice::noise_floor, summed over the frames
+  int max_rounds = 0;
+  int chosen_rounds = 0;
+  double seconds = 0.0;
+};
+
+// frames: consecutive frames (at least 2), as WeightChoiceFrame; temporal.enabled is assumed.
+TemporalChoice ChooseTemporalRounds(const Projector& projector,
+                                    const std::vector<WeightChoiceFrame>& frames,
+                                    const SolverOptions& solver, const TemporalOptions& temporal,
+                                    const VolumeFlowOptions& flow,
+                                    const WeightChoiceOptions& options);
 
 }  // namespace tomofluid::recon
