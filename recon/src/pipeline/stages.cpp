@@ -370,7 +370,8 @@ WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& rec
                            const std::vector<int64_t>& frames, const ReconConfig& cfg) {
   const std::size_t n = std::min<std::size_t>(std::size_t(cfg.weight_choice.frames), frames.size());
   std::vector<int64_t> which;
-  for (std::size_t k = 0; k < n; ++k) which.push_back(frames[(2 * k + 1) * frames.size() / (2 * n)]);
+  for (std::size_t k = 0; k < n; ++k)
+    which.push_back(frames[(2 * k + 1) * frames.size() / (2 * n)]);
   const ChoiceFrames c = LoadChoiceFrames(stage, recording, which, cfg);
   return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
                              cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);

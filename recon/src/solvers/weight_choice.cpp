@@ -395,7 +395,8 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     const bool has_hull = f.hull && !f.hull->empty();
     SolverOptions o = solver;
     o.pixel_weights = h.training;
-    x.push_back(Solve(projector, *f.images, o, has_hull ? f.hull : nullptr, nullptr, nullptr, {}, {}));
+    x.push_back(
+        Solve(projector, *f.images, o, has_hull ? f.hull : nullptr, nullptr, nullptr, {}, {}));
     FrameData d;
     d.images = *f.images;
     if (has_hull) d.hull = *f.hull;
@@ -418,8 +419,9 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
                 [&](int, const std::vector<Volume>& volumes) {
                   choice.scores.push_back(score(volumes));
                 });
+  for (double score : choice.scores)
+    if (!std::isfinite(score)) return done("the held-back residual is not finite");
   const auto least = std::min_element(choice.scores.begin(), choice.scores.end());
-  if (!std::isfinite(*least)) return done("the held-back residual is not finite");
   choice.ran = true;
   choice.chosen_rounds = int(least - choice.scores.begin());
   std::string scores;
