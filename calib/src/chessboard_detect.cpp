@@ -8,6 +8,7 @@
 
 #include <fmt/format.h>
 #include <mrgingham/mrgingham.hh>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "calib_internal.hpp"
@@ -95,6 +96,51 @@ void RefineChessboardCorners(const cv::Mat& gray, int n,
 
 }  // namespace
 
+namespace {
+
+// opencv_fallback: cv::findChessboardCornersSB's N x N corners in mrgingham's order. OpenCV
+// returns the grid in any of its 8 symmetries; the one kept has its first row running left to
+// right and more horizontal than not, and of those its first corner nearest the image's
+// top-left (the rule tools/bench/chessboard_reference.py labels OpenCV's corners with).
+bool FindWithOpenCv(const cv::Mat& gray, int n, std::vector<mrgingham::PointDouble>* points) {
+  std::vector<cv::Point2f> found;
+  if (!cv::findChessboardCornersSB(gray, cv::Size(n, n), found,
+                                   cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_EXHAUSTIVE |
+                                       cv::CALIB_CB_ACCURACY) ||
+      static_cast<int>(found.size()) != n * n)
+    return false;
+  // The grid as g(r, c) under each symmetry: rotate k quarter turns, then maybe transpose.
+  auto at = [&](int k, bool transpose, int r, int c) {
+    if (transpose) std::swap(r, c);
+    for (int i = 0; i < k; ++i) {  // numpy's rot90: out[r][c] = in[c][n - 1 - r]
+      const int rr = c, cc = n - 1 - r;
+      r = rr, c = cc;
+    }
+    return found[r * n + c];
+  };
+  int best_k = -1;
+  bool best_t = false;
+  for (int k = 0; k < 4; ++k) {
+    for (bool t : {false, true}) {
+      const cv::Point2f step = at(k, t, 0, 1) - at(k, t, 0, 0);
+      if (!(step.x > 0 && std::abs(step.x) >= std::abs(step.y))) continue;
+      const cv::Point2f first = at(k, t, 0, 0);
+      if (best_k < 0 || first.x + first.y < at(best_k, best_t, 0, 0).x + at(best_k, best_t, 0, 0).y)
+        best_k = k, best_t = t;
+    }
+  }
+  if (best_k < 0) return false;
+  points->clear();
+  for (int r = 0; r < n; ++r)
+    for (int c = 0; c < n; ++c) {
+      const cv::Point2f p = at(best_k, best_t, r, c);
+      points->push_back({p.x, p.y});
+    }
+  return true;
+}
+
+}  // namespace
+
 BoardDetection DetectChessboard(const Board& board, const cv::Mat& gray,
                                 const ChessboardDetectOptions& options, double edge_margin_px) {
   if (!board.IsChessboard()) {
@@ -143,6 +189,7 @@ BoardDetection DetectChessboard(const Board& board, const cv::Mat& gray,
   };
   bool found = find(options.clahe);
   if (!found && options.clahe && options.retry_without_clahe) found = find(false);
+  if (!found && options.opencv_fallback) found = FindWithOpenCv(gray, n, &points);
 
   if (found && options.cross_window) RefineChessboardCorners(gray, n, &points);
   BoardDetection detection;

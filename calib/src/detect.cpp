@@ -50,7 +50,8 @@ std::string DetectOptions::Check() const {
 // 3: Kalibr X-junctions in a cross window from 1 px of blur on.
 // 4: chessboard corners refined by the cross window.
 // 5: the edge fit past apriltag_grid's L-corners (wedges, parallelogram modules).
-constexpr int kDetectorRevision = 5;
+// 6: chessboards mrgingham misses found by OpenCV's findChessboardCornersSB.
+constexpr int kDetectorRevision = 6;
 
 std::string DetectOptions::CacheKey() const {
   static const char* const kRefiners[] = {"edge_fit", "edge_balance", "corner_subpix",

@@ -45,8 +45,8 @@ const std::string kDir = std::string(TOMOFLUID_SOURCE_DIR) + "/tests/data/chessb
 
 struct Photo {
   std::string file;  // under the camera's folder
-  // Whether we find the board today (a floor against regressions; the target is: wherever the
-  // reference does).
+  // Whether we find the board today (a floor against regressions, also where the reference
+  // does not: lifecam img12).
   bool found_now;
 };
 
@@ -58,7 +58,7 @@ struct Camera {
 std::vector<Camera> Cameras() {
   return {{"lifecam-1280",
            {{"img0.png", true}, {"img2.png", true}, {"img4.png", true}, {"img6.png", true},
-            {"img8.png", true}, {"img10.png", false}, {"img12.png", true}}},
+            {"img8.png", true}, {"img10.png", true}, {"img12.png", true}}},
           {"picam-640",
            {{"img1.jpg", true}, {"img3.jpg", true}, {"img5.jpg", true}, {"img7.jpg", true},
             {"img9.jpg", true}, {"img11.jpg", true}, {"img13.jpg", true}, {"img15.jpg", true},
@@ -155,8 +155,9 @@ const std::vector<Measured>& AllMeasured() {
         EXPECT_FALSE(gray.empty()) << path << ": cannot read";
         if (gray.empty()) continue;
         m.ours = DetectBoard(board, gray).corners;
-        ChessboardDetectOptions clahe_only;
+        ChessboardDetectOptions clahe_only;  // mrgingham alone, with CLAHE
         clahe_only.retry_without_clahe = false;
+        clahe_only.opencv_fallback = false;
         m.clahe_found = !DetectChessboard(board, gray, clahe_only, DetectOptions{}.edge_margin_px)
                              .corners.empty();
         m.reference = ReadReference(path + ".opencv.txt");
@@ -191,8 +192,8 @@ const std::vector<Measured>& AllMeasured() {
 // Levels reached on the vendored images (docs/BENCHMARKS.md, "Chessboard photographs"), each
 // with a margin for the two detectors' noise.
 // ours - reference, corner by corner: 0.29-0.39 px RMS per image on the Pi camera, 0.61-0.92 px
-// on the LifeCam, 0.553 px over all (mrgingham's own corners: 0.24-0.62, 0.408). The two
-// disagree by more than either's local residual (ours 0.06-0.32 px, the reference's
+// on the LifeCam, 0.568 px over all 19 (mrgingham's own corners: 0.24-0.62, 0.408 over 18). The
+// two disagree by more than either's local residual (ours 0.06-0.32 px, the reference's
 // 0.16-0.47): the scenes (a phone screen's pixels under the LifeCam, JPEG at 640 x 480) leave
 // corners that each detector places its own way. Since the cross window
 // (ChessboardDetectOptions::cross_window) the LifeCam's corners differ from the reference's by
@@ -207,26 +208,26 @@ constexpr double kAgreementPooledRms_px = 0.6;
 // worst 1.62 px.
 constexpr double kAgreementMax_px = 4.0;
 // Homography residuals pooled over each camera's images that both found, ours / reference:
-// measured 0.412 / 0.732 (LifeCam / Pi camera) locally, 0.912 / 0.864 over the board (with
+// measured 0.405 / 0.732 (LifeCam / Pi camera) locally, 0.894 / 0.864 over the board (with
 // mrgingham's own corners: 0.865 / 1.034 and 0.937 / 1.037).
 constexpr double kLocalResidualRatio = 0.85;
 constexpr double kGlobalResidualRatio = 0.95;
 // The full solve's RMS over every corner (no outlier rejection) on the images both found, ours
-// / reference, LENSMODEL_OPENCV4: measured 0.892 / 0.827 (mrgingham's own corners 0.933 /
+// / reference, LENSMODEL_OPENCV4: measured 0.898 / 0.827 (mrgingham's own corners 0.933 /
 // 1.042).
 constexpr double kSolveResidualRatio = 0.95;
 // Image by image the full solve's residual measures the corners only where the model fits the
 // lens. OPENCV4 does not fit the LifeCam at the imager's edges: 7.0 px at img0's top-left
 // corner, where the two detectors agree within 0.6 px; there the misfit decides (img0 ours
-// 1.165x the reference's, every other image 0.56-0.89x, the Pi camera's 0.71-0.95x). The
+// 1.172x the reference's, every other image 0.57-0.95x, the Pi camera's 0.71-0.95x). The
 // image-by-image criterion is asserted with a splined model, kSplined, which does fit: image by
-// image ours / reference 0.35-0.72 (LifeCam), 0.65-0.84 (Pi camera).
+// image ours / reference 0.44-0.74 (LifeCam), 0.65-0.84 (Pi camera).
 constexpr const char* kSplined = "LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=10_Ny=6_fov_x_deg=80";
 constexpr double kSolveImageResidualRatio = 1.0;
 // The model fits where its pooled residual norm is within this factor of the corners' own local
 // homography residual (lens-free; each 4 x 4 block's homography takes 8 of its 32 coordinates,
-// so noise alone leaves 0.87 of it): with kSplined measured 1.61 (LifeCam) and 1.07 (Pi
-// camera), with OPENCV4 5.48 and 1.36.
+// so noise alone leaves 0.87 of it): with kSplined measured 1.82 (LifeCam) and 1.07 (Pi
+// camera), with OPENCV4 5.47 and 1.36.
 constexpr double kFitsTheLensFactor = 2.0;
 // Issue 13: the solve drops at most 1 % of real corners, unless the independent detector's
 // corners are dropped too; then at most 1 % more of ours than of its.
@@ -243,11 +244,12 @@ TEST(ChessboardPhotos, FoundWhereTheIndependentDetectorFindsIt) {
     if (m.clahe_found) {
       EXPECT_TRUE(m.ours_found);
     }
-    ours += m.ours_found, reference += m.reference_found, clahe += m.clahe_found;
-    if (m.reference_found && !m.ours_found) {
-      std::printf("%s/%s: the reference finds the board, mrgingham does not\n", m.camera.c_str(),
-                  m.file.c_str());
+    // Issue 13: found wherever the independent detector finds it (lifecam img10 through the
+    // OpenCV fallback, ChessboardDetectOptions::opencv_fallback).
+    if (m.reference_found) {
+      EXPECT_TRUE(m.ours_found) << "the reference finds the board, we do not";
     }
+    ours += m.ours_found, reference += m.reference_found, clahe += m.clahe_found;
   }
   std::printf("boards found: ours %d, mrgingham with CLAHE only %d, reference %d of %zu images\n",
               ours, clahe, reference, AllMeasured().size());

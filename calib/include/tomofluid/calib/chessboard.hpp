@@ -41,12 +41,18 @@ struct ChessboardDetectOptions {
   // "Chessboards"); off: mrgingham's corners. On the rendered boards with exact truth: 0.080 ->
   // 0.014 px RMS (docs/BENCHMARKS.md, "The cross window at chessboard corners").
   bool cross_window = true;
+  // Where mrgingham finds no board (with its CLAHE retry): OpenCV's findChessboardCornersSB
+  // (NORMALIZE_IMAGE | EXHAUSTIVE | ACCURACY) on the image as it is, its corners labelled as
+  // mrgingham's are and then refined as they are (cross_window). mrgingham loses boards seen
+  // steeply: of the LifeCam's 7 vendored photographs it misses img10 (tilted, half the board
+  // foreshortened), which OpenCV finds (docs/BENCHMARKS.md, "Chessboard photographs").
+  bool opencv_fallback = true;
   // Empty if valid, else e.g. "ChessboardDetectOptions::blur_radius_px = -1, expected >= 0".
   std::string Check() const;
 };
 
 // One N x N chessboard (board.IsChessboard(), N = board.corner_cols) in an 8-bit gray image, by
-// mrgingham::find_chessboard_from_image_array. mrgingham reports all N^2 inner corners or none,
+// mrgingham::find_chessboard_from_image_array (then opencv_fallback). mrgingham reports all N^2 inner corners or none,
 // ordered from the image's top-left: along the grid edge that is topmost and most horizontal,
 // left to right, then row by row downwards. Each becomes the board point of an upright board:
 // mrgingham row r, column c -> ix = c, iy = N - 1 - r (board y up the print), so the assignment
