@@ -94,10 +94,6 @@ void RefineChessboardCorners(const cv::Mat& gray, int n,
   }
 }
 
-}  // namespace
-
-namespace {
-
 // opencv_fallback: cv::findChessboardCornersSB's N x N corners in mrgingham's order. OpenCV
 // returns the grid in any of its 8 symmetries; the one kept has its first row running left to
 // right and more horizontal than not, and of those its first corner nearest the image's
@@ -120,13 +116,13 @@ bool FindWithOpenCv(const cv::Mat& gray, int n, std::vector<mrgingham::PointDoub
   };
   int best_k = -1;
   bool best_t = false;
+  float best_sum = 0.0f;  // x + y of the kept symmetry's first corner
   for (int k = 0; k < 4; ++k) {
     for (bool t : {false, true}) {
-      const cv::Point2f step = at(k, t, 0, 1) - at(k, t, 0, 0);
+      const cv::Point2f first = at(k, t, 0, 0), step = at(k, t, 0, 1) - first;
       if (!(step.x > 0 && std::abs(step.x) >= std::abs(step.y))) continue;
-      const cv::Point2f first = at(k, t, 0, 0);
-      if (best_k < 0 || first.x + first.y < at(best_k, best_t, 0, 0).x + at(best_k, best_t, 0, 0).y)
-        best_k = k, best_t = t;
+      if (best_k < 0 || first.x + first.y < best_sum)
+        best_k = k, best_t = t, best_sum = first.x + first.y;
     }
   }
   if (best_k < 0) return false;

@@ -52,9 +52,10 @@ struct ChessboardDetectOptions {
 };
 
 // One N x N chessboard (board.IsChessboard(), N = board.corner_cols) in an 8-bit gray image, by
-// mrgingham::find_chessboard_from_image_array (then opencv_fallback). mrgingham reports all N^2 inner corners or none,
-// ordered from the image's top-left: along the grid edge that is topmost and most horizontal,
-// left to right, then row by row downwards. Each becomes the board point of an upright board:
+// mrgingham::find_chessboard_from_image_array (else opencv_fallback). mrgingham reports all N^2
+// inner corners or none, ordered from the image's top-left: along the grid edge that is topmost
+// and most horizontal, left to right, then row by row downwards. Each becomes the board point of
+// an upright board:
 // mrgingham row r, column c -> ix = c, iy = N - 1 - r (board y up the print), so the assignment
 // is right when the print is seen from its front with less than 45 deg of roll; a square
 // chessboard rolled further (or seen mirrored) is indistinguishable from one with other labels
