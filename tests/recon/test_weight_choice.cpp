@@ -42,6 +42,15 @@ SolverOptions Balanced() {
   return o;
 }
 
+// Gaussian noise of `noise` times the image's peak (none at 0).
+void AddNoise(double noise, std::mt19937* rng, cv::Mat* image) {
+  if (!(noise > 0.0)) return;
+  double peak;
+  cv::minMaxLoc(*image, nullptr, &peak);
+  std::normal_distribution<float> n(0.0f, float(noise * peak));
+  for (int i = 0; i < int(image->total()); ++i) image->ptr<float>()[i] += n(*rng);
+}
+
 // A ball and a box (piecewise constant, where TV is the right prior) on 32^3 voxels, seen from
 // 0/45/90 degrees through the fine renderer, with Gaussian noise of `noise` times each view's
 // peak; and the views' visual hull.
@@ -62,13 +71,7 @@ struct BallBox {
     if (clean_hull)
       for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
     std::mt19937 rng(11);
-    for (cv::Mat& im : images) {
-      double peak;
-      cv::minMaxLoc(im, nullptr, &peak);
-      std::normal_distribution<float> n(0.0f, float(noise * peak));
-      if (noise > 0.0)
-        for (int i = 0; i < int(im.total()); ++i) im.ptr<float>()[i] += n(rng);
-    }
+    for (cv::Mat& im : images) AddNoise(noise, &rng, &im);
     if (!clean_hull)
       for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
     hull = VisualHull(grid, cameras, silhouettes);
@@ -410,11 +413,7 @@ struct MovingBallBox {
       std::vector<cv::Mat> im = RenderFine(grid, cameras, v);
       std::vector<cv::Mat> silhouettes;
       for (cv::Mat& m : im) {
-        double peak;
-        cv::minMaxLoc(m, nullptr, &peak);
-        std::normal_distribution<float> n(0.0f, float(noise * peak));
-        if (noise > 0.0)
-          for (int i = 0; i < int(m.total()); ++i) m.ptr<float>()[i] += n(rng);
+        AddNoise(noise, &rng, &m);
         silhouettes.push_back(Silhouette(m, {}));
       }
       hulls.push_back(VisualHull(grid, cameras, silhouettes));
