@@ -155,6 +155,18 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
   return score;
 }
 
+// Each captured view's noise, SecondDifferenceNoiseSigma over its seen pixels (into *sigmas,
+// when given), and the held-back pixels' noise floor: sum over them of w_p sigma_view^2.
+double NoiseFloor(const WeightChoiceFrame& f, const HeldOut& h, std::vector<double>* sigmas) {
+  double floor = 0.0;
+  for (std::size_t v = 0; v < h.pixels.size(); ++v) {
+    const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], h.seen[v]);
+    if (sigmas) sigmas->push_back(sigma);
+    for (float w : h.score_weight[v]) floor += w * sigma * sigma;
+  }
+  return floor;
+}
+
 // The discrepancy principle's level on the fitted pixels: sum over them of
 // w_p / (A 1)_p sigma_view^2 (sigma_view: SecondDifferenceNoiseSigma of the view over its seen
 // pixels), the training residual's expected value at the exact volume.
@@ -235,12 +247,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
     choice.frames.push_back(f.frame_index);
     std::vector<double> sigmas;  // per captured view
-    for (std::size_t v = 0; v < held.back().pixels.size(); ++v) {
-      const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], held.back().seen[v]);
-      sigmas.push_back(sigma);
-      if (held.size() == 1) choice.noise_sigma.push_back(sigma);
-      for (float w : held.back().score_weight[v]) choice.noise_floor += w * sigma * sigma;
-    }
+    choice.noise_floor += NoiseFloor(f, held.back(), &sigmas);
+    if (held.size() == 1) choice.noise_sigma = sigmas;
     if (choose_iterations) choice.training_noise += TrainingNoise(held.back(), sigmas);
   }
   choice.held_out_pixels = held.front().count;
@@ -388,10 +396,7 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     if (h.count == 0)
       return done("no pixel to hold back (the rays of no captured pixel meet the hull)");
     choice.frames.push_back(f.frame_index);
-    for (std::size_t v = 0; v < h.pixels.size(); ++v) {
-      const double sigma = SecondDifferenceNoiseSigma((*f.images)[v], h.seen[v]);
-      for (float w : h.score_weight[v]) choice.noise_floor += w * sigma * sigma;
-    }
+    choice.noise_floor += NoiseFloor(f, h, nullptr);
     const bool has_hull = f.hull && !f.hull->empty();
     SolverOptions o = solver;
     o.pixel_weights = h.training;
