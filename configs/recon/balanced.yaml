@@ -1,6 +1,7 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
 # visual hull, then up to two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
-# density-consistency prior), as many as held-back pixels favour (none on photon-starved views);
+# density-consistency prior), as many as held-back pixels favour (none on photon-starved views),
+# and each frame averaged with its neighbours where they favour it (photon-starved views);
 # one sample per voxel along rays.
 # Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
 # for every key it leaves out (this file is built in: recon without --config runs it).
@@ -29,6 +30,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more)
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
   max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
+  average_candidates: [0.25, 0.5, 1.0]  # temporal.frame_average: auto: the neighbour weights tried (and 0, off)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
 projector:
@@ -72,8 +74,11 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   order: jacobi              # jacobi (every frame from the last round) | gauss_seidel (frame t-1 as just updated; better on a turning cloud)
   min_relative_change: 1.0e-3  # stop the rounds when the volumes change less than this
   window_frames: 0           # long recordings: solve in windows of this many frames (0: the whole sequence if it fits memory_budget_mb, else the most that fit)
-  halo_frames: -1            # frames solved on either side of a window but not kept (-1: outer_iterations + 1, exact in jacobi order)
+  halo_frames: -1            # frames solved on either side of a window but not kept (-1: outer_iterations + 1, + 1 with frame_average; exact in jacobi order)
   joint_energy: true         # evaluate eq. 11's energy each half-step for report.yaml (a tenth to a quarter of the 4-D solve's time)
+  frame_average: auto        # after the rounds, each frame averaged with its neighbours at this weight each (x_t + w x_t-1 + w x_t+1) / (1 + 2w):
+                             # the noise of photon-starved frames down, moving fluid blurred; auto: chosen with the rounds by held-back pixels
+                             # from 0 and weight_choice.average_candidates (300 photo-electrons: 0.5, +0.29 dB; noise-free: 0); 0: off
 memory_budget_mb: 0           # refuse up front above this estimate (MB; 0: what the system has available)
 input:                       # only for recordings of quantity `intensity` (transmitted light): tau = -ln((I - D) / (F - D)) per pixel
   dark_level: 0.0            # D, counts with no light (when dark_frame is empty)

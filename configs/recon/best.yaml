@@ -34,3 +34,4 @@ temporal:
   consistency_weight: 0.001
   warp_blend: 0.2
   flow_level: 0              # the u-step's flow on the full grid
+  frame_average: auto        # as balanced: chosen with the rounds by held-back pixels

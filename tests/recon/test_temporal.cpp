@@ -79,6 +79,41 @@ TEST(Temporal, ASingleFrameIsLeftAsItIs) {
   EXPECT_TRUE(flows.empty());
 }
 
+// The frame average: (x_t + w x_t-1 + w x_t+1) / (1 + 2 w) inside, one neighbour at the ends,
+// w 0 leaves the volumes as they are; after 0 rounds SolveTemporal applies it and reports it.
+TEST(Temporal, FrameAverageWeighsTheNeighbours) {
+  const Grid grid = Grid::Centred(4, 4, 4, 0.001);
+  std::vector<Volume> x;
+  for (float value : {1.0f, 4.0f, 16.0f}) x.push_back(Volume(grid, value));
+  EXPECT_EQ(AverageNeighbours(x, 0.0)[1].data, x[1].data);
+  const std::vector<Volume> a = AverageNeighbours(x, 0.5);
+  EXPECT_FLOAT_EQ(a[0].data[5], (1.0f + 0.5f * 4.0f) / 1.5f);
+  EXPECT_FLOAT_EQ(a[1].data[5], (4.0f + 0.5f * 1.0f + 0.5f * 16.0f) / 2.0f);
+  EXPECT_FLOAT_EQ(a[2].data[63], (16.0f + 0.5f * 4.0f) / 1.5f);
+  std::vector<Volume> other = x;
+  other[2] = Volume(Grid::Centred(4, 4, 5, 0.001));
+  EXPECT_THROW(AverageNeighbours(other, 0.5), std::invalid_argument);
+
+  const TurningCloud scene(3, 0.0);
+  const Projector projector(scene.grid, scene.cameras);
+  std::vector<Volume> solved = scene.PerFrameSart(projector, {});
+  const std::vector<Volume> expected = AverageNeighbours(solved, 0.25);
+  TemporalOptions options;
+  options.outer_iterations = 0;
+  options.frame_average = 0.25;
+  TemporalReport report;
+  std::vector<VectorVolume> flows;
+  SolveTemporal(projector, scene.frames, {}, options, {}, &solved, &flows, &report);
+  EXPECT_EQ(report.stop_reason, "no_rounds");
+  EXPECT_TRUE(report.outer.empty());
+  EXPECT_EQ(report.frame_average, 0.25);
+  EXPECT_FALSE(report.has_final);
+  EXPECT_EQ(flows.size(), 2u);
+  for (std::size_t t = 0; t < solved.size(); ++t) EXPECT_EQ(solved[t].data, expected[t].data);
+  options.frame_average = -1.0;
+  EXPECT_NE(options.Check(), "");
+}
+
 // An L2 anchor at the true volume pulls the 3-view solution toward it; an L1 anchor with an
 // extreme weight (1e6) keeps everything finite and lands on its target inside the hull.
 TEST(Temporal, AnchorTermsPullTowardTheirTarget) {

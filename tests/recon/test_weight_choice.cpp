@@ -466,7 +466,8 @@ TemporalOptions BalancedTemporal() {
 // the least of them.
 TEST(TemporalChoice, ChosenRoundsAreNearTheOracle) {
   const SolverOptions o = Balanced();
-  const TemporalOptions temporal = BalancedTemporal();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.outer_iterations_auto = true;  // (fixed rounds: only the state after them is scored)
   for (double noise : {0.0, 0.1}) {
     SCOPED_TRACE(noise);
     const MovingBallBox s(noise);
@@ -490,10 +491,81 @@ TEST(TemporalChoice, ChosenRoundsAreNearTheOracle) {
   }
 }
 
+// temporal.frame_average auto, chosen with the rounds: the (rounds, weight) of least held-back
+// residual comes within 0.3 dB volume PSNR of the best pair judged against the truth, noise-free
+// (where the average blurs the moving ball: none) and at 30 % noise (where it takes the frames'
+// independent noise down); scores[k] is the average_scores column of weight 0.
+TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
+  const SolverOptions o = Balanced();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.outer_iterations_auto = true;
+  temporal.frame_average_auto = true;
+  WeightChoiceOptions options;
+  options.max_rounds = 2;
+  for (double noise : {0.0, 0.3}) {
+    SCOPED_TRACE(noise);
+    const MovingBallBox s(noise);
+    const Projector p(s.grid, s.cameras, {});
+    const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, temporal, {}, options);
+    ASSERT_TRUE(c.ran) << c.reason;
+    ASSERT_EQ(c.average_candidates, (std::vector<double>{0.0, 0.25, 0.5, 1.0}));
+    ASSERT_EQ(c.average_scores.size(), 3u);
+    for (std::size_t k = 0; k < 3; ++k) EXPECT_EQ(c.scores[k], c.average_scores[k][0]);
+    // The truth's verdict on every pair: the per-frame solves, then each round.
+    std::vector<std::vector<double>> psnr;
+    auto judge = [&](const std::vector<Volume>& x) {
+      std::vector<double> row;
+      for (double w : c.average_candidates) {
+        const std::vector<Volume> a = AverageNeighbours(x, w);
+        double sum = 0.0;
+        for (int t = 0; t < 3; ++t) sum += VolumePsnr(a[t], s.truth[t]);
+        row.push_back(sum / 3.0);
+      }
+      psnr.push_back(row);
+    };
+    std::vector<Volume> x;
+    std::vector<FrameData> data;
+    for (int t = 0; t < 3; ++t) {
+      x.push_back(Solve(p, s.images[t], o, &s.hulls[t], nullptr, nullptr, {}, {}));
+      data.push_back({s.images[t], s.hulls[t], {}, -1});
+    }
+    judge(x);
+    TemporalOptions rounds = temporal;
+    rounds.frame_average = 0.0;
+    SolveTemporal(p, data, o, rounds, VolumeFlowOptions{}, &x, nullptr, nullptr,
+                  [&](int, const std::vector<Volume>& volumes) { judge(volumes); });
+    double oracle = -1e9;
+    for (const auto& row : psnr) oracle = std::max(oracle, *std::max_element(row.begin(), row.end()));
+    std::size_t j = 0;
+    while (c.average_candidates[j] != c.chosen_average) ++j;
+    const double chosen = psnr[std::size_t(c.chosen_rounds)][j];
+    std::printf("noise %.2f: chosen %d round(s), frame average %.2f: %.2f dB (oracle %.2f); "
+                "no average after 0 / 1 / 2 rounds %.2f / %.2f / %.2f, weight 0.5 %.2f / %.2f / "
+                "%.2f\n", noise, c.chosen_rounds, c.chosen_average, chosen, oracle, psnr[0][0],
+                psnr[1][0], psnr[2][0], psnr[0][2], psnr[1][2], psnr[2][2]);
+    EXPECT_GT(chosen, oracle - 0.3);
+    if (noise == 0.0) {
+      EXPECT_EQ(c.chosen_average, 0.0);
+    } else {
+      EXPECT_GT(c.chosen_average, 0.0);
+      // With the rounds fixed, only the weight is chosen, after all of them.
+      TemporalOptions fixed = temporal;
+      fixed.outer_iterations_auto = false;
+      const TemporalChoice f = ChooseTemporalRounds(p, s.Frames(), o, fixed, {}, options);
+      ASSERT_TRUE(f.ran) << f.reason;
+      EXPECT_EQ(f.chosen_rounds, 2);
+      const std::vector<double>& last = f.average_scores.back();
+      EXPECT_EQ(f.chosen_average,
+                f.average_candidates[std::size_t(std::min_element(last.begin(), last.end()) -
+                                                 last.begin())]);
+    }
+  }
+}
+
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
 // rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
-// a beam of 100 photons a pixel, where they raise it (0 rounds).
+// a beam of 100 photons a pixel, where they raise it (0 rounds) and the frame average lowers it.
 TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
   for (const double photons : {0.0, 100.0}) {
     SCOPED_TRACE(photons);
@@ -521,14 +593,26 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     const int chosen = c["chosen_rounds"].as<int>();
     EXPECT_EQ(chosen, int(std::min_element(scores.begin(), scores.end()) - scores.begin()));
     EXPECT_EQ(chosen, photons > 0 ? 0 : 2);
+    // The frame average, chosen with the rounds (the preset's auto).
+    const double average = c["chosen_frame_average"].as<double>();
+    const std::vector<double> weights = c["frame_average_candidates"].as<std::vector<double>>();
+    ASSERT_EQ(weights, (std::vector<double>{0.0, 0.25, 0.5, 1.0}));
+    ASSERT_EQ(c["frame_average_scores"].size(), scores.size());
+    EXPECT_EQ(c["frame_average_scores"][0][0].as<double>(), scores[0]);
+    std::printf("%g photons: %d round(s), frame average %g\n", photons, chosen, average);
+    EXPECT_EQ(average, photons > 0 ? 0.5 : 0.0);
     const YAML::Node t = report["config"]["temporal"];
-    if (chosen == 0) {
+    if (chosen == 0 && average == 0.0) {
       EXPECT_FALSE(t["enabled"].as<bool>());
       EXPECT_FALSE(report["temporal"]);
     } else {
       EXPECT_TRUE(t["enabled"].as<bool>());
       EXPECT_EQ(t["outer_iterations"].as<int>(), chosen);
+      EXPECT_EQ(t["frame_average"].as<double>(), average);
       EXPECT_LE(report["temporal"]["outer_iterations"].size(), std::size_t(chosen));
+      if (average > 0.0) {
+        EXPECT_EQ(report["temporal"]["frame_average"].as<double>(), average);
+      }
     }
   }
 }

@@ -127,6 +127,26 @@ TEST_F(Windows, DefaultHaloGivesTheWholeSequenceBitwise) {
   EXPECT_EQ(report["temporal"]["windows"][3]["outer_iterations"].size(), 2u);
 }
 
+// The frame average after the rounds reaches one frame further: the default halo counts it, so
+// the windows still give the whole sequence bitwise, volumes and velocities; and with no round
+// at all the average alone runs in windows too.
+TEST_F(Windows, FrameAverageKeepsTheWholeSequenceBitwise) {
+  for (const std::string rounds : {"2", "0"}) {
+    SCOPED_TRACE(rounds);
+    const std::vector<std::string> set = {"temporal.outer_iterations=" + rounds,
+                                          "temporal.frame_average=0.5"};
+    std::vector<std::string> windowed = set;
+    windowed.push_back("temporal.window_frames=2");
+    const ReconSummary whole = Run("average-whole-" + rounds, set);
+    const ReconSummary w = Run("average-windowed-" + rounds, windowed);
+    EXPECT_EQ(whole.temporal.frame_average, 0.5);
+    EXPECT_EQ(whole.temporal.outer.size(), std::size_t(std::stoi(rounds)));
+    ASSERT_EQ(w.windows.size(), 4u);
+    EXPECT_EQ(w.windows[0].solved_last, std::stoi(rounds) + 3);  // halo: rounds + 2
+    ExpectSameOutput("average-whole-" + rounds, "average-windowed-" + rounds, true);
+  }
+}
+
 // With window_frames 0 the memory budget chooses the window: the most frames whose estimate
 // fits. A budget between the estimates of windows of 3 and 4 frames (a halo of one frame) gives
 // 3.

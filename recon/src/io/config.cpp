@@ -130,6 +130,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("stop_within_noise", c.weight_choice.stop_within_noise);
   v.Key("max_iterations", c.weight_choice.max_iterations);
   v.Key("max_rounds", c.weight_choice.max_rounds);
+  v.Key("average_candidates", c.weight_choice.average_candidates);
   v.EndSection();
   v.Section("projector");
   v.Key("step_voxels", c.projector.step_voxels);
@@ -175,6 +176,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("window_frames", c.temporal.window_frames);
   v.Key("halo_frames", c.temporal.halo_frames);
   v.Key("joint_energy", c.temporal.joint_energy);
+  v.Key("frame_average", OrAuto(c.temporal.frame_average, c.temporal.frame_average_auto));
   v.EndSection();
   v.Section("input");
   v.Key("dark_level", c.input.dark_level);

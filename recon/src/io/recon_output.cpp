@@ -115,8 +115,8 @@ void EmitInput(YAML::Emitter& out, const InputReport& input) {
   out << YAML::EndMap;
 }
 
-// temporal.outer_iterations auto (weight_choice.hpp): `temporal_choice`, the rounds chosen and
-// the held-back score before the first round and after each.
+// temporal.outer_iterations / frame_average auto (weight_choice.hpp): `temporal_choice`, the
+// rounds (and frame average) chosen and the held-back score before the first round and after each.
 void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
   out << YAML::Key << "temporal_choice" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "parameter" << YAML::Value << "temporal.outer_iterations";
@@ -129,6 +129,14 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
   out << YAML::Key << "held_out_pixels" << YAML::Value << c.held_out_pixels;
   out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
   out << YAML::Key << "scores" << YAML::Value << YAML::Flow << c.scores;
+  if (c.average_chosen) {  // temporal.frame_average auto: chosen with the rounds
+    out << YAML::Key << "chosen_frame_average" << YAML::Value << c.chosen_average;
+    out << YAML::Key << "frame_average_candidates" << YAML::Value << YAML::Flow
+        << c.average_candidates;
+    out << YAML::Key << "frame_average_scores" << YAML::Value << YAML::BeginSeq;
+    for (const std::vector<double>& row : c.average_scores) out << YAML::Flow << row;
+    out << YAML::EndSeq;
+  }
   out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   out << YAML::EndMap;
 }

@@ -94,6 +94,8 @@ void EmitFrame(YAML::Emitter& out, const FrameReport& fr) {
 
 void EmitRounds(YAML::Emitter& out, const TemporalReport& temporal, bool tomofluid) {
   out << YAML::Key << "stop_reason" << YAML::Value << temporal.stop_reason;
+  if (temporal.frame_average > 0.0)
+    out << YAML::Key << "frame_average" << YAML::Value << temporal.frame_average;
   out << YAML::Key << "outer_iterations" << YAML::Value << YAML::BeginSeq;
   for (const OuterIterationReport& it : temporal.outer) EmitOuterIteration(out, it, tomofluid);
   out << YAML::EndSeq;
@@ -186,6 +188,7 @@ WindowReport WindowFromYaml(const YAML::Node& n) {
   w.solved_last = n["solved"][1].as<int64_t>();
   ReadIf(n, "total_s", &w.solve_s);
   ReadIf(n, "stop_reason", &w.temporal.stop_reason);
+  ReadIf(n, "frame_average", &w.temporal.frame_average);
   for (const YAML::Node& it : n["outer_iterations"]) w.temporal.outer.push_back(OuterIterationFromYaml(it));
   w.temporal.energy_initial = JointEnergyFromYaml(n["joint_energy_initial"]);
   w.temporal.has_final = bool(n["joint_energy_final"]);

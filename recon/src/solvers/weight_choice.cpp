@@ -30,6 +30,9 @@ std::string WeightChoiceOptions::Check() const {
     return fmt::format("weight_choice.patience = {}, expected in [0, 100000]", patience);
   if (max_rounds < 0 || max_rounds > 1000)
     return fmt::format("weight_choice.max_rounds = {}, expected in [0, 1000]", max_rounds);
+  for (double w : average_candidates)
+    if (!(w > 0.0 && w <= 100.0))
+      return fmt::format("weight_choice.average_candidates: {}, expected in (0, 100]", w);
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
@@ -373,7 +376,16 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t0 = std::chrono::steady_clock::now();
   TemporalChoice choice;
-  choice.max_rounds = options.max_rounds > 0 ? options.max_rounds : temporal.outer_iterations;
+  choice.max_rounds = options.max_rounds > 0 && temporal.outer_iterations_auto
+                          ? options.max_rounds
+                          : temporal.outer_iterations;
+  choice.average_chosen = temporal.frame_average_auto;
+  choice.average_candidates = {temporal.frame_average_auto ? 0.0 : temporal.frame_average};
+  if (temporal.frame_average_auto)
+    choice.average_candidates.insert(choice.average_candidates.end(),
+                                     options.average_candidates.begin(),
+                                     options.average_candidates.end());
+  choice.chosen_average = choice.average_candidates.front();
   choice.chosen_rounds = choice.max_rounds;
   auto done = [&](std::string reason) {
     choice.reason = std::move(reason);
@@ -410,33 +422,60 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     data.push_back(std::move(d));
   }
   choice.held_out_pixels = held.front().count;
+  // Each state's held-back score at every average weight; scores: the first weight's.
   auto score = [&](const std::vector<Volume>& volumes) {
-    double sum = 0.0;
-    for (std::size_t k = 0; k < frames.size(); ++k)
-      sum += Score(projector, frames[k], held[k], volumes[k]);
-    return sum;
+    std::vector<double> row;
+    for (double w : choice.average_candidates) {
+      const std::vector<Volume> averaged = AverageNeighbours(volumes, w);
+      double sum = 0.0;
+      for (std::size_t k = 0; k < frames.size(); ++k)
+        sum += Score(projector, frames[k], held[k], averaged[k]);
+      row.push_back(sum);
+    }
+    choice.scores.push_back(row.front());
+    choice.average_scores.push_back(std::move(row));
   };
-  choice.scores.push_back(score(x));
-  TemporalOptions rounds = temporal;
-  rounds.outer_iterations = choice.max_rounds;
-  rounds.joint_energy = false;  // only the held-back score is wanted here
-  SolveTemporal(projector, data, solver, rounds, flow, &x, nullptr, nullptr,
-                [&](int, const std::vector<Volume>& volumes) {
-                  choice.scores.push_back(score(volumes));
-                });
-  for (double score : choice.scores)
-    if (!std::isfinite(score)) return done("the held-back residual is not finite");
-  const auto least = std::min_element(choice.scores.begin(), choice.scores.end());
+  score(x);
+  if (choice.max_rounds > 0) {
+    TemporalOptions rounds = temporal;
+    rounds.outer_iterations = choice.max_rounds;
+    rounds.joint_energy = false;  // only the held-back score is wanted here
+    rounds.frame_average = 0.0;   // scored above at every weight
+    SolveTemporal(projector, data, solver, rounds, flow, &x, nullptr, nullptr,
+                  [&](int, const std::vector<Volume>& volumes) { score(volumes); });
+  }
+  for (const std::vector<double>& row : choice.average_scores)
+    for (double score : row)
+      if (!std::isfinite(score)) return done("the held-back residual is not finite");
+  // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed,
+  // only the state after all of them.
+  const std::size_t from = temporal.outer_iterations_auto ? 0 : choice.average_scores.size() - 1;
+  std::size_t best_k = from, best_j = 0;
+  for (std::size_t k = from; k < choice.average_scores.size(); ++k)
+    for (std::size_t j = 0; j < choice.average_scores[k].size(); ++j)
+      if (choice.average_scores[k][j] < choice.average_scores[best_k][best_j]) {
+        best_k = k;
+        best_j = j;
+      }
   choice.ran = true;
-  choice.chosen_rounds = int(least - choice.scores.begin());
+  choice.chosen_rounds = int(best_k);
+  choice.chosen_average = choice.average_candidates[best_j];
   std::string scores;
-  for (std::size_t k = 0; k < choice.scores.size(); ++k)
-    scores += fmt::format(" {}:{:.4g}", k, choice.scores[k]);
-  spdlog::info("recon: temporal.outer_iterations auto: {} round(s) of{} (rounds:held-back "
-               "residual, {} pixels of {} frame(s), noise floor {:.4g}){}",
-               choice.chosen_rounds, scores, choice.held_out_pixels, frames.size(),
-               choice.noise_floor,
-               choice.chosen_rounds == 0 ? "; the 4-D solve is off" : "");
+  for (std::size_t k = 0; k < choice.average_scores.size(); ++k) {
+    scores += fmt::format(" {}:", k);
+    for (std::size_t j = 0; j < choice.average_scores[k].size(); ++j)
+      scores += fmt::format("{}{:.4g}", j ? "/" : "", choice.average_scores[k][j]);
+  }
+  std::string weights;
+  for (double w : choice.average_candidates) weights += fmt::format("{}{:g}", weights.empty() ? "" : "/", w);
+  spdlog::info("recon: temporal.outer_iterations auto: {} round(s), frame average {:g} (rounds:"
+               "held-back residual at frame average {},{}; {} pixels of {} frame(s), noise floor "
+               "{:.4g}){}",
+               choice.chosen_rounds, choice.chosen_average, weights, scores,
+               choice.held_out_pixels, frames.size(), choice.noise_floor,
+               choice.chosen_rounds == 0 && choice.chosen_average == 0.0
+                   ? "; the 4-D solve is off"
+                   : "");
   return done("");
 }
 

@@ -25,8 +25,10 @@ std::optional<TemporalMethod> ParseTemporalMethod(const std::string& name) {
 }
 
 std::string TemporalOptions::Check() const {
-  if (outer_iterations < 1 || outer_iterations > 100)
-    return fmt::format("temporal.outer_iterations = {}, expected 1..100", outer_iterations);
+  if (outer_iterations < 0 || outer_iterations > 100)
+    return fmt::format("temporal.outer_iterations = {}, expected 0..100", outer_iterations);
+  if (!(frame_average >= 0.0 && frame_average <= 100.0))
+    return fmt::format("temporal.frame_average = {}, expected in [0, 100]", frame_average);
   if (sweeps < 1 || sweeps > 10000) return fmt::format("temporal.sweeps = {}, expected 1..10000", sweeps);
   if (!(consistency_weight >= 0.0 && consistency_weight <= 1e6))
     return fmt::format("temporal.consistency_weight = {}, expected in [0, 1e6]", consistency_weight);
@@ -148,6 +150,30 @@ double TotalWithFlows(const JointEnergy& with_x, const std::vector<Volume>& x,
 }
 
 }  // namespace
+
+std::vector<Volume> AverageNeighbours(const std::vector<Volume>& x, double w) {
+  for (const Volume& v : x)
+    if (!(v.grid == x.front().grid))
+      throw std::invalid_argument("AverageNeighbours: the volumes are not on one grid");
+  std::vector<Volume> out = x;
+  if (!(w > 0.0)) return out;
+  const float wf = float(w);
+  for (std::size_t t = 0; t < x.size(); ++t) {
+    const Volume* before = t > 0 ? &x[t - 1] : nullptr;
+    const Volume* after = t + 1 < x.size() ? &x[t + 1] : nullptr;
+    const float scale = 1.0f / (1.0f + wf * float(int(before != nullptr) + int(after != nullptr)));
+    float* o = out[t].data.data();
+    const std::size_t n = out[t].data.size();
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < std::ptrdiff_t(n); ++i) {
+      float s = o[i];
+      if (before) s += wf * before->data[i];
+      if (after) s += wf * after->data[i];
+      o[i] = s * scale;
+    }
+  }
+  return out;
+}
 
 JointEnergy EvaluateJointEnergy(const Projector& projector, const std::vector<FrameData>& frames,
                                 const SolverOptions& sart, const TemporalOptions& options,
@@ -347,13 +373,26 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
       break;
     }
   }
+  if (options.outer_iterations == 0) {
+    rep.stop_reason = "no_rounds";
+    rep.energy_fell = false;  // no half-step to fall
+  }
+  // The average is no step of eq. 11's descent (energy_fell covers the rounds only).
+  const bool averaged = options.frame_average > 0.0;
+  if (averaged) *x = AverageNeighbours(*x, options.frame_average);
+  rep.frame_average = options.frame_average;
   if (!flows_out) return;
   *flows_out = FlowStep(*x, flow, nullptr);
-  if (!options.joint_energy) return;
-  rep.energy_final = last;
-  rep.energy_final.consistency = rep.energy_final.flow_tv = rep.energy_final.flow_divergence = 0.0;
-  for (std::size_t t = 0; t + 1 < T; ++t)
-    AddPairTerms(*x, (*flows_out)[t], t, rep.energy_weights, &rep.energy_final);
+  if (!options.joint_energy || rep.outer.empty()) return;
+  if (averaged) {  // the x terms of the averaged volumes
+    rep.energy_final =
+        EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, *flows_out, peaks);
+  } else {
+    rep.energy_final = last;
+    rep.energy_final.consistency = rep.energy_final.flow_tv = rep.energy_final.flow_divergence = 0.0;
+    for (std::size_t t = 0; t + 1 < T; ++t)
+      AddPairTerms(*x, (*flows_out)[t], t, rep.energy_weights, &rep.energy_final);
+  }
   rep.has_final = true;  // not in energy_fell: the written flows' still-air mask is no u-step
 }
 

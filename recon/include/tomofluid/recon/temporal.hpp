@@ -52,7 +52,7 @@ std::optional<TemporalMethod> ParseTemporalMethod(const std::string& name);
 struct TemporalOptions {
   bool enabled = false;
   TemporalMethod method = TemporalMethod::kTomofluid;
-  int outer_iterations = 2;          // u-step + x-step rounds at most
+  int outer_iterations = 2;          // u-step + x-step rounds at most (0: none; see frame_average)
   // temporal.outer_iterations auto: the rounds (0: none) chosen on held-back pixels
   // (ChooseTemporalRounds, weight_choice.hpp) before the run; outer_iterations is then replaced.
   bool outer_iterations_auto = false;
@@ -98,7 +98,20 @@ struct TemporalOptions {
   // Table-1 plume, 2-core Zen 1), for a forward and a back projection of each view per frame
   // more per round; false skips it.
   bool joint_energy = true;
-  int Halo() const { return halo_frames >= 0 ? halo_frames : outer_iterations + 1; }
+  // After the rounds, each frame's volume is averaged with its neighbours' (AverageNeighbours):
+  // x_t <- (x_t + w x_t-1 + w x_t+1) / (1 + 2 w), w = frame_average (one neighbour at the ends).
+  // It takes the independent part of each frame's noise down where the fluid moves slowly
+  // against the voxel (300 photo-electrons: +0.29 / +0.26 dB at w 0.5) and blurs it elsewhere
+  // (noise-free: -0.43 dB), so the presets leave it to the held-back pixels
+  // (frame_average_auto: ChooseTemporalRounds, weight_choice.hpp). 0: off.
+  double frame_average = 0.0;
+  bool frame_average_auto = false;
+  // Frames a kept frame's result depends on, either side: the rounds' reach (see window_frames),
+  // one more for the average.
+  int Halo() const {
+    return halo_frames >= 0 ? halo_frames
+                            : outer_iterations + 1 + (frame_average > 0.0 || frame_average_auto);
+  }
   std::string Check() const;  // empty if valid
 };
 
@@ -113,6 +126,10 @@ struct FrameData {
   // joint energy); -1: all of them.
   int captured_views = -1;
 };
+
+// The frame average of TemporalOptions::frame_average: x_t' = (x_t + w sum of its neighbours
+// x_t-1, x_t+1 (those that exist)) / (1 + w * their count). w 0: x as it is.
+std::vector<Volume> AverageNeighbours(const std::vector<Volume>& x, double w);
 
 // The joint energy of eq. 11 at one state (x_1..x_T, u_1..u_T-1), in the data's units, each
 // term with its weight. The weights are those the two steps use, so that the x-step lowers the
@@ -167,7 +184,8 @@ struct OuterIterationReport {
 
 struct TemporalReport {
   std::vector<OuterIterationReport> outer;
-  std::string stop_reason;  // "iterations", "relative_change" or "single_frame"
+  std::string stop_reason;  // "iterations", "relative_change", "single_frame" or "no_rounds"
+  double frame_average = 0.0;  // TemporalOptions::frame_average as applied after the rounds
   // The joint energy of the first per-frame volumes with the first round's flows, and of the
   // final volumes with the flows recomputed on them (flows_out; has_final false without it).
   JointEnergyWeights energy_weights;

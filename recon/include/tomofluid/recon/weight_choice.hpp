@@ -64,6 +64,9 @@ struct WeightChoiceOptions {
   // temporal.outer_iterations auto: the bound of the 4-D solve's rounds tried (0:
   // temporal.outer_iterations' number).
   int max_rounds = 0;
+  // temporal.frame_average auto: the neighbour weights tried after each round count (0, off,
+  // is always tried first).
+  std::vector<double> average_candidates = {0.25, 0.5, 1.0};
   std::string Check() const;
 };
 
@@ -157,6 +160,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
 // held-back pixels left out of its data term too. The held-back residual (summed over the
 // frames) is scored before the first round and after each; the count of least score wins
 // (0 on a tie). On noisy views the rounds' extra data sweeps fit the noise, and the score rises.
+// temporal.frame_average auto is chosen here too, jointly with the rounds (average_scores); with
+// outer_iterations fixed (not auto) only the state after all its rounds is scored.
 struct TemporalChoice {
   bool ran = false;    // false: nothing chosen (reason), chosen_rounds is max_rounds
   std::string reason;  // why not, or ""
@@ -168,6 +173,15 @@ struct TemporalChoice {
   double noise_floor = 0.0;  // as WeightChoice::noise_floor, summed over the frames
   int max_rounds = 0;
   int chosen_rounds = 0;
+  // temporal.frame_average auto: the same state averaged with the neighbours
+  // (AverageNeighbours) at each weight of `average_candidates` (0 first); average_scores[k][j]:
+  // after k rounds at weight j. Rounds and weight are chosen together, the least score (fewer
+  // rounds, then the smaller weight, on a tie). Not auto: the candidates are the config's weight
+  // alone, and scores[k] is its column.
+  bool average_chosen = false;
+  std::vector<double> average_candidates;
+  std::vector<std::vector<double>> average_scores;
+  double chosen_average = 0.0;
   double seconds = 0.0;
 };
 

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The photon-limited regime of issue 14, from one command: Table 1 at each light level on the
+# 100x150x100 plume of the paper's protocol (three orthographic views at 0/45/90 deg, 10 frames,
+# evaluated at 180 angles). Each recording is `tomofluid synth --sensor-photons N`: 12-bit
+# intensity frames with shot and read noise, a vignetted per-pixel flat and a dark frame per
+# camera, 5 hot, 5 dead and 5 saturated pixels (recon_protocol.sh's PHOTONS).
+#
+# Per level, into OUT/pN:
+#   1. our SART + hull over relaxation {0.25, 0.5, 1.0, 1.5} x sweeps {5, 10, 20, 40}, no early
+#      stop (TUNE=0 skips it); the first row also writes the optical depth and hull it solved on
+#      (output.inputs), for ASTRA;
+#   2. ASTRA SART + hull over the same grid on that optical depth and hull (astra_table.py
+#      --tune; ASTRA=0 skips it);
+#   3. PRESETS (default: fast balanced best getreuer zang) through recon_protocol.sh.
+# The tables' oracle-tuned rows are the best of 1 and 2 by Avg. Vol. PSNR (they see the truth).
+#
+# Usage: tools/bench/photon_family.sh [OUT=bench-out]
+#   LEVELS="10000 1000 300"   the light levels (photo-electrons in the brightest flat pixel)
+#   PRESETS="..."             rows for recon_protocol.sh (NAME or NAME:KEY=VALUE,...)
+# Needs a Release build in ./build, GNU time, and pip install astra-toolbox (for ASTRA=1).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+out="${1:-bench-out}"
+tf="${BUILD:-$root/build}/tools/tomofluid"
+py="${PYTHON:-python3}"
+S=solver.min_relative_change=0
+for n in ${LEVELS:-10000 1000 300}; do
+  dir="$out/p$n"
+  echo "== $n photo-electrons ($dir)"
+  dump="sart:solver.relaxation=0.5,solver.iterations=10,$S,output.inputs=true"
+  rows="$dump"
+  if [ "${TUNE:-1}" = 1 ]; then
+    for k in 5 10 20 40; do
+      for r in 0.25 0.5 1.0 1.5; do
+        [ "$k.$r" = 10.0.5 ] || rows="$rows sart:solver.relaxation=$r,solver.iterations=$k,$S"
+      done
+    done
+  fi
+  PHOTONS="$n" PRESETS="$rows" "$root/tools/bench/recon_protocol.sh" 10 "$dir"
+  if [ "${ASTRA:-1}" = 1 ]; then
+    "$py" "$root/tools/bench/astra_table.py" "$dir/synth" "$dir/recon-astra-tuned" --tune \
+      --inputs "$dir/recon-$(tr ':=,' '_~+' <<< "$dump")" \
+      --grid-sweeps 5 10 20 40 --grid-relax 0.25 0.5 1.0 1.5 --tomofluid "$tf"
+  fi
+  PHOTONS="$n" PRESETS="${PRESETS:-fast balanced best getreuer zang}" \
+    "$root/tools/bench/recon_protocol.sh" 10 "$dir"
+done
