@@ -548,6 +548,7 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
       EXPECT_EQ(c.chosen_average, 0.0);
     } else {
       EXPECT_GT(c.chosen_average, 0.0);
+      EXPECT_GT(c.average_gain, c.average_gain_se);  // the one-standard-error rule
       // With the rounds fixed, only the weight is chosen, after all of them.
       TemporalOptions fixed = temporal;
       fixed.outer_iterations_auto = false;
@@ -565,7 +566,7 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
 // rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
-// a beam of 100 photons a pixel, where they raise it (0 rounds) and the frame average lowers it.
+// a beam of 100 photons a pixel, where they raise it (0 rounds); the frame average with them.
 TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
   for (const double photons : {0.0, 100.0}) {
     SCOPED_TRACE(photons);
@@ -600,7 +601,18 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     ASSERT_EQ(c["frame_average_scores"].size(), scores.size());
     EXPECT_EQ(c["frame_average_scores"][0][0].as<double>(), scores[0]);
     std::printf("%g photons: %d round(s), frame average %g\n", photons, chosen, average);
-    EXPECT_EQ(average, photons > 0 ? 0.5 : 0.0);
+    // The one-standard-error rule: an average only where it beats the best state without one
+    // by more than the standard error (on this small plume at 100 photons its gain is about
+    // one standard error, 0.35 against 0.38: either way is the rule's).
+    const double gain = c["frame_average_gain"].as<double>();
+    const double se = c["frame_average_gain_se"].as<double>();
+    EXPECT_GE(se, 0.0);
+    if (average > 0.0) {
+      EXPECT_GT(gain, se);
+    }
+    if (photons == 0.0) {
+      EXPECT_EQ(average, 0.0);
+    }
     const YAML::Node t = report["config"]["temporal"];
     if (chosen == 0 && average == 0.0) {
       EXPECT_FALSE(t["enabled"].as<bool>());

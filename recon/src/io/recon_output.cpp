@@ -136,6 +136,8 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
     out << YAML::Key << "frame_average_scores" << YAML::Value << YAML::BeginSeq;
     for (const std::vector<double>& row : c.average_scores) out << YAML::Flow << row;
     out << YAML::EndSeq;
+    out << YAML::Key << "frame_average_gain" << YAML::Value << c.average_gain;
+    out << YAML::Key << "frame_average_gain_se" << YAML::Value << c.average_gain_se;
   }
   out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   out << YAML::EndMap;

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -130,6 +131,35 @@ void ForEachFitted(const HeldOut& h, std::size_t v, F&& f) {
   const uint8_t* seen = h.seen[v].ptr<uint8_t>();
   for (std::size_t p = 0; p < h.seen[v].total(); ++p)
     if (seen[p] && w[p] > 0.0f) f(p, std::min(w[p], 1.0f) * m[p]);
+}
+
+// Each held-back pixel's term of Score (w_p (b_p - (A x)_p)^2), appended to *terms.
+void HeldOutTerms(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
+                  const Volume& x, std::vector<double>* terms) {
+  for (std::size_t v = 0; v < h.pixels.size(); ++v) {
+    if (h.pixels[v].empty()) continue;
+    const cv::Mat pred = projector.Forward(x, int(v));
+    const float* b = (*f.images)[v].ptr<float>();
+    const float* a = pred.ptr<float>();
+    for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
+      const double d = double(b[h.pixels[v][k]]) - a[h.pixels[v][k]];
+      terms->push_back(h.score_weight[v][k] * d * d);
+    }
+  }
+}
+
+// The standard error of sum(a) - sum(b) over paired terms: sqrt(n) times the standard deviation
+// of a_i - b_i (0 for fewer than two terms).
+double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b) {
+  const std::size_t n = std::min(a.size(), b.size());
+  if (n < 2) return 0.0;
+  double mean = 0.0;
+  for (std::size_t i = 0; i < n; ++i) mean += a[i] - b[i];
+  mean /= double(n);
+  double var = 0.0;
+  for (std::size_t i = 0; i < n; ++i) var += (a[i] - b[i] - mean) * (a[i] - b[i] - mean);
+  var /= double(n - 1);
+  return std::sqrt(double(n) * var);
 }
 
 // The held-back residual of x; and in *training (when given) the data term's residual on the
@@ -422,15 +452,19 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     data.push_back(std::move(d));
   }
   choice.held_out_pixels = held.front().count;
-  // Each state's held-back score at every average weight; scores: the first weight's.
+  // Each state's held-back score at every average weight (scores: the first weight's), and its
+  // terms pixel by pixel, for the standard error of a difference.
+  std::vector<std::vector<std::vector<double>>> terms;  // [state][weight][pixel]
   auto score = [&](const std::vector<Volume>& volumes) {
     std::vector<double> row;
+    terms.emplace_back();
     for (double w : choice.average_candidates) {
       const std::vector<Volume> averaged = AverageNeighbours(volumes, w);
-      double sum = 0.0;
+      std::vector<double> t;
       for (std::size_t k = 0; k < frames.size(); ++k)
-        sum += Score(projector, frames[k], held[k], averaged[k]);
-      row.push_back(sum);
+        HeldOutTerms(projector, frames[k], held[k], averaged[k], &t);
+      row.push_back(std::accumulate(t.begin(), t.end(), 0.0));
+      terms.back().push_back(std::move(t));
     }
     choice.scores.push_back(row.front());
     choice.average_scores.push_back(std::move(row));
@@ -448,15 +482,27 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     for (double score : row)
       if (!std::isfinite(score)) return done("the held-back residual is not finite");
   // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed,
-  // only the state after all of them.
+  // only the state after all of them. An average is kept only where it beats the best state
+  // without one by more than the standard error of that difference (the one-standard-error
+  // rule of cross-validation: the simpler model unless the data clearly favour the other).
   const std::size_t from = temporal.outer_iterations_auto ? 0 : choice.average_scores.size() - 1;
-  std::size_t best_k = from, best_j = 0;
-  for (std::size_t k = from; k < choice.average_scores.size(); ++k)
+  std::size_t best_k = from, best_j = 0, plain_k = from;
+  for (std::size_t k = from; k < choice.average_scores.size(); ++k) {
+    if (choice.average_scores[k][0] < choice.average_scores[plain_k][0]) plain_k = k;
     for (std::size_t j = 0; j < choice.average_scores[k].size(); ++j)
       if (choice.average_scores[k][j] < choice.average_scores[best_k][best_j]) {
         best_k = k;
         best_j = j;
       }
+  }
+  if (best_j > 0) {
+    choice.average_gain = choice.average_scores[plain_k][0] - choice.average_scores[best_k][best_j];
+    choice.average_gain_se = PairedStandardError(terms[plain_k][0], terms[best_k][best_j]);
+    if (!(choice.average_gain > choice.average_gain_se)) {
+      best_k = plain_k;
+      best_j = 0;
+    }
+  }
   choice.ran = true;
   choice.chosen_rounds = int(best_k);
   choice.chosen_average = choice.average_candidates[best_j];
@@ -468,11 +514,16 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   }
   std::string weights;
   for (double w : choice.average_candidates) weights += fmt::format("{}{:g}", weights.empty() ? "" : "/", w);
+  const std::string gain =
+      choice.average_gain > 0.0
+          ? fmt::format("; the average's gain {:.4g}, its standard error {:.4g}", choice.average_gain,
+                        choice.average_gain_se)
+          : std::string();
   spdlog::info("recon: temporal.outer_iterations auto: {} round(s), frame average {:g} (rounds:"
                "held-back residual at frame average {},{}; {} pixels of {} frame(s), noise floor "
-               "{:.4g}){}",
+               "{:.4g}{}){}",
                choice.chosen_rounds, choice.chosen_average, weights, scores,
-               choice.held_out_pixels, frames.size(), choice.noise_floor,
+               choice.held_out_pixels, frames.size(), choice.noise_floor, gain,
                choice.chosen_rounds == 0 && choice.chosen_average == 0.0
                    ? "; the 4-D solve is off"
                    : "");

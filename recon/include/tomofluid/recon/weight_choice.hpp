@@ -177,11 +177,15 @@ struct TemporalChoice {
   // (AverageNeighbours) at each weight of `average_candidates` (0 first); average_scores[k][j]:
   // after k rounds at weight j. Rounds and weight are chosen together, the least score (fewer
   // rounds, then the smaller weight, on a tie). Not auto: the candidates are the config's weight
-  // alone, and scores[k] is its column.
+  // alone, and scores[k] is its column. A weight above 0 is kept only where its score is below
+  // the best without an average by more than the standard error of the difference
+  // (average_gain > average_gain_se, both over the held-back pixels' paired terms; both 0 when
+  // the least score had no average).
   bool average_chosen = false;
   std::vector<double> average_candidates;
   std::vector<std::vector<double>> average_scores;
   double chosen_average = 0.0;
+  double average_gain = 0.0, average_gain_se = 0.0;
   double seconds = 0.0;
 };
 
