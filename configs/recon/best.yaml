@@ -1,5 +1,5 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
-# sub-rays per pixel), up to three rounds of the 4-D solve (as many as the held-back pixels
+# sub-rays per pixel) where held-back pixels say it predicts better, up to three rounds of the 4-D solve (as many as the held-back pixels
 # favour, as in balanced) and the finer flow. Keys not set here keep
 # the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
 # balanced (50 had lost volume accuracy, measured before split Bregman converged;
@@ -18,6 +18,7 @@ projector:
   step_voxels: 0.5
   supersample: 2
   simd: true                 # SIMD kernels (AVX-512/AVX2/SSE4, picked at run time); false: the scalar reference
+  compare_coarse: true       # the finer projector only where held-back pixels favour it (10^4 photo-electrons: the coarse one)
 visual_hull:
   enabled: true
   threshold_fraction: 0.01

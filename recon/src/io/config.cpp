@@ -137,6 +137,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("supersample", c.projector.supersample);
   v.Key("simd", c.projector.simd);
   v.Key("pixel_binning", c.projector.pixel_binning);
+  v.Key("compare_coarse", c.projector.compare_coarse);
   v.EndSection();
   v.Section("visual_hull");
   v.Key("enabled", c.use_visual_hull);

@@ -143,6 +143,25 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
   out << YAML::EndMap;
 }
 
+// projector.compare_coarse (weight_choice.hpp): `projector_choice`, the two projectors' held-back
+// residual per pixel and which one the run used.
+void EmitProjectorChoice(YAML::Emitter& out, const ProjectorChoice& c) {
+  out << YAML::Key << "projector_choice" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "rule" << YAML::Value << "holdout_cross_validation";
+  out << YAML::Key << "ran" << YAML::Value << c.ran;
+  if (!c.reason.empty()) out << YAML::Key << "reason" << YAML::Value << c.reason;
+  out << YAML::Key << "fine" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key
+      << "supersample" << YAML::Value << c.fine_supersample << YAML::Key << "step_voxels"
+      << YAML::Value << c.fine_step_voxels << YAML::EndMap;
+  if (c.ran) {
+    out << YAML::Key << "fine_score_per_pixel" << YAML::Value << c.fine_score;
+    out << YAML::Key << "coarse_score_per_pixel" << YAML::Value << c.coarse_score;
+    out << YAML::Key << "chosen" << YAML::Value << (c.coarse_chosen ? "coarse" : "fine");
+    out << YAML::Key << "seconds" << YAML::Value << c.seconds;
+  }
+  out << YAML::EndMap;
+}
+
 // solver.tv_weight / solver.iterations auto (weight_choice.hpp): `weight_choice`, the chosen
 // values and their evidence.
 void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
@@ -208,6 +227,7 @@ void ReconWriter::WriteReport(const ReconInputs& in, const ReconSummary& summary
   out << YAML::Key << "pixel_binning" << YAML::Value << YAML::Flow << summary.pixel_binning;
   EmitInput(out, summary.input);
   if (summary.weight_choice) EmitWeightChoice(out, *summary.weight_choice);
+  if (summary.projector_choice) EmitProjectorChoice(out, *summary.projector_choice);
   if (summary.temporal_choice) EmitTemporalChoice(out, *summary.temporal_choice);
   const bool tomofluid = cfg.temporal.method == TemporalMethod::kTomofluid;
   if (!summary.temporal.outer.empty() || !summary.temporal.stop_reason.empty() ||

@@ -158,6 +158,12 @@ ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
   }
 }
 
+bool ViewStage::UseProjector(const ProjectorOptions& options) {
+  if (novel_) return false;
+  captured_ = Projector(captured_.grid(), cameras_, options);
+  return true;
+}
+
 void ViewStage::Prime(const capture::RecordingReader& recording, int64_t frame) {
   FrameReport unused;
   Load(recording, frame, &unused);
@@ -375,6 +381,47 @@ WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& rec
   const ChoiceFrames c = LoadChoiceFrames(stage, recording, which, cfg);
   return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
                              cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
+}
+
+ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
+                                       const std::vector<int64_t>& frames, ReconConfig* cfg,
+                                       WeightChoice* fine) {
+  ProjectorChoice c;
+  c.fine_supersample = cfg->projector.supersample;
+  c.fine_step_voxels = cfg->projector.step_voxels;
+  ProjectorOptions coarse = cfg->projector;
+  coarse.supersample = 1;
+  coarse.step_voxels = 1.0;
+  if (cfg->projector.supersample == 1 && cfg->projector.step_voxels == 1.0)
+    c.reason = "the projector is the coarse one";
+  else if (!fine->ran)
+    c.reason = "the per-frame choice did not run (" + fine->reason + ")";
+  else if (!stage.UseProjector(coarse))
+    c.reason = "novel views (their projector is kept)";
+  if (!c.reason.empty()) {
+    spdlog::info("recon: projector.compare_coarse: not compared: {}", c.reason);
+    return c;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  ReconConfig with_coarse = *cfg;
+  with_coarse.projector = coarse;
+  WeightChoice other = ChooseWeights(stage, recording, frames, with_coarse);
+  c.seconds = SecondsSince(t0);
+  c.ran = true;
+  c.fine_score = ScorePerPixel(*fine);
+  c.coarse_score = ScorePerPixel(other);
+  c.coarse_chosen = c.coarse_score <= c.fine_score;
+  spdlog::info("recon: projector.compare_coarse: held-back residual per pixel {:.5g} with "
+               "supersample {}, step {} against {:.5g} with one ray per pixel at one-voxel steps: "
+               "the {} projector", c.fine_score, c.fine_supersample, c.fine_step_voxels,
+               c.coarse_score, c.coarse_chosen ? "coarse" : "finer");
+  if (c.coarse_chosen) {
+    cfg->projector = coarse;
+    *fine = std::move(other);
+  } else {
+    stage.UseProjector(cfg->projector);
+  }
+  return c;
 }
 
 TemporalChoice ChooseRounds(ViewStage& stage, const capture::RecordingReader& recording,

@@ -108,6 +108,9 @@ class ViewStage {
   // a run primes with the run's first frame, so that ranks, resumed runs and concurrent solves
   // see the conversion of one uninterrupted process.
   void Prime(const capture::RecordingReader& recording, int64_t frame);
+  // Replaces the captured views' projector by one with `options` (the same binned cameras);
+  // only without novel views (false then, and nothing changes).
+  bool UseProjector(const ProjectorOptions& options);
 
  private:
   void AddNovelViews(FrameViews* views, FrameReport* report);
@@ -200,6 +203,14 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
 // choice (the same frames, pixels and solves).
 WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& recording,
                            const std::vector<int64_t>& frames, const ReconConfig& config);
+
+// projector.compare_coarse (ProjectorChoice): after `fine`, the choice of ChooseWeights with the
+// config's projector, the same choice with one ray per pixel at one-voxel steps; where that one
+// predicts the held-back pixels at least as well, the stage and cfg->projector take it and
+// *fine becomes its choice. Otherwise the stage keeps the config's projector.
+ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
+                                       const std::vector<int64_t>& frames, ReconConfig* cfg,
+                                       WeightChoice* fine);
 
 // temporal.outer_iterations auto: ChooseTemporalRounds (weight_choice.hpp) on
 // weight_choice.frames consecutive frames (at least 2) at the middle of the run, loaded as the

@@ -40,6 +40,13 @@ std::string WeightChoiceOptions::Check() const {
   return {};
 }
 
+double ScorePerPixel(const WeightChoice& choice) {
+  if (!choice.ran || choice.held_out_total <= 0) return std::numeric_limits<double>::infinity();
+  for (const WeightCandidate& k : choice.candidates)
+    if (k.weight == choice.chosen) return k.score / double(choice.held_out_total);
+  return std::numeric_limits<double>::infinity();
+}
+
 double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where) {
   std::vector<float> d;
   for (int r = 0; r < image.rows; ++r) {
@@ -285,6 +292,7 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     if (choose_iterations) choice.training_noise += TrainingNoise(held.back(), sigmas);
   }
   choice.held_out_pixels = held.front().count;
+  for (const HeldOut& h : held) choice.held_out_total += h.count;
   for (const HeldOut& h : held)
     if (h.count == 0)
       return done("no pixel to hold back (the rays of no captured pixel meet the hull)");

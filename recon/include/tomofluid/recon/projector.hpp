@@ -55,6 +55,11 @@ struct ProjectorOptions {
   // block whose rays stay at most one voxel apart in the volume; 1 on one-pixel-per-voxel rigs);
   // 1: one ray per pixel.
   int pixel_binning = 0;
+  // Read by `tomofluid recon`, not by Projector: with the per-frame choice (solver.tv_weight or
+  // solver.iterations auto), the held-back pixels also decide between this projector and one ray
+  // per pixel at one-voxel steps; the coarse one is taken where it predicts them at least as well
+  // (docs/reconstruction.md, "A finer projector only where it predicts better").
+  bool compare_coarse = false;
   std::string Check() const;
 };
 

@@ -107,7 +107,8 @@ struct WeightChoice {
   std::vector<WeightCandidate> candidates;  // in the order tried
   std::vector<int64_t> frames;
   double holdout_fraction = 0.0;
-  int64_t held_out_pixels = 0;  // per frame, over the captured views
+  int64_t held_out_pixels = 0;  // per frame, over the captured views (of the first frame)
+  int64_t held_out_total = 0;   // over all the frames
   // Per captured view (of the first frame): the rms noise of the image estimated from second
   // differences along rows, 1.4826 median |b[i-1] - 2 b[i] + b[i+1]| / sqrt(6), over the pixels
   // whose rays meet the hull. noise_floor: sum over the held-back pixels of w_p sigma_view^2,
@@ -120,6 +121,22 @@ struct WeightChoice {
   int solves = 0;
   double seconds = 0.0;
 };
+
+// projector.compare_coarse: the per-frame choice run with the config's projector and again with
+// one ray per pixel at one-voxel steps; the mean held-back residual per held-back pixel of each
+// choice's winner (its weight at its iterations) decides, the coarse projector on a tie.
+struct ProjectorChoice {
+  bool ran = false;
+  std::string reason;  // why not compared, or ""
+  double fine_supersample = 1, fine_step_voxels = 1;
+  double fine_score = 0.0, coarse_score = 0.0;  // per held-back pixel
+  bool coarse_chosen = false;
+  double seconds = 0.0;  // of the coarse projector's choice
+};
+
+// The winner's held-back residual per held-back pixel (the candidate of the chosen weight, at its
+// iterations, over every frame's held-back pixels; infinity when the choice did not run).
+double ScorePerPixel(const WeightChoice& choice);
 
 // Robust rms of an image's pixel noise from second differences along rows (see noise_sigma),
 // over the pixels where `where` (CV_8U, same size) is nonzero (empty: all). 0 with fewer than
