@@ -535,7 +535,8 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
     SolveTemporal(p, data, o, rounds, VolumeFlowOptions{}, &x, nullptr, nullptr,
                   [&](int, const std::vector<Volume>& volumes) { judge(volumes); });
     double oracle = -1e9;
-    for (const auto& row : psnr) oracle = std::max(oracle, *std::max_element(row.begin(), row.end()));
+    for (const auto& row : psnr)
+      oracle = std::max(oracle, *std::max_element(row.begin(), row.end()));
     std::size_t j = 0;
     while (c.average_candidates[j] != c.chosen_average) ++j;
     const double chosen = psnr[std::size_t(c.chosen_rounds)][j];

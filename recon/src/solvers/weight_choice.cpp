@@ -521,11 +521,12 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
       scores += fmt::format("{}{:.4g}", j ? "/" : "", choice.average_scores[k][j]);
   }
   std::string weights;
-  for (double w : choice.average_candidates) weights += fmt::format("{}{:g}", weights.empty() ? "" : "/", w);
+  for (double w : choice.average_candidates)
+    weights += fmt::format("{}{:g}", weights.empty() ? "" : "/", w);
   const std::string gain =
       choice.average_gain > 0.0
-          ? fmt::format("; the average's gain {:.4g}, its standard error {:.4g}", choice.average_gain,
-                        choice.average_gain_se)
+          ? fmt::format("; the average's gain {:.4g}, its standard error {:.4g}",
+                        choice.average_gain, choice.average_gain_se)
           : std::string();
   spdlog::info("recon: temporal.outer_iterations auto: {} round(s), frame average {:g} (rounds:"
                "held-back residual at frame average {},{}; {} pixels of {} frame(s), noise floor "

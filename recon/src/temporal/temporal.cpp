@@ -389,7 +389,8 @@ void SolveTemporal(const Projector& projector, const std::vector<FrameData>& fra
         EvaluateJointEnergy(projector, frames, xs, options, step_flow, *x, *flows_out, peaks);
   } else {
     rep.energy_final = last;
-    rep.energy_final.consistency = rep.energy_final.flow_tv = rep.energy_final.flow_divergence = 0.0;
+    JointEnergy& e = rep.energy_final;
+    e.consistency = e.flow_tv = e.flow_divergence = 0.0;
     for (std::size_t t = 0; t + 1 < T; ++t)
       AddPairTerms(*x, (*flows_out)[t], t, rep.energy_weights, &rep.energy_final);
   }
