@@ -13,21 +13,29 @@ import sys
 import yaml
 
 
-def line(name, d):
-    y = yaml.safe_load(open(os.path.join(d, "eval.yaml")))
-    a = y["average"]
+def scores(d):
+    """The eval average of recon folder d."""
+    return yaml.safe_load(open(os.path.join(d, "eval.yaml")))["average"]
+
+
+def cpu_per_frame(d, frames):
+    """User + system seconds per frame from d.time (GNU time -v), or None without it."""
+    t = d + ".time"
+    if not os.path.exists(t):
+        return None
+    s = sum(float(l.split(":")[1]) for l in open(t) if "User time" in l or "System time" in l)
+    return s / frames
+
+
+def line(name, d, cpu_note="–"):
+    a = scores(d)
+
     def fmt(m):
         return f"{m['psnr_db']:.2f}/{m['ssim']:.3f}"
     angles = " | ".join(fmt(p) for p in a["projections"])
-    cpu = "–"
-    t = d + ".time"
-    if os.path.exists(t):
-        s = 0.0
-        for l in open(t):
-            if "User time" in l or "System time" in l:
-                s += float(l.split(":")[1])
-        cpu = f"{s / a['frames']:.2f}"
-    return f"| {name} | {angles} | {fmt(a['avg_proj'])} | {fmt(a['avg_vol'])} | {cpu} |", a["avg_vol"]["psnr_db"]
+    cpu = cpu_per_frame(d, a["frames"])
+    cpu = f"{cpu:.2f}" if cpu is not None else cpu_note
+    return f"| {name} | {angles} | {fmt(a['avg_proj'])} | {fmt(a['avg_vol'])} | {cpu} |"
 
 
 def main():
@@ -37,21 +45,18 @@ def main():
            "|---|---|---|---|---|---|---|---|"]
     astra = os.path.join(level, "recon-astra-tuned")
     if os.path.exists(os.path.join(astra, "eval.yaml")):
-        out.append(line("ASTRA SART + hull, oracle-tuned", astra)[0].replace("| – |", "| (ASTRA, 1 core) |"))
-    best = None
-    for d in glob.glob(os.path.join(level, "recon-sart_*")):
-        if d.endswith((".eval", ".time")) or "output.inputs" in d or not os.path.exists(os.path.join(d, "eval.yaml")):
-            continue
-        l, v = line("", d)
-        if best is None or v > best[0]:
-            best = (v, d, l)
-    if best:
-        tag = os.path.basename(best[1])[len("recon-sart_"):].replace("~", "=").replace("+", ", ")
-        out.append(best[2].replace("|  |", f"| ours SART + hull, oracle-tuned ({tag}) |", 1))
+        out.append(line("ASTRA SART + hull, oracle-tuned", astra, "(ASTRA, 1 core)"))
+    sart = [d for d in glob.glob(os.path.join(level, "recon-sart_*"))
+            if os.path.isdir(d) and "output.inputs" not in d
+            and os.path.exists(os.path.join(d, "eval.yaml"))]
+    if sart:
+        best = max(sart, key=lambda d: scores(d)["avg_vol"]["psnr_db"])
+        tag = os.path.basename(best)[len("recon-sart_"):].replace("~", "=").replace("+", ", ")
+        out.append(line(f"ours SART + hull, oracle-tuned ({tag})", best))
     for r in rows:
         d = os.path.join(level, "recon-" + r)
         if os.path.exists(os.path.join(d, "eval.yaml")):
-            out.append(line(f"ours `{r}`", d)[0])
+            out.append(line(f"ours `{r}`", d))
     print("\n".join(out))
 
 

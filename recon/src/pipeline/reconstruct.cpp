@@ -429,11 +429,13 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   const FrameClock clock(recording);
   ViewStage views(in, grid);
   views.Prime(recording, frames.front());
-  if (cfg.solver.tv_weight_auto || cfg.solver.iterations_auto) {
+  if (cfg.solver.tv_weight_auto || cfg.solver.iterations_auto)
     summary.weight_choice = ChooseWeights(views, recording, frames, cfg);
-    if (cfg.projector.compare_coarse)
-      summary.projector_choice =
-          CompareCoarseProjector(views, recording, frames, &in.config, &*summary.weight_choice);
+  if (cfg.projector.compare_coarse)
+    summary.projector_choice = CompareCoarseProjector(
+        views, recording, frames, &in.config,
+        summary.weight_choice ? &*summary.weight_choice : nullptr);
+  if (summary.weight_choice) {
     in.config.solver.tv_weight = summary.weight_choice->chosen;
     in.config.solver.iterations = summary.weight_choice->chosen_iterations;
     in.config.solver.tv_weight_auto = false;

@@ -394,6 +394,8 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   coarse.step_voxels = 1.0;
   if (cfg->projector.supersample == 1 && cfg->projector.step_voxels == 1.0)
     c.reason = "the projector is the coarse one";
+  else if (!fine)
+    c.reason = "no per-frame choice (solver.iterations and solver.tv_weight are not auto)";
   else if (!fine->ran)
     c.reason = "the per-frame choice did not run (" + fine->reason + ")";
   else if (!stage.UseProjector(coarse))

@@ -140,18 +140,25 @@ void ForEachFitted(const HeldOut& h, std::size_t v, F&& f) {
     if (seen[p] && w[p] > 0.0f) f(p, std::min(w[p], 1.0f) * m[p]);
 }
 
-// Each held-back pixel's term of Score (w_p (b_p - (A x)_p)^2), appended to *terms.
+// Calls f(w_p (b_p - a_p)^2) for each held-back pixel p of view v, in order (b: the view's
+// image, a: its prediction): the terms of the held-back score.
+template <typename F>
+void ForEachHeldOut(const HeldOut& h, std::size_t v, const float* b, const float* a, F&& f) {
+  for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
+    const int32_t p = h.pixels[v][k];
+    const double d = double(b[p]) - a[p];
+    f(h.score_weight[v][k] * d * d);
+  }
+}
+
+// Each held-back pixel's term of Score, appended to *terms.
 void HeldOutTerms(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
                   const Volume& x, std::vector<double>* terms) {
   for (std::size_t v = 0; v < h.pixels.size(); ++v) {
     if (h.pixels[v].empty()) continue;
     const cv::Mat pred = projector.Forward(x, int(v));
-    const float* b = (*f.images)[v].ptr<float>();
-    const float* a = pred.ptr<float>();
-    for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
-      const double d = double(b[h.pixels[v][k]]) - a[h.pixels[v][k]];
-      terms->push_back(h.score_weight[v][k] * d * d);
-    }
+    ForEachHeldOut(h, v, (*f.images)[v].ptr<float>(), pred.ptr<float>(),
+                   [&](double term) { terms->push_back(term); });
   }
 }
 
@@ -180,11 +187,7 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
     const cv::Mat pred = projector.Forward(x, int(v));
     const float* b = (*f.images)[v].ptr<float>();
     const float* a = pred.ptr<float>();
-    for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
-      const int32_t p = h.pixels[v][k];
-      const double d = double(b[p]) - a[p];
-      score += h.score_weight[v][k] * d * d;
-    }
+    ForEachHeldOut(h, v, b, a, [&](double term) { score += term; });
     if (!training) continue;
     ForEachFitted(h, v, [&](std::size_t p, double weight) {
       const double d = double(b[p]) - a[p];
@@ -467,10 +470,12 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     std::vector<double> row;
     terms.emplace_back();
     for (double w : choice.average_candidates) {
-      const std::vector<Volume> averaged = AverageNeighbours(volumes, w);
+      std::vector<Volume> averaged;  // weight 0: the volumes as they are, not copied
+      if (w > 0.0) averaged = AverageNeighbours(volumes, w);
+      const std::vector<Volume>& scored = w > 0.0 ? averaged : volumes;
       std::vector<double> t;
       for (std::size_t k = 0; k < frames.size(); ++k)
-        HeldOutTerms(projector, frames[k], held[k], averaged[k], &t);
+        HeldOutTerms(projector, frames[k], held[k], scored[k], &t);
       row.push_back(std::accumulate(t.begin(), t.end(), 0.0));
       terms.back().push_back(std::move(t));
     }

@@ -79,8 +79,8 @@ struct ReconSummary {
   InputReport input;                // the input conversion: bad pixels, noise model, weighting
   // solver.tv_weight auto: the choice and its evidence (config.solver.tv_weight is then the
   // chosen value for every solve of the run).
-  std::optional<ProjectorChoice> projector_choice;  // projector.compare_coarse
   std::optional<WeightChoice> weight_choice;
+  std::optional<ProjectorChoice> projector_choice;  // projector.compare_coarse
   std::optional<TemporalChoice> temporal_choice;  // temporal.outer_iterations auto
 };
 

@@ -128,7 +128,8 @@ struct WeightChoice {
 struct ProjectorChoice {
   bool ran = false;
   std::string reason;  // why not compared, or ""
-  double fine_supersample = 1, fine_step_voxels = 1;
+  int fine_supersample = 1;  // the config's projector
+  double fine_step_voxels = 1.0;
   double fine_score = 0.0, coarse_score = 0.0;  // per held-back pixel
   bool coarse_chosen = false;
   double seconds = 0.0;  // of the coarse projector's choice
