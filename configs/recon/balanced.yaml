@@ -31,6 +31,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
   max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
   average_candidates: [0.25, 0.5, 1.0]  # temporal.frame_average: auto: the neighbour weights tried (and 0, off)
+  holdout_by_frame: false    # the rounds' and average's choice: true holds back other tiles in each frame (overstates the 4-D solve's gain: docs/reconstruction.md)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
 projector:

@@ -564,6 +564,45 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
   }
 }
 
+// weight_choice.holdout_by_frame: on three copies of one frame, with the same tiles held back in
+// every frame the copies' volumes are equal, so averaging them cannot change a held-back
+// residual; with the tiles drawn per frame each copy's held-back pixels were fitted in the other
+// two, and the average lowers the residual. That is the option's bias toward the temporal priors
+// (docs/BENCHMARKS.md, "How many sweeps a round"). The equal scores of the first case differ by
+// rounding only, which the rule counts as no gain (no average chosen).
+TEST(TemporalChoice, TilesDrawnPerFrameLetTheNeighboursPredict) {
+  const SolverOptions o = Balanced();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.frame_average_auto = true;
+  temporal.outer_iterations = 0;  // the average alone
+  MovingBallBox s(0.05);
+  for (std::size_t t = 1; t < 3; ++t) {
+    for (std::size_t v = 0; v < 3; ++v) s.images[t][v] = s.images[0][v].clone();
+    s.hulls[t] = s.hulls[0];
+  }
+  const Projector p(s.grid, s.cameras, {});
+  for (bool by_frame : {false, true}) {
+    SCOPED_TRACE(by_frame);
+    WeightChoiceOptions options;
+    options.holdout_by_frame = by_frame;
+    const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, temporal, {}, options);
+    ASSERT_TRUE(c.ran) << c.reason;
+    ASSERT_EQ(c.average_scores.size(), 1u);
+    const std::vector<double>& row = c.average_scores.front();
+    ASSERT_EQ(row.size(), 4u);
+    std::printf("tiles %s: held-back residual at frame average 0 / 0.25 / 0.5 / 1: %.5g / %.5g / "
+                "%.5g / %.5g, chosen %g\n", by_frame ? "per frame" : "alike", row[0], row[1],
+                row[2], row[3], c.chosen_average);
+    if (!by_frame) {
+      for (double score : row) EXPECT_NEAR(score, row[0], 1e-6 * row[0]);
+      EXPECT_EQ(c.chosen_average, 0.0);
+    } else {
+      EXPECT_LT(row[3], 0.9 * row[0]);
+      EXPECT_GT(c.chosen_average, 0.0);
+    }
+  }
+}
+
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
 // rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by

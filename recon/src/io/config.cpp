@@ -131,6 +131,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("max_iterations", c.weight_choice.max_iterations);
   v.Key("max_rounds", c.weight_choice.max_rounds);
   v.Key("average_candidates", c.weight_choice.average_candidates);
+  v.Key("holdout_by_frame", c.weight_choice.holdout_by_frame);
   v.EndSection();
   v.Section("projector");
   v.Key("step_voxels", c.projector.step_voxels);

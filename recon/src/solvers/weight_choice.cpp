@@ -64,10 +64,11 @@ double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where) {
 
 namespace {
 
-// A fixed pseudo-random number in [0, 1) per (view, pixel): the same pixels are held back for
-// every candidate and every frame, and on every run.
-double PixelDraw(int view, std::size_t pixel) {
-  uint64_t z = (uint64_t(view) << 40) ^ uint64_t(pixel) ^ 0x9e3779b97f4a7c15ull;
+// A fixed pseudo-random number in [0, 1) per (view, pixel, salt): the same pixels are held back
+// for every candidate and on every run; salt 0 (every frame alike) or the frame's own.
+double PixelDraw(int view, std::size_t pixel, uint64_t salt) {
+  uint64_t z = (uint64_t(view) << 40) ^ uint64_t(pixel) ^ 0x9e3779b97f4a7c15ull ^
+               (salt * 0xd6e8feb86659fd93ull);
   z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
   z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
   z ^= z >> 31;
@@ -86,7 +87,7 @@ struct HeldOut {
 };
 
 HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double fraction,
-                int block) {
+                int block, uint64_t salt = 0) {
   const int views = projector.num_views();
   const int captured = f.captured_views > 0 ? std::min(f.captured_views, views) : views;
   const Grid& grid = projector.grid();
@@ -117,7 +118,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
       seen.data[p] = 1;
       inv_row.ptr<float>()[p] = 1.0f / r[p];
       const std::size_t row = p / std::size_t(rows.cols), col = p % std::size_t(rows.cols);
-      if (PixelDraw(v, (row / block) * tiles_x + col / block) >= fraction) continue;
+      if (PixelDraw(v, (row / block) * tiles_x + col / block, salt) >= fraction) continue;
       h.pixels[v].push_back(int32_t(p));
       h.score_weight[v].push_back(std::min(w[p], 1.0f));
       w[p] = 0.0f;
@@ -444,7 +445,8 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     if (!f.images || int(f.images->size()) != projector.num_views())
       throw std::invalid_argument(
           "ChooseTemporalRounds: a frame without one image per projector view");
-    held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px));
+    held.push_back(HoldOut(projector, f, options.holdout_fraction, options.block_px,
+                           options.holdout_by_frame ? uint64_t(f.frame_index) + 1 : 0));
     const HeldOut& h = held.back();
     if (h.count == 0)
       return done("no pixel to hold back (the rays of no captured pixel meet the hull)");
@@ -511,7 +513,9 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   if (best_j > 0) {
     choice.average_gain = choice.average_scores[plain_k][0] - choice.average_scores[best_k][best_j];
     choice.average_gain_se = PairedStandardError(terms[plain_k][0], terms[best_k][best_j]);
-    if (!(choice.average_gain > choice.average_gain_se)) {
+    // (A gain within rounding of the score, as between equal volumes averaged, is none.)
+    const double rounding = 1e-6 * choice.average_scores[plain_k][0];
+    if (!(choice.average_gain > choice.average_gain_se) || !(choice.average_gain > rounding)) {
       best_k = plain_k;
       best_j = 0;
     }

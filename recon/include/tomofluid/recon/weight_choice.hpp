@@ -67,6 +67,10 @@ struct WeightChoiceOptions {
   // temporal.frame_average auto: the neighbour weights tried after each round count (0, off,
   // is always tried first).
   std::vector<double> average_candidates = {0.25, 0.5, 1.0};
+  // temporal.outer_iterations / frame_average auto: hold back other tiles in each frame (the
+  // draw keyed by the frame index too), so that a frame's held-back pixels were fitted in its
+  // neighbours; false: the same tiles in every frame, which no temporal prior can inform.
+  bool holdout_by_frame = false;
   std::string Check() const;
 };
 
