@@ -356,7 +356,9 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   constexpr double kRateHz = 50.0;
   const std::vector<CameraSettings> settings = FreeRunPair(*a, *b_real, kRateHz);
   LateStartCamera b(b_real.get(), std::chrono::milliseconds(1000));
-  constexpr int kGroups = 120;
+  // 4 s: camera b's stream was seen to start 1 s to 2.1 s after it was asked (group 55 to 106 on
+  // an idle machine), so 120 groups left it too few to check, and the test skipped itself.
+  constexpr int kGroups = 200;
   RecorderOptions o;
   o.out_dir = *tmp_ / "rec_late";
   o.frames = kGroups;
@@ -377,7 +379,7 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   // unless the two free-running fakes drifted and it was re-matched: then a group is skipped,
   // or a frame that found its group taken is left out, and counted).
   ASSERT_GT(late.first_group, 0) << "camera b started 1 s late but joined at group 0";
-  // Camera b joins about 50 groups in. A machine so loaded that the fakes' processes starve
+  // Camera b joins about 50 to 110 groups in. A machine so loaded that the fakes' processes starve
   // (seen: group 526 with four busy loops beside a test at nice 19) leaves nothing to check.
   if (late.first_group > kGroups - 10)
     GTEST_SKIP() << "camera b joined at group " << late.first_group << " of " << kGroups
@@ -421,7 +423,7 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   // Aligned: each complete group pairs the two cameras' frames nearest in time. Two
   // independently free-running cameras are some phase apart; the right pairing is off by at
   // most half a period, a pairing one group off by at least half a period. (The median over
-  // ~70 groups is immune to a few frames delayed by a loaded machine.)
+  // 90 to 150 groups is immune to a few frames delayed by a loaded machine.)
   // (The first groups of camera b, for the failure message; on a loaded machine it may have
   // joined only a frame or two before the end, and camera a may lack one of those groups.)
   std::string times;
