@@ -356,7 +356,7 @@ TEST_F(CaptureAravis, ALateCameraLeavesTheGroupsBeforeItIncompleteNeverMisaligne
   constexpr double kRateHz = 50.0;
   const std::vector<CameraSettings> settings = FreeRunPair(*a, *b_real, kRateHz);
   LateStartCamera b(b_real.get(), std::chrono::milliseconds(1000));
-  // 4 s: camera b's stream was seen to start 1 s to 2.1 s after it was asked (group 55 to 106 on
+  // 4 s: camera b's stream was seen to start 1 s to 2.1 s after it was asked (group 55 to 112 on
   // an idle machine), so 120 groups left it too few to check, and the test skipped itself.
   constexpr int kGroups = 200;
   RecorderOptions o;

@@ -37,7 +37,8 @@ def warp_matrix(u, sign):
     voxels (x, y, z components), the volume flattened in (z, y, x) order."""
     nz, ny, nx = u.shape[:3]
     zz, yy, xx = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing='ij')
-    q = [np.clip(c + sign * u[..., k], 0, n - 1) for c, k, n in ((xx, 0, nx), (yy, 1, ny), (zz, 2, nz))]
+    q = [np.clip(c + sign * u[..., k], 0, n - 1)
+         for c, k, n in ((xx, 0, nx), (yy, 1, ny), (zz, 2, nz))]
     lo = [np.minimum(np.floor(c).astype(np.int64), n - 2) for c, n in zip(q, (nx, ny, nz))]
     f = [c - l for c, l in zip(q, lo)]
     rows, cols, vals = [], [], []
@@ -97,7 +98,8 @@ def main():
     p.add_argument('--beta', type=float, default=1.0)
     p.add_argument('--iterations', type=int, default=300)
     p.add_argument('--flow-scale', type=float, default=0.0)
-    p.add_argument('--frame-dt', type=float, default=0.01, help='s between frames (phiflow_smoke.py --frame-dt)')
+    p.add_argument('--frame-dt', type=float, default=0.01,
+                   help='s between frames (phiflow_smoke.py --frame-dt)')
     a = p.parse_args()
     with open(os.path.join(a.truth, 'volumes.yaml')) as f:
         meta = yaml.safe_load(f)
@@ -126,7 +128,8 @@ def main():
         background = (b[t] <= 0.02 * b[t].max()).astype(np.float64)
         hull = ((line.T @ background) == 0).astype(np.float64)  # no view sees it as background
         own = sirt(line, b[t], hull, a.iterations)
-        print(f'frame {t}, views {a.angles}: own views {psnr(own.reshape(shape), x[t]):.2f} dB', flush=True)
+        print(f'frame {t}, views {a.angles}: own views {psnr(own.reshape(shape), x[t]):.2f} dB',
+              flush=True)
         for k_max in a.neighbours:
             if t - k_max < frames[0] or t + k_max > frames[-1]:
                 continue
