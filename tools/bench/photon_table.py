@@ -46,12 +46,13 @@ def main():
     astra = os.path.join(level, "recon-astra-tuned")
     if os.path.exists(os.path.join(astra, "eval.yaml")):
         out.append(line("ASTRA SART + hull, oracle-tuned", astra, "(ASTRA, 1 core)"))
+    # Every grid point, the one that also dumped ASTRA's inputs (relaxation 0.5, 10 sweeps) too.
     sart = [d for d in glob.glob(os.path.join(level, "recon-sart_*"))
-            if os.path.isdir(d) and "output.inputs" not in d
-            and os.path.exists(os.path.join(d, "eval.yaml"))]
+            if os.path.isdir(d) and os.path.exists(os.path.join(d, "eval.yaml"))]
     if sart:
         best = max(sart, key=lambda d: scores(d)["avg_vol"]["psnr_db"])
-        tag = os.path.basename(best)[len("recon-sart_"):].replace("~", "=").replace("+", ", ")
+        tag = os.path.basename(best)[len("recon-sart_"):].replace("+output.inputs~true", "")
+        tag = tag.replace("~", "=").replace("+", ", ")
         out.append(line(f"ours SART + hull, oracle-tuned ({tag})", best))
     for r in rows:
         d = os.path.join(level, "recon-" + r)
