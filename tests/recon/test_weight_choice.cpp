@@ -675,39 +675,37 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
 // the weight choice it reports is that projector's. On the small plume at 100 photons a pixel
 // (measured: 0.0119 fine, 0.0144 coarse; noise-free 0.00044 and 0.00074).
 TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
-  for (const double photons : {100.0}) {
-    SCOPED_TRACE(photons);
-    const tomofluid::testing::TempDir dir("tomofluid-projector-choice");
-    SynthOptions synth = testing::SmallPlumeOptions(3);
-    synth.photons = photons;
-    Synthesize(synth, dir / "synth");
-    ReconConfig config =
-        ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml");
-    ASSERT_TRUE(config.projector.compare_coarse);  // the preset's
-    config.temporal.enabled = false;               // the choice is all this test is about
-    const ReconInputs in =
-        testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording", config);
-    const ReconSummary summary = Reconstruct(in, dir / "out");
-    ASSERT_TRUE(summary.projector_choice);
-    const ProjectorChoice& c = *summary.projector_choice;
-    ASSERT_TRUE(c.ran) << c.reason;
-    EXPECT_TRUE(std::isfinite(c.fine_score) && c.fine_score > 0.0);
-    EXPECT_TRUE(std::isfinite(c.coarse_score) && c.coarse_score > 0.0);
-    EXPECT_EQ(c.coarse_chosen, c.coarse_score <= c.fine_score);
-    std::printf("%g photons: held-back residual per pixel %.5g fine, %.5g coarse: %s\n", photons,
-                c.fine_score, c.coarse_score, c.coarse_chosen ? "coarse" : "fine");
-    const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
-    const YAML::Node p = report["projector_choice"];
-    ASSERT_TRUE(p) << "no projector_choice in report.yaml";
-    EXPECT_EQ(p["chosen"].as<std::string>(), c.coarse_chosen ? "coarse" : "fine");
-    EXPECT_EQ(p["fine"]["supersample"].as<int>(), 2);
-    EXPECT_NEAR(p["fine_score_per_pixel"].as<double>(), c.fine_score, 1e-5 * c.fine_score);
-    const YAML::Node used = report["config"]["projector"];
-    EXPECT_EQ(used["supersample"].as<int>(), c.coarse_chosen ? 1 : 2);
-    EXPECT_EQ(used["step_voxels"].as<double>(), c.coarse_chosen ? 1.0 : 0.5);
-    EXPECT_EQ(ScorePerPixel(*summary.weight_choice),
-              c.coarse_chosen ? c.coarse_score : c.fine_score);
-  }
+  const double photons = 100.0;
+  const tomofluid::testing::TempDir dir("tomofluid-projector-choice");
+  SynthOptions synth = testing::SmallPlumeOptions(3);
+  synth.photons = photons;
+  Synthesize(synth, dir / "synth");
+  ReconConfig config =
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml");
+  ASSERT_TRUE(config.projector.compare_coarse);  // the preset's
+  config.temporal.enabled = false;               // the choice is all this test is about
+  const ReconInputs in =
+      testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording", config);
+  const ReconSummary summary = Reconstruct(in, dir / "out");
+  ASSERT_TRUE(summary.projector_choice);
+  const ProjectorChoice& c = *summary.projector_choice;
+  ASSERT_TRUE(c.ran) << c.reason;
+  EXPECT_TRUE(std::isfinite(c.fine_score) && c.fine_score > 0.0);
+  EXPECT_TRUE(std::isfinite(c.coarse_score) && c.coarse_score > 0.0);
+  EXPECT_EQ(c.coarse_chosen, c.coarse_score <= c.fine_score);
+  std::printf("%g photons: held-back residual per pixel %.5g fine, %.5g coarse: %s\n", photons,
+              c.fine_score, c.coarse_score, c.coarse_chosen ? "coarse" : "fine");
+  const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
+  const YAML::Node p = report["projector_choice"];
+  ASSERT_TRUE(p) << "no projector_choice in report.yaml";
+  EXPECT_EQ(p["chosen"].as<std::string>(), c.coarse_chosen ? "coarse" : "fine");
+  EXPECT_EQ(p["fine"]["supersample"].as<int>(), 2);
+  EXPECT_NEAR(p["fine_score_per_pixel"].as<double>(), c.fine_score, 1e-5 * c.fine_score);
+  const YAML::Node used = report["config"]["projector"];
+  EXPECT_EQ(used["supersample"].as<int>(), c.coarse_chosen ? 1 : 2);
+  EXPECT_EQ(used["step_voxels"].as<double>(), c.coarse_chosen ? 1.0 : 0.5);
+  EXPECT_EQ(ScorePerPixel(*summary.weight_choice),
+            c.coarse_chosen ? c.coarse_score : c.fine_score);
 }
 
 }  // namespace
