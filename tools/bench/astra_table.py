@@ -120,6 +120,38 @@ def psnr(est, truth, peak):
     return 10 * np.log10(peak ** 2 / max(mse, 1e-300))
 
 
+def orientation(truth, views, angles, h, vol_geom, projector, noisy):
+    """(offset px, proj_geom, projector id) of the ray orientation whose projection of the truth
+    puts each view's centre of mass where the recording has it (astra_compare.py's check, on the
+    truth's slice of most mass: the middle slice may be empty, and then the check compares noise).
+    Exits when even the better orientation is off by more than 0.25 px (1 px for noisy views)."""
+    ny = truth.shape[1]
+    width = views[0].shape[1]
+    iy = int(np.argmax(truth.sum(axis=(0, 2))))
+    # (clipped at 0: noisy optical depth has negative pixels, which would move the centre of mass)
+    row = np.maximum(np.stack([im[ny - 1 - iy] for im in views]) / h, 0.0)
+    x = np.arange(width)
+    best = None
+    for flip in (False, True):
+        pg = astra.create_proj_geom("parallel_vec", width, vectors(angles, flip))
+        pid = astra.create_projector(projector, pg, vol_geom)
+        sid, sino = astra.create_sino(truth[:, iy, :], pid)
+        astra.data2d.delete(sid)
+        # Pixels above a tenth of their view's peak only: the noise floor of a photon-limited
+        # view would pull the centre toward the middle.
+        c = lambda r: ((r := np.where(r > 0.1 * r.max(-1, keepdims=True), r, 0.0)) * x).sum(-1) \
+            / np.maximum(r.sum(-1), 1e-30)  # noqa: E731
+        shift = np.abs(c(sino) - c(row)).max()
+        print(f"geometry check (flip {flip}): centre-of-mass offset {shift:.3f} px", flush=True)
+        if best is None or shift < best[0]:
+            best = (shift, pg, pid)
+    # Noisy views (photon-limited) move a centre of mass by a fraction of a pixel; the wrong
+    # orientation is several pixels off.
+    if best[0] > (1.0 if noisy else 0.25):
+        sys.exit(f"geometry check failed: centre-of-mass offset {best[0]:.3f} px")
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("synth")
@@ -153,35 +185,9 @@ def main():
         images, hulls = load_inputs(a.inputs, rig, frames)
     else:
         images = load_frames(a.synth, rig, frames)
-    width = images[0][0].shape[1]
     vol_geom = astra.create_vol_geom(nz, nx)
 
-    # The ray orientation: the one whose projection of the truth puts each view's centre of mass
-    # where the recording has it (astra_compare.py's check, on frame 0's slice of the most mass:
-    # the middle slice may be empty, and then the check compares noise).
-    iy = int(np.argmax(truths[0].sum(axis=(0, 2))))
-    # (clipped at 0: noisy optical depth has negative pixels, which would move the centre of mass)
-    row = np.maximum(np.stack([im[ny - 1 - iy] for im in images[0]]) / h, 0.0)
-    x = np.arange(width)
-    best = None
-    for flip in (False, True):
-        pg = astra.create_proj_geom("parallel_vec", width, vectors(angles, flip))
-        pid = astra.create_projector(a.projector, pg, vol_geom)
-        sid, sino = astra.create_sino(truths[0][:, iy, :], pid)
-        astra.data2d.delete(sid)
-        # Pixels above a tenth of their view's peak only: the noise floor of a photon-limited
-        # view would pull the centre toward the middle.
-        c = lambda r: ((r := np.where(r > 0.1 * r.max(-1, keepdims=True), r, 0.0)) * x).sum(-1) \
-            / np.maximum(r.sum(-1), 1e-30)  # noqa: E731
-        shift = np.abs(c(sino) - c(row)).max()
-        print(f"geometry check (flip {flip}): centre-of-mass offset {shift:.3f} px", flush=True)
-        if best is None or shift < best[0]:
-            best = (shift, pg, pid)
-    shift, pg, pid = best
-    # Noisy views (--inputs: photon-limited) move a centre of mass by a fraction of a pixel; the
-    # wrong orientation is several pixels off.
-    if shift > (1.0 if a.inputs else 0.25):
-        sys.exit(f"geometry check failed: centre-of-mass offset {shift:.3f} px")
+    _, pg, pid = orientation(truths[0], images[0], angles, h, vol_geom, a.projector, bool(a.inputs))
 
     if a.no_hull:
         masks = [None] * len(images)
