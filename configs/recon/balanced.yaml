@@ -41,7 +41,7 @@ projector:
   pixel_binning: 0           # pixels per side of the blocks one ray stands for (images averaged over b x b blocks);
                              # 0: per camera from the geometry (rays <= 1 voxel apart in the volume; 1 on one-pixel-per-voxel rigs), 1: every pixel
   compare_coarse: false      # true (best): held-back pixels decide between this projector and one ray per pixel at one-voxel steps (with
-                             # solver.iterations or tv_weight auto); the coarse one where it predicts them at least as well
+                             # solver.iterations or tv_weight auto); the finer one only where it predicts them better by more than the standard error
 visual_hull:
   enabled: true              # carve voxels that some view sees as background
   threshold_fraction: 0.02   # silhouette: pixel > this fraction of the view's maximum

@@ -21,7 +21,7 @@ projector:
   compare_coarse: true       # the finer projector only where held-back pixels favour it (10^4 photo-electrons: the coarse one)
 visual_hull:
   enabled: true
-  threshold_fraction: 0.01
+  threshold_fraction: 0.02   # as balanced (0.01 lost 0.15 / 0.04 dB at 10^4 photo-electrons; docs/BENCHMARKS.md, "Which of best's parts")
   dilate_px: 1
 velocity:
   levels: 4

@@ -669,11 +669,47 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
   }
 }
 
+// The two projectors' choices are compared on the pixels both held back, term by term: a pixel
+// only one of them held back is left out, and only the winners' terms count.
+TEST(ProjectorChoice, HeldOutTermsArePairedByPixel) {
+  auto choice = [](std::vector<HeldOutTerm> winner) {
+    WeightChoice c;
+    c.chosen = 0.002;
+    WeightCandidate loser;
+    loser.weight = 0.001;
+    loser.terms = {{HeldOutKey(0, 0, 5), 100.0}};
+    WeightCandidate w;
+    w.weight = 0.002;
+    w.terms = std::move(winner);
+    c.candidates = {loser, w};
+    return c;
+  };
+  // (Keys in another order in each: a choice's terms come frame by frame, view by view.)
+  const WeightChoice fine = choice({{HeldOutKey(1, 0, 7), 1.0},
+                                    {HeldOutKey(0, 2, 3), 2.0},
+                                    {HeldOutKey(0, 0, 5), 4.0},
+                                    {HeldOutKey(0, 1, 9), 9.0}});  // only the fine one's
+  const WeightChoice coarse = choice({{HeldOutKey(0, 0, 5), 5.0},
+                                      {HeldOutKey(0, 2, 3), 4.0},
+                                      {HeldOutKey(1, 0, 7), 4.0},
+                                      {HeldOutKey(2, 0, 1), 8.0}});  // only the coarse one's
+  const PairedGain g = PairedHeldOutGain(fine, coarse);
+  EXPECT_EQ(g.pixels, 3);
+  // Differences coarse - fine: 1, 2, 3 (pixel by pixel: (0,0,5), (0,2,3), (1,0,7)).
+  EXPECT_DOUBLE_EQ(g.gain, 6.0);
+  EXPECT_DOUBLE_EQ(g.se, std::sqrt(3.0) * 1.0);  // their standard deviation is 1
+  // Keys keep frame, view and pixel apart.
+  EXPECT_NE(HeldOutKey(0, 1, 0), HeldOutKey(1, 0, 0));
+  EXPECT_NE(HeldOutKey(0, 0, 1), HeldOutKey(0, 1, 0));
+}
+
 // projector.compare_coarse (best): the per-frame choice on the finer projector and on one ray per
-// pixel at one-voxel steps; report.yaml holds both held-back residuals per pixel, the run took
-// the one of lower residual (the coarse on a tie) and reports that projector in its config, and
-// the weight choice it reports is that projector's. On the small plume at 100 photons a pixel
-// (measured: 0.0119 fine, 0.0144 coarse; noise-free 0.00044 and 0.00074).
+// pixel at one-voxel steps; report.yaml holds both held-back residuals per pixel and their paired
+// difference, the run kept the finer projector only where it predicts the pixels both held back
+// better by more than the difference's standard error, and reports that projector in its
+// config, and the weight choice it reports is that projector's. On the small plume at 100
+// photons a pixel (measured: 0.0119 fine, 0.0144 coarse, and on the 416 pixels both held back
+// the finer one lower by 0.94 with a standard error of 0.32; noise-free 0.00044 and 0.00074).
 TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   const double photons = 100.0;
   const tomofluid::testing::TempDir dir("tomofluid-projector-choice");
@@ -692,15 +728,21 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   ASSERT_TRUE(c.ran) << c.reason;
   EXPECT_TRUE(std::isfinite(c.fine_score) && c.fine_score > 0.0);
   EXPECT_TRUE(std::isfinite(c.coarse_score) && c.coarse_score > 0.0);
-  EXPECT_EQ(c.coarse_chosen, c.coarse_score <= c.fine_score);
-  std::printf("%g photons: held-back residual per pixel %.5g fine, %.5g coarse: %s\n", photons,
-              c.fine_score, c.coarse_score, c.coarse_chosen ? "coarse" : "fine");
+  EXPECT_GT(c.paired_pixels, 0);
+  EXPECT_GE(c.gain_se, 0.0);
+  EXPECT_EQ(c.coarse_chosen, !(c.gain > c.gain_se));
+  std::printf("%g photons: held-back residual per pixel %.5g fine, %.5g coarse; paired over %lld "
+              "pixels the finer one lower by %.4g (standard error %.4g): %s\n",
+              photons, c.fine_score, c.coarse_score, static_cast<long long>(c.paired_pixels),
+              c.gain, c.gain_se, c.coarse_chosen ? "coarse" : "fine");
   const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
   const YAML::Node p = report["projector_choice"];
   ASSERT_TRUE(p) << "no projector_choice in report.yaml";
   EXPECT_EQ(p["chosen"].as<std::string>(), c.coarse_chosen ? "coarse" : "fine");
   EXPECT_EQ(p["fine"]["supersample"].as<int>(), 2);
   EXPECT_NEAR(p["fine_score_per_pixel"].as<double>(), c.fine_score, 1e-5 * c.fine_score);
+  EXPECT_EQ(p["paired_pixels"].as<int64_t>(), c.paired_pixels);
+  EXPECT_NEAR(p["gain_se"].as<double>(), c.gain_se, 1e-5 * c.gain_se);
   const YAML::Node used = report["config"]["projector"];
   EXPECT_EQ(used["supersample"].as<int>(), c.coarse_chosen ? 1 : 2);
   EXPECT_EQ(used["step_voxels"].as<double>(), c.coarse_chosen ? 1.0 : 0.5);

@@ -144,7 +144,7 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
 }
 
 // projector.compare_coarse (weight_choice.hpp): `projector_choice`, the two projectors' held-back
-// residual per pixel and which one the run used.
+// residual per pixel, their paired difference and which one the run used.
 void EmitProjectorChoice(YAML::Emitter& out, const ProjectorChoice& c) {
   out << YAML::Key << "projector_choice" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "rule" << YAML::Value << "holdout_cross_validation";
@@ -156,6 +156,9 @@ void EmitProjectorChoice(YAML::Emitter& out, const ProjectorChoice& c) {
   if (c.ran) {
     out << YAML::Key << "fine_score_per_pixel" << YAML::Value << c.fine_score;
     out << YAML::Key << "coarse_score_per_pixel" << YAML::Value << c.coarse_score;
+    out << YAML::Key << "paired_pixels" << YAML::Value << c.paired_pixels;
+    out << YAML::Key << "gain" << YAML::Value << c.gain;
+    out << YAML::Key << "gain_se" << YAML::Value << c.gain_se;
     out << YAML::Key << "chosen" << YAML::Value << (c.coarse_chosen ? "coarse" : "fine");
     out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   }

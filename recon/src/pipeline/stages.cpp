@@ -412,11 +412,17 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   c.ran = true;
   c.fine_score = ScorePerPixel(*fine);
   c.coarse_score = ScorePerPixel(other);
-  c.coarse_chosen = c.coarse_score <= c.fine_score;
+  const PairedGain g = PairedHeldOutGain(*fine, other);
+  c.paired_pixels = g.pixels;
+  c.gain = g.gain;
+  c.gain_se = g.se;
+  c.coarse_chosen = !(g.gain > g.se);
   spdlog::info("recon: projector.compare_coarse: held-back residual per pixel {:.5g} with "
-               "supersample {}, step {} against {:.5g} with one ray per pixel at one-voxel steps: "
-               "the {} projector", c.fine_score, c.fine_supersample, c.fine_step_voxels,
-               c.coarse_score, c.coarse_chosen ? "coarse" : "finer");
+               "supersample {}, step {} against {:.5g} with one ray per pixel at one-voxel steps; "
+               "on the {} pixels both held back the finer one is lower by {:.4g} (standard "
+               "error {:.4g}): the {} projector", c.fine_score, c.fine_supersample,
+               c.fine_step_voxels, c.coarse_score, g.pixels, g.gain, g.se,
+               c.coarse_chosen ? "coarse" : "finer");
   if (c.coarse_chosen) {
     cfg->projector = coarse;
     *fine = std::move(other);

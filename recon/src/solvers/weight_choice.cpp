@@ -141,14 +141,14 @@ void ForEachFitted(const HeldOut& h, std::size_t v, F&& f) {
     if (seen[p] && w[p] > 0.0f) f(p, std::min(w[p], 1.0f) * m[p]);
 }
 
-// Calls f(w_p (b_p - a_p)^2) for each held-back pixel p of view v, in order (b: the view's
+// Calls f(p, w_p (b_p - a_p)^2) for each held-back pixel p of view v, in order (b: the view's
 // image, a: its prediction): the terms of the held-back score.
 template <typename F>
 void ForEachHeldOut(const HeldOut& h, std::size_t v, const float* b, const float* a, F&& f) {
   for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
     const int32_t p = h.pixels[v][k];
     const double d = double(b[p]) - a[p];
-    f(h.score_weight[v][k] * d * d);
+    f(p, h.score_weight[v][k] * d * d);
   }
 }
 
@@ -159,36 +159,27 @@ void HeldOutTerms(const Projector& projector, const WeightChoiceFrame& f, const 
     if (h.pixels[v].empty()) continue;
     const cv::Mat pred = projector.Forward(x, int(v));
     ForEachHeldOut(h, v, (*f.images)[v].ptr<float>(), pred.ptr<float>(),
-                   [&](double term) { terms->push_back(term); });
+                   [&](int32_t, double term) { terms->push_back(term); });
   }
 }
 
-// The standard error of sum(a) - sum(b) over paired terms: sqrt(n) times the standard deviation
-// of a_i - b_i (0 for fewer than two terms).
-double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::size_t n = std::min(a.size(), b.size());
-  if (n < 2) return 0.0;
-  double mean = 0.0;
-  for (std::size_t i = 0; i < n; ++i) mean += a[i] - b[i];
-  mean /= double(n);
-  double var = 0.0;
-  for (std::size_t i = 0; i < n; ++i) var += (a[i] - b[i] - mean) * (a[i] - b[i] - mean);
-  var /= double(n - 1);
-  return std::sqrt(double(n) * var);
-}
-
-// The held-back residual of x; and in *training (when given) the data term's residual on the
+// The held-back residual of x; in *training (when given) the data term's residual on the
 // pixels that were fitted (the seen pixels not held back), weighted as the solve weighs them:
-// w_p / (A 1)_p (SART's row weight times the pixel weight; view weights left out).
+// w_p / (A 1)_p (SART's row weight times the pixel weight; view weights left out); and in
+// *terms (when given) each held-back pixel's term, keyed by (frame_slot, view, pixel).
 double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
-             const Volume& x, double* training = nullptr) {
+             const Volume& x, double* training = nullptr,
+             std::vector<HeldOutTerm>* terms = nullptr, int frame_slot = 0) {
   double score = 0.0, fitted = 0.0;
   for (std::size_t v = 0; v < h.pixels.size(); ++v) {
     if (h.pixels[v].empty() && !training) continue;
     const cv::Mat pred = projector.Forward(x, int(v));
     const float* b = (*f.images)[v].ptr<float>();
     const float* a = pred.ptr<float>();
-    ForEachHeldOut(h, v, b, a, [&](double term) { score += term; });
+    ForEachHeldOut(h, v, b, a, [&](int32_t p, double term) {
+      score += term;
+      if (terms) terms->push_back({HeldOutKey(frame_slot, int(v), p), term});
+    });
     if (!training) continue;
     ForEachFitted(h, v, [&](std::size_t p, double weight) {
       const double d = double(b[p]) - a[p];
@@ -225,6 +216,46 @@ double TrainingNoise(const HeldOut& h, const std::vector<double>& sigma) {
 }
 
 }  // namespace
+
+double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b) {
+  const std::size_t n = std::min(a.size(), b.size());
+  if (n < 2) return 0.0;
+  double mean = 0.0;
+  for (std::size_t i = 0; i < n; ++i) mean += a[i] - b[i];
+  mean /= double(n);
+  double var = 0.0;
+  for (std::size_t i = 0; i < n; ++i) var += (a[i] - b[i] - mean) * (a[i] - b[i] - mean);
+  var /= double(n - 1);
+  return std::sqrt(double(n) * var);
+}
+
+PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coarse) {
+  auto winner_terms = [](const WeightChoice& c) {
+    std::vector<HeldOutTerm> t;
+    for (const WeightCandidate& k : c.candidates)
+      if (k.weight == c.chosen) t = k.terms;
+    std::sort(t.begin(), t.end(),
+              [](const HeldOutTerm& a, const HeldOutTerm& b) { return a.key < b.key; });
+    return t;
+  };
+  const std::vector<HeldOutTerm> f = winner_terms(fine), c = winner_terms(coarse);
+  std::vector<double> a, b;  // coarse, fine, on the pixels both held back
+  for (std::size_t i = 0, j = 0; i < f.size() && j < c.size();) {
+    if (f[i].key < c[j].key) {
+      ++i;
+    } else if (c[j].key < f[i].key) {
+      ++j;
+    } else {
+      a.push_back(c[j++].term);
+      b.push_back(f[i++].term);
+    }
+  }
+  PairedGain g;
+  g.pixels = int64_t(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) g.gain += a[i] - b[i];
+  g.se = PairedStandardError(a, b);
+  return g;
+}
 
 WeightChoice ChooseTvWeight(const Projector& projector,
                             const std::vector<WeightChoiceFrame>& frames,
@@ -301,6 +332,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     if (h.count == 0)
       return done("no pixel to hold back (the rays of no captured pixel meet the hull)");
 
+  // Per frame, the held-back terms after each iteration of the candidate being evaluated.
+  std::vector<std::vector<std::vector<HeldOutTerm>>> frame_terms(frames.size());
   auto evaluate = [&](double weight) {
     for (const WeightCandidate& c : choice.candidates)
       if (std::abs(c.weight - weight) <= 1e-12 * weight) return;
@@ -319,33 +352,34 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
       o.pixel_weights = held[k].training;
       const std::vector<uint8_t>* hull =
           frames[k].hull && !frames[k].hull->empty() ? frames[k].hull : nullptr;
-      // The held-back and the training residual after each iteration.
+      // The held-back and the training residual after each iteration, and the held-back terms.
       std::vector<double> after, train;
+      std::vector<std::vector<HeldOutTerm>>& terms = frame_terms[k];
+      terms.clear();
+      auto score = [&](const Volume& x) {
+        train.emplace_back();
+        after.push_back(Score(projector, frames[k], held[k], x, &train.back(),
+                              &terms.emplace_back(), int(k)));
+      };
       IterateCallback on_iterate;
-      if (choose_iterations)
-        on_iterate = [&](int, const Volume& x) {
-          train.emplace_back();
-          after.push_back(Score(projector, frames[k], held[k], x, &train.back()));
-        };
+      if (choose_iterations) on_iterate = [&](int, const Volume& x) { score(x); };
       const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr, nullptr, {},
                              on_iterate);
+      if (!choose_iterations || after.empty()) score(x);  // (after.empty(): zero data)
       if (choose_iterations) {
-        if (after.empty()) {  // zero data
-          train.emplace_back();
-          after.push_back(Score(projector, frames[k], held[k], x, &train.back()));
-        }
         for (std::size_t i = 0; i < c.scores.size(); ++i) {
           c.scores[i] += after[std::min(i, after.size() - 1)];
           fitted[i] += train[std::min(i, train.size() - 1)];
         }
       } else {
-        c.score += Score(projector, frames[k], held[k], x);
+        c.score += after.back();
       }
       ++choice.solves;
     }
+    std::size_t at = 0;
     if (choose_iterations) {
-      const std::size_t at = EarlyStopIndex(c.scores, options.patience,
-                                            options.stop_within_noise, choice.noise_floor);
+      at = EarlyStopIndex(c.scores, options.patience, options.stop_within_noise,
+                          choice.noise_floor);
       c.score = c.scores[at];
       c.iterations = int(at) + 1;
       // The discrepancy principle, recorded beside it: the first iteration whose training
@@ -353,6 +387,10 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
       for (std::size_t i = 0; i < fitted.size() && c.discrepancy_iterations == 0; ++i)
         if (fitted[i] <= choice.training_noise) c.discrepancy_iterations = int(i) + 1;
       c.training_residual = std::move(fitted);
+    }
+    for (std::vector<std::vector<HeldOutTerm>>& terms : frame_terms) {
+      const std::vector<HeldOutTerm>& t = terms[std::min(at, terms.size() - 1)];
+      c.terms.insert(c.terms.end(), t.begin(), t.end());
     }
     choice.candidates.push_back(std::move(c));
   };

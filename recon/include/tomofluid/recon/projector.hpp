@@ -57,8 +57,9 @@ struct ProjectorOptions {
   int pixel_binning = 0;
   // Read by `tomofluid recon`, not by Projector: with the per-frame choice (solver.tv_weight or
   // solver.iterations auto), the held-back pixels also decide between this projector and one ray
-  // per pixel at one-voxel steps; the coarse one is taken where it predicts them at least as well
-  // (docs/reconstruction.md, "A finer projector only where it predicts better").
+  // per pixel at one-voxel steps; the finer one is kept only where it predicts them better by more
+  // than the standard error of the paired difference (docs/reconstruction.md, "A finer projector
+  // only where it predicts better").
   bool compare_coarse = false;
   std::string Check() const;
 };

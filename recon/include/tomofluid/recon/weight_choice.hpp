@@ -83,6 +83,16 @@ struct WeightChoiceFrame {
   int64_t frame_index = 0;
 };
 
+// One held-back pixel's term of a score, keyed by HeldOutKey (frame slot, view, pixel), so that
+// two choices on the same frames can be compared pixel by pixel.
+struct HeldOutTerm {
+  int64_t key = 0;
+  double term = 0.0;
+};
+inline int64_t HeldOutKey(int frame_slot, int view, int32_t pixel) {
+  return (int64_t(frame_slot) << 48) | (int64_t(view) << 32) | int64_t(uint32_t(pixel));
+}
+
 struct WeightCandidate {
   double weight = 0.0;
   double score = 0.0;  // the held-back residual, summed over the frames (at `iterations`)
@@ -96,6 +106,8 @@ struct WeightCandidate {
   // iteration where it reaches WeightChoice::training_noise (the discrepancy principle; 0: never).
   std::vector<double> training_residual;
   int discrepancy_iterations = 0;
+  // Each held-back pixel's term of `score` (not written to report.yaml).
+  std::vector<HeldOutTerm> terms;
 };
 
 // The evidence of a choice (report.yaml: weight_choice).
@@ -127,17 +139,36 @@ struct WeightChoice {
 };
 
 // projector.compare_coarse: the per-frame choice run with the config's projector and again with
-// one ray per pixel at one-voxel steps; the mean held-back residual per held-back pixel of each
-// choice's winner (its weight at its iterations) decides, the coarse projector on a tie.
+// one ray per pixel at one-voxel steps. Each choice's winner (its weight at its iterations) is
+// scored on the held-back pixels that both choices held back; the finer projector is kept only
+// where its residual there is lower by more than the standard error of the difference, paired
+// pixel by pixel (the one-standard-error rule: the cheaper model unless the data show the richer
+// one predicts better; docs/reconstruction.md).
 struct ProjectorChoice {
   bool ran = false;
   std::string reason;  // why not compared, or ""
   int fine_supersample = 1;  // the config's projector
   double fine_step_voxels = 1.0;
-  double fine_score = 0.0, coarse_score = 0.0;  // per held-back pixel
+  double fine_score = 0.0, coarse_score = 0.0;  // per held-back pixel (each choice's own pixels)
+  int64_t paired_pixels = 0;  // held back by both choices
+  double gain = 0.0;          // coarse minus fine residual, summed over the paired pixels
+  double gain_se = 0.0;       // its standard error
   bool coarse_chosen = false;
   double seconds = 0.0;  // of the coarse projector's choice
 };
+
+// The winner's held-back terms of two choices on the same frames, paired by key: n, the sum of
+// (coarse - fine) and its standard error (PairedStandardError). Pixels only one of them held
+// back (a ray that meets the hull under one projector and not the other) are left out.
+struct PairedGain {
+  int64_t pixels = 0;
+  double gain = 0.0, se = 0.0;
+};
+PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coarse);
+
+// The standard error of sum(a) - sum(b) over paired terms a_i, b_i: sqrt(n) times the standard
+// deviation of a_i - b_i (0 with fewer than two pairs).
+double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b);
 
 // The winner's held-back residual per held-back pixel (the candidate of the chosen weight, at its
 // iterations, over every frame's held-back pixels; infinity when the choice did not run).
