@@ -40,11 +40,22 @@ std::string WeightChoiceOptions::Check() const {
   return {};
 }
 
-double ScorePerPixel(const WeightChoice& choice) {
-  if (!choice.ran || choice.held_out_total <= 0) return std::numeric_limits<double>::infinity();
+namespace {
+
+// The candidate of the chosen weight, or nullptr (the choice kept its fallback untried).
+const WeightCandidate* Winner(const WeightChoice& choice) {
   for (const WeightCandidate& k : choice.candidates)
-    if (k.weight == choice.chosen) return k.score / double(choice.held_out_total);
-  return std::numeric_limits<double>::infinity();
+    if (k.weight == choice.chosen) return &k;
+  return nullptr;
+}
+
+}  // namespace
+
+double ScorePerPixel(const WeightChoice& choice) {
+  const WeightCandidate* w = Winner(choice);
+  if (!choice.ran || choice.held_out_total <= 0 || !w)
+    return std::numeric_limits<double>::infinity();
+  return w->score / double(choice.held_out_total);
 }
 
 double SecondDifferenceNoiseSigma(const cv::Mat& image, const cv::Mat& where) {
@@ -231,9 +242,8 @@ double PairedStandardError(const std::vector<double>& a, const std::vector<doubl
 
 PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coarse) {
   auto winner_terms = [](const WeightChoice& c) {
-    std::vector<HeldOutTerm> t;
-    for (const WeightCandidate& k : c.candidates)
-      if (k.weight == c.chosen) t = k.terms;
+    const WeightCandidate* w = Winner(c);
+    std::vector<HeldOutTerm> t = w ? w->terms : std::vector<HeldOutTerm>{};
     std::sort(t.begin(), t.end(),
               [](const HeldOutTerm& a, const HeldOutTerm& b) { return a.key < b.key; });
     return t;
@@ -358,7 +368,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
       terms.clear();
       auto score = [&](const Volume& x) {
         train.emplace_back();
-        after.push_back(Score(projector, frames[k], held[k], x, &train.back(),
+        after.push_back(Score(projector, frames[k], held[k], x,
+                              choose_iterations ? &train.back() : nullptr,
                               &terms.emplace_back(), int(k)));
       };
       IterateCallback on_iterate;
