@@ -10,6 +10,8 @@
 #         photons  the photon-limited plume, 300 photo-electrons, 5 bad pixels of each kind
 #                  (SYNTH, default --size 50,75,50: an eighth of the paper's grid)
 #         sparse   the sparse noise-free plume (SYNTH, default --small: 32x48x32)
+#         persp    the distorted perspective rig at 10^3 photo-electrons, full 100x150x100 plume
+#                  (photon_family.sh's RIG=perspective recording OUT/p1000; made when missing)
 #   RECON_FRAMES   frames reconstructed and scored (default 3; photons 2)
 #   GRID           the fixed weights (default 0.0005 0.001 0.002 0.004 0.008 0.016)
 #   BASE           the preset the rows change (default balanced)
@@ -19,7 +21,7 @@
 # here when missing, with PhiFlow).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-case_name="${1:?usage: auto_weights.sh dense3|dense2|photons|sparse [OUT]}"
+case_name="${1:?usage: auto_weights.sh dense3|dense2|photons|sparse|persp [OUT]}"
 base="${BASE:-balanced}"
 grid="${GRID:-0.0005 0.001 0.002 0.004 0.008 0.016}"
 auto_row="$base:solver.tv_weight=auto${AUTO_SET:+,$AUTO_SET}"
@@ -42,6 +44,10 @@ case "$case_name" in
     out="${2:-bench-out/auto-sparse}"
     SYNTH="${SYNTH:---small}" RECON_FRAMES="${RECON_FRAMES:-3}" PRESETS="$rows" \
       "$root/tools/bench/recon_protocol.sh" 5 "$out" ;;
+  persp)
+    out="${2:-bench-out/persp}/p1000"
+    PHOTONS=1000 SYNTH="--rig perspective --lensmodel LENSMODEL_OPENCV8" \
+      RECON_FRAMES="${RECON_FRAMES:-3}" PRESETS="$rows" "$root/tools/bench/recon_protocol.sh" 10 "$out" ;;
   *) echo "unknown case '$case_name'" >&2; exit 2 ;;
 esac
 report="$out/recon-$(tr ':=,' '_~+' <<< "$auto_row")/report.yaml"

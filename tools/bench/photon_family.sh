@@ -17,12 +17,26 @@
 # Usage: tools/bench/photon_family.sh [OUT=bench-out]
 #   LEVELS="10000 1000 300"   the light levels (photo-electrons in the brightest flat pixel)
 #   PRESETS="..."             rows for recon_protocol.sh (NAME or NAME:KEY=VALUE,...)
+#   ANGLES=0,90               the views (default 0,45,90)
+#   RIG=perspective           the distorted perspective rig instead: synth --rig perspective
+#                             --lensmodel LENSMODEL_OPENCV8 (450 px focal length at 0.45 m,
+#                             k1 -0.08). ASTRA is skipped there: its CPU projectors are 2-D,
+#                             and the cone of a perspective camera does not split into slices.
 # Needs a Release build in ./build, GNU time, and pip install astra-toolbox (for ASTRA=1).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 out="${1:-bench-out}"
 tf="${BUILD:-$root/build}/tools/tomofluid"
 py="${PYTHON:-python3}"
+angles="${ANGLES:-0,45,90}"
+astra="${ASTRA:-1}"
+if [ "${RIG:-orthographic}" = perspective ]; then
+  export SYNTH="--rig perspective --lensmodel LENSMODEL_OPENCV8 ${SYNTH:-}"
+  [ "$astra" = 1 ] && echo "photon_family.sh: RIG=perspective: no ASTRA rows (2-D CPU projectors only)"
+  astra=0
+elif [ "${RIG:-orthographic}" != orthographic ]; then
+  echo "photon_family.sh: RIG='$RIG', expected orthographic or perspective" >&2; exit 2
+fi
 S=solver.min_relative_change=0
 for n in ${LEVELS:-10000 1000 300}; do
   dir="$out/p$n"
@@ -36,12 +50,12 @@ for n in ${LEVELS:-10000 1000 300}; do
       done
     done
   fi
-  PHOTONS="$n" PRESETS="$rows" "$root/tools/bench/recon_protocol.sh" 10 "$dir"
-  if [ "${ASTRA:-1}" = 1 ]; then
+  PHOTONS="$n" PRESETS="$rows" "$root/tools/bench/recon_protocol.sh" 10 "$dir" "$angles"
+  if [ "$astra" = 1 ]; then
     "$py" "$root/tools/bench/astra_table.py" "$dir/synth" "$dir/recon-astra-tuned" --tune \
       --inputs "$dir/recon-$(tr ':=,' '_~+' <<< "$dump")" \
       --grid-sweeps 5 10 20 40 --grid-relax 0.25 0.5 1.0 1.5 --tomofluid "$tf"
   fi
   PHOTONS="$n" PRESETS="${PRESETS:-fast balanced best getreuer zang}" \
-    "$root/tools/bench/recon_protocol.sh" 10 "$dir"
+    "$root/tools/bench/recon_protocol.sh" 10 "$dir" "$angles"
 done
