@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
@@ -564,6 +565,70 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
   }
 }
 
+// temporal.sweeps auto: the rounds run once per sweeps count from the same per-frame volumes
+// (the first score of each count's row is the same), the count chosen with the rounds comes
+// within 0.3 dB volume PSNR of the best (count, rounds) judged against the truth, noise-free and
+// at 30 % noise; another count than the reference (the first) only beyond the standard error.
+// Not auto: the one count of the config.
+TEST(TemporalChoice, SweepsPerRoundAreChosenNearTheOracle) {
+  const SolverOptions o = Balanced();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.outer_iterations_auto = true;
+  temporal.sweeps_auto = true;
+  WeightChoiceOptions options;
+  options.max_rounds = 2;
+  options.sweeps_candidates = {10, 2};
+  for (double noise : {0.0, 0.3}) {
+    SCOPED_TRACE(noise);
+    const MovingBallBox s(noise);
+    const Projector p(s.grid, s.cameras, {});
+    const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, temporal, {}, options);
+    ASSERT_TRUE(c.ran) << c.reason;
+    ASSERT_TRUE(c.sweeps_chosen);
+    ASSERT_EQ(c.sweeps_candidates, (std::vector<int>{10, 2}));
+    ASSERT_EQ(c.sweeps_scores.size(), 2u);
+    ASSERT_EQ(c.sweeps_scores[0].size(), 3u);
+    ASSERT_EQ(c.sweeps_scores[1].size(), 3u);
+    EXPECT_EQ(c.sweeps_scores[0][0], c.sweeps_scores[1][0]);
+    const std::size_t i = c.chosen_sweeps == 10 ? 0 : 1;
+    ASSERT_EQ(c.sweeps_candidates[i], c.chosen_sweeps);
+    EXPECT_EQ(c.scores, c.sweeps_scores[i]);
+    EXPECT_EQ(c.chosen_rounds, int(std::min_element(c.scores.begin(), c.scores.end()) -
+                                   c.scores.begin()));
+    if (i == 1) {
+      EXPECT_GT(c.sweeps_gain, c.sweeps_gain_se);
+    }
+    double oracle = -1e9, chosen = 0.0;
+    std::string table;
+    for (std::size_t n = 0; n < 2; ++n) {
+      TemporalOptions t = temporal;
+      t.sweeps = c.sweeps_candidates[n];
+      for (int r = 0; r <= 2; ++r) {
+        const double psnr = s.PsnrAfter(p, o, t, r);
+        oracle = std::max(oracle, psnr);
+        if (n == i && r == c.chosen_rounds) chosen = psnr;
+        table += fmt::format(" {}x{}: {:.2f}", r, t.sweeps, psnr);
+      }
+    }
+    std::printf("noise %.2f: chosen %d round(s) of %d sweeps (gain %.4g, standard error %.4g): "
+                "%.2f dB (oracle %.2f); rounds x sweeps:%s\n", noise, c.chosen_rounds,
+                c.chosen_sweeps, c.sweeps_gain, c.sweeps_gain_se, chosen, oracle, table.c_str());
+    EXPECT_GT(chosen, oracle - 0.3);
+  }
+  TemporalOptions fixed = temporal;
+  fixed.sweeps_auto = false;
+  fixed.sweeps = 5;
+  const MovingBallBox s(0.0);
+  const Projector p(s.grid, s.cameras, {});
+  const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, fixed, {}, options);
+  ASSERT_TRUE(c.ran) << c.reason;
+  EXPECT_FALSE(c.sweeps_chosen);
+  EXPECT_EQ(c.sweeps_candidates, (std::vector<int>{5}));
+  EXPECT_EQ(c.chosen_sweeps, 5);
+  ASSERT_EQ(c.sweeps_scores.size(), 1u);
+  EXPECT_EQ(c.sweeps_scores[0], c.scores);
+}
+
 // weight_choice.holdout_by_frame: on three copies of one frame, with the same tiles held back in
 // every frame the copies' volumes are equal, so averaging them cannot change a held-back
 // residual; with the tiles drawn per frame each copy's held-back pixels were fitted in the other
@@ -606,7 +671,8 @@ TEST(TemporalChoice, TilesDrawnPerFrameLetTheNeighboursPredict) {
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
 // rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
-// a beam of 100 photons a pixel, where they raise it (0 rounds); the frame average with them.
+// a beam of 100 photons a pixel, where they raise it (0 rounds); the frame average and the
+// sweeps per round with them.
 TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
   for (const double photons : {0.0, 100.0}) {
     SCOPED_TRACE(photons);
@@ -653,7 +719,23 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     if (photons == 0.0) {
       EXPECT_EQ(average, 0.0);
     }
+    // The sweeps per round, chosen with them (the preset's auto): one row of scores per count,
+    // all from the same per-frame solves, `scores` the chosen count's; another count than the
+    // reference only beyond the standard error.
+    const std::vector<int> counts = c["sweeps_candidates"].as<std::vector<int>>();
+    ASSERT_EQ(counts, (std::vector<int>{10, 2}));
+    ASSERT_EQ(c["sweeps_scores"].size(), counts.size());
+    const int sweeps = c["chosen_sweeps"].as<int>();
+    const std::size_t i =
+        std::size_t(std::find(counts.begin(), counts.end(), sweeps) - counts.begin());
+    ASSERT_LT(i, counts.size());
+    EXPECT_EQ(c["sweeps_scores"][i].as<std::vector<double>>(), scores);
+    EXPECT_EQ(c["sweeps_scores"][1][0].as<double>(), scores[0]);
+    if (i > 0) {
+      EXPECT_GT(c["sweeps_gain"].as<double>(), c["sweeps_gain_se"].as<double>());
+    }
     const YAML::Node t = report["config"]["temporal"];
+    EXPECT_EQ(t["sweeps"].as<int>(), sweeps);
     if (chosen == 0 && average == 0.0) {
       EXPECT_FALSE(t["enabled"].as<bool>());
       EXPECT_FALSE(report["temporal"]);

@@ -139,6 +139,15 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
     out << YAML::Key << "frame_average_gain" << YAML::Value << c.average_gain;
     out << YAML::Key << "frame_average_gain_se" << YAML::Value << c.average_gain_se;
   }
+  if (c.sweeps_chosen) {  // temporal.sweeps auto: chosen with the rounds
+    out << YAML::Key << "chosen_sweeps" << YAML::Value << c.chosen_sweeps;
+    out << YAML::Key << "sweeps_candidates" << YAML::Value << YAML::Flow << c.sweeps_candidates;
+    out << YAML::Key << "sweeps_scores" << YAML::Value << YAML::BeginSeq;
+    for (const std::vector<double>& row : c.sweeps_scores) out << YAML::Flow << row;
+    out << YAML::EndSeq;
+    out << YAML::Key << "sweeps_gain" << YAML::Value << c.sweeps_gain;
+    out << YAML::Key << "sweeps_gain_se" << YAML::Value << c.sweeps_gain_se;
+  }
   out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   out << YAML::EndMap;
 }

@@ -441,14 +441,17 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
     in.config.solver.tv_weight_auto = false;
     in.config.solver.iterations_auto = false;
   }
-  if (on.temporal && (cfg.temporal.outer_iterations_auto || cfg.temporal.frame_average_auto)) {
+  if (on.temporal && (cfg.temporal.outer_iterations_auto || cfg.temporal.frame_average_auto ||
+                      cfg.temporal.sweeps_auto)) {
     summary.temporal_choice = ChooseRounds(views, recording, frames, cfg);
     const int rounds = summary.temporal_choice->chosen_rounds;
     const double average = summary.temporal_choice->chosen_average;
     in.config.temporal.outer_iterations_auto = false;
     in.config.temporal.frame_average_auto = false;
+    in.config.temporal.sweeps_auto = false;
     in.config.temporal.outer_iterations = rounds;
     in.config.temporal.frame_average = average;
+    in.config.temporal.sweeps = summary.temporal_choice->chosen_sweeps;
     if (rounds == 0 && average == 0.0) {  // the per-frame volumes as they are, frame by frame
       in.config.temporal.enabled = false;
       on.temporal = false;

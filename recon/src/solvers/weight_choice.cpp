@@ -34,6 +34,11 @@ std::string WeightChoiceOptions::Check() const {
   for (double w : average_candidates)
     if (!(w > 0.0 && w <= 100.0))
       return fmt::format("weight_choice.average_candidates: {}, expected in (0, 100]", w);
+  if (sweeps_candidates.empty())
+    return "weight_choice.sweeps_candidates: empty, expected at least one count";
+  for (int n : sweeps_candidates)
+    if (n < 1 || n > 10000)
+      return fmt::format("weight_choice.sweeps_candidates: {}, expected in [1, 10000]", n);
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
@@ -459,6 +464,56 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   return done("");
 }
 
+namespace {
+
+// One sweeps count's held-back scores: scores[k][j] after k rounds at average weight j, and each
+// one's terms pixel by pixel.
+struct ScoreTable {
+  std::vector<std::vector<double>> scores;
+  std::vector<std::vector<std::vector<double>>> terms;
+};
+
+struct StatePick {
+  std::size_t k = 0, j = 0;  // rounds, average weight
+  double score = 0.0;
+  double average_gain = 0.0, average_gain_se = 0.0;
+};
+
+// The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed
+// (rounds_auto false), only the state after all of them. An average is kept only where it beats
+// the best state without one by more than the standard error of that difference (the
+// one-standard-error rule of cross-validation: the simpler model unless the data clearly favour
+// the other).
+StatePick PickState(const ScoreTable& t, bool rounds_auto) {
+  const std::size_t from = rounds_auto ? 0 : t.scores.size() - 1;
+  std::size_t best_k = from, best_j = 0, plain_k = from;
+  for (std::size_t k = from; k < t.scores.size(); ++k) {
+    if (t.scores[k][0] < t.scores[plain_k][0]) plain_k = k;
+    for (std::size_t j = 0; j < t.scores[k].size(); ++j)
+      if (t.scores[k][j] < t.scores[best_k][best_j]) {
+        best_k = k;
+        best_j = j;
+      }
+  }
+  StatePick p;
+  if (best_j > 0) {
+    p.average_gain = t.scores[plain_k][0] - t.scores[best_k][best_j];
+    p.average_gain_se = PairedStandardError(t.terms[plain_k][0], t.terms[best_k][best_j]);
+    // (A gain within rounding of the score, as between equal volumes averaged, is none.)
+    const double rounding = 1e-6 * t.scores[plain_k][0];
+    if (!(p.average_gain > p.average_gain_se) || !(p.average_gain > rounding)) {
+      best_k = plain_k;
+      best_j = 0;
+    }
+  }
+  p.k = best_k;
+  p.j = best_j;
+  p.score = t.scores[best_k][best_j];
+  return p;
+}
+
+}  // namespace
+
 TemporalChoice ChooseTemporalRounds(const Projector& projector,
                                     const std::vector<WeightChoiceFrame>& frames,
                                     const SolverOptions& solver, const TemporalOptions& temporal,
@@ -478,6 +533,10 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
                                      options.average_candidates.end());
   choice.chosen_average = choice.average_candidates.front();
   choice.chosen_rounds = choice.max_rounds;
+  choice.sweeps_chosen = temporal.sweeps_auto;
+  choice.sweeps_candidates =
+      temporal.sweeps_auto ? options.sweeps_candidates : std::vector<int>{temporal.sweeps};
+  choice.chosen_sweeps = choice.sweeps_candidates.front();
   auto done = [&](std::string reason) {
     choice.reason = std::move(reason);
     choice.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -514,12 +573,11 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     data.push_back(std::move(d));
   }
   choice.held_out_pixels = held.front().count;
-  // Each state's held-back score at every average weight (scores: the first weight's), and its
-  // terms pixel by pixel, for the standard error of a difference.
-  std::vector<std::vector<std::vector<double>>> terms;  // [state][weight][pixel]
-  auto score = [&](const std::vector<Volume>& volumes) {
+  // Each state's held-back score at every average weight, and its terms pixel by pixel (for the
+  // standard error of a difference), one table per sweeps candidate.
+  auto score = [&](ScoreTable* table, const std::vector<Volume>& volumes) {
     std::vector<double> row;
-    terms.emplace_back();
+    table->terms.emplace_back();
     for (double w : choice.average_candidates) {
       std::vector<Volume> averaged;  // weight 0: the volumes as they are, not copied
       if (w > 0.0) averaged = AverageNeighbours(volumes, w);
@@ -528,50 +586,59 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
       for (std::size_t k = 0; k < frames.size(); ++k)
         HeldOutTerms(projector, frames[k], held[k], scored[k], &t);
       row.push_back(std::accumulate(t.begin(), t.end(), 0.0));
-      terms.back().push_back(std::move(t));
+      table->terms.back().push_back(std::move(t));
     }
-    choice.scores.push_back(row.front());
-    choice.average_scores.push_back(std::move(row));
+    table->scores.push_back(std::move(row));
   };
-  score(x);
-  if (choice.max_rounds > 0) {
+  ScoreTable first_solves;
+  score(&first_solves, x);
+  std::vector<ScoreTable> tables(choice.sweeps_candidates.size(), first_solves);
+  for (std::size_t i = 0; i < tables.size() && choice.max_rounds > 0; ++i) {
     TemporalOptions rounds = temporal;
     rounds.outer_iterations = choice.max_rounds;
+    rounds.sweeps = choice.sweeps_candidates[i];
     rounds.joint_energy = false;  // only the held-back score is wanted here
-    rounds.frame_average = 0.0;   // scored above at every weight
-    SolveTemporal(projector, data, solver, rounds, flow, &x, nullptr, nullptr,
-                  [&](int, const std::vector<Volume>& volumes) { score(volumes); });
+    rounds.frame_average = 0.0;   // scored at every weight
+    std::vector<Volume> xi = i + 1 < tables.size() ? x : std::move(x);  // the last one moved
+    SolveTemporal(projector, data, solver, rounds, flow, &xi, nullptr, nullptr,
+                  [&](int, const std::vector<Volume>& volumes) { score(&tables[i], volumes); });
   }
-  for (const std::vector<double>& row : choice.average_scores)
-    for (double score : row)
-      if (!std::isfinite(score)) return done("the held-back residual is not finite");
-  // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed,
-  // only the state after all of them. An average is kept only where it beats the best state
-  // without one by more than the standard error of that difference (the one-standard-error
-  // rule of cross-validation: the simpler model unless the data clearly favour the other).
-  const std::size_t from = temporal.outer_iterations_auto ? 0 : choice.average_scores.size() - 1;
-  std::size_t best_k = from, best_j = 0, plain_k = from;
-  for (std::size_t k = from; k < choice.average_scores.size(); ++k) {
-    if (choice.average_scores[k][0] < choice.average_scores[plain_k][0]) plain_k = k;
-    for (std::size_t j = 0; j < choice.average_scores[k].size(); ++j)
-      if (choice.average_scores[k][j] < choice.average_scores[best_k][best_j]) {
-        best_k = k;
-        best_j = j;
-      }
+  for (const ScoreTable& table : tables)
+    for (const std::vector<double>& row : table.scores)
+      for (double score : row)
+        if (!std::isfinite(score)) return done("the held-back residual is not finite");
+  // Each count's state (rounds, average), then the count: another than the reference only where
+  // its state beats the reference's by more than the standard error of the difference.
+  std::vector<StatePick> picks;
+  for (const ScoreTable& table : tables)
+    picks.push_back(PickState(table, temporal.outer_iterations_auto));
+  std::size_t best_i = 0;
+  for (std::size_t i = 1; i < tables.size(); ++i)
+    if (picks[i].score < picks[best_i].score) best_i = i;
+  if (best_i > 0) {
+    const StatePick& a = picks.front();
+    const StatePick& b = picks[best_i];
+    choice.sweeps_gain = a.score - b.score;
+    choice.sweeps_gain_se =
+        PairedStandardError(tables.front().terms[a.k][a.j], tables[best_i].terms[b.k][b.j]);
+    if (!(choice.sweeps_gain > choice.sweeps_gain_se) ||
+        !(choice.sweeps_gain > 1e-6 * a.score))
+      best_i = 0;
   }
-  if (best_j > 0) {
-    choice.average_gain = choice.average_scores[plain_k][0] - choice.average_scores[best_k][best_j];
-    choice.average_gain_se = PairedStandardError(terms[plain_k][0], terms[best_k][best_j]);
-    // (A gain within rounding of the score, as between equal volumes averaged, is none.)
-    const double rounding = 1e-6 * choice.average_scores[plain_k][0];
-    if (!(choice.average_gain > choice.average_gain_se) || !(choice.average_gain > rounding)) {
-      best_k = plain_k;
-      best_j = 0;
-    }
+  for (const ScoreTable& table : tables) {
+    choice.sweeps_scores.emplace_back();
+    for (const std::vector<double>& row : table.scores)
+      choice.sweeps_scores.back().push_back(row[0]);
   }
+  const StatePick& pick = picks[best_i];
+  choice.chosen_sweeps = choice.sweeps_candidates[best_i];
+  choice.average_scores = tables[best_i].scores;
+  choice.scores = choice.sweeps_scores[best_i];
+  choice.average_gain = pick.average_gain;
+  choice.average_gain_se = pick.average_gain_se;
   choice.ran = true;
-  choice.chosen_rounds = int(best_k);
-  choice.chosen_average = choice.average_candidates[best_j];
+  choice.chosen_rounds = int(pick.k);
+  choice.chosen_average = choice.average_candidates[pick.j];
   std::string scores;
   for (std::size_t k = 0; k < choice.average_scores.size(); ++k) {
     scores += fmt::format(" {}:", k);
@@ -581,15 +648,25 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   std::string weights;
   for (double w : choice.average_candidates)
     weights += fmt::format("{}{:g}", weights.empty() ? "" : "/", w);
-  const std::string gain =
+  std::string gain =
       choice.average_gain > 0.0
           ? fmt::format("; the average's gain {:.4g}, its standard error {:.4g}",
                         choice.average_gain, choice.average_gain_se)
           : std::string();
-  spdlog::info("recon: temporal.outer_iterations auto: {} round(s), frame average {:g} (rounds:"
-               "held-back residual at frame average {},{}; {} pixels of {} frame(s), noise floor "
-               "{:.4g}{}){}",
-               choice.chosen_rounds, choice.chosen_average, weights, scores,
+  if (choice.sweeps_chosen) {
+    gain += "; without an average, after each round of";
+    for (std::size_t i = 0; i < tables.size(); ++i) {
+      gain += fmt::format("{} {} sweeps:", i ? "," : "", choice.sweeps_candidates[i]);
+      for (double v : choice.sweeps_scores[i]) gain += fmt::format(" {:.4g}", v);
+    }
+    if (choice.sweeps_gain > 0.0)
+      gain += fmt::format("; the other count's gain {:.4g}, its standard error {:.4g}",
+                          choice.sweeps_gain, choice.sweeps_gain_se);
+  }
+  spdlog::info("recon: temporal.outer_iterations auto: {} round(s) of {} sweeps, frame average "
+               "{:g} (rounds: held-back residual at frame average {},{}; {} pixels of {} "
+               "frame(s), noise floor {:.4g}{}){}",
+               choice.chosen_rounds, choice.chosen_sweeps, choice.chosen_average, weights, scores,
                choice.held_out_pixels, frames.size(), choice.noise_floor, gain,
                choice.chosen_rounds == 0 && choice.chosen_average == 0.0
                    ? "; the 4-D solve is off"

@@ -57,6 +57,10 @@ struct TemporalOptions {
   // (ChooseTemporalRounds, weight_choice.hpp) before the run; outer_iterations is then replaced.
   bool outer_iterations_auto = false;
   int sweeps = 10;                   // x-step iterations (PSART or SART sweeps) per frame
+  // temporal.sweeps auto: the sweeps per round chosen with the rounds on held-back pixels from
+  // WeightChoiceOptions::sweeps_candidates (ChooseTemporalRounds); sweeps is then replaced.
+  // Photon-starved views favour few: each round's sweeps fit the noise again.
+  bool sweeps_auto = false;
   // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
   // the mean column sum (as PsartTvOptions::tv_weight; AnchorTerm); 0 switches the term off. The
   // balanced preset's value: on the turning cloud of tests/recon/test_temporal.cpp 0.02 / 0.005 /

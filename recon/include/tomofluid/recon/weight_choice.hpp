@@ -67,6 +67,10 @@ struct WeightChoiceOptions {
   // temporal.frame_average auto: the neighbour weights tried after each round count (0, off,
   // is always tried first).
   std::vector<double> average_candidates = {0.25, 0.5, 1.0};
+  // temporal.sweeps auto: the x-step sweeps per round tried, each in [1, 10000], the first the
+  // reference (and the count when nothing is chosen): another is kept only where its best state
+  // beats the reference's by more than the standard error of the paired difference.
+  std::vector<int> sweeps_candidates = {10, 2};
   // temporal.outer_iterations / frame_average auto: hold back other tiles in each frame (the
   // draw keyed by the frame index too), so that a frame's held-back pixels were fitted in its
   // neighbours; false: the same tiles in every frame, which no temporal prior can inform.
@@ -239,6 +243,18 @@ struct TemporalChoice {
   std::vector<std::vector<double>> average_scores;
   double chosen_average = 0.0;
   double average_gain = 0.0, average_gain_se = 0.0;
+  // temporal.sweeps auto: the rounds (with the average as above) run once per count of
+  // `sweeps_candidates` from the same per-frame volumes; sweeps_scores[i][k]: the held-back
+  // residual after k rounds of candidate i's sweeps, without an average (scores and
+  // average_scores are the chosen count's). The first candidate is the reference: another is
+  // kept only where its chosen state's score is below the reference's by more than the standard
+  // error of the difference (sweeps_gain > sweeps_gain_se; both 0 when the reference scored least).
+  // Not auto: the candidates are temporal.sweeps alone.
+  bool sweeps_chosen = false;
+  std::vector<int> sweeps_candidates;
+  std::vector<std::vector<double>> sweeps_scores;
+  int chosen_sweeps = 0;
+  double sweeps_gain = 0.0, sweeps_gain_se = 0.0;
   double seconds = 0.0;
 };
 
