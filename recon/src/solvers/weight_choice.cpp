@@ -479,6 +479,13 @@ struct StatePick {
   double average_gain = 0.0, average_gain_se = 0.0;
 };
 
+// The one-standard-error rule of cross-validation: the other choice only where it lowers the
+// reference's held-back score by more than the standard error of the paired difference. A gain
+// within rounding of the score (a millionth), as between equal volumes averaged, is none.
+bool BeyondItsError(double gain, double se, double reference_score) {
+  return gain > se && gain > 1e-6 * reference_score;
+}
+
 // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed
 // (rounds_auto false), only the state after all of them. An average is kept only where it beats
 // the best state without one by more than the standard error of that difference (the
@@ -499,9 +506,7 @@ StatePick PickState(const ScoreTable& t, bool rounds_auto) {
   if (best_j > 0) {
     p.average_gain = t.scores[plain_k][0] - t.scores[best_k][best_j];
     p.average_gain_se = PairedStandardError(t.terms[plain_k][0], t.terms[best_k][best_j]);
-    // (A gain within rounding of the score, as between equal volumes averaged, is none.)
-    const double rounding = 1e-6 * t.scores[plain_k][0];
-    if (!(p.average_gain > p.average_gain_se) || !(p.average_gain > rounding)) {
+    if (!BeyondItsError(p.average_gain, p.average_gain_se, t.scores[plain_k][0])) {
       best_k = plain_k;
       best_j = 0;
     }
@@ -621,9 +626,7 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     choice.sweeps_gain = a.score - b.score;
     choice.sweeps_gain_se =
         PairedStandardError(tables.front().terms[a.k][a.j], tables[best_i].terms[b.k][b.j]);
-    if (!(choice.sweeps_gain > choice.sweeps_gain_se) ||
-        !(choice.sweeps_gain > 1e-6 * a.score))
-      best_i = 0;
+    if (!BeyondItsError(choice.sweeps_gain, choice.sweeps_gain_se, a.score)) best_i = 0;
   }
   for (const ScoreTable& table : tables) {
     choice.sweeps_scores.emplace_back();
