@@ -1,6 +1,7 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
-# sub-rays per pixel) where held-back pixels say it predicts better, up to three rounds of the 4-D solve (as many as the held-back pixels
-# favour, as in balanced) and the finer flow. Keys not set here keep
+# sub-rays per pixel) where held-back pixels say its volume predicts them better (both volumes
+# through the finer projector), up to three rounds of the 4-D solve of 15 or 2 sweeps each (as
+# the held-back pixels favour, as in balanced) and the finer flow. Keys not set here keep
 # the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
 # balanced (50 had lost volume accuracy, measured before split Bregman converged;
 # docs/BENCHMARKS.md, the presets): at 300 photo-electrons it stops at 5, +1.33 / +0.72 dB
@@ -14,6 +15,7 @@ solver:
   tv_weight: 0.002
 weight_choice:
   max_rounds: 3              # temporal.outer_iterations: auto chooses 0 to 3 rounds
+  sweeps_candidates: [15, 2] # temporal.sweeps: auto: 15 sweeps a round unless 2 beat them by more than the standard error
 projector:
   step_voxels: 0.5
   supersample: 2
@@ -31,7 +33,7 @@ temporal:
   enabled: true
   method: tomofluid
   outer_iterations: auto     # chosen by held-back pixels, up to weight_choice.max_rounds (docs/reconstruction.md)
-  sweeps: 15
+  sweeps: auto               # chosen with the rounds from weight_choice.sweeps_candidates, as balanced
   consistency_weight: 0.001
   warp_blend: 0.2
   flow_level: 0              # the u-step's flow on the full grid

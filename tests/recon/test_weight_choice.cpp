@@ -785,13 +785,55 @@ TEST(ProjectorChoice, HeldOutTermsArePairedByPixel) {
   EXPECT_NE(HeldOutKey(0, 0, 1), HeldOutKey(0, 1, 0));
 }
 
+// The coarse projector's winner is scored through the finer projector by solving it again on the
+// choice's own training pixels: through its own projector that re-solve gives the choice's terms
+// pixel by pixel (so the comparison scores the volume the choice picked), and through the finer
+// one it scores the same held-back pixels.
+TEST(ProjectorChoice, WinnerSolvedAgainGivesTheChoicesTerms) {
+  const BallBox s(0.05);
+  const Projector coarse(s.grid, s.cameras, {1.0, 1}), finer(s.grid, s.cameras, {0.5, 2});
+  const std::vector<WeightChoiceFrame> frames = {{&s.images, nullptr, &s.hull, 3, 0}};
+  const WeightChoice c = ChooseSolveSettings(coarse, frames, Balanced(), {}, true, true);
+  ASSERT_TRUE(c.ran) << c.reason;
+  auto sorted = [](std::vector<HeldOutTerm> t) {
+    std::sort(t.begin(), t.end(),
+              [](const HeldOutTerm& a, const HeldOutTerm& b) { return a.key < b.key; });
+    return t;
+  };
+  const std::vector<HeldOutTerm> own = sorted(WinnerTerms(c));
+  const std::vector<HeldOutTerm> again =
+      sorted(WinnerHeldOutTermsThrough(coarse, coarse, frames, Balanced(), {}, c));
+  const std::vector<HeldOutTerm> through =
+      sorted(WinnerHeldOutTermsThrough(coarse, finer, frames, Balanced(), {}, c));
+  ASSERT_FALSE(own.empty());
+  ASSERT_EQ(again.size(), own.size());
+  ASSERT_EQ(through.size(), own.size());
+  double sum_own = 0.0, sum_again = 0.0, sum_through = 0.0;
+  for (std::size_t i = 0; i < own.size(); ++i) {
+    ASSERT_EQ(again[i].key, own[i].key);
+    ASSERT_EQ(through[i].key, own[i].key);
+    sum_own += own[i].term;
+    sum_again += again[i].term;
+    sum_through += through[i].term;
+  }
+  EXPECT_NEAR(sum_again, sum_own, 1e-6 * sum_own);
+  EXPECT_NE(sum_through, sum_own);  // another prediction of the same pixels
+  std::printf("coarse winner %.4g at %d iterations: held-back residual %.5g through its own "
+              "projector, %.5g through the finer one\n", c.chosen, c.chosen_iterations, sum_own,
+              sum_through);
+  // Nothing to score: a choice that did not run.
+  EXPECT_TRUE(WinnerHeldOutTermsThrough(coarse, finer, frames, Balanced(), {}, WeightChoice{})
+                  .empty());
+}
+
 // projector.compare_coarse (best): the per-frame choice on the finer projector and on one ray per
 // pixel at one-voxel steps; report.yaml holds both held-back residuals per pixel and their paired
-// difference, the run kept the finer projector only where it predicts the pixels both held back
-// better by more than the difference's standard error, and reports that projector in its
-// config, and the weight choice it reports is that projector's. On the small plume at 100
-// photons a pixel (measured: 0.0119 fine, 0.0144 coarse, and on the 416 pixels both held back
-// the finer one lower by 0.94 with a standard error of 0.32; noise-free 0.00044 and 0.00074).
+// difference (both volumes through the finer projector, and each through its own), the run kept
+// the finer projector only where it predicts the pixels both held back better by more than the
+// difference's standard error, and reports that projector in its config, and the weight choice
+// it reports is that projector's. On the small plume at 100 photons a pixel (measured: 0.0119
+// fine, 0.0144 coarse; on the 416 pixels both held back the finer one's volume lower by 0.41
+// with a standard error of 0.12, and through each one's own projector by 0.94, 0.32).
 TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   const double photons = 100.0;
   const tomofluid::testing::TempDir dir("tomofluid-projector-choice");
@@ -825,6 +867,9 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   EXPECT_NEAR(p["fine_score_per_pixel"].as<double>(), c.fine_score, 1e-5 * c.fine_score);
   EXPECT_EQ(p["paired_pixels"].as<int64_t>(), c.paired_pixels);
   EXPECT_NEAR(p["gain_se"].as<double>(), c.gain_se, 1e-5 * c.gain_se);
+  EXPECT_EQ(p["scored_through"].as<std::string>(), "finer");
+  EXPECT_NEAR(p["own_projector_gain"].as<double>(), c.own_gain, 1e-5 * std::abs(c.own_gain));
+  EXPECT_NEAR(p["own_projector_gain_se"].as<double>(), c.own_gain_se, 1e-5 * c.own_gain_se);
   const YAML::Node used = report["config"]["projector"];
   EXPECT_EQ(used["supersample"].as<int>(), c.coarse_chosen ? 1 : 2);
   EXPECT_EQ(used["step_voxels"].as<double>(), c.coarse_chosen ? 1.0 : 0.5);

@@ -168,6 +168,9 @@ void EmitProjectorChoice(YAML::Emitter& out, const ProjectorChoice& c) {
     out << YAML::Key << "paired_pixels" << YAML::Value << c.paired_pixels;
     out << YAML::Key << "gain" << YAML::Value << c.gain;
     out << YAML::Key << "gain_se" << YAML::Value << c.gain_se;
+    out << YAML::Key << "scored_through" << YAML::Value << "finer";
+    out << YAML::Key << "own_projector_gain" << YAML::Value << c.own_gain;
+    out << YAML::Key << "own_projector_gain_se" << YAML::Value << c.own_gain_se;
     out << YAML::Key << "chosen" << YAML::Value << (c.coarse_chosen ? "coarse" : "fine");
     out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   }

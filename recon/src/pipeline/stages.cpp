@@ -6,6 +6,7 @@
 #include <cmath>
 #include <exception>
 #include <filesystem>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 
@@ -370,15 +371,21 @@ ChoiceFrames LoadChoiceFrames(ViewStage& stage, const capture::RecordingReader& 
   return c;
 }
 
-}  // namespace
-
-WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,
-                           const std::vector<int64_t>& frames, const ReconConfig& cfg) {
+// The per-frame choice's frames: weight_choice.frames of `frames`, spread evenly.
+std::vector<int64_t> PerFrameChoiceFrames(const std::vector<int64_t>& frames,
+                                          const ReconConfig& cfg) {
   const std::size_t n = std::min<std::size_t>(std::size_t(cfg.weight_choice.frames), frames.size());
   std::vector<int64_t> which;
   for (std::size_t k = 0; k < n; ++k)
     which.push_back(frames[(2 * k + 1) * frames.size() / (2 * n)]);
-  const ChoiceFrames c = LoadChoiceFrames(stage, recording, which, cfg);
+  return which;
+}
+
+}  // namespace
+
+WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,
+                           const std::vector<int64_t>& frames, const ReconConfig& cfg) {
+  const ChoiceFrames c = LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, cfg), cfg);
   return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
                              cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
 }
@@ -398,8 +405,11 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
     c.reason = "no per-frame choice (solver.iterations and solver.tv_weight are not auto)";
   else if (!fine->ran)
     c.reason = "the per-frame choice did not run (" + fine->reason + ")";
-  else if (!stage.UseProjector(coarse))
-    c.reason = "novel views (their projector is kept)";
+  std::optional<Projector> finer;
+  if (c.reason.empty()) {
+    finer = stage.solve();
+    if (!stage.UseProjector(coarse)) c.reason = "novel views (their projector is kept)";
+  }
   if (!c.reason.empty()) {
     spdlog::info("recon: projector.compare_coarse: not compared: {}", c.reason);
     return c;
@@ -408,21 +418,33 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   ReconConfig with_coarse = *cfg;
   with_coarse.projector = coarse;
   WeightChoice other = ChooseWeights(stage, recording, frames, with_coarse);
+  // The coarse winner's held-back pixels predicted through the finer projector, as the finer
+  // winner's are: each projector's own prediction also carries its own sampling error, which is
+  // no error of the volume (docs/reconstruction.md, "A finer projector only where it predicts
+  // better").
+  const ChoiceFrames loaded =
+      LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, with_coarse), with_coarse);
+  const std::vector<HeldOutTerm> through_finer = WinnerHeldOutTermsThrough(
+      stage.solve(), *finer, loaded.frames, loaded.solver, cfg->weight_choice, other);
   c.seconds = SecondsSince(t0);
   c.ran = true;
   c.fine_score = ScorePerPixel(*fine);
   c.coarse_score = ScorePerPixel(other);
-  const PairedGain g = PairedHeldOutGain(*fine, other);
+  const PairedGain own = PairedHeldOutGain(*fine, other);
+  c.own_gain = own.gain;
+  c.own_gain_se = own.se;
+  const PairedGain g = PairedHeldOutGain(WinnerTerms(*fine), through_finer);
   c.paired_pixels = g.pixels;
   c.gain = g.gain;
   c.gain_se = g.se;
   c.coarse_chosen = !(g.gain > g.se);
   spdlog::info("recon: projector.compare_coarse: held-back residual per pixel {:.5g} with "
                "supersample {}, step {} against {:.5g} with one ray per pixel at one-voxel steps; "
-               "on the {} pixels both held back the finer one is lower by {:.4g} (standard "
-               "error {:.4g}): the {} projector", c.fine_score, c.fine_supersample,
-               c.fine_step_voxels, c.coarse_score, g.pixels, g.gain, g.se,
-               c.coarse_chosen ? "coarse" : "finer");
+               "on the {} pixels both held back, each volume predicted through the finer "
+               "projector, the finer one's is lower by {:.4g} (standard error {:.4g}; each "
+               "through its own: {:.4g}, {:.4g}): the {} projector", c.fine_score,
+               c.fine_supersample, c.fine_step_voxels, c.coarse_score, g.pixels, g.gain, g.se,
+               own.gain, own.se, c.coarse_chosen ? "coarse" : "finer");
   if (c.coarse_chosen) {
     cfg->projector = coarse;
     *fine = std::move(other);

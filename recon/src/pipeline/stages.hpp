@@ -206,9 +206,10 @@ WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& rec
 
 // projector.compare_coarse (ProjectorChoice): after `fine`, the choice of ChooseWeights with the
 // config's projector, the same choice with one ray per pixel at one-voxel steps; unless the
-// config's predicts the pixels both held back better by more than the paired standard error
-// (PairedHeldOutGain), the stage and cfg->projector take the coarse one and *fine becomes its
-// choice. Otherwise the stage keeps the config's projector. fine null (no per-frame choice):
+// config's winner predicts the pixels both held back better by more than the paired standard
+// error (PairedHeldOutGain), both winners' volumes predicted through the config's projector
+// (WinnerHeldOutTermsThrough), the stage and cfg->projector take the coarse one and *fine
+// becomes its choice. Otherwise the stage keeps the config's projector. fine null (no per-frame choice):
 // nothing compared, the reason said.
 ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
                                        const std::vector<int64_t>& frames, ReconConfig* cfg,

@@ -245,15 +245,19 @@ double PairedStandardError(const std::vector<double>& a, const std::vector<doubl
   return std::sqrt(double(n) * var);
 }
 
+std::vector<HeldOutTerm> WinnerTerms(const WeightChoice& choice) {
+  const WeightCandidate* w = Winner(choice);
+  return w ? w->terms : std::vector<HeldOutTerm>{};
+}
+
 PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coarse) {
-  auto winner_terms = [](const WeightChoice& c) {
-    const WeightCandidate* w = Winner(c);
-    std::vector<HeldOutTerm> t = w ? w->terms : std::vector<HeldOutTerm>{};
-    std::sort(t.begin(), t.end(),
-              [](const HeldOutTerm& a, const HeldOutTerm& b) { return a.key < b.key; });
-    return t;
-  };
-  const std::vector<HeldOutTerm> f = winner_terms(fine), c = winner_terms(coarse);
+  return PairedHeldOutGain(WinnerTerms(fine), WinnerTerms(coarse));
+}
+
+PairedGain PairedHeldOutGain(std::vector<HeldOutTerm> f, std::vector<HeldOutTerm> c) {
+  const auto by_key = [](const HeldOutTerm& a, const HeldOutTerm& b) { return a.key < b.key; };
+  std::sort(f.begin(), f.end(), by_key);
+  std::sort(c.begin(), c.end(), by_key);
   std::vector<double> a, b;  // coarse, fine, on the pixels both held back
   for (std::size_t i = 0, j = 0; i < f.size() && j < c.size();) {
     if (f[i].key < c[j].key) {
@@ -270,6 +274,28 @@ PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coars
   for (std::size_t i = 0; i < a.size(); ++i) g.gain += a[i] - b[i];
   g.se = PairedStandardError(a, b);
   return g;
+}
+
+std::vector<HeldOutTerm> WinnerHeldOutTermsThrough(const Projector& projector,
+                                                   const Projector& score_with,
+                                                   const std::vector<WeightChoiceFrame>& frames,
+                                                   const SolverOptions& solver,
+                                                   const WeightChoiceOptions& options,
+                                                   const WeightChoice& choice) {
+  std::vector<HeldOutTerm> terms;
+  if (!choice.ran || score_with.num_views() != projector.num_views()) return terms;
+  SolverOptions o = solver;
+  o.tv_weight = choice.chosen;
+  o.iterations = choice.chosen_iterations;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const HeldOut held = HoldOut(projector, frames[k], options.holdout_fraction, options.block_px);
+    o.pixel_weights = held.training;
+    const std::vector<uint8_t>* hull =
+        frames[k].hull && !frames[k].hull->empty() ? frames[k].hull : nullptr;
+    const Volume x = Solve(projector, *frames[k].images, o, hull, nullptr, nullptr, {}, {});
+    Score(score_with, frames[k], held, x, nullptr, &terms, int(k));
+  }
+  return terms;
 }
 
 WeightChoice ChooseTvWeight(const Projector& projector,

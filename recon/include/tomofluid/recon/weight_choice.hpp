@@ -155,10 +155,14 @@ struct ProjectorChoice {
   double fine_step_voxels = 1.0;
   double fine_score = 0.0, coarse_score = 0.0;  // per held-back pixel (each choice's own pixels)
   int64_t paired_pixels = 0;  // held back by both choices
-  double gain = 0.0;          // coarse minus fine residual, summed over the paired pixels
-  double gain_se = 0.0;       // its standard error
+  // Coarse minus fine residual, summed over the paired pixels, both winners' volumes predicted
+  // through the finer projector (the coarse one's solved again), and its standard error.
+  double gain = 0.0;
+  double gain_se = 0.0;
+  // The same, each winner predicted through its own projector (recorded, not used to choose).
+  double own_gain = 0.0, own_gain_se = 0.0;
   bool coarse_chosen = false;
-  double seconds = 0.0;  // of the coarse projector's choice
+  double seconds = 0.0;  // of the coarse projector's choice and its winner's second solve
 };
 
 // The winner's held-back terms of two choices on the same frames, paired by key: n, the sum of
@@ -169,6 +173,22 @@ struct PairedGain {
   double gain = 0.0, se = 0.0;
 };
 PairedGain PairedHeldOutGain(const WeightChoice& fine, const WeightChoice& coarse);
+PairedGain PairedHeldOutGain(std::vector<HeldOutTerm> fine, std::vector<HeldOutTerm> coarse);
+
+// The held-back terms of a choice's winner (its weight at its iterations; empty when the choice
+// did not run).
+std::vector<HeldOutTerm> WinnerTerms(const WeightChoice& choice);
+
+// The winner of `choice` (made by ChooseSolveSettings with `projector` on `frames`, `solver` and
+// `options`) solved again on the same training pixels, and its held-back pixels predicted through
+// `score_with` (the same views sampled otherwise): the terms, keyed as the choice's. Empty when
+// the choice did not run or the projectors' views differ.
+std::vector<HeldOutTerm> WinnerHeldOutTermsThrough(const Projector& projector,
+                                                   const Projector& score_with,
+                                                   const std::vector<WeightChoiceFrame>& frames,
+                                                   const SolverOptions& solver,
+                                                   const WeightChoiceOptions& options,
+                                                   const WeightChoice& choice);
 
 // The standard error of sum(a) - sum(b) over paired terms a_i, b_i: sqrt(n) times the standard
 // deviation of a_i - b_i (0 with fewer than two pairs).
