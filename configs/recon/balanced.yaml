@@ -36,6 +36,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   holdout_by_frame: false    # the rounds' and average's choice: true holds back other tiles in each frame (overstates the 4-D solve's gain: docs/reconstruction.md)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
+  weight_within_noise: 4.0   # solver.tv_weight: auto: the weight of least held-back score only where that score is within this factor
+                             # of the noise floor (else solver.tv_weight's number; 0: always the least score)
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
   supersample: 1             # sub-rays per pixel side

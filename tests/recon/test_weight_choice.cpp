@@ -152,6 +152,46 @@ TEST(WeightChoice, ChosenWeightIsNearTheOracleOfTheGrid) {
   }
 }
 
+// weight_choice.weight_within_noise: the weight of least held-back score only where that score is
+// within the factor of the noise floor; beyond it the fallback (solver.tv_weight's number, here
+// one off the grid, solved for the purpose) with its own iterations chosen.
+TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
+  const BallBox s(0.05);
+  const Projector p(s.grid, s.cameras, {});
+  const std::vector<WeightChoiceFrame> frames = {{&s.images, nullptr, &s.hull, 3, 0}};
+  SolverOptions o = Balanced();
+  o.tv_weight = 0.0123;  // the fallback, on no grid point
+  auto choose = [&](double within) {
+    WeightChoiceOptions w;
+    w.weight_within_noise = within;
+    return ChooseSolveSettings(p, frames, o, w, true, true);
+  };
+  const WeightChoice free = choose(0.0);
+  ASSERT_TRUE(free.ran) << free.reason;
+  EXPECT_FALSE(free.weight_beyond_noise);
+  EXPECT_DOUBLE_EQ(free.chosen, MinScoreWeight(free));
+  const double ratio = free.least_score_over_noise;
+  ASSERT_GT(ratio, 0.0);
+  EXPECT_NEAR(ratio * free.noise_floor,
+              std::min_element(free.candidates.begin(), free.candidates.end(),
+                               [](const WeightCandidate& a, const WeightCandidate& b) {
+                                 return a.score < b.score;
+                               })->score,
+              1e-9 * ratio * free.noise_floor);
+  const WeightChoice near = choose(2.0 * ratio);
+  EXPECT_FALSE(near.weight_beyond_noise);
+  EXPECT_DOUBLE_EQ(near.chosen, free.chosen);
+  const WeightChoice far = choose(0.5 * ratio);
+  ASSERT_TRUE(far.ran) << far.reason;
+  EXPECT_TRUE(far.weight_beyond_noise);
+  EXPECT_DOUBLE_EQ(far.chosen, o.tv_weight);
+  EXPECT_EQ(far.candidates.size(), free.candidates.size() + 1);  // the fallback, solved too
+  const WeightCandidate& kept = far.candidates.back();
+  EXPECT_DOUBLE_EQ(kept.weight, o.tv_weight);
+  EXPECT_EQ(far.chosen_iterations, kept.iterations);
+  EXPECT_EQ(ScorePerPixel(far), kept.score / double(far.held_out_total));
+}
+
 TEST(WeightChoice, NothingToChooseKeepsTheFallback) {
   const BallBox s(0.05);
   const Projector p(s.grid, s.cameras, {});
@@ -840,10 +880,15 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   SynthOptions synth = testing::SmallPlumeOptions(3);
   synth.photons = photons;
   Synthesize(synth, dir / "synth");
-  ReconConfig config =
-      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml");
+  // best over balanced, as `tomofluid recon --config best.yaml` reads it.
+  const ReconConfig balanced =
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
+  ReconConfig config = ReconConfig::Load(
+      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml", {}, &balanced);
   ASSERT_TRUE(config.projector.compare_coarse);  // the preset's
   config.temporal.enabled = false;               // the choice is all this test is about
+  config.solver.tv_weight_auto = false;          // (the preset's 0.002: one candidate a projector,
+  config.weight_choice.frames = 1;               // on one frame: the test's time)
   const ReconInputs in =
       testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording", config);
   const ReconSummary summary = Reconstruct(in, dir / "out");

@@ -195,6 +195,10 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
   if (c.iterations_chosen)
     out << YAML::Key << "training_noise" << YAML::Value << c.training_noise;
+  if (c.parameter != "solver.iterations") {
+    out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
+    out << YAML::Key << "weight_beyond_noise" << YAML::Value << c.weight_beyond_noise;
+  }
   out << YAML::Key << "candidates" << YAML::Value << YAML::BeginSeq;
   for (const WeightCandidate& k : c.candidates) {
     out << YAML::Flow << YAML::BeginMap << YAML::Key << "weight" << YAML::Value << k.weight

@@ -42,6 +42,9 @@ std::string WeightChoiceOptions::Check() const {
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
+  if (!(weight_within_noise >= 0.0 && weight_within_noise <= 1e6))
+    return fmt::format("weight_choice.weight_within_noise = {}, expected in [0, 1e6]",
+                       weight_within_noise);
   return {};
 }
 
@@ -475,7 +478,22 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                               : "the held-back residual does not depend on the iterations (e.g. "
                                 "all-zero images)");
   choice.ran = true;
-  const WeightCandidate winner = best();
+  WeightCandidate winner = best();
+  if (choose_weight && choice.noise_floor > 0.0) {
+    choice.least_score_over_noise = winner.score / choice.noise_floor;
+    if (options.weight_within_noise > 0.0 &&
+        choice.least_score_over_noise > options.weight_within_noise) {
+      // The held-back score is the model's error more than the noise: the fallback weight.
+      choice.weight_beyond_noise = true;
+      evaluate(solver.tv_weight);
+      for (const WeightCandidate& c : choice.candidates)
+        if (std::abs(c.weight - solver.tv_weight) <= 1e-12 * solver.tv_weight) winner = c;
+      spdlog::info("recon: solver.tv_weight auto: the least held-back residual, {:.4g}, is {:.3g} "
+                   "times the noise floor (above weight_within_noise {}): kept {}",
+                   best().score, choice.least_score_over_noise, options.weight_within_noise,
+                   winner.weight);
+    }
+  }
   choice.chosen = winner.weight;
   if (choose_iterations) choice.chosen_iterations = winner.iterations;
   std::string scores;

@@ -58,6 +58,12 @@ struct WeightChoiceOptions {
   // transient (split Bregman's overshoot) or the model's limit, not the noise being fitted, and
   // the count is then the bound (no early stop). 0: stop at any minimum.
   double stop_within_noise = 4.0;
+  // solver.tv_weight auto: the weight of least held-back score is taken only where that score is
+  // within this factor of the noise floor. Far above the noise the score measures mostly the
+  // model's error in the cameras' own directions, which a smaller weight always fits better,
+  // not what the prior does in the directions no camera sees; solver.tv_weight's number (the
+  // fallback) is then kept, with its iterations chosen. 0: always the least score.
+  double weight_within_noise = 4.0;
   // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
   // `iterations: auto` in a file leaves at its base's; a preset sets it here).
   int max_iterations = 0;
@@ -124,6 +130,10 @@ struct WeightChoice {
   bool iterations_chosen = false;  // solver.iterations auto
   int chosen_iterations = 0;       // the fallback (solver.iterations) unless ran
   std::string reason;  // why the fallback was kept, or ""
+  // With the weight chosen: the least held-back score over the noise floor, and whether it was
+  // beyond weight_within_noise, so that the fallback weight was kept (`chosen`) instead.
+  double least_score_over_noise = 0.0;
+  bool weight_beyond_noise = false;
   std::vector<WeightCandidate> candidates;  // in the order tried
   std::vector<int64_t> frames;
   double holdout_fraction = 0.0;
