@@ -467,16 +467,21 @@ struct MovingBallBox {
     for (int t = 0; t < 3; ++t) f.push_back({&images[t], nullptr, &hulls[t], 3, t});
     return f;
   }
+  // The per-frame solves on every pixel (*x) and the frames as the 4-D solve takes them (*data).
+  void FirstSolves(const Projector& p, const SolverOptions& o, std::vector<Volume>* x,
+                   std::vector<FrameData>* data) const {
+    for (int t = 0; t < 3; ++t) {
+      x->push_back(Solve(p, images[t], o, &hulls[t], nullptr, nullptr, {}, {}));
+      data->push_back({images[t], hulls[t], {}, -1});
+    }
+  }
   // Mean volume PSNR against the truth after `rounds` rounds of the 4-D solve (0: the per-frame
   // solves) on every pixel.
   double PsnrAfter(const Projector& p, const SolverOptions& o, TemporalOptions temporal,
                    int rounds) const {
     std::vector<Volume> x;
     std::vector<FrameData> data;
-    for (int t = 0; t < 3; ++t) {
-      x.push_back(Solve(p, images[t], o, &hulls[t], nullptr, nullptr, {}, {}));
-      data.push_back({images[t], hulls[t], {}, -1});
-    }
+    FirstSolves(p, o, &x, &data);
     if (rounds > 0) {
       temporal.outer_iterations = rounds;
       temporal.min_relative_change = 0.0;
@@ -566,10 +571,7 @@ TEST(TemporalChoice, FrameAverageIsChosenNearTheOracle) {
     };
     std::vector<Volume> x;
     std::vector<FrameData> data;
-    for (int t = 0; t < 3; ++t) {
-      x.push_back(Solve(p, s.images[t], o, &s.hulls[t], nullptr, nullptr, {}, {}));
-      data.push_back({s.images[t], s.hulls[t], {}, -1});
-    }
+    s.FirstSolves(p, o, &x, &data);
     judge(x);
     TemporalOptions rounds = temporal;
     rounds.frame_average = 0.0;

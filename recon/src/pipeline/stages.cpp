@@ -381,13 +381,19 @@ std::vector<int64_t> PerFrameChoiceFrames(const std::vector<int64_t>& frames,
   return which;
 }
 
+// ChooseSolveSettings on frames already loaded, on the stage's solve projector.
+WeightChoice ChooseWeightsOn(const ViewStage& stage, const ChoiceFrames& c,
+                             const ReconConfig& cfg) {
+  return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
+                             cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
+}
+
 }  // namespace
 
 WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,
                            const std::vector<int64_t>& frames, const ReconConfig& cfg) {
-  const ChoiceFrames c = LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, cfg), cfg);
-  return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
-                             cfg.solver.tv_weight_auto, cfg.solver.iterations_auto);
+  return ChooseWeightsOn(
+      stage, LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, cfg), cfg), cfg);
 }
 
 ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
@@ -417,13 +423,13 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   const auto t0 = std::chrono::steady_clock::now();
   ReconConfig with_coarse = *cfg;
   with_coarse.projector = coarse;
-  WeightChoice other = ChooseWeights(stage, recording, frames, with_coarse);
+  const ChoiceFrames loaded =
+      LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, with_coarse), with_coarse);
+  WeightChoice other = ChooseWeightsOn(stage, loaded, with_coarse);
   // The coarse winner's held-back pixels predicted through the finer projector, as the finer
   // winner's are: each projector's own prediction also carries its own sampling error, which is
   // no error of the volume (docs/reconstruction.md, "A finer projector only where it predicts
   // better").
-  const ChoiceFrames loaded =
-      LoadChoiceFrames(stage, recording, PerFrameChoiceFrames(frames, with_coarse), with_coarse);
   const std::vector<HeldOutTerm> through_finer = WinnerHeldOutTermsThrough(
       stage.solve(), *finer, loaded.frames, loaded.solver, cfg->weight_choice, other);
   c.seconds = SecondsSince(t0);
