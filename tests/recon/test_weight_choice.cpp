@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -710,6 +711,53 @@ TEST(TemporalChoice, TilesDrawnPerFrameLetTheNeighboursPredict) {
   }
 }
 
+// The chosen state's held-back terms (for the projectors' end-state comparison): through the
+// choice's own projector they sum to the chosen state's score, one term per held-back pixel of
+// every frame, keyed apart; through another projector they predict the same pixels otherwise.
+TEST(TemporalChoice, ChosenTermsAreTheChosenStatesScore) {
+  const SolverOptions o = Balanced();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.outer_iterations_auto = true;
+  temporal.frame_average_auto = true;
+  const MovingBallBox s(0.05);
+  const Projector coarse(s.grid, s.cameras, {1.0, 1}), finer(s.grid, s.cameras, {0.5, 2});
+  const TemporalChoice own = ChooseTemporalRounds(coarse, s.Frames(), o, temporal, {}, {});
+  const TemporalChoice through =
+      ChooseTemporalRounds(coarse, s.Frames(), o, temporal, {}, {}, &finer);
+  ASSERT_TRUE(own.ran) << own.reason;
+  ASSERT_TRUE(through.ran) << through.reason;
+  // score_with changes what is reported, not what is chosen.
+  EXPECT_EQ(through.chosen_rounds, own.chosen_rounds);
+  EXPECT_EQ(through.chosen_average, own.chosen_average);
+  EXPECT_EQ(through.average_scores, own.average_scores);
+  const std::size_t j = std::size_t(
+      std::find(own.average_candidates.begin(), own.average_candidates.end(),
+                own.chosen_average) - own.average_candidates.begin());
+  ASSERT_LT(j, own.average_candidates.size());
+  const double chosen_score = own.average_scores[std::size_t(own.chosen_rounds)][j];
+  ASSERT_GT(own.chosen_terms.size(), std::size_t(own.held_out_pixels));  // (the first frame's)
+  ASSERT_EQ(through.chosen_terms.size(), own.chosen_terms.size());
+  std::set<int64_t> keys, slots;
+  double sum_own = 0.0, sum_through = 0.0;
+  for (std::size_t i = 0; i < own.chosen_terms.size(); ++i) {
+    keys.insert(own.chosen_terms[i].key);
+    slots.insert(own.chosen_terms[i].key >> 48);
+    ASSERT_EQ(through.chosen_terms[i].key, own.chosen_terms[i].key);
+    sum_own += own.chosen_terms[i].term;
+    sum_through += through.chosen_terms[i].term;
+  }
+  EXPECT_EQ(keys.size(), own.chosen_terms.size());
+  EXPECT_EQ(slots, (std::set<int64_t>{0, 1, 2}));  // every frame's pixels
+  EXPECT_NEAR(sum_own, chosen_score, 1e-9 * chosen_score);
+  EXPECT_NE(sum_through, sum_own);
+  std::printf("%d round(s), average %g: held-back residual %.5g through the coarse projector, "
+              "%.5g through the finer one\n", own.chosen_rounds, own.chosen_average, sum_own,
+              sum_through);
+  const Projector two_views(s.grid, OrthographicRing(s.grid, {0, 90}, 1.0, true), {});
+  EXPECT_THROW(ChooseTemporalRounds(coarse, s.Frames(), o, temporal, {}, {}, &two_views),
+               std::invalid_argument);
+}
+
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
 // rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
@@ -915,6 +963,8 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   EXPECT_EQ(p["paired_pixels"].as<int64_t>(), c.paired_pixels);
   EXPECT_NEAR(p["gain_se"].as<double>(), c.gain_se, 1e-5 * c.gain_se);
   EXPECT_EQ(p["scored_through"].as<std::string>(), "finer");
+  EXPECT_EQ(p["decided_by"].as<std::string>(), "per_frame");  // no rounds to choose
+  EXPECT_FALSE(p["end_states"]);
   EXPECT_NEAR(p["own_projector_gain"].as<double>(), c.own_gain, 1e-5 * std::abs(c.own_gain));
   EXPECT_NEAR(p["own_projector_gain_se"].as<double>(), c.own_gain_se, 1e-5 * c.own_gain_se);
   const YAML::Node used = report["config"]["projector"];
@@ -922,6 +972,61 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   EXPECT_EQ(used["step_voxels"].as<double>(), c.coarse_chosen ? 1.0 : 0.5);
   EXPECT_EQ(ScorePerPixel(*summary.weight_choice),
             c.coarse_chosen ? c.coarse_score : c.fine_score);
+}
+
+// With the rounds chosen too (best: temporal auto), the projectors' chosen end states decide:
+// each projector's rounds are chosen with its own weights, and the run takes the finer one only
+// where its end state predicts the pixels both held back (the coarse state through the finer
+// projector) better by more than the standard error. report.yaml holds both end states, the
+// per-frame comparison's own pick, and the run's rounds, projector and weight are the winner's.
+TEST(ProjectorChoice, EndStatesDecideWithTheRounds) {
+  const tomofluid::testing::TempDir dir("tomofluid-projector-end-states");
+  // Noise-free, where the rounds lower the held-back residual (TemporalChoice above).
+  const SynthOptions synth = testing::SmallPlumeOptions(3);
+  Synthesize(synth, dir / "synth");
+  const ReconConfig balanced =
+      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
+  ReconConfig config = ReconConfig::Load(
+      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml", {}, &balanced);
+  ASSERT_TRUE(config.projector.compare_coarse);
+  ASSERT_TRUE(config.temporal.outer_iterations_auto);  // the preset's
+  config.solver.tv_weight_auto = false;  // one candidate a projector: the test's time
+  config.weight_choice.max_rounds = 1;
+  config.weight_choice.sweeps_candidates = {2};
+  const ReconInputs in =
+      testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording", config);
+  const ReconSummary summary = Reconstruct(in, dir / "out");
+  ASSERT_TRUE(summary.projector_choice);
+  const ProjectorChoice& c = *summary.projector_choice;
+  ASSERT_TRUE(c.ran) << c.reason;
+  ASSERT_TRUE(c.end_states_compared);
+  EXPECT_GT(c.end_state_pixels, 0);
+  EXPECT_GE(c.end_state_gain_se, 0.0);
+  EXPECT_EQ(c.coarse_chosen, !(c.end_state_gain > c.end_state_gain_se));
+  std::printf("per frame: gain %.4g (standard error %.4g), %s; end states (%d round(s) fine, %d "
+              "coarse): gain %.4g (standard error %.4g) over %lld pixels: %s\n", c.gain,
+              c.gain_se, c.per_frame_coarse ? "coarse" : "fine", c.fine_rounds,
+              c.coarse_rounds, c.end_state_gain, c.end_state_gain_se,
+              static_cast<long long>(c.end_state_pixels), c.coarse_chosen ? "coarse" : "fine");
+  ASSERT_TRUE(summary.temporal_choice && summary.temporal_choice->ran);
+  EXPECT_EQ(summary.temporal_choice->chosen_rounds, c.coarse_chosen ? c.coarse_rounds : c.fine_rounds);
+  EXPECT_EQ(ScorePerPixel(*summary.weight_choice),
+            c.coarse_chosen ? c.coarse_score : c.fine_score);
+  const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");
+  const YAML::Node p = report["projector_choice"];
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p["decided_by"].as<std::string>(), "end_states");
+  EXPECT_EQ(p["per_frame_chosen"].as<std::string>(), c.per_frame_coarse ? "coarse" : "fine");
+  EXPECT_EQ(p["chosen"].as<std::string>(), c.coarse_chosen ? "coarse" : "fine");
+  const YAML::Node e = p["end_states"];
+  ASSERT_TRUE(e);
+  EXPECT_EQ(e["fine"]["rounds"].as<int>(), c.fine_rounds);
+  EXPECT_EQ(e["coarse"]["rounds"].as<int>(), c.coarse_rounds);
+  EXPECT_EQ(e["paired_pixels"].as<int64_t>(), c.end_state_pixels);
+  EXPECT_EQ(e["scored_through"].as<std::string>(), "finer");
+  EXPECT_EQ(report["temporal_choice"]["chosen_rounds"].as<int>(),
+            summary.temporal_choice->chosen_rounds);
+  EXPECT_EQ(report["config"]["projector"]["supersample"].as<int>(), c.coarse_chosen ? 1 : 2);
 }
 
 }  // namespace

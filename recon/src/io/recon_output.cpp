@@ -171,8 +171,29 @@ void EmitProjectorChoice(YAML::Emitter& out, const ProjectorChoice& c) {
     out << YAML::Key << "scored_through" << YAML::Value << "finer";
     out << YAML::Key << "own_projector_gain" << YAML::Value << c.own_gain;
     out << YAML::Key << "own_projector_gain_se" << YAML::Value << c.own_gain_se;
-    out << YAML::Key << "chosen" << YAML::Value << (c.coarse_chosen ? "coarse" : "fine");
+    out << YAML::Key << "per_frame_chosen" << YAML::Value
+        << (c.per_frame_coarse ? "coarse" : "fine");
     out << YAML::Key << "seconds" << YAML::Value << c.seconds;
+    if (c.end_states_compared) {
+      out << YAML::Key << "end_states" << YAML::Value << YAML::BeginMap;
+      out << YAML::Key << "fine" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key
+          << "rounds" << YAML::Value << c.fine_rounds << YAML::Key << "sweeps" << YAML::Value
+          << c.fine_sweeps << YAML::Key << "frame_average" << YAML::Value << c.fine_average
+          << YAML::EndMap;
+      out << YAML::Key << "coarse" << YAML::Value << YAML::Flow << YAML::BeginMap << YAML::Key
+          << "rounds" << YAML::Value << c.coarse_rounds << YAML::Key << "sweeps" << YAML::Value
+          << c.coarse_sweeps << YAML::Key << "frame_average" << YAML::Value << c.coarse_average
+          << YAML::EndMap;
+      out << YAML::Key << "paired_pixels" << YAML::Value << c.end_state_pixels;
+      out << YAML::Key << "gain" << YAML::Value << c.end_state_gain;
+      out << YAML::Key << "gain_se" << YAML::Value << c.end_state_gain_se;
+      out << YAML::Key << "scored_through" << YAML::Value << "finer";
+      out << YAML::Key << "seconds" << YAML::Value << c.end_state_seconds;
+      out << YAML::EndMap;
+    }
+    out << YAML::Key << "chosen" << YAML::Value << (c.coarse_chosen ? "coarse" : "fine");
+    out << YAML::Key << "decided_by" << YAML::Value
+        << (c.end_states_compared ? "end_states" : "per_frame");
   }
   out << YAML::EndMap;
 }

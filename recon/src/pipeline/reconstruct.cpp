@@ -431,19 +431,28 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   views.Prime(recording, frames.front());
   if (cfg.solver.tv_weight_auto || cfg.solver.iterations_auto)
     summary.weight_choice = ChooseWeights(views, recording, frames, cfg);
+  std::optional<WeightChoice> not_taken;  // the other projector's choice, where compared
   if (cfg.projector.compare_coarse)
     summary.projector_choice = CompareCoarseProjector(
         views, recording, frames, &in.config,
-        summary.weight_choice ? &*summary.weight_choice : nullptr);
+        summary.weight_choice ? &*summary.weight_choice : nullptr, &not_taken);
+  const bool choose_rounds =
+      on.temporal && (cfg.temporal.outer_iterations_auto || cfg.temporal.frame_average_auto ||
+                      cfg.temporal.sweeps_auto);
+  // With the rounds chosen, the projectors' chosen end states decide between them.
+  if (choose_rounds && not_taken)
+    summary.temporal_choice =
+        ChooseRoundsAndProjector(views, recording, frames, &in.config, &*summary.projector_choice,
+                                 &*summary.weight_choice, &*not_taken);
   if (summary.weight_choice) {
     in.config.solver.tv_weight = summary.weight_choice->chosen;
     in.config.solver.iterations = summary.weight_choice->chosen_iterations;
     in.config.solver.tv_weight_auto = false;
     in.config.solver.iterations_auto = false;
   }
-  if (on.temporal && (cfg.temporal.outer_iterations_auto || cfg.temporal.frame_average_auto ||
-                      cfg.temporal.sweeps_auto)) {
-    summary.temporal_choice = ChooseRounds(views, recording, frames, cfg);
+  if (choose_rounds) {
+    if (!summary.temporal_choice)
+      summary.temporal_choice = ChooseRounds(views, recording, frames, cfg);
     const int rounds = summary.temporal_choice->chosen_rounds;
     const double average = summary.temporal_choice->chosen_average;
     in.config.temporal.outer_iterations_auto = false;

@@ -398,7 +398,8 @@ WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& rec
 
 ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
                                        const std::vector<int64_t>& frames, ReconConfig* cfg,
-                                       WeightChoice* fine) {
+                                       WeightChoice* fine,
+                                       std::optional<WeightChoice>* not_taken) {
   ProjectorChoice c;
   c.fine_supersample = cfg->projector.supersample;
   c.fine_step_voxels = cfg->projector.step_voxels;
@@ -444,6 +445,7 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   c.gain = g.gain;
   c.gain_se = g.se;
   c.coarse_chosen = !(g.gain > g.se);
+  c.per_frame_coarse = c.coarse_chosen;
   spdlog::info("recon: projector.compare_coarse: held-back residual per pixel {:.5g} with "
                "supersample {}, step {} against {:.5g} with one ray per pixel at one-voxel steps; "
                "on the {} pixels both held back, each volume predicted through the finer "
@@ -453,15 +455,17 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
                own.gain, own.se, c.coarse_chosen ? "coarse" : "finer");
   if (c.coarse_chosen) {
     cfg->projector = coarse;
-    *fine = std::move(other);
+    std::swap(*fine, other);
   } else {
     stage.UseProjector(cfg->projector);
   }
+  if (not_taken) *not_taken = std::move(other);
   return c;
 }
 
 TemporalChoice ChooseRounds(ViewStage& stage, const capture::RecordingReader& recording,
-                            const std::vector<int64_t>& frames, const ReconConfig& cfg) {
+                            const std::vector<int64_t>& frames, const ReconConfig& cfg,
+                            const Projector* score_with) {
   const std::size_t n = std::min(std::max<std::size_t>(std::size_t(cfg.weight_choice.frames), 2),
                                  frames.size());
   const std::size_t first = (frames.size() - n) / 2;
@@ -469,7 +473,71 @@ TemporalChoice ChooseRounds(ViewStage& stage, const capture::RecordingReader& re
       stage, recording, std::vector<int64_t>(frames.begin() + first, frames.begin() + first + n),
       cfg);
   return ChooseTemporalRounds(stage.solve(), c.frames, c.solver, cfg.temporal, cfg.flow,
-                              cfg.weight_choice);
+                              cfg.weight_choice, score_with);
+}
+
+TemporalChoice ChooseRoundsAndProjector(ViewStage& stage, const capture::RecordingReader& recording,
+                                        const std::vector<int64_t>& frames, ReconConfig* cfg,
+                                        ProjectorChoice* choice, WeightChoice* kept,
+                                        WeightChoice* not_taken) {
+  ProjectorOptions fine = cfg->projector, coarse = cfg->projector;
+  fine.supersample = choice->fine_supersample;
+  fine.step_voxels = choice->fine_step_voxels;
+  coarse.supersample = 1;
+  coarse.step_voxels = 1.0;
+  // Each projector with the weights its own per-frame choice chose.
+  auto config = [&](const ProjectorOptions& projector, const WeightChoice& w) {
+    ReconConfig c = *cfg;
+    c.projector = projector;
+    c.solver.tv_weight = w.chosen;
+    c.solver.iterations = w.chosen_iterations;
+    c.solver.tv_weight_auto = false;
+    c.solver.iterations_auto = false;
+    return c;
+  };
+  const bool was_coarse = choice->coarse_chosen;
+  const ReconConfig with_fine = config(fine, was_coarse ? *not_taken : *kept);
+  const ReconConfig with_coarse = config(coarse, was_coarse ? *kept : *not_taken);
+  // The projector kept so far is on the stage; the other one's rounds are the extra cost.
+  const auto t0 = std::chrono::steady_clock::now();
+  if (was_coarse) stage.UseProjector(fine);
+  TemporalChoice on_fine = ChooseRounds(stage, recording, frames, with_fine);
+  const Projector finer = stage.solve();
+  stage.UseProjector(coarse);
+  TemporalChoice on_coarse = ChooseRounds(stage, recording, frames, with_coarse, &finer);
+  choice->end_state_seconds = was_coarse ? on_fine.seconds : on_coarse.seconds;
+  if (!on_fine.ran || !on_coarse.ran) {  // as without the rounds: the per-frame comparison
+    spdlog::info("recon: projector.compare_coarse: the end states not compared (the rounds' "
+                 "choice did not run); the per-frame comparison's {} projector",
+                 was_coarse ? "coarse" : "finer");
+    stage.UseProjector(cfg->projector);
+    return was_coarse ? on_coarse : on_fine;
+  }
+  const PairedGain g = PairedHeldOutGain(on_fine.chosen_terms, on_coarse.chosen_terms);
+  choice->end_states_compared = true;
+  choice->fine_rounds = on_fine.chosen_rounds;
+  choice->coarse_rounds = on_coarse.chosen_rounds;
+  choice->fine_sweeps = on_fine.chosen_sweeps;
+  choice->coarse_sweeps = on_coarse.chosen_sweeps;
+  choice->fine_average = on_fine.chosen_average;
+  choice->coarse_average = on_coarse.chosen_average;
+  choice->end_state_pixels = g.pixels;
+  choice->end_state_gain = g.gain;
+  choice->end_state_gain_se = g.se;
+  choice->coarse_chosen = !(g.gain > g.se);
+  spdlog::info("recon: projector.compare_coarse: end states ({} round(s) of {} sweeps, average "
+               "{:g} with the finer projector; {} of {}, average {:g} with the coarse one): on "
+               "the {} pixels both held back, through the finer projector, the finer one's "
+               "residual is lower by {:.4g} (standard error {:.4g}; per frame it was {}): the {} "
+               "projector ({:.1f} s)", on_fine.chosen_rounds, on_fine.chosen_sweeps,
+               on_fine.chosen_average, on_coarse.chosen_rounds, on_coarse.chosen_sweeps,
+               on_coarse.chosen_average, g.pixels, g.gain, g.se,
+               was_coarse ? "coarse" : "finer", choice->coarse_chosen ? "coarse" : "finer",
+               SecondsSince(t0));
+  if (choice->coarse_chosen != was_coarse) std::swap(*kept, *not_taken);
+  cfg->projector = choice->coarse_chosen ? coarse : fine;
+  stage.UseProjector(cfg->projector);
+  return choice->coarse_chosen ? on_coarse : on_fine;
 }
 
 // --- 4-D solve ---------------------------------------------------------------------------------

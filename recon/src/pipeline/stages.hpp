@@ -210,16 +210,32 @@ WeightChoice ChooseWeights(ViewStage& views, const capture::RecordingReader& rec
 // error (PairedHeldOutGain), both winners' volumes predicted through the config's projector
 // (WinnerHeldOutTermsThrough), the stage and cfg->projector take the coarse one and *fine
 // becomes its choice. Otherwise the stage keeps the config's projector. fine null (no per-frame choice):
-// nothing compared, the reason said.
+// nothing compared, the reason said. not_taken (optional): the other projector's choice, when
+// compared.
 ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::RecordingReader& recording,
                                        const std::vector<int64_t>& frames, ReconConfig* cfg,
-                                       WeightChoice* fine);
+                                       WeightChoice* fine,
+                                       std::optional<WeightChoice>* not_taken = nullptr);
 
 // temporal.outer_iterations auto: ChooseTemporalRounds (weight_choice.hpp) on
 // weight_choice.frames consecutive frames (at least 2) at the middle of the run, loaded as the
-// per-frame solves load them; `config`'s solver settings are the chosen ones.
+// per-frame solves load them; `config`'s solver settings are the chosen ones. score_with: as
+// ChooseTemporalRounds'.
 TemporalChoice ChooseRounds(ViewStage& views, const capture::RecordingReader& recording,
-                            const std::vector<int64_t>& frames, const ReconConfig& config);
+                            const std::vector<int64_t>& frames, const ReconConfig& config,
+                            const Projector* score_with = nullptr);
+
+// The rounds' choice after CompareCoarseProjector compared the projectors (choice->ran), which
+// decides between them now (ProjectorChoice, "end states"): ChooseRounds with each projector and
+// its own per-frame choice (`kept`: the one CompareCoarseProjector kept, `not_taken`: the
+// other's), the coarse state's held-back pixels predicted through the finer projector. The
+// coarse projector unless the finer one's end state predicts them better by more than the
+// paired standard error. The stage, cfg->projector and *kept take the winner (*kept swapped
+// with *not_taken where the winner changed); returns the winner's rounds' choice.
+TemporalChoice ChooseRoundsAndProjector(ViewStage& views, const capture::RecordingReader& recording,
+                                        const std::vector<int64_t>& frames, ReconConfig* cfg,
+                                        ProjectorChoice* choice, WeightChoice* kept,
+                                        WeightChoice* not_taken);
 
 // --- 4-D solve ---------------------------------------------------------------------------------
 

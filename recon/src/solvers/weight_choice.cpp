@@ -171,6 +171,12 @@ void ForEachHeldOut(const HeldOut& h, std::size_t v, const float* b, const float
   }
 }
 
+// The keys (HeldOutKey) of HeldOutTerms' terms for frame slot `slot`, in their order.
+void HeldOutKeys(const HeldOut& h, int slot, std::vector<int64_t>* keys) {
+  for (std::size_t v = 0; v < h.pixels.size(); ++v)
+    for (int32_t p : h.pixels[v]) keys->push_back(HeldOutKey(slot, int(v), p));
+}
+
 // Each held-back pixel's term of Score, appended to *terms.
 void HeldOutTerms(const Projector& projector, const WeightChoiceFrame& f, const HeldOut& h,
                   const Volume& x, std::vector<double>* terms) {
@@ -515,6 +521,7 @@ namespace {
 struct ScoreTable {
   std::vector<std::vector<double>> scores;
   std::vector<std::vector<std::vector<double>>> terms;
+  std::vector<std::vector<std::vector<double>>> through;  // the same terms through score_with
 };
 
 struct StatePick {
@@ -567,8 +574,11 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
                                     const std::vector<WeightChoiceFrame>& frames,
                                     const SolverOptions& solver, const TemporalOptions& temporal,
                                     const VolumeFlowOptions& flow,
-                                    const WeightChoiceOptions& options) {
+                                    const WeightChoiceOptions& options,
+                                    const Projector* score_with) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (score_with && score_with->num_views() != projector.num_views())
+    throw std::invalid_argument("ChooseTemporalRounds: score_with has other views");
   const auto t0 = std::chrono::steady_clock::now();
   TemporalChoice choice;
   choice.max_rounds = options.max_rounds > 0 && temporal.outer_iterations_auto
@@ -622,20 +632,27 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     data.push_back(std::move(d));
   }
   choice.held_out_pixels = held.front().count;
+  std::vector<int64_t> keys;  // of every state's terms, in their order
+  for (std::size_t k = 0; k < frames.size(); ++k) HeldOutKeys(held[k], int(k), &keys);
   // Each state's held-back score at every average weight, and its terms pixel by pixel (for the
-  // standard error of a difference), one table per sweeps candidate.
+  // standard error of a difference), one table per sweeps candidate; with score_with, the terms
+  // through it too.
   auto score = [&](ScoreTable* table, const std::vector<Volume>& volumes) {
     std::vector<double> row;
     table->terms.emplace_back();
+    table->through.emplace_back();
     for (double w : choice.average_candidates) {
       std::vector<Volume> averaged;  // weight 0: the volumes as they are, not copied
       if (w > 0.0) averaged = AverageNeighbours(volumes, w);
       const std::vector<Volume>& scored = w > 0.0 ? averaged : volumes;
-      std::vector<double> t;
-      for (std::size_t k = 0; k < frames.size(); ++k)
+      std::vector<double> t, u;
+      for (std::size_t k = 0; k < frames.size(); ++k) {
         HeldOutTerms(projector, frames[k], held[k], scored[k], &t);
+        if (score_with) HeldOutTerms(*score_with, frames[k], held[k], scored[k], &u);
+      }
       row.push_back(std::accumulate(t.begin(), t.end(), 0.0));
       table->terms.back().push_back(std::move(t));
+      table->through.back().push_back(std::move(u));
     }
     table->scores.push_back(std::move(row));
   };
@@ -686,6 +703,9 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   choice.ran = true;
   choice.chosen_rounds = int(pick.k);
   choice.chosen_average = choice.average_candidates[pick.j];
+  const std::vector<double>& chosen =
+      (score_with ? tables[best_i].through : tables[best_i].terms)[pick.k][pick.j];
+  for (std::size_t i = 0; i < chosen.size(); ++i) choice.chosen_terms.push_back({keys[i], chosen[i]});
   std::string scores;
   for (std::size_t k = 0; k < choice.average_scores.size(); ++k) {
     scores += fmt::format(" {}:", k);

@@ -171,8 +171,20 @@ struct ProjectorChoice {
   double gain_se = 0.0;
   // The same, each winner predicted through its own projector (recorded, not used to choose).
   double own_gain = 0.0, own_gain_se = 0.0;
-  bool coarse_chosen = false;
+  bool coarse_chosen = false;  // the run's projector (by the end states where they were compared)
   double seconds = 0.0;  // of the coarse projector's choice and its winner's second solve
+  // With the rounds chosen too (temporal.outer_iterations, sweeps or frame_average auto), the
+  // per-frame comparison above does not decide: each projector's rounds are chosen with its own
+  // weights, and the two chosen end states' held-back pixels, both predicted through the finer
+  // projector, are compared by the same rule (coarse minus fine, summed over the paired pixels).
+  bool per_frame_coarse = false;  // what the per-frame comparison chose
+  bool end_states_compared = false;
+  int fine_rounds = 0, coarse_rounds = 0;  // each projector's chosen rounds
+  int fine_sweeps = 0, coarse_sweeps = 0;
+  double fine_average = 0.0, coarse_average = 0.0;
+  int64_t end_state_pixels = 0;
+  double end_state_gain = 0.0, end_state_gain_se = 0.0;
+  double end_state_seconds = 0.0;  // of the rounds' choice with the projector not kept before
 };
 
 // The winner's held-back terms of two choices on the same frames, paired by key: n, the sum of
@@ -285,14 +297,20 @@ struct TemporalChoice {
   std::vector<std::vector<double>> sweeps_scores;
   int chosen_sweeps = 0;
   double sweeps_gain = 0.0, sweeps_gain_se = 0.0;
+  // The chosen state's held-back terms, keyed as WeightChoice's (the frame slot: the index in
+  // `frames`): predicted through score_with where it was given, else through the projector.
+  std::vector<HeldOutTerm> chosen_terms;
   double seconds = 0.0;
 };
 
 // frames: consecutive frames (at least 2), as WeightChoiceFrame; temporal.enabled is assumed.
+// score_with (optional, the same views sampled otherwise): the chosen state's held-back pixels
+// are predicted through it too, for chosen_terms (the choice itself is the projector's).
 TemporalChoice ChooseTemporalRounds(const Projector& projector,
                                     const std::vector<WeightChoiceFrame>& frames,
                                     const SolverOptions& solver, const TemporalOptions& temporal,
                                     const VolumeFlowOptions& flow,
-                                    const WeightChoiceOptions& options);
+                                    const WeightChoiceOptions& options,
+                                    const Projector* score_with = nullptr);
 
 }  // namespace tomofluid::recon
