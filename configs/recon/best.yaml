@@ -1,6 +1,6 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
 # sub-rays per pixel) where held-back pixels say its volume predicts them better (both volumes
-# through the finer projector), up to three rounds of the 4-D solve of 15 or 2 sweeps each (as
+# through the finer projector, each after the rounds chosen with it), up to three rounds of the 4-D solve of 15 or 2 sweeps each (as
 # the held-back pixels favour, as in balanced) and the finer flow. Keys not set here keep
 # the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
 # balanced (50 had lost volume accuracy, measured before split Bregman converged;
@@ -20,7 +20,8 @@ projector:
   step_voxels: 0.5
   supersample: 2
   simd: true                 # SIMD kernels (AVX-512/AVX2/SSE4, picked at run time); false: the scalar reference
-  compare_coarse: true       # the finer projector only where held-back pixels favour it (10^4 photo-electrons: the coarse one)
+  compare_coarse: true       # the finer projector only where held-back pixels favour its end state after the rounds
+                             # (300 photo-electrons, two views and the perspective rig at 10^3: the coarse one; docs/reconstruction.md)
 visual_hull:
   enabled: true
   threshold_fraction: 0.02   # as balanced (0.01 lost 0.15 / 0.04 dB at 10^4 photo-electrons; docs/BENCHMARKS.md, "Which of best's parts")

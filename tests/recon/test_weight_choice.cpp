@@ -1009,7 +1009,8 @@ TEST(ProjectorChoice, EndStatesDecideWithTheRounds) {
               c.coarse_rounds, c.end_state_gain, c.end_state_gain_se,
               static_cast<long long>(c.end_state_pixels), c.coarse_chosen ? "coarse" : "fine");
   ASSERT_TRUE(summary.temporal_choice && summary.temporal_choice->ran);
-  EXPECT_EQ(summary.temporal_choice->chosen_rounds, c.coarse_chosen ? c.coarse_rounds : c.fine_rounds);
+  EXPECT_EQ(summary.temporal_choice->chosen_rounds,
+            c.coarse_chosen ? c.coarse_rounds : c.fine_rounds);
   EXPECT_EQ(ScorePerPixel(*summary.weight_choice),
             c.coarse_chosen ? c.coarse_score : c.fine_score);
   const YAML::Node report = YAML::LoadFile(dir / "out/report.yaml");

@@ -705,7 +705,8 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   choice.chosen_average = choice.average_candidates[pick.j];
   const std::vector<double>& chosen =
       (score_with ? tables[best_i].through : tables[best_i].terms)[pick.k][pick.j];
-  for (std::size_t i = 0; i < chosen.size(); ++i) choice.chosen_terms.push_back({keys[i], chosen[i]});
+  for (std::size_t i = 0; i < chosen.size(); ++i)
+    choice.chosen_terms.push_back({keys[i], chosen[i]});
   std::string scores;
   for (std::size_t k = 0; k < choice.average_scores.size(); ++k) {
     scores += fmt::format(" {}:", k);
