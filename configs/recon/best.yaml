@@ -1,11 +1,12 @@
 # Best preset: the full TomoFluid solve with a finer projector (half-voxel ray steps and 2x2
 # sub-rays per pixel) where held-back pixels say its volume predicts them better (both volumes
-# through the finer projector, each after the rounds chosen with it), up to three rounds of the 4-D solve of 15 or 2 sweeps each (as
-# the held-back pixels favour, as in balanced) and the finer flow. Keys not set here keep
-# the values of balanced.yaml. Up to 30 split-Bregman iterations, chosen from the data as in
-# balanced (50 had lost volume accuracy, measured before split Bregman converged;
-# docs/BENCHMARKS.md, the presets): at 300 photo-electrons it stops at 5, +1.33 / +0.72 dB
-# Avg. Proj. / Avg. Vol. over a fixed 30 (docs/BENCHMARKS.md, "When to stop, near the noise floor").
+# through the finer projector, each after the rounds chosen with it), up to three rounds of the
+# 4-D solve of 15 or 2 sweeps each (as the held-back pixels favour, as in balanced) and the
+# finer flow. Keys not set here keep the values of balanced.yaml. Up to 30 split-Bregman
+# iterations, chosen from the data as in balanced (50 had lost volume accuracy, measured before
+# split Bregman converged; docs/BENCHMARKS.md, the presets): at 300 photo-electrons it stops at
+# 5, +1.33 / +0.72 dB Avg. Proj. / Avg. Vol. over a fixed 30 (docs/BENCHMARKS.md, "When to stop,
+# near the noise floor").
 preset: best
 solver:
   method: split_bregman_tv
