@@ -916,6 +916,13 @@ TEST(ProjectorChoice, WinnerSolvedAgainGivesTheChoicesTerms) {
                   .empty());
 }
 
+// configs/recon/best.yaml over balanced.yaml, as `tomofluid recon --config best.yaml` reads it.
+ReconConfig BestOverBalanced() {
+  const std::string dir = std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/";
+  const ReconConfig balanced = ReconConfig::Load(dir + "balanced.yaml");
+  return ReconConfig::Load(dir + "best.yaml", {}, &balanced);
+}
+
 // projector.compare_coarse (best): the per-frame choice on the finer projector and on one ray per
 // pixel at one-voxel steps; report.yaml holds both held-back residuals per pixel and their paired
 // difference (both volumes through the finer projector, and each through its own), the run kept
@@ -930,11 +937,7 @@ TEST(ProjectorChoice, ReportYamlHoldsTheComparedProjectors) {
   SynthOptions synth = testing::SmallPlumeOptions(3);
   synth.photons = photons;
   Synthesize(synth, dir / "synth");
-  // best over balanced, as `tomofluid recon --config best.yaml` reads it.
-  const ReconConfig balanced =
-      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
-  ReconConfig config = ReconConfig::Load(
-      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml", {}, &balanced);
+  ReconConfig config = BestOverBalanced();
   ASSERT_TRUE(config.projector.compare_coarse);  // the preset's
   config.temporal.enabled = false;               // the choice is all this test is about
   config.solver.tv_weight_auto = false;          // (the preset's 0.002: one candidate a projector,
@@ -984,10 +987,7 @@ TEST(ProjectorChoice, EndStatesDecideWithTheRounds) {
   // Noise-free, where the rounds lower the held-back residual (TemporalChoice above).
   const SynthOptions synth = testing::SmallPlumeOptions(3);
   Synthesize(synth, dir / "synth");
-  const ReconConfig balanced =
-      ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
-  ReconConfig config = ReconConfig::Load(
-      std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/best.yaml", {}, &balanced);
+  ReconConfig config = BestOverBalanced();
   ASSERT_TRUE(config.projector.compare_coarse);
   ASSERT_TRUE(config.temporal.outer_iterations_auto);  // the preset's
   config.solver.tv_weight_auto = false;  // one candidate a projector: the test's time

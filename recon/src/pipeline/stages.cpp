@@ -381,6 +381,14 @@ std::vector<int64_t> PerFrameChoiceFrames(const std::vector<int64_t>& frames,
   return which;
 }
 
+// projector.compare_coarse's other projector: one ray per pixel at one-voxel steps, the rest of
+// `p` as it is.
+ProjectorOptions CoarseOf(ProjectorOptions p) {
+  p.supersample = 1;
+  p.step_voxels = 1.0;
+  return p;
+}
+
 // ChooseSolveSettings on frames already loaded, on the stage's solve projector.
 WeightChoice ChooseWeightsOn(const ViewStage& stage, const ChoiceFrames& c,
                              const ReconConfig& cfg) {
@@ -403,9 +411,7 @@ ProjectorChoice CompareCoarseProjector(ViewStage& stage, const capture::Recordin
   ProjectorChoice c;
   c.fine_supersample = cfg->projector.supersample;
   c.fine_step_voxels = cfg->projector.step_voxels;
-  ProjectorOptions coarse = cfg->projector;
-  coarse.supersample = 1;
-  coarse.step_voxels = 1.0;
+  const ProjectorOptions coarse = CoarseOf(cfg->projector);
   if (cfg->projector.supersample == 1 && cfg->projector.step_voxels == 1.0)
     c.reason = "the projector is the coarse one";
   else if (!fine)
@@ -480,11 +486,10 @@ TemporalChoice ChooseRoundsAndProjector(ViewStage& stage, const capture::Recordi
                                         const std::vector<int64_t>& frames, ReconConfig* cfg,
                                         ProjectorChoice* choice, WeightChoice* kept,
                                         WeightChoice* not_taken) {
-  ProjectorOptions fine = cfg->projector, coarse = cfg->projector;
+  ProjectorOptions fine = cfg->projector;
   fine.supersample = choice->fine_supersample;
   fine.step_voxels = choice->fine_step_voxels;
-  coarse.supersample = 1;
-  coarse.step_voxels = 1.0;
+  const ProjectorOptions coarse = CoarseOf(fine);
   // Each projector with the weights its own per-frame choice chose.
   auto config = [&](const ProjectorOptions& projector, const WeightChoice& w) {
     ReconConfig c = *cfg;
@@ -498,7 +503,8 @@ TemporalChoice ChooseRoundsAndProjector(ViewStage& stage, const capture::Recordi
   const bool was_coarse = choice->coarse_chosen;
   const ReconConfig with_fine = config(fine, was_coarse ? *not_taken : *kept);
   const ReconConfig with_coarse = config(coarse, was_coarse ? *kept : *not_taken);
-  // The projector kept so far is on the stage; the other one's rounds are the extra cost.
+  // The projector kept so far is on the stage; the other one's rounds are the extra cost. The
+  // stage ends on the coarse projector, and goes back to the finer one only where that wins.
   const auto t0 = std::chrono::steady_clock::now();
   if (was_coarse) stage.UseProjector(fine);
   TemporalChoice on_fine = ChooseRounds(stage, recording, frames, with_fine);
@@ -510,7 +516,7 @@ TemporalChoice ChooseRoundsAndProjector(ViewStage& stage, const capture::Recordi
     spdlog::info("recon: projector.compare_coarse: the end states not compared (the rounds' "
                  "choice did not run); the per-frame comparison's {} projector",
                  was_coarse ? "coarse" : "finer");
-    stage.UseProjector(cfg->projector);
+    if (!was_coarse) stage.UseProjector(fine);
     return was_coarse ? on_coarse : on_fine;
   }
   const PairedGain g = PairedHeldOutGain(on_fine.chosen_terms, on_coarse.chosen_terms);
@@ -536,7 +542,7 @@ TemporalChoice ChooseRoundsAndProjector(ViewStage& stage, const capture::Recordi
                SecondsSince(t0));
   if (choice->coarse_chosen != was_coarse) std::swap(*kept, *not_taken);
   cfg->projector = choice->coarse_chosen ? coarse : fine;
-  stage.UseProjector(cfg->projector);
+  if (!choice->coarse_chosen) stage.UseProjector(fine);
   return choice->coarse_chosen ? on_coarse : on_fine;
 }
 
