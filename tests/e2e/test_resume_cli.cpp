@@ -44,9 +44,17 @@ TEST(ResumeCli, AKilledRunResumedEqualsAnUninterruptedOne) {
   EXPECT_NE(refused.exit_code, 0);
   EXPECT_NE(refused.output.find(killed + ": holds an earlier reconstruction"), std::string::npos)
       << refused.output;
+  // A kill between a window's record and the removal of the solves it shared with the window
+  // before it leaves those behind (here: for window 0, recorded).
+  const std::string left = killed + "/progress/shared_000000";
+  std::filesystem::create_directories(left);
+  std::filesystem::copy_file(killed + "/progress/unit_000000.yaml", left + "/frame_000000.npy");
   const auto resumed = RunCommand(kCli + inputs + " --out " + killed + " --resume");
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
   tomofluid::testing::ExpectSameVolumes(dir / "whole", killed, kFrames, true, "resumed");
+  // The resume removed them, as it does every recorded window's.
+  for (const auto& e : std::filesystem::directory_iterator(killed + "/progress"))
+    EXPECT_EQ(e.path().filename().string().rfind("shared_", 0), std::string::npos) << e.path();
 }
 
 }  // namespace

@@ -54,6 +54,10 @@ RunProgress::RunProgress(std::string out_dir, const std::string& plan, bool resu
         "{}: the run there had another config, rig, recording or frame range; resume it with the "
         "same ones, or --overwrite", plan_path));
   Reload();
+  // A window's shared solves are removed just after its record: a run killed between the two
+  // left them behind, and no later window reads them.
+  for (std::size_t k = 0; k < recorded_.size(); ++k)
+    if (recorded_[k]) RemoveShared(k);
   spdlog::info("recon: resuming {}: {} unit(s) of work done, {} frame(s)", out_dir,
                std::count(recorded_.begin(), recorded_.end(), true), frames_.size());
 }
