@@ -38,6 +38,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
   weight_within_noise: 4.0   # solver.tv_weight: auto: the weight of least held-back score only where that score is within this factor
                              # of the noise floor (else solver.tv_weight's number; 0: always the least score)
+  one_standard_error: false  # solver.tv_weight: auto: true takes the largest weight within one standard error of the least score
 projector:
   step_voxels: 1.0           # ray sampling step, voxels
   supersample: 1             # sub-rays per pixel side

@@ -219,6 +219,7 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   if (c.parameter != "solver.iterations") {
     out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
     out << YAML::Key << "weight_beyond_noise" << YAML::Value << c.weight_beyond_noise;
+    out << YAML::Key << "one_se_weight" << YAML::Value << c.one_se_weight;
   }
   out << YAML::Key << "candidates" << YAML::Value << YAML::BeginSeq;
   for (const WeightCandidate& k : c.candidates) {
@@ -229,6 +230,9 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
           << YAML::Value << YAML::Flow << k.scores << YAML::Key << "discrepancy_iterations"
           << YAML::Value << k.discrepancy_iterations << YAML::Key << "training_residual"
           << YAML::Value << YAML::Flow << k.training_residual;
+    if (c.parameter != "solver.iterations")
+      out << YAML::Key << "excess" << YAML::Value << k.excess << YAML::Key << "excess_se"
+          << YAML::Value << k.excess_se;
     out << YAML::EndMap;
   }
   out << YAML::EndSeq;

@@ -57,6 +57,13 @@ const WeightCandidate* Winner(const WeightChoice& choice) {
   return nullptr;
 }
 
+// The one-standard-error rule of cross-validation: the other choice only where it lowers the
+// reference's held-back score by more than the standard error of the paired difference. A gain
+// within rounding of the score (a millionth), as between equal volumes averaged, is none.
+bool BeyondItsError(double gain, double se, double reference_score) {
+  return gain > se && gain > 1e-6 * reference_score;
+}
+
 }  // namespace
 
 double ScorePerPixel(const WeightChoice& choice) {
@@ -485,8 +492,23 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                                 "all-zero images)");
   choice.ran = true;
   WeightCandidate winner = best();
+  if (choose_weight) {
+    // Each candidate against the least, pixel by pixel; the largest weight that the held-back
+    // pixels cannot tell from it (the fallback weight, tried below, is not among these).
+    choice.one_se_weight = winner.weight;
+    for (WeightCandidate& c : choice.candidates) {
+      const PairedGain g = PairedHeldOutGain(winner.terms, c.terms);
+      c.excess = g.gain;
+      c.excess_se = g.se;
+      if (c.weight > choice.one_se_weight && !BeyondItsError(g.gain, g.se, winner.score))
+        choice.one_se_weight = c.weight;
+    }
+    if (options.one_standard_error)
+      for (const WeightCandidate& c : choice.candidates)
+        if (c.weight == choice.one_se_weight) winner = c;
+  }
   if (choose_weight && choice.noise_floor > 0.0) {
-    choice.least_score_over_noise = winner.score / choice.noise_floor;
+    choice.least_score_over_noise = best().score / choice.noise_floor;
     if (options.weight_within_noise > 0.0 &&
         choice.least_score_over_noise > options.weight_within_noise) {
       // The held-back score is the model's error more than the noise: the fallback weight.
@@ -530,12 +552,6 @@ struct StatePick {
   double average_gain = 0.0, average_gain_se = 0.0;
 };
 
-// The one-standard-error rule of cross-validation: the other choice only where it lowers the
-// reference's held-back score by more than the standard error of the paired difference. A gain
-// within rounding of the score (a millionth), as between equal volumes averaged, is none.
-bool BeyondItsError(double gain, double se, double reference_score) {
-  return gain > se && gain > 1e-6 * reference_score;
-}
 
 // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed
 // (rounds_auto false), only the state after all of them. An average is kept only where it beats

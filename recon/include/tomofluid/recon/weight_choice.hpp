@@ -64,6 +64,11 @@ struct WeightChoiceOptions {
   // not what the prior does in the directions no camera sees; solver.tv_weight's number (the
   // fallback) is then kept, with its iterations chosen. 0: always the least score.
   double weight_within_noise = 4.0;
+  // solver.tv_weight auto: the largest weight whose held-back score is within one standard error
+  // of the least (the one-standard-error rule of cross-validation, as glmnet's lambda.1se: the
+  // strongest prior that the held-back pixels cannot tell from the best), instead of the weight
+  // of least score. The standard error is that of the paired difference, pixel by pixel.
+  bool one_standard_error = false;
   // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
   // `iterations: auto` in a file leaves at its base's; a preset sets it here).
   int max_iterations = 0;
@@ -116,6 +121,9 @@ struct WeightCandidate {
   // iteration where it reaches WeightChoice::training_noise (the discrepancy principle; 0: never).
   std::vector<double> training_residual;
   int discrepancy_iterations = 0;
+  // The score above the least candidate's (0 for that one) and the standard error of that
+  // paired difference, pixel by pixel (recorded always; weight_choice.one_standard_error uses it).
+  double excess = 0.0, excess_se = 0.0;
   // Each held-back pixel's term of `score` (not written to report.yaml).
   std::vector<HeldOutTerm> terms;
 };
@@ -134,6 +142,9 @@ struct WeightChoice {
   // beyond weight_within_noise, so that the fallback weight was kept (`chosen`) instead.
   double least_score_over_noise = 0.0;
   bool weight_beyond_noise = false;
+  // The largest weight within one standard error of the least score (weight_choice.
+  // one_standard_error chooses it; recorded either way).
+  double one_se_weight = 0.0;
   std::vector<WeightCandidate> candidates;  // in the order tried
   std::vector<int64_t> frames;
   double holdout_fraction = 0.0;
