@@ -193,6 +193,47 @@ TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
   EXPECT_EQ(ScorePerPixel(far), kept.score / double(far.held_out_total));
 }
 
+// weight_choice.one_standard_error: the largest weight whose held-back score the paired pixels
+// cannot tell from the least. Every candidate's excess over the least and its standard error are
+// recorded; every larger weight is beyond its error. On views with 10 % noise, where the least
+// score leans to the small weights (the truth's best is 0.016, NoisierViewsGetTheLargerWeight),
+// it moves the weight up and the volume toward the truth.
+TEST(WeightChoice, OneStandardErrorTakesTheLargestWeightWithinIt) {
+  const BallBox s(0.1);
+  const Projector p(s.grid, s.cameras, {});
+  const WeightChoice least = s.Choose(p);
+  WeightChoiceOptions w;
+  w.one_standard_error = true;
+  const WeightChoice one_se = s.Choose(p, Balanced(), w);
+  ASSERT_TRUE(least.ran) << least.reason;
+  ASSERT_TRUE(one_se.ran) << one_se.reason;
+  EXPECT_DOUBLE_EQ(least.chosen, MinScoreWeight(least));
+  EXPECT_DOUBLE_EQ(least.one_se_weight, one_se.one_se_weight);  // recorded either way
+  EXPECT_DOUBLE_EQ(one_se.chosen, one_se.one_se_weight);
+  EXPECT_GT(one_se.chosen, least.chosen);
+  for (const WeightCandidate& c : one_se.candidates) {
+    if (c.weight == least.chosen) {
+      EXPECT_EQ(c.excess, 0.0);
+      EXPECT_EQ(c.excess_se, 0.0);
+    } else {
+      EXPECT_GT(c.excess, 0.0) << c.weight;
+      EXPECT_GT(c.excess_se, 0.0) << c.weight;
+    }
+    if (c.weight == one_se.chosen) {
+      EXPECT_LE(c.excess, c.excess_se);
+    }
+    if (c.weight > one_se.chosen) {
+      EXPECT_GT(c.excess, c.excess_se) << c.weight;
+    }
+  }
+  auto psnr = [&](double weight) {
+    SolverOptions o = Balanced();
+    o.tv_weight = weight;
+    return VolumePsnr(Solve(p, s.images, o, &s.hull, nullptr), s.truth);
+  };
+  EXPECT_GT(psnr(one_se.chosen), psnr(least.chosen));
+}
+
 TEST(WeightChoice, NothingToChooseKeepsTheFallback) {
   const BallBox s(0.05);
   const Projector p(s.grid, s.cameras, {});
@@ -842,14 +883,15 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
 }
 
 // The two projectors' choices are compared on the pixels both held back, term by term: a pixel
-// only one of them held back is left out, and only the winners' terms count.
+// only one of them held back is left out, and only the winners' terms count. The standard error
+// is over the tiles: the differences of a tile's pixels are summed first.
 TEST(ProjectorChoice, HeldOutTermsArePairedByPixel) {
   auto choice = [](std::vector<HeldOutTerm> winner) {
     WeightChoice c;
     c.chosen = 0.002;
     WeightCandidate loser;
     loser.weight = 0.001;
-    loser.terms = {{HeldOutKey(0, 0, 5), 100.0}};
+    loser.terms = {{HeldOutKey(0, 0, 5, 0), 100.0}};
     WeightCandidate w;
     w.weight = 0.002;
     w.terms = std::move(winner);
@@ -857,22 +899,31 @@ TEST(ProjectorChoice, HeldOutTermsArePairedByPixel) {
     return c;
   };
   // (Keys in another order in each: a choice's terms come frame by frame, view by view.)
-  const WeightChoice fine = choice({{HeldOutKey(1, 0, 7), 1.0},
-                                    {HeldOutKey(0, 2, 3), 2.0},
-                                    {HeldOutKey(0, 0, 5), 4.0},
-                                    {HeldOutKey(0, 1, 9), 9.0}});  // only the fine one's
-  const WeightChoice coarse = choice({{HeldOutKey(0, 0, 5), 5.0},
-                                      {HeldOutKey(0, 2, 3), 4.0},
-                                      {HeldOutKey(1, 0, 7), 4.0},
-                                      {HeldOutKey(2, 0, 1), 8.0}});  // only the coarse one's
+  const WeightChoice fine = choice({{HeldOutKey(1, 0, 7, 0), 1.0},
+                                    {HeldOutKey(0, 2, 3, 1), 2.0},
+                                    {HeldOutKey(0, 0, 5, 0), 4.0},
+                                    {HeldOutKey(0, 1, 9, 0), 9.0}});  // only the fine one's
+  const WeightChoice coarse = choice({{HeldOutKey(0, 0, 5, 0), 5.0},
+                                      {HeldOutKey(0, 2, 3, 1), 4.0},
+                                      {HeldOutKey(1, 0, 7, 0), 4.0},
+                                      {HeldOutKey(2, 0, 1, 0), 8.0}});  // only the coarse one's
   const PairedGain g = PairedHeldOutGain(fine, coarse);
   EXPECT_EQ(g.pixels, 3);
-  // Differences coarse - fine: 1, 2, 3 (pixel by pixel: (0,0,5), (0,2,3), (1,0,7)).
+  // Differences coarse - fine: 1, 2, 3 (pixel by pixel: (0,0,5), (0,2,3), (1,0,7)), each in a
+  // tile of its own.
   EXPECT_DOUBLE_EQ(g.gain, 6.0);
   EXPECT_DOUBLE_EQ(g.se, std::sqrt(3.0) * 1.0);  // their standard deviation is 1
-  // Keys keep frame, view and pixel apart.
-  EXPECT_NE(HeldOutKey(0, 1, 0), HeldOutKey(1, 0, 0));
-  EXPECT_NE(HeldOutKey(0, 0, 1), HeldOutKey(0, 1, 0));
+  // Keys keep frame, view, tile and pixel apart; a tile is its pixels' one.
+  EXPECT_NE(HeldOutKey(0, 1, 0, 0), HeldOutKey(1, 0, 0, 0));
+  EXPECT_NE(HeldOutKey(0, 0, 1, 0), HeldOutKey(0, 1, 0, 0));
+  EXPECT_NE(HeldOutKey(0, 0, 1, 0), HeldOutKey(0, 0, 0, 1));
+  EXPECT_EQ(HeldOutTile(HeldOutKey(0, 0, 1, 0)), HeldOutTile(HeldOutKey(0, 0, 1, 4095)));
+  EXPECT_NE(HeldOutTile(HeldOutKey(0, 0, 1, 0)), HeldOutTile(HeldOutKey(0, 1, 1, 0)));
+  // Differences 2, 2 in one tile and 0, 0 in another: the tiles' sums 4 and 0 give sqrt(2) x
+  // their standard deviation sqrt(8), 4; pixel by pixel it would be sqrt(4 x 4/3), 2.31.
+  const std::vector<int64_t> keys = {HeldOutKey(0, 0, 2, 0), HeldOutKey(0, 0, 6, 1),
+                                     HeldOutKey(0, 0, 2, 5), HeldOutKey(0, 0, 6, 0)};
+  EXPECT_DOUBLE_EQ(PairedStandardError({2, 0, 2, 0}, {0, 0, 0, 0}, keys), 4.0);
 }
 
 // The coarse projector's winner is scored through the finer projector by solving it again on the

@@ -106,6 +106,7 @@ double PixelDraw(int view, std::size_t pixel, uint64_t salt) {
 struct HeldOut {
   std::vector<cv::Mat> training;                // per solve view (empty Mat: all 1)
   std::vector<std::vector<int32_t>> pixels;     // per captured view
+  std::vector<std::vector<int64_t>> tiles;      // parallel to pixels: tile << 12 | offset
   std::vector<std::vector<float>> score_weight;  // parallel to pixels
   std::vector<cv::Mat> seen;                    // per captured view, CV_8U: rays meet the hull
   std::vector<cv::Mat> inv_row;                 // per captured view: 1 / the ray's length there
@@ -123,6 +124,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
   HeldOut h;
   h.training.resize(views);
   h.pixels.resize(captured);
+  h.tiles.resize(captured);
   h.score_weight.resize(captured);
   for (int v = 0; v < views; ++v) {
     const bool given = f.pixel_weights && std::size_t(v) < f.pixel_weights->size() &&
@@ -144,8 +146,10 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
       seen.data[p] = 1;
       inv_row.ptr<float>()[p] = 1.0f / r[p];
       const std::size_t row = p / std::size_t(rows.cols), col = p % std::size_t(rows.cols);
-      if (PixelDraw(v, (row / block) * tiles_x + col / block, salt) >= fraction) continue;
+      const std::size_t tile = (row / block) * tiles_x + col / block;
+      if (PixelDraw(v, tile, salt) >= fraction) continue;
       h.pixels[v].push_back(int32_t(p));
+      h.tiles[v].push_back(int64_t(tile) << 12 | int64_t((row % block) * block + col % block));
       h.score_weight[v].push_back(std::min(w[p], 1.0f));
       w[p] = 0.0f;
     }
@@ -167,21 +171,27 @@ void ForEachFitted(const HeldOut& h, std::size_t v, F&& f) {
     if (seen[p] && w[p] > 0.0f) f(p, std::min(w[p], 1.0f) * m[p]);
 }
 
-// Calls f(p, w_p (b_p - a_p)^2) for each held-back pixel p of view v, in order (b: the view's
-// image, a: its prediction): the terms of the held-back score.
+// Calls f(k, w_p (b_p - a_p)^2) for each held-back pixel p = h.pixels[v][k] of view v, in order
+// (b: the view's image, a: its prediction): the terms of the held-back score.
 template <typename F>
 void ForEachHeldOut(const HeldOut& h, std::size_t v, const float* b, const float* a, F&& f) {
   for (std::size_t k = 0; k < h.pixels[v].size(); ++k) {
     const int32_t p = h.pixels[v][k];
     const double d = double(b[p]) - a[p];
-    f(p, h.score_weight[v][k] * d * d);
+    f(k, h.score_weight[v][k] * d * d);
   }
+}
+
+// The HeldOutKey of view v's k-th held-back pixel in frame slot `slot`.
+int64_t KeyOf(const HeldOut& h, int slot, std::size_t v, std::size_t k) {
+  const int64_t t = h.tiles[v][k];
+  return HeldOutKey(slot, int(v), t >> 12, int(t & 4095));
 }
 
 // The keys (HeldOutKey) of HeldOutTerms' terms for frame slot `slot`, in their order.
 void HeldOutKeys(const HeldOut& h, int slot, std::vector<int64_t>* keys) {
   for (std::size_t v = 0; v < h.pixels.size(); ++v)
-    for (int32_t p : h.pixels[v]) keys->push_back(HeldOutKey(slot, int(v), p));
+    for (std::size_t k = 0; k < h.pixels[v].size(); ++k) keys->push_back(KeyOf(h, slot, v, k));
 }
 
 // Each held-back pixel's term of Score, appended to *terms.
@@ -191,7 +201,7 @@ void HeldOutTerms(const Projector& projector, const WeightChoiceFrame& f, const 
     if (h.pixels[v].empty()) continue;
     const cv::Mat pred = projector.Forward(x, int(v));
     ForEachHeldOut(h, v, (*f.images)[v].ptr<float>(), pred.ptr<float>(),
-                   [&](int32_t, double term) { terms->push_back(term); });
+                   [&](std::size_t, double term) { terms->push_back(term); });
   }
 }
 
@@ -208,9 +218,9 @@ double Score(const Projector& projector, const WeightChoiceFrame& f, const HeldO
     const cv::Mat pred = projector.Forward(x, int(v));
     const float* b = (*f.images)[v].ptr<float>();
     const float* a = pred.ptr<float>();
-    ForEachHeldOut(h, v, b, a, [&](int32_t p, double term) {
+    ForEachHeldOut(h, v, b, a, [&](std::size_t k, double term) {
       score += term;
-      if (terms) terms->push_back({HeldOutKey(frame_slot, int(v), p), term});
+      if (terms) terms->push_back({KeyOf(h, frame_slot, v, k), term});
     });
     if (!training) continue;
     ForEachFitted(h, v, [&](std::size_t p, double weight) {
@@ -249,16 +259,27 @@ double TrainingNoise(const HeldOut& h, const std::vector<double>& sigma) {
 
 }  // namespace
 
-double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::size_t n = std::min(a.size(), b.size());
-  if (n < 2) return 0.0;
+double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b,
+                           const std::vector<int64_t>& keys) {
+  const std::size_t n = std::min({a.size(), b.size(), keys.size()});
+  std::vector<std::pair<int64_t, double>> d(n);  // (tile, difference)
+  for (std::size_t i = 0; i < n; ++i) d[i] = {HeldOutTile(keys[i]), a[i] - b[i]};
+  std::sort(d.begin(), d.end(),
+            [](const auto& x, const auto& y) { return x.first < y.first; });
+  std::vector<double> sums;  // per tile
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i == 0 || d[i].first != d[i - 1].first) sums.push_back(0.0);
+    sums.back() += d[i].second;
+  }
+  const std::size_t m = sums.size();
+  if (m < 2) return 0.0;
   double mean = 0.0;
-  for (std::size_t i = 0; i < n; ++i) mean += a[i] - b[i];
-  mean /= double(n);
+  for (double x : sums) mean += x;
+  mean /= double(m);
   double var = 0.0;
-  for (std::size_t i = 0; i < n; ++i) var += (a[i] - b[i] - mean) * (a[i] - b[i] - mean);
-  var /= double(n - 1);
-  return std::sqrt(double(n) * var);
+  for (double x : sums) var += (x - mean) * (x - mean);
+  var /= double(m - 1);
+  return std::sqrt(double(m) * var);
 }
 
 std::vector<HeldOutTerm> WinnerTerms(const WeightChoice& choice) {
@@ -275,12 +296,14 @@ PairedGain PairedHeldOutGain(std::vector<HeldOutTerm> f, std::vector<HeldOutTerm
   std::sort(f.begin(), f.end(), by_key);
   std::sort(c.begin(), c.end(), by_key);
   std::vector<double> a, b;  // coarse, fine, on the pixels both held back
+  std::vector<int64_t> keys;
   for (std::size_t i = 0, j = 0; i < f.size() && j < c.size();) {
     if (f[i].key < c[j].key) {
       ++i;
     } else if (c[j].key < f[i].key) {
       ++j;
     } else {
+      keys.push_back(f[i].key);
       a.push_back(c[j++].term);
       b.push_back(f[i++].term);
     }
@@ -288,7 +311,7 @@ PairedGain PairedHeldOutGain(std::vector<HeldOutTerm> f, std::vector<HeldOutTerm
   PairedGain g;
   g.pixels = int64_t(a.size());
   for (std::size_t i = 0; i < a.size(); ++i) g.gain += a[i] - b[i];
-  g.se = PairedStandardError(a, b);
+  g.se = PairedStandardError(a, b, keys);
   return g;
 }
 
@@ -552,13 +575,12 @@ struct StatePick {
   double average_gain = 0.0, average_gain_se = 0.0;
 };
 
-
 // The least score, fewer rounds and then the smaller weight on a tie; with the rounds fixed
 // (rounds_auto false), only the state after all of them. An average is kept only where it beats
 // the best state without one by more than the standard error of that difference (the
 // one-standard-error rule of cross-validation: the simpler model unless the data clearly favour
 // the other).
-StatePick PickState(const ScoreTable& t, bool rounds_auto) {
+StatePick PickState(const ScoreTable& t, const std::vector<int64_t>& keys, bool rounds_auto) {
   const std::size_t from = rounds_auto ? 0 : t.scores.size() - 1;
   std::size_t best_k = from, best_j = 0, plain_k = from;
   for (std::size_t k = from; k < t.scores.size(); ++k) {
@@ -572,7 +594,7 @@ StatePick PickState(const ScoreTable& t, bool rounds_auto) {
   StatePick p;
   if (best_j > 0) {
     p.average_gain = t.scores[plain_k][0] - t.scores[best_k][best_j];
-    p.average_gain_se = PairedStandardError(t.terms[plain_k][0], t.terms[best_k][best_j]);
+    p.average_gain_se = PairedStandardError(t.terms[plain_k][0], t.terms[best_k][best_j], keys);
     if (!BeyondItsError(p.average_gain, p.average_gain_se, t.scores[plain_k][0])) {
       best_k = plain_k;
       best_j = 0;
@@ -693,7 +715,7 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   // its state beats the reference's by more than the standard error of the difference.
   std::vector<StatePick> picks;
   for (const ScoreTable& table : tables)
-    picks.push_back(PickState(table, temporal.outer_iterations_auto));
+    picks.push_back(PickState(table, keys, temporal.outer_iterations_auto));
   std::size_t best_i = 0;
   for (std::size_t i = 1; i < tables.size(); ++i)
     if (picks[i].score < picks[best_i].score) best_i = i;
@@ -702,7 +724,7 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     const StatePick& b = picks[best_i];
     choice.sweeps_gain = a.score - b.score;
     choice.sweeps_gain_se =
-        PairedStandardError(tables.front().terms[a.k][a.j], tables[best_i].terms[b.k][b.j]);
+        PairedStandardError(tables.front().terms[a.k][a.j], tables[best_i].terms[b.k][b.j], keys);
     if (!BeyondItsError(choice.sweeps_gain, choice.sweeps_gain_se, a.score)) best_i = 0;
   }
   for (const ScoreTable& table : tables) {

@@ -98,15 +98,20 @@ struct WeightChoiceFrame {
   int64_t frame_index = 0;
 };
 
-// One held-back pixel's term of a score, keyed by HeldOutKey (frame slot, view, pixel), so that
-// two choices on the same frames can be compared pixel by pixel.
+// One held-back pixel's term of a score, keyed by HeldOutKey (frame slot, view, and the pixel as
+// its tile and its place in the tile), so that two choices on the same frames can be compared
+// pixel by pixel, and their differences summed by tile (HeldOutTile) for a standard error.
 struct HeldOutTerm {
   int64_t key = 0;
   double term = 0.0;
 };
-inline int64_t HeldOutKey(int frame_slot, int view, int32_t pixel) {
-  return (int64_t(frame_slot) << 48) | (int64_t(view) << 32) | int64_t(uint32_t(pixel));
+// tile: the tile's index in its view (row-major, < 2^28); offset: the pixel's in the tile
+// (row-major, < 2^12: weight_choice.block_px <= 64).
+inline int64_t HeldOutKey(int frame_slot, int view, int64_t tile, int offset) {
+  return (int64_t(frame_slot) << 48) | (int64_t(view) << 40) | (tile << 12) | int64_t(offset);
 }
+// The tile (with its frame slot and view) of a HeldOutKey.
+inline int64_t HeldOutTile(int64_t key) { return key >> 12; }
 
 struct WeightCandidate {
   double weight = 0.0;
@@ -223,9 +228,12 @@ std::vector<HeldOutTerm> WinnerHeldOutTermsThrough(const Projector& projector,
                                                    const WeightChoiceOptions& options,
                                                    const WeightChoice& choice);
 
-// The standard error of sum(a) - sum(b) over paired terms a_i, b_i: sqrt(n) times the standard
-// deviation of a_i - b_i (0 with fewer than two pairs).
-double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b);
+// The standard error of sum(a) - sum(b) over paired terms a_i, b_i of the held-back pixels
+// keys_i (HeldOutKey): the differences summed by tile, the units the holdout draws (a tile's
+// pixels share their errors: neighbouring rays meet the same voxels), then sqrt(n) times the
+// standard deviation of the n tiles' sums (0 with fewer than two tiles).
+double PairedStandardError(const std::vector<double>& a, const std::vector<double>& b,
+                           const std::vector<int64_t>& keys);
 
 // The winner's held-back residual per held-back pixel (the candidate of the chosen weight, at its
 // iterations, over every frame's held-back pixels; infinity when the choice did not run).
