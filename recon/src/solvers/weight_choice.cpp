@@ -514,16 +514,21 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                               : "the held-back residual does not depend on the iterations (e.g. "
                                 "all-zero images)");
   choice.ran = true;
-  WeightCandidate winner = best();
+  const WeightCandidate least = best();
+  WeightCandidate winner = least;
+  // A candidate's score over the least, paired pixel by pixel, and its standard error over the
+  // held-back tiles.
+  auto measure_excess = [&](WeightCandidate& c) {
+    const PairedGain g = PairedHeldOutGain(least.terms, c.terms);
+    c.excess = g.gain;
+    c.excess_se = g.se;
+  };
   if (choose_weight) {
-    // Each candidate against the least, pixel by pixel; the largest weight that the held-back
-    // pixels cannot tell from it (the fallback weight, tried below, is not among these).
-    choice.one_se_weight = winner.weight;
+    // The largest weight of those tried that the held-back tiles cannot tell from the least.
+    choice.one_se_weight = least.weight;
     for (WeightCandidate& c : choice.candidates) {
-      const PairedGain g = PairedHeldOutGain(winner.terms, c.terms);
-      c.excess = g.gain;
-      c.excess_se = g.se;
-      if (c.weight > choice.one_se_weight && !BeyondItsError(g.gain, g.se, winner.score))
+      measure_excess(c);
+      if (c.weight > choice.one_se_weight && !BeyondItsError(c.excess, c.excess_se, least.score))
         choice.one_se_weight = c.weight;
     }
     if (options.one_standard_error)
@@ -531,17 +536,19 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
         if (c.weight == choice.one_se_weight) winner = c;
   }
   if (choose_weight && choice.noise_floor > 0.0) {
-    choice.least_score_over_noise = best().score / choice.noise_floor;
+    choice.least_score_over_noise = least.score / choice.noise_floor;
     if (options.weight_within_noise > 0.0 &&
         choice.least_score_over_noise > options.weight_within_noise) {
       // The held-back score is the model's error more than the noise: the fallback weight.
       choice.weight_beyond_noise = true;
+      const std::size_t tried = choice.candidates.size();
       evaluate(solver.tv_weight);
+      if (choice.candidates.size() > tried) measure_excess(choice.candidates.back());
       for (const WeightCandidate& c : choice.candidates)
         if (std::abs(c.weight - solver.tv_weight) <= 1e-12 * solver.tv_weight) winner = c;
       spdlog::info("recon: solver.tv_weight auto: the least held-back residual, {:.4g}, is {:.3g} "
                    "times the noise floor (above weight_within_noise {}): kept {}",
-                   best().score, choice.least_score_over_noise, options.weight_within_noise,
+                   least.score, choice.least_score_over_noise, options.weight_within_noise,
                    winner.weight);
     }
   }

@@ -67,7 +67,7 @@ struct WeightChoiceOptions {
   // solver.tv_weight auto: the largest weight whose held-back score is within one standard error
   // of the least (the one-standard-error rule of cross-validation, as glmnet's lambda.1se: the
   // strongest prior that the held-back pixels cannot tell from the best), instead of the weight
-  // of least score. The standard error is that of the paired difference, pixel by pixel.
+  // of least score. The standard error is the paired difference's (PairedStandardError).
   bool one_standard_error = false;
   // solver.iterations auto: the bound of the iterations tried (0: solver.iterations' number, which
   // `iterations: auto` in a file leaves at its base's; a preset sets it here).
@@ -126,8 +126,9 @@ struct WeightCandidate {
   // iteration where it reaches WeightChoice::training_noise (the discrepancy principle; 0: never).
   std::vector<double> training_residual;
   int discrepancy_iterations = 0;
-  // The score above the least candidate's (0 for that one) and the standard error of that
-  // paired difference, pixel by pixel (recorded always; weight_choice.one_standard_error uses it).
+  // With the weight chosen: the score above the least candidate's (0 for that one) and the
+  // standard error of that paired difference (PairedStandardError; weight_choice.
+  // one_standard_error uses them).
   double excess = 0.0, excess_se = 0.0;
   // Each held-back pixel's term of `score` (not written to report.yaml).
   std::vector<HeldOutTerm> terms;
