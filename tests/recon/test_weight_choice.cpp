@@ -197,8 +197,8 @@ TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
 // cannot tell from the least. Every candidate's excess over the least and its standard error are
 // recorded; the chosen weight is within its error, every larger one beyond it. On the default
 // grid the rule kept the least score's weight here, clean and at 10 % noise (the next larger one
-// beyond its error); on the plateau of the large weights at 10 % noise (scores 14.96, 14.98, 15.01) it takes a
-// larger one than the least.
+// beyond its error); on the plateau of the large weights at 10 % noise (scores 14.96, 14.98 and
+// 15.01) it takes a larger one than the least.
 TEST(WeightChoice, OneStandardErrorTakesTheLargestWeightWithinIt) {
   struct Case {
     double noise;
