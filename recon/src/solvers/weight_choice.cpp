@@ -122,6 +122,10 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
   if (f.hull && !f.hull->empty())
     for (std::size_t i = 0; i < grid.size(); ++i) free.data[i] = (*f.hull)[i] ? 1.0f : 0.0f;
   HeldOut h;
+  // HeldOutKey's fields: views < 2^8, tiles < 2^28 per view.
+  if (captured > 255)
+    throw std::invalid_argument(fmt::format(
+        "weight choice: {} captured views, at most 255 can be held back", captured));
   h.training.resize(views);
   h.pixels.resize(captured);
   h.tiles.resize(captured);
@@ -140,6 +144,10 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
     float* w = h.training[v].ptr<float>();
     const float* r = rows.ptr<float>();
     const std::size_t tiles_x = std::size_t((rows.cols + block - 1) / block);
+    if (tiles_x * std::size_t((rows.rows + block - 1) / block) >= (std::size_t(1) << 28))
+      throw std::invalid_argument(fmt::format(
+          "weight choice: view {} of {}x{} pixels has 2^28 tiles of {} pixels or more "
+          "(weight_choice.block_px larger)", v, rows.cols, rows.rows, block));
     for (std::size_t p = 0; p < rows.total(); ++p) {
       // The solve's own floor for grazing rays (kMinRowSumFraction in sart.cpp).
       if (!(r[p] > 1e-3 * max_row) || w[p] <= 0.0f) continue;
