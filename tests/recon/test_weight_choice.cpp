@@ -186,7 +186,9 @@ TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
   ASSERT_TRUE(far.ran) << far.reason;
   EXPECT_TRUE(far.weight_beyond_noise);
   EXPECT_DOUBLE_EQ(far.chosen, o.tv_weight);
-  EXPECT_EQ(far.candidates.size(), free.candidates.size() + 1);  // the fallback, solved too
+  // The grid, not refined (the gate is judged on it), and the fallback, solved too.
+  EXPECT_EQ(far.candidates.size(), WeightChoiceOptions{}.candidates.size() + 1);
+  EXPECT_GT(free.candidates.size(), WeightChoiceOptions{}.candidates.size());
   const WeightCandidate& kept = far.candidates.back();
   EXPECT_DOUBLE_EQ(kept.weight, o.tv_weight);
   EXPECT_EQ(far.chosen_iterations, kept.iterations);

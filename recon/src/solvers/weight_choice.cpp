@@ -495,7 +495,12 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     for (double c : options.candidates) evaluate(c);
     std::vector<double> grid = options.candidates;
     std::sort(grid.begin(), grid.end());
-    if (options.refine) {
+    // The gate (weight_within_noise) is judged on the grid's least score: beyond the noise the
+    // fallback is kept, so the refinement, which only moves a weight the gate would not take, is
+    // not run (a third of the choice's solves on the dense smoke).
+    const bool beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
+                              best().score > options.weight_within_noise * choice.noise_floor;
+    if (options.refine && !beyond_noise) {
       // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
       // either side of the winner among all weights tried.
       const double w = best().weight;

@@ -47,7 +47,9 @@ struct WeightChoiceOptions {
   // prior; inside a tile most pixels have no fitted neighbour closer than 2 pixels.
   int block_px = 4;
   int frames = 1;                 // frames solved per candidate, spread evenly over the run
-  bool refine = true;             // the edge step and the midpoints around the winner
+  // The edge step and the midpoints around the winner (not where the grid's least score is
+  // beyond weight_within_noise: the fallback is kept then).
+  bool refine = true;
   // solver.iterations auto: per candidate weight, the iteration of least held-back score up to
   // the first one `patience` iterations past it without a lower score (early stopping on a
   // validation score); 0: the least over every iteration up to solver.iterations.
