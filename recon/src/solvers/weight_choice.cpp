@@ -497,7 +497,7 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     std::sort(grid.begin(), grid.end());
     // The gate (weight_within_noise) is judged on the grid's least score: beyond the noise the
     // fallback is kept, so the refinement, which only moves a weight the gate would not take, is
-    // not run (a third of the choice's solves on the dense smoke).
+    // not run (a quarter of the choice's solves on the dense smoke).
     const bool beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
                               best().score > options.weight_within_noise * choice.noise_floor;
     if (options.refine && !beyond_noise) {
