@@ -2,6 +2,7 @@
 // comparison of two runs' volumes.
 #pragma once
 
+#include <filesystem>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -31,6 +32,13 @@ inline void ExpectSameVolumes(const std::string& a, const std::string& b, int fr
           << name << ": velocity of frame " << f;
     }
   }
+}
+
+// No window's shared per-frame solves (progress/shared_W/) are left in recon output `dir`: each
+// is removed once its window is recorded, and a resume removes those a kill left behind.
+inline void ExpectNoSharedSolvesLeft(const std::string& dir) {
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/progress"))
+    EXPECT_EQ(e.path().filename().string().rfind("shared_", 0), std::string::npos) << e.path();
 }
 
 }  // namespace tomofluid::testing

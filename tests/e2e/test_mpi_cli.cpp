@@ -64,8 +64,7 @@ class MpiCli : public ::testing::Test {
     EXPECT_EQ(report["frames"].size(), std::size_t(kFrames));
     EXPECT_EQ(report["temporal"]["windows"].size(), 4u);
     // The frames the windows shared are removed once their windows were recorded.
-    for (const fs::directory_entry& e : fs::directory_iterator(*dir_ / (name + "/progress")))
-      EXPECT_EQ(e.path().filename().string().rfind("shared_", 0), std::string::npos) << e.path();
+    tomofluid::testing::ExpectNoSharedSolvesLeft(*dir_ / name);
   }
 
   static tomofluid::testing::TempDir* dir_;

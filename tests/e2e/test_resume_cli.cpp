@@ -53,8 +53,7 @@ TEST(ResumeCli, AKilledRunResumedEqualsAnUninterruptedOne) {
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
   tomofluid::testing::ExpectSameVolumes(dir / "whole", killed, kFrames, true, "resumed");
   // The resume removed them, as it does every recorded window's.
-  for (const auto& e : std::filesystem::directory_iterator(killed + "/progress"))
-    EXPECT_EQ(e.path().filename().string().rfind("shared_", 0), std::string::npos) << e.path();
+  tomofluid::testing::ExpectNoSharedSolvesLeft(killed);
 }
 
 }  // namespace

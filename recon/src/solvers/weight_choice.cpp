@@ -106,7 +106,7 @@ double PixelDraw(int view, std::size_t pixel, uint64_t salt) {
 struct HeldOut {
   std::vector<cv::Mat> training;                // per solve view (empty Mat: all 1)
   std::vector<std::vector<int32_t>> pixels;     // per captured view
-  std::vector<std::vector<int64_t>> tiles;      // parallel to pixels: tile << 12 | offset
+  std::vector<std::vector<int64_t>> keys;       // parallel to pixels: HeldOutKey, frame slot 0
   std::vector<std::vector<float>> score_weight;  // parallel to pixels
   std::vector<cv::Mat> seen;                    // per captured view, CV_8U: rays meet the hull
   std::vector<cv::Mat> inv_row;                 // per captured view: 1 / the ray's length there
@@ -128,7 +128,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
         "weight choice: {} captured views, at most 255 can be held back", captured));
   h.training.resize(views);
   h.pixels.resize(captured);
-  h.tiles.resize(captured);
+  h.keys.resize(captured);
   h.score_weight.resize(captured);
   for (int v = 0; v < views; ++v) {
     const bool given = f.pixel_weights && std::size_t(v) < f.pixel_weights->size() &&
@@ -157,7 +157,7 @@ HeldOut HoldOut(const Projector& projector, const WeightChoiceFrame& f, double f
       const std::size_t tile = (row / block) * tiles_x + col / block;
       if (PixelDraw(v, tile, salt) >= fraction) continue;
       h.pixels[v].push_back(int32_t(p));
-      h.tiles[v].push_back(int64_t(tile) << 12 | int64_t((row % block) * block + col % block));
+      h.keys[v].push_back(HeldOutKey(0, v, int64_t(tile), int((row % block) * block + col % block)));
       h.score_weight[v].push_back(std::min(w[p], 1.0f));
       w[p] = 0.0f;
     }
@@ -190,10 +190,9 @@ void ForEachHeldOut(const HeldOut& h, std::size_t v, const float* b, const float
   }
 }
 
-// The HeldOutKey of view v's k-th held-back pixel in frame slot `slot`.
+// The HeldOutKey of view v's k-th held-back pixel in frame slot `slot` (the fields are disjoint).
 int64_t KeyOf(const HeldOut& h, int slot, std::size_t v, std::size_t k) {
-  const int64_t t = h.tiles[v][k];
-  return HeldOutKey(slot, int(v), t >> 12, int(t & 4095));
+  return HeldOutKey(slot, 0, 0, 0) | h.keys[v][k];
 }
 
 // The keys (HeldOutKey) of HeldOutTerms' terms for frame slot `slot`, in their order.
@@ -489,17 +488,19 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                                return a.score < b.score;
                              });
   };
+  // The gate (weight_within_noise), judged on the grid's least score: beyond the noise the
+  // fallback is kept. The refinement can only lower that score, so the judgement is the same
+  // after it, and it is not run then: it only moves a weight the gate would not take (a quarter
+  // of the choice's solves on the dense smoke).
+  bool beyond_noise = false;
   if (!choose_weight) {
     evaluate(solver.tv_weight);
   } else {
     for (double c : options.candidates) evaluate(c);
     std::vector<double> grid = options.candidates;
     std::sort(grid.begin(), grid.end());
-    // The gate (weight_within_noise) is judged on the grid's least score: beyond the noise the
-    // fallback is kept, so the refinement, which only moves a weight the gate would not take, is
-    // not run (a quarter of the choice's solves on the dense smoke).
-    const bool beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
-                              best().score > options.weight_within_noise * choice.noise_floor;
+    beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
+                   best().score / choice.noise_floor > options.weight_within_noise;
     if (options.refine && !beyond_noise) {
       // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
       // either side of the winner among all weights tried.
@@ -550,8 +551,7 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   }
   if (choose_weight && choice.noise_floor > 0.0) {
     choice.least_score_over_noise = least.score / choice.noise_floor;
-    if (options.weight_within_noise > 0.0 &&
-        choice.least_score_over_noise > options.weight_within_noise) {
+    if (beyond_noise) {
       // The held-back score is the model's error more than the noise: the fallback weight.
       choice.weight_beyond_noise = true;
       const std::size_t tried = choice.candidates.size();
