@@ -62,7 +62,8 @@ double Peak(const Volume& v) {
 
 // One frame's data term and scales from their definitions (sart.hpp, EvaluateTvEnergy): rays
 // meeting the free voxels (row sum A_v 1_free above 1e-3 of the view's largest) with
-// M = w_v / row sum; d = max b / row sum over them, c = sum of their row sums / free voxels.
+// M = w_v / row sum; over those of views with w_v > 0, d = max b / row sum and c = the sum of
+// w_v times their row sums / free voxels.
 struct FrameTerms {
   double data = 0.0, novel = 0.0, d = 0.0, c = 0.0;
 };
@@ -88,7 +89,8 @@ FrameTerms FrameTermsOf(const Projector& projector, const FrameData& f,
       if (!(r > 1e-3 * max_row)) continue;
       const double b = f.images[v].at<float>(i), e = b - ax.at<float>(i);
       sum += 0.5 * w / r * e * e;
-      row_total += r;
+      if (!(w > 0.0)) continue;
+      row_total += w * r;
       t.d = std::max(t.d, b / r);
     }
     (f.captured_views < 0 || v < f.captured_views ? t.data : t.novel) += sum;

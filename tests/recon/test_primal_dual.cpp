@@ -177,29 +177,39 @@ TEST(PrimalDual, FromAVolumeTenSweepsComeCloseEvenAtALargeWeight) {
   EXPECT_LT(e10, 1.15 * e320);
 }
 
+// The view-weight tests' solve: `method` at TV weight 0.001, 20 iterations, no early stop.
+SolverOptions TwentyIterations(const std::string& method) {
+  SolverOptions options;
+  options.method = *ParseSolverMethod(method);
+  options.tv_weight = 0.001;
+  options.iterations = 20;
+  options.min_relative_change = 0.0;
+  return options;
+}
+
+// The largest |a - b| over the voxels.
+double LargestDifference(const Volume& a, const Volume& b) {
+  double diff = 0.0;
+  for (std::size_t i = 0; i < a.data.size(); ++i)
+    diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
+  return diff;
+}
+
 // View weights above 1 would take SART's steps past the relaxation's stable range (1e6 made the
 // 4-D solve diverge), so the system divides every weight by the largest and the TV weight with
-// them. The energy c * data + alpha TV has the minimiser of data + (alpha / c) TV, so weights
-// all c with TV weight alpha must give what weights 1 with alpha / c give; and a weight of 1e6
-// on one view must stay bounded (a fit of that view, not a divergence).
+// them. The TV weight is a fraction of the data term's curvature, which counts each view at its
+// weight, so view weights all c must give what weights 1 give at the same TV weight; and a weight
+// of 1e6 on one view must stay bounded (a fit of that view, not a divergence).
 TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
   const testing::NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
   for (const std::string method : {"psart_tv", "split_bregman_tv"}) {
-    SolverOptions unit;
-    unit.method = *ParseSolverMethod(method);
-    unit.tv_weight = 0.001;
-    unit.iterations = 20;
-    unit.min_relative_change = 0.0;
+    const SolverOptions unit = TwentyIterations(method);
     SolverOptions heavy = unit;
-    heavy.view_weights = {4.0, 4.0, 4.0};
-    heavy.tv_weight = 0.004;
+    heavy.view_weights = {4.0, 4.0, 4.0};  // the same relative weights: the same energy
     const Volume a = Solve(projector, scene.images, unit, &scene.hull, nullptr);
     const Volume b = Solve(projector, scene.images, heavy, &scene.hull, nullptr);
-    double diff = 0.0;
-    for (std::size_t i = 0; i < a.data.size(); ++i)
-      diff = std::max(diff, double(std::abs(a.data[i] - b.data[i])));
-    EXPECT_LT(diff, 1e-4 * a.Max()) << method;
+    EXPECT_LT(LargestDifference(a, b), 1e-4 * a.Max()) << method;
     SolverOptions one_view = unit;
     one_view.view_weights = {1e6, 1.0, 1.0};
     SolveReport report;
@@ -207,6 +217,27 @@ TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
     for (float v : c.data) ASSERT_TRUE(std::isfinite(v)) << method;
     EXPECT_LT(c.Max(), 10.0f * scene.truth.Max()) << method;
     EXPECT_LT(report.residual.back(), 1.0) << method;
+  }
+}
+
+// A view of weight 0 (a novel view kept for its silhouette only) changes nothing: the scales
+// that the TV weight is a fraction of count each view at its weight. They had counted its rays in
+// full, which made alpha 4.0 times larger with 12 such views beside 3 captured ones.
+TEST(PrimalDual, AViewOfWeightZeroChangesNothing) {
+  const testing::NoisyBallBox scene;
+  const Projector projector(scene.grid, scene.cameras);
+  std::vector<calib::CameraModel> cameras = scene.cameras;
+  cameras.push_back(scene.cameras[0]);
+  const Projector with_extra(scene.grid, cameras);
+  std::vector<cv::Mat> images = scene.images;
+  images.push_back(cv::Mat(images[0].size(), CV_32F, cv::Scalar(10.0f)));  // far from the data
+  for (const std::string method : {"psart_tv", "split_bregman_tv"}) {
+    const SolverOptions options = TwentyIterations(method);
+    SolverOptions extra = options;
+    extra.view_weights = {1.0, 1.0, 1.0, 0.0};
+    const Volume a = Solve(projector, scene.images, options, &scene.hull, nullptr);
+    const Volume b = Solve(with_extra, images, extra, &scene.hull, nullptr);
+    EXPECT_LT(LargestDifference(a, b), 1e-5 * a.Max()) << method;
   }
 }
 

@@ -163,7 +163,8 @@ namespace {
 // The primal metric S and the dual steps. The SART sweep steps each voxel by relaxation / (its
 // column sum) per view, so the regularisers' step K^T y is taken in the same metric (the mean
 // over the views of the per-view steps); a Euclidean step there would weigh the priors by each
-// voxel's column sum against the data, and the iteration would minimise no energy. The dual
+// voxel's column sum against the data, and the iteration would minimise no energy. The mean is
+// over the views that step (weight above 0), so a view of weight 0 changes nothing. The dual
 // steps are set per voxel from the metric around it (primal_dual.hpp), so that a voxel with a
 // small column sum (seen by a sliver of a ray) does not slow every other voxel's dual.
 struct LocalSteps {
@@ -176,8 +177,13 @@ LocalSteps StepsOf(const detail::SartSystem& sys, const detail::PaddedGrid& pg,
   LocalSteps st;
   std::vector<float>& metric = st.metric;
   metric.assign(np, 0.0f);
-  for (const auto& s : sys.step_scale)
-    for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(sys.step_scale.size());
+  int stepping = 0;
+  for (std::size_t v = 0; v < sys.step_scale.size(); ++v) stepping += sys.weight[v] > 0.0f;
+  for (std::size_t v = 0; v < sys.step_scale.size(); ++v) {
+    if (!(sys.weight[v] > 0.0f)) continue;
+    const std::vector<float>& s = sys.step_scale[v];
+    for (std::size_t i = 0; i < np; ++i) metric[i] += s[i] / float(stepping);
+  }
   st.sigma.assign(np, 0.0f);
   st.sigma_anchor.assign(num_anchors > 0 ? np : 0, 0.0f);
   pg.ForEachVoxel([&](int py, int pz, int px, std::ptrdiff_t i) {

@@ -228,16 +228,21 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
       for (std::size_t i = 0; i < n; ++i) sys.inv_row[v][i] *= std::clamp(sys.pixel_weight[v][i], 0.0f, 1.0f);
     }
     std::vector<float> ones(n, 1.0f);
-    // Rays of a view with weight 0 still count as meeting the volume (for the column sums).
+    // Rays of a view with weight 0 still count as meeting the volume in SART's column sums.
     for (std::size_t i = 0; i < n; ++i) ones[i] = sys.inv_row[v][i] > 0.0f ? 1.0f : 0.0f;
     sys.step_scale[v].assign(np, 0.0f);
     projector.BackwardPadded(ones.data(), v, &sys.step_scale[v]);
+    // The scales that the regularisers' weights are fractions of count each view at its weight,
+    // so a view of weight 0 changes nothing (it had made them 4 times larger with 12 novel views
+    // used for their silhouettes only; docs/reconstruction.md, "Reprojection consistency").
+    const double view_weight = options.view_weights.empty() ? 1.0 : options.view_weights[v];
     const float* b = sys.data[v].ptr<float>();
     for (std::size_t i = 0; i < n; ++i) {
       sys.data_norm2 += double(b[i]) * b[i];
-      if (sys.inv_row[v][i] > 0.0f) {
+      if (sys.inv_row[v][i] > 0.0f && view_weight > 0.0) {
         ++sys.rows;
         sys.row_total += sys.row_sum[v][i];
+        sys.weighted_row_total += view_weight * sys.row_sum[v][i];
         sys.density_scale = std::max(sys.density_scale, double(b[i]) / sys.row_sum[v][i]);
       }
     }
@@ -263,7 +268,7 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     sys.step_scale.resize(1);
   }
   for (float f : sys.free_padded) sys.free_voxels += f;
-  sys.column_scale = sys.free_voxels > 0.0 ? sys.row_total / sys.free_voxels : 0.0;
+  sys.column_scale = sys.free_voxels > 0.0 ? sys.weighted_row_total / sys.free_voxels : 0.0;
   for (auto& s : sys.step_scale) {
     const float max_col = *std::max_element(s.begin(), s.end());
     // Column floor: voxels seen by a sliver of one ray only would take huge steps.

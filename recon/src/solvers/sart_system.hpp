@@ -23,21 +23,26 @@ struct SartSystem {
   // Per view and pixel: SweepOptions::pixel_weights (empty for a view: all 1). inv_row has it
   // multiplied in already.
   std::vector<std::vector<float>> pixel_weight;
-  // 1 / the largest view weight when that exceeds 1 (else 1): the regularisers' weights are
-  // multiplied by it too, so the whole energy is scaled and its minimiser kept.
+  // 1 / the largest view weight when that exceeds 1 (else 1), for the SART steps' stability:
+  // the regularisers' weights are multiplied by it too, so the whole energy is scaled and its
+  // minimiser kept.
   double weight_scale = 1.0;
   // relaxation * free / (column sum): per view for SART, one for all views for SIRT.
   std::vector<std::vector<float>> step_scale;
   std::vector<cv::Mat> data;                 // the images, continuous CV_32F
   double data_norm2 = 0.0;                   // sum of squares of all pixels
-  // Over the rays that meet free voxels: their number, the sum of their row sums (= the sum of
-  // the free voxels' column sums), and the largest mean density along one, max b / (A 1): the
-  // data's density scale that the regularisers' weights are fractions of.
+  // Over the rays that meet free voxels, in views of weight above 0: their number, the sum of
+  // their row sums (= the sum of the free voxels' column sums), that sum with each view's rays
+  // at the view's weight (options.view_weights, before weight_scale), and the largest mean
+  // density along one, max b / (A 1): the data's density scale that the regularisers' weights
+  // are fractions of.
   int64_t rows = 0;
   double row_total = 0.0;
+  double weighted_row_total = 0.0;
   double density_scale = 0.0;
-  // The number of free voxels, and the mean column sum over them (row_total / free_voxels, 0
-  // without free voxels): the scale of A^T W A that the TV solvers' weights are multiples of.
+  // The number of free voxels, and the mean weighted column sum over them (weighted_row_total /
+  // free_voxels, 0 without free voxels): the scale of A^T W A that the TV solvers' weights are
+  // multiples of. Times weight_scale it does not change when every view weight is scaled alike.
   double free_voxels = 0.0;
   double column_scale = 0.0;
 };

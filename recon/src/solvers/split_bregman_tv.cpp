@@ -74,11 +74,12 @@ Volume SolveSplitBregmanTv(const Projector& full_projector, const std::vector<cv
     rep.stop_reason = "zero_data";
     return Volume(grid);
   }
-  // alpha = threshold * lambda = tv_weight * density scale * column scale, times weight_scale
-  // when view weights above 1 were divided by their largest (the data term is then scaled).
-  const float lambda = float(options.bregman_penalty * sys.column_scale);
+  // alpha = threshold * lambda = tv_weight * density scale * column scale * weight_scale: the
+  // column scale counts each view at its weight, and weight_scale divides those weights by their
+  // largest where it is above 1, so lambda follows the data term's curvature.
+  const float lambda = float(options.bregman_penalty * sys.column_scale * sys.weight_scale);
   const float threshold =
-      float(options.tv_weight * sys.density_scale * sys.weight_scale / options.bregman_penalty);
+      float(options.tv_weight * sys.density_scale / options.bregman_penalty);
   // x >= 0 is split off too (w = x, w >= 0, with its own scaled multiplier f), at the penalty mu.
   // Clamping x after the inexact x-solve instead is no step of the splitting: on the noisy ball +
   // box of the tests it settled 0.1 % higher in energy (636.98 against 636.15, 100 iterations).

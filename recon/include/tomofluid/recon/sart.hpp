@@ -45,9 +45,11 @@ struct SweepOptions {
   // split Bregman splits the constraint off.
   bool nonnegative = true;
   // Per projector view, the weight of its term in the fit (multiplies its update; a novel view's
-  // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view. When
-  // the largest exceeds 1, all are divided by it, and the TV and anchor weights with them (the
-  // same minimiser; steps above the relaxation's would diverge).
+  // confidence omega_j). Empty: every view 1. Otherwise one finite value >= 0 per view. The
+  // mean column sum c that the TV and anchor weights are fractions of counts each view's rays at
+  // its weight (a view of weight 0 changes nothing). When the largest exceeds 1, all are
+  // divided by it, and the TV and anchor weights with them (the same minimiser; steps above the
+  // relaxation's would diverge).
   std::vector<double> view_weights;
   // Per projector view, a weight per pixel of its image (CV_32F, the view's size, values in
   // [0, 1]): the data term's weighted least squares, 1 / each pixel's noise variance scaled so
@@ -206,7 +208,8 @@ struct AnchorTerm {
 //   E(x) = 1/2 sum_v |b_v - A_v x|^2_(M_v) + alpha TV(x) + anchors,  x >= 0, x = 0 off the free
 // voxels, with M_v = w_v / (A_v 1 + gamma) per ray (the SART row weights, w_v the view weight,
 // gamma = tv_softness * the mean ray length through the free voxels), alpha = tv_weight * d * c
-// (d the density scale max b / (A 1), c the mean column sum over the free voxels) and TV(x) the
+// (d the density scale max b / (A 1) and c the mean column sum over the free voxels, each view's
+// rays counted at w_v, none of a view of weight 0) and TV(x) the
 // sum over voxels of |grad x| (isotropic, forward differences, Neumann boundary). Split-Bregman
 // TV minimises the same energy with gamma = 0 and no anchors.
 TvEnergy EvaluateTvEnergy(const Projector& projector, const std::vector<cv::Mat>& images,
