@@ -140,7 +140,9 @@ ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
       binning_(PixelBinning(grid, in.rig.cameras, in.config.projector.pixel_binning)),
       cameras_(BinnedCameras(in.rig.cameras, binning_)),
       captured_(grid, cameras_, in.config.projector),
-      novel_(in.config.novel_views.enabled) {
+      novel_(in.config.novel_views.enabled),
+      novel_in_fit_(novel_ && (in.config.novel_views.weight > 0.0 ||
+                               in.config.novel_views.reprojection_hull)) {
   if (AnyBinned(binning_))
     spdlog::info("recon: pixels binned {} per side (projector.pixel_binning {}), cameras {}x{}",
                  fmt::join(binning_, "/"), in.config.projector.pixel_binning, cameras_[0].width,
@@ -155,12 +157,12 @@ ViewStage::ViewStage(const ReconInputs& in, const Grid& grid)
     ring_ = virtual_rig_->ring;
   } catch (const std::invalid_argument& e) {
     spdlog::warn("recon: novel views off: {}; {}", ring_.why_not, e.what());
-    novel_ = false;
+    novel_ = novel_in_fit_ = false;
   }
 }
 
 bool ViewStage::UseProjector(const ProjectorOptions& options) {
-  if (novel_) return false;
+  if (novel_in_fit_) return false;
   captured_ = Projector(captured_.grid(), cameras_, options);
   return true;
 }
@@ -226,16 +228,24 @@ void ViewStage::AddNovelViews(FrameViews* views, FrameReport* report) {
                            binned_silhouettes.empty() ? views->hull_silhouettes : binned_silhouettes,
                            cfg.novel_views);
   }
-  if (!all_) {
-    std::vector<calib::CameraModel> all = cameras_;
-    all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
-    all_.emplace(captured_.grid(), all, cfg.projector);
-    spdlog::info("recon: {} novel view(s) between the captured ones", novel.cameras.size());
+  if (!novel_logged_) {
+    spdlog::info("recon: {} novel view(s) between the captured ones{}", novel.cameras.size(),
+                 novel_in_fit_ ? "" : ", their silhouettes only (novel_views.weight 0)");
+    novel_logged_ = true;
   }
-  views->view_weights.assign(views->captured.size(), 1.0);
-  views->view_weights.insert(views->view_weights.end(), novel.weights.begin(), novel.weights.end());
-  views->solve_images.insert(views->solve_images.end(), novel.images.begin(), novel.images.end());
-  if (!views->pixel_weights.empty()) views->pixel_weights.resize(views->solve_images.size());
+  if (novel_in_fit_) {
+    if (!all_) {
+      std::vector<calib::CameraModel> all = cameras_;
+      all.insert(all.end(), novel.cameras.begin(), novel.cameras.end());
+      all_.emplace(captured_.grid(), all, cfg.projector);
+    }
+    views->view_weights.assign(views->captured.size(), 1.0);
+    views->view_weights.insert(views->view_weights.end(), novel.weights.begin(),
+                               novel.weights.end());
+    views->solve_images.insert(views->solve_images.end(), novel.images.begin(),
+                               novel.images.end());
+    if (!views->pixel_weights.empty()) views->pixel_weights.resize(views->solve_images.size());
+  }
   if (cfg.novel_views.carve_hull) {
     views->hull_cameras.insert(views->hull_cameras.end(), novel.cameras.begin(), novel.cameras.end());
     views->hull_silhouettes.insert(views->hull_silhouettes.end(), novel.silhouettes.begin(),

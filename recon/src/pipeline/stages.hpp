@@ -109,7 +109,7 @@ class ViewStage {
   // see the conversion of one uninterrupted process.
   void Prime(const capture::RecordingReader& recording, int64_t frame);
   // Replaces the captured views' projector by one with `options` (the same binned cameras);
-  // only without novel views (false then, and nothing changes).
+  // only without novel views in the fit (false then, and nothing changes).
   bool UseProjector(const ProjectorOptions& options);
 
  private:
@@ -120,6 +120,10 @@ class ViewStage {
   std::vector<calib::CameraModel> cameras_;  // the rig's, binned
   Projector captured_;
   bool novel_ = false;
+  // The novel views join the solve's views: with a weight above 0, or for the reprojection hull's
+  // renders. Otherwise only their silhouettes are used (a view of weight 0 would change nothing).
+  bool novel_in_fit_ = false;
+  bool novel_logged_ = false;
   OrthographicRingGeometry ring_;
   std::optional<VirtualOrthographicRig> virtual_rig_;
   std::optional<Projector> all_;
