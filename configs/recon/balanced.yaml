@@ -54,7 +54,7 @@ visual_hull:
 novel_views:                 # projections at angles no camera captured (orthographic rings only)
   enabled: false             # off: on our simulated plume they lowered Avg. Vol. PSNR (docs/BENCHMARKS.md)
   count: 12                  # targets k * 180 / count degrees, captured angles skipped
-  weight: 1.0                # times the confidence omega_j = exp(-(d / sigma)^2)
+  weight: 1.0                # times the confidence omega_j = exp(-(d / sigma)^2); 0: their silhouettes only (not in the fit)
   confidence_sigma_deg: 20   # d: angular distance to the nearest captured (or mirrored) view
   carve_hull: true           # the novel views' silhouettes carve the visual hull too
   reprojection_hull: false   # paper 3.1.4: before the 4-D solve, carve each frame's hull with its first volume's renders at the
