@@ -724,6 +724,87 @@ TEST(TemporalChoice, SweepsPerRoundAreChosenNearTheOracle) {
   EXPECT_EQ(c.sweeps_scores[0], c.scores);
 }
 
+// temporal.consistency_weight auto: the rounds run again at each candidate weight, from the
+// same per-frame volumes; the (weight, rounds) chosen comes within 0.3 dB volume PSNR of the best
+// pair judged against the truth, noise-free (where 0.001 gains 0.12 dB over the term off, within
+// the held-back pixels' standard error, and 0.05 loses 0.67) and at 10 % noise (where every
+// round loses), and a weight above 0 only beyond the standard error of its gain over the term
+// off. At 30 % noise the truth favours 2 rounds at 0.05 (12.41 dB against 11.84 without rounds)
+// while the held-back residual rises from 360, below its noise floor 368, to 431 with them:
+// there the choice is blind to the pull's gain and keeps the per-frame volumes. Not auto: the
+// config's one weight.
+TEST(TemporalChoice, ConsistencyWeightIsChosenNearTheOracle) {
+  const SolverOptions o = Balanced();
+  TemporalOptions temporal = BalancedTemporal();
+  temporal.outer_iterations_auto = true;
+  temporal.consistency_weight_auto = true;
+  WeightChoiceOptions options;
+  options.max_rounds = 2;
+  options.consistency_candidates = {0.001, 0.05};
+  const std::vector<double> weights = {0.0, 0.001, 0.05};
+  for (double noise : {0.0, 0.1}) {
+    SCOPED_TRACE(noise);
+    const MovingBallBox s(noise);
+    const Projector p(s.grid, s.cameras, {});
+    const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, temporal, {}, options);
+    ASSERT_TRUE(c.ran) << c.reason;
+    ASSERT_TRUE(c.consistency_chosen);
+    ASSERT_EQ(c.consistency_candidates, weights);
+    ASSERT_EQ(c.consistency_scores.size(), weights.size());
+    EXPECT_EQ(c.sweeps_scores.size(), 1u);  // sweeps not auto: the config's 10, at weight 0
+    const std::size_t j = std::size_t(
+        std::find(weights.begin(), weights.end(), c.chosen_consistency) - weights.begin());
+    ASSERT_LT(j, weights.size());
+    EXPECT_EQ(c.consistency_scores[j], *std::min_element(c.scores.begin(), c.scores.end()));
+    EXPECT_EQ(c.chosen_rounds, int(std::min_element(c.scores.begin(), c.scores.end()) -
+                                   c.scores.begin()));
+    if (j > 0) {
+      EXPECT_GT(c.consistency_gain, c.consistency_gain_se);
+      EXPECT_LT(c.consistency_scores[j], c.consistency_scores[0]);
+    }
+    // The truth's verdict on every (weight, rounds) pair.
+    double oracle = -1e9, chosen = 0.0;
+    std::string table;
+    for (std::size_t w = 0; w < weights.size(); ++w) {
+      std::vector<Volume> x;
+      std::vector<FrameData> data;
+      s.FirstSolves(p, o, &x, &data);
+      std::vector<double> psnr;
+      auto judge = [&](const std::vector<Volume>& v) {
+        double sum = 0.0;
+        for (int t = 0; t < 3; ++t) sum += VolumePsnr(v[t], s.truth[t]);
+        psnr.push_back(sum / 3.0);
+      };
+      judge(x);
+      TemporalOptions t = temporal;
+      t.consistency_weight = weights[w];
+      SolveTemporal(p, data, o, t, VolumeFlowOptions{}, &x, nullptr, nullptr,
+                    [&](int, const std::vector<Volume>& v) { judge(v); });
+      ASSERT_EQ(psnr.size(), 3u);
+      for (int r = 0; r <= 2; ++r) {
+        oracle = std::max(oracle, psnr[std::size_t(r)]);
+        if (w == j && r == c.chosen_rounds) chosen = psnr[std::size_t(r)];
+        table += fmt::format(" {:g}x{}: {:.2f}", weights[w], r, psnr[std::size_t(r)]);
+      }
+    }
+    std::printf("noise %.2f: consistency weight %g, %d round(s) (scores %.4g / %.4g / %.4g, gain "
+                "%.4g, standard error %.4g): %.2f dB (oracle %.2f); weight x rounds:%s\n",
+                noise, c.chosen_consistency, c.chosen_rounds, c.consistency_scores[0],
+                c.consistency_scores[1], c.consistency_scores[2], c.consistency_gain,
+                c.consistency_gain_se, chosen, oracle, table.c_str());
+    EXPECT_GT(chosen, oracle - 0.3);
+  }
+  TemporalOptions fixed = temporal;
+  fixed.consistency_weight_auto = false;
+  const MovingBallBox s(0.0);
+  const Projector p(s.grid, s.cameras, {});
+  const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, fixed, {}, options);
+  ASSERT_TRUE(c.ran) << c.reason;
+  EXPECT_FALSE(c.consistency_chosen);
+  EXPECT_EQ(c.consistency_candidates, (std::vector<double>{0.001}));
+  EXPECT_EQ(c.chosen_consistency, 0.001);
+}
+
 // weight_choice.holdout_by_frame: on three copies of one frame, with the same tiles held back in
 // every frame the copies' volumes are equal, so averaging them cannot change a held-back
 // residual; with the tiles drawn per frame each copy's held-back pixels were fitted in the other

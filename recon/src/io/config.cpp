@@ -134,6 +134,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("max_rounds", c.weight_choice.max_rounds);
   v.Key("average_candidates", c.weight_choice.average_candidates);
   v.Key("sweeps_candidates", c.weight_choice.sweeps_candidates);
+  v.Key("consistency_candidates", c.weight_choice.consistency_candidates);
   v.Key("holdout_by_frame", c.weight_choice.holdout_by_frame);
   v.EndSection();
   v.Section("projector");
@@ -172,7 +173,8 @@ void VisitConfig(C& c, V& v) {
   v.Key("method", c.temporal.method);
   v.Key("outer_iterations", OrAuto(c.temporal.outer_iterations, c.temporal.outer_iterations_auto));
   v.Key("sweeps", OrAuto(c.temporal.sweeps, c.temporal.sweeps_auto));
-  v.Key("consistency_weight", c.temporal.consistency_weight);
+  v.Key("consistency_weight",
+        OrAuto(c.temporal.consistency_weight, c.temporal.consistency_weight_auto));
   v.Key("smoothness_weight", c.temporal.smoothness_weight);
   v.Key("warp_blend", c.temporal.warp_blend);
   v.Key("flow_level", c.temporal.flow_level);

@@ -148,6 +148,14 @@ void EmitTemporalChoice(YAML::Emitter& out, const TemporalChoice& c) {
     out << YAML::Key << "sweeps_gain" << YAML::Value << c.sweeps_gain;
     out << YAML::Key << "sweeps_gain_se" << YAML::Value << c.sweeps_gain_se;
   }
+  if (c.consistency_chosen) {  // temporal.consistency_weight auto: chosen with the rounds
+    out << YAML::Key << "chosen_consistency_weight" << YAML::Value << c.chosen_consistency;
+    out << YAML::Key << "consistency_candidates" << YAML::Value << YAML::Flow
+        << c.consistency_candidates;
+    out << YAML::Key << "consistency_scores" << YAML::Value << YAML::Flow << c.consistency_scores;
+    out << YAML::Key << "consistency_gain" << YAML::Value << c.consistency_gain;
+    out << YAML::Key << "consistency_gain_se" << YAML::Value << c.consistency_gain_se;
+  }
   out << YAML::Key << "seconds" << YAML::Value << c.seconds;
   out << YAML::EndMap;
 }

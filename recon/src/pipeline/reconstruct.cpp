@@ -438,7 +438,7 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
         summary.weight_choice ? &*summary.weight_choice : nullptr, &not_taken);
   const bool choose_rounds =
       on.temporal && (cfg.temporal.outer_iterations_auto || cfg.temporal.frame_average_auto ||
-                      cfg.temporal.sweeps_auto);
+                      cfg.temporal.sweeps_auto || cfg.temporal.consistency_weight_auto);
   // With the rounds chosen, the projectors' chosen end states decide between them.
   if (choose_rounds && not_taken)
     summary.temporal_choice =
@@ -461,6 +461,8 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
     in.config.temporal.outer_iterations = rounds;
     in.config.temporal.frame_average = average;
     in.config.temporal.sweeps = summary.temporal_choice->chosen_sweeps;
+    in.config.temporal.consistency_weight_auto = false;
+    in.config.temporal.consistency_weight = summary.temporal_choice->chosen_consistency;
     if (rounds == 0 && average == 0.0) {  // the per-frame volumes as they are, frame by frame
       in.config.temporal.enabled = false;
       on.temporal = false;

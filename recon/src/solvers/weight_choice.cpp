@@ -39,6 +39,9 @@ std::string WeightChoiceOptions::Check() const {
   for (int n : sweeps_candidates)
     if (n < 1 || n > 10000)
       return fmt::format("weight_choice.sweeps_candidates: {}, expected in [1, 10000]", n);
+  for (double w : consistency_candidates)
+    if (!(w > 0.0 && w <= 1e6))
+      return fmt::format("weight_choice.consistency_candidates: {}, expected in (0, 1e6]", w);
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
@@ -654,6 +657,17 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   choice.sweeps_candidates =
       temporal.sweeps_auto ? options.sweeps_candidates : std::vector<int>{temporal.sweeps};
   choice.chosen_sweeps = choice.sweeps_candidates.front();
+  // The consistency weights: 0 (the term off) first; only the x-step of the tomofluid method has
+  // the term, and only the rounds use it.
+  choice.consistency_chosen = temporal.consistency_weight_auto;
+  choice.consistency_candidates = {temporal.consistency_weight_auto ? 0.0
+                                                                    : temporal.consistency_weight};
+  if (temporal.consistency_weight_auto && temporal.method == TemporalMethod::kTomofluid &&
+      choice.max_rounds > 0)
+    choice.consistency_candidates.insert(choice.consistency_candidates.end(),
+                                         options.consistency_candidates.begin(),
+                                         options.consistency_candidates.end());
+  choice.chosen_consistency = choice.consistency_candidates.front();
   auto done = [&](std::string reason) {
     choice.reason = std::move(reason);
     choice.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -714,23 +728,39 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     }
     table->scores.push_back(std::move(row));
   };
+  // The rounds from the per-frame volumes at one sweeps count and consistency weight, scored
+  // after each; the volumes are copied for every run but the last, which takes them.
   ScoreTable first_solves;
   score(&first_solves, x);
-  std::vector<ScoreTable> tables(choice.sweeps_candidates.size(), first_solves);
-  for (std::size_t i = 0; i < tables.size() && choice.max_rounds > 0; ++i) {
+  const std::size_t runs =
+      choice.sweeps_candidates.size() + choice.consistency_candidates.size() - 1;
+  std::size_t run = 0;
+  auto rounds_of = [&](int sweeps, double consistency_weight) {
+    ScoreTable table = first_solves;
+    if (choice.max_rounds == 0) return table;
     TemporalOptions rounds = temporal;
     rounds.outer_iterations = choice.max_rounds;
-    rounds.sweeps = choice.sweeps_candidates[i];
+    rounds.sweeps = sweeps;
+    rounds.consistency_weight = consistency_weight;
     rounds.joint_energy = false;  // only the held-back score is wanted here
     rounds.frame_average = 0.0;   // scored at every weight
-    std::vector<Volume> xi = i + 1 < tables.size() ? x : std::move(x);  // the last one moved
-    SolveTemporal(projector, data, solver, rounds, flow, &xi, nullptr, nullptr,
-                  [&](int, const std::vector<Volume>& volumes) { score(&tables[i], volumes); });
-  }
-  for (const ScoreTable& table : tables)
+    std::vector<Volume> volumes = ++run < runs ? x : std::move(x);
+    SolveTemporal(projector, data, solver, rounds, flow, &volumes, nullptr, nullptr,
+                  [&](int, const std::vector<Volume>& v) { score(&table, v); });
+    return table;
+  };
+  auto finite = [](const ScoreTable& table) {
     for (const std::vector<double>& row : table.scores)
       for (double score : row)
-        if (!std::isfinite(score)) return done("the held-back residual is not finite");
+        if (!std::isfinite(score)) return false;
+    return true;
+  };
+  const char* not_finite = "the held-back residual is not finite";
+  std::vector<ScoreTable> tables;
+  for (int sweeps : choice.sweeps_candidates) {
+    tables.push_back(rounds_of(sweeps, choice.consistency_candidates.front()));
+    if (!finite(tables.back())) return done(not_finite);
+  }
   // Each count's state (rounds, average), then the count: another than the reference only where
   // its state beats the reference's by more than the standard error of the difference.
   std::vector<StatePick> picks;
@@ -752,17 +782,47 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
     for (const std::vector<double>& row : table.scores)
       choice.sweeps_scores.back().push_back(row[0]);
   }
-  const StatePick& pick = picks[best_i];
   choice.chosen_sweeps = choice.sweeps_candidates[best_i];
-  choice.average_scores = tables[best_i].scores;
-  choice.scores = choice.sweeps_scores[best_i];
+  // Then each consistency weight above 0 at that count, its state picked as above: the least
+  // score, kept only where it beats the term off by more than the standard error.
+  const StatePick off = picks[best_i];
+  StatePick pick = off;
+  const ScoreTable* chosen_table = &tables[best_i];
+  std::vector<ScoreTable> weighted;  // per weight above 0 (reserved: chosen_table points in)
+  weighted.reserve(choice.consistency_candidates.size());
+  std::size_t best_j = 0;
+  choice.consistency_scores = {off.score};
+  for (std::size_t j = 1; j < choice.consistency_candidates.size(); ++j) {
+    weighted.push_back(rounds_of(choice.chosen_sweeps, choice.consistency_candidates[j]));
+    if (!finite(weighted.back())) return done(not_finite);
+    const StatePick p = PickState(weighted.back(), keys, temporal.outer_iterations_auto);
+    choice.consistency_scores.push_back(p.score);
+    if (p.score < pick.score) {
+      pick = p;
+      chosen_table = &weighted.back();
+      best_j = j;
+    }
+  }
+  if (best_j > 0) {
+    choice.consistency_gain = off.score - pick.score;
+    choice.consistency_gain_se = PairedStandardError(
+        tables[best_i].terms[off.k][off.j], chosen_table->terms[pick.k][pick.j], keys);
+    if (!BeyondItsError(choice.consistency_gain, choice.consistency_gain_se, off.score)) {
+      best_j = 0;
+      pick = off;
+      chosen_table = &tables[best_i];
+    }
+  }
+  choice.chosen_consistency = choice.consistency_candidates[best_j];
+  choice.average_scores = chosen_table->scores;
+  for (const std::vector<double>& row : chosen_table->scores) choice.scores.push_back(row[0]);
   choice.average_gain = pick.average_gain;
   choice.average_gain_se = pick.average_gain_se;
   choice.ran = true;
   choice.chosen_rounds = int(pick.k);
   choice.chosen_average = choice.average_candidates[pick.j];
   const std::vector<double>& chosen =
-      (score_with ? tables[best_i].through : tables[best_i].terms)[pick.k][pick.j];
+      (score_with ? chosen_table->through : chosen_table->terms)[pick.k][pick.j];
   for (std::size_t i = 0; i < chosen.size(); ++i)
     choice.chosen_terms.push_back({keys[i], chosen[i]});
   std::string scores;
@@ -789,10 +849,22 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
       gain += fmt::format("; the other count's gain {:.4g}, its standard error {:.4g}",
                           choice.sweeps_gain, choice.sweeps_gain_se);
   }
+  std::string consistency;
+  if (choice.consistency_chosen) {
+    consistency = fmt::format(", consistency weight {:g}", choice.chosen_consistency);
+    gain += "; the chosen state's score at consistency weight";
+    for (std::size_t j = 0; j < choice.consistency_scores.size(); ++j)
+      gain += fmt::format(" {:g}:{:.4g}", choice.consistency_candidates[j],
+                          choice.consistency_scores[j]);
+    if (choice.consistency_gain > 0.0)
+      gain += fmt::format("; the best weight's gain over 0 {:.4g}, its standard error {:.4g}",
+                          choice.consistency_gain, choice.consistency_gain_se);
+  }
   spdlog::info("recon: temporal.outer_iterations auto: {} round(s) of {} sweeps, frame average "
-               "{:g} (rounds: held-back residual at frame average {},{}; {} pixels of {} "
+               "{:g}{} (rounds: held-back residual at frame average {},{}; {} pixels of {} "
                "frame(s), noise floor {:.4g}{}){}",
-               choice.chosen_rounds, choice.chosen_sweeps, choice.chosen_average, weights, scores,
+               choice.chosen_rounds, choice.chosen_sweeps, choice.chosen_average, consistency,
+               weights, scores,
                choice.held_out_pixels, frames.size(), choice.noise_floor, gain,
                choice.chosen_rounds == 0 && choice.chosen_average == 0.0
                    ? "; the 4-D solve is off"

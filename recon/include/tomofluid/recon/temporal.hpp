@@ -67,6 +67,11 @@ struct TemporalOptions {
   // 0.001 / 0 gave 30.69 / 31.51 / 32.11 / 32.29 dB (SART 30.83): the pull toward neighbours
   // warped by an estimated flow costs more than it brings.
   double consistency_weight = 0.001;
+  // temporal.consistency_weight auto: chosen with the rounds on held-back pixels
+  // (ChooseTemporalRounds) from 0 (off, the reference) and
+  // WeightChoiceOptions::consistency_candidates; a weight above 0 is kept only where it beats
+  // the term switched off by more than the standard error. consistency_weight is then replaced.
+  bool consistency_weight_auto = false;
   // beta: weight of the plain temporal smoothness |x_t - x_t+-1|^2 (no motion compensation:
   // it blurs moving fluid, so 0 by default); 0 switches the term off.
   double smoothness_weight = 0.0;

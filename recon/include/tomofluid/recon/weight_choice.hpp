@@ -84,6 +84,9 @@ struct WeightChoiceOptions {
   // reference (and the count when nothing is chosen): another is kept only where its best state
   // beats the reference's by more than the standard error of the paired difference.
   std::vector<int> sweeps_candidates = {10, 2};
+  // temporal.consistency_weight auto: the density-consistency weights delta tried (each in
+  // (0, 1e6]) against 0, the term off, each with the rounds, average and sweeps chosen as above.
+  std::vector<double> consistency_candidates = {0.001};
   // temporal.outer_iterations / frame_average auto: hold back other tiles in each frame (the
   // draw keyed by the frame index too), so that a frame's held-back pixels were fitted in its
   // neighbours; false: the same tiles in every frame, which no temporal prior can inform.
@@ -319,6 +322,18 @@ struct TemporalChoice {
   std::vector<std::vector<double>> sweeps_scores;
   int chosen_sweeps = 0;
   double sweeps_gain = 0.0, sweeps_gain_se = 0.0;
+  // temporal.consistency_weight auto (tomofluid method, rounds above 0): the sweeps are chosen
+  // with delta 0 (the term off) as above, then the rounds run again with those sweeps at each
+  // weight of `consistency_candidates` (0 first); consistency_scores[j]: the held-back residual
+  // of weight j's chosen state (its rounds and average). A weight above 0 is kept only where its
+  // score is below weight 0's by more than the standard error of the difference
+  // (consistency_gain > consistency_gain_se; both 0 when weight 0 scored least). Not auto: the
+  // candidates are temporal.consistency_weight alone.
+  bool consistency_chosen = false;
+  std::vector<double> consistency_candidates;
+  std::vector<double> consistency_scores;
+  double chosen_consistency = 0.0;
+  double consistency_gain = 0.0, consistency_gain_se = 0.0;
   // The chosen state's held-back terms, keyed as WeightChoice's (the frame slot: the index in
   // `frames`): predicted through score_with where it was given, else through the projector.
   std::vector<HeldOutTerm> chosen_terms;
