@@ -220,9 +220,11 @@ TEST(PrimalDual, ViewWeightsAboveOneKeepTheMinimiserAndStayStable) {
   }
 }
 
-// A view of weight 0 (a novel view kept for its silhouette only) changes nothing: the scales
-// that the TV weight is a fraction of count each view at its weight. They had counted its rays in
-// full, which made alpha 4.0 times larger with 12 such views beside 3 captured ones.
+// A view of weight 0 (a novel view kept for its silhouette only) changes nothing, in every
+// method: the scales that the TV weight is a fraction of count each view at its weight (they had
+// counted its rays in full, which made alpha 4.0 times larger with 12 such views beside 3
+// captured ones), and SIRT's step leaves its column sums out (with them the volume differed by
+// 7.7 here, against a bound of 0.0007).
 TEST(PrimalDual, AViewOfWeightZeroChangesNothing) {
   const testing::NoisyBallBox scene;
   const Projector projector(scene.grid, scene.cameras);
@@ -231,7 +233,7 @@ TEST(PrimalDual, AViewOfWeightZeroChangesNothing) {
   const Projector with_extra(scene.grid, cameras);
   std::vector<cv::Mat> images = scene.images;
   images.push_back(cv::Mat(images[0].size(), CV_32F, cv::Scalar(10.0f)));  // far from the data
-  for (const std::string method : {"psart_tv", "split_bregman_tv"}) {
+  for (const std::string method : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
     const SolverOptions options = TwentyIterations(method);
     SolverOptions extra = options;
     extra.view_weights = {1.0, 1.0, 1.0, 0.0};

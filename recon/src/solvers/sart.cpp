@@ -262,10 +262,13 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
     }
   }
   if (simultaneous) {
-    // SIRT normalises by the column sums of all views together.
-    for (int v = 1; v < num_views; ++v)
-      for (std::size_t i = 0; i < np; ++i) sys.step_scale[0][i] += sys.step_scale[v][i];
-    sys.step_scale.resize(1);
+    // SIRT normalises by the column sums of all views that step (weight above 0) together, so
+    // a view of weight 0 changes nothing here either.
+    std::vector<float> total(np, 0.0f);
+    for (int v = 0; v < num_views; ++v)
+      if (sys.weight[v] > 0.0f)
+        for (std::size_t i = 0; i < np; ++i) total[i] += sys.step_scale[v][i];
+    sys.step_scale = {std::move(total)};
   }
   for (float f : sys.free_padded) sys.free_voxels += f;
   sys.column_scale = sys.free_voxels > 0.0 ? sys.weighted_row_total / sys.free_voxels : 0.0;
