@@ -1,6 +1,6 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
 # visual hull, then up to two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
-# density-consistency prior), as many as held-back pixels favour (none on photon-starved views),
+# density-consistency prior), as many as held-back pixels favour,
 # with 10 or 2 sweeps a round as they favour,
 # and each frame averaged with its neighbours where they favour it (photon-starved views);
 # one sample per voxel along rays.
@@ -33,6 +33,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
   average_candidates: [0.25, 0.5, 1.0]  # temporal.frame_average: auto: the neighbour weights tried (and 0, off)
   sweeps_candidates: [10, 2] # temporal.sweeps: auto: the sweeps per round tried; the first is kept unless another beats it by more than the standard error
+  consistency_candidates: [0.001]  # temporal.consistency_weight: auto: the weights tried against 0 (the term off), at the sweeps chosen with it off
   holdout_by_frame: false    # the rounds' and average's choice: true holds back other tiles in each frame (overstates the 4-D solve's gain: docs/reconstruction.md)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
@@ -75,7 +76,9 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   outer_iterations: auto     # u-step + x-step rounds at most; auto: chosen by held-back pixels up to weight_choice.max_rounds (0 switches the 4-D solve off)
   sweeps: auto               # x-step iterations per frame and round; auto: chosen with the rounds by held-back pixels from
                              # weight_choice.sweeps_candidates (perspective rig, 10^3 photo-electrons: 2, +0.49 dB; noise-free: 10)
-  consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off)
+  consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off);
+                             # auto: chosen with the rounds by held-back pixels from 0 and weight_choice.consistency_candidates, on only
+                             # where it beats 0 by more than the standard error (on the family -0.08 to +0.01 dB from this fixed 0.001: docs/reconstruction.md)
   smoothness_weight: 0.0     # beta: L2 pull toward the unwarped neighbours (blurs moving fluid; measured worse, at 300 photo-electrons too, 0: off)
   warp_blend: 0.2            # start each x-step from this much of the warped neighbours' mean
   flow_level: 1              # the u-step's flow solved on the grid halved this many times, then upsampled (0: the full grid; the

@@ -404,6 +404,17 @@ TEST(WeightChoice, ConfigReadsAutoAndWritesItBack) {
                std::runtime_error);
   EXPECT_THROW(ReconConfig::FromYamlText("weight_choice: {holdout_fraction: 0.9}\n", "<text>"),
                std::runtime_error);
+  // temporal.consistency_weight auto, with its candidates.
+  const ReconConfig cw = ReconConfig::FromYamlText(
+      "temporal: {consistency_weight: auto}\nweight_choice: {consistency_candidates: [0.002]}\n",
+      "<text>");
+  EXPECT_TRUE(cw.temporal.consistency_weight_auto);
+  EXPECT_EQ(cw.weight_choice.consistency_candidates, (std::vector<double>{0.002}));
+  EXPECT_EQ(cw.ToYaml()["temporal"]["consistency_weight"].as<std::string>(), "auto");
+  EXPECT_TRUE(ReconConfig::FromYaml(cw.ToYaml(), "<ToYaml>").temporal.consistency_weight_auto);
+  EXPECT_THROW(
+      ReconConfig::FromYamlText("weight_choice: {consistency_candidates: [0]}\n", "<text>"),
+      std::runtime_error);
 }
 
 // Through `tomofluid recon`'s pipeline on the small simulated plume: report.yaml holds the
@@ -893,9 +904,10 @@ TEST(TemporalChoice, ChosenTermsAreTheChosenStatesScore) {
 
 // Through the pipeline: report.yaml holds the choice, and the run used it (the rounds in the
 // config it reports, or the 4-D solve off with none): on the small plume noise-free, where the
-// rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760: 2 rounds), and seen by
-// a beam of 100 photons a pixel, where they raise it (0 rounds); the frame average and the
-// sweeps per round with them.
+// rounds lower the held-back residual (measured 0.0836 / 0.0776 / 0.0760 at the preset's
+// consistency weight 0.001, 0.0836 / 0.0756 / 0.0742 with the term off, which the choice keeps
+// here: 2 rounds), and seen by a beam of 100 photons a pixel, where they raise it (0 rounds); the
+// frame average, the sweeps per round and the consistency weight (auto here) with them.
 TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
   for (const double photons : {0.0, 100.0}) {
     SCOPED_TRACE(photons);
@@ -903,9 +915,11 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     SynthOptions synth = testing::SmallPlumeOptions(3);
     synth.photons = photons;
     Synthesize(synth, dir / "synth");
-    const ReconInputs in = testing::RunInputs(
-        dir / "synth/rig.yaml", dir / "synth/recording",
-        ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml"));
+    ReconConfig config =
+        ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
+    config.temporal.consistency_weight_auto = true;  // (the preset keeps its fixed 0.001)
+    const ReconInputs in =
+        testing::RunInputs(dir / "synth/rig.yaml", dir / "synth/recording", config);
     ASSERT_TRUE(in.config.temporal.outer_iterations_auto);  // the preset's
     const ReconSummary summary = Reconstruct(in, dir / "out");
     ASSERT_TRUE(summary.temporal_choice);
@@ -942,9 +956,10 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     if (photons == 0.0) {
       EXPECT_EQ(average, 0.0);
     }
-    // The sweeps per round, chosen with them (the preset's auto): one row of scores per count,
-    // all from the same per-frame solves, `scores` the chosen count's; another count than the
-    // reference only beyond the standard error.
+    // The sweeps per round, chosen with them (the preset's auto), the consistency term off:
+    // one row of scores per count, all from the same per-frame solves, `scores` the chosen
+    // count's where that term stays off; another count than the reference only beyond the
+    // standard error.
     const std::vector<int> counts = c["sweeps_candidates"].as<std::vector<int>>();
     ASSERT_EQ(counts, (std::vector<int>{10, 2}));
     ASSERT_EQ(c["sweeps_scores"].size(), counts.size());
@@ -952,13 +967,32 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     const std::size_t i =
         std::size_t(std::find(counts.begin(), counts.end(), sweeps) - counts.begin());
     ASSERT_LT(i, counts.size());
-    EXPECT_EQ(c["sweeps_scores"][i].as<std::vector<double>>(), scores);
     EXPECT_EQ(c["sweeps_scores"][1][0].as<double>(), scores[0]);
     if (i > 0) {
       EXPECT_GT(c["sweeps_gain"].as<double>(), c["sweeps_gain_se"].as<double>());
     }
+    // The density-consistency weight, chosen with them (auto here): 0 (off) and the preset's
+    // candidates, each one's chosen state's score, a weight above 0 only beyond the standard
+    // error; the run's config has the chosen weight.
+    const std::vector<double> deltas = c["consistency_candidates"].as<std::vector<double>>();
+    ASSERT_EQ(deltas, (std::vector<double>{0.0, 0.001}));
+    const std::vector<double> delta_scores = c["consistency_scores"].as<std::vector<double>>();
+    ASSERT_EQ(delta_scores.size(), deltas.size());
+    const double delta = c["chosen_consistency_weight"].as<double>();
+    const std::size_t d =
+        std::size_t(std::find(deltas.begin(), deltas.end(), delta) - deltas.begin());
+    ASSERT_LT(d, deltas.size());
+    if (delta > 0.0) {
+      EXPECT_GT(c["consistency_gain"].as<double>(), c["consistency_gain_se"].as<double>());
+      EXPECT_LT(delta_scores[d], delta_scores[0]);
+    } else {
+      EXPECT_EQ(c["sweeps_scores"][i].as<std::vector<double>>(), scores);
+    }
+    std::printf("%g photons: consistency weight %g (scores %.4g / %.4g)\n", photons, delta,
+                delta_scores[0], delta_scores[1]);
     const YAML::Node t = report["config"]["temporal"];
     EXPECT_EQ(t["sweeps"].as<int>(), sweeps);
+    EXPECT_EQ(t["consistency_weight"].as<double>(), delta);
     if (chosen == 0 && average == 0.0) {
       EXPECT_FALSE(t["enabled"].as<bool>());
       EXPECT_FALSE(report["temporal"]);

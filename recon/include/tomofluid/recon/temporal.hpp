@@ -62,10 +62,12 @@ struct TemporalOptions {
   // Photon-starved views favour few: each round's sweeps fit the noise again.
   bool sweeps_auto = false;
   // delta: weight of the L1 density consistency, as a fraction of the data's density scale times
-  // the mean column sum (as PsartTvOptions::tv_weight; AnchorTerm); 0 switches the term off. The
-  // balanced preset's value: on the turning cloud of tests/recon/test_temporal.cpp 0.02 / 0.005 /
-  // 0.001 / 0 gave 30.69 / 31.51 / 32.11 / 32.29 dB (SART 30.83): the pull toward neighbours
-  // warped by an estimated flow costs more than it brings.
+  // the mean column sum (as PsartTvOptions::tv_weight; AnchorTerm); 0 switches the term off. Its
+  // effect changes sign with the data: on the turning cloud of tests/recon/test_temporal.cpp 0.02
+  // / 0.005 / 0.001 / 0 gave 30.69 / 31.51 / 32.11 / 32.29 dB (SART 30.83), while on the plume at
+  // 300 photo-electrons balanced with 0.001 gains 0.46 / 0.33 dB Avg. Proj. / Avg. Vol. over 0.
+  // It can be chosen (consistency_weight_auto); the presets keep 0.001, which was nowhere more
+  // than 0.01 dB below the term off on the benchmark family (docs/reconstruction.md).
   double consistency_weight = 0.001;
   // temporal.consistency_weight auto: chosen with the rounds on held-back pixels
   // (ChooseTemporalRounds) from 0 (off, the reference) and
