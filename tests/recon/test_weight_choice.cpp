@@ -539,21 +539,26 @@ struct MovingBallBox {
       data->push_back({images[t], hulls[t], {}, -1});
     }
   }
-  // Mean volume PSNR against the truth after `rounds` rounds of the 4-D solve (0: the per-frame
-  // solves) on every pixel.
-  double PsnrAfter(const Projector& p, const SolverOptions& o, TemporalOptions temporal,
-                   int rounds) const {
+  // Mean volume PSNR against the truth after the per-frame solves on every pixel ([0]), then
+  // after each of `rounds` rounds of the 4-D solve ([1..rounds]), as the rounds' choice scores
+  // its states.
+  std::vector<double> PsnrByRound(const Projector& p, const SolverOptions& o,
+                                  TemporalOptions temporal, int rounds) const {
     std::vector<Volume> x;
     std::vector<FrameData> data;
     FirstSolves(p, o, &x, &data);
-    if (rounds > 0) {
-      temporal.outer_iterations = rounds;
-      temporal.min_relative_change = 0.0;
-      SolveTemporal(p, data, o, temporal, VolumeFlowOptions{}, &x, nullptr, nullptr);
-    }
-    double sum = 0.0;
-    for (int t = 0; t < 3; ++t) sum += VolumePsnr(x[t], truth[t]);
-    return sum / 3.0;
+    std::vector<double> psnr;
+    auto judge = [&](const std::vector<Volume>& v) {
+      double sum = 0.0;
+      for (int t = 0; t < 3; ++t) sum += VolumePsnr(v[t], truth[t]);
+      psnr.push_back(sum / 3.0);
+    };
+    judge(x);
+    temporal.outer_iterations = rounds;
+    temporal.min_relative_change = 0.0;
+    SolveTemporal(p, data, o, temporal, VolumeFlowOptions{}, &x, nullptr, nullptr,
+                  [&](int, const std::vector<Volume>& v) { judge(v); });
+    return psnr;
   }
 };
 
@@ -590,8 +595,8 @@ TEST(TemporalChoice, ChosenRoundsAreNearTheOracle) {
     EXPECT_EQ(c.frames, (std::vector<int64_t>{0, 1, 2}));
     EXPECT_EQ(c.chosen_rounds,
               int(std::min_element(c.scores.begin(), c.scores.end()) - c.scores.begin()));
-    std::vector<double> psnr;
-    for (int r = 0; r <= 2; ++r) psnr.push_back(s.PsnrAfter(p, o, temporal, r));
+    const std::vector<double> psnr = s.PsnrByRound(p, o, temporal, 2);
+    ASSERT_EQ(psnr.size(), 3u);
     const double oracle = *std::max_element(psnr.begin(), psnr.end());
     std::printf("noise %.2f: held-back scores %.4g / %.4g / %.4g (floor %.4g), chosen %d; volume "
                 "PSNR after 0 / 1 / 2 rounds %.2f / %.2f / %.2f dB\n",
@@ -709,11 +714,12 @@ TEST(TemporalChoice, SweepsPerRoundAreChosenNearTheOracle) {
     for (std::size_t n = 0; n < 2; ++n) {
       TemporalOptions t = temporal;
       t.sweeps = c.sweeps_candidates[n];
+      const std::vector<double> psnr = s.PsnrByRound(p, o, t, 2);
+      ASSERT_EQ(psnr.size(), 3u);
       for (int r = 0; r <= 2; ++r) {
-        const double psnr = s.PsnrAfter(p, o, t, r);
-        oracle = std::max(oracle, psnr);
-        if (n == i && r == c.chosen_rounds) chosen = psnr;
-        table += fmt::format(" {}x{}: {:.2f}", r, t.sweeps, psnr);
+        oracle = std::max(oracle, psnr[std::size_t(r)]);
+        if (n == i && r == c.chosen_rounds) chosen = psnr[std::size_t(r)];
+        table += fmt::format(" {}x{}: {:.2f}", r, t.sweeps, psnr[std::size_t(r)]);
       }
     }
     std::printf("noise %.2f: chosen %d round(s) of %d sweeps (gain %.4g, standard error %.4g): "
@@ -777,20 +783,9 @@ TEST(TemporalChoice, ConsistencyWeightIsChosenNearTheOracle) {
     double oracle = -1e9, chosen = 0.0;
     std::string table;
     for (std::size_t w = 0; w < weights.size(); ++w) {
-      std::vector<Volume> x;
-      std::vector<FrameData> data;
-      s.FirstSolves(p, o, &x, &data);
-      std::vector<double> psnr;
-      auto judge = [&](const std::vector<Volume>& v) {
-        double sum = 0.0;
-        for (int t = 0; t < 3; ++t) sum += VolumePsnr(v[t], s.truth[t]);
-        psnr.push_back(sum / 3.0);
-      };
-      judge(x);
       TemporalOptions t = temporal;
       t.consistency_weight = weights[w];
-      SolveTemporal(p, data, o, t, VolumeFlowOptions{}, &x, nullptr, nullptr,
-                    [&](int, const std::vector<Volume>& v) { judge(v); });
+      const std::vector<double> psnr = s.PsnrByRound(p, o, t, 2);
       ASSERT_EQ(psnr.size(), 3u);
       for (int r = 0; r <= 2; ++r) {
         oracle = std::max(oracle, psnr[std::size_t(r)]);
