@@ -1,7 +1,7 @@
 # Balanced reconstruction preset (TomoFluid): a split-Bregman TV solve of every frame inside the
 # visual hull, then up to two rounds of the 4-D solve (flow u-step, PSART-TV x-step with the
 # density-consistency prior), as many as held-back pixels favour,
-# with 10 or 2 sweeps a round as they favour,
+# with 2 or 10 sweeps a round as they favour,
 # and each frame averaged with its neighbours where they favour it (photon-starved views);
 # one sample per voxel along rays.
 # Every key is optional: a config given to `tomofluid recon --config` keeps the value shown here
@@ -32,7 +32,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
   max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
   average_candidates: [0.25, 0.5, 1.0]  # temporal.frame_average: auto: the neighbour weights tried (and 0, off)
-  sweeps_candidates: [10, 2] # temporal.sweeps: auto: the sweeps per round tried; the first is kept unless another beats it by more than the standard error
+  sweeps_candidates: [2, 10] # temporal.sweeps: auto: the sweeps per round tried; the first (the fewest: the least fitted, the cheapest)
+                             # is kept unless another beats it by more than the standard error
   consistency_candidates: [0.001]  # temporal.consistency_weight: auto: the weights tried against 0 (the term off), at the sweeps chosen with it off
   holdout_by_frame: false    # the rounds' and average's choice: true holds back other tiles in each frame (overstates the 4-D solve's gain: docs/reconstruction.md)
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
@@ -75,7 +76,7 @@ temporal:                    # the 4-D solve over all frames: alternating u-step
   method: tomofluid          # tomofluid (PSART-TV + density consistency) | warp_and_project (the Zang et al. baseline: SART + warped neighbours)
   outer_iterations: auto     # u-step + x-step rounds at most; auto: chosen by held-back pixels up to weight_choice.max_rounds (0 switches the 4-D solve off)
   sweeps: auto               # x-step iterations per frame and round; auto: chosen with the rounds by held-back pixels from
-                             # weight_choice.sweeps_candidates (perspective rig, 10^3 photo-electrons: 2, +0.49 dB; noise-free: 10)
+                             # weight_choice.sweeps_candidates (photon-limited: 2; noise-free and dense smoke: 10, beyond 2.5 standard errors)
   consistency_weight: 0.001  # delta: L1 pull toward the neighbours warped by the flow, fraction of the density scale (0: off);
                              # auto: chosen with the rounds by held-back pixels from 0 and weight_choice.consistency_candidates, on only
                              # where it beats 0 by more than the standard error (on the family -0.08 to +0.01 dB from this fixed 0.001: docs/reconstruction.md)

@@ -688,7 +688,7 @@ TEST(TemporalChoice, SweepsPerRoundAreChosenNearTheOracle) {
   temporal.sweeps_auto = true;
   WeightChoiceOptions options;
   options.max_rounds = 2;
-  options.sweeps_candidates = {10, 2};
+  options.sweeps_candidates = {2, 10};  // balanced's
   for (double noise : {0.0, 0.3}) {
     SCOPED_TRACE(noise);
     const MovingBallBox s(noise);
@@ -696,12 +696,12 @@ TEST(TemporalChoice, SweepsPerRoundAreChosenNearTheOracle) {
     const TemporalChoice c = ChooseTemporalRounds(p, s.Frames(), o, temporal, {}, options);
     ASSERT_TRUE(c.ran) << c.reason;
     ASSERT_TRUE(c.sweeps_chosen);
-    ASSERT_EQ(c.sweeps_candidates, (std::vector<int>{10, 2}));
+    ASSERT_EQ(c.sweeps_candidates, (std::vector<int>{2, 10}));
     ASSERT_EQ(c.sweeps_scores.size(), 2u);
     ASSERT_EQ(c.sweeps_scores[0].size(), 3u);
     ASSERT_EQ(c.sweeps_scores[1].size(), 3u);
     EXPECT_EQ(c.sweeps_scores[0][0], c.sweeps_scores[1][0]);
-    const std::size_t i = c.chosen_sweeps == 10 ? 0 : 1;
+    const std::size_t i = c.chosen_sweeps == 2 ? 0 : 1;
     ASSERT_EQ(c.sweeps_candidates[i], c.chosen_sweeps);
     EXPECT_EQ(c.scores, c.sweeps_scores[i]);
     EXPECT_EQ(c.chosen_rounds, int(std::min_element(c.scores.begin(), c.scores.end()) -
@@ -956,7 +956,7 @@ TEST(TemporalChoice, ReportYamlHoldsTheChosenRounds) {
     // count's where that term stays off; another count than the reference only beyond the
     // standard error.
     const std::vector<int> counts = c["sweeps_candidates"].as<std::vector<int>>();
-    ASSERT_EQ(counts, (std::vector<int>{10, 2}));
+    ASSERT_EQ(counts, (std::vector<int>{2, 10}));
     ASSERT_EQ(c["sweeps_scores"].size(), counts.size());
     const int sweeps = c["chosen_sweeps"].as<int>();
     const std::size_t i =

@@ -82,8 +82,9 @@ struct WeightChoiceOptions {
   std::vector<double> average_candidates = {0.25, 0.5, 1.0};
   // temporal.sweeps auto: the x-step sweeps per round tried, each in [1, 10000], the first the
   // reference (and the count when nothing is chosen): another is kept only where its best state
-  // beats the reference's by more than the standard error of the paired difference.
-  std::vector<int> sweeps_candidates = {10, 2};
+  // beats the reference's by more than the standard error of the paired difference. The fewest
+  // first, as the one-standard-error rule takes the simpler model: the less fitted one.
+  std::vector<int> sweeps_candidates = {2, 10};
   // temporal.consistency_weight auto: the density-consistency weights delta tried (each in
   // (0, 1e6]) against 0, the term off, each with the rounds, average and sweeps chosen as above.
   std::vector<double> consistency_candidates = {0.001};
