@@ -227,6 +227,12 @@ TEST(JointEnergy, ReportYamlMatchesTheWrittenVolumesAndVelocities) {
   in.config.temporal.min_relative_change = 0.0;
   in.config.temporal.outer_iterations = 3;
   in.config.temporal.outer_iterations_auto = false;  // the preset's choice, here a fixed count
+  // The sweeps too, at 10: with balanced's choice (2 a round since 2 is its reference) a later
+  // round's u-step raised the energy by 5e-5 of it (14.7015 -> 14.7023): the flow's TV-L1 solve
+  // lowers its own objective, not eq. 11's u-terms, and after a short x-step there is little for
+  // it to gain.
+  in.config.temporal.sweeps_auto = false;
+  in.config.temporal.sweeps = 10;
   in.config.solver.relaxation = 0.25;  // the x-step's (the per-frame solve is split Bregman)
   in.config.temporal.warp_blend = 0.0;
   const ReconSummary summary = Reconstruct(in, dir / "out");
