@@ -629,6 +629,24 @@ StatePick PickState(const ScoreTable& t, const std::vector<int64_t>& keys, bool 
   return p;
 }
 
+// Of states picked on their tables, the first the reference: the index of least score, kept only
+// where that state beats the reference's by more than the standard error of the paired
+// difference (else 0). *gain and *se are that difference and its standard error (left as they
+// were when the reference scored least).
+std::size_t BeyondTheReference(const std::vector<const ScoreTable*>& tables,
+                               const std::vector<StatePick>& picks,
+                               const std::vector<int64_t>& keys, double* gain, double* se) {
+  std::size_t best = 0;
+  for (std::size_t i = 1; i < picks.size(); ++i)
+    if (picks[i].score < picks[best].score) best = i;
+  if (best == 0) return 0;
+  const StatePick& a = picks.front();
+  const StatePick& b = picks[best];
+  *gain = a.score - b.score;
+  *se = PairedStandardError(tables.front()->terms[a.k][a.j], tables[best]->terms[b.k][b.j], keys);
+  return BeyondItsError(*gain, *se, a.score) ? best : 0;
+}
+
 }  // namespace
 
 TemporalChoice ChooseTemporalRounds(const Projector& projector,
@@ -764,55 +782,38 @@ TemporalChoice ChooseTemporalRounds(const Projector& projector,
   // Each count's state (rounds, average), then the count: another than the reference only where
   // its state beats the reference's by more than the standard error of the difference.
   std::vector<StatePick> picks;
-  for (const ScoreTable& table : tables)
+  std::vector<const ScoreTable*> counts;
+  for (const ScoreTable& table : tables) {
     picks.push_back(PickState(table, keys, temporal.outer_iterations_auto));
-  std::size_t best_i = 0;
-  for (std::size_t i = 1; i < tables.size(); ++i)
-    if (picks[i].score < picks[best_i].score) best_i = i;
-  if (best_i > 0) {
-    const StatePick& a = picks.front();
-    const StatePick& b = picks[best_i];
-    choice.sweeps_gain = a.score - b.score;
-    choice.sweeps_gain_se =
-        PairedStandardError(tables.front().terms[a.k][a.j], tables[best_i].terms[b.k][b.j], keys);
-    if (!BeyondItsError(choice.sweeps_gain, choice.sweeps_gain_se, a.score)) best_i = 0;
+    counts.push_back(&table);
   }
+  const std::size_t best_i =
+      BeyondTheReference(counts, picks, keys, &choice.sweeps_gain, &choice.sweeps_gain_se);
   for (const ScoreTable& table : tables) {
     choice.sweeps_scores.emplace_back();
     for (const std::vector<double>& row : table.scores)
       choice.sweeps_scores.back().push_back(row[0]);
   }
   choice.chosen_sweeps = choice.sweeps_candidates[best_i];
-  // Then each consistency weight above 0 at that count, its state picked as above: the least
-  // score, kept only where it beats the term off by more than the standard error.
-  const StatePick off = picks[best_i];
-  StatePick pick = off;
-  const ScoreTable* chosen_table = &tables[best_i];
-  std::vector<ScoreTable> weighted;  // per weight above 0 (reserved: chosen_table points in)
-  weighted.reserve(choice.consistency_candidates.size());
-  std::size_t best_j = 0;
-  choice.consistency_scores = {off.score};
+  // Then each consistency weight above 0 at that count, its state picked as above, against the
+  // term off (the count's state) by the same rule.
+  std::vector<ScoreTable> weighted;  // per weight above 0
   for (std::size_t j = 1; j < choice.consistency_candidates.size(); ++j) {
     weighted.push_back(rounds_of(choice.chosen_sweeps, choice.consistency_candidates[j]));
     if (!finite(weighted.back())) return done(not_finite);
-    const StatePick p = PickState(weighted.back(), keys, temporal.outer_iterations_auto);
-    choice.consistency_scores.push_back(p.score);
-    if (p.score < pick.score) {
-      pick = p;
-      chosen_table = &weighted.back();
-      best_j = j;
-    }
   }
-  if (best_j > 0) {
-    choice.consistency_gain = off.score - pick.score;
-    choice.consistency_gain_se = PairedStandardError(
-        tables[best_i].terms[off.k][off.j], chosen_table->terms[pick.k][pick.j], keys);
-    if (!BeyondItsError(choice.consistency_gain, choice.consistency_gain_se, off.score)) {
-      best_j = 0;
-      pick = off;
-      chosen_table = &tables[best_i];
-    }
+  std::vector<const ScoreTable*> by_weight = {&tables[best_i]};
+  std::vector<StatePick> weight_picks = {picks[best_i]};
+  for (const ScoreTable& table : weighted) {
+    by_weight.push_back(&table);
+    weight_picks.push_back(PickState(table, keys, temporal.outer_iterations_auto));
   }
+  for (const StatePick& p : weight_picks) choice.consistency_scores.push_back(p.score);
+  const std::size_t best_j = BeyondTheReference(by_weight, weight_picks, keys,
+                                                &choice.consistency_gain,
+                                                &choice.consistency_gain_se);
+  const ScoreTable* chosen_table = by_weight[best_j];
+  const StatePick& pick = weight_picks[best_j];
   choice.chosen_consistency = choice.consistency_candidates[best_j];
   choice.average_scores = chosen_table->scores;
   for (const std::vector<double>& row : chosen_table->scores) choice.scores.push_back(row[0]);
