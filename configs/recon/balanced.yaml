@@ -28,7 +28,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   holdout_fraction: 0.1      # of each captured view's pixels whose rays meet the hull: held back, the candidates scored by their residual there
   block_px: 4                # held back in tiles of this many pixels per side (1: lone pixels, which their fitted neighbours predict whatever the prior)
   frames: 3                  # frames solved per candidate, spread evenly over the run (all of a shorter run; 1: the middle one); the rounds: this many consecutive (>= 2) at the middle
-  refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more; not beyond weight_within_noise)
+  refine: true               # then one grid step past an edge winner and the geometric midpoints beside the winner (at most 3 solves more; not beyond weight_within_noise at or below the fallback)
   max_iterations: 30         # solver.iterations: auto: the count is chosen in [1, this] (0: solver.iterations' number)
   max_rounds: 2              # temporal.outer_iterations: auto: the rounds are chosen in [0, this] (0 rounds: the 4-D solve off; 0 here: outer_iterations' number)
   average_candidates: [0.25, 0.5, 1.0]  # temporal.frame_average: auto: the neighbour weights tried (and 0, off)
@@ -40,6 +40,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
   weight_within_noise: 4.0   # solver.tv_weight: auto: the weight of least held-back score only where that score is within this factor
                              # of the noise floor (else solver.tv_weight's number; 0: always the least score)
+  larger_beyond_noise: true  # beyond weight_within_noise, a least-score weight larger than solver.tv_weight's number is still taken
+                             # where it beats that number beyond the standard error (the model's error there favours smaller weights)
   one_standard_error: false  # solver.tv_weight: auto: true takes the largest weight within one standard error of the least score
 projector:
   step_voxels: 1.0           # ray sampling step, voxels

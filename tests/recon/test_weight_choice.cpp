@@ -195,6 +195,43 @@ TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
   EXPECT_EQ(ScorePerPixel(far), kept.score / double(far.held_out_total));
 }
 
+// weight_choice.larger_beyond_noise: beyond the noise, a winner larger than the fallback is the
+// data's lower bound on the weight (the model's error favours smaller ones), so it is taken where
+// it beats the fallback beyond the standard error; off, the fallback is kept as before.
+TEST(WeightChoice, BeyondTheNoiseALargerWinnerIsTaken) {
+  const BallBox s(0.05);
+  const Projector p(s.grid, s.cameras, {});
+  const std::vector<WeightChoiceFrame> frames = {{&s.images, nullptr, &s.hull, 3, 0}};
+  SolverOptions o = Balanced();
+  o.tv_weight = 0.0001;  // the fallback, below the grid: every candidate is larger
+  auto choose = [&](bool larger) {
+    WeightChoiceOptions w;
+    w.weight_within_noise = 1e-3;  // every score is beyond it
+    w.larger_beyond_noise = larger;
+    return ChooseSolveSettings(p, frames, o, w, true, true);
+  };
+  const WeightChoice on = choose(true), off = choose(false);
+  ASSERT_TRUE(on.ran) << on.reason;
+  ASSERT_TRUE(off.ran) << off.reason;
+  EXPECT_TRUE(on.weight_beyond_noise);
+  EXPECT_TRUE(off.weight_beyond_noise);
+  EXPECT_FALSE(off.larger_than_fallback);
+  EXPECT_DOUBLE_EQ(off.chosen, o.tv_weight);
+  // 0.0001 under-regularises the noisy views clearly: the least score beats it beyond its error.
+  ASSERT_TRUE(on.larger_than_fallback)
+      << "gain " << on.over_fallback_gain << " se " << on.over_fallback_gain_se;
+  EXPECT_GT(on.over_fallback_gain, on.over_fallback_gain_se);
+  EXPECT_DOUBLE_EQ(on.chosen, MinScoreWeight(on));
+  EXPECT_GT(on.chosen, o.tv_weight);
+  // The refinement ran (a winner above the fallback can move), and the fallback was solved too.
+  EXPECT_GT(on.candidates.size(), WeightChoiceOptions{}.candidates.size() + 1);
+  EXPECT_EQ(off.candidates.size(), WeightChoiceOptions{}.candidates.size() + 1);
+  const auto fallback = std::find_if(on.candidates.begin(), on.candidates.end(),
+                                     [&](const WeightCandidate& c) { return c.weight == o.tv_weight; });
+  ASSERT_NE(fallback, on.candidates.end());
+  EXPECT_NEAR(fallback->excess, on.over_fallback_gain, 1e-9 * fallback->score);
+}
+
 // weight_choice.one_standard_error: the largest weight whose held-back score the paired tiles
 // cannot tell from the least. Every candidate's excess over the least and its standard error are
 // recorded; the chosen weight is within its error, every larger one beyond it. On the default

@@ -19,6 +19,8 @@
 #   KNOBS=1            instead, the knob sweep of docs/BENCHMARKS.md: balanced with one (or a few)
 #                      keys changed, on both rigs (~25 min wall here)
 #   RECON_FRAMES=N     reconstruct the first N frames only
+#   SEED=N             the simulation's seed (default 1; another seed: the same regime, other smoke, a case
+#                      no default was tuned on)
 # Prints the occupancy of every truth frame (fraction of voxels above 5 % of that frame's peak).
 # Needs: a Release build in ./build, pip install phiflow scipy (and astra-toolbox for TABLE=1).
 set -euo pipefail
@@ -31,7 +33,7 @@ mkdir -p "$out"
 if [ ! -f "$out/phiflow/volumes.yaml" ]; then
   "$py" "$root/tools/bench/phiflow_smoke.py" "$out/phiflow" --size 48 72 48 --sim-scale 2 \
     --frames 10 --skip 45 --sources 8 --source-y 0.05 0.7 --radius 0.1 0.16 --stagger 2 \
-    --noise 2.0 --noise-scale 6 --hold --vorticity 0.4 --buoyancy 0.08 --seed 1 \
+    --noise 2.0 --noise-scale 6 --hold --vorticity 0.4 --buoyancy 0.08 --seed "${SEED:-1}" \
     2> "$out/phiflow.log" || { tail -20 "$out/phiflow.log"; exit 1; }
 fi
 for rig in "views3 0,45,90" "views2 0,90"; do

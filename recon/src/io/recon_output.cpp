@@ -227,6 +227,12 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   if (c.parameter != "solver.iterations") {
     out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
     out << YAML::Key << "weight_beyond_noise" << YAML::Value << c.weight_beyond_noise;
+    if (c.weight_beyond_noise && c.over_fallback_gain_se > 0.0) {
+      out << YAML::Key << "over_fallback_gain" << YAML::Value << c.over_fallback_gain;
+      out << YAML::Key << "over_fallback_gain_se" << YAML::Value << c.over_fallback_gain_se;
+    }
+    if (c.weight_beyond_noise)
+      out << YAML::Key << "larger_than_fallback" << YAML::Value << c.larger_than_fallback;
     out << YAML::Key << "one_se_weight" << YAML::Value << c.one_se_weight;
   }
   out << YAML::Key << "candidates" << YAML::Value << YAML::BeginSeq;

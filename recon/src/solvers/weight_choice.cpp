@@ -492,9 +492,10 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
                              });
   };
   // The gate (weight_within_noise), judged on the grid's least score: beyond the noise the
-  // fallback is kept. The refinement can only lower that score, so the judgement is the same
-  // after it, and it is not run then: it only moves a weight the gate would not take (a quarter
-  // of the choice's solves on the dense smoke).
+  // fallback is kept, unless (larger_beyond_noise) a larger weight beats it beyond its error.
+  // The refinement can only lower that score, so the judgement is the same after it, and it is
+  // not run where it could only move a weight the gate would not take (a quarter of the choice's
+  // solves on the dense smoke): beyond the noise with the grid's winner at most the fallback.
   bool beyond_noise = false;
   if (!choose_weight) {
     evaluate(solver.tv_weight);
@@ -504,7 +505,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     std::sort(grid.begin(), grid.end());
     beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
                    best().score / choice.noise_floor > options.weight_within_noise;
-    if (options.refine && !beyond_noise) {
+    const bool above_fallback = options.larger_beyond_noise && best().weight > solver.tv_weight;
+    if (options.refine && (!beyond_noise || above_fallback)) {
       // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
       // either side of the winner among all weights tried.
       const double w = best().weight;
@@ -555,17 +557,31 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   if (choose_weight && choice.noise_floor > 0.0) {
     choice.least_score_over_noise = least.score / choice.noise_floor;
     if (beyond_noise) {
-      // The held-back score is the model's error more than the noise: the fallback weight.
+      // The held-back score is the model's error more than the noise: the fallback weight. That
+      // error favours the smaller weights, so a winner larger than the fallback is the data's
+      // lower bound on the weight: it is taken where it beats the fallback beyond its error.
       choice.weight_beyond_noise = true;
       const std::size_t tried = choice.candidates.size();
       evaluate(solver.tv_weight);
       if (choice.candidates.size() > tried) measure_excess(choice.candidates.back());
+      WeightCandidate fallback;
       for (const WeightCandidate& c : choice.candidates)
-        if (std::abs(c.weight - solver.tv_weight) <= 1e-12 * solver.tv_weight) winner = c;
+        if (std::abs(c.weight - solver.tv_weight) <= 1e-12 * solver.tv_weight) fallback = c;
+      if (options.larger_beyond_noise && winner.weight > fallback.weight) {
+        const PairedGain g = PairedHeldOutGain(winner.terms, fallback.terms);
+        choice.over_fallback_gain = g.gain;
+        choice.over_fallback_gain_se = g.se;
+        choice.larger_than_fallback = BeyondItsError(g.gain, g.se, fallback.score);
+      }
+      if (!choice.larger_than_fallback) winner = fallback;
       spdlog::info("recon: solver.tv_weight auto: the least held-back residual, {:.4g}, is {:.3g} "
-                   "times the noise floor (above weight_within_noise {}): kept {}",
+                   "times the noise floor (above weight_within_noise {}): {}",
                    least.score, choice.least_score_over_noise, options.weight_within_noise,
-                   winner.weight);
+                   choice.larger_than_fallback
+                       ? fmt::format("took {:.3g}, above the fallback {:.3g} by {:.4g} (standard "
+                                     "error {:.3g})", winner.weight, fallback.weight,
+                                     choice.over_fallback_gain, choice.over_fallback_gain_se)
+                       : fmt::format("kept {}", winner.weight));
     }
   }
   choice.chosen = winner.weight;

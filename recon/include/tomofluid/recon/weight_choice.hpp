@@ -48,7 +48,7 @@ struct WeightChoiceOptions {
   int block_px = 4;
   int frames = 1;                 // frames solved per candidate, spread evenly over the run
   // The edge step and the midpoints around the winner (not where the grid's least score is
-  // beyond weight_within_noise: the fallback is kept then).
+  // beyond weight_within_noise with its weight at most the fallback's: that is kept then).
   bool refine = true;
   // solver.iterations auto: per candidate weight, the iteration of least held-back score up to
   // the first one `patience` iterations past it without a lower score (early stopping on a
@@ -66,6 +66,12 @@ struct WeightChoiceOptions {
   // not what the prior does in the directions no camera sees; solver.tv_weight's number (the
   // fallback) is then kept, with its iterations chosen. 0: always the least score.
   double weight_within_noise = 4.0;
+  // Beyond weight_within_noise, the weight of least score (or the one-standard-error weight) is
+  // still taken where it is larger than the fallback and beats it by more than the standard
+  // error: the model's error favours the smaller weights, so a larger winner is the data's lower
+  // bound on the weight (the dense smoke with two views: 0.0028 against the fallback's 0.002,
+  // where the truth wants 0.008). false: beyond the noise the fallback always.
+  bool larger_beyond_noise = true;
   // solver.tv_weight auto: the largest weight whose held-back score is within one standard error
   // of the least (the one-standard-error rule of cross-validation, as glmnet's lambda.1se: the
   // strongest prior that the held-back pixels cannot tell from the best), instead of the weight
@@ -151,9 +157,15 @@ struct WeightChoice {
   int chosen_iterations = 0;       // the fallback (solver.iterations) unless ran
   std::string reason;  // why the fallback was kept, or ""
   // With the weight chosen: the least held-back score over the noise floor, and whether it was
-  // beyond weight_within_noise, so that the fallback weight was kept (`chosen`) instead.
+  // beyond weight_within_noise, so that the fallback weight was kept (`chosen`) instead, unless
+  // larger_than_fallback below.
   double least_score_over_noise = 0.0;
   bool weight_beyond_noise = false;
+  // Beyond the noise with a winner larger than the fallback (larger_beyond_noise): its held-back
+  // gain over the fallback and that gain's standard error, and whether it was taken (gain beyond
+  // the error; `chosen` is the winner then, else the fallback).
+  double over_fallback_gain = 0.0, over_fallback_gain_se = 0.0;
+  bool larger_than_fallback = false;
   // The largest weight within one standard error of the least score (weight_choice.
   // one_standard_error chooses it; recorded either way).
   double one_se_weight = 0.0;
