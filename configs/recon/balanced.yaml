@@ -42,6 +42,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
                              # of the noise floor (else solver.tv_weight's number; 0: always the least score)
   larger_beyond_noise: true  # beyond weight_within_noise, a least-score weight larger than solver.tv_weight's number is still taken
                              # where it beats that number beyond the standard error (the model's error there favours smaller weights)
+  fallback_two_views: 0.008  # with two captured views the fallback is this instead of solver.tv_weight's number (0: that number):
+                             # the fewer the views, the more the prior must fill (dense smoke, two views: the truth's best was 0.008-0.016)
   one_standard_error: false  # solver.tv_weight: auto: true takes the largest weight within one standard error of the least score
 projector:
   step_voxels: 1.0           # ray sampling step, voxels

@@ -226,6 +226,7 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
     out << YAML::Key << "training_noise" << YAML::Value << c.training_noise;
   if (c.parameter != "solver.iterations") {
     out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
+    out << YAML::Key << "fallback_weight" << YAML::Value << c.fallback_weight;
     out << YAML::Key << "weight_beyond_noise" << YAML::Value << c.weight_beyond_noise;
     if (c.weight_beyond_noise && c.over_fallback_gain_se > 0.0) {
       out << YAML::Key << "over_fallback_gain" << YAML::Value << c.over_fallback_gain;

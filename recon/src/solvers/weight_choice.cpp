@@ -45,6 +45,9 @@ std::string WeightChoiceOptions::Check() const {
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
+  if (!(fallback_two_views >= 0.0 && fallback_two_views <= 1e6))
+    return fmt::format("weight_choice.fallback_two_views = {}, expected in [0, 1e6]",
+                       fallback_two_views);
   if (!(weight_within_noise >= 0.0 && weight_within_noise <= 1e6))
     return fmt::format("weight_choice.weight_within_noise = {}, expected in [0, 1e6]",
                        weight_within_noise);
@@ -378,7 +381,17 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t0 = std::chrono::steady_clock::now();
   WeightChoice choice;
-  choice.chosen = solver.tv_weight;
+  // The weight kept where the choice cannot take one: solver.tv_weight's number, or with two
+  // captured views weight_choice.fallback_two_views.
+  const int captured_views = frames.empty() ? 0
+                             : frames.front().captured_views > 0 ? frames.front().captured_views
+                                                                 : projector.num_views();
+  const double fallback_weight =
+      choose_weight && captured_views == 2 && options.fallback_two_views > 0.0
+          ? options.fallback_two_views
+          : solver.tv_weight;
+  choice.fallback_weight = fallback_weight;
+  choice.chosen = fallback_weight;
   // The iterations' bound (and the fallback of a TV solve): weight_choice.max_iterations, or
   // solver.iterations' number.
   const bool tv = solver.method == SolverMethod::kPsartTv ||
@@ -505,7 +518,7 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     std::sort(grid.begin(), grid.end());
     beyond_noise = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
                    best().score / choice.noise_floor > options.weight_within_noise;
-    const bool above_fallback = options.larger_beyond_noise && best().weight > solver.tv_weight;
+    const bool above_fallback = options.larger_beyond_noise && best().weight > fallback_weight;
     if (options.refine && (!beyond_noise || above_fallback)) {
       // Past an edge winner one more step of the grid's ratio, then the geometric midpoints on
       // either side of the winner among all weights tried.
@@ -562,11 +575,11 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
       // lower bound on the weight: it is taken where it beats the fallback beyond its error.
       choice.weight_beyond_noise = true;
       const std::size_t tried = choice.candidates.size();
-      evaluate(solver.tv_weight);
+      evaluate(fallback_weight);
       if (choice.candidates.size() > tried) measure_excess(choice.candidates.back());
       WeightCandidate fallback;
       for (const WeightCandidate& c : choice.candidates)
-        if (std::abs(c.weight - solver.tv_weight) <= 1e-12 * solver.tv_weight) fallback = c;
+        if (std::abs(c.weight - fallback_weight) <= 1e-12 * fallback_weight) fallback = c;
       if (options.larger_beyond_noise && winner.weight > fallback.weight) {
         const PairedGain g = PairedHeldOutGain(winner.terms, fallback.terms);
         choice.over_fallback_gain = g.gain;
