@@ -223,7 +223,7 @@ TEST(WeightChoice, TwoViewsFallBackToTheirOwnWeight) {
   }
   // Nothing to choose on (all-zero images): the two-view fallback all the same.
   BallBox dark = two;
-  for (cv::Mat& im : dark.images) im.setTo(0.0f);
+  for (cv::Mat& im : dark.images) im = cv::Mat::zeros(im.size(), im.type());  // not two's pixels
   w = WeightChoiceOptions{};
   const WeightChoice none = dark.Choose(Projector(dark.grid, dark.cameras, {}), o, w);
   EXPECT_FALSE(none.ran);

@@ -2,7 +2,7 @@
 """A ball on the ring axis, rising one voxel a frame: a truth folder for `tomofluid synth
 --truth-from` (volumes.yaml and density/frame_N.npy, extinction per metre). Every view of a
 0/45/90 ring sees the same image, so views interpolated between them are exact: the scene where
-the novel-view term helps (docs/reconstruction.md, "Novel views: not chosen by data").
+the novel-view term helps (docs/reconstruction.md, "Novel views: not chosen by the data").
 
 Usage: tools/bench/ball_truth.py OUT [--size 32] [--frames 4] [--radius 9]
 """

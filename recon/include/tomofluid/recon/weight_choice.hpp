@@ -69,8 +69,8 @@ struct WeightChoiceOptions {
   // Beyond weight_within_noise, the weight of least score (or the one-standard-error weight) is
   // still taken where it is larger than the fallback and beats it by more than the standard
   // error: the model's error favours the smaller weights, so a larger winner is the data's lower
-  // bound on the weight (the dense smoke with two views: 0.0028 against the fallback's 0.002,
-  // where the truth wants 0.008). false: beyond the noise the fallback always.
+  // bound on the weight (a remade dense recording with two views: 0.0028 against the fallback
+  // 0.002, where the truth wanted 0.008). false: beyond the noise the fallback always.
   bool larger_beyond_noise = true;
   // The fallback weight (kept beyond weight_within_noise, or where nothing is chosen) of a rig
   // with two captured views, instead of solver.tv_weight's number (0: that number). The fewer
