@@ -14,7 +14,7 @@ solver:
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: auto            # chosen by held-back pixels where their score is near the noise (weight_choice.weight_within_noise); else 0.002
-                             # (two views: 0.008, weight_choice.fallback_two_views), or a larger weight that beats it there beyond the
+                             # (two cameras: 0.008, solver.tv_weight_two_views), or a larger weight that beats it there beyond the
                              # standard error (weight_choice.larger_beyond_noise)
 weight_choice:
   max_rounds: 3              # temporal.outer_iterations: auto chooses 0 to 3 rounds

@@ -8,6 +8,7 @@
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
 
 #include "intensity_recording.hpp"
 #include "test_helpers.hpp"
@@ -127,6 +128,16 @@ void WriteUniformIntensityRecording(const calib::Rig& rig, const std::string& di
     }
 }
 
+// The TV weight a run solved with, from its report.yaml.
+double RunTvWeight(const std::string& out_dir) {
+  return YAML::LoadFile(out_dir + "/report.yaml")["config"]["solver"]["tv_weight"].as<double>();
+}
+
+// balanced's configs as a run reads them.
+ReconConfig Balanced() {
+  return ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
+}
+
 TEST(MethodExtremes, TwoViews) {
   const testing::TempDir dir("tomofluid-method-two-views");
   const std::string synth = SmallPlume(dir, "synth", {0.0, 90.0});
@@ -134,6 +145,11 @@ TEST(MethodExtremes, TwoViews) {
   const Written w =
       RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out", {}, &summary);
   ExpectFiniteAndNonNegative(w, "two views");
+  // Two cameras solve with solver.tv_weight_two_views (three keep tv_weight: the next test).
+  const ReconConfig preset = Balanced();
+  ASSERT_GT(preset.solver.tv_weight_two_views, 0.0);
+  ASSERT_NE(preset.solver.tv_weight_two_views, preset.solver.tv_weight);
+  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), preset.solver.tv_weight_two_views);
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
   // Not merely non-zero: each frame has the truth's mass (measured within 0.3 %).
@@ -164,6 +180,7 @@ TEST(MethodExtremes, ZeroSaturatedAndDarkImages) {
     const Written w =
         RunFullMethod(synth + "/rig.yaml", dir / (c.name + "-rec"), dir / c.name, levels);
     ExpectFiniteAndNonNegative(w, c.name);
+    EXPECT_DOUBLE_EQ(RunTvWeight(dir / c.name), Balanced().solver.tv_weight) << "three cameras";
     if (c.zero) {
       for (const Volume& v : w.density) EXPECT_EQ(MaxOf(v.data), 0.0f) << c.name;
       for (const VectorVolume& u : w.velocity) EXPECT_EQ(MaxOf(u.data), 0.0f) << c.name;

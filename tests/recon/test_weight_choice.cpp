@@ -6,7 +6,6 @@
 #include <random>
 #include <set>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include <fmt/format.h>
@@ -60,12 +59,10 @@ void AddNoise(double noise, std::mt19937* rng, cv::Mat* image) {
 struct BallBox {
   Grid grid = Grid::Centred(32, 32, 32, 0.002);
   Volume truth;
-  std::vector<calib::CameraModel> cameras;
+  std::vector<calib::CameraModel> cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
   std::vector<cv::Mat> images;
   std::vector<uint8_t> hull;
-  explicit BallBox(double noise, bool clean_hull = false,
-                   const std::vector<double>& angles_deg = {0, 45, 90})
-      : cameras(OrthographicRing(grid, angles_deg, 1.0, true)) {
+  explicit BallBox(double noise, bool clean_hull = false) {
     const Volume ball = BallPhantom(grid, Eigen::Vector3d(0.004, 0.002, -0.006), 0.018, 50.0);
     const Volume box = BoxPhantom(grid, Eigen::Vector3d(-0.02, -0.025, -0.01),
                                   Eigen::Vector3d(0.0, -0.005, 0.012), 30.0);
@@ -83,7 +80,7 @@ struct BallBox {
   }
   WeightChoice Choose(const Projector& p, const SolverOptions& o = Balanced(),
                       const WeightChoiceOptions& w = {}) const {
-    return ChooseTvWeight(p, {{&images, nullptr, &hull, int(cameras.size()), 0}}, o, w);
+    return ChooseTvWeight(p, {{&images, nullptr, &hull, 3, 0}}, o, w);
   }
 };
 
@@ -196,38 +193,6 @@ TEST(WeightChoice, FarAboveTheNoiseTheFallbackWeightIsKept) {
   EXPECT_DOUBLE_EQ(kept.weight, o.tv_weight);
   EXPECT_EQ(far.chosen_iterations, kept.iterations);
   EXPECT_EQ(ScorePerPixel(far), kept.score / double(far.held_out_total));
-}
-
-// weight_choice.fallback_two_views: a rig of two captured views falls back (beyond the noise gate,
-// or where nothing can be chosen) to that weight instead of solver.tv_weight's number; three
-// views keep the number, and 0 gives two views the number too.
-TEST(WeightChoice, TwoViewsFallBackToTheirOwnWeight) {
-  const BallBox two(0.05, false, {0, 90}), three(0.05);
-  SolverOptions o = Balanced();
-  WeightChoiceOptions w;
-  w.weight_within_noise = 1e-3;  // every score is beyond it
-  w.larger_beyond_noise = false;
-  const double own = WeightChoiceOptions{}.fallback_two_views;
-  ASSERT_GT(own, 0.0);
-  ASSERT_NE(own, o.tv_weight);
-  for (const auto& [box, expected, fallback] :
-       {std::tuple{&two, own, own}, std::tuple{&three, o.tv_weight, own},
-        std::tuple{&two, o.tv_weight, 0.0}}) {
-    w.fallback_two_views = fallback;
-    const Projector p(box->grid, box->cameras, {});
-    const WeightChoice c = box->Choose(p, o, w);
-    ASSERT_TRUE(c.ran) << c.reason;
-    EXPECT_TRUE(c.weight_beyond_noise);
-    EXPECT_DOUBLE_EQ(c.fallback_weight, expected) << box->cameras.size() << " views";
-    EXPECT_DOUBLE_EQ(c.chosen, expected) << box->cameras.size() << " views";
-  }
-  // Nothing to choose on (all-zero images): the two-view fallback all the same.
-  BallBox dark = two;
-  for (cv::Mat& im : dark.images) im = cv::Mat::zeros(im.size(), im.type());  // not two's pixels
-  w = WeightChoiceOptions{};
-  const WeightChoice none = dark.Choose(Projector(dark.grid, dark.cameras, {}), o, w);
-  EXPECT_FALSE(none.ran);
-  EXPECT_DOUBLE_EQ(none.chosen, own);
 }
 
 // weight_choice.larger_beyond_noise: beyond the noise, a winner larger than the fallback is the

@@ -115,6 +115,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("nonnegative", c.solver.nonnegative);
   v.Key("plane_by_plane", c.solver.plane_by_plane);
   v.Key("tv_weight", OrAuto(c.solver.tv_weight, c.solver.tv_weight_auto));
+  v.Key("tv_weight_two_views", c.solver.tv_weight_two_views);
   v.Key("tv_softness", c.solver.tv_softness);
   v.Key("bregman_penalty", c.solver.bregman_penalty);
   v.Key("bregman_cg_iterations", c.solver.bregman_cg_iterations);
@@ -130,7 +131,6 @@ void VisitConfig(C& c, V& v) {
   v.Key("stop_within_noise", c.weight_choice.stop_within_noise);
   v.Key("weight_within_noise", c.weight_choice.weight_within_noise);
   v.Key("larger_beyond_noise", c.weight_choice.larger_beyond_noise);
-  v.Key("fallback_two_views", c.weight_choice.fallback_two_views);
   v.Key("one_standard_error", c.weight_choice.one_standard_error);
   v.Key("max_iterations", c.weight_choice.max_iterations);
   v.Key("max_rounds", c.weight_choice.max_rounds);

@@ -383,6 +383,12 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   // windows' halo, the memory plan).
   if (in.config.temporal.outer_iterations_auto && in.config.weight_choice.max_rounds > 0)
     in.config.temporal.outer_iterations = in.config.weight_choice.max_rounds;
+  // Two cameras: the TV weight of their own (with tv_weight auto, the fallback), in the per-frame
+  // solves and the 4-D solve's x-step alike.
+  const bool two_view_weight = in.rig.cameras.size() == 2 &&
+                               in.config.solver.tv_weight_two_views > 0.0 &&
+                               in.config.solver.tv_weight != in.config.solver.tv_weight_two_views;
+  if (two_view_weight) in.config.solver.tv_weight = in.config.solver.tv_weight_two_views;
   const Ranks& ranks = StartRanks();
   const bool first_rank = ranks.rank == 0;
   const ReconConfig& cfg = in.config;
@@ -409,6 +415,9 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   spdlog::info("recon: {} frame(s), {} camera(s), grid {}x{}x{} at {} mm{}", frames.size(),
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3,
                ranks.size > 1 ? fmt::format(", rank {} of {}", ranks.rank, ranks.size) : "");
+  if (two_view_weight)
+    spdlog::info("recon: two cameras: solver.tv_weight {}{} (solver.tv_weight_two_views)",
+                 cfg.solver.tv_weight, cfg.solver.tv_weight_auto ? " where none is chosen" : "");
   RunSwitches on = DecideSwitches(cfg, frames.size());
   // The first rank creates the folder (or refuses an earlier run, or replaces it); the others
   // read its records once it did, and all have read them before any rank records a window.

@@ -145,7 +145,8 @@ SplitBregmanTvOptions SolverOptions::SplitBregmanTv() const {
 
 std::string SolverOptions::Check() const {
   // SIRT's options are SART's; PSART-TV and split Bregman add theirs.
-  return FirstOf({Sart().Check(), PsartTv().Check(), SplitBregmanTv().Check()});
+  return FirstOf({Sart().Check(), PsartTv().Check(), SplitBregmanTv().Check(),
+                  CheckTvWeight("SolverOptions (tv_weight_two_views)", tv_weight_two_views)});
 }
 
 namespace {

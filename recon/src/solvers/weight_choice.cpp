@@ -45,9 +45,6 @@ std::string WeightChoiceOptions::Check() const {
   if (!(stop_within_noise >= 0.0 && stop_within_noise <= 1e6))
     return fmt::format("weight_choice.stop_within_noise = {}, expected in [0, 1e6]",
                        stop_within_noise);
-  if (!(fallback_two_views >= 0.0 && fallback_two_views <= 1e6))
-    return fmt::format("weight_choice.fallback_two_views = {}, expected in [0, 1e6]",
-                       fallback_two_views);
   if (!(weight_within_noise >= 0.0 && weight_within_noise <= 1e6))
     return fmt::format("weight_choice.weight_within_noise = {}, expected in [0, 1e6]",
                        weight_within_noise);
@@ -381,15 +378,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   const auto t0 = std::chrono::steady_clock::now();
   WeightChoice choice;
-  // The weight kept where the choice cannot take one: solver.tv_weight's number, or with two
-  // captured views weight_choice.fallback_two_views.
-  const int captured_views = frames.empty() ? 0
-                             : frames.front().captured_views > 0 ? frames.front().captured_views
-                                                                 : projector.num_views();
-  const double fallback_weight =
-      choose_weight && captured_views == 2 && options.fallback_two_views > 0.0
-          ? options.fallback_two_views
-          : solver.tv_weight;
+  // The weight kept where the choice cannot take one.
+  const double fallback_weight = solver.tv_weight;
   choice.fallback_weight = fallback_weight;
   choice.chosen = fallback_weight;
   // The iterations' bound (and the fallback of a TV solve): weight_choice.max_iterations, or

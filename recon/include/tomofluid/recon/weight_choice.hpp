@@ -72,12 +72,6 @@ struct WeightChoiceOptions {
   // bound on the weight (a remade dense recording with two views: 0.0028 against the fallback
   // 0.002, where the truth wanted 0.008). false: beyond the noise the fallback always.
   bool larger_beyond_noise = true;
-  // The fallback weight (kept beyond weight_within_noise, or where nothing is chosen) of a rig
-  // with two captured views, instead of solver.tv_weight's number (0: that number). The fewer
-  // the views, the more of the volume the prior must fill: on the dense smoke with two views the
-  // truth's best weight was 4x or more the three-view one on both simulations measured, where
-  // the held-back tiles, blind to the directions no camera sees, kept 0.002 (docs/BENCHMARKS.md).
-  double fallback_two_views = 0.008;
   // solver.tv_weight auto: the largest weight whose held-back score is within one standard error
   // of the least (the one-standard-error rule of cross-validation, as glmnet's lambda.1se: the
   // strongest prior that the held-back pixels cannot tell from the best), instead of the weight
@@ -167,8 +161,8 @@ struct WeightChoice {
   // larger_than_fallback below.
   double least_score_over_noise = 0.0;
   bool weight_beyond_noise = false;
-  // The weight kept beyond the noise or where nothing is chosen: solver.tv_weight's number, or
-  // weight_choice.fallback_two_views with two captured views.
+  // The weight kept beyond the noise or where nothing is chosen: solver.tv_weight's number (on a
+  // two-camera rig the pipeline set it to solver.tv_weight_two_views).
   double fallback_weight = 0.0;
   // Beyond the noise with a winner larger than the fallback (larger_beyond_noise): its held-back
   // gain over the fallback and that gain's standard error, and whether it was taken (gain beyond
