@@ -14,8 +14,10 @@ solver:
   relaxation: 1.0
   min_relative_change: 1.0e-5
   tv_weight: auto            # chosen by held-back pixels where their score is near the noise (weight_choice.weight_within_noise); else 0.002
-                             # (two cameras: 0.008, solver.tv_weight_two_views), or a larger weight that beats it there beyond the
-                             # standard error (weight_choice.larger_beyond_noise)
+                             # (two cameras: 0.008, below), or a larger weight that beats it there beyond the standard error
+                             # (weight_choice.larger_beyond_noise)
+  tv_weight_two_views: 0.008 # a rig of two cameras: the fallback above (the fewer the views, the more the prior must fill: dense smoke,
+                             # two views, the truth's best 0.008-0.016, where the held-back tiles keep the fallback; docs/reconstruction.md)
 weight_choice:
   max_rounds: 3              # temporal.outer_iterations: auto chooses 0 to 3 rounds
   sweeps_candidates: [15, 2] # temporal.sweeps: auto: 15 sweeps a round unless 2 beat them by more than the standard error

@@ -133,23 +133,19 @@ double RunTvWeight(const std::string& out_dir) {
   return YAML::LoadFile(out_dir + "/report.yaml")["config"]["solver"]["tv_weight"].as<double>();
 }
 
-// balanced's configs as a run reads them.
-ReconConfig Balanced() {
-  return ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) + "/configs/recon/balanced.yaml");
-}
+// A two-view TV weight unlike balanced's tv_weight (solver.tv_weight_two_views).
+constexpr double kTwoViewWeight = 0.0123;
+const std::string kTwoViewOverride = fmt::format("solver.tv_weight_two_views={}", kTwoViewWeight);
 
 TEST(MethodExtremes, TwoViews) {
   const testing::TempDir dir("tomofluid-method-two-views");
   const std::string synth = SmallPlume(dir, "synth", {0.0, 90.0});
   ReconSummary summary;
-  const Written w =
-      RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out", {}, &summary);
+  const Written w = RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out",
+                                  {kTwoViewOverride}, &summary);
   ExpectFiniteAndNonNegative(w, "two views");
   // Two cameras solve with solver.tv_weight_two_views (three keep tv_weight: the next test).
-  const ReconConfig preset = Balanced();
-  ASSERT_GT(preset.solver.tv_weight_two_views, 0.0);
-  ASSERT_NE(preset.solver.tv_weight_two_views, preset.solver.tv_weight);
-  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), preset.solver.tv_weight_two_views);
+  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), kTwoViewWeight);
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
   // Not merely non-zero: each frame has the truth's mass (measured within 0.3 %).
@@ -167,7 +163,8 @@ TEST(MethodExtremes, ZeroSaturatedAndDarkImages) {
   const testing::TempDir dir("tomofluid-method-images");
   const std::string synth = SmallPlume(dir, "synth");
   const calib::Rig rig = calib::LoadRig(synth + "/rig.yaml");
-  const std::vector<std::string> levels = {"input.dark_level=100", "input.flat_level=4000"};
+  const std::vector<std::string> levels = {"input.dark_level=100", "input.flat_level=4000",
+                                           kTwoViewOverride};
   struct Case {
     std::string name;
     std::vector<uint16_t> counts;
@@ -180,7 +177,10 @@ TEST(MethodExtremes, ZeroSaturatedAndDarkImages) {
     const Written w =
         RunFullMethod(synth + "/rig.yaml", dir / (c.name + "-rec"), dir / c.name, levels);
     ExpectFiniteAndNonNegative(w, c.name);
-    EXPECT_DOUBLE_EQ(RunTvWeight(dir / c.name), Balanced().solver.tv_weight) << "three cameras";
+    EXPECT_DOUBLE_EQ(RunTvWeight(dir / c.name),
+                     ReconConfig::Load(std::string(TOMOFLUID_SOURCE_DIR) +
+                                       "/configs/recon/balanced.yaml").solver.tv_weight)
+        << "three cameras keep tv_weight";
     if (c.zero) {
       for (const Volume& v : w.density) EXPECT_EQ(MaxOf(v.data), 0.0f) << c.name;
       for (const VectorVolume& u : w.velocity) EXPECT_EQ(MaxOf(u.data), 0.0f) << c.name;

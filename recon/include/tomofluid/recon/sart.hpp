@@ -134,7 +134,7 @@ struct SolverOptions {
   bool tv_weight_auto = false;
   // On a rig of two cameras the pipeline sets tv_weight to this (0: tv_weight as it is), and with
   // tv_weight auto it is the fallback. The fewer the views, the more of the volume the prior must
-  // fill (docs/reconstruction.md, "Two views: a weight of their own").
+  // fill (docs/reconstruction.md, "Two views: a weight of their own"; best: 0.008).
   double tv_weight_two_views = 0.0;
   double tv_softness = 0.0;
   double bregman_penalty = 0.01;
