@@ -226,8 +226,9 @@ TEST(WeightChoice, BeyondTheNoiseALargerWinnerIsTaken) {
   // The refinement ran (a winner above the fallback can move), and the fallback was solved too.
   EXPECT_GT(on.candidates.size(), WeightChoiceOptions{}.candidates.size() + 1);
   EXPECT_EQ(off.candidates.size(), WeightChoiceOptions{}.candidates.size() + 1);
-  const auto fallback = std::find_if(on.candidates.begin(), on.candidates.end(),
-                                     [&](const WeightCandidate& c) { return c.weight == o.tv_weight; });
+  const auto fallback =
+      std::find_if(on.candidates.begin(), on.candidates.end(),
+                   [&](const WeightCandidate& c) { return c.weight == o.tv_weight; });
   ASSERT_NE(fallback, on.candidates.end());
   EXPECT_NEAR(fallback->excess, on.over_fallback_gain, 1e-9 * fallback->score);
 }
