@@ -10,6 +10,7 @@ preset: balanced
 solver:
   method: split_bregman_tv   # first per-frame solve: sart (ordered by view) | sirt (simultaneous, the plain baseline)
                              # | psart_tv (SART + total variation, Chambolle-Pock) | split_bregman_tv (the same TV energy by split Bregman)
+                             # | mart (multiplicative ART, the tomographic-PIV classic; noise-free views)
   iterations: auto           # sweeps over all views at most (split_bregman_tv: Bregman iterations); auto (TV methods): chosen from the
                              # data up to weight_choice.max_iterations, early stopping by held-back pixels near the noise floor
                              # (docs/reconstruction.md, "When to stop": +1.2 dB at 300 photo-electrons, 30 on noise-free views)

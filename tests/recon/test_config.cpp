@@ -99,7 +99,7 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
 // Methods are enums in code and names only in the file: each name reads into its enum and is
 // written back as it was; a misspelt one is the reader's one-line error.
 TEST(ReconConfigSchema, MethodNamesReadAndWriteBack) {
-  for (const char* name : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
+  for (const char* name : {"sart", "sirt", "psart_tv", "split_bregman_tv", "mart"}) {
     const ReconConfig c =
         ReconConfig::FromYamlText(fmt::format("solver: {{method: {}}}\n", name), "<text>");
     EXPECT_STREQ(SolverMethodName(c.solver.method), name);
@@ -112,8 +112,8 @@ TEST(ReconConfigSchema, MethodNamesReadAndWriteBack) {
     EXPECT_EQ(c.ToYaml()["temporal"]["method"].as<std::string>(), name);
   }
   EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("solver: {method: art}\n", "<text>"); }),
-            "<text>: solver.method: found 'art' (expected sart, sirt, psart_tv or "
-            "split_bregman_tv)");
+            "<text>: solver.method: found 'art' (expected sart, sirt, psart_tv, "
+            "split_bregman_tv or mart)");
   EXPECT_EQ(ErrorOf([] { ReconConfig::FromYamlText("temporal: {method: tf}\n", "<text>"); }),
             "<text>: temporal.method: found 'tf' (expected tomofluid or warp_and_project)");
 }

@@ -233,7 +233,7 @@ TEST(PrimalDual, AViewOfWeightZeroChangesNothing) {
   const Projector with_extra(scene.grid, cameras);
   std::vector<cv::Mat> images = scene.images;
   images.push_back(cv::Mat(images[0].size(), CV_32F, cv::Scalar(10.0f)));  // far from the data
-  for (const std::string method : {"sart", "sirt", "psart_tv", "split_bregman_tv"}) {
+  for (const std::string method : {"sart", "sirt", "psart_tv", "split_bregman_tv", "mart"}) {
     const SolverOptions options = TwentyIterations(method);
     SolverOptions extra = options;
     extra.view_weights = {1.0, 1.0, 1.0, 0.0};

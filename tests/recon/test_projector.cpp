@@ -355,6 +355,9 @@ constexpr double kWellPosedPsnrDb = 35.0;
 // PSART-TV over SART on the piecewise-constant test object: measured 26.58 -> 28.8-28.9 dB for
 // tv_weight 0.003-0.01 (softness 0); the bar leaves room for platform rounding.
 constexpr double kTvMarginDb = 1.0;
+// MART over SART on two views of one Gaussian blob (Mart.TwoViewsOfOneBlobComeBackNearlyWhole):
+// measured 53.8 dB against 36.7 (40 sweeps each at relaxation 1); the bar is well below the gap.
+constexpr double kMartTwoViewMarginDb = 5.0;
 
 TEST(Sart, WellPosedSixtyViewsReaches35dB) {
   const Grid grid = TestGrid(32, 32, 32);
@@ -457,7 +460,7 @@ TEST(Sart, PlaneByPlaneMatchesWholeVolumePasses) {
   std::vector<cv::Mat> silhouettes;
   for (const cv::Mat& im : images) silhouettes.push_back(Silhouette(im, {}));
   const std::vector<uint8_t> hull = VisualHull(grid, cameras, silhouettes);
-  for (const std::string method : {"sart", "sirt"}) {
+  for (const std::string method : {"sart", "sirt", "mart"}) {
     for (const bool use_hull : {false, true}) {
       SolverOptions options;
       options.method = *ParseSolverMethod(method);
@@ -554,6 +557,54 @@ TEST(SplitBregmanTv, BeatsSartOnAPiecewiseConstantObject) {
   // little of that fit for a lower TV.
   EXPECT_LT(report.residual.back(), 0.1);
   EXPECT_LT(report.total_variation.back(), report.total_variation.front());
+}
+
+// MART's limit on two orthographic views of a plane is the product of their profiles, which is
+// a Gaussian blob itself; additive SART spreads each view's residual evenly along its rays and
+// leaves a cross. One blob off the axis, from 0 and 90 degrees, rendered finely.
+TEST(Mart, TwoViewsOfOneBlobComeBackNearlyWhole) {
+  const Grid grid = TestGrid(32, 24, 32);
+  // (the grid is centred on the world origin)
+  const Volume truth = BlobPhantom(grid, {Blob{1.0, Eigen::Vector3d(0.006, 0.001, -0.004), 0.005}});
+  const auto cameras = OrthographicRing(grid, {0, 90}, 1.0, true);
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  SolverOptions options;
+  options.iterations = 40;
+  options.relaxation = 1.0;
+  options.min_relative_change = 0.0;
+  const Volume sart = Solve(projector, images, options, nullptr, nullptr);
+  options.method = SolverMethod::kMart;
+  SolveReport report;
+  const Volume mart = Solve(projector, images, options, nullptr, &report);
+  const double sart_db = VolumePsnr(sart, truth), mart_db = VolumePsnr(mart, truth);
+  RecordProperty("sart_db", std::to_string(sart_db));
+  RecordProperty("mart_db", std::to_string(mart_db));
+  EXPECT_GE(mart_db, sart_db + kMartTwoViewMarginDb);
+  EXPECT_GE(*std::min_element(mart.data.begin(), mart.data.end()), 0.0f);
+  EXPECT_LT(report.residual.back(), 0.1 * report.residual.front());
+  // The mass is the views': a product of positive factors neither creates nor loses it.
+  double mass = 0.0, truth_mass = 0.0;
+  for (std::size_t i = 0; i < truth.data.size(); ++i)
+    mass += mart.data[i], truth_mass += truth.data[i];
+  EXPECT_NEAR(mass / truth_mass, 1.0, 0.01);
+}
+
+// A start of zeros would stay zero under MART's factors: a warm start is floored, so a voxel
+// that the start left empty can still take the data's density.
+TEST(Mart, AnEmptyWarmStartStillFillsIn) {
+  const Grid grid = TestGrid(20, 16, 20);
+  const Volume truth = BlobPhantom(grid, RandomBlobs(grid, 3, 7));
+  const auto cameras = OrthographicRing(grid, {0, 45, 90}, 1.0, true);
+  const auto images = RenderFine(grid, cameras, truth);
+  const Projector projector(grid, cameras);
+  SolverOptions options;
+  options.method = SolverMethod::kMart;
+  options.iterations = 30;
+  const Volume cold = Solve(projector, images, options, nullptr, nullptr);
+  const Volume zeros(grid);
+  const Volume warm = Solve(projector, images, options, nullptr, nullptr, &zeros);
+  EXPECT_GT(VolumePsnr(warm, truth), VolumePsnr(cold, truth) - 1.0);
 }
 
 TEST(Sart, ZeroImagesGiveZeroVolume) {

@@ -247,7 +247,7 @@ class ConfigReader {
     *field.automatic = false;
   }
   void Key(const char* key, SolverMethod& field) {
-    ReadName(key, &field, ParseSolverMethod, "sart, sirt, psart_tv or split_bregman_tv");
+    ReadName(key, &field, ParseSolverMethod, "sart, sirt, psart_tv, split_bregman_tv or mart");
   }
   void Key(const char* key, TemporalMethod& field) {
     ReadName(key, &field, ParseTemporalMethod, "tomofluid or warp_and_project");

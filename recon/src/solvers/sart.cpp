@@ -21,13 +21,15 @@ const char* SolverMethodName(SolverMethod method) {
       return "psart_tv";
     case SolverMethod::kSplitBregmanTv:
       return "split_bregman_tv";
+    case SolverMethod::kMart:
+      return "mart";
   }
   return "?";
 }
 
 std::optional<SolverMethod> ParseSolverMethod(const std::string& name) {
   for (SolverMethod m : {SolverMethod::kSart, SolverMethod::kSirt, SolverMethod::kPsartTv,
-                         SolverMethod::kSplitBregmanTv})
+                         SolverMethod::kSplitBregmanTv, SolverMethod::kMart})
     if (name == SolverMethodName(m)) return m;
   return std::nullopt;
 }
@@ -333,15 +335,38 @@ Volume FinishSolve(const Projector& projector, const std::vector<float>& x,
 
 namespace {
 
-// x <- max(x + scale * update, 0) over [0, count), clearing update for the next view.
-inline void ApplyUpdate(bool clamp, const float* scale, float* xs, float* upd, std::size_t count) {
+// The sweep's kind: SART's additive steps (clamped at 0 or not), or MART's factors.
+enum class Step { kAdd, kAddClamped, kMultiply };
+
+// SART: x <- max(x + scale * update, 0); MART: x <- x exp(scale * update) (the exponent bounded,
+// so one ray cannot take a voxel to 0 or infinity in one view). Over [0, count), clearing
+// update for the next view.
+inline void ApplyUpdate(Step step, const float* scale, float* xs, float* upd, std::size_t count) {
   for (std::size_t i = 0; i < count; ++i) {
-    float value = xs[i] + scale[i] * upd[i];
+    float value;
+    if (step == Step::kMultiply)
+      value = xs[i] * std::exp(std::clamp(scale[i] * upd[i], -20.0f, 20.0f));
+    else
+      value = xs[i] + scale[i] * upd[i];
     upd[i] = 0.0f;
-    if (clamp) value = std::max(value, 0.0f);
+    if (step == Step::kAddClamped) value = std::max(value, 0.0f);
     xs[i] = value;
   }
 }
+
+// What a ray's pixel scatters back: SART its weighted residual W (b - A x); MART the log of
+// b / A x (each at least `floor`) times the pixel's weight (W times the row sum: its noise
+// weight times its view's), 0 on rays that miss the free voxels.
+struct RayStep {
+  Step step;
+  float floor;
+  float operator()(const detail::SartSystem& sys, int v, std::size_t p, float b, float ax) const {
+    const float w = sys.inv_row[v][p];
+    if (step != Step::kMultiply) return (b - ax) * w;
+    if (!(w > 0.0f)) return 0.0f;
+    return w * sys.row_sum[v][p] * std::log(std::max(b, floor) / std::max(ax, floor));
+  }
+};
 
 // Plane by plane, pixels whose rays miss the box are in no plane; their residual is b.
 double UnseenResidual2(const Projector& projector, const detail::SartSystem& sys) {
@@ -373,7 +398,8 @@ struct SartIterate {
 // One sweep plane by plane: each plane is an independent 2-D problem, taken through every view
 // of the sweep while its unknowns, update and scales stay in cache.
 SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys,
-                       bool simultaneous, bool clamp, double unseen_res2, SartIterate* state) {
+                       bool simultaneous, const RayStep& ray, double unseen_res2,
+                       SartIterate* state) {
   const int num_views = projector.num_views();
   const std::size_t plane_size = projector.PlaneSize();
   std::vector<float>& x = state->x;
@@ -381,7 +407,7 @@ SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys
   double res2 = unseen_res2, change2 = 0.0, norm2 = 0.0;
 #pragma omp parallel reduction(+ : res2, change2, norm2)
   {
-    // Per view pixel (only the plane's pixels are used): A x, then W (b - A x) to scatter.
+    // Per view pixel (only the plane's pixels are used): A x, then what its ray scatters.
     std::vector<float> values;
 #pragma omp for schedule(dynamic, 1)
     for (int py = 1; py <= projector.grid().ny; ++py) {
@@ -392,19 +418,19 @@ SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys
       std::copy(xs, xs + plane_size, prev);
       for (int v = 0; v < num_views; ++v) {
         const float* b = sys.data[v].ptr<float>();
-        const float* w = sys.inv_row[v].data();
         const Projector::PixelList list = projector.PlanePixels(v, py);
         values.resize(std::size_t(projector.width(v)) * projector.height(v));
         projector.ForwardPlane(x.data(), v, py, values.data());
         for (const int32_t* p = list.begin; p != list.end; ++p) {
           const float diff = b[*p] - values[*p];
           res2 += double(diff) * diff;
-          values[*p] = diff * w[*p];
+          values[*p] = ray(sys, v, std::size_t(*p), b[*p], values[*p]);
         }
         projector.BackwardPlane(values.data(), v, py, update.data());
-        if (!simultaneous) ApplyUpdate(clamp, sys.step_scale[v].data() + base, xs, upd, plane_size);
+        if (!simultaneous)
+          ApplyUpdate(ray.step, sys.step_scale[v].data() + base, xs, upd, plane_size);
       }
-      if (simultaneous) ApplyUpdate(clamp, sys.step_scale[0].data() + base, xs, upd, plane_size);
+      if (simultaneous) ApplyUpdate(ray.step, sys.step_scale[0].data() + base, xs, upd, plane_size);
       for (std::size_t i = 0; i < plane_size; ++i) {
         const double d = double(xs[i]) - prev[i];
         change2 += d * d;
@@ -415,10 +441,46 @@ SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys
   return {res2, change2, norm2};
 }
 
+// MART's factors of view v into r (its size): the ray step of each pixel; returns the view's
+// squared residual.
+double MartFactors(const Projector& projector, const detail::SartSystem& sys, int v,
+                   const std::vector<float>& x, const RayStep& ray, float* r) {
+  projector.ForwardPadded(x, v, r);
+  const float* b = sys.data[v].ptr<float>();
+  const std::size_t n = sys.inv_row[v].size();
+  double view_res2 = 0.0;
+#pragma omp parallel for reduction(+ : view_res2) schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    const float diff = b[i] - r[i];
+    view_res2 += double(diff) * diff;
+    r[i] = ray(sys, v, i, b[i], r[i]);
+  }
+  return view_res2;
+}
+
+// MART's start: `initial` floored at a thousandth of the uniform density, or that density (the
+// one whose projections have the views' total over the rays that meet the free voxels), on the
+// free voxels.
+std::vector<float> MartStart(const Projector& projector, const detail::SartSystem& sys,
+                             const Volume* initial) {
+  double data = 0.0, length = 0.0;
+  for (std::size_t v = 0; v < sys.data.size(); ++v) {
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
+      if (sys.inv_row[v][i] > 0.0f) data += b[i], length += sys.row_sum[v][i];
+  }
+  const float uniform = length > 0.0 ? float(std::max(data, 0.0) / length) : 0.0f;
+  std::vector<float> x = detail::InitialPadded(projector, sys, initial);
+  for (std::size_t i = 0; i < sys.np; ++i)
+    x[i] = initial ? std::max(x[i], 1e-3f * uniform) * sys.free_padded[i]
+                   : uniform * sys.free_padded[i];
+  return x;
+}
+
 // One sweep as whole-volume passes, one per view (SART) or one for all views (SIRT).
 // residual: per view, scratch of the view's size.
 SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem& sys,
-                           bool simultaneous, bool clamp, SartIterate* state,
+                           bool simultaneous, const RayStep& ray, SartIterate* state,
                            std::vector<std::vector<float>>* residual) {
   const int num_views = projector.num_views();
   const std::size_t np = sys.np;
@@ -430,7 +492,10 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
   for (int v = 0; v < num_views; ++v) {
     (*residual)[v].resize(sys.inv_row[v].size());
     float* r = (*residual)[v].data();
-    res2 += detail::WeightedResidual(projector, sys, v, x, sys.inv_row[v].data(), r);
+    if (ray.step == Step::kMultiply)
+      res2 += MartFactors(projector, sys, v, x, ray, r);
+    else
+      res2 += detail::WeightedResidual(projector, sys, v, x, sys.inv_row[v].data(), r);
     projector.BackwardPadded(r, v, &update);  // update is all zero here
     if (simultaneous) continue;
     // One pass over the volume per view: apply the update, clear it for the next view,
@@ -440,7 +505,7 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
 #pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
     for (std::size_t i = 0; i < np; ++i) {
       if (first) x_prev[i] = x[i];
-      ApplyUpdate(clamp, scale + i, &x[i], &update[i], 1);
+      ApplyUpdate(ray.step, scale + i, &x[i], &update[i], 1);
       if (last) {
         const double d = double(x[i]) - x_prev[i];
         change2 += d * d;
@@ -452,7 +517,7 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
     const float* scale = sys.step_scale[0].data();
 #pragma omp parallel for reduction(+ : change2, norm2) schedule(static)
     for (std::size_t i = 0; i < np; ++i) {
-      ApplyUpdate(clamp, scale + i, &x[i], &update[i], 1);
+      ApplyUpdate(ray.step, scale + i, &x[i], &update[i], 1);
       const double d = double(x[i]) - x_prev[i];
       change2 += d * d;
       norm2 += double(x[i]) * x[i];
@@ -461,19 +526,20 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
   return {res2, change2, norm2};
 }
 
-// SART, or SIRT when `simultaneous`.
+// SART, or SIRT when `simultaneous`, or MART when `multiplicative` (ordered by view).
 Volume SolveAlgebraic(const Projector& full_projector, const std::vector<cv::Mat>& images,
                       const SweepOptions& options, double relaxation, bool plane_by_plane,
-                      bool simultaneous, const std::vector<uint8_t>* free_mask,
-                      SolveReport* report, const Volume* initial, const SweepCallback& on_sweep,
-                      const char* caller) {
+                      bool simultaneous, bool multiplicative,
+                      const std::vector<uint8_t>* free_mask, SolveReport* report,
+                      const Volume* initial, const SweepCallback& on_sweep, const char* caller) {
   const auto t_start = std::chrono::steady_clock::now();
   const detail::SartSystem sys = detail::BuildSartSystem(
       full_projector, images, free_mask, options, relaxation, simultaneous, caller);
   const detail::SolveProjector solve_projector(full_projector, sys, free_mask != nullptr);
   const Projector& projector = solve_projector.get();
   SartIterate state;
-  state.x = detail::InitialPadded(projector, sys, initial);
+  state.x = multiplicative ? MartStart(projector, sys, initial)
+                           : detail::InitialPadded(projector, sys, initial);
   SolveReport local;
   SolveReport& rep = report ? *report : local;
   rep = SolveReport{};
@@ -490,12 +556,21 @@ Volume SolveAlgebraic(const Projector& full_projector, const std::vector<cv::Mat
   rep.plane_by_plane = by_plane;
   const double unseen_res2 = by_plane ? UnseenResidual2(projector, sys) : 0.0;
   std::vector<std::vector<float>> residual(projector.num_views());
+  // MART's floor, from the rays that count (a view of weight 0 leaves it as it is).
+  float largest = 0.0f;
+  for (std::size_t v = 0; v < sys.data.size(); ++v) {
+    const float* b = sys.data[v].ptr<float>();
+    for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
+      if (sys.inv_row[v][i] > 0.0f) largest = std::max(largest, b[i]);
+  }
+  const RayStep ray{multiplicative         ? Step::kMultiply
+                    : options.nonnegative  ? Step::kAddClamped
+                                           : Step::kAdd,
+                    1e-6f * largest};
   for (int it = 0; it < options.iterations; ++it) {
     const SweepSums sums =
-        by_plane ? SweepByPlane(projector, sys, simultaneous, options.nonnegative, unseen_res2,
-                                &state)
-                 : SweepWholeVolume(projector, sys, simultaneous, options.nonnegative, &state,
-                                    &residual);
+        by_plane ? SweepByPlane(projector, sys, simultaneous, ray, unseen_res2, &state)
+                 : SweepWholeVolume(projector, sys, simultaneous, ray, &state, &residual);
     if (detail::RecordSweep(it, sums.res2, sums.change2, sums.norm2, sys, options, on_sweep,
                             &rep))
       break;
@@ -510,8 +585,17 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   return SolveAlgebraic(projector, images, options, options.relaxation, options.plane_by_plane,
-                        /*simultaneous=*/false, free_mask, report, initial, on_sweep,
-                        "SolveSart");
+                        /*simultaneous=*/false, /*multiplicative=*/false, free_mask, report,
+                        initial, on_sweep, "SolveSart");
+}
+
+Volume SolveMart(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SartOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
+  if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  return SolveAlgebraic(projector, images, options, options.relaxation, options.plane_by_plane,
+                        /*simultaneous=*/false, /*multiplicative=*/true, free_mask, report,
+                        initial, on_sweep, "SolveMart");
 }
 
 Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
@@ -519,8 +603,8 @@ Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
                  SolveReport* report, const Volume* initial, const SweepCallback& on_sweep) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
   return SolveAlgebraic(projector, images, options, options.relaxation, options.plane_by_plane,
-                        /*simultaneous=*/true, free_mask, report, initial, on_sweep,
-                        "SolveSirt");
+                        /*simultaneous=*/true, /*multiplicative=*/false, free_mask, report,
+                        initial, on_sweep, "SolveSirt");
 }
 
 Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
@@ -532,6 +616,8 @@ Volume Solve(const Projector& projector, const std::vector<cv::Mat>& images,
       return SolveSart(projector, images, options.Sart(), free_mask, report, initial, on_sweep);
     case SolverMethod::kSirt:
       return SolveSirt(projector, images, options.Sirt(), free_mask, report, initial, on_sweep);
+    case SolverMethod::kMart:
+      return SolveMart(projector, images, options.Sart(), free_mask, report, initial, on_sweep);
     case SolverMethod::kPsartTv:
       return SolvePsartTv(projector, images, options.PsartTv(), free_mask, report, initial,
                           on_sweep, {}, on_iterate);

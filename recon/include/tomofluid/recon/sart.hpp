@@ -4,6 +4,10 @@
 //   SART, for each view v in turn:
 //     x <- P( x + relaxation * (A_v^T W_v (b_v - A_v x)) / (A_v^T 1) ),  W_v = 1 / (A_v 1)
 //   SIRT: the same update with all views summed in one step.
+//   MART (multiplicative ART, the classic of tomographic PIV), for each view v in turn:
+//     x <- x * exp( relaxation * (A_v^T log(b_v / A_v x)) / (A_v^T 1) )
+//   from a uniform start inside the free voxels; on consistent views its limit is the volume of
+//   least cross-entropy to that start (with two views of a plane, the product of their profiles).
 // P clamps to x >= 0 (optional) and to the free voxels (the visual hull, when given); the row
 // and column sums are those of A restricted to the free voxels, so fixed voxels stay zero and
 // do not distort the normalisation.
@@ -30,9 +34,10 @@ enum class SolverMethod {
   kPsartTv,         // "psart_tv": SART with total-variation regularisation (SolvePsartTv)
   kSplitBregmanTv,  // "split_bregman_tv": Goldstein and Osher's split Bregman for the same
                     // energy, the Getreuer baseline (SolveSplitBregmanTv)
+  kMart,            // "mart": multiplicative ART, ordered by view (SolveMart)
 };
 const char* SolverMethodName(SolverMethod method);
-// "sart", "sirt", "psart_tv" or "split_bregman_tv"; nullopt for anything else.
+// "sart", "sirt", "psart_tv", "split_bregman_tv" or "mart"; nullopt for anything else.
 std::optional<SolverMethod> ParseSolverMethod(const std::string& name);
 
 // What the sweep loop of every method shares.
@@ -62,7 +67,7 @@ struct SweepOptions {
   std::string Check(const char* owner) const;
 };
 
-// SART (SolveSart) and SIRT (SolveSirt, the same options).
+// SART (SolveSart) and SIRT (SolveSirt, the same options); MART (SolveMart) takes SART's.
 struct SartOptions : SweepOptions {
   // Relaxation in (0, 2); below 1 trades speed for stability on noisy, sparse views.
   double relaxation = 0.5;
@@ -188,6 +193,17 @@ Volume SolveSart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SweepCallback& on_sweep = {});
 Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SirtOptions& options, const std::vector<uint8_t>* free_mask,
+                 SolveReport* report, const Volume* initial = nullptr,
+                 const SweepCallback& on_sweep = {});
+// MART (above): options as SART's, nonnegative moot (a product of positive factors stays
+// positive). initial: the start, floored at a thousandth of the uniform start's density inside
+// the free voxels (a zero would stay zero); nullptr = that uniform start, the density whose
+// projections have the views' total. Rays whose b or A x are at or below a millionth of the
+// largest b count at that floor, so an empty ray drives its voxels toward 0 without a log of 0.
+// Noise-free views: noisy optical depth is negative where the noise outweighs the fluid, and
+// MART fits that noise as it fits the data.
+Volume SolveMart(const Projector& projector, const std::vector<cv::Mat>& images,
+                 const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial = nullptr,
                  const SweepCallback& on_sweep = {});
 // The method options.method names, with its options cut from `options`; arguments as above.
