@@ -6,6 +6,9 @@ tools/bench/recon_protocol.sh, with the Pareto frontier (the rows that no other 
 both) drawn and listed.
 
 Usage: /usr/bin/python3 tools/bench/plot_frontier.py [--wall] OUT.png TABLE.txt [TABLE.txt ...]
+       /usr/bin/python3 tools/bench/plot_frontier.py [--wall] --panels OUT.png LABEL=TABLE.txt ...
+With --panels each table is a case of its own (one panel, one frontier each: the family of
+docs/BENCHMARKS.md); without it the tables' rows are pooled into one frontier.
 (needs matplotlib: Debian's python3-matplotlib, installed by tools/setup.sh)
 """
 import sys
@@ -34,6 +37,7 @@ def short(name):
     """A compact label: the row's overrides without their section names."""
     for long, brief in (("temporal.enabled=false", "no 4-D solve"),
                         ("novel_views.enabled=true,", ""), ("novel_views.", "novel "),
+                        (",solver.min_relative_change=0", ""),
                         ("projector.", ""), ("temporal.", ""), ("solver.", ""),
                         ("velocity.levels", "flow levels"), ("volume.voxel_size_m", "voxel"),
                         ("outer_iterations", "rounds"), ("supersample", "ss"),
@@ -51,17 +55,9 @@ def frontier(points):
     return best
 
 
-def main():
-    args = sys.argv[1:]
-    wall = "--wall" in args
-    args = [a for a in args if a != "--wall"]
-    if len(args) < 2:
-        sys.exit(__doc__)
-    points = [r for path in args[1:] for r in rows(path, wall)]
-    if not points:
-        sys.exit(f"{args[1]}: no table rows found")
+def draw(ax, points, wall, title):
+    """One case: its rows in grey, its frontier in red; returns the frontier."""
     front = frontier(points)
-    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=120)
     ax.scatter([p[2] for p in points], [p[1] for p in points], s=18, color="0.55", zorder=2)
     ax.plot([p[2] for p in front], [p[1] for p in front], "-o", color="tab:red", ms=5,
             zorder=3, label="frontier")
@@ -71,14 +67,57 @@ def main():
     ax.set_xscale("log")
     ax.set_xlabel(("wall" if wall else "CPU") + " seconds per frame (log scale)")
     ax.set_ylabel("Avg. Vol. PSNR (dB)")
-    ax.set_title("TomoFluid reconstruction: speed against accuracy")
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(args[0])
-    print(f"wrote {args[0]}; frontier (fastest first):")
+    return front
+
+
+def report(title, front, wall):
+    print(f"{title} (fastest first):")
     for name, psnr, spf in front:
         print(f"  {name:<48} {spf:9.3f} s/frame ({'wall' if wall else 'CPU'})  {psnr:.2f} dB")
+
+
+def main():
+    args = sys.argv[1:]
+    wall = "--wall" in args
+    panels = "--panels" in args
+    args = [a for a in args if a not in ("--wall", "--panels")]
+    if len(args) < 2:
+        sys.exit(__doc__)
+    if panels:
+        cases = []
+        for spec in args[1:]:
+            label, sep, path = spec.partition("=")
+            if not sep:
+                sys.exit(f"{spec}: with --panels each table is LABEL=TABLE.txt")
+            cases.append((label, rows(path, wall)))
+            if not cases[-1][1]:
+                sys.exit(f"{path}: no table rows found")
+        cols = 2 if len(cases) > 1 else 1
+        nrows = (len(cases) + cols - 1) // cols
+        fig, axes = plt.subplots(nrows, cols, figsize=(7 * cols, 4.8 * nrows), dpi=110,
+                                 squeeze=False)
+        for ax in axes.ravel()[len(cases):]:
+            ax.set_visible(False)
+        fronts = [(label, draw(ax, points, wall, label))
+                  for ax, (label, points) in zip(axes.ravel(), cases)]
+        fig.tight_layout()
+        fig.savefig(args[0])
+        print(f"wrote {args[0]}")
+        for label, front in fronts:
+            report(label, front, wall)
+        return
+    points = [r for path in args[1:] for r in rows(path, wall)]
+    if not points:
+        sys.exit(f"{args[1]}: no table rows found")
+    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=120)
+    front = draw(ax, points, wall, "TomoFluid reconstruction: speed against accuracy")
+    fig.tight_layout()
+    fig.savefig(args[0])
+    print(f"wrote {args[0]}")
+    report("frontier", front, wall)
 
 
 if __name__ == "__main__":

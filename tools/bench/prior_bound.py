@@ -6,6 +6,18 @@ convergence with one prior at a given weight, scored by `tomofluid eval` as a Ta
   tgv:W1:W0     weighted least squares + TGV2 with weights W1 (first order), W0 (second order):
                 min over v of W1 |grad x - v|_1 + W0 |E v|_1 (E the symmetrised gradient), which
                 does not penalise smooth ramps as TV does (no staircasing)
+  l2:W          weighted least squares + W/2 |grad x|^2 / d (a quadratic smoothness, Tikhonov:
+                smooth fields without TV's piecewise-constant bias; d as for W below)
+  huber:W:D     weighted least squares + W Huber_{D d}(|grad x|): quadratic below a gradient of
+                D d per voxel, TV above
+  sart:L        no prior: cyclic SART, view by view, relaxation L, x >= 0 (the baseline's
+                iteration, on this operator; noise-free views: no noise weights)
+  mart:L[:W]    multiplicative ART, view by view (block-iterative SMART: each voxel times
+                exp(L * the column-weighted mean of log(b / A x) over its rays)), from a uniform
+                start inside the hull. Its limit on consistent views is the volume of least
+                cross-entropy to that start, which is the product of the views' profiles where
+                those are two. W > 0: a TV-denoising step of weight W d before each sweep (10
+                projected dual steps, warm). Noise-free views: no noise weights.
   spline:W      x a cubic B-spline field with knots 2 voxels apart in each axis (a band limit:
                 an eighth of the unknowns), + W TV(x)
 
@@ -165,6 +177,48 @@ def project_ball(p, radius, off_diagonal_from=None):
     return p / np.maximum(1.0, np.sqrt(sq.sum(0)) / radius)
 
 
+def solve_art(a, b, hull, prior, iterations, nviews, width):
+    """Cyclic SART (additive) or MART (multiplicative) sweeps, view by view, inside the hull."""
+    kind, lam = prior[0], prior[1]
+    view = (np.arange(a.shape[0]) % (nviews * width)) // width
+    inside = hull.ravel().astype(np.float64)
+    blocks = []
+    for v in range(nviews):
+        av = a[view == v].tocsr()
+        row = np.asarray(av.sum(axis=1)).ravel()
+        col = np.asarray(av.sum(axis=0)).ravel() * inside
+        blocks.append((av, av.T.tocsr(), b[view == v],
+                       np.where(row > 0, 1 / np.maximum(row, 1e-30), 0),
+                       np.where(col > 0, 1 / np.maximum(col, 1e-30), 0), row > 0))
+    if kind == "sart":
+        x = np.zeros(a.shape[1])
+    else:  # uniform inside the hull, with the views' total: sum A x = sum b
+        x = inside * (b.sum() / max((a @ inside).sum(), 1e-30))
+    floor = 1e-6 * max(b.max(), 1e-30)
+    tv = prior[2] if len(prior) > 2 else 0.0
+    if tv > 0:
+        length = np.asarray(a.sum(axis=1)).ravel()
+        d_scale = np.max(b[length > 0] / length[length > 0])  # as solve()'s
+        shape = hull.shape
+        pdual = np.zeros((3,) + shape)
+    for _ in range(iterations):
+        if tv > 0:  # x <- argmin_y 1/2 |y - x|^2 + tv d TV(y): projected dual steps, warm
+            xs = x.reshape(shape)
+            lam_tv = tv * d_scale
+            for _k in range(10):
+                step = grad(xs / lam_tv - grad_t(pdual))
+                pdual = project_ball(pdual + step / 12.0, 1.0)
+            x = (np.maximum(xs - lam_tv * grad_t(pdual), 1e-6 * d_scale) * hull).ravel()
+        for av, av_t, bv, inv_row, inv_col, meets in blocks:
+            ax = av @ x
+            if kind == "sart":
+                x = np.maximum(x + lam * inv_col * (av_t @ (inv_row * (bv - ax))), 0.0)
+            else:
+                ratio = np.where(meets, np.log(np.maximum(bv, floor) / np.maximum(ax, floor)), 0.0)
+                x = x * np.exp(np.clip(lam * inv_col * (av_t @ ratio), -30, 30)) * inside
+    return x
+
+
 def solve(a, b, m, hull, prior, iterations, shape):
     """Chambolle-Pock on 1/2 |A x - b|^2_m + prior, x = S z >= 0 inside the hull."""
     kind, weights = prior[0], prior[1:]
@@ -208,7 +262,14 @@ def solve(a, b, m, hull, prior, iterations, shape):
     for _ in range(iterations):
         y = (y + sig_b * (bs @ zb - cb)) / (1.0 + sig_b)
         xb = (s @ zb).reshape(shape)
-        p = project_ball(p + sig_p * gam * (grad(xb) - vb), alphas[0] / gam)
+        p = p + sig_p * gam * (grad(xb) - vb)
+        if kind == "l2":  # prox of the conjugate of (a / 2 g^2) |w|^2: p / (1 + sigma g^2 / a)
+            p = p / (1.0 + sig_p * gam * gam / max(alphas[0] / d_scale, 1e-300))
+        elif kind == "huber":  # conjugate of (a / g) H_{g delta}: shrink, then the ball
+            p = project_ball(p / (1.0 + sig_p * gam * gam * weights[1] * d_scale / alphas[0]),
+                             alphas[0] / gam)
+        else:
+            p = project_ball(p, alphas[0] / gam)
         if tgv:
             q = project_ball(q + sig_q * gam * sym_grad(vb), alphas[1] / gam, off_diagonal_from=3)
         z_old, v_old = z, v
@@ -225,7 +286,8 @@ def main():
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("synth")
     ap.add_argument("out")
-    ap.add_argument("priors", nargs="+", help="tv:W | tgv:W1:W0 | spline:W")
+    ap.add_argument("priors", nargs="+",
+                    help="tv:W | tgv:W1:W0 | l2:W | huber:W:D | sart:L | mart:L[:W] | spline:W")
     ap.add_argument("--frames", type=int, nargs="+", required=True)
     ap.add_argument("--inputs", default="")
     ap.add_argument("--iterations", type=int, default=300)
@@ -274,14 +336,21 @@ def main():
     for spec in a.priors:
         parts = spec.split(":")
         prior = (parts[0],) + tuple(float(w) for w in parts[1:])
-        if parts[0] not in ("tv", "tgv", "spline") or len(prior) != (3 if parts[0] == "tgv" else 2):
-            sys.exit(f"{spec}: a prior is tv:W, tgv:W1:W0 or spline:W")
+        if (parts[0] not in ("tv", "tgv", "spline", "l2", "huber", "sart", "mart")
+                or len(prior) != (3 if parts[0] in ("tgv", "huber") else 2)
+                and not (parts[0] == "mart" and len(prior) == 3)):
+            sys.exit(f"{spec}: a prior is tv:W, tgv:W1:W0, l2:W, huber:W:D, sart:L, mart:L[:W] "
+                     "or spline:W")
         name = spec.replace(":", "_")
         out = os.path.join(a.out, name)
         os.makedirs(os.path.join(out, "density"), exist_ok=True)
         t0 = time.process_time()
         for f, (b, m, hull) in zip(a.frames, problems):
-            x = solve(sysm, b, m, hull, prior, a.iterations, shape)
+            if prior[0] in ("sart", "mart"):
+                width = len(b) // (len(angles) * shape[1])  # pixels per view row
+                x = solve_art(sysm, b, hull, prior, a.iterations, len(angles), width).reshape(shape)
+            else:
+                x = solve(sysm, b, m, hull, prior, a.iterations, shape)
             np.save(os.path.join(out, "density", f"frame_{f:06d}.npy"), x.astype(np.float32))
         cpu = (time.process_time() - t0) / len(a.frames)
         with open(os.path.join(out, "volumes.yaml"), "w") as fo:
