@@ -2,7 +2,7 @@
 # Reconstruction on the paper's protocol: the 100x150x100 plume, orthographic views (default
 # 0/45/90 deg), N frames, evaluated at 180 angles; one Table-1 row, seconds per frame and peak
 # memory per config (and CPU seconds per frame). A config name is a preset (configs/recon/NAME.yaml), a benchmark config
-# (tools/bench/configs/NAME.yaml: the Table-1 baselines sart, sart-r1, getreuer and zang), or a
+# (tools/bench/configs/NAME.yaml: the Table-1 baselines sart, sart-r1, getreuer, zang and mart), or a
 # variant of balanced written here: balanced-nohull and the ablations balanced-notemporal,
 # balanced-notv, balanced-noconsistency, balanced-noblend; and sirt.
 #
