@@ -607,6 +607,26 @@ TEST(Mart, AnEmptyWarmStartStillFillsIn) {
   EXPECT_GT(VolumePsnr(warm, truth), VolumePsnr(cold, truth) - 1.0);
 }
 
+// Views with no positive pixel (noisy optical depth of an empty frame, all below 0): no positive
+// density fits them, and MART's logs must not turn that into NaN. One positive pixel among them
+// still gives a finite volume.
+TEST(Mart, NonPositiveViewsGiveZeroNotNaN) {
+  const Grid grid = TestGrid(12, 10, 12);
+  const auto cameras = OrthographicRing(grid, {0, 90}, 1.0, true);
+  const Projector projector(grid, cameras);
+  std::vector<cv::Mat> images(2, cv::Mat(cameras[0].height, cameras[0].width, CV_32F,
+                                         cv::Scalar(-0.01f)));
+  SolverOptions options;
+  options.method = SolverMethod::kMart;
+  options.iterations = 10;
+  const Volume none = Solve(projector, images, options, nullptr, nullptr);
+  for (float v : none.data) ASSERT_EQ(v, 0.0f);
+  images[0] = images[0].clone();
+  images[0].at<float>(5, 6) = 0.02f;
+  const Volume one = Solve(projector, images, options, nullptr, nullptr);
+  for (float v : one.data) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f);
+}
+
 TEST(Sart, ZeroImagesGiveZeroVolume) {
   const Grid grid = TestGrid(16, 16, 16);
   const auto cameras = OrthographicRing(grid, {0, 90});

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -467,9 +468,9 @@ std::vector<float> MartStart(const Projector& projector, const detail::SartSyste
   for (std::size_t v = 0; v < sys.data.size(); ++v) {
     const float* b = sys.data[v].ptr<float>();
     for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
-      if (sys.inv_row[v][i] > 0.0f) data += b[i], length += sys.row_sum[v][i];
+      if (sys.inv_row[v][i] > 0.0f) data += std::max(b[i], 0.0f), length += sys.row_sum[v][i];
   }
-  const float uniform = length > 0.0 ? float(std::max(data, 0.0) / length) : 0.0f;
+  const float uniform = length > 0.0 ? float(data / length) : 0.0f;
   std::vector<float> x = detail::InitialPadded(projector, sys, initial);
   for (std::size_t i = 0; i < sys.np; ++i)
     x[i] = initial ? std::max(x[i], 1e-3f * uniform) * sys.free_padded[i]
@@ -563,10 +564,11 @@ Volume SolveAlgebraic(const Projector& full_projector, const std::vector<cv::Mat
     for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
       if (sys.inv_row[v][i] > 0.0f) largest = std::max(largest, b[i]);
   }
+  // (at least the smallest normal float: views with no positive pixel give log(1) = 0, not NaN)
   const RayStep ray{multiplicative         ? Step::kMultiply
                     : options.nonnegative  ? Step::kAddClamped
                                            : Step::kAdd,
-                    1e-6f * largest};
+                    std::max(1e-6f * largest, std::numeric_limits<float>::min())};
   for (int it = 0; it < options.iterations; ++it) {
     const SweepSums sums =
         by_plane ? SweepByPlane(projector, sys, simultaneous, ray, unseen_res2, &state)

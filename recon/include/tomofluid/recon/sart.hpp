@@ -198,10 +198,10 @@ Volume SolveSirt(const Projector& projector, const std::vector<cv::Mat>& images,
 // MART (above): options as SART's, nonnegative moot (a product of positive factors stays
 // positive). initial: the start, floored at a thousandth of the uniform start's density inside
 // the free voxels (a zero would stay zero); nullptr = that uniform start, the density whose
-// projections have the views' total. Rays whose b or A x are at or below a millionth of the
-// largest b count at that floor, so an empty ray drives its voxels toward 0 without a log of 0.
-// Noise-free views: noisy optical depth is negative where the noise outweighs the fluid, and
-// MART fits that noise as it fits the data.
+// projections have the views' positive total. Rays whose b or A x are at or below a millionth
+// of the largest b count at that floor, so an empty ray drives its voxels toward 0 without a
+// log of 0; views with no positive pixel give zero. Noise-free views: noisy optical depth is
+// negative where the noise outweighs the fluid, and MART fits that noise as it fits the data.
 Volume SolveMart(const Projector& projector, const std::vector<cv::Mat>& images,
                  const SartOptions& options, const std::vector<uint8_t>* free_mask,
                  SolveReport* report, const Volume* initial = nullptr,
