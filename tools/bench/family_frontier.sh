@@ -4,7 +4,8 @@
 # balanced and best, 10 frames each, timed in one run; then one panel per case, wall seconds per
 # frame against Avg. Vol. PSNR with its frontier (plot_frontier.py --panels).
 #
-# The cases (made on the first call when absent, by the scripts that define them):
+# The cases (made when absent: the dense smoke by dense_family.sh, the photon recordings by
+# recon_protocol.sh with PHOTONS; the run below reused those of the earlier sections):
 #   OUT/dense/views3, OUT/dense/views2   dense PhiFlow smoke (dense_family.sh, seed 1), 3 and 2 views
 #   OUT/p300                             the paper's plume at 300 photo-electrons, 3 views
 #   OUT/two1000                          the same plume at 10^3 photo-electrons, 2 views (0/90 deg)
