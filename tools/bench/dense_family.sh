@@ -91,5 +91,5 @@ for rig in views3 views2; do
       --grid-sweeps 10 20 40 80 --grid-relax 0.25 0.5 1.0 1.5 1.9 --tomofluid "$tf" \
       ${RECON_FRAMES:+--frames "$RECON_FRAMES"}
   fi
-  PRESETS="${PRESETS:-fast balanced best getreuer zang}" "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
+  PRESETS="${PRESETS:-fast balanced best getreuer zang mart}" "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
 done

@@ -11,7 +11,7 @@
 #      (output.inputs), for ASTRA;
 #   2. ASTRA SART + hull over the same grid on that optical depth and hull (astra_table.py
 #      --tune; ASTRA=0 skips it);
-#   3. PRESETS (default: fast balanced best getreuer zang) through recon_protocol.sh.
+#   3. PRESETS (default: fast balanced best getreuer zang mart) through recon_protocol.sh.
 # The tables' oracle-tuned rows are the best of 1 and 2 by Avg. Vol. PSNR (they see the truth).
 #
 # Usage: tools/bench/photon_family.sh [OUT=bench-out]
@@ -56,6 +56,6 @@ for n in ${LEVELS:-10000 1000 300}; do
       --inputs "$dir/recon-$(tr ':=,' '_~+' <<< "$dump")" \
       --grid-sweeps 5 10 20 40 --grid-relax 0.25 0.5 1.0 1.5 --tomofluid "$tf"
   fi
-  PHOTONS="$n" PRESETS="${PRESETS:-fast balanced best getreuer zang}" \
+  PHOTONS="$n" PRESETS="${PRESETS:-fast balanced best getreuer zang mart}" \
     "$root/tools/bench/recon_protocol.sh" 10 "$dir" "$angles"
 done

@@ -3,7 +3,7 @@
 (ASTRA's and ours, the best of each grid by Avg. Vol. PSNR) and every preset / baseline row.
 
 Usage: python3 tools/bench/photon_table.py bench-out/p300 [ROW ...]
-  ROW: a recon-ROW folder name's row (default: fast getreuer zang balanced best)
+  ROW: a recon-ROW folder name's row (default: fast getreuer zang mart balanced best)
 Prints a Markdown table: 5/15/25/35 deg, Avg. Proj., Avg. Vol. (PSNR dB / SSIM), CPU s/frame.
 """
 import glob
@@ -40,7 +40,7 @@ def line(name, d, cpu_note="–"):
 
 def main():
     level = sys.argv[1]
-    rows = sys.argv[2:] or ["fast", "getreuer", "zang", "balanced", "best"]
+    rows = sys.argv[2:] or ["fast", "getreuer", "zang", "mart", "balanced", "best"]
     out = ["| method | 5° | 15° | 25° | 35° | Avg. Proj. | Avg. Vol. | CPU s/frame |",
            "|---|---|---|---|---|---|---|---|"]
     astra = os.path.join(level, "recon-astra-tuned")
