@@ -442,10 +442,10 @@ SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys
   return {res2, change2, norm2};
 }
 
-// MART's factors of view v into r (its size): the ray step of each pixel; returns the view's
-// squared residual.
-double MartFactors(const Projector& projector, const detail::SartSystem& sys, int v,
-                   const std::vector<float>& x, const RayStep& ray, float* r) {
+// What the rays of view v scatter back (RayStep), into r (its size); returns the view's squared
+// residual.
+double RaySteps(const Projector& projector, const detail::SartSystem& sys, int v,
+                const std::vector<float>& x, const RayStep& ray, float* r) {
   projector.ForwardPadded(x, v, r);
   const float* b = sys.data[v].ptr<float>();
   const std::size_t n = sys.inv_row[v].size();
@@ -459,18 +459,34 @@ double MartFactors(const Projector& projector, const detail::SartSystem& sys, in
   return view_res2;
 }
 
-// MART's start: `initial` floored at a thousandth of the uniform density, or that density (the
-// one whose projections have the views' total over the rays that meet the free voxels), on the
-// free voxels.
-std::vector<float> MartStart(const Projector& projector, const detail::SartSystem& sys,
-                             const Volume* initial) {
+// MART's scales, from the rays that count (weight above 0, so a view of weight 0 changes
+// neither): the uniform density whose projections have the views' positive total, and the floor
+// of b and A x in the logs, a millionth of the largest b (at least the smallest normal float:
+// views with no positive pixel give log(1) = 0, not NaN).
+struct MartScales {
+  float uniform = 0.0f, floor = 0.0f;
+};
+
+MartScales MartScalesOf(const detail::SartSystem& sys) {
   double data = 0.0, length = 0.0;
+  float largest = 0.0f;
   for (std::size_t v = 0; v < sys.data.size(); ++v) {
     const float* b = sys.data[v].ptr<float>();
     for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
-      if (sys.inv_row[v][i] > 0.0f) data += std::max(b[i], 0.0f), length += sys.row_sum[v][i];
+      if (sys.inv_row[v][i] > 0.0f) {
+        data += std::max(b[i], 0.0f);
+        length += sys.row_sum[v][i];
+        largest = std::max(largest, b[i]);
+      }
   }
-  const float uniform = length > 0.0 ? float(data / length) : 0.0f;
+  return {length > 0.0 ? float(data / length) : 0.0f,
+          std::max(1e-6f * largest, std::numeric_limits<float>::min())};
+}
+
+// MART's start on the free voxels: `initial` floored at a thousandth of the uniform density, or
+// that density.
+std::vector<float> MartStart(const Projector& projector, const detail::SartSystem& sys,
+                             const Volume* initial, float uniform) {
   std::vector<float> x = detail::InitialPadded(projector, sys, initial);
   for (std::size_t i = 0; i < sys.np; ++i)
     x[i] = initial ? std::max(x[i], 1e-3f * uniform) * sys.free_padded[i]
@@ -493,10 +509,7 @@ SweepSums SweepWholeVolume(const Projector& projector, const detail::SartSystem&
   for (int v = 0; v < num_views; ++v) {
     (*residual)[v].resize(sys.inv_row[v].size());
     float* r = (*residual)[v].data();
-    if (ray.step == Step::kMultiply)
-      res2 += MartFactors(projector, sys, v, x, ray, r);
-    else
-      res2 += detail::WeightedResidual(projector, sys, v, x, sys.inv_row[v].data(), r);
+    res2 += RaySteps(projector, sys, v, x, ray, r);
     projector.BackwardPadded(r, v, &update);  // update is all zero here
     if (simultaneous) continue;
     // One pass over the volume per view: apply the update, clear it for the next view,
@@ -538,8 +551,9 @@ Volume SolveAlgebraic(const Projector& full_projector, const std::vector<cv::Mat
       full_projector, images, free_mask, options, relaxation, simultaneous, caller);
   const detail::SolveProjector solve_projector(full_projector, sys, free_mask != nullptr);
   const Projector& projector = solve_projector.get();
+  const MartScales mart = multiplicative ? MartScalesOf(sys) : MartScales{};
   SartIterate state;
-  state.x = multiplicative ? MartStart(projector, sys, initial)
+  state.x = multiplicative ? MartStart(projector, sys, initial, mart.uniform)
                            : detail::InitialPadded(projector, sys, initial);
   SolveReport local;
   SolveReport& rep = report ? *report : local;
@@ -557,18 +571,10 @@ Volume SolveAlgebraic(const Projector& full_projector, const std::vector<cv::Mat
   rep.plane_by_plane = by_plane;
   const double unseen_res2 = by_plane ? UnseenResidual2(projector, sys) : 0.0;
   std::vector<std::vector<float>> residual(projector.num_views());
-  // MART's floor, from the rays that count (a view of weight 0 leaves it as it is).
-  float largest = 0.0f;
-  for (std::size_t v = 0; v < sys.data.size(); ++v) {
-    const float* b = sys.data[v].ptr<float>();
-    for (std::size_t i = 0; i < sys.inv_row[v].size(); ++i)
-      if (sys.inv_row[v][i] > 0.0f) largest = std::max(largest, b[i]);
-  }
-  // (at least the smallest normal float: views with no positive pixel give log(1) = 0, not NaN)
   const RayStep ray{multiplicative         ? Step::kMultiply
                     : options.nonnegative  ? Step::kAddClamped
                                            : Step::kAdd,
-                    std::max(1e-6f * largest, std::numeric_limits<float>::min())};
+                    mart.floor};
   for (int it = 0; it < options.iterations; ++it) {
     const SweepSums sums =
         by_plane ? SweepByPlane(projector, sys, simultaneous, ray, unseen_res2, &state)
