@@ -20,8 +20,10 @@ solver:
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
   tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md);
                              # auto: chosen from the data (weight_choice: below; a config's auto keeps the base's number as the fallback)
-  tv_weight_two_views: 0     # a rig of two cameras: tv_weight is this (with auto, the fallback; 0: tv_weight as it is). best: 0.008.
-                             # Fixed here it traded: dense smoke +0.14 to +0.31 dB Avg. Vol., two views at 10^3 photo-electrons -0.20 Avg. Proj.
+  tv_weight_two_views: 0.008 # a rig of two cameras: tv_weight is this (with auto, the fallback; 0: tv_weight as it is); with
+                             # iterations auto and a fixed tv_weight (here) only where the held-back residual at tv_weight is beyond
+                             # weight_choice.weight_within_noise x the noise floor (dense smoke: +0.14 to +0.31 dB Avg. Vol.; the
+                             # photon-limited plumes sit within it and keep tv_weight; docs/reconstruction.md, "Two views")
   tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
   bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration

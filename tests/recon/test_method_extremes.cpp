@@ -144,8 +144,17 @@ TEST(MethodExtremes, TwoViews) {
   const Written w = RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "out",
                                   {kTwoViewOverride}, &summary);
   ExpectFiniteAndNonNegative(w, "two views");
-  // Two cameras solve with solver.tv_weight_two_views (three keep tv_weight: the next test).
-  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), kTwoViewWeight);
+  // Two cameras solve with solver.tv_weight_two_views where the held-back pixels sit beyond the
+  // noise (three keep tv_weight: the next test). This noise-free small plume is fitted within
+  // it (0.27 times the floor), so balanced keeps its tv_weight; with a gate below that ratio it
+  // takes the two-camera weight.
+  const YAML::Node choice = YAML::LoadFile(dir / "out" + "/report.yaml")["weight_choice"];
+  EXPECT_FALSE(choice["weight_beyond_noise"].as<bool>());
+  EXPECT_DOUBLE_EQ(choice["beyond_noise_weight"].as<double>(), kTwoViewWeight);
+  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), choice["fallback_weight"].as<double>());
+  RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "gated",
+                {kTwoViewOverride, "weight_choice.weight_within_noise=0.01"}, nullptr);
+  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "gated"), kTwoViewWeight);
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
   // Not merely non-zero: each frame has the truth's mass (measured within 0.3 %).

@@ -351,6 +351,45 @@ TEST(WeightChoice, NoisyViewsStopEarlier) {
   EXPECT_GT(b.training_noise, a.training_noise);
 }
 
+// A two-camera rig's own weight with the iterations chosen alone (balanced's
+// solver.tv_weight_two_views): taken only where the held-back residual at the config's weight is
+// beyond weight_within_noise times the noise floor, the model's error rather than the noise.
+// On the ball + box noise-free the residual sits above its (second-difference) noise floor
+// (3.6 times it, measured), with 10 % noise at it; the gate here is 2 (balanced's is 4).
+TEST(WeightChoice, TwoCameraWeightOnlyBeyondTheNoise) {
+  const BallBox clean(0.0), noisy(0.1);
+  const Projector p(clean.grid, clean.cameras, {});
+  constexpr double kTwoViews = 0.0123;
+  auto choose = [&](const BallBox& s, const WeightChoiceOptions& w) {
+    return ChooseSolveSettings(p, {{&s.images, nullptr, &s.hull, 3, 0}}, Balanced(), w, false,
+                               true, kTwoViews);
+  };
+  WeightChoiceOptions at2;
+  const double gate = at2.weight_within_noise = 2.0;
+  const WeightChoice a = choose(clean, at2), b = choose(noisy, at2);
+  ASSERT_TRUE(a.ran) << a.reason;
+  ASSERT_TRUE(b.ran) << b.reason;
+  EXPECT_GT(a.least_score_over_noise, gate);
+  EXPECT_TRUE(a.weight_beyond_noise);
+  EXPECT_DOUBLE_EQ(a.chosen, kTwoViews);
+  ASSERT_EQ(a.candidates.size(), 2u);  // the config's weight, then the two-camera one
+  EXPECT_DOUBLE_EQ(a.candidates[1].weight, kTwoViews);
+  EXPECT_EQ(a.chosen_iterations, a.candidates[1].iterations);  // its own early stop
+  EXPECT_LE(b.least_score_over_noise, gate);
+  EXPECT_FALSE(b.weight_beyond_noise);
+  EXPECT_DOUBLE_EQ(b.chosen, 0.002);
+  EXPECT_EQ(b.candidates.size(), 1u);  // no solve at the two-camera weight
+  EXPECT_DOUBLE_EQ(b.beyond_noise_weight, kTwoViews);
+  // Without the gate (weight_within_noise 0) the config's weight stays, as does a negative
+  // two-camera weight's refusal.
+  WeightChoiceOptions off;
+  off.weight_within_noise = 0.0;
+  EXPECT_DOUBLE_EQ(choose(clean, off).chosen, 0.002);
+  EXPECT_THROW(ChooseSolveSettings(p, {{&clean.images, nullptr, &clean.hull, 3, 0}}, Balanced(),
+                                   {}, false, true, -1.0),
+               std::invalid_argument);
+}
+
 // The patience stops only at a minimum near the noise floor (stop_within_noise), on the score
 // curves that the plumes of docs/BENCHMARKS.md gave (held-back scores after iterations 1-30,
 // summed over 3 frames, and their noise floors): at 300 photo-electrons the first minimum (5,

@@ -224,6 +224,12 @@ void EmitWeightChoice(YAML::Emitter& out, const WeightChoice& c) {
   out << YAML::Key << "noise_floor" << YAML::Value << c.noise_floor;
   if (c.iterations_chosen)
     out << YAML::Key << "training_noise" << YAML::Value << c.training_noise;
+  if (c.beyond_noise_weight > 0.0) {  // the iterations alone, two cameras
+    out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
+    out << YAML::Key << "fallback_weight" << YAML::Value << c.fallback_weight;
+    out << YAML::Key << "beyond_noise_weight" << YAML::Value << c.beyond_noise_weight;
+    out << YAML::Key << "weight_beyond_noise" << YAML::Value << c.weight_beyond_noise;
+  }
   if (c.parameter != "solver.iterations") {
     out << YAML::Key << "least_score_over_noise" << YAML::Value << c.least_score_over_noise;
     out << YAML::Key << "fallback_weight" << YAML::Value << c.fallback_weight;

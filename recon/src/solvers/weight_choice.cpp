@@ -374,14 +374,27 @@ std::size_t EarlyStopIndex(const std::vector<double>& scores, int patience,
 WeightChoice ChooseSolveSettings(const Projector& projector,
                                  const std::vector<WeightChoiceFrame>& frames,
                                  const SolverOptions& solver, const WeightChoiceOptions& options,
-                                 bool choose_weight, bool choose_iterations) {
+                                 bool choose_weight, bool choose_iterations,
+                                 double beyond_noise_weight) {
   if (const std::string e = options.Check(); !e.empty()) throw std::invalid_argument(e);
+  if (!(beyond_noise_weight >= 0.0))
+    throw std::invalid_argument(
+        fmt::format("ChooseSolveSettings: beyond_noise_weight = {}, expected >= 0",
+                    beyond_noise_weight));
   const auto t0 = std::chrono::steady_clock::now();
   WeightChoice choice;
   // The weight kept where the choice cannot take one.
   const double fallback_weight = solver.tv_weight;
   choice.fallback_weight = fallback_weight;
   choice.chosen = fallback_weight;
+  // With the iterations alone: the two-camera weight where the held-back pixels cannot judge
+  // (beyond the noise), and where nothing is chosen, as on a run without the choice.
+  const bool gated = !choose_weight && beyond_noise_weight > 0.0 &&
+                     beyond_noise_weight != solver.tv_weight;
+  if (gated) {
+    choice.beyond_noise_weight = beyond_noise_weight;
+    choice.chosen = beyond_noise_weight;
+  }
   // The iterations' bound (and the fallback of a TV solve): weight_choice.max_iterations, or
   // solver.iterations' number.
   const bool tv = solver.method == SolverMethod::kPsartTv ||
@@ -502,6 +515,12 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
   bool beyond_noise = false;
   if (!choose_weight) {
     evaluate(solver.tv_weight);
+    // The gate on the config's weight: beyond the noise its residual is the model's error, which
+    // the two-camera weight is for (docs/reconstruction.md, "Two views: a weight of their own").
+    beyond_noise = gated && options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
+                   choice.candidates.front().score / choice.noise_floor >
+                       options.weight_within_noise;
+    if (beyond_noise) evaluate(beyond_noise_weight);
   } else {
     for (double c : options.candidates) evaluate(c);
     std::vector<double> grid = options.candidates;
@@ -556,6 +575,17 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     if (options.one_standard_error)
       for (const WeightCandidate& c : choice.candidates)
         if (c.weight == choice.one_se_weight) winner = c;
+  }
+  if (gated) {
+    // Not the least score: the config's weight within the noise, the two-camera one beyond it.
+    winner = choice.candidates[beyond_noise ? 1 : 0];
+    choice.least_score_over_noise =
+        choice.noise_floor > 0.0 ? choice.candidates.front().score / choice.noise_floor : 0.0;
+    choice.weight_beyond_noise = beyond_noise;
+    spdlog::info("recon: solver.iterations auto: the held-back residual at solver.tv_weight {} is "
+                 "{:.3g} times the noise floor ({} weight_within_noise {}): two cameras, the "
+                 "weight {}", solver.tv_weight, choice.least_score_over_noise,
+                 beyond_noise ? "above" : "within", options.weight_within_noise, winner.weight);
   }
   if (choose_weight && choice.noise_floor > 0.0) {
     choice.least_score_over_noise = least.score / choice.noise_floor;

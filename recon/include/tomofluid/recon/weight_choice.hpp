@@ -158,12 +158,17 @@ struct WeightChoice {
   std::string reason;  // why the fallback was kept, or ""
   // With the weight chosen: the least held-back score over the noise floor, and whether it was
   // beyond weight_within_noise, so that the fallback weight was kept (`chosen`) instead, unless
-  // larger_than_fallback below.
+  // larger_than_fallback below. With the iterations alone and a beyond_noise_weight: the score
+  // of solver.tv_weight over the noise floor, and whether beyond_noise_weight was taken.
   double least_score_over_noise = 0.0;
   bool weight_beyond_noise = false;
   // The weight kept beyond the noise or where nothing is chosen: solver.tv_weight's number (on a
-  // two-camera rig the pipeline set it to solver.tv_weight_two_views).
+  // two-camera rig the pipeline set it to solver.tv_weight_two_views). With the iterations
+  // chosen alone: solver.tv_weight, kept within the noise, and beyond_noise_weight (> 0: a
+  // two-camera rig's tv_weight_two_views), taken beyond it (weight_beyond_noise) or where
+  // nothing is chosen.
   double fallback_weight = 0.0;
+  double beyond_noise_weight = 0.0;
   // Beyond the noise with a winner larger than the fallback (larger_beyond_noise): its held-back
   // gain over the fallback and that gain's standard error, and whether it was taken (gain beyond
   // the error; `chosen` is the winner then, else the fallback).
@@ -287,10 +292,15 @@ std::size_t EarlyStopIndex(const std::vector<double>& scores, int patience,
 // choose_iterations, the iteration count in [1, bound] jointly with it (bound:
 // options.max_iterations, or solver.iterations when that is 0). The
 // fallbacks (solver.tv_weight, solver.iterations) are kept as ChooseTvWeight keeps its weight.
+// beyond_noise_weight > 0 with choose_weight false (a two-camera rig's solver.tv_weight_two_views
+// where only the iterations are chosen): that weight is taken instead of solver.tv_weight where
+// solver.tv_weight's held-back score is beyond options.weight_within_noise times the noise floor
+// (the model's error, not the noise, is what the views show), with its own iterations.
 WeightChoice ChooseSolveSettings(const Projector& projector,
                                  const std::vector<WeightChoiceFrame>& frames,
                                  const SolverOptions& solver, const WeightChoiceOptions& options,
-                                 bool choose_weight, bool choose_iterations);
+                                 bool choose_weight, bool choose_iterations,
+                                 double beyond_noise_weight = 0.0);
 
 // temporal.outer_iterations auto (issue 14, "switch a prior off where the data says it does not
 // help"): how many rounds of the 4-D solve (0: none, the per-frame volumes as they are) the
