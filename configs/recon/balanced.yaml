@@ -23,7 +23,8 @@ solver:
   tv_weight_two_views: 0.008 # a rig of two cameras: tv_weight is this (with auto, the fallback; 0: tv_weight as it is); with
                              # iterations auto and a fixed tv_weight (here) only where the held-back residual at tv_weight is beyond
                              # weight_choice.weight_within_noise x the noise floor (dense smoke: +0.14 to +0.31 dB Avg. Vol.; the
-                             # photon-limited plumes sit within it and keep tv_weight; docs/reconstruction.md, "Two views")
+                             # photon-limited plumes sit within it and keep tv_weight; docs/reconstruction.md, "Two views");
+                             # with both fixed, always
   tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
   bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration
