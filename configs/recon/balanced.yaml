@@ -45,7 +45,8 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   patience: 3                # solver.iterations: auto: the least held-back score up to this many iterations past it without a lower one,
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
   weight_within_noise: 4.0   # solver.tv_weight: auto: the weight of least held-back score only where that score is within this factor
-                             # of the noise floor (else solver.tv_weight's number; 0: always the least score)
+                             # of the noise floor (else solver.tv_weight's number; 0: always the least score); iterations auto alone on
+                             # two cameras: solver.tv_weight_two_views only beyond it (0: never)
   larger_beyond_noise: true  # beyond weight_within_noise, a least-score weight larger than solver.tv_weight's number is still taken
                              # where it beats that number beyond the standard error (the model's error there favours smaller weights)
   one_standard_error: false  # solver.tv_weight: auto: true takes the largest weight within one standard error of the least score

@@ -380,8 +380,8 @@ TEST(WeightChoice, TwoCameraWeightOnlyBeyondTheNoise) {
   EXPECT_DOUBLE_EQ(b.chosen, 0.002);
   EXPECT_EQ(b.candidates.size(), 1u);  // no solve at the two-camera weight
   EXPECT_DOUBLE_EQ(b.beyond_noise_weight, kTwoViews);
-  // Without the gate (weight_within_noise 0) the config's weight stays, as does a negative
-  // two-camera weight's refusal.
+  // Without the gate (weight_within_noise 0) the config's weight stays; a negative two-camera
+  // weight is refused.
   WeightChoiceOptions off;
   off.weight_within_noise = 0.0;
   EXPECT_DOUBLE_EQ(choose(clean, off).chosen, 0.002);
