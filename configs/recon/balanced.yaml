@@ -20,11 +20,11 @@ solver:
   plane_by_plane: true       # orthographic ring with rows on voxel rows: solve each y plane in cache (same result, faster)
   tv_weight: 0.002           # psart_tv, split_bregman_tv, temporal: TV weight (alpha), fraction of density scale x column sum (docs/reconstruction.md);
                              # auto: chosen from the data (weight_choice: below; a config's auto keeps the base's number as the fallback)
-  tv_weight_two_views: 0.008 # a rig of two cameras: tv_weight is this (with auto, the fallback; 0: tv_weight as it is); with
+  tv_weight_two_views: 0.008 # a rig of two orthographic cameras: tv_weight is this (with auto, the fallback; 0: tv_weight as it is); with
                              # iterations auto and a fixed tv_weight (here) only where the held-back residual at tv_weight is beyond
                              # weight_choice.weight_within_noise x the noise floor (dense smoke: +0.14 to +0.31 dB Avg. Vol.; the
                              # photon-limited plumes sit within it and keep tv_weight; docs/reconstruction.md, "Two views");
-                             # with both fixed, always
+                             # with both fixed, always; perspective cameras keep tv_weight (their rays fan: -0.03 to -0.29 dB there)
   tv_softness: 0.0           # psart_tv: > 0 softens the row weights to 1/(ray length + this fraction of the mean); 0: SART's
   bregman_penalty: 0.01      # split_bregman_tv: splitting penalty, times the mean column sum (sets the speed, not the result)
   bregman_cg_iterations: 3   # split_bregman_tv: CG steps per Bregman iteration
@@ -46,7 +46,7 @@ weight_choice:               # solver.tv_weight / solver.iterations: auto: cross
   stop_within_noise: 4.0     # that score within this factor of the held-back noise floor (else the full count; 0: any minimum)
   weight_within_noise: 4.0   # solver.tv_weight: auto: the weight of least held-back score only where that score is within this factor
                              # of the noise floor (else solver.tv_weight's number; 0: always the least score); iterations auto alone on
-                             # two cameras: solver.tv_weight_two_views only beyond it (0: never)
+                             # two orthographic cameras: solver.tv_weight_two_views only beyond it (0: never)
   larger_beyond_noise: true  # beyond weight_within_noise, a least-score weight larger than solver.tv_weight's number is still taken
                              # where it beats that number beyond the standard error (the model's error there favours smaller weights)
   one_standard_error: false  # solver.tv_weight: auto: true takes the largest weight within one standard error of the least score

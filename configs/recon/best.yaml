@@ -16,7 +16,7 @@ solver:
   tv_weight: auto            # chosen by held-back pixels where their score is near the noise (weight_choice.weight_within_noise); else 0.002
                              # (two cameras: 0.008, below), or a larger weight that beats it there beyond the standard error
                              # (weight_choice.larger_beyond_noise)
-  tv_weight_two_views: 0.008 # a rig of two cameras: the fallback above (the fewer the views, the more the prior must fill: dense smoke,
+  tv_weight_two_views: 0.008 # a rig of two orthographic cameras: the fallback above (the fewer the views, the more the prior must fill: dense smoke,
                              # two views, the truth's best 0.008-0.016, where the held-back tiles keep the fallback; docs/reconstruction.md)
 weight_choice:
   max_rounds: 3              # temporal.outer_iterations: auto chooses 0 to 3 rounds

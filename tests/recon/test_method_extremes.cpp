@@ -102,8 +102,10 @@ float MaxOf(const std::vector<float>& data) {
 
 // A 3-frame recording of the small simulated plume, seen from `angles_deg`.
 std::string SmallPlume(const testing::TempDir& dir, const std::string& name,
-                       std::vector<double> angles_deg = {0.0, 45.0, 90.0}) {
+                       std::vector<double> angles_deg = {0.0, 45.0, 90.0},
+                       const std::string& rig = "orthographic") {
   SynthOptions synth;
+  synth.rig = rig;
   synth.sim = SmokeSimOptions::Small();
   synth.frames = kFrames;
   synth.skip_frames = 16;
@@ -152,9 +154,15 @@ TEST(MethodExtremes, TwoViews) {
   EXPECT_FALSE(choice["weight_beyond_noise"].as<bool>());
   EXPECT_DOUBLE_EQ(choice["beyond_noise_weight"].as<double>(), kTwoViewWeight);
   EXPECT_DOUBLE_EQ(RunTvWeight(dir / "out"), choice["fallback_weight"].as<double>());
-  RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "gated",
-                {kTwoViewOverride, "weight_choice.weight_within_noise=0.01"}, nullptr);
+  const std::string gate = "weight_choice.weight_within_noise=0.01";
+  RunFullMethod(synth + "/rig.yaml", synth + "/recording", dir / "gated", {kTwoViewOverride, gate});
   EXPECT_DOUBLE_EQ(RunTvWeight(dir / "gated"), kTwoViewWeight);
+  // Two perspective cameras keep tv_weight at any gate: their rays fan over more directions
+  // (the two-camera weight lost on both dense perspective cases measured).
+  const std::string persp = SmallPlume(dir, "persp", {0.0, 90.0}, "perspective");
+  RunFullMethod(persp + "/rig.yaml", persp + "/recording", dir / "persp-out",
+                {kTwoViewOverride, gate});
+  EXPECT_DOUBLE_EQ(RunTvWeight(dir / "persp-out"), 0.002);
   EXPECT_FALSE(summary.temporal.outer.empty());
   EXPECT_GT(summary.frames[0].novel_views, 0);
   // Not merely non-zero: each frame has the truth's mass (measured within 0.3 %).

@@ -21,6 +21,9 @@
 #   RECON_FRAMES=N     reconstruct the first N frames only
 #   SEED=N             the simulation's seed (default 1; another seed: the same regime, other smoke, a case
 #                      no default was tuned on)
+#   RIG=perspective    render through tomofluid synth's distorted perspective rig (two or three
+#                      LENSMODEL_OPENCV8 cameras) instead of the orthographic ring; no ASTRA rows
+#                      (its CPU projectors are 2-D slices, which a perspective cone is not)
 # Prints the occupancy of every truth frame (fraction of voxels above 5 % of that frame's peak).
 # Needs: a Release build in ./build, pip install phiflow scipy (and astra-toolbox for TABLE=1).
 set -euo pipefail
@@ -39,7 +42,8 @@ fi
 for rig in "views3 0,45,90" "views2 0,90"; do
   set -- $rig
   if [ ! -f "$out/$1/synth/truth/volumes.yaml" ]; then
-    "$tf" -q synth --truth-from "$out/phiflow" --frames 10 --skip 0 --angles "$2" --out "$out/$1/synth"
+    "$tf" -q synth --truth-from "$out/phiflow" --frames 10 --skip 0 --angles "$2" \
+      --rig "${RIG:-orthographic}" --out "$out/$1/synth"
   fi
 done
 
@@ -86,7 +90,9 @@ done
 for rig in views3 views2; do
   echo "== $rig"
   [ "${TUNE:-1}" = 1 ] && PRESETS="$sart_rows" "$root/tools/bench/recon_protocol.sh" 10 "$out/$rig"
-  if [ "${ASTRA:-1}" = 1 ]; then
+  astra=1
+  [ "${RIG:-orthographic}" = perspective ] && astra=0
+  if [ "${ASTRA:-$astra}" = 1 ]; then
     "$py" "$root/tools/bench/astra_table.py" "$out/$rig/synth" "$out/$rig/recon-astra" --tune \
       --grid-sweeps 10 20 40 80 --grid-relax 0.25 0.5 1.0 1.5 1.9 --tomofluid "$tf" \
       ${RECON_FRAMES:+--frames "$RECON_FRAMES"}

@@ -383,10 +383,10 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   // windows' halo, the memory plan).
   if (in.config.temporal.outer_iterations_auto && in.config.weight_choice.max_rounds > 0)
     in.config.temporal.outer_iterations = in.config.weight_choice.max_rounds;
-  // Two cameras: the TV weight of their own (with tv_weight auto, the fallback), in the per-frame
-  // solves and the 4-D solve's x-step alike. With the iterations chosen alone, the choice takes
+  // Two orthographic cameras: the TV weight of their own (with tv_weight auto, the fallback), in
+  // the per-frame solves and the 4-D solve's x-step alike. With the iterations chosen alone, the choice takes
   // it only where the held-back pixels sit beyond the noise (ChooseSolveSettings' gate).
-  const bool two_view_weight = in.rig.cameras.size() == 2 &&
+  const bool two_view_weight = TwoViewWeightApplies(in.rig) &&
                                in.config.solver.tv_weight_two_views > 0.0 &&
                                in.config.solver.tv_weight != in.config.solver.tv_weight_two_views;
   const bool two_view_gated =

@@ -101,6 +101,8 @@ class ViewStage {
   const Projector& solve() const { return all_ ? *all_ : captured_; }
   // Pixels per side of each rig camera's blocks (1: unbinned).
   const std::vector<int>& binning() const { return binning_; }
+  // The rig is two orthographic cameras (TwoViewWeightApplies).
+  bool two_view_weight() const;
   // The input conversion's findings (nullptr before the first frame is loaded).
   const InputReport* input_report() const { return input_ ? &input_->report() : nullptr; }
   // Loads `frame` once, for what the first load fixes for the whole run: the input conversion's
@@ -200,6 +202,12 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
                      const std::function<void(std::size_t)>& task);
 
 // --- weights the data chooses ------------------------------------------------------------------
+
+// Whether solver.tv_weight_two_views applies: two orthographic cameras. A perspective camera's
+// rays fan over a range of directions, so two of them see more of the volume's directions than
+// two orthographic ones, and the larger weight lost there (docs/reconstruction.md, "Two views: a
+// weight of their own").
+bool TwoViewWeightApplies(const calib::Rig& rig);
 
 // solver.tv_weight and/or solver.iterations auto: ChooseSolveSettings (weight_choice.hpp) on
 // weight_choice.frames of `frames` spread evenly over the run (the middle one for 1), loaded as
