@@ -384,8 +384,9 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   if (in.config.temporal.outer_iterations_auto && in.config.weight_choice.max_rounds > 0)
     in.config.temporal.outer_iterations = in.config.weight_choice.max_rounds;
   // Two orthographic cameras: the TV weight of their own (with tv_weight auto, the fallback), in
-  // the per-frame solves and the 4-D solve's x-step alike. With the iterations chosen alone, the choice takes
-  // it only where the held-back pixels sit beyond the noise (ChooseSolveSettings' gate).
+  // the per-frame solves and the 4-D solve's x-step alike. With the iterations chosen alone, the
+  // choice takes it only where the held-back pixels sit beyond the noise (ChooseSolveSettings'
+  // gate).
   const bool two_view_weight = TwoViewWeightApplies(in.rig) &&
                                in.config.solver.tv_weight_two_views > 0.0 &&
                                in.config.solver.tv_weight != in.config.solver.tv_weight_two_views;
@@ -420,11 +421,12 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
                in.rig.cameras.size(), grid.nx, grid.ny, grid.nz, grid.voxel_size_m * 1e3,
                ranks.size > 1 ? fmt::format(", rank {} of {}", ranks.rank, ranks.size) : "");
   if (two_view_gated)
-    spdlog::info("recon: two cameras: solver.tv_weight {} where the held-back pixels sit beyond "
-                 "the noise (solver.tv_weight_two_views), else {}",
+    spdlog::info("recon: two orthographic cameras: solver.tv_weight {} where the held-back pixels "
+                 "sit beyond the noise (solver.tv_weight_two_views), else {}",
                  cfg.solver.tv_weight_two_views, cfg.solver.tv_weight);
   else if (two_view_weight)
-    spdlog::info("recon: two cameras: solver.tv_weight {}{} (solver.tv_weight_two_views)",
+    spdlog::info("recon: two orthographic cameras: solver.tv_weight {}{} "
+                 "(solver.tv_weight_two_views)",
                  cfg.solver.tv_weight, cfg.solver.tv_weight_auto ? " where none is chosen" : "");
   RunSwitches on = DecideSwitches(cfg, frames.size());
   // The first rank creates the folder (or refuses an earlier run, or replaces it); the others

@@ -583,8 +583,8 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
         choice.noise_floor > 0.0 ? choice.candidates.front().score / choice.noise_floor : 0.0;
     choice.weight_beyond_noise = beyond_noise;
     spdlog::info("recon: solver.iterations auto: the held-back residual at solver.tv_weight {} is "
-                 "{:.3g} times the noise floor ({} weight_within_noise {}): two cameras, the "
-                 "weight {}", solver.tv_weight, choice.least_score_over_noise,
+                 "{:.3g} times the noise floor ({} weight_within_noise {}): two orthographic "
+                 "cameras, the weight {}", solver.tv_weight, choice.least_score_over_noise,
                  beyond_noise ? "above" : "within", options.weight_within_noise, winner.weight);
   }
   if (choose_weight && choice.noise_floor > 0.0) {
