@@ -390,8 +390,7 @@ ReconSummary Reconstruct(const ReconInputs& given, const std::string& out_dir,
   const bool two_view_weight = TwoViewWeightApplies(in.rig) &&
                                in.config.solver.tv_weight_two_views > 0.0 &&
                                in.config.solver.tv_weight != in.config.solver.tv_weight_two_views;
-  const bool two_view_gated =
-      two_view_weight && in.config.solver.iterations_auto && !in.config.solver.tv_weight_auto;
+  const bool two_view_gated = two_view_weight && GatedTwoViewWeight(in.config, in.rig) > 0.0;
   if (two_view_weight && !two_view_gated)
     in.config.solver.tv_weight = in.config.solver.tv_weight_two_views;
   const Ranks& ranks = StartRanks();

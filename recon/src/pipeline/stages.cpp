@@ -402,24 +402,24 @@ ProjectorOptions CoarseOf(ProjectorOptions p) {
 // ChooseSolveSettings on frames already loaded, on the stage's solve projector.
 WeightChoice ChooseWeightsOn(const ViewStage& stage, const ChoiceFrames& c,
                              const ReconConfig& cfg) {
-  // With the iterations chosen alone on two orthographic cameras: their own weight beyond the
-  // noise (the pipeline left solver.tv_weight as the config has it).
-  const double two_views =
-      !cfg.solver.tv_weight_auto && cfg.solver.iterations_auto && stage.two_view_weight()
-          ? cfg.solver.tv_weight_two_views
-          : 0.0;
   return ChooseSolveSettings(stage.solve(), c.frames, c.solver, cfg.weight_choice,
-                             cfg.solver.tv_weight_auto, cfg.solver.iterations_auto, two_views);
+                             cfg.solver.tv_weight_auto, cfg.solver.iterations_auto,
+                             GatedTwoViewWeight(cfg, stage.rig()));
 }
 
 }  // namespace
-
-bool ViewStage::two_view_weight() const { return TwoViewWeightApplies(in_.rig); }
 
 bool TwoViewWeightApplies(const calib::Rig& rig) {
   return rig.cameras.size() == 2 &&
          std::all_of(rig.cameras.begin(), rig.cameras.end(),
                      [](const calib::CameraModel& c) { return c.IsOrthographic(); });
+}
+
+double GatedTwoViewWeight(const ReconConfig& config, const calib::Rig& rig) {
+  return TwoViewWeightApplies(rig) && config.solver.iterations_auto &&
+                 !config.solver.tv_weight_auto
+             ? config.solver.tv_weight_two_views
+             : 0.0;
 }
 
 WeightChoice ChooseWeights(ViewStage& stage, const capture::RecordingReader& recording,

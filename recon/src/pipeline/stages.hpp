@@ -101,8 +101,7 @@ class ViewStage {
   const Projector& solve() const { return all_ ? *all_ : captured_; }
   // Pixels per side of each rig camera's blocks (1: unbinned).
   const std::vector<int>& binning() const { return binning_; }
-  // The rig is two orthographic cameras (TwoViewWeightApplies).
-  bool two_view_weight() const;
+  const calib::Rig& rig() const { return in_.rig; }
   // The input conversion's findings (nullptr before the first frame is loaded).
   const InputReport* input_report() const { return input_ ? &input_->report() : nullptr; }
   // Loads `frame` once, for what the first load fixes for the whole run: the input conversion's
@@ -208,6 +207,10 @@ void RunConcurrently(std::size_t n, const Concurrency& c,
 // two orthographic ones, and the larger weight lost there (docs/reconstruction.md, "Two views: a
 // weight of their own").
 bool TwoViewWeightApplies(const calib::Rig& rig);
+// The two-camera weight that the per-frame choice takes only beyond the noise (ChooseSolveSettings'
+// beyond_noise_weight): solver.tv_weight_two_views where it applies and only the iterations are
+// chosen (tv_weight fixed); else 0, and the pipeline sets tv_weight itself.
+double GatedTwoViewWeight(const ReconConfig& config, const calib::Rig& rig);
 
 // solver.tv_weight and/or solver.iterations auto: ChooseSolveSettings (weight_choice.hpp) on
 // weight_choice.frames of `frames` spread evenly over the run (the middle one for 1), loaded as

@@ -285,8 +285,11 @@ SartSystem BuildSartSystem(const Projector& projector, const std::vector<cv::Mat
   return sys;
 }
 
-double WeightedResidual(const Projector& projector, const SartSystem& sys, int v,
-                        const std::vector<float>& x, const float* w, float* r) {
+// View v's rays: r = A_v x, then each ray's value scatter(i, b_i, (A_v x)_i), into r (its size);
+// returns the view's squared residual |b_v - A_v x|^2.
+template <typename Scatter>
+double ScatterRays(const Projector& projector, const SartSystem& sys, int v,
+                   const std::vector<float>& x, float* r, const Scatter& scatter) {
   const std::size_t n = sys.inv_row[v].size();
   projector.ForwardPadded(x, v, r);
   const float* b = sys.data[v].ptr<float>();
@@ -295,9 +298,15 @@ double WeightedResidual(const Projector& projector, const SartSystem& sys, int v
   for (std::size_t i = 0; i < n; ++i) {
     const float diff = b[i] - r[i];
     view_res2 += double(diff) * diff;
-    r[i] = diff * w[i];
+    r[i] = scatter(i, b[i], r[i]);
   }
   return view_res2;
+}
+
+double WeightedResidual(const Projector& projector, const SartSystem& sys, int v,
+                        const std::vector<float>& x, const float* w, float* r) {
+  return ScatterRays(projector, sys, v, x, r,
+                     [w](std::size_t i, float b, float ax) { return (b - ax) * w[i]; });
 }
 
 std::vector<float> InitialPadded(const Projector& projector, const SartSystem& sys,
@@ -446,17 +455,9 @@ SweepSums SweepByPlane(const Projector& projector, const detail::SartSystem& sys
 // residual.
 double RaySteps(const Projector& projector, const detail::SartSystem& sys, int v,
                 const std::vector<float>& x, const RayStep& ray, float* r) {
-  projector.ForwardPadded(x, v, r);
-  const float* b = sys.data[v].ptr<float>();
-  const std::size_t n = sys.inv_row[v].size();
-  double view_res2 = 0.0;
-#pragma omp parallel for reduction(+ : view_res2) schedule(static)
-  for (std::size_t i = 0; i < n; ++i) {
-    const float diff = b[i] - r[i];
-    view_res2 += double(diff) * diff;
-    r[i] = ray(sys, v, i, b[i], r[i]);
-  }
-  return view_res2;
+  return detail::ScatterRays(projector, sys, v, x, r, [&](std::size_t i, float b, float ax) {
+    return ray(sys, v, i, b, ax);
+  });
 }
 
 // MART's scales, from the rays that count (weight above 0, so a view of weight 0 changes
@@ -487,7 +488,8 @@ MartScales MartScalesOf(const detail::SartSystem& sys) {
 // that density.
 std::vector<float> MartStart(const Projector& projector, const detail::SartSystem& sys,
                              const Volume* initial, float uniform) {
-  std::vector<float> x = detail::InitialPadded(projector, sys, initial);
+  std::vector<float> x =
+      initial ? detail::InitialPadded(projector, sys, initial) : std::vector<float>(sys.np);
   for (std::size_t i = 0; i < sys.np; ++i)
     x[i] = initial ? std::max(x[i], 1e-3f * uniform) * sys.free_padded[i]
                    : uniform * sys.free_padded[i];
