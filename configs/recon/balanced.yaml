@@ -65,6 +65,8 @@ visual_hull:
   enabled: true              # carve voxels that some view sees as background
   threshold_fraction: 0.02   # silhouette: pixel > this fraction of the view's maximum
   dilate_px: 1               # grow silhouettes by this many pixels before carving
+  noise_sigmas: 3.0          # views with a noise model (intensity recordings): silhouettes cut from each view smoothed by
+                             # 1 px, where above this many sigmas of its noise (docs/reconstruction.md, "The hull on noisy views")
 novel_views:                 # projections at angles no camera captured (orthographic rings only)
   enabled: false             # off: on our simulated plume they lowered Avg. Vol. PSNR (docs/BENCHMARKS.md)
   count: 12                  # targets k * 180 / count degrees, captured angles skipped

@@ -22,7 +22,8 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   std::ofstream(path) << "solver: {method: sart, iterations: 10}\nvelocity:\n  enabled: false\n";
   const ReconConfig c = ReconConfig::Load(
       path, {"solver.iterations=25", "velocity.enabled=true", "temporal.sweeps=7",
-             "temporal.flow_level=2", "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25"});
+             "temporal.flow_level=2", "memory_budget_mb=512", "visual_hull.threshold_fraction=0.25",
+             "visual_hull.noise_sigmas=4.5"});
   EXPECT_EQ(c.solver.method, SolverMethod::kSart);
   EXPECT_EQ(c.solver.iterations, 25);
   EXPECT_TRUE(c.velocity);
@@ -30,6 +31,7 @@ TEST(ReconConfigOverrides, SetKeysInExistingAndNewSections) {
   EXPECT_EQ(c.temporal.flow_level, 2);
   EXPECT_DOUBLE_EQ(c.memory_budget_mb, 512.0);
   EXPECT_DOUBLE_EQ(c.visual_hull.threshold_fraction, 0.25);
+  EXPECT_DOUBLE_EQ(c.visual_hull.noise_sigmas, 4.5);
   // The last of two overrides of one key wins; text configs take them too.
   const ReconConfig t = ReconConfig::FromYamlText("solver: {iterations: 3}\n", "<text>",
                                                   {"solver.iterations=4", "solver.iterations=5"});
@@ -89,6 +91,7 @@ TEST(ReconConfigOverrides, BadOverridesAreOneLineErrors) {
        {std::pair<std::string, std::string>{"novel_views.flow_levels=0",
                                             "novel_views.flow_levels: found 0 (expected >= 1)"},
         {"temporal.flow_level=-1", "temporal.flow_level: found -1 (expected in [0, 15])"},
+        {"visual_hull.noise_sigmas=-1", "visual_hull.noise_sigmas"},
         {"novel_views.confidence_sigma_deg=-2",
          "novel_views.confidence_sigma_deg: found -2 (expected finite and > 0)"},
         {"input.flat_frames=[3, 1]",

@@ -169,6 +169,7 @@ void VisitConfig(C& c, V& v) {
   v.Key("enabled", c.use_visual_hull);
   v.Key("threshold_fraction", c.visual_hull.threshold_fraction);
   v.Key("dilate_px", c.visual_hull.dilate_px);
+  v.Key("noise_sigmas", c.visual_hull.noise_sigmas);
   v.EndSection();
   v.Section("novel_views");
   v.Key("enabled", c.novel_views.enabled);

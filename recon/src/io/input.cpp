@@ -355,7 +355,7 @@ bool PhotonTransfer(const cv::Mat& flat_var, const cv::Mat& response, const cv::
   return true;
 }
 
-cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma) {
+cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma, double sigmas) {
   CV_Assert(tau.type() == CV_32F && tau_sigma.type() == CV_32F && tau.size() == tau_sigma.size());
   // A unit Gaussian's weights have a root sum of squares of 1 / (2 sqrt(pi)) = 0.282.
   constexpr double kSmoothedNoise = 0.282;
@@ -363,7 +363,7 @@ cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma) {
   cv::GaussianBlur(tau, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REPLICATE);
   for (int y = 0; y < smooth.rows; ++y)
     for (int x = 0; x < smooth.cols; ++x)
-      if (smooth.at<float>(y, x) <= kHullNoiseSigmas * kSmoothedNoise * tau_sigma.at<float>(y, x))
+      if (smooth.at<float>(y, x) <= sigmas * kSmoothedNoise * tau_sigma.at<float>(y, x))
         smooth.at<float>(y, x) = 0.0f;
   return smooth;
 }

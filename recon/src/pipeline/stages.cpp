@@ -208,7 +208,9 @@ FrameViews ViewStage::Load(const capture::RecordingReader& recording, int64_t fr
   if (cfg.use_visual_hull || novel_)
     for (std::size_t c = 0; c < full.size(); ++c)
       views.hull_silhouettes.push_back(Silhouette(
-          input.tau_sigma.empty() ? full[c] : NoiseGatedView(full[c], input.tau_sigma[c]),
+          input.tau_sigma.empty()
+              ? full[c]
+              : NoiseGatedView(full[c], input.tau_sigma[c], cfg.visual_hull.noise_sigmas),
           cfg.visual_hull));
   if (novel_) AddNovelViews(&views, report);
   return views;

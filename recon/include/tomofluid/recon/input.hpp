@@ -72,12 +72,12 @@ struct InputFrame {
 };
 
 // The image a view's silhouette is cut from (Silhouette, visual_hull.hpp) when its noise is
-// known: tau smoothed by a Gaussian of 1 pixel, kept where it exceeds kHullNoiseSigmas times the
-// smoothed noise (the noise's rms shrinks 0.28x) and 0 elsewhere. On raw noisy views the
-// silhouette's threshold (a fraction of the peak) let the noise through: at 1e4 photo-electrons
-// the plume's hull held 8.8 % of the box against 3.3 % with the bad pixels' spikes as the peak.
-constexpr double kHullNoiseSigmas = 3.0;
-cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma);
+// known: tau smoothed by a Gaussian of 1 pixel, kept where it exceeds `sigmas` times the
+// smoothed noise (the noise's rms shrinks 0.28x; visual_hull.noise_sigmas, 3 by default) and 0
+// elsewhere. On raw noisy views the silhouette's threshold (a fraction of the peak) let the noise
+// through: at 1e4 photo-electrons the plume's hull held 8.8 % of the box against 3.3 % with the
+// bad pixels' spikes as the peak.
+cv::Mat NoiseGatedView(const cv::Mat& tau, const cv::Mat& tau_sigma, double sigmas);
 
 // Converts a recording's frames for a rig's cameras. Reads the flat and dark (images, or the
 // frames of recordings: their means, and with two frames or more the photon transfer's noise

@@ -20,6 +20,10 @@ struct VisualHullOptions {
   // Silhouettes are dilated by this many pixels before carving, so voxels whose footprint
   // straddles the silhouette edge (a voxel covers ~1 px) are kept.
   int dilate_px = 1;
+  // Views with a noise model (intensity recordings): the silhouette is cut from the view smoothed
+  // by a 1-pixel Gaussian and kept where it exceeds this many sigmas of the smoothed noise
+  // (NoiseGatedView, input.hpp), before threshold_fraction. 0: every positive smoothed pixel.
+  double noise_sigmas = 3.0;
   std::string Check() const;
 };
 
