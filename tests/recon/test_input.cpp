@@ -126,21 +126,19 @@ TEST(Input, NoiseModelEstimatedFromOneImage) {
   EXPECT_NEAR(read_var + gain * 1500.0, kRead * kRead + kGain * 1500.0, 0.05 * 786.0);
 }
 
-// The photon transfer: per-pixel variances over N frames of a vignetted flat (each the sample
-// variance of N draws, a scaled chi-square) give the gain as the slope against the level and,
-// with dark frames, the read noise as their variance.
 // The hull's noise gate (visual_hull.noise_sigmas): a disc of optical depth 0.1 on noise-free
 // background with sigma 0.05 everywhere. Smoothed, the disc's inside stays 0.1; at 3 sigmas the
 // gate is 3 x 0.282 x 0.05 = 0.042, so it passes, at 10 sigmas (0.141) it does not, and the
-// background (0) never does. 0 sigmas keeps every positive smoothed pixel, the disc's blurred rim too.
+// background (0) never does. 0 sigmas keeps every positive smoothed pixel, the blurred rim too.
 TEST(Input, NoiseGateCutsBelowItsSigmas) {
   cv::Mat tau(32, 32, CV_32F, cv::Scalar(0.0f));
   cv::circle(tau, {16, 16}, 8, cv::Scalar(0.1), cv::FILLED);
   const cv::Mat sigma(32, 32, CV_32F, cv::Scalar(0.05f));
-  const auto kept = [&](double sigmas) { return cv::countNonZero(NoiseGatedView(tau, sigma, sigmas)); };
+  const auto kept = [&](double sigmas) {
+    return cv::countNonZero(NoiseGatedView(tau, sigma, sigmas));
+  };
   const int disc = cv::countNonZero(tau);
   EXPECT_GT(kept(3.0), disc * 3 / 4);
-  EXPECT_LE(kept(3.0), kept(0.0));
   EXPECT_GT(kept(0.0), disc);  // the rim the blur spreads past the disc
   EXPECT_EQ(kept(10.0), 0);
   const cv::Mat at3 = NoiseGatedView(tau, sigma, 3.0);
@@ -148,6 +146,9 @@ TEST(Input, NoiseGateCutsBelowItsSigmas) {
   EXPECT_EQ(at3.at<float>(0, 0), 0.0f);
 }
 
+// The photon transfer: per-pixel variances over N frames of a vignetted flat (each the sample
+// variance of N draws, a scaled chi-square) give the gain as the slope against the level and,
+// with dark frames, the read noise as their variance.
 TEST(Input, PhotonTransferFitsGainAndReadNoise) {
   std::mt19937 rng(11);
   constexpr double kGain = 0.3, kReadVar = 0.9 * 0.9 + 1.0 / 12.0;

@@ -15,7 +15,8 @@ std::string VisualHullOptions::Check() const {
   if (dilate_px < 0 || dilate_px > 50)
     return fmt::format("VisualHullOptions::dilate_px = {}, expected in [0, 50]", dilate_px);
   if (!(noise_sigmas >= 0.0 && noise_sigmas <= 100.0))
-    return fmt::format("VisualHullOptions::noise_sigmas = {}, expected in [0, 100]", noise_sigmas);
+    return fmt::format("VisualHullOptions::noise_sigmas = {}, expected in [0, 100]",
+                       noise_sigmas);
   return {};
 }
 
