@@ -70,6 +70,19 @@ bool BeyondItsError(double gain, double se, double reference_score) {
   return gain > se && gain > 1e-6 * reference_score;
 }
 
+// Every frame's held-back terms after iteration index `at` (frame_terms[frame][iteration]; a
+// frame whose solve stopped sooner gives its last), in frame order.
+std::vector<HeldOutTerm> TermsAt(
+    const std::vector<std::vector<std::vector<HeldOutTerm>>>& frame_terms, std::size_t at) {
+  std::vector<HeldOutTerm> all;
+  for (const std::vector<std::vector<HeldOutTerm>>& terms : frame_terms) {
+    if (terms.empty()) continue;
+    const std::vector<HeldOutTerm>& t = terms[std::min(at, terms.size() - 1)];
+    all.insert(all.end(), t.begin(), t.end());
+  }
+  return all;
+}
+
 }  // namespace
 
 double ScorePerPixel(const WeightChoice& choice) {
@@ -384,15 +397,8 @@ std::size_t LaterMinimumIndex(
   const std::size_t lowest =
       std::size_t(std::min_element(scores.begin(), scores.end()) - scores.begin());
   if (lowest <= at) return at;
-  std::vector<HeldOutTerm> stopped, later;
-  for (const std::vector<std::vector<HeldOutTerm>>& terms : frame_terms) {
-    if (terms.empty()) continue;
-    const std::vector<HeldOutTerm>& s = terms[std::min(at, terms.size() - 1)];
-    const std::vector<HeldOutTerm>& l = terms[std::min(lowest, terms.size() - 1)];
-    stopped.insert(stopped.end(), s.begin(), s.end());
-    later.insert(later.end(), l.begin(), l.end());
-  }
-  const PairedGain g = PairedHeldOutGain(later, stopped);  // the gain: stopped's - later's
+  // the gain: the stop's terms less the later minimum's
+  const PairedGain g = PairedHeldOutGain(TermsAt(frame_terms, lowest), TermsAt(frame_terms, at));
   return BeyondItsError(g.gain, g.se, scores[at]) ? lowest : at;
 }
 
@@ -528,10 +534,7 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
         if (fitted[i] <= choice.training_noise) c.discrepancy_iterations = int(i) + 1;
       c.training_residual = std::move(fitted);
     }
-    for (std::vector<std::vector<HeldOutTerm>>& terms : frame_terms) {
-      const std::vector<HeldOutTerm>& t = terms[std::min(at, terms.size() - 1)];
-      c.terms.insert(c.terms.end(), t.begin(), t.end());
-    }
+    c.terms = TermsAt(frame_terms, at);
     choice.candidates.push_back(std::move(c));
   };
   auto best = [&] {
@@ -550,11 +553,10 @@ WeightChoice ChooseSolveSettings(const Projector& projector,
     evaluate(solver.tv_weight);
     // The gate on the config's weight: beyond the noise its residual is the model's error, which
     // the two-camera weight is for (docs/reconstruction.md, "Two views: a weight of their own").
-    const bool within = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 &&
-                        choice.candidates.front().score / choice.noise_floor <=
-                            options.weight_within_noise;
-    beyond_noise =
-        gated && options.weight_within_noise > 0.0 && choice.noise_floor > 0.0 && !within;
+    const bool judged = options.weight_within_noise > 0.0 && choice.noise_floor > 0.0;
+    const bool within = judged && choice.candidates.front().score / choice.noise_floor <=
+                                      options.weight_within_noise;
+    beyond_noise = gated && judged && !within;
     if (beyond_noise) evaluate(beyond_noise_weight);
     // Within the noise the held-back pixels can judge the weight: a smaller one too
     // (smaller_within_noise), taken below where it beats the config's beyond the standard error.
